@@ -1,0 +1,179 @@
+"""The ``teachbot`` command. Subcommands: list, train, eval, experiment, report, plus every module
+in ``teachbot.commands`` (each defines ``add_parser(subparsers)`` and sets ``func``).
+
+Bad input exits with code 2 and a message naming the bad value: unknown names, bad config values,
+typo'd keys, missing run directories, corrupt checkpoints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import pkgutil
+import sys
+from pathlib import Path
+from typing import Any
+
+
+class UsageError(Exception):
+    """Bad user input: printed without a traceback, exit code 2."""
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    from teachbot.config import load_file, split_overrides
+
+    ov: dict[str, Any] = {}
+    if getattr(args, "config", None):
+        data = load_file(args.config)
+        for sec, vals in data.items():
+            if isinstance(vals, dict):
+                for k, v in vals.items():
+                    ov[f"{sec}.{k}" if sec != "trainer" else k] = v
+            else:
+                ov[sec] = vals
+    ov.update(split_overrides(args.set or []))
+    for k in ("steps", "seed"):
+        if getattr(args, k, None) is not None:
+            ov[k] = getattr(args, k)
+    return ov
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from teachbot.registry import KINDS, entries
+
+    for kind in KINDS:
+        es = entries(kind)
+        print(f"{kind}s:")
+        for name, e in es.items():
+            extra = f"  [{e.gym_id}]" if e.gym_id else ""
+            print(f"  {name:<28} {e.description}{extra}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from teachbot.train import Trainer
+
+    if args.resume:
+        t = Trainer.resume(args.resume, steps=args.steps)
+        print(f"resuming {args.resume} at step {t.step} (buffer {len(t.buffer)} transitions)")
+    else:
+        if not args.env or not args.agent:
+            raise UsageError("train needs --env and --agent (or --resume DIR)")
+        out = args.out or f"runs/{args.env}-{args.agent}-s{args.seed or 0}"
+        if Path(out, "checkpoints", "last.pt").exists() and not args.force:
+            raise UsageError(f"{out} already holds a run; use --resume {out}, another --out, or --force")
+        t = Trainer(args.env, args.agent, out, _overrides(args))
+    res = t.train()
+    print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
+    print(f"run directory: {t.run.path}  (report: {t.run.path / 'report.md'})")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from teachbot.evaluate import evaluate_run
+
+    res = evaluate_run(args.run, episodes=args.episodes, env=args.env, seed=args.seed,
+                       env_overrides=dict(s.split("=", 1) for s in (args.set or [])))
+    print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
+    return 0
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from teachbot.config import split_overrides
+    from teachbot.experiments.runner import run_experiment
+    from teachbot.registry import get
+
+    exp = get("experiment", args.name)
+    seeds = args.seeds or getattr(exp.factory, "default_seeds", 4)
+    out = args.out or f"runs/experiments/{args.name}"
+    path = run_experiment(args.name, seeds, args.workers, out, quick=args.quick, address=args.address,
+                          options=split_overrides(args.set or []))
+    print(f"report: {path}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    p = Path(args.dir)
+    if (p / "experiment.json").is_file():
+        from teachbot.experiments.runner import write_experiment_report
+
+        print(write_experiment_report(p))
+    elif (p / "config.json").is_file():
+        from teachbot.report import write_run_report
+
+        print(write_run_report(p))
+    else:
+        raise UsageError(f"{str(p)!r} is neither a run directory (config.json) nor an experiment (experiment.json)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="teachbot", description="Teach robots tasks by learning: sim first, then real hardware.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("list", help="registered environments, agents, robots and experiments")
+    s.set_defaults(func=cmd_list)
+
+    s = sub.add_parser("train", help="train an agent on an env into a run directory",
+                       description="Train AGENT on ENV. Config keys: trainer fields (steps, batch_size, ...), "
+                                   "agent.<field>, env.<kwarg>. Example: --set agent.lr=3e-4 --set env.goal_mode=sphere")
+    s.add_argument("--env", help="teachbot env name (see `teachbot list`) or any gymnasium id")
+    s.add_argument("--agent", help="agent name (see `teachbot list`)")
+    s.add_argument("--steps", type=int, help="total env steps")
+    s.add_argument("--seed", type=int, help="seed of every random source")
+    s.add_argument("--out", help="run directory (default runs/<env>-<agent>-s<seed>)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable)")
+    s.add_argument("--config", help="TOML or JSON file with [trainer], [agent], [env] tables")
+    s.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    s.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
+    s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("eval", help="evaluate a run's checkpoint; print and save figures")
+    s.add_argument("run", help="run directory")
+    s.add_argument("--episodes", type=int, default=20)
+    s.add_argument("--env", help="evaluate on another env (same spaces), e.g. the perturbed 'real' arm")
+    s.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="env kwarg override")
+    s.set_defaults(func=cmd_eval)
+
+    s = sub.add_parser("experiment", help="run a registered experiment over seeds on Ray; write one report")
+    s.add_argument("name")
+    s.add_argument("--seeds", type=int, help="number of seeds (default: the experiment's)")
+    s.add_argument("--workers", type=int, default=2, help="parallel Ray workers (1: run in-process)")
+    s.add_argument("--address", help="address of an existing Ray cluster (default: start a local one)")
+    s.add_argument("--out", help="output directory (default runs/experiments/<name>)")
+    s.add_argument("--quick", action="store_true", help="small budget (smoke test)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="experiment option")
+    s.set_defaults(func=cmd_experiment)
+
+    s = sub.add_parser("report", help="re-draw a run's or experiment's plots and report.md")
+    s.add_argument("dir")
+    s.set_defaults(func=cmd_report)
+
+    import teachbot.commands as cmds
+
+    for info in pkgutil.iter_modules(cmds.__path__):
+        mod = importlib.import_module(f"teachbot.commands.{info.name}")
+        mod.add_parser(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from teachbot.config import ConfigError
+    from teachbot.io import CheckpointError
+    from teachbot.registry import UnknownNameError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UsageError, ConfigError, UnknownNameError, CheckpointError, FileNotFoundError) as e:
+        print(f"teachbot {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted: last checkpoint saved", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

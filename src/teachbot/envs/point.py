@@ -1,0 +1,89 @@
+"""``point-reach``: a 2-D point robot reaching a goal; sparse reward; the foundation's tiny env.
+
+Observation (dict): observation = [x, y, vx, vy], achieved_goal = [x, y], desired_goal = goal.
+Action in [-1, 1]^2 scaled by ``action_scale`` to a position offset. Reward 0 within
+``distance_threshold`` of the goal, -1 otherwise (as Fetch); success = within at the step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from teachbot.envs.base import RobotTaskEnv, Task
+from teachbot.registry import register
+from teachbot.robots.base import RobotDriver, RobotState
+from teachbot.robots.sim_point import SimPointRobot
+from teachbot.safety import SafetyLayer, SafetyLimits
+
+BOUND = 1.0
+
+
+def goal_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
+
+
+class PointReachTask(Task):
+    def __init__(self, action_scale: float = 0.2, distance_threshold: float = 0.1, fixed_goal: bool = False):
+        self.action_scale = action_scale
+        self.distance_threshold = distance_threshold
+        self.fixed_goal = fixed_goal
+        self.goal = np.zeros(2)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        b = np.float32(BOUND)
+        self.observation_space = spaces.Dict(
+            {
+                "observation": spaces.Box(-2 * b, 2 * b, (4,), np.float32),
+                "achieved_goal": spaces.Box(-b, b, (2,), np.float32),
+                "desired_goal": spaces.Box(-b, b, (2,), np.float32),
+            }
+        )
+
+    def reset(self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None) -> RobotState:
+        if options and "goal" in options:
+            g = np.asarray(options["goal"], float)
+            if g.shape != (2,) or not np.isfinite(g).all() or np.any(np.abs(g) > BOUND):
+                raise ValueError(f"goal {g} is outside the workspace [-{BOUND}, {BOUND}]^2")
+            self.goal = g
+        else:
+            self.goal = np.array([0.7, 0.5]) if self.fixed_goal else rng.uniform(-0.9, 0.9, 2)
+        start = rng.uniform(-0.9, 0.9, 2)
+        return robot.reset(start)
+
+    def target(self, action: np.ndarray, state: RobotState) -> np.ndarray:
+        return state.positions + self.action_scale * np.asarray(action, float)
+
+    def observe(self, state: RobotState) -> dict[str, np.ndarray]:
+        return {
+            "observation": np.concatenate([state.positions, state.velocities]).astype(np.float32),
+            "achieved_goal": state.positions.astype(np.float32),
+            "desired_goal": self.goal.astype(np.float32),
+        }
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info: Any = None) -> np.ndarray:
+        return -(goal_distance(achieved, desired) > self.distance_threshold).astype(np.float32)
+
+    def reward(self, state: RobotState, obs: Any) -> tuple[float, bool, dict[str, Any]]:
+        r = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        return r, False, {"is_success": float(r == 0.0), "distance": float(goal_distance(state.positions, self.goal))}
+
+
+class PointReachEnv(RobotTaskEnv):
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None) -> np.ndarray:
+        return self.task.compute_reward(achieved_goal, desired_goal, info)  # type: ignore[attr-defined]
+
+
+@register("env", "point-reach", description="2-D point robot reaching a random goal, sparse reward (tiny, fast)")
+def make_point_reach(
+    max_episode_steps: int = 20, action_scale: float = 0.2, distance_threshold: float = 0.1,
+    fixed_goal: bool = False, effort_limit: float = 50.0, robot: RobotDriver | None = None,
+) -> PointReachEnv:
+    robot = robot or SimPointRobot()
+    limits = SafetyLimits(
+        low=np.full(2, -BOUND), high=np.full(2, BOUND), max_delta=np.full(2, action_scale),
+        effort_limit=np.full(2, effort_limit),
+    )
+    task = PointReachTask(action_scale, distance_threshold, fixed_goal)
+    return PointReachEnv(robot, task, SafetyLayer(limits), max_episode_steps)

@@ -1,0 +1,45 @@
+"""``trivial``: the foundation's smoke experiment. Random vs a greedy controller on point-reach.
+
+It exercises the experiment runner end to end (Ray, aggregation, Welch test) in seconds, and is a
+real comparison: the greedy controller (step straight at the goal) should succeed far more often.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from teachbot.envs.point import make_point_reach
+from teachbot.experiments.base import Curve, Experiment, SeedResult
+from teachbot.registry import register
+from teachbot.train import episode_seed
+
+
+@register("experiment", "trivial", description="random vs greedy controller on point-reach (runner smoke test)")
+class Trivial(Experiment):
+    conditions = ("random", "greedy")
+
+    def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
+        episodes = 10 if quick else 50
+        rng = np.random.default_rng(seed)
+        res = SeedResult()
+        for cond in self.conditions:
+            env = make_point_reach()
+            succ = []
+            for ep in range(episodes):
+                obs, _ = env.reset(seed=episode_seed(seed, ep))
+                done = False
+                while not done:
+                    if cond == "random":
+                        a = rng.uniform(-1, 1, 2)
+                    else:
+                        d = obs["desired_goal"] - obs["achieved_goal"]
+                        a = np.clip(d / 0.2, -1, 1)
+                    obs, r, term, trunc, info = env.step(a)
+                    done = term or trunc
+                succ.append(info["is_success"])
+            res.curves[cond] = {"success": Curve(list(range(1, episodes + 1)),
+                                                 list(np.cumsum(succ) / np.arange(1, episodes + 1)))}
+            res.scalars[cond] = {"success_rate": float(np.mean(succ))}
+        return res

@@ -1,0 +1,151 @@
+"""The safety layer every env uses, sim or real (seed 000 §2.3).
+
+It stands between an agent's action and the robot driver:
+
+* :func:`validate_action` rejects NaN/inf, wrong shapes and wrong dtypes with a clear
+  :class:`InvalidActionError` *before* anything reaches a motor;
+* :meth:`SafetyLayer.filter` turns a desired target into a safe one: clipped to the position
+  limits and to at most ``max_delta`` away from the present position;
+* :meth:`SafetyLayer.check_effort` trips a **lockdown** when a current/effort reading exceeds its
+  limit (the episode ends with a safe stop, as seed 000's current lockdown);
+* :meth:`SafetyLayer.estop` latches an emergency stop: every later command raises
+  :class:`EmergencyStop` until :meth:`SafetyLayer.reset_estop`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+
+class SafetyError(RuntimeError):
+    """Base class of safety-layer refusals."""
+
+
+class InvalidActionError(ValueError):
+    """An action is NaN/inf, has the wrong shape or is outside the action space."""
+
+
+class EmergencyStop(SafetyError):
+    """The emergency stop is latched; nothing moves until it is reset."""
+
+
+def validate_action(action: object, space: spaces.Space, *, clip: bool = True) -> np.ndarray:
+    """Return ``action`` as an array valid for ``space`` or raise InvalidActionError.
+
+    Box actions outside the bounds are clipped when ``clip`` (agents' noise can overshoot) but
+    NaN/inf and wrong shapes are always refused. Discrete actions must be integers in range.
+    """
+    if isinstance(space, spaces.Discrete):
+        a = np.asarray(action)
+        if a.shape not in ((), (1,)) or not np.issubdtype(a.dtype, np.integer):
+            if a.shape in ((), (1,)) and np.issubdtype(a.dtype, np.floating) and np.isfinite(a).all() and float(a.reshape(-1)[0]).is_integer():
+                a = a.astype(np.int64)
+            else:
+                raise InvalidActionError(f"action {action!r}: expected one integer in [0, {space.n})")
+        v = int(a.reshape(-1)[0])
+        if not (space.start <= v < space.start + space.n):
+            raise InvalidActionError(f"action {v}: outside [{space.start}, {space.start + space.n})")
+        return np.asarray(v, dtype=np.int64)
+    if isinstance(space, spaces.Box):
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidActionError(f"action {action!r}: not numeric") from None
+        if a.shape != space.shape:
+            raise InvalidActionError(f"action has shape {a.shape}, expected {space.shape}")
+        if not np.isfinite(a).all():
+            raise InvalidActionError(f"action {np.array2string(a, precision=3)} contains NaN or inf")
+        if clip:
+            a = np.clip(a, space.low, space.high)
+        elif not space.contains(a.astype(space.dtype)):
+            raise InvalidActionError(f"action {a} outside [{space.low}, {space.high}]")
+        return a.astype(space.dtype)
+    raise InvalidActionError(f"unsupported action space {space}")
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits of one robot. Arrays are per joint/axis.
+
+    low, high: position (or joint-angle) limits of any commanded target.
+    max_delta: the largest change of a target from the present position in one command.
+    effort_limit: |current| or |effort| above which the robot locks down (None: no check).
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    max_delta: np.ndarray
+    effort_limit: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        low, high = np.asarray(self.low, float), np.asarray(self.high, float)
+        if low.shape != high.shape or np.any(low > high):
+            raise ValueError(f"SafetyLimits: low {low} must be <= high {high} with the same shape")
+        if np.any(np.asarray(self.max_delta) <= 0):
+            raise ValueError(f"SafetyLimits: max_delta {self.max_delta} must be > 0")
+
+
+class SafetyLayer:
+    """Filters commands against :class:`SafetyLimits`, detects lockdowns, latches e-stop."""
+
+    def __init__(self, limits: SafetyLimits):
+        self.limits = limits
+        self.lockdown = False
+        self.estopped = False
+        self.commands = 0
+        self.clipped = 0  # commands the filter had to change (informational, not violations)
+        self.lockdown_reason = ""
+
+    def filter(self, target: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """A safe target: finite, within limits, within max_delta of ``current``."""
+        if self.estopped:
+            raise EmergencyStop("emergency stop is latched; call reset_estop() after checking the robot")
+        if self.lockdown:
+            raise SafetyError(f"robot is locked down ({self.lockdown_reason}); reset the episode first")
+        t = np.asarray(target, dtype=np.float64)
+        c = np.asarray(current, dtype=np.float64)
+        if t.shape != self.limits.low.shape or not np.isfinite(t).all():
+            raise InvalidActionError(f"target {t} has wrong shape or is not finite (limits shape {self.limits.low.shape})")
+        if not np.isfinite(c).all():
+            raise SafetyError(f"robot reports non-finite state {c}; refusing to move")
+        lo = np.maximum(self.limits.low, c - self.limits.max_delta)
+        hi = np.minimum(self.limits.high, c + self.limits.max_delta)
+        lo = np.minimum(lo, self.limits.high)  # present state outside limits: move back towards them
+        hi = np.maximum(hi, self.limits.low)
+        safe = np.clip(t, lo, hi)
+        safe = np.clip(safe, self.limits.low, self.limits.high)
+        self.commands += 1
+        if not np.allclose(safe, t):
+            self.clipped += 1
+        return safe
+
+    def within_limits(self, target: np.ndarray, tol: float = 1e-9) -> bool:
+        t = np.asarray(target)
+        return bool(np.all(t >= self.limits.low - tol) and np.all(t <= self.limits.high + tol))
+
+    def check_effort(self, effort: np.ndarray | None) -> bool:
+        """True (and latch a lockdown) when any |effort| exceeds the limit, or it is not finite."""
+        if effort is None or self.limits.effort_limit is None:
+            return False
+        e = np.asarray(effort, dtype=np.float64)
+        bad = ~np.isfinite(e) | (np.abs(e) > self.limits.effort_limit)
+        if bad.any():
+            self.lockdown = True
+            idx = np.flatnonzero(bad).tolist()
+            self.lockdown_reason = f"effort {np.round(e[idx], 3).tolist()} over limit on joints {idx}"
+            return True
+        return False
+
+    def reset(self) -> None:
+        """Clear the lockdown at an episode reset (the e-stop stays latched)."""
+        self.lockdown = False
+        self.lockdown_reason = ""
+
+    def estop(self) -> None:
+        self.estopped = True
+
+    def reset_estop(self) -> None:
+        self.estopped = False

@@ -1,0 +1,326 @@
+"""The trainer: owns collect / update / evaluate / checkpoint / log (as LeRobot and SB3 do).
+
+Algorithms only implement :class:`~teachbot.agents.base.Agent`. A run is fully described by its
+``config.json`` (env name + kwargs, agent name + overrides, :class:`TrainConfig`), so ``--resume``
+rebuilds it and continues from the last checkpoint: same step count, same replay buffer, metrics
+truncated to the checkpoint so no row is duplicated or missing.
+
+Checkpoints are written only at episode ends, atomically (temp file + rename); a ``kill -9`` at any
+moment leaves the previous checkpoint loadable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import platform
+import signal
+import time
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+
+from teachbot.agents.base import Agent, build_agent
+from teachbot.buffers import ReplayBuffer, UniformSampler
+from teachbot.config import ConfigError, _coerce, check, field, override
+from teachbot.io import atomic_save_torch, load_torch
+from teachbot.registry import entries, make_env
+from teachbot.rundir import RunDir
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = field(20_000, "total environment steps")
+    seed: int = field(0, "seed of every random source (env resets, agent, sampler)")
+    batch_size: int = field(256, "transitions per gradient step")
+    buffer_size: int = field(1_000_000, "replay buffer capacity (transitions)")
+    learning_starts: int = field(1_000, "env steps of uniform random actions before learning")
+    update_schedule: Literal["step", "episode"] = field("step", "run update rounds every N steps or every N episodes")
+    train_every: int = field(1, "N: steps (or episodes) between update rounds")
+    gradient_steps: int = field(1, "gradient steps per update round")
+    eval_every: int = field(2_000, "env steps between evaluations (0: only at the end)")
+    eval_episodes: int = field(10, "episodes per evaluation, without exploration noise")
+    checkpoint_every: int = field(2_000, "env steps between checkpoints (at the next episode end)")
+    her_strategy: Literal["none", "future", "final", "episode", "random"] = field("none", "HER goal relabelling")
+    her_k: int = field(4, "HER: relabelled goals per real goal (ratio k/(k+1))")
+    save_buffer: bool = field(True, "save the replay buffer with each checkpoint (needed by --resume)")
+    progress: bool = field(True, "show a progress bar")
+
+    def __post_init__(self) -> None:
+        check(self.steps > 0, "steps", self.steps, "must be > 0")
+        check(self.batch_size > 0, "batch_size", self.batch_size, "must be > 0")
+        check(self.buffer_size > 0, "buffer_size", self.buffer_size, "must be > 0")
+        check(self.learning_starts >= 0, "learning_starts", self.learning_starts, "must be >= 0")
+        check(self.train_every > 0, "train_every", self.train_every, "must be > 0")
+        check(self.gradient_steps >= 0, "gradient_steps", self.gradient_steps, "must be >= 0")
+        check(self.eval_every >= 0, "eval_every", self.eval_every, "must be >= 0")
+        check(self.eval_episodes > 0, "eval_episodes", self.eval_episodes, "must be > 0")
+        check(self.checkpoint_every > 0, "checkpoint_every", self.checkpoint_every, "must be > 0")
+        check(self.her_k >= 0, "her_k", self.her_k, "must be >= 0")
+
+
+def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
+    """A distinct, reproducible reset seed per (run seed, episode, stream)."""
+    return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
+
+
+def coerce_env_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Convert ``--set env.key=value`` strings using the env factory's annotations."""
+    known = entries("env")
+    if env_name not in known:
+        return kwargs  # a gymnasium id: pass through
+    fac = known[env_name].factory
+    sig = inspect.signature(fac)
+    try:
+        hints = typing.get_type_hints(fac)
+    except Exception:
+        hints = {}
+    out = {}
+    accepts_var = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    for k, v in kwargs.items():
+        if k not in sig.parameters and not accepts_var:
+            raise ConfigError(f"unknown config key 'env.{k}' for env {env_name!r}; known: "
+                              f"{', '.join(p for p in sig.parameters if p not in ('robot',))}")
+        out[k] = _coerce(f"env.{k}", v, hints[k]) if (k in hints and isinstance(v, str)) else v
+    return out
+
+
+def split_sections(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """Split flat ``{"agent.lr": .., "env.x": .., "steps": ..}`` into (trainer, agent, env)."""
+    tr, ag, en = {}, {}, {}
+    for k, v in values.items():
+        if isinstance(v, dict) and k in ("agent", "env", "trainer"):
+            {"agent": ag, "env": en, "trainer": tr}[k].update(v)
+        elif k.startswith("agent."):
+            ag[k[6:]] = v
+        elif k.startswith("env."):
+            en[k[4:]] = v
+        else:
+            tr[k.removeprefix("trainer.")] = v
+    return tr, ag, en
+
+
+def evaluate(env: gym.Env, agent: Agent, episodes: int, seed: int) -> dict[str, Any]:
+    """Run ``episodes`` noise-free episodes; success = info['is_success'] at the last step."""
+    returns, successes, lengths, finals = [], [], [], []
+    for ep in range(episodes):
+        obs, info = env.reset(seed=episode_seed(seed, ep, stream=1))
+        ret, t, done = 0.0, 0, False
+        while not done:
+            obs, r, term, trunc, info = env.step(agent.act(obs, explore=False))
+            ret += float(r)
+            t += 1
+            done = term or trunc
+        returns.append(ret)
+        lengths.append(t)
+        successes.append(float(info.get("is_success", np.nan)))
+        finals.append(float(info.get("distance", np.nan)))
+    out = {
+        "success_rate": float(np.nanmean(successes)) if not np.all(np.isnan(successes)) else float("nan"),
+        "return_mean": float(np.mean(returns)),
+        "return_std": float(np.std(returns)),
+        "length_mean": float(np.mean(lengths)),
+        "returns": returns, "successes": successes,
+    }
+    if not np.all(np.isnan(finals)):
+        out["final_distance_mean"] = float(np.nanmean(finals))
+        out["final_distances"] = finals
+    return out
+
+
+class Trainer:
+    """Builds env, eval env, agent, buffer and sampler from names + overrides, then trains."""
+
+    def __init__(self, env: str, agent: str, out: str | Path, overrides: dict[str, Any] | None = None,
+                 env_kwargs: dict[str, Any] | None = None):
+        tr, ag, en = split_sections(overrides or {})
+        en = {**(env_kwargs or {}), **en}
+        self.cfg: TrainConfig = override(TrainConfig(), tr)
+        self.env_name, self.agent_name = env, agent
+        self.env_kwargs = coerce_env_kwargs(env, en)
+        self.agent_overrides = ag
+        self.run = RunDir(out)
+        self.env = make_env(env, **self.env_kwargs)
+        self.eval_env = make_env(env, **self.env_kwargs)
+        self.agent = build_agent(agent, self.env.observation_space, self.env.action_space, ag, self.cfg.seed)
+        self.buffer = ReplayBuffer(self.cfg.buffer_size,
+                                   self.env.observation_space, self.env.action_space)
+        self.rng = np.random.default_rng(np.random.SeedSequence([self.cfg.seed, 7]))
+        self.sampler = self._make_sampler()
+        self.step = self.episode = self.updates = 0
+        self.next_eval = self.cfg.eval_every or self.cfg.steps
+        self.next_ckpt = self.cfg.checkpoint_every
+        self._stop = False
+
+    @classmethod
+    def resume(cls, out: str | Path, steps: int | None = None) -> Trainer:
+        run = RunDir(out, create=False)
+        c = run.read_config()
+        ov = {**c["trainer"], **{f"agent.{k}": v for k, v in c["agent_overrides"].items()}}
+        if steps is not None:
+            ov["steps"] = steps
+        t = cls(c["env"], c["agent"], out, ov, c["env_kwargs"])
+        if run.checkpoint_path.is_file():
+            t.load_checkpoint()
+        return t
+
+    def _make_sampler(self) -> Any:
+        if hasattr(self.agent, "make_sampler"):
+            return self.agent.make_sampler(self.env)
+        if self.cfg.her_strategy != "none":
+            from teachbot.agents.her import HERSampler  # the DDPG+HER issue provides it
+
+            compute_reward = self.env.unwrapped.compute_reward  # type: ignore[attr-defined]
+            return HERSampler(compute_reward, strategy=self.cfg.her_strategy, k=self.cfg.her_k)
+        return UniformSampler()
+
+    # -- persistence ---------------------------------------------------------------------------
+    def config_dict(self) -> dict[str, Any]:
+        import torch
+
+        return {
+            "env": self.env_name, "agent": self.agent_name, "env_kwargs": self.env_kwargs,
+            "agent_overrides": self.agent_overrides, "trainer": dataclasses.asdict(self.cfg),
+            "agent_config": dataclasses.asdict(self.agent.config) if dataclasses.is_dataclass(self.agent.config) else {},
+            "versions": {"python": platform.python_version(), "torch": torch.__version__,
+                         "numpy": np.__version__, "gymnasium": gym.__version__},
+        }
+
+    def save_checkpoint(self) -> None:
+        import torch
+
+        if self.cfg.save_buffer:
+            self.buffer.save(self.run.buffer_path)  # buffer first: a checkpoint never points past it
+        atomic_save_torch(self.run.checkpoint_path, {
+            "agent": self.agent.state_dict(),
+            "trainer": {"step": self.step, "episode": self.episode, "updates": self.updates,
+                        "next_eval": self.next_eval, "next_ckpt": self.next_ckpt,
+                        "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()},
+            "meta": {"env": self.env_name, "agent": self.agent_name, "format": 1},
+        })
+
+    def load_checkpoint(self) -> None:
+        import torch
+
+        ck = load_torch(self.run.checkpoint_path)
+        self.agent.load_state_dict(ck["agent"])
+        tr = ck["trainer"]
+        self.step, self.episode, self.updates = tr["step"], tr["episode"], tr["updates"]
+        self.next_eval, self.next_ckpt = tr["next_eval"], tr["next_ckpt"]
+        self.rng.bit_generator.state = tr["rng"]
+        torch.set_rng_state(tr["torch_rng"])
+        if self.cfg.save_buffer and self.run.buffer_path.is_file():
+            self.buffer.load(self.run.buffer_path)
+        for name in ("episodes", "eval"):
+            self.run.csv(name).truncate_after(self.step)
+
+    # -- the loop ------------------------------------------------------------------------------
+    def _update_round(self, logs: dict[str, list[float]]) -> None:
+        if not self.agent.wants_updates or self.step < self.cfg.learning_starts or len(self.buffer) == 0:
+            return
+        for _ in range(self.cfg.gradient_steps):
+            batch = self.sampler.sample(self.buffer, self.cfg.batch_size, self.rng)
+            for k, v in self.agent.update(batch).items():
+                logs.setdefault(k, []).append(float(v))
+            self.updates += 1
+
+    def _act(self, obs: Any) -> Any:
+        if self.step < self.cfg.learning_starts and self.agent.wants_updates:
+            sp = self.env.action_space
+            if isinstance(sp, gym.spaces.Discrete):
+                return np.asarray(self.rng.integers(sp.n) + sp.start)
+            return self.rng.uniform(sp.low, sp.high).astype(sp.dtype)
+        return self.agent.act(obs, explore=True)
+
+    def run_eval(self, tb: Any) -> dict[str, Any]:
+        res = evaluate(self.eval_env, self.agent, self.cfg.eval_episodes, self.cfg.seed)
+        row = {"step": self.step, "episode": self.episode, "updates": self.updates,
+               **{k: v for k, v in res.items() if not isinstance(v, list)}}
+        self.run.csv("eval").append(row)
+        for k, v in row.items():
+            if k not in ("step",) and isinstance(v, float):
+                tb.add_scalar(f"eval/{k}", v, self.step)
+        return res
+
+    def train(self) -> dict[str, Any]:
+        from torch.utils.tensorboard import SummaryWriter
+        from tqdm import tqdm
+
+        cfg = self.cfg
+        self.run.write_config(self.config_dict())
+        tb = SummaryWriter(str(self.run.tb), purge_step=self.step if self.step else None)
+        old = signal.signal(signal.SIGTERM, self._on_sigterm)
+        bar = tqdm(total=cfg.steps, initial=self.step, disable=not cfg.progress, unit="step", dynamic_ncols=True, mininterval=0.5)
+        recent_ret: list[float] = []
+        recent_succ: list[float] = []
+        last_eval: dict[str, Any] = {}
+        t0, s0 = time.perf_counter(), self.step
+        try:
+            while self.step < cfg.steps and not self._stop:
+                obs, info = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
+                ep_ret, ep_len, done = 0.0, 0, False
+                logs: dict[str, list[float]] = {}
+                while not done and self.step < cfg.steps:
+                    action = self._act(obs)
+                    nobs, r, term, trunc, info = self.env.step(action)
+                    self.step += 1
+                    ep_ret += float(r)
+                    ep_len += 1
+                    cut = trunc or self.step >= cfg.steps
+                    self.buffer.add(obs, action, float(r), nobs, term, cut and not term)
+                    obs, done = nobs, term or trunc
+                    if cfg.update_schedule == "step" and self.step % cfg.train_every == 0:
+                        self._update_round(logs)
+                    bar.update(1)
+                if not done:
+                    self.buffer.end_episode()
+                self.episode += 1
+                for k, v in self.agent.on_episode_end(self.buffer).items():
+                    logs.setdefault(k, []).append(float(v))
+                if cfg.update_schedule == "episode" and self.episode % cfg.train_every == 0:
+                    self._update_round(logs)
+                succ = float(info.get("is_success", np.nan))
+                recent_ret = (recent_ret + [ep_ret])[-20:]
+                recent_succ = (recent_succ + [succ])[-20:]
+                row = {"step": self.step, "episode": self.episode, "return": ep_ret, "length": ep_len,
+                       "success": succ, "updates": self.updates,
+                       **{k: float(np.mean(v)) for k, v in logs.items()}}
+                if info.get("lockdown"):
+                    row["lockdown"] = 1.0
+                self.run.csv("episodes").append(row)
+                for k, v in row.items():
+                    if k != "step" and isinstance(v, float):
+                        tb.add_scalar(f"train/{k}", v, self.step)
+                if self.step >= self.next_eval or self.step >= cfg.steps:
+                    last_eval = self.run_eval(tb)
+                    while self.next_eval <= self.step:
+                        self.next_eval += cfg.eval_every or cfg.steps
+                if self.step >= self.next_ckpt or self.step >= cfg.steps or self._stop:
+                    self.save_checkpoint()
+                    while self.next_ckpt <= self.step:
+                        self.next_ckpt += cfg.checkpoint_every
+                sps = (self.step - s0) / max(time.perf_counter() - t0, 1e-9)
+                bar.set_postfix(ep=self.episode, ret=f"{np.mean(recent_ret):.2f}",
+                                succ=f"{np.nanmean(recent_succ):.2f}" if not np.all(np.isnan(recent_succ)) else "-",
+                                eval=f"{last_eval.get('success_rate', float('nan')):.2f}", sps=f"{sps:.0f}")
+        except KeyboardInterrupt:
+            self.buffer.end_episode()
+            self.episode += 1
+            self.save_checkpoint()
+            raise
+        finally:
+            bar.close()
+            tb.close()
+            signal.signal(signal.SIGTERM, old)
+            self.env.close()
+        from teachbot.report import write_run_report
+
+        write_run_report(self.run.path)
+        return last_eval
+
+    def _on_sigterm(self, *_: Any) -> None:
+        self._stop = True  # finish the episode, checkpoint, exit cleanly
