@@ -229,7 +229,9 @@ class Trainer:
             self.updates += 1
 
     def _act(self, obs: Any) -> Any:
-        if self.step < self.cfg.learning_starts and self.agent.wants_updates:
+        # agents that learn only at episode ends (PETS) opt in to the random warm-up with
+        # ``random_warmup = True``; by default it follows ``wants_updates`` as before
+        if self.step < self.cfg.learning_starts and getattr(self.agent, "random_warmup", self.agent.wants_updates):
             sp = self.env.action_space
             if isinstance(sp, gym.spaces.Discrete):
                 return np.asarray(self.rng.integers(sp.n) + sp.start)
