@@ -68,9 +68,9 @@ class ReplayBuffer:
         self.capacity = int(capacity)
         self.observation_space, self.action_space = observation_space, action_space
         self.dict_obs = isinstance(observation_space, gym.spaces.Dict)
-        self.obs = {k: np.zeros((capacity, *s.shape), _dtype(s)) for k, s in _keys(observation_space).items()}
+        self.obs = {k: np.zeros((capacity, *(s.shape or ())), _dtype(s)) for k, s in _keys(observation_space).items()}
         self.next_obs = {k: np.zeros_like(v) for k, v in self.obs.items()}
-        self.action = np.zeros((capacity, *action_space.shape), _dtype(action_space))
+        self.action = np.zeros((capacity, *(action_space.shape or ())), _dtype(action_space))
         self.reward = np.zeros(capacity, np.float32)
         self.terminated = np.zeros(capacity, np.float32)
         self.truncated = np.zeros(capacity, np.float32)
@@ -86,11 +86,13 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs: Obs, action: Any, reward: float, next_obs: Obs, terminated: bool, truncated: bool) -> int:
+    def add(
+        self, obs: Obs, action: Any, reward: float, next_obs: Obs, terminated: bool, truncated: bool
+    ) -> int:
         """Store one transition; returns its slot. Ends the episode when terminated or truncated."""
         i = self.pos
-        o = obs if self.dict_obs else {"_": obs}
-        no = next_obs if self.dict_obs else {"_": next_obs}
+        o: Any = obs if self.dict_obs else {"_": obs}
+        no: Any = next_obs if self.dict_obs else {"_": next_obs}
         for k in self.obs:
             self.obs[k][i] = o[k]
             self.next_obs[k][i] = no[k]
@@ -126,7 +128,9 @@ class ReplayBuffer:
             out = {k: v[idx] for k, v in d.items()}
             return out if self.dict_obs else out["_"]
 
-        return Batch(pick(self.obs), self.action[idx], self.reward[idx], pick(self.next_obs), self.terminated[idx])
+        return Batch(
+            pick(self.obs), self.action[idx], self.reward[idx], pick(self.next_obs), self.terminated[idx]
+        )
 
     def sample_indices(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         if self.size == 0:
@@ -138,7 +142,7 @@ class ReplayBuffer:
 
     def episodes(self) -> list[np.ndarray]:
         """Slots of each finished episode still fully in the buffer, oldest first, in time order."""
-        valid = (self.ep_len[: self.size] > 0)
+        valid = self.ep_len[: self.size] > 0
         eps = self.episode[: self.size][valid]
         slots = np.flatnonzero(valid)
         out = []
@@ -167,7 +171,9 @@ class ReplayBuffer:
             with np.load(p, allow_pickle=False) as z:
                 meta = z["meta"]
                 if int(meta[0]) != self.capacity:
-                    raise CheckpointError(f"buffer {p}: capacity {int(meta[0])} != configured {self.capacity}")
+                    raise CheckpointError(
+                        f"buffer {p}: capacity {int(meta[0])} != configured {self.capacity}"
+                    )
                 n = int(meta[2])
                 for k in self.obs:
                     self.obs[k][:n] = z[f"obs/{k}"]

@@ -73,8 +73,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from teachbot.evaluate import evaluate_run
 
-    res = evaluate_run(args.run, episodes=args.episodes, env=args.env, seed=args.seed,
-                       env_overrides=dict(s.split("=", 1) for s in (args.set or [])))
+    res = evaluate_run(
+        args.run,
+        episodes=args.episodes,
+        env=args.env,
+        seed=args.seed,
+        env_overrides=dict(s.split("=", 1) for s in (args.set or [])),
+    )
     print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
     return 0
 
@@ -87,8 +92,15 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     exp = get("experiment", args.name)
     seeds = args.seeds or getattr(exp.factory, "default_seeds", 4)
     out = args.out or f"runs/experiments/{args.name}"
-    path = run_experiment(args.name, seeds, args.workers, out, quick=args.quick, address=args.address,
-                          options=split_overrides(args.set or []))
+    path = run_experiment(
+        args.name,
+        seeds,
+        args.workers,
+        out,
+        quick=args.quick,
+        address=args.address,
+        options=split_overrides(args.set or []),
+    )
     print(f"report: {path}")
     return 0
 
@@ -104,20 +116,27 @@ def cmd_report(args: argparse.Namespace) -> int:
 
         print(write_run_report(p))
     else:
-        raise UsageError(f"{str(p)!r} is neither a run directory (config.json) nor an experiment (experiment.json)")
+        raise UsageError(
+            f"{str(p)!r} is neither a run directory (config.json) nor an experiment (experiment.json)"
+        )
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="teachbot", description="Teach robots tasks by learning: sim first, then real hardware.")
+    p = argparse.ArgumentParser(
+        prog="teachbot", description="Teach robots tasks by learning: sim first, then real hardware."
+    )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     s = sub.add_parser("list", help="registered environments, agents, robots and experiments")
     s.set_defaults(func=cmd_list)
 
-    s = sub.add_parser("train", help="train an agent on an env into a run directory",
-                       description="Train AGENT on ENV. Config keys: trainer fields (steps, batch_size, ...), "
-                                   "agent.<field>, env.<kwarg>. Example: --set agent.lr=3e-4 --set env.goal_mode=sphere")
+    s = sub.add_parser(
+        "train",
+        help="train an agent on an env into a run directory",
+        description="Train AGENT on ENV. Config keys: trainer fields (steps, batch_size, ...), "
+        "agent.<field>, env.<kwarg>. Example: --set agent.lr=3e-4 --set env.goal_mode=sphere",
+    )
     s.add_argument("--env", help="teachbot env name (see `teachbot list`) or any gymnasium id")
     s.add_argument("--agent", help="agent name (see `teachbot list`)")
     s.add_argument("--steps", type=int, help="total env steps")

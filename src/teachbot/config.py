@@ -144,7 +144,17 @@ def describe(cls: type) -> list[tuple[str, str, Any, str]]:
     hints = type_hints(cls)
     rows = []
     for f in dataclasses.fields(cls):
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)  # type: ignore[misc]
-        rows.append((f.name, getattr(hints[f.name], "__name__", str(hints[f.name])), default, f.metadata.get("doc", "")))
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        )  # type: ignore[misc]
+        rows.append(
+            (
+                f.name,
+                getattr(hints[f.name], "__name__", str(hints[f.name])),
+                default,
+                f.metadata.get("doc", ""),
+            )
+        )
     return rows

@@ -23,13 +23,20 @@ def load_agent(run_dir: str | Path, observation_space: Any = None, action_space:
         env = make_env(cfg["env"], **cfg["env_kwargs"])
         observation_space, action_space = env.observation_space, env.action_space
         env.close()
-    agent = build_agent(cfg["agent"], observation_space, action_space, cfg["agent_overrides"], cfg["trainer"]["seed"])
+    agent = build_agent(
+        cfg["agent"], observation_space, action_space, cfg["agent_overrides"], cfg["trainer"]["seed"]
+    )
     agent.load_state_dict(load_torch(run.checkpoint_path)["agent"])
     return agent
 
 
-def evaluate_run(run_dir: str | Path, episodes: int = 20, env: str | None = None, seed: int = 12345,
-                 env_overrides: dict[str, str] | None = None) -> dict[str, Any]:
+def evaluate_run(
+    run_dir: str | Path,
+    episodes: int = 20,
+    env: str | None = None,
+    seed: int = 12345,
+    env_overrides: dict[str, str] | None = None,
+) -> dict[str, Any]:
     import matplotlib.pyplot as plt
 
     from teachbot.plots import savefig
@@ -48,7 +55,9 @@ def evaluate_run(run_dir: str | Path, episodes: int = 20, env: str | None = None
     atomic_write_json(run.path / f"eval_{env_name.replace('/', '_')}_{stamp}.json", res)
     fig, ax = plt.subplots(1, 2 if "final_distances" in res else 1, figsize=(9, 3.4), squeeze=False)
     ax[0, 0].hist(res["returns"], bins=min(20, episodes))
-    ax[0, 0].set(xlabel="episode return", ylabel="episodes", title=f"{env_name}: success {res['success_rate']:.2f}")
+    ax[0, 0].set(
+        xlabel="episode return", ylabel="episodes", title=f"{env_name}: success {res['success_rate']:.2f}"
+    )
     if "final_distances" in res:
         ax[0, 1].hist(np.asarray(res["final_distances"]) * 100, bins=min(20, episodes))
         ax[0, 1].set(xlabel="final distance to goal [cm]", title="final error")

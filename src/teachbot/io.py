@@ -30,7 +30,10 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    return atomic_write(path, lambda f: f.write(data))
+    def w(f: IO[bytes]) -> None:
+        f.write(data)
+
+    return atomic_write(path, w)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
@@ -75,7 +78,9 @@ def load_torch(path: str | Path) -> Any:
     try:
         return torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises several types for truncated / foreign files
-        raise CheckpointError(f"checkpoint {str(p)!r} is corrupt or not a weights-only checkpoint: {e}") from None
+        raise CheckpointError(
+            f"checkpoint {str(p)!r} is corrupt or not a weights-only checkpoint: {e}"
+        ) from None
 
 
 def atomic_savez(path: str | Path, **arrays: Any) -> Path:

@@ -81,7 +81,7 @@ def _register_with_gymnasium(gid: str, name: str) -> None:
     import gymnasium
 
     if gid not in gymnasium.registry:
-        gymnasium.register(id=gid, entry_point=f"teachbot.registry:_gym_entry_point", kwargs={"_name": name})
+        gymnasium.register(id=gid, entry_point="teachbot.registry:_gym_entry_point", kwargs={"_name": name})
 
 
 def _gym_entry_point(_name: str, **kwargs: Any) -> Any:

@@ -25,9 +25,15 @@ def write_run_report(path: str | Path) -> Path:
     eps, evs = run.csv("episodes").rows(), run.csv("eval").rows()
     lines = [f"# Run report: {cfg['agent']} on {cfg['env']}", ""]
     lines += ["| setting | value |", "|---|---|"]
-    for k, v in {"env": cfg["env"], "agent": cfg["agent"], "env kwargs": cfg["env_kwargs"],
-                 "agent overrides": cfg["agent_overrides"], "steps": cfg["trainer"]["steps"],
-                 "seed": cfg["trainer"]["seed"], "HER": cfg["trainer"]["her_strategy"]}.items():
+    for k, v in {
+        "env": cfg["env"],
+        "agent": cfg["agent"],
+        "env kwargs": cfg["env_kwargs"],
+        "agent overrides": cfg["agent_overrides"],
+        "steps": cfg["trainer"]["steps"],
+        "seed": cfg["trainer"]["seed"],
+        "HER": cfg["trainer"]["her_strategy"],
+    }.items():
         lines.append(f"| {k} | `{json.dumps(v) if not isinstance(v, str) else v}` |")
     lines.append("")
     if eps:
@@ -36,8 +42,9 @@ def write_run_report(path: str | Path) -> Path:
         ret = _col(eps, "return")
         axes[0].plot(s, ret, alpha=0.3, label="episode return")
         if len(ret) >= 5:
-            k = min(20, len(ret))
-            axes[0].plot(s[k - 1:], np.convolve(ret, np.ones(k) / k, "valid"), label=f"mean of {k}")
+            win = min(20, len(ret))
+            smooth = np.convolve(ret, np.full(win, 1.0 / win), mode="valid")
+            axes[0].plot(s[win - 1 :], smooth, label=f"mean of {win}")
         axes[0].set(xlabel="env steps", ylabel="return", title="training episodes")
         axes[0].legend()
         if evs:
@@ -52,13 +59,26 @@ def write_run_report(path: str | Path) -> Path:
             axes[1].set(xlabel="env steps", title="evaluation (no exploration)")
         savefig(fig, run.plots / "learning_curve.png")
         lines += ["![learning curve](plots/learning_curve.png)", ""]
-        lines.append(f"Training: {len(eps)} episodes, {int(s[-1])} env steps, last-20 mean return "
-                     f"{np.mean(ret[-20:]):.3f}.")
+        lines.append(
+            f"Training: {len(eps)} episodes, {int(s[-1])} env steps, last-20 mean return "
+            f"{np.mean(ret[-20:]):.3f}."
+        )
     if evs:
         last = evs[-1]
-        lines += ["", "## Evaluations", "", "| step | success rate | return mean | return std |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "## Evaluations",
+            "",
+            "| step | success rate | return mean | return std |",
+            "|---|---|---|---|",
+        ]
         for r in evs:
-            lines.append(f"| {r['step']} | {r.get('success_rate', '')} | {r.get('return_mean', '')} | {r.get('return_std', '')} |")
-        lines += ["", f"Final evaluation at step {last['step']}: success rate {last.get('success_rate', 'n/a')}, "
-                      f"mean return {last.get('return_mean', 'n/a')}."]
+            lines.append(
+                f"| {r['step']} | {r.get('success_rate', '')} | {r.get('return_mean', '')} | {r.get('return_std', '')} |"
+            )
+        lines += [
+            "",
+            f"Final evaluation at step {last['step']}: success rate {last.get('success_rate', 'n/a')}, "
+            f"mean return {last.get('return_mean', 'n/a')}.",
+        ]
     return atomic_write_text(run.path / "report.md", "\n".join(lines) + "\n")

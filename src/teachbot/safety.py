@@ -41,7 +41,12 @@ def validate_action(action: object, space: spaces.Space, *, clip: bool = True) -
     if isinstance(space, spaces.Discrete):
         a = np.asarray(action)
         if a.shape not in ((), (1,)) or not np.issubdtype(a.dtype, np.integer):
-            if a.shape in ((), (1,)) and np.issubdtype(a.dtype, np.floating) and np.isfinite(a).all() and float(a.reshape(-1)[0]).is_integer():
+            if (
+                a.shape in ((), (1,))
+                and np.issubdtype(a.dtype, np.floating)
+                and np.isfinite(a).all()
+                and float(a.reshape(-1)[0]).is_integer()
+            ):
                 a = a.astype(np.int64)
             else:
                 raise InvalidActionError(f"action {action!r}: expected one integer in [0, {space.n})")
@@ -108,7 +113,9 @@ class SafetyLayer:
         t = np.asarray(target, dtype=np.float64)
         c = np.asarray(current, dtype=np.float64)
         if t.shape != self.limits.low.shape or not np.isfinite(t).all():
-            raise InvalidActionError(f"target {t} has wrong shape or is not finite (limits shape {self.limits.low.shape})")
+            raise InvalidActionError(
+                f"target {t} has wrong shape or is not finite (limits shape {self.limits.low.shape})"
+            )
         if not np.isfinite(c).all():
             raise SafetyError(f"robot reports non-finite state {c}; refusing to move")
         lo = np.maximum(self.limits.low, c - self.limits.max_delta)

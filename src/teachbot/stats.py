@@ -36,9 +36,18 @@ def welch(a: np.ndarray, b: np.ndarray) -> Welch:
     a = np.asarray(a, float)[np.isfinite(a)]
     b = np.asarray(b, float)[np.isfinite(b)]
     if len(a) < 2 or len(b) < 2:
-        return Welch(float("nan"), float("nan"), float("nan"), float(np.mean(a)) if len(a) else float("nan"),
-                     float(np.mean(b)) if len(b) else float("nan"), len(a), len(b))
+        return Welch(
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            float(np.mean(a)) if len(a) else float("nan"),
+            float(np.mean(b)) if len(b) else float("nan"),
+            len(a),
+            len(b),
+        )
     r = stats.ttest_ind(a, b, equal_var=False)
     va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)) if (va + vb) > 0 else float("nan")
-    return Welch(float(r.statistic), float(r.pvalue), float(df), float(a.mean()), float(b.mean()), len(a), len(b))
+    return Welch(
+        float(r.statistic), float(r.pvalue), float(df), float(a.mean()), float(b.mean()), len(a), len(b)
+    )

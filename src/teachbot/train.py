@@ -39,13 +39,17 @@ class TrainConfig:
     batch_size: int = field(256, "transitions per gradient step")
     buffer_size: int = field(1_000_000, "replay buffer capacity (transitions)")
     learning_starts: int = field(1_000, "env steps of uniform random actions before learning")
-    update_schedule: Literal["step", "episode"] = field("step", "run update rounds every N steps or every N episodes")
+    update_schedule: Literal["step", "episode"] = field(
+        "step", "run update rounds every N steps or every N episodes"
+    )
     train_every: int = field(1, "N: steps (or episodes) between update rounds")
     gradient_steps: int = field(1, "gradient steps per update round")
     eval_every: int = field(2_000, "env steps between evaluations (0: only at the end)")
     eval_episodes: int = field(10, "episodes per evaluation, without exploration noise")
     checkpoint_every: int = field(2_000, "env steps between checkpoints (at the next episode end)")
-    her_strategy: Literal["none", "future", "final", "episode", "random"] = field("none", "HER goal relabelling")
+    her_strategy: Literal["none", "future", "final", "episode", "random"] = field(
+        "none", "HER goal relabelling"
+    )
     her_k: int = field(4, "HER: relabelled goals per real goal (ratio k/(k+1))")
     save_buffer: bool = field(True, "save the replay buffer with each checkpoint (needed by --resume)")
     progress: bool = field(True, "show a progress bar")
@@ -83,15 +87,19 @@ def coerce_env_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     accepts_var = any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
     for k, v in kwargs.items():
         if k not in sig.parameters and not accepts_var:
-            raise ConfigError(f"unknown config key 'env.{k}' for env {env_name!r}; known: "
-                              f"{', '.join(p for p in sig.parameters if p not in ('robot',))}")
+            raise ConfigError(
+                f"unknown config key 'env.{k}' for env {env_name!r}; known: "
+                f"{', '.join(p for p in sig.parameters if p not in ('robot',))}"
+            )
         out[k] = _coerce(f"env.{k}", v, hints[k]) if (k in hints and isinstance(v, str)) else v
     return out
 
 
 def split_sections(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
     """Split flat ``{"agent.lr": .., "env.x": .., "steps": ..}`` into (trainer, agent, env)."""
-    tr, ag, en = {}, {}, {}
+    tr: dict[str, Any] = {}
+    ag: dict[str, Any] = {}
+    en: dict[str, Any] = {}
     for k, v in values.items():
         if isinstance(v, dict) and k in ("agent", "env", "trainer"):
             {"agent": ag, "env": en, "trainer": tr}[k].update(v)
@@ -124,7 +132,8 @@ def evaluate(env: gym.Env, agent: Agent, episodes: int, seed: int) -> dict[str, 
         "return_mean": float(np.mean(returns)),
         "return_std": float(np.std(returns)),
         "length_mean": float(np.mean(lengths)),
-        "returns": returns, "successes": successes,
+        "returns": returns,
+        "successes": successes,
     }
     if not np.all(np.isnan(finals)):
         out["final_distance_mean"] = float(np.nanmean(finals))
@@ -135,8 +144,14 @@ def evaluate(env: gym.Env, agent: Agent, episodes: int, seed: int) -> dict[str, 
 class Trainer:
     """Builds env, eval env, agent, buffer and sampler from names + overrides, then trains."""
 
-    def __init__(self, env: str, agent: str, out: str | Path, overrides: dict[str, Any] | None = None,
-                 env_kwargs: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        env: str,
+        agent: str,
+        out: str | Path,
+        overrides: dict[str, Any] | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+    ):
         tr, ag, en = split_sections(overrides or {})
         en = {**(env_kwargs or {}), **en}
         self.cfg: TrainConfig = override(TrainConfig(), tr)
@@ -147,8 +162,7 @@ class Trainer:
         self.env = make_env(env, **self.env_kwargs)
         self.eval_env = make_env(env, **self.env_kwargs)
         self.agent = build_agent(agent, self.env.observation_space, self.env.action_space, ag, self.cfg.seed)
-        self.buffer = ReplayBuffer(self.cfg.buffer_size,
-                                   self.env.observation_space, self.env.action_space)
+        self.buffer = ReplayBuffer(self.cfg.buffer_size, self.env.observation_space, self.env.action_space)
         self.rng = np.random.default_rng(np.random.SeedSequence([self.cfg.seed, 7]))
         self.sampler = self._make_sampler()
         self.step = self.episode = self.updates = 0
@@ -183,11 +197,20 @@ class Trainer:
         import torch
 
         return {
-            "env": self.env_name, "agent": self.agent_name, "env_kwargs": self.env_kwargs,
-            "agent_overrides": self.agent_overrides, "trainer": dataclasses.asdict(self.cfg),
-            "agent_config": dataclasses.asdict(self.agent.config) if dataclasses.is_dataclass(self.agent.config) else {},
-            "versions": {"python": platform.python_version(), "torch": torch.__version__,
-                         "numpy": np.__version__, "gymnasium": gym.__version__},
+            "env": self.env_name,
+            "agent": self.agent_name,
+            "env_kwargs": self.env_kwargs,
+            "agent_overrides": self.agent_overrides,
+            "trainer": dataclasses.asdict(self.cfg),
+            "agent_config": dataclasses.asdict(self.agent.config)  # type: ignore[arg-type]
+            if dataclasses.is_dataclass(self.agent.config)
+            else {},
+            "versions": {
+                "python": platform.python_version(),
+                "torch": torch.__version__,
+                "numpy": np.__version__,
+                "gymnasium": gym.__version__,
+            },
         }
 
     def save_checkpoint(self) -> None:
@@ -195,13 +218,22 @@ class Trainer:
 
         if self.cfg.save_buffer:
             self.buffer.save(self.run.buffer_path)  # buffer first: a checkpoint never points past it
-        atomic_save_torch(self.run.checkpoint_path, {
-            "agent": self.agent.state_dict(),
-            "trainer": {"step": self.step, "episode": self.episode, "updates": self.updates,
-                        "next_eval": self.next_eval, "next_ckpt": self.next_ckpt,
-                        "rng": self.rng.bit_generator.state, "torch_rng": torch.get_rng_state()},
-            "meta": {"env": self.env_name, "agent": self.agent_name, "format": 1},
-        })
+        atomic_save_torch(
+            self.run.checkpoint_path,
+            {
+                "agent": self.agent.state_dict(),
+                "trainer": {
+                    "step": self.step,
+                    "episode": self.episode,
+                    "updates": self.updates,
+                    "next_eval": self.next_eval,
+                    "next_ckpt": self.next_ckpt,
+                    "rng": self.rng.bit_generator.state,
+                    "torch_rng": torch.get_rng_state(),
+                },
+                "meta": {"env": self.env_name, "agent": self.agent_name, "format": 1},
+            },
+        )
 
     def load_checkpoint(self) -> None:
         import torch
@@ -231,7 +263,9 @@ class Trainer:
     def _act(self, obs: Any) -> Any:
         # agents that learn only at episode ends (PETS) opt in to the random warm-up with
         # ``random_warmup = True``; by default it follows ``wants_updates`` as before
-        if self.step < self.cfg.learning_starts and getattr(self.agent, "random_warmup", self.agent.wants_updates):
+        if self.step < self.cfg.learning_starts and getattr(
+            self.agent, "random_warmup", self.agent.wants_updates
+        ):
             sp = self.env.action_space
             if isinstance(sp, gym.spaces.Discrete):
                 return np.asarray(self.rng.integers(sp.n) + sp.start)
@@ -240,8 +274,12 @@ class Trainer:
 
     def run_eval(self, tb: Any) -> dict[str, Any]:
         res = evaluate(self.eval_env, self.agent, self.cfg.eval_episodes, self.cfg.seed)
-        row = {"step": self.step, "episode": self.episode, "updates": self.updates,
-               **{k: v for k, v in res.items() if not isinstance(v, list)}}
+        row = {
+            "step": self.step,
+            "episode": self.episode,
+            "updates": self.updates,
+            **{k: v for k, v in res.items() if not isinstance(v, list)},
+        }
         self.run.csv("eval").append(row)
         for k, v in row.items():
             if k not in ("step",) and isinstance(v, float):
@@ -256,7 +294,14 @@ class Trainer:
         self.run.write_config(self.config_dict())
         tb = SummaryWriter(str(self.run.tb), purge_step=self.step if self.step else None)
         old = signal.signal(signal.SIGTERM, self._on_sigterm)
-        bar = tqdm(total=cfg.steps, initial=self.step, disable=not cfg.progress, unit="step", dynamic_ncols=True, mininterval=0.5)
+        bar = tqdm(
+            total=cfg.steps,
+            initial=self.step,
+            disable=not cfg.progress,
+            unit="step",
+            dynamic_ncols=True,
+            mininterval=0.5,
+        )
         recent_ret: list[float] = []
         recent_succ: list[float] = []
         last_eval: dict[str, Any] = {}
@@ -288,9 +333,15 @@ class Trainer:
                 succ = float(info.get("is_success", np.nan))
                 recent_ret = (recent_ret + [ep_ret])[-20:]
                 recent_succ = (recent_succ + [succ])[-20:]
-                row = {"step": self.step, "episode": self.episode, "return": ep_ret, "length": ep_len,
-                       "success": succ, "updates": self.updates,
-                       **{k: float(np.mean(v)) for k, v in logs.items()}}
+                row = {
+                    "step": self.step,
+                    "episode": self.episode,
+                    "return": ep_ret,
+                    "length": ep_len,
+                    "success": succ,
+                    "updates": self.updates,
+                    **{k: float(np.mean(v)) for k, v in logs.items()},
+                }
                 if info.get("lockdown"):
                     row["lockdown"] = 1.0
                 self.run.csv("episodes").append(row)
@@ -306,9 +357,13 @@ class Trainer:
                     while self.next_ckpt <= self.step:
                         self.next_ckpt += cfg.checkpoint_every
                 sps = (self.step - s0) / max(time.perf_counter() - t0, 1e-9)
-                bar.set_postfix(ep=self.episode, ret=f"{np.mean(recent_ret):.2f}",
-                                succ=f"{np.nanmean(recent_succ):.2f}" if not np.all(np.isnan(recent_succ)) else "-",
-                                eval=f"{last_eval.get('success_rate', float('nan')):.2f}", sps=f"{sps:.0f}")
+                bar.set_postfix(
+                    ep=self.episode,
+                    ret=f"{np.mean(recent_ret):.2f}",
+                    succ=f"{np.nanmean(recent_succ):.2f}" if not np.all(np.isnan(recent_succ)) else "-",
+                    eval=f"{last_eval.get('success_rate', float('nan')):.2f}",
+                    sps=f"{sps:.0f}",
+                )
         except KeyboardInterrupt:
             self.buffer.end_episode()
             self.episode += 1

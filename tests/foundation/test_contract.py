@@ -84,7 +84,8 @@ def _adversarial(space: gym.Space, rng: np.random.Generator):
 def _is_bad(space: gym.Space, a) -> bool:
     if isinstance(space, gym.spaces.Discrete):
         return not (isinstance(a, (int, np.integer)) and 0 <= a < space.n) and not (
-            isinstance(a, float) and a.is_integer() and 0 <= a < space.n)
+            isinstance(a, float) and a.is_integer() and 0 <= a < space.n
+        )
     try:
         arr = np.asarray(a, dtype=float)
     except (TypeError, ValueError):
@@ -103,7 +104,9 @@ def test_safety_random_and_adversarial_actions(name):
 
         def audited(target, **kw):
             t = np.asarray(target)
-            if not (np.isfinite(t).all() and np.all(t >= limits.low - 1e-9) and np.all(t <= limits.high + 1e-9)):
+            if not (
+                np.isfinite(t).all() and np.all(t >= limits.low - 1e-9) and np.all(t <= limits.high + 1e-9)
+            ):
                 violations.append(f"command {t} outside [{limits.low}, {limits.high}]")
             return real_command(target, **kw)
 
@@ -158,9 +161,20 @@ def test_agent_state_round_trip_gives_identical_actions(name, tmp_path):
     from teachbot.train import Trainer
 
     env_name, env = _agent_env(name)
-    t = Trainer(env_name, name, tmp_path / "run", {"steps": 300, "learning_starts": 100, "batch_size": 32,
-                                                     "eval_every": 0, "eval_episodes": 1, "progress": False,
-                                                     "checkpoint_every": 10_000})
+    t = Trainer(
+        env_name,
+        name,
+        tmp_path / "run",
+        {
+            "steps": 300,
+            "learning_starts": 100,
+            "batch_size": 32,
+            "eval_every": 0,
+            "eval_episodes": 1,
+            "progress": False,
+            "checkpoint_every": 10_000,
+        },
+    )
     t.train()  # so the saved state is trained, not freshly initialised
     buf = io.BytesIO()
     torch.save(t.agent.state_dict(), buf)

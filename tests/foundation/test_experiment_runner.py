@@ -11,8 +11,25 @@ import numpy as np
 
 def test_trivial_experiment_on_local_ray(tmp_path):
     out = tmp_path / "exp"
-    r = subprocess.run([sys.executable, "-m", "teachbot.cli", "experiment", "trivial", "--seeds", "4",
-                        "--workers", "2", "--quick", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "teachbot.cli",
+            "experiment",
+            "trivial",
+            "--seeds",
+            "4",
+            "--workers",
+            "2",
+            "--quick",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     seeds = sorted(p.parent.name for p in out.glob("seeds/*/result.json"))
     assert seeds == ["0", "1", "2", "3"]
@@ -20,8 +37,10 @@ def test_trivial_experiment_on_local_ray(tmp_path):
     greedy = summary["scalars"]["greedy"]["success_rate"]
     rand = summary["scalars"]["random"]["success_rate"]
     # the aggregate is the mean of the per-seed values
-    per_seed = [json.loads((out / f"seeds/{s}/result.json").read_text())["scalars"]["greedy"]["success_rate"]
-                for s in range(4)]
+    per_seed = [
+        json.loads((out / f"seeds/{s}/result.json").read_text())["scalars"]["greedy"]["success_rate"]
+        for s in range(4)
+    ]
     assert greedy["mean"] == np.mean(per_seed)
     # stepping straight at the goal reaches it (20 steps of up to 0.2 cross the 1.8-wide box);
     # a random walk rarely ends within 0.1 of it
@@ -32,6 +51,10 @@ def test_trivial_experiment_on_local_ray(tmp_path):
     assert "Welch" in report and "± " in report and (out / "plots" / "curve_success.png").exists()
     # report re-draws from the saved seeds alone
     (out / "report.md").unlink()
-    r = subprocess.run([sys.executable, "-m", "teachbot.cli", "report", str(out)], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "teachbot.cli", "report", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0 and (out / "report.md").read_text() == report

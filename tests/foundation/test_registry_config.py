@@ -69,17 +69,41 @@ def test_config_dataclass_helpers():
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "teachbot.cli", *args], capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "teachbot.cli", *args], capture_output=True, text=True, timeout=120
+    )
 
 
 def test_cli_bad_values_exit_2_naming_the_field(tmp_path):
-    r = _cli("train", "--env", "point-reach", "--agent", "random", "--out", str(tmp_path / "a"), "--set", "lr=-1")
+    r = _cli(
+        "train", "--env", "point-reach", "--agent", "random", "--out", str(tmp_path / "a"), "--set", "lr=-1"
+    )
     assert r.returncode == 2 and "'lr'" in r.stderr
-    r = _cli("train", "--env", "point-reach", "--agent", "random", "--out", str(tmp_path / "b"), "--set", "steps=-5")
+    r = _cli(
+        "train",
+        "--env",
+        "point-reach",
+        "--agent",
+        "random",
+        "--out",
+        str(tmp_path / "b"),
+        "--set",
+        "steps=-5",
+    )
     assert r.returncode == 2 and "steps=-5" in r.stderr
     r = _cli("train", "--env", "nope-env", "--agent", "random", "--out", str(tmp_path / "c"))
     assert r.returncode == 2 and "nope-env" in r.stderr
-    r = _cli("train", "--env", "point-reach", "--agent", "random", "--out", str(tmp_path / "d"), "--set", "env.bogus=1")
+    r = _cli(
+        "train",
+        "--env",
+        "point-reach",
+        "--agent",
+        "random",
+        "--out",
+        str(tmp_path / "d"),
+        "--set",
+        "env.bogus=1",
+    )
     assert r.returncode == 2 and "env.bogus" in r.stderr
     r = _cli("eval", str(tmp_path / "missing"))
     assert r.returncode == 2 and "not a teachbot run directory" in r.stderr

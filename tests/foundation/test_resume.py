@@ -15,15 +15,36 @@ import numpy as np
 from teachbot.io import CheckpointError, load_torch
 
 STEPS = 6000
-ARGS = ["--env", "point-reach", "--agent", "random", "--steps", str(STEPS), "--seed", "3",
-        "--set", "checkpoint_every=400", "--set", "eval_every=2000", "--set", "eval_episodes=3",
-        "--set", "progress=false"]
+ARGS = [
+    "--env",
+    "point-reach",
+    "--agent",
+    "random",
+    "--steps",
+    str(STEPS),
+    "--seed",
+    "3",
+    "--set",
+    "checkpoint_every=400",
+    "--set",
+    "eval_every=2000",
+    "--set",
+    "eval_episodes=3",
+    "--set",
+    "progress=false",
+]
 
 
 def _train(*args: str, **kw) -> subprocess.Popen:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen([sys.executable, "-m", "teachbot.cli", "train", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "-m", "teachbot.cli", "train", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -87,8 +108,18 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     else:
         raise AssertionError("corrupt checkpoint loaded")
     run = tmp_path / "run"
-    p = _train("--env", "point-reach", "--agent", "random", "--steps", "100", "--out", str(run),
-               "--set", "progress=false")
+    p = _train(
+        "--env",
+        "point-reach",
+        "--agent",
+        "random",
+        "--steps",
+        "100",
+        "--out",
+        str(run),
+        "--set",
+        "progress=false",
+    )
     assert p.wait(timeout=120) == 0
     ck = run / "checkpoints" / "last.pt"
     ck.write_bytes(ck.read_bytes()[: len(ck.read_bytes()) // 2])  # torn file

@@ -9,7 +9,14 @@ from gymnasium import spaces
 from teachbot.buffers import ReplayBuffer
 from teachbot.envs.point import make_point_reach
 from teachbot.io import CheckpointError, atomic_write_text
-from teachbot.safety import EmergencyStop, InvalidActionError, SafetyError, SafetyLayer, SafetyLimits, validate_action
+from teachbot.safety import (
+    EmergencyStop,
+    InvalidActionError,
+    SafetyError,
+    SafetyLayer,
+    SafetyLimits,
+    validate_action,
+)
 from teachbot.stats import mean_ci, welch
 
 
@@ -27,8 +34,14 @@ def test_validate_action():
 
 
 def test_safety_filter_limits_and_max_delta():
-    s = SafetyLayer(SafetyLimits(low=np.array([-1.0, 0.0]), high=np.array([1.0, 2.0]),
-                                 max_delta=np.array([0.1, 0.5]), effort_limit=np.array([3.0, 3.0])))
+    s = SafetyLayer(
+        SafetyLimits(
+            low=np.array([-1.0, 0.0]),
+            high=np.array([1.0, 2.0]),
+            max_delta=np.array([0.1, 0.5]),
+            effort_limit=np.array([3.0, 3.0]),
+        )
+    )
     # hand-computed: x limited by max_delta (0.5 + 0.1), y by the upper limit 2.0
     np.testing.assert_allclose(s.filter(np.array([5.0, 9.0]), np.array([0.5, 1.8])), [0.6, 2.0])
     np.testing.assert_allclose(s.filter(np.array([-5.0, -9.0]), np.array([-0.95, 0.2])), [-1.0, 0.0])
@@ -76,8 +89,14 @@ def test_buffer_ring_episode_bookkeeping_and_round_trip(tmp_path):
     b = ReplayBuffer(5, obs_s, act_s)
     for ep_len in (3, 4):
         for t in range(ep_len):
-            b.add(np.array([t, ep_len], np.float32), [0.1 * t], -1.0, np.array([t + 1, ep_len], np.float32),
-                  False, t == ep_len - 1)
+            b.add(
+                np.array([t, ep_len], np.float32),
+                [0.1 * t],
+                -1.0,
+                np.array([t + 1, ep_len], np.float32),
+                False,
+                t == ep_len - 1,
+            )
     # 7 transitions in a ring of 5: slots 0,1 hold the 2nd episode's t=2,3; slot 2 its... (hand-traced)
     assert len(b) == 5 and b.pos == 2 and b.n_episodes == 2
     np.testing.assert_array_equal(b.episode, [1, 1, 0, 1, 1])

@@ -62,6 +62,6 @@ def build_agent(name: str, observation_space: gym.Space, action_space: gym.Space
     """Construct the registered agent ``name`` with its config built from ``overrides``."""
     from teachbot.config import override
 
-    cls = get("agent", name).factory
+    cls: Any = get("agent", name).factory
     cfg = override(cls.config_cls(), overrides or {}, prefix="agent.")
     return cls(observation_space, action_space, cfg, seed)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from teachbot.agents.base import Agent
@@ -23,7 +24,8 @@ class RandomAgent(Agent):
         space = self.action_space
         if hasattr(space, "n"):
             return np.asarray(self.rng.integers(space.n) + getattr(space, "start", 0))
-        return self.rng.uniform(space.low, space.high).astype(space.dtype)
+        assert isinstance(space, gym.spaces.Box), f"random agent: unsupported action space {space}"
+        return np.asarray(self.rng.uniform(space.low, space.high), dtype=space.dtype)
 
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.bit_generator.state}

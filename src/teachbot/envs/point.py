@@ -41,7 +41,9 @@ class PointReachTask(Task):
             }
         )
 
-    def reset(self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None) -> RobotState:
+    def reset(
+        self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None
+    ) -> RobotState:
         if options and "goal" in options:
             g = np.asarray(options["goal"], float)
             if g.shape != (2,) or not np.isfinite(g).all() or np.any(np.abs(g) > BOUND):
@@ -67,22 +69,36 @@ class PointReachTask(Task):
 
     def reward(self, state: RobotState, obs: Any) -> tuple[float, bool, dict[str, Any]]:
         r = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        return r, False, {"is_success": float(r == 0.0), "distance": float(goal_distance(state.positions, self.goal))}
+        return (
+            r,
+            False,
+            {"is_success": float(r == 0.0), "distance": float(goal_distance(state.positions, self.goal))},
+        )
 
 
 class PointReachEnv(RobotTaskEnv):
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None) -> np.ndarray:
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
+    ) -> np.ndarray:
         return self.task.compute_reward(achieved_goal, desired_goal, info)  # type: ignore[attr-defined]
 
 
-@register("env", "point-reach", description="2-D point robot reaching a random goal, sparse reward (tiny, fast)")
+@register(
+    "env", "point-reach", description="2-D point robot reaching a random goal, sparse reward (tiny, fast)"
+)
 def make_point_reach(
-    max_episode_steps: int = 20, action_scale: float = 0.2, distance_threshold: float = 0.1,
-    fixed_goal: bool = False, effort_limit: float = 50.0, robot: RobotDriver | None = None,
+    max_episode_steps: int = 20,
+    action_scale: float = 0.2,
+    distance_threshold: float = 0.1,
+    fixed_goal: bool = False,
+    effort_limit: float = 50.0,
+    robot: RobotDriver | None = None,
 ) -> PointReachEnv:
     robot = robot or SimPointRobot()
     limits = SafetyLimits(
-        low=np.full(2, -BOUND), high=np.full(2, BOUND), max_delta=np.full(2, action_scale),
+        low=np.full(2, -BOUND),
+        high=np.full(2, BOUND),
+        max_delta=np.full(2, action_scale),
         effort_limit=np.full(2, effort_limit),
     )
     task = PointReachTask(action_scale, distance_threshold, fixed_goal)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import logging
 import json
 import os
 import time
@@ -43,9 +44,17 @@ def result_from_dict(d: dict[str, Any]) -> SeedResult:
     return SeedResult(curves, d.get("scalars", {}), d.get("extra", {}))
 
 
-def run_experiment(name: str, seeds: int, workers: int, out: str | Path, quick: bool = False,
-                   address: str | None = None, options: dict[str, Any] | None = None,
-                   first_seed: int = 0, progress: bool = True) -> Path:
+def run_experiment(
+    name: str,
+    seeds: int,
+    workers: int,
+    out: str | Path,
+    quick: bool = False,
+    address: str | None = None,
+    options: dict[str, Any] | None = None,
+    first_seed: int = 0,
+    progress: bool = True,
+) -> Path:
     import ray
     from tqdm import tqdm
 
@@ -53,8 +62,17 @@ def run_experiment(name: str, seeds: int, workers: int, out: str | Path, quick: 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     options = options or {}
-    atomic_write_json(out / "experiment.json", {"name": name, "seeds": seeds, "workers": workers,
-                                                "quick": quick, "options": options, "first_seed": first_seed})
+    atomic_write_json(
+        out / "experiment.json",
+        {
+            "name": name,
+            "seeds": seeds,
+            "workers": workers,
+            "quick": quick,
+            "options": options,
+            "first_seed": first_seed,
+        },
+    )
     seed_list = list(range(first_seed, first_seed + seeds))
     if workers <= 1 and address is None:
         it = (_run_one(name, options, s, str(out), quick) for s in seed_list)
@@ -64,10 +82,18 @@ def run_experiment(name: str, seeds: int, workers: int, out: str | Path, quick: 
         started_here = not ray.is_initialized()
         if started_here:
             src = str(Path(__file__).resolve().parents[2])
-            env = {"PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]),
-                   "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
-            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                     log_to_driver=False, runtime_env={"env_vars": env}, logging_level="ERROR")
+            env = {
+                "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]),
+                "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"),
+            }
+            ray.init(
+                address=address,
+                num_cpus=None if address else workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                runtime_env={"env_vars": env},
+                logging_level=logging.ERROR,
+            )
         try:
             remote = ray.remote(num_cpus=1)(_run_one)
             pending = [remote.remote(name, options, s, str(out), quick) for s in seed_list]
@@ -85,8 +111,10 @@ def run_experiment(name: str, seeds: int, workers: int, out: str | Path, quick: 
 def _stack(curves: list[Curve]) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate each seed's curve onto a common x grid (the first seed's x)."""
     x = np.asarray(curves[0].x, float)
-    ys = [np.interp(x, np.asarray(c.x, float), np.asarray(c.y, float)) if len(c.x) else np.full(len(x), np.nan)
-          for c in curves]
+    ys = [
+        np.interp(x, np.asarray(c.x, float), np.asarray(c.y, float)) if len(c.x) else np.full(len(x), np.nan)
+        for c in curves
+    ]
     return x, np.vstack(ys)
 
 
@@ -98,18 +126,28 @@ def write_experiment_report(out: str | Path) -> Path:
 
     out = Path(out)
     meta = json.loads((out / "experiment.json").read_text())
-    raw = [json.loads(p.read_text()) for p in sorted((out / "seeds").glob("*/result.json"),
-                                                      key=lambda p: int(p.parent.name))]
+    raw = [
+        json.loads(p.read_text())
+        for p in sorted((out / "seeds").glob("*/result.json"), key=lambda p: int(p.parent.name))
+    ]
     if not raw:
         raise FileNotFoundError(f"{out}: no finished seeds (seeds/*/result.json)")
     exp: Experiment = get("experiment", meta["name"]).factory(**meta.get("options", {}))
     results = [result_from_dict(r) for r in raw]
-    conds = list(exp.conditions) or sorted({c for r in results for c in r.scalars} | {c for r in results for c in r.curves})
+    conds = list(exp.conditions) or sorted(
+        {c for r in results for c in r.scalars} | {c for r in results for c in r.curves}
+    )
     entry = get("experiment", meta["name"])
-    lines = [f"# Experiment `{meta['name']}`", "", entry.description, "",
-             f"Seeds: {', '.join(str(r['seed']) for r in raw)} ({len(raw)} finished)"
-             f"{' — quick mode (small budget)' if meta.get('quick') else ''}. "
-             f"Wall time per seed: {np.mean([r['seconds'] for r in raw]):.1f} s.", ""]
+    lines = [
+        f"# Experiment `{meta['name']}`",
+        "",
+        entry.description,
+        "",
+        f"Seeds: {', '.join(str(r['seed']) for r in raw)} ({len(raw)} finished)"
+        f"{' — quick mode (small budget)' if meta.get('quick') else ''}. "
+        f"Wall time per seed: {np.mean([r['seconds'] for r in raw]):.1f} s.",
+        "",
+    ]
     (out / "plots").mkdir(exist_ok=True)
     metrics = sorted({m for r in results for c in r.curves.values() for m in c})
     for m in metrics:
@@ -130,8 +168,12 @@ def write_experiment_report(out: str | Path) -> Path:
     smetrics = sorted({m for r in results for c in r.scalars.values() for m in c})
     summary: dict[str, Any] = {"scalars": {}, "welch": []}
     if smetrics:
-        lines += ["## Results (mean ± 95% CI over seeds)", "", "| condition | " + " | ".join(smetrics) + " |",
-                  "|---|" + "---|" * len(smetrics)]
+        lines += [
+            "## Results (mean ± 95% CI over seeds)",
+            "",
+            "| condition | " + " | ".join(smetrics) + " |",
+            "|---|" + "---|" * len(smetrics),
+        ]
         for c in conds:
             cells = []
             for m in smetrics:
@@ -139,15 +181,25 @@ def write_experiment_report(out: str | Path) -> Path:
                 if np.isfinite(v).any():
                     mu, h = mean_ci(v[np.isfinite(v)][:, None], axis=0)
                     cells.append(f"{mu[0]:.4g} ± {h[0]:.3g}")
-                    summary["scalars"].setdefault(c, {})[m] = {"mean": float(mu[0]), "ci95": float(h[0]),
-                                                               "values": v.tolist()}
+                    summary["scalars"].setdefault(c, {})[m] = {
+                        "mean": float(mu[0]),
+                        "ci95": float(h[0]),
+                        "values": v.tolist(),
+                    }
                 else:
                     cells.append("–")
             lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        pairs = list(exp.comparisons) if exp.comparisons is not None else list(itertools.combinations(conds, 2))
+        pairs = (
+            list(exp.comparisons) if exp.comparisons is not None else list(itertools.combinations(conds, 2))
+        )
         if pairs:
-            lines += ["", "## Welch t-tests (per seed)", "",
-                      "| metric | A | B | mean A | mean B | t | df | p |", "|---|---|---|---|---|---|---|---|"]
+            lines += [
+                "",
+                "## Welch t-tests (per seed)",
+                "",
+                "| metric | A | B | mean A | mean B | t | df | p |",
+                "|---|---|---|---|---|---|---|---|",
+            ]
             for m in smetrics:
                 for a, b in pairs:
                     va = [r.scalars.get(a, {}).get(m, np.nan) for r in results]
@@ -155,7 +207,9 @@ def write_experiment_report(out: str | Path) -> Path:
                     w = welch(np.array(va, float), np.array(vb, float))
                     if w.n_a == 0 or w.n_b == 0:
                         continue
-                    lines.append(f"| {m} | {a} | {b} | {w.mean_a:.4g} | {w.mean_b:.4g} | {w.t:.3f} | {w.df:.1f} | {w.p:.3g} |")
+                    lines.append(
+                        f"| {m} | {a} | {b} | {w.mean_a:.4g} | {w.mean_b:.4g} | {w.t:.3f} | {w.df:.1f} | {w.p:.3g} |"
+                    )
                     summary["welch"].append({"metric": m, "a": a, "b": b, **dataclasses.asdict(w)})
     extra = exp.report_extra(results, out)
     if extra:

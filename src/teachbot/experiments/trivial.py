@@ -16,7 +16,9 @@ from teachbot.registry import register
 from teachbot.train import episode_seed
 
 
-@register("experiment", "trivial", description="random vs greedy controller on point-reach (runner smoke test)")
+@register(
+    "experiment", "trivial", description="random vs greedy controller on point-reach (runner smoke test)"
+)
 class Trivial(Experiment):
     conditions = ("random", "greedy")
 
@@ -39,7 +41,10 @@ class Trivial(Experiment):
                     obs, r, term, trunc, info = env.step(a)
                     done = term or trunc
                 succ.append(info["is_success"])
-            res.curves[cond] = {"success": Curve(list(range(1, episodes + 1)),
-                                                 list(np.cumsum(succ) / np.arange(1, episodes + 1)))}
+            res.curves[cond] = {
+                "success": Curve(
+                    list(range(1, episodes + 1)), list(np.cumsum(succ) / np.arange(1, episodes + 1))
+                )
+            }
             res.scalars[cond] = {"success_rate": float(np.mean(succ))}
         return res

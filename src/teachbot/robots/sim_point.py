@@ -57,7 +57,9 @@ class SimPointRobot(RobotDriver):
     def close(self) -> None:
         self.connected = False
 
-    def reset(self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None) -> RobotState:
+    def reset(
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
+    ) -> RobotState:
         self.connect()
         self.pos = np.zeros(self.n_joints) if positions is None else np.asarray(positions, float).copy()
         self.vel = np.zeros(self.n_joints)
