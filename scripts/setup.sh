@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Set up teachbot on a fresh machine with Python 3.11 and pip: a virtualenv in .venv with
+# torch 2.13.0 (CPU build) installed first, then teachbot and its pinned dependencies.
+# Offscreen MuJoCo rendering needs OSMesa (Debian: libosmesa6); installed when apt is usable.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  "$PY" -m venv .venv
+fi
+. .venv/bin/activate
+python -m pip install -q --upgrade pip
+python -m pip install -q "torch==2.13.0"          # first: the CPU build, never a CUDA one
+python -m pip install -q -e ".[dev]"
+if ! ldconfig -p 2>/dev/null | grep -q libOSMesa; then
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    apt-get install -y -q libosmesa6 >/dev/null 2>&1 || (apt-get update -q >/dev/null 2>&1 && apt-get install -y -q libosmesa6 >/dev/null)
+  else
+    echo "note: libosmesa6 (OSMesa) is missing; install it for offscreen rendering (sudo apt-get install libosmesa6)" >&2
+  fi
+fi
