@@ -63,6 +63,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         out = args.out or f"runs/{args.env}-{args.agent}-s{args.seed or 0}"
         if Path(out, "checkpoints", "last.pt").exists() and not args.force:
             raise UsageError(f"{out} already holds a run; use --resume {out}, another --out, or --force")
+        if args.force and Path(out, "config.json").is_file():
+            import shutil
+
+            shutil.rmtree(out)  # only ever a teachbot run directory (it has config.json)
         t = Trainer(args.env, args.agent, out, _overrides(args))
     res = t.train()
     print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
