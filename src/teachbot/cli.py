@@ -27,6 +27,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "config", None):
         data = load_file(args.config)
         for sec, vals in data.items():
+            if sec == "run":  # [run] env = "...", agent = "..." name the pair (flags win)
+                continue
             if isinstance(vals, dict):
                 for k, v in vals.items():
                     ov[f"{sec}.{k}" if sec != "trainer" else k] = v
@@ -58,6 +60,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         t = Trainer.resume(args.resume, steps=args.steps)
         print(f"resuming {args.resume} at step {t.step} (buffer {len(t.buffer)} transitions)")
     else:
+        if args.config:
+            from teachbot.config import load_file
+
+            run_sec = load_file(args.config).get("run", {})
+            args.env = args.env or run_sec.get("env")
+            args.agent = args.agent or run_sec.get("agent")
         if not args.env or not args.agent:
             raise UsageError("train needs --env and --agent (or --resume DIR)")
         out = args.out or f"runs/{args.env}-{args.agent}-s{args.seed or 0}"
@@ -147,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, help="seed of every random source")
     s.add_argument("--out", help="run directory (default runs/<env>-<agent>-s<seed>)")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable)")
-    s.add_argument("--config", help="TOML or JSON file with [trainer], [agent], [env] tables")
+    s.add_argument("--config", help="TOML or JSON file: [run] env/agent names, [trainer], [agent], [env] tables")
     s.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     s.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     s.set_defaults(func=cmd_train)
