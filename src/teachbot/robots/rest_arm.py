@@ -1,0 +1,334 @@
+"""``rest-arm``: a robot arm driven over a REST API with httpx (seed 000 §2.3).
+
+Seed 000 §2.3 controls the arm "using RestAPI request[s] ... low-level API control": read the
+joint angles and motor currents, send angle targets, wait for the movement to finish, then
+acquire the observation. This driver does that with the failure handling a real network needs:
+
+* **timeouts on every call** (``connect_timeout`` / ``timeout``);
+* **reads are retried** with exponential backoff (``read_retries``, ``backoff_s``) on transport
+  errors, 5xx and malformed JSON; after that a :class:`RobotTimeout` / :class:`RobotError` says why;
+* **moves are never retried blindly**: each carries a client-generated command id that the server
+  de-duplicates. When a move's outcome is unknown (timeout, dropped connection, 5xx, garbage) the
+  driver asks ``status`` whether that id arrived; only if the server says it did not, and
+  ``dedup_ids`` is set, is the same body (same id) sent once more. So no move runs twice.
+* ``wait_idle`` polls the motion status until idle, bounded by ``move_timeout``; a motion that
+  never ends sends a stop and raises RobotTimeout.
+* ``stop`` uses its own client and short timeout (it is idempotent, so it may be repeated) and
+  never raises: it returns whether the arm acknowledged. ``last_ok`` is the monotonic time of the
+  last successful call, for the watchdog of :mod:`teachbot.envs.arm_rest`.
+
+Endpoints and JSON field names are a :class:`RestArmEndpoints` dataclass so a user can point the
+driver at their own arm's API (``RestArmEndpoints.from_dict`` reads a JSON/TOML table).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import uuid
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import httpx
+import numpy as np
+
+from teachbot.config import check
+from teachbot.registry import register
+from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
+
+
+@dataclass(frozen=True)
+class RestArmEndpoints:
+    """``"METHOD /path"`` of each call and the JSON field names (defaults: the fake arm server's API)."""
+
+    state: str = "GET /state"
+    status: str = "GET /status"
+    move: str = "POST /move"
+    gripper: str = "POST /gripper"
+    stop: str = "POST /stop"
+    recover: str = "POST /recover"
+    positions_key: str = "positions"
+    velocities_key: str = "velocities"  # missing in a reply -> zeros
+    currents_key: str = "currents"  # missing -> efforts None (no current lockdown possible)
+    gripper_key: str = "gripper"
+    moving_key: str = "moving"
+    error_key: str = "error"
+    recent_ids_key: str = "recent_ids"  # ids of moves the server accepted (for de-duplication)
+    id_key: str = "id"
+    joints_key: str = "joints"
+    mode_key: str = "mode"  # "absolute" | "relative"
+    speed_key: str = "speed"
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RestArmEndpoints:
+        known = {f.name for f in fields(cls)}
+        bad = sorted(set(d) - known)
+        if bad:
+            raise ValueError(f"unknown REST endpoint field(s) {bad}; known: {sorted(known)}")
+        return replace(cls(), **{k: str(v) for k, v in d.items()})
+
+    def route(self, name: str) -> tuple[str, str]:
+        method, _, path = getattr(self, name).partition(" ")
+        return method.upper(), path
+
+
+@dataclass(frozen=True)
+class RestArmConfig:
+    url: str = "http://127.0.0.1:8765"
+    token: str | None = None  # sent as "Authorization: Bearer <token>"
+    connect_timeout: float = 1.0
+    timeout: float = 2.0  # read/write timeout of one call [s]
+    read_retries: int = 3
+    backoff_s: float = 0.05  # first retry pause; doubles each time
+    move_timeout: float = 10.0  # longest a motion may take before a stop is sent [s]
+    poll_s: float = 0.005
+    speed: float | None = None  # joint speed [rad/s] sent with moves (None: the arm's default)
+    stop_timeout: float = 1.0
+    dedup_ids: bool = True  # the server de-duplicates move ids (so a verified-lost move may be resent)
+
+    def __post_init__(self) -> None:
+        check(self.timeout > 0 and self.connect_timeout > 0, "timeout", self.timeout, "must be > 0")
+        check(self.read_retries >= 0, "read_retries", self.read_retries, "must be >= 0")
+        check(self.move_timeout > 0, "move_timeout", self.move_timeout, "must be > 0")
+
+
+class BadReply(Exception):
+    """A move's outcome is unknown (no or garbled reply)."""
+
+
+@register(
+    "robot",
+    "rest-arm",
+    description="robot arm over a REST API (httpx): timeouts, read retries, de-duplicated moves",
+)
+class RestArm(RobotDriver):
+    def __init__(
+        self,
+        url: str = "http://127.0.0.1:8765",
+        endpoints: RestArmEndpoints | None = None,
+        n_joints: int | None = None,
+        **config: Any,
+    ):
+        self.cfg = RestArmConfig(url=url, **config)
+        self.ep = endpoints or RestArmEndpoints()
+        self.n_joints = n_joints or 0
+        self.client: httpx.Client | None = None
+        self._stop_client: httpx.Client | None = None
+        self.last_ok = time.monotonic()
+        self.last_stop_ok = False
+        self.calls = {
+            "reads": 0,
+            "read_retries": 0,
+            "moves": 0,
+            "move_resends": 0,
+            "stops": 0,
+            "stop_failures": 0,
+        }
+        self._lock = threading.Lock()
+
+    # -- connection ------------------------------------------------------------------------
+    def _make_client(self, timeout: float) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {self.cfg.token}"} if self.cfg.token else {}
+        t = httpx.Timeout(timeout, connect=min(self.cfg.connect_timeout, timeout))
+        return httpx.Client(base_url=self.cfg.url, timeout=t, headers=headers)
+
+    def connect(self) -> None:
+        if self.client is None:
+            self.client = self._make_client(self.cfg.timeout)
+            self._stop_client = self._make_client(self.cfg.stop_timeout)
+        st = self.read()
+        self.n_joints = len(st.positions)
+
+    def close(self) -> None:
+        for c in (self.client, self._stop_client):
+            if c is not None:
+                c.close()
+        self.client = self._stop_client = None
+
+    # -- low-level calls -------------------------------------------------------------------
+    def _call(
+        self, name: str, body: dict[str, Any] | None = None, client: httpx.Client | None = None
+    ) -> dict[str, Any]:
+        """One request, no retry. Raises httpx errors, BadReply (5xx / garbage) or RobotError (4xx)."""
+        c = client or self.client
+        if c is None:
+            raise RobotError(f"rest-arm {self.cfg.url}: {name} before connect()")
+        method, path = self.ep.route(name)
+        r = c.request(method, path, json=body) if body is not None else c.request(method, path)
+        if 400 <= r.status_code < 500:
+            raise RobotError(f"rest-arm {method} {path}: HTTP {r.status_code}: {r.text[:200]}")
+        if r.status_code >= 500:
+            raise BadReply(f"HTTP {r.status_code}: {r.text[:200]}")
+        try:
+            data = r.json()
+        except (json.JSONDecodeError, ValueError):
+            raise BadReply(f"malformed JSON reply {r.text[:80]!r}") from None
+        if not isinstance(data, dict):
+            raise BadReply(f"reply is not a JSON object: {r.text[:80]!r}")
+        self.last_ok = time.monotonic()
+        return data
+
+    def _read_call(self, name: str) -> dict[str, Any]:
+        """A read with retries and exponential backoff (reads are safe to repeat)."""
+        err: BaseException | None = None
+        for k in range(self.cfg.read_retries + 1):
+            if k:
+                self.calls["read_retries"] += 1
+                time.sleep(self.cfg.backoff_s * 2 ** (k - 1))
+            try:
+                return self._call(name)
+            except (httpx.TransportError, BadReply) as e:
+                err = e
+        method, path = self.ep.route(name)
+        what = f"rest-arm {method} {self.cfg.url}{path} failed {self.cfg.read_retries + 1} times: {type(err).__name__}: {err}"
+        if isinstance(err, (httpx.TimeoutException, httpx.NetworkError)):
+            raise RobotTimeout(what)
+        raise RobotError(what)
+
+    # -- reading ---------------------------------------------------------------------------
+    def read(self) -> RobotState:
+        self.calls["reads"] += 1
+        d = self._read_call("state")
+        ep = self.ep
+        try:
+            pos = np.asarray(d[ep.positions_key], dtype=np.float64)
+            vel = np.asarray(d.get(ep.velocities_key, np.zeros_like(pos)), dtype=np.float64)
+            cur = d.get(ep.currents_key)
+            eff = None if cur is None else np.asarray(cur, dtype=np.float64)
+        except (KeyError, TypeError, ValueError) as e:
+            raise RobotError(f"rest-arm: state reply lacks or garbles {e}: {str(d)[:200]}") from None
+        if pos.ndim != 1 or (self.n_joints and pos.shape != (self.n_joints,)) or vel.shape != pos.shape:
+            raise RobotError(f"rest-arm: state reply has positions {pos.shape}, velocities {vel.shape}")
+        sensors: dict[str, np.ndarray] = {}
+        if ep.gripper_key in d and d[ep.gripper_key] is not None:
+            sensors["gripper"] = np.atleast_1d(np.asarray(d[ep.gripper_key], dtype=np.float64))
+        if d.get(ep.error_key):
+            sensors["error"] = np.array([1.0])
+        return RobotState(pos, vel, eff, sensors)
+
+    def status(self) -> dict[str, Any]:
+        """The arm's motion status (moving, error, recent move ids), read with retries."""
+        return self._read_call("status")
+
+    # -- moving ----------------------------------------------------------------------------
+    def move(
+        self,
+        joints: np.ndarray,
+        relative: bool = False,
+        speed: float | None = None,
+        wait: bool = True,
+        timeout: float | None = None,
+    ) -> str:
+        """Move to absolute joint targets (or by offsets if ``relative``); returns the command id."""
+        j = np.asarray(joints, dtype=np.float64)
+        if j.shape != (self.n_joints,) or not np.isfinite(j).all():
+            raise RobotError(f"rest-arm: refusing move {j} (expected {self.n_joints} finite values)")
+        ep, cid = self.ep, uuid.uuid4().hex
+        body: dict[str, Any] = {
+            ep.id_key: cid,
+            ep.joints_key: j.tolist(),
+            ep.mode_key: "relative" if relative else "absolute",
+        }
+        sp = speed if speed is not None else self.cfg.speed
+        if sp is not None:
+            body[ep.speed_key] = float(sp)
+        self._send_once(body, cid)
+        if wait:
+            self.wait_idle(cid, timeout)
+        return cid
+
+    def _send_once(self, body: dict[str, Any], cid: str) -> None:
+        with self._lock:
+            self.calls["moves"] += 1
+            for attempt in range(2 if self.cfg.dedup_ids else 1):
+                try:
+                    self._call("move", body)
+                    return
+                except (httpx.TransportError, BadReply) as e:
+                    why = f"{type(e).__name__}: {e}"
+                # Outcome unknown: did the server get it? (Never resend without asking.)
+                if self._accepted(cid):
+                    return
+                if attempt == 0 and self.cfg.dedup_ids:
+                    self.calls["move_resends"] += 1  # same id: a server that got it after all drops the copy
+            raise RobotError(
+                f"rest-arm: move {cid[:8]} not confirmed by the arm ({why}); not retried further"
+            )
+
+    def _accepted(self, cid: str) -> bool:
+        try:
+            ids = self.status().get(self.ep.recent_ids_key) or []
+        except RobotError as e:
+            raise RobotError(f"rest-arm: move {cid[:8]} outcome unknown and status unreachable: {e}") from e
+        return cid in ids
+
+    def wait_idle(self, cid: str | None = None, timeout: float | None = None) -> dict[str, Any]:
+        """Poll the status until the arm is idle (after ``cid`` if given); stop + RobotTimeout past ``timeout``."""
+        limit = self.cfg.move_timeout if timeout is None else timeout
+        t_end = time.monotonic() + limit
+        ep = self.ep
+        while True:
+            st = self.status()
+            if st.get(ep.error_key):
+                raise RobotError(f"rest-arm: arm reports error state {st[ep.error_key]!r}; call recover()")
+            seen = cid is None or cid in (st.get(ep.recent_ids_key) or [cid])
+            if seen and not st.get(ep.moving_key, False):
+                return st
+            if time.monotonic() >= t_end:
+                self.stop()
+                raise RobotTimeout(
+                    f"rest-arm: motion {str(cid)[:8]} did not finish within {limit:.2f} s; stop sent"
+                )
+            time.sleep(self.cfg.poll_s)
+
+    def command(self, target: np.ndarray, **kwargs: Any) -> None:
+        """RobotDriver API: an absolute joint target, waiting until the motion is done (seed 000 §2.3)."""
+        self.move(target, relative=False, speed=kwargs.get("speed"), wait=kwargs.get("wait", True))
+
+    def gripper(self, close: bool) -> None:
+        body = {self.ep.id_key: uuid.uuid4().hex, "action": "close" if close else "open"}
+        try:
+            self._call("gripper", body)
+        except (httpx.TransportError, BadReply) as e:
+            raise RobotError(f"rest-arm: gripper {'close' if close else 'open'} failed: {e}") from e
+
+    # -- safety ----------------------------------------------------------------------------
+    def stop(self) -> None:
+        """Ask the arm to halt now (own client, short timeout, up to 2 tries; idempotent). Never raises;
+        ``last_stop_ok`` says whether the arm acknowledged."""
+        self.calls["stops"] += 1
+        self.last_stop_ok = False
+        if self._stop_client is None:
+            return
+        for _ in range(2):
+            try:
+                self._call("stop", {}, client=self._stop_client)
+                self.last_stop_ok = True
+                return
+            except (httpx.HTTPError, BadReply, RobotError):
+                continue
+        self.calls["stop_failures"] += 1
+
+    def recover(self) -> RobotState:
+        """Clear the arm's error state (e.g. after an overload) and check that it cleared."""
+        try:
+            self._call("recover", {})
+        except (httpx.TransportError, BadReply) as e:
+            raise RobotError(f"rest-arm: recover failed: {e}") from e
+        st = self.read()
+        if "error" in st.sensors:
+            raise RobotError("rest-arm: arm still in error state after recover")
+        return st
+
+    def reset(
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
+    ) -> RobotState:
+        """Drive to ``positions`` (default: all zeros) after clearing any error; wait until idle."""
+        if self.client is None:
+            self.connect()
+        st = self.read()
+        if "error" in st.sensors:
+            self.recover()
+        self.move(np.zeros(self.n_joints) if positions is None else positions, wait=True)
+        return self.read()
