@@ -365,8 +365,13 @@ class Trainer:
                     sps=f"{sps:.0f}",
                 )
         except KeyboardInterrupt:
-            self.buffer.end_episode()
-            self.episode += 1
+            if self.buffer._ep_slots:  # close the interrupted episode, and log it so no row is missing
+                self.buffer.end_episode()
+                self.episode += 1
+                self.run.csv("episodes").append(
+                    {"step": self.step, "episode": self.episode, "return": locals().get("ep_ret", 0.0),
+                     "length": locals().get("ep_len", 0), "success": float("nan"), "updates": self.updates,
+                     "interrupted": 1.0})
             self.save_checkpoint()
             raise
         finally:
