@@ -33,8 +33,12 @@ FORMAT = "teachbot-tcn"
 
 @dataclass(frozen=True)
 class EmbeddingConfig:
-    base: Literal["small", "resnet18"] = field("small", "base CNN: small (trained, no download) or resnet18 (frozen, from --weights)")
-    base_weights: str | None = field(None, "resnet18 base: path of a .safetensors / .pt state dict (torchvision key names)")
+    base: Literal["small", "resnet18"] = field(
+        "small", "base CNN: small (trained, no download) or resnet18 (frozen, from --weights)"
+    )
+    base_weights: str | None = field(
+        None, "resnet18 base: path of a .safetensors / .pt state dict (torchvision key names)"
+    )
     image_size: int = field(64, "input images are resized to image_size x image_size")
     embedding_dim: int = field(32, "E: size of the embedding y_e")
     channels: int = field(32, "channels of the small base and of the first added conv layer")
@@ -44,9 +48,18 @@ class EmbeddingConfig:
     def __post_init__(self) -> None:
         check(self.image_size >= 16, "image_size", self.image_size, "must be >= 16")
         check(self.embedding_dim > 0, "embedding_dim", self.embedding_dim, "must be > 0")
-        check(self.channels > 0 and self.keypoints > 0, "channels", (self.channels, self.keypoints), "must be > 0")
-        check(self.base != "resnet18" or self.base_weights is not None, "base_weights", self.base_weights,
-              "the resnet18 base needs a weights file (there is no model hub here)")
+        check(
+            self.channels > 0 and self.keypoints > 0,
+            "channels",
+            (self.channels, self.keypoints),
+            "must be > 0",
+        )
+        check(
+            self.base != "resnet18" or self.base_weights is not None,
+            "base_weights",
+            self.base_weights,
+            "the resnet18 base needs a weights file (there is no model hub here)",
+        )
 
 
 class SpatialSoftmax(nn.Module):
@@ -79,8 +92,10 @@ class SmallBase(nn.Module):
     def __init__(self, channels: int):
         super().__init__()
         self.net = nn.Sequential(
-            nn.Conv2d(3, channels, 5, stride=2, padding=2), nn.ReLU(),
-            nn.Conv2d(channels, channels, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(3, channels, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(channels, channels, 3, stride=2, padding=1),
+            nn.ReLU(),
         )
         self.out_channels = channels
 
@@ -122,6 +137,8 @@ class ResNet18Trunk(nn.Module):
         self.maxpool = nn.MaxPool2d(3, 2, 1)
         self.layer1 = nn.Sequential(BasicBlock(64, 64, 1), BasicBlock(64, 64, 1))
         self.layer2 = nn.Sequential(BasicBlock(64, 128, 2), BasicBlock(128, 128, 1))
+        self.mean: torch.Tensor
+        self.std: torch.Tensor
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).reshape(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(IMAGENET_STD).reshape(1, 3, 1, 1))
 
@@ -165,7 +182,9 @@ def load_trunk(path: str | Path) -> ResNet18Trunk:
     wanted = {k for k in trunk.state_dict() if k not in ("mean", "std")}
     missing = sorted(wanted - set(sd))
     if missing:
-        raise ValueError(f"base weights file {str(path)!r} lacks {len(missing)} ResNet-18 trunk tensors, e.g. {missing[:3]}")
+        raise ValueError(
+            f"base weights file {str(path)!r} lacks {len(missing)} ResNet-18 trunk tensors, e.g. {missing[:3]}"
+        )
     trunk.load_state_dict({k: sd[k] for k in wanted}, strict=False)
     trunk.freeze()
     return trunk
@@ -183,7 +202,8 @@ class EmbeddingNet(nn.Module):
             self.base = trunk if trunk is not None else load_trunk(cfg.base_weights)  # type: ignore[arg-type]
         cin = int(self.base.out_channels)  # type: ignore[arg-type]
         self.head = nn.Sequential(  # "two additional convolutional layers" (the green blocks of Fig. 4)
-            nn.Conv2d(cin, cfg.channels, 3, padding=1), nn.ReLU(),
+            nn.Conv2d(cin, cfg.channels, 3, padding=1),
+            nn.ReLU(),
             nn.Conv2d(cfg.channels, cfg.keypoints, 3, padding=1),
         )
         self.spatial_softmax = SpatialSoftmax()
@@ -206,8 +226,16 @@ def save_model(path: str | Path, model: EmbeddingNet, meta: dict[str, Any] | Non
     """Weights-only model file: config + state dict (+ JSON-able meta), written atomically."""
     from teachbot.io import atomic_save_torch
 
-    return atomic_save_torch(path, {"format": FORMAT, "version": 1, "config": asdict(model.cfg),
-                                    "state_dict": model.state_dict(), "meta": meta or {}})
+    return atomic_save_torch(
+        path,
+        {
+            "format": FORMAT,
+            "version": 1,
+            "config": asdict(model.cfg),
+            "state_dict": model.state_dict(),
+            "meta": meta or {},
+        },
+    )
 
 
 def load_model(path: str | Path) -> EmbeddingNet:

@@ -49,15 +49,29 @@ class TCNConfig:
         check(self.batch_size > 0, "batch_size", self.batch_size, "must be > 0")
         check(self.lr > 0, "lr", self.lr, "must be > 0")
         check(self.alpha >= 0, "alpha", self.alpha, "must be >= 0")
-        check(0 < self.pos_margin < self.neg_margin <= 1, "neg_margin", (self.pos_margin, self.neg_margin),
-              "need 0 < pos_margin < neg_margin <= 1")
-        check(0 < self.pos_margin_final < self.neg_margin_final, "neg_margin_final",
-              (self.pos_margin_final, self.neg_margin_final), "need 0 < pos_margin_final < neg_margin_final")
+        check(
+            0 < self.pos_margin < self.neg_margin <= 1,
+            "neg_margin",
+            (self.pos_margin, self.neg_margin),
+            "need 0 < pos_margin < neg_margin <= 1",
+        )
+        check(
+            0 < self.pos_margin_final < self.neg_margin_final,
+            "neg_margin_final",
+            (self.pos_margin_final, self.neg_margin_final),
+            "need 0 < pos_margin_final < neg_margin_final",
+        )
         check(0 < self.margin_decay <= 1, "margin_decay", self.margin_decay, "must be in (0, 1]")
 
     def schedule(self) -> MarginSchedule:
-        return MarginSchedule(self.pos_margin, self.pos_margin_final, self.neg_margin, self.neg_margin_final,
-                              self.margin_every, self.margin_decay)
+        return MarginSchedule(
+            self.pos_margin,
+            self.pos_margin_final,
+            self.neg_margin,
+            self.neg_margin_final,
+            self.margin_every,
+            self.margin_decay,
+        )
 
 
 def triplet_loss(ya: torch.Tensor, yp: torch.Tensor, yn: torch.Tensor, alpha: float) -> torch.Tensor:
@@ -75,7 +89,7 @@ def embed(model: EmbeddingNet, frames: np.ndarray, batch: int = 256) -> np.ndarr
     """(T, H, W, 3) uint8 -> (T, E) float32 embeddings (eval mode, no augmentation)."""
     was = model.training
     model.eval()
-    out = [model(to_tensor(frames[i:i + batch])).numpy() for i in range(0, len(frames), batch)]
+    out = [model(to_tensor(frames[i : i + batch])).numpy() for i in range(0, len(frames), batch)]
     model.train(was)
     return np.concatenate(out).astype(np.float32)
 
@@ -103,9 +117,13 @@ def spearman_to_time(model: EmbeddingNet, videos: Sequence[np.ndarray]) -> list[
     return out
 
 
-def train_tcn(model: EmbeddingNet, videos: Sequence[np.ndarray], cfg: TCNConfig,
-              progress: bool = False, callback: Callable[[int, dict[str, float]], None] | None = None,
-              ) -> dict[str, Any]:
+def train_tcn(
+    model: EmbeddingNet,
+    videos: Sequence[np.ndarray],
+    cfg: TCNConfig,
+    progress: bool = False,
+    callback: Callable[[int, dict[str, float]], None] | None = None,
+) -> dict[str, Any]:
     """Train ``model`` in place on ``videos`` ((T_i, H, W, 3) uint8 each, already at model size).
 
     Returns a history dict: per-step loss, fraction of active (violated) triplets, margins, and
@@ -126,13 +144,23 @@ def train_tcn(model: EmbeddingNet, videos: Sequence[np.ndarray], cfg: TCNConfig,
     hist: dict[str, list[float]] = {"loss": [], "active": [], "pos_margin": [], "neg_margin": []}
     model.train()
     t0 = time.perf_counter()
-    bar = tqdm(range(cfg.steps), disable=not progress, unit="step", dynamic_ncols=True, mininterval=0.5,
-               desc="time-contrastive training")
+    bar = tqdm(
+        range(cfg.steps),
+        disable=not progress,
+        unit="step",
+        dynamic_ncols=True,
+        mininterval=0.5,
+        desc="time-contrastive training",
+    )
     for step in bar:
         pm, nm = sched.at(step)
         idx = sampler.sample(cfg.batch_size, pm, nm)
-        frames = np.concatenate([np.stack([videos[v][t] for v, t in zip(idx.video, ts)])
-                                 for ts in (idx.anchor, idx.positive, idx.negative)])
+        frames = np.concatenate(
+            [
+                np.stack([videos[v][t] for v, t in zip(idx.video, ts)])
+                for ts in (idx.anchor, idx.positive, idx.negative)
+            ]
+        )
         x = augment(to_tensor(frames), gen, cfg.jitter, cfg.rotation)
         y = model(x)
         ya, yp, yn = y.split(cfg.batch_size)

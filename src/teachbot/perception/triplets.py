@@ -58,9 +58,11 @@ class MarginSchedule:
 
 def margins_in_frames(length: int, pos: float, neg: float) -> tuple[int, int]:
     """(pos, neg) margins in frames for a video of ``length`` frames: 1 <= pos < neg <= length - 1."""
-    p = max(1, int(round(pos * length)))
+    if length < 3:
+        raise ValueError(f"a video of {length} frame(s) has no triplet (needs >= 3)")
+    p = min(max(1, int(round(pos * length))), length - 2)
     n = max(p + 1, int(round(neg * length)))
-    return p, min(n, max(length - 1, p + 1))
+    return p, min(n, length - 1)
 
 
 class TripletSampler:
@@ -95,7 +97,9 @@ def to_tensor(frames: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float().div_(255.0)
 
 
-def augment(x: torch.Tensor, gen: torch.Generator, jitter: float = 0.3, max_degrees: float = 10.0) -> torch.Tensor:
+def augment(
+    x: torch.Tensor, gen: torch.Generator, jitter: float = 0.3, max_degrees: float = 10.0
+) -> torch.Tensor:
     """Colour jitter and random rotation of a batch (B, 3, H, W) in [0, 1]; batched, per-image draws.
 
     brightness b, contrast c, saturation s ~ U(1 - jitter, 1 + jitter); angle ~ U(-max_deg, max_deg).
@@ -107,9 +111,11 @@ def augment(x: torch.Tensor, gen: torch.Generator, jitter: float = 0.3, max_degr
 
     if jitter > 0:
         x = x * u(1 - jitter, 1 + jitter)
-        grey = (0.299 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3])
-        x = (x - grey.mean(dim=(2, 3), keepdim=True)) * u(1 - jitter, 1 + jitter) + grey.mean(dim=(2, 3), keepdim=True)
-        grey = (0.299 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3])
+        grey = 0.299 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3]
+        x = (x - grey.mean(dim=(2, 3), keepdim=True)) * u(1 - jitter, 1 + jitter) + grey.mean(
+            dim=(2, 3), keepdim=True
+        )
+        grey = 0.299 * x[:, 0:1] + 0.587 * x[:, 1:2] + 0.114 * x[:, 2:3]
         x = (x - grey) * u(1 - jitter, 1 + jitter) + grey
         x = x.clamp(0.0, 1.0)
     if max_degrees > 0:

@@ -42,8 +42,10 @@ def read_video(path: str | Path, size: int | None = 64, max_frames: int | None =
     cap = cv2.VideoCapture(str(p))
     try:
         if not cap.isOpened():
-            raise VideoError(f"video file {str(p)!r} cannot be opened by OpenCV (not a video, or unknown codec)")
-        frames = []
+            raise VideoError(
+                f"video file {str(p)!r} cannot be opened by OpenCV (not a video, or unknown codec)"
+            )
+        frames: list[np.ndarray] = []
         while max_frames is None or len(frames) < max_frames:
             ok, bgr = cap.read()
             if not ok:
@@ -67,13 +69,17 @@ def list_videos(folder: str | Path) -> list[Path]:
     return files
 
 
-def read_folder(folder: str | Path, size: int | None = 64, min_frames: int = 2) -> tuple[list[np.ndarray], list[str]]:
+def read_folder(
+    folder: str | Path, size: int | None = 64, min_frames: int = 2
+) -> tuple[list[np.ndarray], list[str]]:
     """Every video in ``folder`` -> (list of (T_i, size, size, 3) uint8 arrays, file names)."""
     videos, names = [], []
     for f in list_videos(folder):
         v = read_video(f, size)
         if len(v) < min_frames:
-            raise VideoError(f"video file {str(f)!r} has {len(v)} frame(s); time-contrastive training needs >= {min_frames}")
+            raise VideoError(
+                f"video file {str(f)!r} has {len(v)} frame(s); time-contrastive training needs >= {min_frames}"
+            )
         videos.append(v)
         names.append(f.name)
     return videos, names
@@ -114,7 +120,9 @@ def write_video(path: str | Path, frames: Sequence[np.ndarray] | np.ndarray, fps
     if frames.ndim != 4 or frames.shape[-1] != 3 or len(frames) == 0:
         raise VideoError(f"write_video({str(p)!r}): frames must be (T, H, W, 3), got {frames.shape}")
     h, w = frames.shape[1:3]
-    fourcc = cv2.VideoWriter_fourcc(*("MJPG" if p.suffix.lower() == ".avi" else "mp4v"))
+    fourcc = cv2.VideoWriter_fourcc(  # type: ignore[attr-defined]
+        *("MJPG" if p.suffix.lower() == ".avi" else "mp4v")
+    )
     out = cv2.VideoWriter(str(p), fourcc, float(fps), (w, h))
     if not out.isOpened():
         raise VideoError(f"OpenCV cannot write video {str(p)!r} (codec unavailable?)")
@@ -126,9 +134,15 @@ def write_video(path: str | Path, frames: Sequence[np.ndarray] | np.ndarray, fps
     return p
 
 
-def moving_square_video(n_frames: int = 30, size: int = 32, square: int = 6, seed: int = 0,
-                        start: tuple[float, float] | None = None, end: tuple[float, float] | None = None,
-                        noise: float = 8.0) -> np.ndarray:
+def moving_square_video(
+    n_frames: int = 30,
+    size: int = 32,
+    square: int = 6,
+    seed: int = 0,
+    start: tuple[float, float] | None = None,
+    end: tuple[float, float] | None = None,
+    noise: float = 8.0,
+) -> np.ndarray:
     """A synthetic demo: a bright square moving in a straight line on a noisy dark background.
 
     Used by the tests and the CPU benchmark; ``start``/``end`` are (row, col) of the square's corner
@@ -146,6 +160,6 @@ def moving_square_video(n_frames: int = 30, size: int = 32, square: int = 6, see
         r, c = np.round((1 - a) * s + a * e).astype(int)
         img = np.broadcast_to(bg, (size, size, 3)).astype(np.float64)
         img = img + rng.normal(0, noise, img.shape)
-        img[r:r + square, c:c + square] = colour
+        img[r : r + square, c : c + square] = colour
         out[t] = np.clip(img, 0, 255).astype(np.uint8)
     return out

@@ -1,0 +1,158 @@
+"""``teachbot perception``: demos from the sim arm, and training the embedding on a video folder.
+
+    teachbot perception make-demos --out runs/demos --n 12 --frames 100
+    teachbot perception train --videos runs/demos --out runs/perception/model.pt
+    teachbot perception score --model runs/perception/model.pt --videos DIR   # Spearman per video
+
+then train the arm on images (the env loads the model and the goal image)::
+
+    teachbot train --env arm-reach-image --agent pets \
+        --set env.model=runs/perception/model.pt --set env.goal_image=runs/demos/goal.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+
+def _split_sets(pairs: list[str] | None, *classes: type) -> list[dict[str, str]]:
+    """Route ``--set key=value`` to the config class that has the field; unknown keys are an error."""
+    from teachbot.config import ConfigError, split_overrides
+
+    out: list[dict[str, str]] = [{} for _ in classes]
+    for k, v in split_overrides(pairs or []).items():
+        for i, c in enumerate(classes):
+            if k in {f.name for f in dataclasses.fields(c)}:
+                out[i][k] = v
+                break
+        else:
+            known = sorted(f.name for c in classes for f in dataclasses.fields(c))
+            raise ConfigError(f"unknown perception setting {k!r}; known: {', '.join(known)}")
+    return out
+
+
+def _usage(fn: Any) -> Any:
+    """Turn a VideoError (missing/unreadable file, named in the message) into the CLI's exit code 2."""
+
+    def wrapped(args: argparse.Namespace) -> int:
+        from teachbot.cli import UsageError
+        from teachbot.perception.video import VideoError
+
+        try:
+            return int(fn(args))
+        except VideoError as e:
+            raise UsageError(str(e)) from None
+
+    return wrapped
+
+
+@_usage
+def cmd_train(args: argparse.Namespace) -> int:
+    from teachbot.config import override
+    from teachbot.perception.model import EmbeddingConfig
+    from teachbot.perception.pipeline import train_from_videos
+    from teachbot.perception.tcn import TCNConfig
+
+    e_ov, t_ov = _split_sets(args.set, EmbeddingConfig, TCNConfig)
+    if args.base_weights:
+        e_ov.update(base="resnet18", base_weights=args.base_weights)
+    emb = override(EmbeddingConfig(), e_ov)
+    tcn = override(TCNConfig(), t_ov)
+    model = Path(args.out)
+    run = Path(args.run) if args.run else model.parent
+    m = train_from_videos(
+        args.videos, run, emb, tcn, holdout=args.holdout, model_path=model, progress=not args.no_progress
+    )
+    print(
+        json.dumps(
+            {
+                k: m[k]
+                for k in (
+                    "spearman_before_mean",
+                    "spearman_after_mean",
+                    "spearman_after_min",
+                    "train_seconds",
+                    "model",
+                )
+            },
+            indent=2,
+        )
+    )
+    print(f"report: {run / 'report.md'}   goal image (last frame of the first video): {run / 'goal.png'}")
+    return 0
+
+
+@_usage
+def cmd_make_demos(args: argparse.Namespace) -> int:
+    from teachbot.perception.demos import make_demos
+
+    info = make_demos(
+        args.out,
+        n=args.n,
+        frames=args.frames,
+        size=args.size,
+        seed=args.seed,
+        suffix=args.format,
+        progress=not args.no_progress,
+    )
+    print(f"wrote {len(info['videos'])} demos to {args.out} (goal image {info['goal_image']})")
+    return 0
+
+
+@_usage
+def cmd_score(args: argparse.Namespace) -> int:
+    from teachbot.perception.model import load_model
+    from teachbot.perception.tcn import spearman_to_time
+    from teachbot.perception.video import read_folder
+
+    model = load_model(args.model)
+    videos, names = read_folder(args.videos, model.cfg.image_size, min_frames=3)
+    rho = spearman_to_time(model, videos)
+    res: dict[str, Any] = {"per_video": dict(zip(names, rho)), "mean": sum(rho) / len(rho), "min": min(rho)}
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+def add_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "perception", help="self-supervised perception from video demos (seed 000 §2.4)"
+    )
+    sub = p.add_subparsers(dest="perception_command", required=True)
+
+    s = sub.add_parser("train", help="train the time-contrastive embedding on a folder of videos")
+    s.add_argument("--videos", required=True, help="folder of video files (any format OpenCV reads)")
+    s.add_argument("--out", default="runs/perception/model.pt", help="model file to write")
+    s.add_argument("--run", help="run directory for report/plots/metrics (default: the model's folder)")
+    s.add_argument(
+        "--holdout", type=int, default=2, help="videos (last by name) held out for the Spearman check"
+    )
+    s.add_argument(
+        "--base-weights", help="use the frozen ResNet-18 base from this .safetensors/.pt state dict"
+    )
+    s.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="embedding/training setting, e.g. steps=1500, embedding_dim=16, image_size=48",
+    )
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("make-demos", help="render scripted reaching demos of the sim arm to video files")
+    s.add_argument("--out", required=True, help="folder to write the videos into")
+    s.add_argument("--n", type=int, default=10, help="number of demos")
+    s.add_argument("--frames", type=int, default=100, help="frames per demo")
+    s.add_argument("--size", type=int, default=64, help="rendered image size (square)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--format", choices=(".mp4", ".avi"), default=".mp4")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=cmd_make_demos)
+
+    s = sub.add_parser("score", help="Spearman rho of the latent reward vs frame index for each video")
+    s.add_argument("--model", required=True)
+    s.add_argument("--videos", required=True)
+    s.set_defaults(func=cmd_score)
