@@ -18,7 +18,7 @@ Move ids are de-duplicated (the last 256 are remembered); a duplicate is acknowl
 The server counts, independently of any client, every commanded target outside its own joint
 limits (``violations``; such moves are refused with 422). Faults (``/admin/faults`` or the CLI):
 ``latency_s`` (added to every call), ``drop_rate`` (connection dropped mid-reply, *after* the
-request took effect), ``error_rate`` (HTTP 500 after the request took effect), ``malformed_rate``
+request took effect), ``lose_rate`` (dropped *before* it took effect), ``error_rate`` (HTTP 500 after the request took effect), ``malformed_rate``
 (truncated JSON), ``stuck`` (motions never finish), ``overcurrent`` (amps added to the currents;
 above ``trip_current`` the arm latches an "overload" error until /recover), ``paths`` (which
 calls the rate faults hit; default all but admin). Rates use a seeded generator.
@@ -48,6 +48,7 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 class Faults:
     latency_s: float = 0.0
     drop_rate: float = 0.0
+    lose_rate: float = 0.0
     error_rate: float = 0.0
     malformed_rate: float = 0.0
     stuck: bool = False
@@ -291,6 +292,8 @@ def create_app(arm: FakeArm, token: str | None = None) -> Any:
         if f.latency_s > 0 and not path.startswith("/admin"):
             await asyncio.sleep(f.latency_s)
         arm.stats["requests"] += 1
+        if arm.roll(f.lose_rate, path):
+            return _DroppedResponse()  # dropped before it reached the arm: nothing happened
         resp = await call_next(request)  # the request takes effect before any injected fault below
         if arm.roll(f.drop_rate, path):
             return _DroppedResponse()

@@ -198,7 +198,12 @@ class RestArm(RobotDriver):
             eff = None if cur is None else np.asarray(cur, dtype=np.float64)
         except (KeyError, TypeError, ValueError) as e:
             raise RobotError(f"rest-arm: state reply lacks or garbles {e}: {str(d)[:200]}") from None
-        if pos.ndim != 1 or (self.n_joints and pos.shape != (self.n_joints,)) or vel.shape != pos.shape:
+        if (
+            pos.ndim != 1
+            or pos.size == 0
+            or (self.n_joints and pos.shape != (self.n_joints,))
+            or vel.shape != pos.shape
+        ):
             raise RobotError(f"rest-arm: state reply has positions {pos.shape}, velocities {vel.shape}")
         sensors: dict[str, np.ndarray] = {}
         if ep.gripper_key in d and d[ep.gripper_key] is not None:
