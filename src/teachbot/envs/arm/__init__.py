@@ -1,0 +1,1 @@
+"""The simulated OpenMANIPULATOR-X: MJCF model, kinematics, dynamics perturbation, reach envs (seed 001)."""

@@ -1,0 +1,248 @@
+"""``arm-reach``: the OpenMANIPULATOR-X reacher of seed 001 §4.2, on the robot/task/safety split.
+
+* observation = 4 joint angles + 4 joint velocities, achieved_goal = tool xyz, desired_goal =
+  target xyz (with the goal, the thesis's 11-d state);
+* action in [-1, 1]^4, scaled by ``action_scale`` [rad] to joint offsets from the present angles
+  and sent as servo position targets through the safety layer (joint ranges, max change per
+  command = ``action_scale``, effort lockdown);
+* sparse reward 0 inside a ``distance_threshold`` (4 cm) sphere round the goal, -1 outside
+  (§2.1.4); ``info["is_success"]`` = inside at this step (the trainer reads it at episode end);
+* goal modes: ``fixed`` (FIXED_GOAL, in front), ``front`` (Eq. 4.1 restricted to the half space
+  in front, x >= 0), ``sphere`` (Eq. 4.1: r in [0.18, 0.30] m, theta in [-pi/3, pi/3], phi in
+  [0, 2 pi] about the base origin). Sampled goals the IK cannot reach (0.005% of Eq. 4.1, right
+  above the joint-1 axis) are re-drawn. ``reset(options={"goal": xyz})`` sets a goal, and one out
+  of the workspace raises :class:`WorkspaceError`; ``options={"start": q}`` sets the start angles.
+
+Control: 50 ms per step (10 x 5 ms MuJoCo substeps in one ``mj_step`` call), 50 steps per episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from gymnasium import spaces
+
+from teachbot.envs.arm.dynamics import REAL_RANGES, DynamicsRanges
+from teachbot.envs.arm.kinematics import reachable
+from teachbot.envs.arm.model import FORCE_LIMIT, HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS
+from teachbot.envs.base import RobotTaskEnv, Task
+from teachbot.registry import register
+from teachbot.robots.base import RobotDriver, RobotState
+from teachbot.robots.sim_arm import SimArm
+from teachbot.safety import SafetyLayer, SafetyLimits
+
+GoalMode = Literal["fixed", "front", "sphere"]
+GOAL_MODES = ("fixed", "front", "sphere")
+FIXED_GOAL = np.array([0.17, 0.0, 0.17])  # r = 0.24 m, theta = 45 deg, straight in front
+R_RANGE = (0.18, 0.30)
+THETA_MAX = np.pi / 3
+# An effort reading above the XM430's 4.1 N m stall torque is impossible for a healthy servo
+# (MuJoCo clamps it), so in sim the lockdown trips only on a broken (e.g. non-finite) reading;
+# on hardware drivers it is the over-current lockdown.
+EFFORT_LIMIT = FORCE_LIMIT + 0.1
+WORKSPACE_N_PITCH = (
+    60  # coarse IK grid for the goal check: a found solution is exact, so no false "reachable"
+)
+
+
+class WorkspaceError(ValueError):
+    """A requested goal lies outside the arm's reachable workspace."""
+
+
+def goal_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), axis=-1)
+
+
+def sample_goal_params(mode: str, rng: np.random.Generator, n: int) -> np.ndarray:
+    """n points of Eq. 4.1 (``sphere``) or its front half (``front``), uniform in (r, theta, phi)."""
+    r = rng.uniform(*R_RANGE, n)
+    if mode == "front":  # theta >= 0 with phi in [-pi/2, pi/2]: x = r sin(theta) cos(phi) >= 0
+        th, ph = rng.uniform(0.0, THETA_MAX, n), rng.uniform(-np.pi / 2, np.pi / 2, n)
+    else:
+        th, ph = rng.uniform(-THETA_MAX, THETA_MAX, n), rng.uniform(0.0, 2 * np.pi, n)
+    return np.stack([r * np.sin(th) * np.cos(ph), r * np.sin(th) * np.sin(ph), r * np.cos(th)], axis=-1)
+
+
+def sample_goal(mode: str, rng: np.random.Generator, fixed_goal: np.ndarray = FIXED_GOAL) -> np.ndarray:
+    """One goal of ``mode``; unreachable draws are re-drawn (rare)."""
+    if mode == "fixed":
+        return np.array(fixed_goal, dtype=np.float64)
+    for _ in range(100):
+        g = sample_goal_params(mode, rng, 1)[0]
+        if reachable(g[None], n_pitch=WORKSPACE_N_PITCH)[0]:
+            return g
+    raise RuntimeError(f"no reachable {mode} goal in 100 draws")  # pragma: no cover - ~1e-430
+
+
+def check_goal(goal: Any) -> np.ndarray:
+    g = np.asarray(goal, dtype=np.float64)
+    if g.shape != (3,) or not np.isfinite(g).all():
+        raise WorkspaceError(f"goal {goal!r}: expected 3 finite coordinates [m]")
+    if not reachable(g[None], n_pitch=WORKSPACE_N_PITCH)[0]:
+        raise WorkspaceError(
+            f"goal {np.round(g, 4).tolist()} is outside the OpenMANIPULATOR-X workspace (no inverse-kinematics "
+            f"solution within the joint ranges above the table; the arm reaches ~0.38 m from its shoulder)"
+        )
+    return g
+
+
+class ArmReachTask(Task):
+    """Reward, goals and observations of the reacher; robot-independent (sim-arm or a REST arm)."""
+
+    def __init__(
+        self,
+        goal_mode: str = "sphere",
+        action_scale: float = 0.1,
+        distance_threshold: float = 0.04,
+        fixed_goal: Any = None,
+        start: Any = None,
+    ):
+        if goal_mode not in GOAL_MODES:
+            raise ValueError(f"goal_mode={goal_mode!r}: must be one of {GOAL_MODES}")
+        if not action_scale > 0:
+            raise ValueError(f"action_scale={action_scale}: must be > 0 [rad]")
+        self.goal_mode = goal_mode
+        self.action_scale = float(action_scale)
+        self.distance_threshold = float(distance_threshold)
+        self.fixed_goal = check_goal(FIXED_GOAL if fixed_goal is None else fixed_goal)
+        self.start = np.array(HOME if start is None else start, dtype=np.float64)
+        self.goal = self.fixed_goal.copy()
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        jl, jh = (JOINT_LOW - 0.5).astype(np.float32), (JOINT_HIGH + 0.5).astype(np.float32)
+        vmax = np.full(4, 100.0, np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "observation": spaces.Box(
+                    np.concatenate([jl, -vmax]), np.concatenate([jh, vmax]), dtype=np.float32
+                ),
+                "achieved_goal": spaces.Box(-1.0, 1.0, (3,), np.float32),
+                "desired_goal": spaces.Box(-1.0, 1.0, (3,), np.float32),
+            }
+        )
+
+    def reset(
+        self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None
+    ) -> RobotState:
+        options = options or {}
+        if "goal" in options:
+            self.goal = check_goal(options["goal"])
+        else:
+            self.goal = sample_goal(self.goal_mode, rng, self.fixed_goal)
+        start = np.asarray(options.get("start", self.start), dtype=np.float64)
+        if start.shape != (4,) or np.any(start < JOINT_LOW) or np.any(start > JOINT_HIGH):
+            raise ValueError(f"start {start}: expected 4 joint angles inside {JOINT_LOW}..{JOINT_HIGH}")
+        if hasattr(robot, "set_goal"):
+            robot.set_goal(self.goal)
+        return robot.reset(start, rng=rng)
+
+    def target(self, action: np.ndarray, state: RobotState) -> np.ndarray:
+        return state.positions + self.action_scale * np.asarray(action, dtype=np.float64)
+
+    def observe(self, state: RobotState) -> dict[str, np.ndarray]:
+        return {
+            "observation": np.concatenate([state.positions, state.velocities]).astype(np.float32),
+            "achieved_goal": np.asarray(state.sensors["tool"], dtype=np.float32),
+            "desired_goal": self.goal.astype(np.float32),
+        }
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info: Any = None) -> np.ndarray:
+        """Vectorised sparse reward (§2.1.4): 0 within distance_threshold of the goal, else -1."""
+        return -(goal_distance(achieved, desired) > self.distance_threshold).astype(np.float32)
+
+    def reward(self, state: RobotState, obs: Any) -> tuple[float, bool, dict[str, Any]]:
+        d = float(goal_distance(state.sensors["tool"], self.goal))
+        return (
+            -float(d > self.distance_threshold),
+            False,
+            {"is_success": float(d <= self.distance_threshold), "distance": d},
+        )
+
+
+class ArmReachEnv(RobotTaskEnv):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        robot: RobotDriver,
+        task: ArmReachTask,
+        safety: SafetyLayer,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (240, 320),
+    ):
+        super().__init__(robot, task, safety, max_episode_steps)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+        self.render_mode = render_mode
+        self.render_size = render_size
+
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
+    ) -> np.ndarray:
+        return self.task.compute_reward(achieved_goal, desired_goal, info)  # type: ignore[attr-defined]
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        h, w = self.render_size
+        return self.robot.render(width=w, height=h)  # type: ignore[attr-defined]
+
+
+def arm_safety(action_scale: float, effort_limit: float | None = EFFORT_LIMIT) -> SafetyLayer:
+    """Joint ranges, max change per command = action_scale, effort lockdown."""
+    eff = None if effort_limit is None else np.full(4, float(effort_limit))
+    return SafetyLayer(
+        SafetyLimits(JOINT_LOW.copy(), JOINT_HIGH.copy(), np.full(4, float(action_scale)), eff)
+    )
+
+
+@register(
+    "env",
+    "arm-reach",
+    description="OpenMANIPULATOR-X (MuJoCo) reaching a 3-D goal, sparse reward (seed 001 §4.2)",
+)
+def make_arm_reach(
+    goal_mode: str = "sphere",
+    max_episode_steps: int = 50,
+    action_scale: float = 0.1,
+    distance_threshold: float = 0.04,
+    fixed_goal: Any = None,
+    start: Any = None,
+    dynamics_randomization: bool = False,
+    domain_randomization: bool = False,
+    n_substeps: int = N_SUBSTEPS,
+    effort_limit: float | None = EFFORT_LIMIT,
+    robot: RobotDriver | None = None,
+    render_mode: str | None = None,
+    render_size: tuple[int, int] = (240, 320),
+) -> ArmReachEnv:
+    """The reacher on the nominal sim arm. ``dynamics_randomization`` re-draws masses, damping, servo
+    gain, friction, noise and a 0/1-step delay every episode (from REAL_RANGES's distribution);
+    ``domain_randomization`` re-draws colours/lighting of rendered frames every episode."""
+    if robot is None:
+        ranges: DynamicsRanges | None = DynamicsRanges() if dynamics_randomization else None
+        robot = SimArm(randomize=ranges, n_substeps=n_substeps, appearance_randomization=domain_randomization)
+    task = ArmReachTask(goal_mode, action_scale, distance_threshold, fixed_goal, start)
+    return ArmReachEnv(
+        robot, task, arm_safety(action_scale, effort_limit), max_episode_steps, render_mode, render_size
+    )
+
+
+@register(
+    "env",
+    "arm-reach-real",
+    description="arm-reach on a perturbed 'real' arm: masses, damping, gain, noise, delay",
+)
+def make_arm_reach_real(real_seed: int = 0, **kwargs: Any) -> ArmReachEnv:
+    """arm-reach on the stand-in for hardware: dynamics drawn once from REAL_RANGES with ``real_seed``
+    (masses +-20%, damping, servo gain, friction), observation noise and a one-step action delay."""
+    if "robot" in kwargs or "dynamics_randomization" in kwargs:
+        raise ValueError("arm-reach-real builds its own perturbed robot")
+    dyn = REAL_RANGES.sample(np.random.default_rng(real_seed))
+    robot = SimArm(
+        dynamics=dyn,
+        n_substeps=kwargs.get("n_substeps", N_SUBSTEPS),
+        appearance_randomization=kwargs.get("domain_randomization", False),
+    )
+    return make_arm_reach(robot=robot, **kwargs)
