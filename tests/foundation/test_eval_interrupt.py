@@ -51,4 +51,6 @@ def test_ctrl_c_saves_a_checkpoint_at_the_step_reached(tmp_path):
     ck = load_torch(run / "checkpoints" / "last.pt")["trainer"]
     assert ck["step"] == int(rows[-1]["step"]) > 0  # the checkpoint holds exactly what the CSV shows
     assert ck["episode"] == int(rows[-1]["episode"]) == len(rows)
-    assert rows[-1]["interrupted"] == "1"  # the cut episode is logged, not silently dropped
+    # the signal lands mid-episode (then the cut episode is logged, marked) or between episodes
+    last = rows[-1]
+    assert last.get("interrupted") == "1" or int(last["length"]) == 20, last
