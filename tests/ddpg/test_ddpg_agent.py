@@ -16,11 +16,13 @@ from teachbot.agents.ddpg.agent import mlp
 from teachbot.buffers import Batch
 from teachbot.config import ConfigError
 
-GOAL_OBS = spaces.Dict({
-    "observation": spaces.Box(-5, 5, (3,), np.float32),
-    "achieved_goal": spaces.Box(-5, 5, (2,), np.float32),
-    "desired_goal": spaces.Box(-5, 5, (2,), np.float32),
-})
+GOAL_OBS = spaces.Dict(
+    {
+        "observation": spaces.Box(-5, 5, (3,), np.float32),
+        "achieved_goal": spaces.Box(-5, 5, (2,), np.float32),
+        "desired_goal": spaces.Box(-5, 5, (2,), np.float32),
+    }
+)
 ACT = spaces.Box(-2.0, 2.0, (2,), np.float32)
 
 
@@ -75,11 +77,19 @@ def test_soft_update_formula():
 
 def make_batch(rng: np.random.Generator, n: int = 32) -> Batch:
     def obs():
-        return {"observation": rng.normal(size=(n, 3)).astype(np.float32),
-                "achieved_goal": rng.normal(size=(n, 2)).astype(np.float32),
-                "desired_goal": rng.normal(size=(n, 2)).astype(np.float32)}
-    return Batch(obs(), rng.uniform(-2, 2, (n, 2)).astype(np.float32), -rng.integers(0, 2, n).astype(np.float32),
-                 obs(), np.zeros(n, np.float32))
+        return {
+            "observation": rng.normal(size=(n, 3)).astype(np.float32),
+            "achieved_goal": rng.normal(size=(n, 2)).astype(np.float32),
+            "desired_goal": rng.normal(size=(n, 2)).astype(np.float32),
+        }
+
+    return Batch(
+        obs(),
+        rng.uniform(-2, 2, (n, 2)).astype(np.float32),
+        -rng.integers(0, 2, n).astype(np.float32),
+        obs(),
+        np.zeros(n, np.float32),
+    )
 
 
 def test_update_step_uses_pre_update_critic_and_adam_first_step():
@@ -93,7 +103,9 @@ def test_update_step_uses_pre_update_critic_and_adam_first_step():
     actor_t0, critic_t0 = copy.deepcopy(ag.actor_t), copy.deepcopy(ag.critic_t)
     x, x2 = ag.preprocess(batch.obs), ag.preprocess(batch.next_obs)
     a = torch.from_numpy(batch.action / 2.0)  # action box [-2, 2] -> [-1, 1]
-    y = DDPGLosses.target(critic_t0, actor_t0, torch.from_numpy(batch.reward), x2, torch.zeros(32), 0.98, (-50.0, 0.0))
+    y = DDPGLosses.target(
+        critic_t0, actor_t0, torch.from_numpy(batch.reward), x2, torch.zeros(32), 0.98, (-50.0, 0.0)
+    )
     gc = torch.autograd.grad(DDPGLosses.critic(critic0, x, a, y)[0], list(critic0.parameters()))
     ga = torch.autograd.grad(DDPGLosses.actor(actor0, critic0, x, 1.0), list(actor0.parameters()))
     ag.update(batch)
@@ -109,7 +121,9 @@ def test_normalizer_known_values_and_chunking():
     n = Normalizer(1, clip=5.0, eps=0.01)
     n.update(np.array([[0.0], [2.0], [4.0]]))
     std = np.sqrt(8 / 3)
-    np.testing.assert_allclose(n(torch.tensor([[6.0], [100.0], [2.0]])).numpy()[:, 0], [4 / std, 5.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(
+        n(torch.tensor([[6.0], [100.0], [2.0]])).numpy()[:, 0], [4 / std, 5.0, 0.0], rtol=1e-6
+    )
     np.testing.assert_allclose(n.numpy(np.array([6.0])), [4 / std], rtol=1e-6)
     m = Normalizer(1)
     for v in (0.0, 2.0, 4.0):
@@ -154,12 +168,19 @@ def test_state_dict_round_trip_weights_only():
 
 
 def test_flat_box_observations():
-    ag = DDPGAgent(spaces.Box(-1, 1, (3,), np.float32), spaces.Box(-1, 1, (1,), np.float32), DDPGConfig(hidden=(8,)))
+    ag = DDPGAgent(
+        spaces.Box(-1, 1, (3,), np.float32), spaces.Box(-1, 1, (1,), np.float32), DDPGConfig(hidden=(8,))
+    )
     a = ag.act(np.zeros(3, np.float32), explore=False)
     assert a.shape == (1,) and np.isfinite(a).all()
     rng = np.random.default_rng(0)
-    b = Batch(rng.normal(size=(16, 3)).astype(np.float32), rng.uniform(-1, 1, (16, 1)).astype(np.float32),
-              np.zeros(16, np.float32), rng.normal(size=(16, 3)).astype(np.float32), np.zeros(16, np.float32))
+    b = Batch(
+        rng.normal(size=(16, 3)).astype(np.float32),
+        rng.uniform(-1, 1, (16, 1)).astype(np.float32),
+        np.zeros(16, np.float32),
+        rng.normal(size=(16, 3)).astype(np.float32),
+        np.zeros(16, np.float32),
+    )
     assert np.isfinite(ag.update(b)["critic_loss"])
 
 

@@ -9,11 +9,13 @@ from gymnasium import spaces
 from teachbot.agents.her import HERSampler
 from teachbot.buffers import ReplayBuffer
 
-OBS = spaces.Dict({
-    "observation": spaces.Box(-1e3, 1e3, (1,), np.float32),
-    "achieved_goal": spaces.Box(-1e3, 1e3, (1,), np.float32),
-    "desired_goal": spaces.Box(-1e3, 1e3, (1,), np.float32),
-})
+OBS = spaces.Dict(
+    {
+        "observation": spaces.Box(-1e3, 1e3, (1,), np.float32),
+        "achieved_goal": spaces.Box(-1e3, 1e3, (1,), np.float32),
+        "desired_goal": spaces.Box(-1e3, 1e3, (1,), np.float32),
+    }
+)
 ACT = spaces.Box(-1, 1, (1,), np.float32)
 
 
@@ -22,7 +24,9 @@ def reward_fn(achieved, desired, info=None):
     return -(np.abs(np.asarray(achieved) - np.asarray(desired))[..., 0] > 0.5).astype(np.float32)
 
 
-def add_episode(buf: ReplayBuffer, ep_id: int, length: int, goal: float = -99.0, finish: bool = True) -> list[int]:
+def add_episode(
+    buf: ReplayBuffer, ep_id: int, length: int, goal: float = -99.0, finish: bool = True
+) -> list[int]:
     """Step t of episode e has next achieved goal 10*e + t (so a goal names its source step)."""
     slots = []
     for t in range(length):
@@ -106,7 +110,9 @@ def test_ring_overwrite_and_running_episode():
     # a running episode (ep_len 0) relabels within the steps stored so far
     add_episode(buf, 2, 2, finish=False)  # slots 1, 2, still running; pos = 3
     np.testing.assert_array_equal(buf.ep_len[[1, 2]], [0, 0])
-    np.testing.assert_array_equal(HERSampler(reward_fn, "final").relabel_steps(buf, np.array([1, 2]), None), [2, 2])
+    np.testing.assert_array_equal(
+        HERSampler(reward_fn, "final").relabel_steps(buf, np.array([1, 2]), None), [2, 2]
+    )
     fut = HERSampler(reward_fn, "future").relabel_steps(buf, np.full(500, 1), np.random.default_rng(5))
     np.testing.assert_array_equal(np.unique(fut), [1, 2])
     _, length = s.episode_bounds(buf, np.array([1, 3]))

@@ -87,7 +87,9 @@ class HERSampler:
 
     def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch:
         if not buffer.dict_obs:
-            raise TypeError("HER needs a goal-conditioned env (dict observations with achieved/desired goals)")
+            raise TypeError(
+                "HER needs a goal-conditioned env (dict observations with achieved/desired goals)"
+            )
         idx = buffer.sample_indices(batch_size, rng)
         batch = buffer.gather(idx)
         n = self.n_relabel(batch_size)

@@ -29,6 +29,7 @@ for the soft update of all target parameters at once.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -62,7 +63,12 @@ class DDPGConfig:
     threads: int = field(1, "torch CPU threads (0: leave torch's setting alone)")
 
     def __post_init__(self) -> None:
-        check(len(self.hidden) > 0 and all(h > 0 for h in self.hidden), "hidden", self.hidden, "widths must be > 0")
+        check(
+            len(self.hidden) > 0 and all(h > 0 for h in self.hidden),
+            "hidden",
+            self.hidden,
+            "widths must be > 0",
+        )
         check(self.actor_lr > 0, "actor_lr", self.actor_lr, "must be > 0")
         check(self.critic_lr > 0, "critic_lr", self.critic_lr, "must be > 0")
         check(0.0 <= self.gamma < 1.0, "gamma", self.gamma, "must be in [0, 1)")
@@ -92,8 +98,15 @@ class DDPGLosses:
     a (B, d_a) in [-1, 1], r, done (B,)."""
 
     @staticmethod
-    def target(critic_t: nn.Module, actor_t: nn.Module, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor,
-               gamma: float, clip: tuple[float, float] | None) -> torch.Tensor:
+    def target(
+        critic_t: nn.Module,
+        actor_t: nn.Module,
+        r: torch.Tensor,
+        x2: torch.Tensor,
+        done: torch.Tensor,
+        gamma: float,
+        clip: tuple[float, float] | None,
+    ) -> torch.Tensor:
         """y_i = r_i + gamma (1 - done_i) Q'(s_{i+1}, mu'(s_{i+1})), optionally clipped."""
         with torch.no_grad():
             q2 = critic_t(torch.cat([x2, actor_t(x2)], 1)).squeeze(1)
@@ -101,7 +114,9 @@ class DDPGLosses:
             return y.clamp(clip[0], clip[1]) if clip is not None else y
 
     @staticmethod
-    def critic(critic: nn.Module, x: torch.Tensor, a: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def critic(
+        critic: nn.Module, x: torch.Tensor, a: torch.Tensor, y: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         q = critic(torch.cat([x, a], 1)).squeeze(1)
         return (y - q).pow(2).mean(), q
 
@@ -111,10 +126,10 @@ class DDPGLosses:
         return -critic(torch.cat([x, pi], 1)).mean() + action_l2 * pi.pow(2).mean()
 
 
-def soft_update(target: list[torch.Tensor], source: list[torch.Tensor], tau: float) -> None:
+def soft_update(target: Sequence[torch.Tensor], source: Sequence[torch.Tensor], tau: float) -> None:
     """theta' <- tau theta + (1 - tau) theta' for all parameters in one fused call."""
     with torch.no_grad():
-        torch._foreach_lerp_(target, source, tau)
+        torch._foreach_lerp_(list(target), list(source), tau)
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Adam:
@@ -124,16 +139,28 @@ def _adam(params: Any, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
-@register("agent", "ddpg", description="DDPG (Table 4.1 / Algorithm 1) with obs normalisation; add HER via her_strategy")
+@register(
+    "agent",
+    "ddpg",
+    description="DDPG (Table 4.1 / Algorithm 1) with obs normalisation; add HER via her_strategy",
+)
 class DDPGAgent(Agent):
     config_cls = DDPGConfig
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: DDPGConfig | None = None,
-                 seed: int = 0):
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: DDPGConfig | None = None,
+        seed: int = 0,
+    ):
         config = config or DDPGConfig()
         super().__init__(observation_space, action_space, config, seed)
-        if not isinstance(action_space, gym.spaces.Box) or not np.isfinite(action_space.low).all() \
-                or not np.isfinite(action_space.high).all():
+        if (
+            not isinstance(action_space, gym.spaces.Box)
+            or not np.isfinite(action_space.low).all()
+            or not np.isfinite(action_space.high).all()
+        ):
             raise TypeError(f"ddpg needs a bounded Box action space, got {action_space}")
         if config.threads:
             torch.set_num_threads(config.threads)
@@ -141,8 +168,10 @@ class DDPGAgent(Agent):
         if self.goal_conditioned:
             sp = observation_space.spaces  # type: ignore[attr-defined]
             if not {"observation", "desired_goal", "achieved_goal"} <= set(sp):
-                raise TypeError(f"ddpg: dict observations must be goal-conditioned (observation, achieved_goal, "
-                                f"desired_goal), got keys {sorted(sp)}")
+                raise TypeError(
+                    f"ddpg: dict observations must be goal-conditioned (observation, achieved_goal, "
+                    f"desired_goal), got keys {sorted(sp)}"
+                )
             d_o, d_g = int(np.prod(sp["observation"].shape)), int(np.prod(sp["desired_goal"].shape))
         else:
             d_o, d_g = int(np.prod(observation_space.shape)), 0  # type: ignore[arg-type]
@@ -187,8 +216,13 @@ class DDPGAgent(Agent):
         o, g = self._split(obs)
         self.o_norm.update(o)
         if self.g_norm is not None:
-            self.g_norm.update(g if goals is None else np.concatenate([np.asarray(g).reshape(-1, self.g_norm.size),
-                                                                      goals.reshape(-1, self.g_norm.size)]))
+            self.g_norm.update(
+                g
+                if goals is None
+                else np.concatenate(
+                    [np.asarray(g).reshape(-1, self.g_norm.size), goals.reshape(-1, self.g_norm.size)]
+                )
+            )
 
     def on_episode_end(self, buffer: Any) -> dict[str, float]:
         """Update the normalisers with the episode just stored (before the updates that follow it)."""
@@ -208,8 +242,11 @@ class DDPGAgent(Agent):
     # -- acting ------------------------------------------------------------------------------------
     def act(self, obs: Any, explore: bool) -> np.ndarray:
         o, g = self._split(obs)
-        batched = {"observation": np.asarray(o)[None], "desired_goal": np.asarray(g)[None]} \
-            if self.goal_conditioned else np.asarray(o)[None]
+        batched = (
+            {"observation": np.asarray(o)[None], "desired_goal": np.asarray(g)[None]}
+            if self.goal_conditioned
+            else np.asarray(o)[None]
+        )
         with torch.inference_mode():
             u = self.actor(self.preprocess(batched))[0].numpy().astype(np.float64)
         if explore:
@@ -224,13 +261,16 @@ class DDPGAgent(Agent):
         if self.o_norm.count == 0:  # no episode seen yet (e.g. a hand-made batch): use its stats
             self.update_normalizers(batch.obs)
         x, x2 = self.preprocess(batch.obs), self.preprocess(batch.next_obs)
-        a = torch.from_numpy(((np.asarray(batch.action, np.float32).reshape(len(x), -1) - self.center) / self.half))
+        a = torch.from_numpy(
+            (np.asarray(batch.action, np.float32).reshape(len(x), -1) - self.center) / self.half
+        )
         r = torch.from_numpy(np.asarray(batch.reward, np.float32))
         done = torch.from_numpy(np.asarray(batch.terminated, np.float32))
         return self.update_tensors(x, a, r, x2, done)
 
-    def update_tensors(self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor,
-                       done: torch.Tensor) -> dict[str, float]:
+    def update_tensors(
+        self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor
+    ) -> dict[str, float]:
         """One gradient step of critic and actor on normalised tensors; soft target update."""
         cfg = self.config
         y = DDPGLosses.target(self.critic_t, self.actor_t, r, x2, done, cfg.gamma, self.clip)
@@ -245,16 +285,25 @@ class DDPGAgent(Agent):
         self.n_updates += 1
         if self.n_updates % cfg.target_update_every == 0:
             soft_update(self._targets, self._sources, cfg.tau)
-        return {"critic_loss": critic_loss.item(), "actor_loss": actor_loss.item(), "q_mean": q.detach().mean().item()}
+        return {
+            "critic_loss": critic_loss.item(),
+            "actor_loss": actor_loss.item(),
+            "q_mean": q.detach().mean().item(),
+        }
 
     # -- persistence -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         return {
-            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-            "actor_target": self.actor_t.state_dict(), "critic_target": self.critic_t.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict() if self.g_norm else {},
-            "rng": self.rng.bit_generator.state, "n_updates": self.n_updates,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_t.state_dict(),
+            "critic_target": self.critic_t.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "o_norm": self.o_norm.state_dict(),
+            "g_norm": self.g_norm.state_dict() if self.g_norm else {},
+            "rng": self.rng.bit_generator.state,
+            "n_updates": self.n_updates,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:

@@ -53,8 +53,11 @@ class Normalizer:
         return np.clip((x - self._np_mean) / self._np_std, -self.clip, self.clip)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"sum": torch.from_numpy(self.sum.copy()), "sumsq": torch.from_numpy(self.sumsq.copy()),
-                "count": int(self.count)}
+        return {
+            "sum": torch.from_numpy(self.sum.copy()),
+            "sumsq": torch.from_numpy(self.sumsq.copy()),
+            "count": int(self.count),
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.sum = state["sum"].numpy().astype(np.float64).copy()
