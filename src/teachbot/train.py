@@ -15,6 +15,7 @@ import dataclasses
 import inspect
 import platform
 import signal
+import threading
 import time
 import typing
 from dataclasses import dataclass
@@ -169,6 +170,7 @@ class Trainer:
         self.next_eval = self.cfg.eval_every or self.cfg.steps
         self.next_ckpt = self.cfg.checkpoint_every
         self._stop = False
+        self._interrupted = False
 
     @classmethod
     def resume(cls, out: str | Path, steps: int | None = None) -> Trainer:
@@ -293,7 +295,10 @@ class Trainer:
         cfg = self.cfg
         self.run.write_config(self.config_dict())
         tb = SummaryWriter(str(self.run.tb), purge_step=self.step if self.step else None)
-        old = signal.signal(signal.SIGTERM, self._on_sigterm)
+        # SIGTERM and a first Ctrl-C finish the present step, log the cut episode, checkpoint, then stop.
+        main = threading.current_thread() is threading.main_thread()  # signals only work there
+        old = signal.signal(signal.SIGTERM, self._on_sigterm) if main else None
+        old_int = signal.signal(signal.SIGINT, self._on_sigint) if main else None
         bar = tqdm(
             total=cfg.steps,
             initial=self.step,
@@ -311,7 +316,7 @@ class Trainer:
                 obs, info = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
                 ep_ret, ep_len, done = 0.0, 0, False
                 logs: dict[str, list[float]] = {}
-                while not done and self.step < cfg.steps:
+                while not done and self.step < cfg.steps and not self._stop:
                     action = self._act(obs)
                     nobs, r, term, trunc, info = self.env.step(action)
                     self.step += 1
@@ -344,6 +349,8 @@ class Trainer:
                 }
                 if info.get("lockdown"):
                     row["lockdown"] = 1.0
+                if not done and self._stop:
+                    row["interrupted"] = 1.0
                 self.run.csv("episodes").append(row)
                 for k, v in row.items():
                     if k != "step" and isinstance(v, float):
@@ -364,25 +371,25 @@ class Trainer:
                     eval=f"{last_eval.get('success_rate', float('nan')):.2f}",
                     sps=f"{sps:.0f}",
                 )
-        except KeyboardInterrupt:
-            if self.buffer._ep_slots:  # close the interrupted episode, and log it so no row is missing
-                self.buffer.end_episode()
-                self.episode += 1
-                self.run.csv("episodes").append(
-                    {"step": self.step, "episode": self.episode, "return": locals().get("ep_ret", 0.0),
-                     "length": locals().get("ep_len", 0), "success": float("nan"), "updates": self.updates,
-                     "interrupted": 1.0})
-            self.save_checkpoint()
+        except KeyboardInterrupt:  # a second Ctrl-C: stop now, keep the last consistent checkpoint
             raise
         finally:
             bar.close()
             tb.close()
-            signal.signal(signal.SIGTERM, old)
+            if main:
+                signal.signal(signal.SIGTERM, old)
+                signal.signal(signal.SIGINT, old_int)
             self.env.close()
         from teachbot.report import write_run_report
 
         write_run_report(self.run.path)
+        if self._interrupted:
+            raise KeyboardInterrupt
         return last_eval
 
     def _on_sigterm(self, *_: Any) -> None:
-        self._stop = True  # finish the episode, checkpoint, exit cleanly
+        self._stop = True  # finish the step, log the episode, checkpoint, exit cleanly
+
+    def _on_sigint(self, *_: Any) -> None:
+        self._stop = self._interrupted = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # a second Ctrl-C interrupts at once
