@@ -196,7 +196,7 @@ class DatasetWriter:
 
 def read_steps(path: str | Path) -> list[dict[str, Any]]:
     """Rows of an episode's steps.jsonl; a torn last line (a kill mid-write) is skipped."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     p = Path(path) / "steps.jsonl"
     if not p.is_file():
         return rows
@@ -235,18 +235,26 @@ def finalize_episode(path: str | Path, video: Path | None = None, fps: float = 2
     return arrays
 
 
+def _imread(path: Path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path))
+    if img is None:
+        raise OSError(f"cannot read image {path}")
+    return np.asarray(img)
+
+
 def write_video(pngs: list[Path], out: Path, fps: float) -> Path:
     import cv2
 
-    first = cv2.imread(str(pngs[0]))
-    h, w = first.shape[:2]
+    h, w = _imread(pngs[0]).shape[:2]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
-    vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+    vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*"mp4v"), float(fps), (w, h))
     if not vw.isOpened():
         raise OSError(f"OpenCV cannot write {out} (mp4v codec missing)")
     for f in pngs:
-        img = cv2.imread(str(f))
+        img = _imread(f)
         vw.write(img if img.shape[:2] == (h, w) else cv2.resize(img, (w, h)))
     vw.release()
     os.replace(tmp, out)
@@ -264,9 +272,7 @@ class Episode:
 
     def frames(self) -> np.ndarray:
         """All frames as (T, H, W, 3) RGB uint8."""
-        import cv2
-
-        return np.stack([cv2.imread(str(f))[:, :, ::-1] for f in self.frame_files])
+        return np.stack([_imread(f)[:, :, ::-1] for f in self.frame_files])
 
 
 def load_episode(path: str | Path) -> Episode:

@@ -4,7 +4,7 @@ It speaks the API that :class:`teachbot.robots.rest_arm.RestArm` expects by defa
 real-robot path (driver, env, record, deploy) runs over real HTTP on loopback with no hardware:
 
     GET  /state     {"positions", "velocities", "currents", "gripper", "moving", "error", "t"}
-    GET  /status    {"moving", "error", "last_id", "recent_ids"}
+    GET  /status    {"moving", "error", "last_id", "recent_ids" (last 16), + the /state fields}
     POST /move      {"id", "joints", "mode": "absolute"|"relative", "speed"?, "ticks"?} -> {"id", "duplicate"}
     POST /gripper   {"id", "action": "open"|"close"}
     POST /stop      {}            POST /recover {}         GET /health
@@ -182,13 +182,11 @@ class FakeArm:
             }
 
     def status(self) -> dict[str, Any]:
+        """Motion status plus the state (so a client that sees "idle" has its observation too)."""
         with self.lock:
-            return {
-                "moving": self.moving,
-                "error": self.error,
-                "last_id": self.last_id,
-                "recent_ids": list(self.recent),
-            }
+            st = self.read()
+            st.update(last_id=self.last_id, recent_ids=list(self.recent)[-16:])
+            return st
 
     def _remember(self, cid: str) -> bool:
         """True if ``cid`` is new (and remember it)."""

@@ -82,10 +82,11 @@ class RestArmConfig:
     read_retries: int = 3
     backoff_s: float = 0.05  # first retry pause; doubles each time
     move_timeout: float = 10.0  # longest a motion may take before a stop is sent [s]
-    poll_s: float = 0.005
+    poll_s: float = 0.05  # longest pause between status polls (they start at 1 ms and double)
     speed: float | None = None  # joint speed [rad/s] sent with moves (None: the arm's default)
     stop_timeout: float = 1.0
     dedup_ids: bool = True  # the server de-duplicates move ids (so a verified-lost move may be resent)
+    state_in_status: bool = True  # a status reply with positions is the state when the move ended
 
     def __post_init__(self) -> None:
         check(self.timeout > 0 and self.connect_timeout > 0, "timeout", self.timeout, "must be > 0")
@@ -117,6 +118,9 @@ class RestArm(RobotDriver):
         self._stop_client: httpx.Client | None = None
         self.last_ok = time.monotonic()
         self.last_stop_ok = False
+        self._idle_reply: dict[str, Any] | None = None
+        self._idle_t = 0.0
+        self.move_extra: dict[str, Any] = {}  # added to every command() body
         self.calls = {
             "reads": 0,
             "read_retries": 0,
@@ -188,8 +192,16 @@ class RestArm(RobotDriver):
 
     # -- reading ---------------------------------------------------------------------------
     def read(self) -> RobotState:
+        """Joint angles, velocities, currents (``efforts``) and gripper. If the status reply that
+        ended the last move carried the state (``state_in_status``), that reply is used once: it is
+        the reading "when the robot finishes its movement" (seed 000 §2.3) and saves a round trip."""
         self.calls["reads"] += 1
-        d = self._read_call("state")
+        d, self._idle_reply = self._idle_reply, None
+        if d is None or time.monotonic() - self._idle_t > 0.05:  # only straight after the move
+            d = self._read_call("state")
+        return self._parse_state(d)
+
+    def _parse_state(self, d: dict[str, Any]) -> RobotState:
         ep = self.ep
         try:
             pos = np.asarray(d[ep.positions_key], dtype=np.float64)
@@ -224,8 +236,10 @@ class RestArm(RobotDriver):
         speed: float | None = None,
         wait: bool = True,
         timeout: float | None = None,
+        extra: dict[str, Any] | None = None,
     ) -> str:
-        """Move to absolute joint targets (or by offsets if ``relative``); returns the command id."""
+        """Move to absolute joint targets (or by offsets if ``relative``); returns the command id.
+        ``extra``: more JSON fields for the arm's API (e.g. the fake server's ``ticks``)."""
         j = np.asarray(joints, dtype=np.float64)
         if j.shape != (self.n_joints,) or not np.isfinite(j).all():
             raise RobotError(f"rest-arm: refusing move {j} (expected {self.n_joints} finite values)")
@@ -238,6 +252,8 @@ class RestArm(RobotDriver):
         sp = speed if speed is not None else self.cfg.speed
         if sp is not None:
             body[ep.speed_key] = float(sp)
+        body.update(extra or {})
+        self._idle_reply = None
         self._send_once(body, cid)
         if wait:
             self.wait_idle(cid, timeout)
@@ -273,23 +289,30 @@ class RestArm(RobotDriver):
         limit = self.cfg.move_timeout if timeout is None else timeout
         t_end = time.monotonic() + limit
         ep = self.ep
+        pause = 0.001
         while True:
             st = self.status()
             if st.get(ep.error_key):
                 raise RobotError(f"rest-arm: arm reports error state {st[ep.error_key]!r}; call recover()")
             seen = cid is None or cid in (st.get(ep.recent_ids_key) or [cid])
             if seen and not st.get(ep.moving_key, False):
+                if self.cfg.state_in_status and ep.positions_key in st:
+                    self._idle_reply, self._idle_t = st, time.monotonic()
                 return st
             if time.monotonic() >= t_end:
                 self.stop()
                 raise RobotTimeout(
                     f"rest-arm: motion {str(cid)[:8]} did not finish within {limit:.2f} s; stop sent"
                 )
-            time.sleep(self.cfg.poll_s)
+            time.sleep(pause)
+            pause = min(2 * pause, self.cfg.poll_s)
 
     def command(self, target: np.ndarray, **kwargs: Any) -> None:
         """RobotDriver API: an absolute joint target, waiting until the motion is done (seed 000 §2.3)."""
-        self.move(target, relative=False, speed=kwargs.get("speed"), wait=kwargs.get("wait", True))
+        extra = kwargs.get("extra") or self.move_extra
+        self.move(
+            target, relative=False, speed=kwargs.get("speed"), wait=kwargs.get("wait", True), extra=extra
+        )
 
     def gripper(self, close: bool) -> None:
         body = {self.ep.id_key: uuid.uuid4().hex, "action": "close" if close else "open"}
