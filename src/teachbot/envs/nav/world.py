@@ -1,0 +1,337 @@
+"""A vectorised simulation of many Xavier-like robots navigating to a marker (seed 002, §IV).
+
+Every robot of a :class:`NavBatch` lives in its own copy of one room (axis-aligned walls and
+furniture, optional obstacles), carries 24 noisy sonars, a narrow laser and a camera tracking the
+marker, and is driven by 7 discrete actions from sharp turns to straight motion, one per "3 s".
+Everything is numpy, batched over robots (no Python loop over robots in ``step``).
+
+Percept (46 values, all in [0, 1]), as in §IV:
+
+* 24 sonars, every 15 deg around the robot, distance d with multiplicative noise, log-scaled:
+  ``log(d / d_min) / log(d_max / d_min)``;
+* 10 laser beams over +-15 deg in front, each the mean of 3 sub-beams ("locally averaged"),
+  accurate (small noise), short range: ``d / laser_range``;
+* 12 camera values: a Gaussian population code of the marker's horizontal bearing over the
+  camera's field of view; all zero when the marker is out of view.
+
+Departures from the paper (it used a real robot): the world is 2-D and exact; the marker is seen
+over obstacles (it hangs above them), so "lost" means outside the field of view or behind its wall;
+"halting in front of the marker" is reaching ``success_radius`` with the marker near the image
+centre (the robot then halts: its avoidance routine would stop it at the wall anyway).
+
+Noise comes from a counter-based hash of (robot key, step, sensor), so robot ``i`` of a batch
+produces exactly the same percepts as a single env reset with the same seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_SONAR, N_LASER, N_CAMERA = 24, 10, 12
+OBS_DIM = N_SONAR + N_LASER + N_CAMERA  # 46
+N_ACTIONS = 7
+#: heading change (deg) and forward travel (m) per 3-s action: sharp left ... straight ... sharp right
+TURN_DEG = np.array([60.0, 30.0, 12.0, 0.0, -12.0, -30.0, -60.0])
+TRAVEL_M = np.array([0.35, 0.6, 0.8, 0.9, 0.8, 0.6, 0.35])
+
+Box = tuple[float, float, float, float]  # x0, y0, x1, y1
+
+
+@dataclass(frozen=True)
+class Room:
+    """A rectangular room [0, width] x [0, depth] with furniture boxes and marker places.
+
+    markers: (x, y, nx, ny) marker positions on walls with the inward wall normal. The first is
+    the fixed marker of this room; ``marker="moving"`` samples one of all of them each episode.
+    """
+
+    name: str
+    width: float
+    depth: float
+    furniture: tuple[Box, ...]
+    markers: tuple[tuple[float, float, float, float], ...]
+
+
+ROOMS: dict[str, Room] = {
+    # task A: the "laboratory": desks and a cabinet along the walls
+    "A": Room("A", 10.0, 8.0,
+              furniture=((0.0, 6.6, 1.6, 8.0), (3.0, 0.0, 5.0, 0.8), (9.2, 2.0, 10.0, 4.0)),
+              markers=((6.5, 8.0, 0.0, -1.0), (10.0, 6.0, -1.0, 0.0), (0.0, 3.5, 1.0, 0.0),
+                       (7.0, 0.0, 0.0, 1.0), (3.5, 8.0, 0.0, -1.0))),
+    # task B: another room, another marker: a long office with a partition and a pillar
+    "B": Room("B", 12.0, 7.0,
+              furniture=((5.9, 0.0, 6.1, 2.4), (8.5, 4.5, 9.3, 5.3), (0.0, 0.0, 1.2, 1.2)),
+              markers=((12.0, 4.0, -1.0, 0.0), (3.0, 7.0, 0.0, -1.0), (9.0, 0.0, 0.0, 1.0),
+                       (0.0, 4.5, 1.0, 0.0))),
+}
+
+
+def box_segments(b: np.ndarray) -> np.ndarray:
+    """(..., 4) boxes x0,y0,x1,y1 -> (..., 4, 4) segments ax, ay, bx, by (the 4 sides)."""
+    x0, y0, x1, y1 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack([np.stack([x0, y0, x1, y0], -1), np.stack([x1, y0, x1, y1], -1),
+                     np.stack([x1, y1, x0, y1], -1), np.stack([x0, y1, x0, y0], -1)], -2)
+
+
+def room_segments(room: Room) -> np.ndarray:
+    """(S, 4) wall + furniture segments of a room."""
+    walls = box_segments(np.array([0.0, 0.0, room.width, room.depth]))
+    furn = box_segments(np.array(room.furniture, float)).reshape(-1, 4) if room.furniture else np.zeros((0, 4))
+    return np.concatenate([walls, furn], 0)
+
+
+def raycast(origin: np.ndarray, angles: np.ndarray, segs: np.ndarray, max_range: float) -> np.ndarray:
+    """Distance along each ray to the nearest segment.
+
+    origin (N, 2); angles (N, R) world-frame ray angles; segs (N, S, 4). Returns (N, R),
+    ``max_range`` where nothing is hit. Solves p + t d = a + u e for all N x R x S at once.
+    """
+    d = np.stack([np.cos(angles), np.sin(angles)], -1)[:, :, None, :]  # N R 1 2
+    a = segs[:, None, :, 0:2]
+    e = segs[:, None, :, 2:4] - a  # N 1 S 2
+    ap = a - origin[:, None, None, :]
+    denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]  # N R S
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ap[..., 0] * e[..., 1] - ap[..., 1] * e[..., 0]) / denom
+        u = (ap[..., 0] * d[..., 1] - ap[..., 1] * d[..., 0]) / denom
+    hit = (np.abs(denom) > 1e-12) & (t > 1e-9) & (u >= 0.0) & (u <= 1.0)
+    return np.minimum(np.where(hit, t, np.inf).min(-1), max_range)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """splitmix64 finaliser (uint64 arrays wrap on overflow, which is what we want)."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def hash_normal(key: np.ndarray, counter: np.ndarray, k: int) -> np.ndarray:
+    """(N, k) standard normals, a pure function of (key[i], counter[i], column): Box-Muller."""
+    col = np.arange(k, dtype=np.uint64)[None, :]
+    base = _mix(key.astype(np.uint64)[:, None] ^ _mix(counter.astype(np.uint64)[:, None] + np.uint64(0x9E3779B97F4A7C15)))
+    z1 = _mix(base + col * np.uint64(2) + np.uint64(1))
+    z2 = _mix(base + col * np.uint64(2) + np.uint64(2))
+    u1 = ((z1 >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+    u2 = (z2 >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+
+
+def wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class NavParams:
+    """Sensor, motion and task constants of the navigation world (lengths in m, angles in deg)."""
+
+    radius: float = 0.3
+    sonar_min: float = 0.15
+    sonar_max: float = 6.0
+    sonar_noise: float = 0.06
+    laser_range: float = 4.0
+    laser_fov: float = 30.0
+    laser_noise: float = 0.01
+    camera_fov: float = 140.0  # the pan unit tracks the marker over +-70 deg
+    camera_sigma: float = 11.0
+    success_radius: float = 1.2
+    success_bearing: float = 25.0
+    start_dist: tuple[float, float] = (3.0, 7.0)
+    start_bearing: float = 30.0
+    substeps: int = 3
+    slow_dist: float = 0.9
+    turn_dist: float = 0.55
+    stop_dist: float = 0.15
+
+
+class NavBatch:
+    """``n`` robots at once. ``reset(seeds, mask)`` / ``step(actions)`` on (n,) arrays.
+
+    room: "A" or "B" (see :data:`ROOMS`); marker: "fixed" (the room's first marker for the whole
+    experiment) or "moving" (a random marker place each episode); obstacles: number of 0.9 m
+    boxes put on the way at each reset (the first on the straight line start -> marker).
+    """
+
+    #: deflections (deg) the avoidance routine tries, smallest first
+    _AVOID_OFFSETS = np.array([0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0])
+
+    def __init__(self, n: int, room: str = "A", marker: str = "fixed", obstacles: int = 0,
+                 max_steps: int = 25, params: NavParams | None = None):
+        if room not in ROOMS:
+            raise ValueError(f"room={room!r}: known rooms {sorted(ROOMS)}")
+        if marker not in ("fixed", "moving"):
+            raise ValueError(f"marker={marker!r}: expected 'fixed' or 'moving'")
+        if obstacles < 0 or n < 1 or max_steps < 1:
+            raise ValueError(f"need n >= 1, obstacles >= 0, max_steps >= 1 (got {n}, {obstacles}, {max_steps})")
+        self.n, self.room, self.marker_mode, self.n_obstacles = n, ROOMS[room], marker, obstacles
+        self.max_steps, self.p = max_steps, params or NavParams()
+        self.static_segs = room_segments(self.room)
+        self.rngs = [np.random.default_rng(i) for i in range(n)]
+        self.pose = np.zeros((n, 3))
+        self.marker = np.tile(np.array(self.room.markers[0], float), (n, 1))
+        self.obstacles = np.full((n, obstacles, 4), -10.0)  # boxes, parked far away until reset
+        self.key = np.zeros(n, np.uint64)
+        self.t = np.zeros(n, np.int64)
+        p = self.p
+        self.sonar_rel = np.deg2rad(np.arange(N_SONAR) * 360.0 / N_SONAR)
+        beams = np.linspace(-p.laser_fov / 2, p.laser_fov / 2, N_LASER)
+        sub = (p.laser_fov / N_LASER) / 3.0
+        self.laser_rel = np.deg2rad((beams[:, None] + np.array([-sub, 0.0, sub])[None, :]).ravel())
+        self.cam_centres = np.deg2rad(np.linspace(-p.camera_fov / 2, p.camera_fov / 2, N_CAMERA))
+
+    # -- geometry ----------------------------------------------------------------------------
+    def segments(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """(n, S, 4) segments each robot sees: room + its own obstacles."""
+        obs = self.obstacles if idx is None else self.obstacles[idx]
+        m = len(obs)
+        st = np.broadcast_to(self.static_segs, (m, *self.static_segs.shape))
+        return np.concatenate([st, box_segments(obs).reshape(m, -1, 4)], 1)
+
+    def occupied(self, xy: np.ndarray, boxes: np.ndarray, margin: float) -> np.ndarray:
+        """(m,) whether points (m, 2) are within ``margin`` of a wall, furniture or a box (m, k, 4)."""
+        r = self.room
+        out = (xy[:, 0] < margin) | (xy[:, 1] < margin) | (xy[:, 0] > r.width - margin) | (xy[:, 1] > r.depth - margin)
+        allb = np.concatenate([np.broadcast_to(np.array(r.furniture, float).reshape(1, -1, 4), (len(xy), len(r.furniture), 4)),
+                               boxes], 1)
+        inside = ((xy[:, None, 0] > allb[..., 0] - margin) & (xy[:, None, 0] < allb[..., 2] + margin)
+                  & (xy[:, None, 1] > allb[..., 1] - margin) & (xy[:, None, 1] < allb[..., 3] + margin))
+        return out | inside.any(-1)
+
+    def bearing(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(bearing to marker in robot frame, distance, in front of the marker's wall) per robot."""
+        dx = self.marker[:, 0] - self.pose[:, 0]
+        dy = self.marker[:, 1] - self.pose[:, 1]
+        b = wrap(np.arctan2(dy, dx) - self.pose[:, 2])
+        front = (-dx * self.marker[:, 2] - dy * self.marker[:, 3]) > 0.05
+        return b, np.hypot(dx, dy), front
+
+    def visible(self) -> np.ndarray:
+        b, _, front = self.bearing()
+        return front & (np.abs(b) < np.deg2rad(self.p.camera_fov / 2))
+
+    def succeeded(self) -> np.ndarray:
+        b, dist, front = self.bearing()
+        return front & (dist < self.p.success_radius) & (np.abs(b) < np.deg2rad(self.p.success_bearing))
+
+    # -- reset -------------------------------------------------------------------------------
+    def reset(self, seeds: list[int | None] | None = None, mask: np.ndarray | None = None) -> np.ndarray:
+        """Reset robots where ``mask`` (all by default); ``seeds[i]`` reseeds robot i's generator."""
+        idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
+        for i in idx:  # resets are rare and use rejection sampling: a loop over the reset robots
+            if seeds is not None and seeds[i] is not None:
+                self.rngs[i] = np.random.default_rng(seeds[i])
+            self._reset_one(int(i), self.rngs[i])
+        return self.observe()
+
+    def _reset_one(self, i: int, rng: np.random.Generator) -> None:
+        p, r = self.p, self.room
+        self.marker[i] = r.markers[rng.integers(len(r.markers))] if self.marker_mode == "moving" else r.markers[0]
+        mx, my, nx, ny = self.marker[i]
+        no_boxes = np.zeros((1, 0, 4))
+        for _ in range(10_000):
+            xy = rng.uniform([0.0, 0.0], [r.width, r.depth])
+            d = np.hypot(xy[0] - mx, xy[1] - my)
+            depth = (xy[0] - mx) * nx + (xy[1] - my) * ny
+            if p.start_dist[0] <= d <= p.start_dist[1] and depth > 1.0 and not self.occupied(xy[None], no_boxes, 0.7)[0]:
+                break
+        else:  # pragma: no cover - every shipped room has room to start in
+            raise RuntimeError(f"room {r.name}: found no start pose")
+        head = np.arctan2(my - xy[1], mx - xy[0]) + np.deg2rad(rng.uniform(-p.start_bearing, p.start_bearing))
+        self.pose[i] = (xy[0], xy[1], wrap(head))
+        boxes = np.full((self.n_obstacles, 4), -10.0)
+        for k in range(self.n_obstacles):
+            for _ in range(1000):
+                if k == 0:  # on the straight path, 35-60 % of the way, slightly off the line
+                    f = rng.uniform(0.35, 0.6)
+                    c = xy + f * (np.array([mx, my]) - xy) + rng.uniform(-0.3, 0.3, 2)
+                else:
+                    c = rng.uniform([0.0, 0.0], [r.width, r.depth])
+                half = rng.uniform(0.4, 0.55)
+                bx = np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half])
+                far_start = np.hypot(*(c - xy)) > half + 0.9
+                far_marker = np.hypot(c[0] - mx, c[1] - my) > half + p.success_radius + 0.3
+                if far_start and far_marker and not self.occupied(c[None], no_boxes, half + 0.1)[0]:
+                    boxes[k] = bx
+                    break
+        self.obstacles[i] = boxes
+        self.key[i] = rng.integers(0, 2**63, dtype=np.int64)
+        self.t[i] = 0
+
+    # -- sensing -----------------------------------------------------------------------------
+    def observe(self) -> np.ndarray:
+        """(n, 46) float32 percepts of the present poses (noise keyed by robot key and step)."""
+        p = self.p
+        segs = self.segments()
+        rel = np.concatenate([self.sonar_rel, self.laser_rel])
+        d = raycast(self.pose[:, :2], self.pose[:, 2:3] + rel[None, :], segs, max(p.sonar_max, p.laser_range))
+        noise = hash_normal(self.key, self.t, N_SONAR + N_LASER)
+        sonar = np.clip(d[:, :N_SONAR] * np.exp(p.sonar_noise * noise[:, :N_SONAR]), p.sonar_min, p.sonar_max)
+        sonar = np.log(sonar / p.sonar_min) / np.log(p.sonar_max / p.sonar_min)
+        laser = np.minimum(d[:, N_SONAR:], p.laser_range).reshape(self.n, N_LASER, 3).mean(-1)
+        laser = np.clip(laser / p.laser_range + p.laser_noise * noise[:, N_SONAR:], 0.0, 1.0)
+        b, _, _ = self.bearing()
+        cam = np.exp(-0.5 * ((b[:, None] - self.cam_centres[None, :]) / np.deg2rad(p.camera_sigma)) ** 2)
+        cam = cam * self.visible()[:, None]
+        return np.concatenate([sonar, laser, cam], 1).astype(np.float32)
+
+    # -- motion ------------------------------------------------------------------------------
+    def _clearance(self, heading: np.ndarray, segs: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
+        """Free distance of the robot's disc along each of ``heading`` (N, H): 5 rays over +-20 deg."""
+        offs = np.deg2rad(np.array([-20.0, -10.0, 0.0, 10.0, 20.0]))
+        n, h = heading.shape
+        xy = self.pose[:, :2] if idx is None else self.pose[idx, :2]
+        d = raycast(xy, (heading[:, :, None] + offs).reshape(n, -1), segs, 10.0)
+        # a ray at angle o from the heading must clear the disc's edge: project onto the heading
+        return (d.reshape(n, h, len(offs)) * np.cos(offs)).min(-1) - self.p.radius
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Apply one action per robot (validated by the caller). Returns obs, reward, terminated,
+        truncated, info{"is_success", "lost", "avoided"}; finished robots must be reset by the caller."""
+        p = self.p
+        a = np.asarray(actions, np.int64)
+        segs = self.segments()
+        dtheta = np.deg2rad(TURN_DEG[a]) / p.substeps
+        travel = TRAVEL_M[a] / p.substeps
+        halted = self.succeeded()
+        avoided = np.zeros(self.n, bool)
+        cand = np.deg2rad(self._AVOID_OFFSETS)
+        for _ in range(p.substeps):
+            move = ~halted
+            head = self.pose[:, 2] + np.where(move, dtheta, 0.0)
+            # pre-coded obstacle avoidance: whatever the command, when the projected path is
+            # blocked, deflect by the smallest offset (10-deg steps up to 60) that frees it, and
+            # slow down in proportion to the remaining clearance
+            clear = self._clearance(head[:, None], segs)[:, 0]
+            pick = np.zeros(self.n, np.int64)
+            bl = np.flatnonzero(move & (clear < p.turn_dist))
+            if len(bl):  # only the blocked robots search the other deflections
+                clear_c = self._clearance(head[bl, None] + cand[None, :], segs[bl], bl)
+                ok = clear_c >= p.turn_dist
+                pick[bl] = np.where(ok.any(1), ok.argmax(1), clear_c.argmax(1))
+                clear[bl] = clear_c[np.arange(len(bl)), pick[bl]]
+            head = head + cand[pick]
+            avoided |= move & ((pick > 0) | (clear < p.slow_dist))
+            scale = np.clip((clear - p.stop_dist) / (p.slow_dist - p.stop_dist), 0.0, 1.0)
+            dist = np.where(move, np.minimum(travel * scale, np.maximum(clear - p.stop_dist, 0.0)), 0.0)
+            self.pose[:, 2] = wrap(head)
+            self.pose[:, 0] += dist * np.cos(head)
+            self.pose[:, 1] += dist * np.sin(head)
+            halted |= self.succeeded()
+        self.t += 1
+        success = self.succeeded()
+        lost = ~success & ~self.visible()
+        terminated = success | lost
+        truncated = ~terminated & (self.t >= self.max_steps)
+        reward = np.where(success, 100.0, np.where(lost, -100.0, 0.0))
+        return self.observe(), reward, terminated, truncated, {"is_success": success, "lost": lost, "avoided": avoided}
+
+    # -- maps for plots ----------------------------------------------------------------------
+    def occupancy(self, i: int = 0, res: float = 0.05) -> np.ndarray:
+        """(H, W) occupancy grid of robot i's world (1 = wall/furniture/obstacle), for plots."""
+        xs = np.arange(0, self.room.width, res) + res / 2
+        ys = np.arange(0, self.room.depth, res) + res / 2
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.stack([gx.ravel(), gy.ravel()], 1)
+        occ = self.occupied(pts, np.broadcast_to(self.obstacles[i], (len(pts), *self.obstacles[i].shape)), 0.0)
+        return occ.reshape(gy.shape).astype(np.float32)
