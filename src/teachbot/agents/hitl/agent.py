@@ -107,6 +107,7 @@ def pretrain_from_config(cfg: HitlConfig, seed: int, readings: np.ndarray | None
 @register("agent", "hitl", description="human-in-the-loop transfer learning: pre-train 4-30-4, transfer, online U(a) (seed 004)")
 class HitlAgent(Agent):
     config_cls = HitlConfig
+    contract_env = "arena"  # the registry-wide contract test builds us on this env
 
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: HitlConfig | None = None,
                  seed: int = 0, pretrained: PretrainResult | None = None):

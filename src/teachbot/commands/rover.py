@@ -1,0 +1,78 @@
+"""``teachbot rover``: the serial rover of seed 004 §3 without (or with) hardware.
+
+    teachbot rover serve-fake [--moving-obstacle] [--realtime]   # prints /dev/pts/N, serves until Ctrl-C
+    teachbot rover ping /dev/pts/N                               # hello + one reading
+    teachbot train --env arena --agent hitl --set env.robot=serial:/dev/pts/N --set learning_starts=0
+
+The fake runs the ``sim-rover`` arena behind the line protocol of ``teachbot.robots.serial_rover``
+on a pseudo-terminal, so the whole method runs against a serial port exactly as with the robot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+
+def cmd_serve_fake(args: argparse.Namespace) -> int:
+    from teachbot.robots.fake_rover import FakeRover
+    from teachbot.robots.sim_rover import SimRover
+
+    sim = SimRover(width_cm=args.width, height_cm=args.height, sensor_noise=not args.no_sensor_noise,
+                   motion_noise=args.motion_noise, moving_obstacle=args.moving_obstacle)
+    fake = FakeRover(sim, realtime=args.realtime)
+    port = fake.start()
+    print(f"fake rover serving on {port}", flush=True)
+    print(f"  try: teachbot rover ping {port}", flush=True)
+    print(f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port} --set learning_starts=0",
+          flush=True)
+
+    def _term(*_: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
+    try:
+        fake.serve_forever()
+    except KeyboardInterrupt:
+        print("fake rover stopped", file=sys.stderr)
+    finally:
+        fake.close()
+    return 0
+
+
+def cmd_ping(args: argparse.Namespace) -> int:
+    from teachbot.cli import UsageError
+    from teachbot.robots.base import RobotError
+    from teachbot.robots.serial_rover import SerialRover
+
+    rover = SerialRover(args.port, baudrate=args.baud, timeout_s=args.timeout)
+    try:
+        with rover:
+            st = rover.read()
+    except RobotError as e:
+        raise UsageError(str(e)) from None
+    print(f"{args.port}: rover protocol, capabilities {sorted(rover.caps)}")
+    print("  ultrasonic [cm] front/rear/right/left: " + " ".join(f"{v:.1f}" for v in st.sensors["ultrasonic"]))
+    if "pose" in st.sensors:
+        print("  pose x, y [cm], heading [rad]: " + " ".join(f"{v:.3f}" for v in st.sensors["pose"]))
+    return 0
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("rover", help="serial rover: run the fake robot on a pty, ping a port",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="rover_command", required=True, metavar="ACTION")
+    s = sub.add_parser("serve-fake", help="serve the arena sim behind the serial protocol on a pseudo-terminal")
+    s.add_argument("--moving-obstacle", action="store_true", help="obstacle robot back and forth (Exp. D)")
+    s.add_argument("--realtime", action="store_true", help="take a drive's duration like the real robot")
+    s.add_argument("--no-sensor-noise", action="store_true")
+    s.add_argument("--motion-noise", type=float, default=0.03, help="track slip (relative std)")
+    s.add_argument("--width", type=float, default=150.0, help="arena width [cm]")
+    s.add_argument("--height", type=float, default=150.0, help="arena height [cm]")
+    s.set_defaults(func=cmd_serve_fake)
+    q = sub.add_parser("ping", help="say hello to a rover on PORT and print one reading")
+    q.add_argument("port")
+    q.add_argument("--baud", type=int, default=115200)
+    q.add_argument("--timeout", type=float, default=0.5, help="seconds per try")
+    q.set_defaults(func=cmd_ping)

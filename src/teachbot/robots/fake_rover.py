@@ -1,0 +1,155 @@
+"""A fake serial rover: the ``sim-rover`` arena behind the serial line protocol, on a pseudo-terminal.
+
+``FakeRover(SimRover(...)).start()`` opens a pty pair, serves the protocol of
+:mod:`teachbot.robots.serial_rover` on the master side in a thread and returns the slave's path
+(``/dev/pts/N``), which ``SerialRover`` (pyserial) opens like any USB or Bluetooth serial port.
+``teachbot rover serve-fake`` runs one in the foreground.
+
+Fault injection for tests and for trying the host's error handling: ``garble(n)`` corrupts the
+next n replies (one character flipped, so the checksum fails), ``mute = True`` swallows requests
+without answering (a dead link), ``delay_s`` answers late. Every request received is kept in
+``received`` (decoded ``CMD SEQ ARGS``) so a test can check that a stop was sent.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+
+import numpy as np
+
+from teachbot.robots.base import RobotError, RobotState
+from teachbot.robots.serial_rover import PROTOCOL_VERSION, ProtocolError, decode, encode, format_state
+from teachbot.robots.sim_rover import SimRover
+
+
+class FakeRover:
+    """Serves one SimRover over a pty. Use as a context manager or call start()/close()."""
+
+    def __init__(self, sim: SimRover | None = None, realtime: bool = False):
+        self.sim = sim or SimRover()
+        self.sim.connect()
+        self.realtime = realtime  # sleep for a drive's duration, like the real robot
+        self.mute = False
+        self.delay_s = 0.0
+        self._garble = 0
+        self.received: list[str] = []
+        self.bad_lines = 0
+        self._cache: dict[str, bytes] = {}  # last request line -> its reply (for retries)
+        self._last_seq: str | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.master = self.slave = -1
+        self.port = ""
+
+    def garble(self, n: int = 1) -> None:
+        self._garble += n
+
+    # -- lifecycle ---------------------------------------------------------------------------------
+    def start(self) -> str:
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)  # no echo, no line discipline: a byte pipe like a UART
+        self.port = os.ttyname(self.slave)
+        self._thread = threading.Thread(target=self._serve, name="fake-rover", daemon=True)
+        self._thread.start()
+        return self.port
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        for fd in (self.master, self.slave):
+            if fd >= 0:
+                os.close(fd)
+        self.master = self.slave = -1
+
+    def __enter__(self) -> FakeRover:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def serve_forever(self) -> None:
+        """Block until interrupted (the CLI)."""
+        try:
+            while self._thread is not None and self._thread.is_alive():
+                self._thread.join(0.5)
+        finally:
+            self.close()
+
+    # -- the protocol ------------------------------------------------------------------------------
+    def _serve(self) -> None:
+        buf = b""
+        while not self._stop.is_set():
+            r, _, _ = select.select([self.master], [], [], 0.05)
+            if not r:
+                continue
+            try:
+                buf += os.read(self.master, 4096)
+            except OSError:
+                return
+            while b"\n" in buf:
+                line, _, buf = buf.partition(b"\n")
+                reply = self.handle(line)
+                if reply is None or self.mute:
+                    continue
+                if self.delay_s:
+                    time.sleep(self.delay_s)
+                if self._garble > 0:
+                    self._garble -= 1
+                    i = reply.index(b" ") + 1
+                    reply = reply[:i] + bytes([reply[i] ^ 0x01]) + reply[i + 1 :]
+                try:
+                    os.write(self.master, reply)
+                except OSError:
+                    return
+
+    def handle(self, line: bytes) -> bytes | None:
+        """The reply to one request line (None for an empty line)."""
+        if not line.strip():
+            return None
+        try:
+            cmd, seq, args = decode(line)
+        except ProtocolError:
+            self.bad_lines += 1
+            return encode("E", "-", "badline")
+        self.received.append(" ".join([cmd, seq, *args]))
+        if seq == self._last_seq and line in self._cache:
+            return self._cache[line]  # a retry: answer again, do not act again
+        try:
+            reply = self._execute(cmd, seq, args)
+        except (ValueError, IndexError, RobotError) as e:
+            reply = encode("E", seq, "badargs", str(e).replace("*", "").split("\n")[0][:60])
+        self._last_seq, self._cache = seq, {line: reply}
+        return reply
+
+    def _execute(self, cmd: str, seq: str, args: list[str]) -> bytes:
+        sim = self.sim
+        if cmd == "H":
+            return encode("OK", seq, "rover", PROTOCOL_VERSION, "pose,reset,sim")
+        if cmd == "M":
+            left, right, ms = float(args[0]), float(args[1]), int(args[2])
+            if not (abs(left) <= 400 and abs(right) <= 400 and 0 < ms <= 2000):
+                return encode("E", seq, "out-of-range")
+            sim.command(np.array([left, right]), duration_s=ms / 1000.0)
+            if self.realtime:
+                time.sleep(ms / 1000.0)
+            return encode("OK", seq)
+        if cmd == "Q":
+            return self._state_reply(seq, sim.read())
+        if cmd == "X":
+            sim.stop()
+            return encode("OK", seq)
+        if cmd == "R":
+            pose = np.array([float(args[0]), float(args[1]), float(args[2])])
+            return self._state_reply(seq, sim.reset(pose, seed=int(args[3])))
+        return encode("E", seq, "unknown-command", cmd)
+
+    @staticmethod
+    def _state_reply(seq: str, st: RobotState) -> bytes:
+        return encode("S", seq, *format_state(st.sensors["ultrasonic"], st.positions, bool(st.sensors["collision"][0]),
+                                              st.sensors["pose"], st.sensors.get("obstacle")))

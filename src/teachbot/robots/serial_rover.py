@@ -1,0 +1,259 @@
+"""``serial-rover``: an Arduino tracked robot (seed 004 §3) over a serial line (USB or Bluetooth SPP).
+
+The line protocol (ASCII, one request -> one reply; full text in docs/hitl.md)::
+
+    line  = body "*" CK "\\n"      CK: two upper-case hex digits, XOR of all bytes of body
+    body  = CMD " " SEQ { " " ARG }
+
+    host -> robot                         robot -> host
+    H seq                                 OK seq rover <version> <caps>     hello / capabilities
+    M seq <left> <right> <ms>             OK seq                            drive tracks at PWM for ms, then stop
+    Q seq                                 S seq F B R L LP RP C [X Y TH [OX OY]]
+    X seq                                 OK seq                            stop now
+    R seq <x> <y> <theta> <noise_seed>    S seq ... | E seq unsupported     place robot (simulators only)
+    (any bad line)                        E - badline                       seq unknown
+
+F B R L: front/rear/right/left ranges in mm (integers); LP RP: the tracks' PWM; C: 1 if the last
+motion hit something (0 on robots without bump sensing); X Y [cm], TH [rad] (and OX OY, the
+obstacle [cm]) only from robots that know their pose (the fake). SEQ runs 1..65535 and wraps; a
+request re-sent with the same SEQ (a retry) gets the robot's cached reply and is not executed again,
+so a retried drive never drives twice. The robot stops its motors when a drive's time is up.
+
+Host side (this driver): each request waits ``timeout_s`` (plus the drive time) for the reply with
+its SEQ; lines with a bad checksum or that do not parse are skipped and counted, replies to other
+SEQs (late answers to earlier requests) are discarded, a garbled reply or ``E - badline`` triggers
+an immediate re-send. After ``retries`` re-sends the driver sends a best-effort stop ``X`` and
+raises :class:`~teachbot.robots.base.RobotTimeout` (no answer) or
+:class:`~teachbot.robots.base.RobotError` (only garbage / an error reply), naming the port, the
+request and what came back.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import numpy as np
+
+from teachbot.registry import register
+from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
+
+log = logging.getLogger(__name__)
+PROTOCOL_VERSION = 1
+MAX_SEQ = 65535
+
+
+class ProtocolError(ValueError):
+    """A line that is not a valid protocol line (bad framing, checksum or fields)."""
+
+
+def checksum(body: str) -> str:
+    ck = 0
+    for b in body.encode("ascii"):
+        ck ^= b
+    return f"{ck:02X}"
+
+
+def encode(cmd: str, seq: int | str, *args: Any) -> bytes:
+    """One protocol line: ``CMD SEQ ARGS*CK\\n``. Floats are written exactly (repr)."""
+    parts = [cmd, str(seq), *[repr(a) if isinstance(a, float) else str(a) for a in args]]
+    body = " ".join(parts)
+    if "*" in body or "\n" in body:
+        raise ProtocolError(f"field contains a reserved character: {body!r}")
+    return f"{body}*{checksum(body)}\n".encode("ascii")
+
+
+def decode(line: bytes | str) -> tuple[str, str, list[str]]:
+    """(CMD, SEQ, ARGS) of one line; ProtocolError for bad framing or checksum."""
+    try:
+        text = line.decode("ascii") if isinstance(line, bytes) else line
+    except UnicodeDecodeError:
+        raise ProtocolError(f"non-ASCII line {line!r}") from None
+    text = text.strip("\r\n")
+    body, star, ck = text.rpartition("*")
+    if not star or len(ck) != 2:
+        raise ProtocolError(f"no checksum in {text!r}")
+    if checksum(body) != ck.upper():
+        raise ProtocolError(f"bad checksum in {text!r} (expected {checksum(body)})")
+    fields = body.split()
+    if len(fields) < 2:
+        raise ProtocolError(f"too few fields in {text!r}")
+    return fields[0], fields[1], fields[2:]
+
+
+def parse_state(args: list[str]) -> RobotState:
+    """The RobotState of an ``S`` reply's fields (see the module docstring)."""
+    if len(args) not in (7, 10, 12):
+        raise ProtocolError(f"sensor reply has {len(args)} fields, expected 7, 10 or 12: {args}")
+    try:
+        mm = np.array([int(v) for v in args[:4]], float)
+        pwm = np.array([float(args[4]), float(args[5])])
+        coll = float(int(args[6]))
+        extra = [float(v) for v in args[7:]]
+    except ValueError:
+        raise ProtocolError(f"non-numeric field in sensor reply {args}") from None
+    if not np.isfinite(mm).all() or not np.isfinite(pwm).all() or not np.isfinite(extra).all():
+        raise ProtocolError(f"non-finite value in sensor reply {args}")
+    sensors = {"ultrasonic": mm / 10.0, "collision": np.array([coll])}
+    if extra:
+        sensors["pose"] = np.array(extra[:3])
+    if len(extra) == 5:
+        sensors["obstacle"] = np.array(extra[3:])
+    return RobotState(pwm, np.zeros(2), None, sensors)
+
+
+def format_state(ultrasonic_cm: np.ndarray, pwm: np.ndarray, collision: bool, pose: np.ndarray | None = None,
+                 obstacle: np.ndarray | None = None) -> list[Any]:
+    """The fields of an ``S`` reply (robot side; the fake uses it)."""
+    out: list[Any] = [int(round(float(v) * 10.0)) for v in ultrasonic_cm]
+    out += [int(round(float(p))) for p in pwm] + [int(bool(collision))]
+    if pose is not None:
+        out += [float(v) for v in pose]
+        if obstacle is not None:
+            out += [float(v) for v in obstacle]
+    return out
+
+
+@register("robot", "serial-rover", description="Arduino tracked robot over a serial line (USB/Bluetooth), line protocol with checksums")
+class SerialRover(RobotDriver):
+    """The host side of the protocol. ``port``: /dev/ttyUSB0, /dev/rfcomm0, a pty of the fake, ..."""
+
+    n_joints = 2
+
+    def __init__(self, port: str, baudrate: int = 115200, step_ms: int = 250, timeout_s: float = 0.5,
+                 retries: int = 2):
+        if not 1 <= step_ms <= 2000:
+            raise ValueError(f"step_ms={step_ms}: must be in [1, 2000]")
+        self.port, self.baudrate, self.step_ms = port, int(baudrate), int(step_ms)
+        self.timeout_s, self.retries = float(timeout_s), int(retries)
+        self.ser: Any = None
+        self.seq = 0
+        self.garbled = 0  # lines skipped for bad framing / checksum
+        self.caps: set[str] = set()
+        self._buf = b""
+        self._last = RobotState(np.zeros(2), np.zeros(2), None, {})
+
+    # -- transport ---------------------------------------------------------------------------------
+    def connect(self) -> None:
+        if self.ser is not None:
+            return
+        import serial  # pyserial
+
+        try:
+            self.ser = serial.Serial(self.port, self.baudrate, timeout=0.05, write_timeout=1.0)
+        except (serial.SerialException, OSError) as e:
+            raise RobotError(f"serial-rover: cannot open {self.port}: {e}") from None
+        self.ser.reset_input_buffer()
+        self._buf = b""
+        _, args = self.request("H")
+        if len(args) < 2 or args[0] != "rover":
+            self.close()
+            raise RobotError(f"serial-rover: {self.port} does not speak the rover protocol (hello reply {args})")
+        if int(args[1]) != PROTOCOL_VERSION:
+            self.close()
+            raise RobotError(f"serial-rover: {self.port} speaks protocol {args[1]}, we speak {PROTOCOL_VERSION}")
+        self.caps = set(args[2].split(",")) if len(args) > 2 else set()
+
+    def close(self) -> None:
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            finally:
+                self.ser = None
+
+    def _readline(self, deadline: float) -> bytes | None:
+        while b"\n" not in self._buf:
+            if time.monotonic() >= deadline:
+                return None
+            chunk = self.ser.read(max(1, self.ser.in_waiting))
+            self._buf += chunk
+        line, _, self._buf = self._buf.partition(b"\n")
+        return line
+
+    def request(self, cmd: str, *args: Any, extra_s: float = 0.0) -> tuple[str, list[str]]:
+        """Send one request and return (reply CMD, reply ARGS); retries, then stop + raise."""
+        if self.ser is None:
+            raise RobotError(f"serial-rover: {cmd} before connect()")
+        self.seq = self.seq % MAX_SEQ + 1
+        seq = str(self.seq)
+        line = encode(cmd, seq, *args)
+        seen: list[str] = []
+        for _attempt in range(self.retries + 1):
+            self.ser.write(line)
+            deadline = time.monotonic() + self.timeout_s + extra_s
+            while True:
+                raw = self._readline(deadline)
+                if raw is None:
+                    break  # timeout: re-send
+                try:
+                    rcmd, rseq, rargs = decode(raw)
+                except ProtocolError as e:
+                    self.garbled += 1
+                    seen.append(str(e))
+                    break  # garbled: re-send at once (the robot replays its cached reply)
+                if rcmd == "E" and rseq == "-":
+                    seen.append("robot: bad line")
+                    break
+                if rseq != seq:
+                    continue  # a late reply to an earlier request
+                if rcmd == "E":
+                    raise RobotError(f"serial-rover: {self.port} refused {line.decode().strip()!r}: {' '.join(rargs)}")
+                return rcmd, rargs
+        if cmd != "X":
+            self._best_effort_stop()
+        req = line.decode().strip()
+        if seen:
+            raise RobotError(f"serial-rover: no valid reply from {self.port} to {req!r} after "
+                             f"{self.retries + 1} tries; got: {'; '.join(seen[-3:])}")
+        raise RobotTimeout(f"serial-rover: {self.port} did not answer {req!r} within "
+                           f"{self.timeout_s + extra_s:.2f} s ({self.retries + 1} tries); robot stopped")
+
+    def _best_effort_stop(self) -> None:
+        try:
+            self.seq = self.seq % MAX_SEQ + 1
+            self.ser.write(encode("X", self.seq))
+        except Exception as e:  # the port may be gone; stopping must not mask the first error
+            log.warning("serial-rover: stop after failure could not be sent: %s", e)
+
+    # -- RobotDriver -------------------------------------------------------------------------------
+    def _state(self, reply: tuple[str, list[str]]) -> RobotState:
+        cmd, args = reply
+        if cmd != "S":
+            raise RobotError(f"serial-rover: expected a sensor reply S, got {cmd} {args}")
+        try:
+            self._last = parse_state(args)
+        except ProtocolError as e:
+            raise RobotError(f"serial-rover: {e}") from None
+        return self._last
+
+    def read(self) -> RobotState:
+        return self._state(self.request("Q"))
+
+    def command(self, target: np.ndarray, **kwargs: Any) -> None:
+        t = np.asarray(target, dtype=np.float64)
+        if t.shape != (2,) or not np.isfinite(t).all() or np.any(np.abs(t) > 400):
+            raise RobotError(f"serial-rover: refusing track command {t} (need 2 finite PWM values in +-400)")
+        ms = int(round(1000 * float(kwargs["duration_s"]))) if "duration_s" in kwargs else self.step_ms
+        self.request("M", int(round(t[0])), int(round(t[1])), ms, extra_s=ms / 1000.0)
+
+    def stop(self) -> None:
+        if self.ser is None:
+            return
+        try:
+            self.request("X")
+        except RobotError as e:
+            log.warning("serial-rover: stop not confirmed: %s", e)
+
+    def reset(self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None,
+              seed: int | None = None) -> RobotState:
+        """Simulators jump to ``positions`` (x, y, heading) with noise seed ``seed``; a real robot
+        cannot, so it is stopped and must be placed at the start mark by hand."""
+        self.connect()
+        if positions is not None and "reset" in self.caps:
+            p = np.asarray(positions, float)
+            return self._state(self.request("R", float(p[0]), float(p[1]), float(p[2]), int(seed or 0)))
+        self.stop()
+        if positions is not None:
+            log.warning("serial-rover: %s cannot place itself; put it at %s by hand", self.port, positions)
+        return self.read()

@@ -1,0 +1,107 @@
+"""The serial line protocol over a pty fake: checksums, garbled lines, timeouts, env equality."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from teachbot.envs.arena import make_arena
+from teachbot.robots.base import RobotError, RobotTimeout
+from teachbot.robots.fake_rover import FakeRover
+from teachbot.robots.serial_rover import ProtocolError, SerialRover, checksum, decode, encode
+from teachbot.robots.sim_rover import SimRover
+
+
+def test_line_format_and_checksum():
+    # 'H' ^ ' ' ^ '1' = 0x48 ^ 0x20 ^ 0x31 = 0x59
+    assert checksum("H 1") == "59"
+    assert encode("H", 1) == b"H 1*59\n"
+    assert decode(b"M 7 200 -200 250*" + checksum("M 7 200 -200 250").encode() + b"\n") == ("M", "7", ["200", "-200", "250"])
+    assert decode(encode("R", 3, 0.1, 1.5707963267948966))[2] == ["0.1", "1.5707963267948966"]  # floats exact
+    for bad in (b"H 1*58\n", b"H 1\n", b"H*2A", b"\xff\xfe*00"):
+        with pytest.raises(ProtocolError):
+            decode(bad)
+
+
+@pytest.fixture
+def fake():
+    with FakeRover(SimRover()) as f:
+        yield f
+
+
+def test_env_over_pty_equals_in_process_env(fake):
+    local, remote = make_arena(), make_arena(robot=f"serial:{fake.port}")
+    a, _ = local.reset(seed=11)
+    b, _ = remote.reset(seed=11)
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        act = int(rng.integers(4))
+        ra, rb = local.step(act), remote.step(act)
+        np.testing.assert_array_equal(ra[0], rb[0])
+        assert ra[1] == rb[1] and ra[4]["collision"] == rb[4]["collision"]
+        np.testing.assert_array_equal(ra[4]["pose"], rb[4]["pose"])
+    remote.close()
+
+
+def test_faulty_sensor_env_over_pty_equals_in_process(fake):
+    kw = {"faulty_sensor": "front", "faulty_motor": "right", "start": "bottom-right"}
+    local, remote = make_arena(**kw), make_arena(robot=f"serial:{fake.port}", **kw)
+    np.testing.assert_array_equal(local.reset(seed=2)[0], remote.reset(seed=2)[0])
+    for act in [0, 0, 2, 3, 1, 0, 0, 0, 2, 2]:
+        np.testing.assert_array_equal(local.step(act)[0], remote.step(act)[0])
+
+
+def test_garbled_reply_is_survived_and_the_drive_not_repeated(fake):
+    local, remote = make_arena(), make_arena(robot=f"serial:{fake.port}")
+    local.reset(seed=4)
+    remote.reset(seed=4)
+    fake.garble(1)  # the reply to the next request (the drive) arrives with a flipped byte
+    ra, rb = local.step(0), remote.step(0)
+    assert remote.unwrapped.robot.garbled == 1
+    np.testing.assert_array_equal(ra[0], rb[0])  # re-sent with the same seq: replayed, not driven twice
+    np.testing.assert_array_equal(ra[4]["pose"], rb[4]["pose"])
+    assert sum(r.startswith("M ") for r in fake.received) == 2  # the request was received twice
+
+
+def test_garbled_request_gets_badline_and_is_resent(fake):
+    rover = SerialRover(fake.port, timeout_s=0.3)
+    rover.connect()
+    assert fake.handle(b"Q 5*00") == encode("E", "-", "badline")  # what the robot answers to garbage
+    rover.ser.write(b"garbage\n")  # a stray line on the wire: its badline reply must not confuse us
+    st = rover.read()
+    assert st.sensors["ultrasonic"].shape == (4,) and fake.bad_lines >= 1
+    rover.close()
+
+
+def test_timeout_raises_clear_error_sends_stop_and_does_not_hang(fake):
+    rover = SerialRover(fake.port, timeout_s=0.2, retries=1)
+    rover.connect()
+    fake.mute = True  # a dead Bluetooth link: requests arrive, nothing comes back
+    t0 = time.monotonic()
+    with pytest.raises(RobotTimeout, match=r"did not answer 'M .*within .*\(2 tries\); robot stopped"):
+        rover.command(np.array([200.0, 200.0]))
+    assert time.monotonic() - t0 < 2 * (0.2 + 0.25) + 0.5  # bounded: (timeout + drive) per try
+    time.sleep(0.2)
+    assert fake.received[-1].startswith("X ")  # the best-effort stop went out
+    fake.mute = False
+    assert rover.read().sensors["ultrasonic"].shape == (4,)  # and the link recovers
+    rover.close()
+
+
+def test_only_garbage_raises_robot_error(fake):
+    rover = SerialRover(fake.port, timeout_s=0.2, retries=2)
+    rover.connect()
+    fake.garble(10)
+    with pytest.raises(RobotError, match="no valid reply .* bad checksum"):
+        rover.read()
+    rover.close()
+
+
+def test_unopenable_port_and_non_rover():
+    with pytest.raises(RobotError, match="cannot open"):
+        SerialRover("/dev/does-not-exist").connect()
+    with pytest.raises(ValueError, match="moving_obstacle"):
+        make_arena(robot="serial:/dev/null", moving_obstacle=True)
