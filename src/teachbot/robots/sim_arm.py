@@ -42,7 +42,7 @@ class SimArm(RobotDriver):
 
     dynamics: a fixed perturbation of the nominal arm (default nominal).
     randomize: if given, a new perturbation is drawn from it at every ``reset(rng=...)``.
-    n_substeps: physics steps per command (timestep 5 ms -> 50 ms control period by default).
+    n_substeps: physics steps per command (timestep 10 ms -> 50 ms control period by default).
     appearance_randomization: re-draw colours/lighting at every ``reset(rng=...)``.
     """
 
@@ -103,12 +103,17 @@ class SimArm(RobotDriver):
         t = np.asarray(target, dtype=np.float64)
         if t.shape != (4,) or not np.isfinite(t).all():
             raise RobotError(f"sim-arm: refusing target {t}")
-        if self.dynamics.action_delay > 0:
-            self._pending.append(t)
-            t = self._pending.popleft()
-        self.data.ctrl[:] = t
-        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+        self.advance(t)
         mujoco.mj_kinematics(self.model, self.data)  # so site_xpos matches the integrated qpos
+
+    def advance(self, target: np.ndarray) -> None:
+        """Unchecked command for batched envs that already validated ``target``: apply the action
+        delay, set the servo targets, step ``n_substeps`` (site positions are not refreshed)."""
+        if self.dynamics.action_delay > 0:
+            self._pending.append(np.array(target, dtype=np.float64))
+            target = self._pending.popleft()
+        self.data.ctrl[:] = target
+        mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
 
     def stop(self) -> None:
         """Hold the present angles (servos keep torque on, as a Dynamixel in position mode)."""

@@ -111,7 +111,8 @@ def ik(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles reaching tool positions p (N, 3) or (3,): returns (q (N, 4) or (4,), ok (N,) or ()).
 
-    ok is False where no solution inside the joint ranges keeps joints 3/4 above ``min_height``;
+    ok is False where p is below ``min_height`` [m] or no solution inside the joint ranges keeps
+    joints 3 and 4 above it (the table);
     q is then NaN. Among feasible solutions the one nearest to ``q_ref`` (default zeros) wins.
     """
     single = np.asarray(p).ndim == 1
@@ -120,7 +121,7 @@ def ik(
     comps = _candidates(p2, n_pitch)
     ref = np.broadcast_to(np.zeros(4) if q_ref is None else np.asarray(q_ref, dtype=np.float64), (n, 4))
     with np.errstate(invalid="ignore"):
-        ok = (comps[4] >= min_height) & (comps[5] >= min_height)
+        ok = (comps[4] >= min_height) & (comps[5] >= min_height) & (p2[:, 2, None, None, None] >= min_height)
         cost = np.zeros(comps[0].shape)
         for j in range(4):
             qj = comps[j]

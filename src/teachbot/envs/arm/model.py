@@ -11,16 +11,21 @@ Frames (metres, base frame at the centre of the base plate on the table, z up, x
 With all joints at 0 the upper arm points up and forearm + gripper point forward. A positive
 pitch angle tilts the link forward/down (right-hand rule about +y), as on the real arm.
 
-XM430-W350 servos are MuJoCo ``position`` actuators (kp = 50, force clamped to +-4.1 N m) with
-joint frictionloss 0.1, armature 0.1 and viscous damping (not given in the issue; 3.0 N m s/rad
-gives damping ratio ~0.65: a 0.1 rad step settles in ~0.15 s with ~5% overshoot, like a
-Dynamixel's default position PID). Primitive geoms only. The forearm and gripper collide with the
+XM430-W350 servos are MuJoCo ``position`` actuators: torque = kp (target - q) - kv qdot with
+kp = 50 N m/rad, clamped to +-4.1 N m (stall torque); kv = 2.1 N m s/rad (the servo's D gain, not
+given in the issue) makes a 0.1 rad step settle in ~0.15 s with ~5% overshoot. The joints carry
+frictionloss 0.1, armature 0.1 and viscous damping 0.85 N m s/rad = stall torque / no-load speed
+(4.1 N m / 4.8 rad/s, the motor's back-EMF), so a saturated servo tops out at the XM430's 46 rpm.
+Primitive geoms only. The forearm and gripper collide with the
 floor; nothing collides with itself (self-collision of this 4-link arm is rare in its joint ranges
 and contact detection would cost time every substep).
 
-Physics: ``timestep`` 5 ms with the ``implicitfast`` integrator (damping integrated implicitly,
-so a 5 ms step is stable and accurate for this stiff servo); the env advances 10 substeps per
-command, i.e. a 50 ms control period (20 Hz).
+Physics: ``timestep`` 10 ms with the ``implicitfast`` integrator (damping integrated implicitly;
+omega*dt = 0.22 for this servo, so the step is stable), 5 substeps per command: a 50 ms control
+period (20 Hz). Measured against a 1 ms-step reference over 200 random env commands: one 50 ms
+command moves the tool to within 0.8 mm (mean 0.26 mm) of the reference (5 ms steps: 0.33 mm, at
+twice the cost) -- small against the 4 cm goal radius, and a batched env step costs only five
+MuJoCo steps. (``arm-reach-real`` can use finer steps: discretisation is part of its reality gap.)
 """
 
 from __future__ import annotations
@@ -50,9 +55,10 @@ KP = 50.0
 FORCE_LIMIT = 4.1
 FRICTIONLOSS = 0.1
 ARMATURE = 0.1
-DAMPING = 3.0
-TIMESTEP = 0.005
-N_SUBSTEPS = 10
+DAMPING = 0.85  # N m s/rad: back-EMF, stall torque / no-load speed = 4.1 / 4.8
+KV = 2.1  # N m s/rad: the servo's derivative gain (inside the 4.1 N m clamp)
+TIMESTEP = 0.01
+N_SUBSTEPS = 5
 # Physical joint stops sit slightly outside the commanded ranges: the safety layer never commands
 # beyond JOINT_LOW/HIGH, and the stops only catch overshoot.
 STOP_MARGIN = 0.05
@@ -65,6 +71,7 @@ class ArmModelSpec:
     timestep: float = TIMESTEP
     kp: float = KP
     damping: float = DAMPING
+    kv: float = KV
     floor_collision: bool = True
     offscreen_size: int = 640
 
@@ -98,7 +105,7 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
   <default>
     <joint damping="{spec.damping}" frictionloss="{FRICTIONLOSS}" armature="{ARMATURE}"/>
     <geom contype="0" conaffinity="0" rgba="0.85 0.85 0.88 1"/>
-    <position kp="{spec.kp}" forcerange="-{FORCE_LIMIT} {FORCE_LIMIT}"/>
+    <position kp="{spec.kp}" kv="{spec.kv}" forcerange="-{FORCE_LIMIT} {FORCE_LIMIT}"/>
   </default>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.55 0.45 0.33" rgb2="0.5 0.4 0.3" width="256" height="256"/>

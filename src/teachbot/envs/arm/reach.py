@@ -13,7 +13,7 @@
   above the joint-1 axis) are re-drawn. ``reset(options={"goal": xyz})`` sets a goal, and one out
   of the workspace raises :class:`WorkspaceError`; ``options={"start": q}`` sets the start angles.
 
-Control: 50 ms per step (10 x 5 ms MuJoCo substeps in one ``mj_step`` call), 50 steps per episode.
+Control: 50 ms per step (5 x 10 ms MuJoCo substeps in one ``mj_step`` call), 50 steps per episode.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from gymnasium import spaces
 
 from teachbot.envs.arm.dynamics import REAL_RANGES, DynamicsRanges
 from teachbot.envs.arm.kinematics import reachable
-from teachbot.envs.arm.model import FORCE_LIMIT, HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS
+from teachbot.envs.arm.model import FORCE_LIMIT, HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS, ArmModelSpec
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
@@ -41,9 +41,9 @@ THETA_MAX = np.pi / 3
 # (MuJoCo clamps it), so in sim the lockdown trips only on a broken (e.g. non-finite) reading;
 # on hardware drivers it is the over-current lockdown.
 EFFORT_LIMIT = FORCE_LIMIT + 0.1
-WORKSPACE_N_PITCH = (
-    60  # coarse IK grid for the goal check: a found solution is exact, so no false "reachable"
-)
+# coarse IK grid for the goal check: a found solution is exact, so there is no false "reachable"
+WORKSPACE_N_PITCH = 60
+REAL_TIMESTEP, REAL_N_SUBSTEPS = 0.002, 25  # the "real" arm's physics: 2 ms x 25 = the same 50 ms
 
 
 class WorkspaceError(ValueError):
@@ -236,13 +236,25 @@ def make_arm_reach(
 )
 def make_arm_reach_real(real_seed: int = 0, **kwargs: Any) -> ArmReachEnv:
     """arm-reach on the stand-in for hardware: dynamics drawn once from REAL_RANGES with ``real_seed``
-    (masses +-20%, damping, servo gain, friction), observation noise and a one-step action delay."""
+    (masses +-20%, damping, servo gain, friction), observation noise, a one-step action delay and
+    2 ms physics steps (same 50 ms control period)."""
     if "robot" in kwargs or "dynamics_randomization" in kwargs:
         raise ValueError("arm-reach-real builds its own perturbed robot")
-    dyn = REAL_RANGES.sample(np.random.default_rng(real_seed))
-    robot = SimArm(
-        dynamics=dyn,
-        n_substeps=kwargs.get("n_substeps", N_SUBSTEPS),
-        appearance_randomization=kwargs.get("domain_randomization", False),
-    )
+    if kwargs.pop("n_substeps", REAL_N_SUBSTEPS) != REAL_N_SUBSTEPS:
+        raise ValueError(
+            f"arm-reach-real steps its physics at {REAL_TIMESTEP * 1e3:.0f} ms x {REAL_N_SUBSTEPS}"
+        )
+    robot = real_arm(real_seed, appearance_randomization=kwargs.get("domain_randomization", False))
     return make_arm_reach(robot=robot, **kwargs)
+
+
+def real_arm(real_seed: int = 0, appearance_randomization: bool = False) -> SimArm:
+    """The "real" arm: REAL_RANGES drawn with ``real_seed``, one-step delay, noise, and finer physics
+    (2 ms steps instead of the sim's 10 ms, so time discretisation is part of the reality gap)."""
+    dyn = REAL_RANGES.sample(np.random.default_rng(real_seed))
+    return SimArm(
+        dynamics=dyn,
+        n_substeps=REAL_N_SUBSTEPS,
+        spec=ArmModelSpec(timestep=REAL_TIMESTEP),
+        appearance_randomization=appearance_randomization,
+    )
