@@ -1,0 +1,258 @@
+"""``pets``: model-based RL with a probabilistic ensemble and CEM model-predictive control.
+
+Seed 000 §2.5 (Fig. 7): (1) interact with the environment, (2) learn the transition model with an
+ensemble of probabilistic networks (:mod:`.ensemble`), (3) plan with model predictive control,
+(4) optimise the plan with the cross-entropy method (:mod:`.cem`) over particles propagated
+through the ensemble (:mod:`.propagation`). The agent replans at every step and executes only the
+first action of the plan (receding horizon); the next plan is warm-started from the previous one
+shifted by one step.
+
+Loop (with :class:`teachbot.train.Trainer`): the trainer's ``learning_starts`` steps are uniform
+random actions (``random_warmup = True``), then after every ``train_every_episodes`` episodes the
+model is retrained on the whole replay buffer in :meth:`PETSAgent.on_episode_end`
+(``wants_updates = False``: no per-step gradient updates), alternating with planned rollouts.
+
+State and cost. For goal-conditioned (Fetch-style dict) observations the model's state is
+``[observation, achieved_goal]``, so the predicted achieved goal (the arm's tool position) is the
+last ``G`` entries of the predicted state, and the default per-step cost is its Euclidean distance
+to ``desired_goal`` (plus ``action_cost * ||a||^2``). For plain Box observations the model also
+predicts the reward and the cost is its negation. Any other cost plugs in with
+:meth:`PETSAgent.set_cost_fn` (``cost_fn(states[..., S], actions[..., A]) -> cost[...]``; the
+perception issue's latent distance to a goal embedding goes there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from teachbot.agents.base import Agent
+from teachbot.agents.pets.cem import CEM, PlanResult, RandomShooting
+from teachbot.agents.pets.ensemble import FoldedModel, ProbabilisticEnsemble, fit_ensemble
+from teachbot.agents.pets.propagation import CostFn, ParticleEvaluator, goal_distance_cost
+from teachbot.config import check, field
+from teachbot.registry import register
+
+
+@dataclass(frozen=True)
+class PETSConfig:
+    """Defaults are the PETS paper's reacher settings (Chua et al. 2018, App. A)."""
+
+    ensemble_size: int = field(5, "members of the probabilistic ensemble")
+    hidden: int = field(200, "units per hidden layer (swish)")
+    layers: int = field(4, "hidden layers")
+    num_elites: int = field(5, "members with the lowest hold-out MSE that the planner uses")
+    lr: float = field(1e-3, "Adam learning rate of the model")
+    model_batch_size: int = field(32, "minibatch per member when training the model")
+    max_epochs: int = field(100, "max epochs per retraining (early stopping usually ends sooner)")
+    patience: int = field(5, "epochs without >1% hold-out improvement before stopping")
+    holdout_ratio: float = field(0.1, "fraction of transitions held out for early stopping / elites")
+    max_train_steps: int = field(4000, "cap on gradient steps per retraining (0: no cap)")
+    train_every_episodes: int = field(1, "retrain the model every N episodes")
+    optimizer: Literal["cem", "random"] = field("cem", "action-sequence optimiser: CEM or random shooting")
+    propagation: Literal["ts_inf", "ts1", "expectation"] = field("ts_inf", "particle propagation scheme")
+    particles: int = field(20, "particles per candidate (multiple of num_elites)")
+    horizon: int = field(25, "planning horizon H (steps)")
+    population: int = field(400, "candidate action sequences per CEM iteration")
+    elites: int = field(40, "J: elites kept per CEM iteration")
+    iterations: int = field(5, "m: CEM iterations per action")
+    alpha: float = field(0.9, "CEM smoothing weight of the new elite statistics (seed 000's alpha)")
+    action_cost: float = field(0.0, "weight of ||a||^2 in the default goal-distance cost")
+    warm_start: bool = field(True, "initialise CEM with the previous plan shifted by one step")
+    threads: int = field(0, "torch threads (0: leave torch's setting)")
+
+    def __post_init__(self) -> None:
+        for name in ("ensemble_size", "hidden", "layers", "num_elites", "model_batch_size", "max_epochs",
+                     "patience", "train_every_episodes", "particles", "horizon", "population", "elites",
+                     "iterations"):
+            check(getattr(self, name) >= 1, name, getattr(self, name), "must be >= 1")
+        check(self.num_elites <= self.ensemble_size, "num_elites", self.num_elites, "must be <= ensemble_size")
+        check(self.propagation == "expectation" or self.particles % self.num_elites == 0, "particles",
+              self.particles, f"must be a multiple of num_elites={self.num_elites}")
+        check(self.elites <= self.population, "elites", self.elites, "must be <= population")
+        check(0 < self.alpha <= 1, "alpha", self.alpha, "must be in (0, 1]")
+        check(0 <= self.holdout_ratio < 1, "holdout_ratio", self.holdout_ratio, "must be in [0, 1)")
+        check(self.lr > 0, "lr", self.lr, "must be > 0")
+        check(self.max_train_steps >= 0, "max_train_steps", self.max_train_steps, "must be >= 0")
+        check(self.action_cost >= 0, "action_cost", self.action_cost, "must be >= 0")
+        check(self.threads >= 0, "threads", self.threads, "must be >= 0")
+
+
+def _is_goal_space(space: gym.Space) -> bool:
+    return isinstance(space, gym.spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces)
+
+
+@register("agent", "pets", description="PETS: probabilistic ensemble + CEM model-predictive control (seed 000 §2.5)")
+class PETSAgent(Agent):
+    config_cls = PETSConfig
+    wants_updates: ClassVar[bool] = False
+    random_warmup: ClassVar[bool] = True
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: PETSConfig | None = None,
+                 seed: int = 0):
+        config = config or PETSConfig()
+        super().__init__(observation_space, action_space, config, seed)
+        if not isinstance(action_space, gym.spaces.Box):
+            raise TypeError(f"pets needs a continuous Box action space, got {action_space}")
+        if config.threads:
+            torch.set_num_threads(config.threads)
+        self.goal_conditioned = _is_goal_space(observation_space)
+        if self.goal_conditioned:
+            sp = observation_space.spaces  # type: ignore[attr-defined]
+            self.goal_dim = int(np.prod(sp["achieved_goal"].shape))
+            self.state_dim = int(np.prod(sp["observation"].shape)) + self.goal_dim
+        elif isinstance(observation_space, gym.spaces.Box):
+            self.goal_dim = 0
+            self.state_dim = int(np.prod(observation_space.shape))
+        else:
+            raise TypeError(f"pets needs a Box or Fetch-style dict observation space, got {observation_space}")
+        self.action_dim = int(np.prod(action_space.shape))
+        self.predicts_reward = not self.goal_conditioned
+        self.low = torch.as_tensor(action_space.low, dtype=torch.float32).reshape(-1)
+        self.high = torch.as_tensor(action_space.high, dtype=torch.float32).reshape(-1)
+        self.gen = torch.Generator().manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        c = config
+        self.model = ProbabilisticEnsemble(self.state_dim + self.action_dim, self.state_dim + int(self.predicts_reward),
+                                           c.ensemble_size, c.hidden, c.layers, c.num_elites, generator=self.gen)
+        self.optim = torch.optim.Adam(self.model.parameters(), lr=c.lr)
+        self.trained = False
+        self.episodes_seen = 0
+        self.prev_plan: torch.Tensor | None = None
+        self.last_plan: PlanResult | None = None
+        self._folded: FoldedModel | None = None
+        self._cost_fn: CostFn | None = None
+
+    # -- hooks -------------------------------------------------------------------------------------
+    def set_cost_fn(self, cost_fn: CostFn | None) -> None:
+        """Replace the default cost: ``cost_fn(states (..., S), actions (..., A)) -> (...)``, lower is better.
+
+        ``states`` are model states (``[observation, achieved_goal]`` for dict observations). Pass
+        None to go back to the default (goal distance, or the predicted reward).
+        """
+        self._cost_fn = cost_fn
+
+    def state_of(self, obs: Any) -> np.ndarray:
+        """The model state of one observation, or of a batch (leading axis) of them."""
+        if self.goal_conditioned:
+            o, g = np.asarray(obs["observation"]), np.asarray(obs["achieved_goal"])
+            lead = o.shape[:-1] if o.ndim > 1 else ()
+            return np.concatenate([o.reshape(*lead, -1), g.reshape(*lead, -1)], -1).astype(np.float32)
+        return np.asarray(obs, np.float32)
+
+    def _cost(self, obs: Any) -> CostFn | None:
+        if self._cost_fn is not None:
+            return self._cost_fn
+        if self.goal_conditioned:
+            goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1))
+            return goal_distance_cost(goal, slice(self.state_dim - self.goal_dim, self.state_dim), self.config.action_cost)
+        return None
+
+    # -- acting ------------------------------------------------------------------------------------
+    def _random_action(self) -> np.ndarray:
+        sp = self.action_space
+        return self.rng.uniform(sp.low, sp.high).astype(sp.dtype)  # type: ignore[attr-defined]
+
+    def _optimizer(self) -> CEM | RandomShooting:
+        c = self.config
+        if c.optimizer == "random":
+            return RandomShooting(self.low, self.high, c.horizon, c.population, generator=self.gen)
+        return CEM(self.low, self.high, c.horizon, c.population, c.elites, c.iterations, c.alpha, generator=self.gen)
+
+    def evaluator(self, obs: Any) -> ParticleEvaluator:
+        """The cost of action sequences from ``obs`` under the current model (for planners and tests)."""
+        if self._folded is None:
+            self._folded = self.model.folded()
+        c = self.config
+        cost = self._cost(obs)
+        return ParticleEvaluator(self._folded, self.state_dim, c.particles, c.propagation, cost,
+                                 self.state_dim if cost is None else None, self.gen)
+
+    @torch.no_grad()
+    def plan(self, obs: Any) -> PlanResult:
+        """One MPC step: optimise an H-step action sequence from ``obs`` (warm-started)."""
+        s0 = torch.as_tensor(self.state_of(obs).reshape(-1))
+        ev = self.evaluator(obs)
+        init = None
+        if self.config.warm_start and self.prev_plan is not None:
+            mid = ((self.low + self.high) / 2)[None]
+            init = torch.cat([self.prev_plan[1:], mid], 0)
+        res = self._optimizer().plan(lambda acts: ev(s0, acts), init)
+        self.prev_plan = res.mean
+        self.last_plan = res
+        return res
+
+    def act(self, obs: Any, explore: bool) -> np.ndarray:
+        # CEM is stochastic already; ``explore`` changes nothing once the model is trained
+        if not self.trained:
+            return self._random_action()
+        a = self.plan(obs).actions[0].numpy()
+        return a.reshape(self.action_space.shape).astype(self.action_space.dtype)  # type: ignore[union-attr]
+
+    def reset_plan(self) -> None:
+        """Forget the warm start (call at an episode start when driving the agent by hand)."""
+        self.prev_plan = None
+
+    # -- learning ----------------------------------------------------------------------------------
+    def dataset(self, buffer: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        """(inputs [s, a], targets [s' - s (, r)]) of every transition in the replay buffer."""
+        n = len(buffer)
+        idx = np.arange(n)
+        b = buffer.gather(idx)
+        s, s2 = self.state_of(b.obs), self.state_of(b.next_obs)
+        a = np.asarray(b.action, np.float32).reshape(n, -1)
+        x = np.concatenate([s, a], -1)
+        y = s2 - s
+        if self.predicts_reward:
+            y = np.concatenate([y, np.asarray(b.reward, np.float32)[:, None]], -1)
+        return torch.as_tensor(x), torch.as_tensor(y)
+
+    def train_model(self, inputs: torch.Tensor, targets: torch.Tensor) -> dict[str, float]:
+        c = self.config
+        stats = fit_ensemble(self.model, inputs, targets, generator=self.gen, optimizer=self.optim,
+                             max_epochs=c.max_epochs, batch_size=c.model_batch_size, holdout_ratio=c.holdout_ratio,
+                             patience=c.patience, max_steps=c.max_train_steps or None)
+        self._folded = self.model.folded()
+        self.trained = True
+        return stats
+
+    def on_episode_end(self, buffer: Any) -> dict[str, float]:
+        self.episodes_seen += 1
+        self.prev_plan = None
+        if self.episodes_seen % self.config.train_every_episodes or len(buffer) < 2:
+            return {}
+        return self.train_model(*self.dataset(buffer))
+
+    # -- persistence -------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "model": dict(self.model.state_dict()),
+            "optim": self.optim.state_dict(),
+            "gen": self.gen.get_state(),
+            "rng": self.rng.bit_generator.state,
+            "trained": self.trained,
+            "episodes_seen": self.episodes_seen,
+            "prev_plan": self.prev_plan.clone() if self.prev_plan is not None else torch.empty(0),
+            "config": dataclasses.asdict(self.config),
+            "dims": [self.state_dim, self.action_dim, int(self.predicts_reward)],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        dims = [self.state_dim, self.action_dim, int(self.predicts_reward)]
+        if list(state["dims"]) != dims:
+            raise ValueError(f"pets checkpoint has (state, action, reward) dims {state['dims']}, env has {dims}")
+        self.model.load_state_dict(state["model"])
+        self.optim.load_state_dict(state["optim"])
+        self.gen.set_state(state["gen"])
+        self.rng.bit_generator.state = state["rng"]
+        self.trained = bool(state["trained"])
+        self.episodes_seen = int(state["episodes_seen"])
+        p = state["prev_plan"]
+        self.prev_plan = p.clone() if p.numel() else None
+        self._folded = self.model.folded()
+

@@ -1,0 +1,244 @@
+"""The transition model: an ensemble of probabilistic networks (seed 000 §2.5, "Ensemble neural
+network"; PETS, Chua et al. 2018, §4.1).
+
+Each of the E members is a swish MLP (default 4 hidden layers of 200) that outputs a diagonal
+Gaussian ``N(mu, exp(logvar))`` over the normalised *change* of the state (plus the reward when the
+agent has no cost function). All members live in one set of batched weight tensors ``(E, in, out)``
+and are evaluated with a single ``torch.baddbmm`` per layer, so there is no Python loop over
+members anywhere.
+
+Training (:func:`fit_ensemble`) follows PETS:
+
+* loss per member = Gaussian NLL ``mean((mu - y)^2 exp(-logvar) + logvar)`` on its own bootstrap
+  resample of the data, plus ``0.01 (sum max_logvar - sum min_logvar)`` and per-layer weight decay
+  (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4 for the 5 weight matrices, as PETS' reacher model);
+* the log-variance is softly bounded by learned ``max_logvar``/``min_logvar`` (PETS eq. in App. A.1):
+  ``lv = max - softplus(max - lv); lv = min + softplus(lv - min)``;
+* inputs and outputs are normalised with the training set's mean/std;
+* a hold-out split gives each member's validation MSE; training stops early when no member has
+  improved by more than 1 % for ``patience`` epochs, and each member keeps its best weights;
+* the ``num_elites`` members with the lowest hold-out MSE are the elites the planner uses.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+
+#: PETS' per-layer weight decay for its 4x200 model (input layer, 3 hidden, output layer)
+PETS_WEIGHT_DECAY = (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4)
+
+
+class FoldedModel(NamedTuple):
+    """A no-grad snapshot of the elite members for planning, normalisation folded into the weights.
+
+    weights[l]: (E', in_l, out_l), biases[l]: (E', 1, out_l). The first layer takes *raw* inputs
+    (``W' = W / std_in``); the last layer emits raw ``mean`` in its first ``out`` columns and the
+    normalised log-variance in the rest, which :meth:`ProbabilisticEnsemble.bound_logvar` bounds
+    and ``logvar_shift`` (``2 log std_out``) converts to raw units.
+    """
+
+    weights: list[Tensor]
+    biases: list[Tensor]
+    max_logvar: Tensor
+    min_logvar: Tensor
+    logvar_shift: Tensor
+
+    @property
+    def members(self) -> int:
+        return int(self.weights[0].shape[0])
+
+    def flops_per_input(self) -> int:
+        """Multiply-add FLOPs (2 per MAC) of one member on one input row."""
+        return int(sum(2 * w.shape[1] * w.shape[2] for w in self.weights))
+
+
+def _swish(x: Tensor) -> Tensor:
+    return F.silu(x, inplace=True)
+
+
+def bound_logvar(lv: Tensor, max_lv: Tensor, min_lv: Tensor) -> Tensor:
+    """PETS' soft bounds: smooth, differentiable clamps into ``(min_lv, max_lv)``."""
+    lv = max_lv - F.softplus(max_lv - lv)
+    return min_lv + F.softplus(lv - min_lv)
+
+
+class ProbabilisticEnsemble(nn.Module):
+    """E probabilistic MLPs ``(E, B, in) -> mean, logvar (E, B, out)`` in batched weight tensors."""
+
+    def __init__(self, in_dim: int, out_dim: int, members: int = 5, hidden: int = 200, layers: int = 4,
+                 num_elites: int | None = None, generator: torch.Generator | None = None):
+        super().__init__()
+        if members < 1 or layers < 1 or hidden < 1:
+            raise ValueError(f"members={members}, layers={layers}, hidden={hidden}: must all be >= 1")
+        self.in_dim, self.out_dim, self.members = in_dim, out_dim, members
+        self.num_elites = members if num_elites is None else num_elites
+        if not 1 <= self.num_elites <= members:
+            raise ValueError(f"num_elites={num_elites}: must be in [1, members={members}]")
+        sizes = [in_dim] + [hidden] * layers + [2 * out_dim]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            # truncated-normal init with std 1/(2 sqrt(fan_in)), as PETS
+            w = torch.empty(members, fan_in, fan_out)
+            nn.init.trunc_normal_(w, std=1.0 / (2.0 * math.sqrt(fan_in)), a=-2.0 / (2.0 * math.sqrt(fan_in)),
+                                  b=2.0 / (2.0 * math.sqrt(fan_in)), generator=generator)
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.zeros(members, 1, fan_out)))
+        self.max_logvar = nn.Parameter(torch.full((out_dim,), 0.5))
+        self.min_logvar = nn.Parameter(torch.full((out_dim,), -10.0))
+        self.register_buffer("in_mean", torch.zeros(in_dim))
+        self.register_buffer("in_std", torch.ones(in_dim))
+        self.register_buffer("out_mean", torch.zeros(out_dim))
+        self.register_buffer("out_std", torch.ones(out_dim))
+        self.register_buffer("elites", torch.arange(self.num_elites))
+
+    # -- normalisation ---------------------------------------------------------------------------
+    def fit_normaliser(self, inputs: Tensor, targets: Tensor) -> None:
+        """Set input/output mean and std from data (std floored at 1e-6 for constant columns)."""
+        self.in_mean.copy_(inputs.mean(0))
+        self.in_std.copy_(inputs.std(0, unbiased=False).clamp_min(1e-6))
+        self.out_mean.copy_(targets.mean(0))
+        self.out_std.copy_(targets.std(0, unbiased=False).clamp_min(1e-6))
+
+    # -- forward -----------------------------------------------------------------------------------
+    def forward_normed(self, xn: Tensor) -> tuple[Tensor, Tensor]:
+        """Normalised inputs (E, B, in) -> normalised (mean, bounded logvar), each (E, B, out)."""
+        h = xn
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = F.silu(h)
+        mean, lv = h.split(self.out_dim, dim=-1)
+        return mean, bound_logvar(lv, self.max_logvar, self.min_logvar)
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Raw inputs (E, B, in) -> raw (mean, logvar) of the target, each (E, B, out)."""
+        mean_n, lv_n = self.forward_normed((x - self.in_mean) / self.in_std)
+        return mean_n * self.out_std + self.out_mean, lv_n + 2.0 * torch.log(self.out_std)
+
+    def loss(self, xn: Tensor, yn: Tensor, weight_decay: tuple[float, ...] = PETS_WEIGHT_DECAY) -> Tensor:
+        """PETS loss on normalised (E, B, in) inputs and (E, B, out) targets, summed over members."""
+        mean, lv = self.forward_normed(xn)
+        nll = ((mean - yn) ** 2 * torch.exp(-lv) + lv).mean(dim=(1, 2)).sum()
+        reg = 0.01 * (self.max_logvar.sum() - self.min_logvar.sum())
+        decay = sum(wd * 0.5 * (w**2).sum() for wd, w in zip(_decays(weight_decay, len(self.weights)), self.weights))
+        return nll + reg + decay
+
+    @torch.no_grad()
+    def folded(self, elites_only: bool = True) -> FoldedModel:
+        """The planning snapshot: elite members, normalisation folded into first/last layer."""
+        idx = self.elites if elites_only else torch.arange(self.members)
+        ws = [w.detach()[idx].clone() for w in self.weights]
+        bs = [b.detach()[idx].clone() for b in self.biases]
+        # first layer on raw x: ((x - m) / s) W + b = x (W / s) + (b - (m / s) W)
+        w0 = ws[0] / self.in_std[None, :, None]
+        bs[0] = bs[0] - (self.in_mean / self.in_std)[None, None, :] @ ws[0]
+        ws[0] = w0
+        # last layer: mean columns to raw units (the logvar columns stay normalised: bounded first)
+        o = self.out_dim
+        ws[-1][..., :o] *= self.out_std
+        bs[-1][..., :o] = bs[-1][..., :o] * self.out_std + self.out_mean
+        return FoldedModel([w.contiguous() for w in ws], [b.contiguous() for b in bs],
+                           self.max_logvar.detach().clone(), self.min_logvar.detach().clone(),
+                           2.0 * torch.log(self.out_std).clone())
+
+
+def _decays(wd: tuple[float, ...], n: int) -> tuple[float, ...]:
+    """PETS' decays for a 5-matrix net; other depths reuse the last value (or zeros if none given)."""
+    if not wd:
+        return (0.0,) * n
+    return tuple(wd[i] if i < len(wd) else wd[-1] for i in range(n))
+
+
+def folded_forward(model: FoldedModel, x: Tensor) -> tuple[Tensor, Tensor]:
+    """Raw inputs (E', B, in) -> raw (mean, logvar), each (E', B, out): the planner's hot path."""
+    h = x
+    last = len(model.weights) - 1
+    for i in range(last + 1):
+        # bmm + in-place bias add measured faster than baddbmm (which first copies the broadcast
+        # bias into the output) on these CPUs; the activation is in place too
+        h = torch.bmm(h, model.weights[i]).add_(model.biases[i])
+        if i < last:
+            h = _swish(h)
+    o = model.max_logvar.shape[0]
+    mean, lv = h[..., :o], h[..., o:]
+    return mean, bound_logvar(lv, model.max_logvar, model.min_logvar) + model.logvar_shift
+
+
+def fit_ensemble(model: ProbabilisticEnsemble, inputs: Tensor, targets: Tensor, *, generator: torch.Generator,
+                 optimizer: torch.optim.Optimizer, max_epochs: int = 100, batch_size: int = 32,
+                 holdout_ratio: float = 0.1, max_holdout: int = 5000, patience: int = 5,
+                 bootstrap: bool = True, max_steps: int | None = None) -> dict[str, float]:
+    """Train ``model`` on (N, in) inputs / (N, out) targets (raw units), PETS style (module docstring).
+
+    Returns ``{"model_loss", "model_holdout_mse", "model_epochs", "model_steps"}``; the holdout MSE is
+    the elites' mean, in normalised output units (1.0 = no better than predicting the mean).
+    """
+    n = inputs.shape[0]
+    if n < 2:
+        raise ValueError(f"need at least 2 transitions to train the model, got {n}")
+    E = model.members
+    perm = torch.randperm(n, generator=generator)
+    n_hold = min(int(n * holdout_ratio), max_holdout) if n >= 10 else 0
+    hold, train = perm[:n_hold], perm[n_hold:]
+    model.fit_normaliser(inputs[train], targets[train])
+    xn = (inputs - model.in_mean) / model.in_std
+    yn = (targets - model.out_mean) / model.out_std
+    nt = train.shape[0]
+    # bootstrap: each member draws nt indices with replacement (PETS); else each sees the whole set
+    boot = train[torch.randint(nt, (E, nt), generator=generator)] if bootstrap else train.expand(E, nt)
+    best = torch.full((E,), float("inf"))
+    best_state = [p.detach().clone() for p in _member_params(model)]
+    epochs_since, steps, epoch, last_loss = 0, 0, 0, float("nan")
+    for epoch in range(1, max_epochs + 1):
+        order = torch.argsort(torch.rand(E, nt, generator=generator), dim=1)
+        idx_all = torch.gather(boot, 1, order)
+        losses = []
+        for s in range(0, nt, batch_size):
+            idx = idx_all[:, s:s + batch_size]  # (E, b)
+            loss = model.loss(xn[idx], yn[idx])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            losses.append(float(loss.detach()))
+            steps += 1
+            if max_steps is not None and steps >= max_steps:
+                break
+        last_loss = sum(losses) / max(len(losses), 1) / E
+        mse = _member_mse(model, xn[hold] if n_hold else xn[train], yn[hold] if n_hold else yn[train])
+        improved = mse < 0.99 * best  # > 1 % relative improvement (inf at the start)
+        if bool(improved.any()):
+            epochs_since = 0
+            with torch.no_grad():
+                for p, keep in zip(_member_params(model), best_state):
+                    keep[improved] = p.detach()[improved]
+            best = torch.where(improved, mse, best)
+        else:
+            epochs_since += 1
+        if epochs_since >= patience or (max_steps is not None and steps >= max_steps):
+            break
+    with torch.no_grad():  # every member ends with its best weights (early stopping per member)
+        for p, keep in zip(_member_params(model), best_state):
+            p.copy_(keep)
+        mse = _member_mse(model, xn[hold] if n_hold else xn[train], yn[hold] if n_hold else yn[train])
+        model.elites.copy_(torch.argsort(mse)[: model.num_elites])
+    return {"model_loss": last_loss, "model_holdout_mse": float(mse[model.elites].mean()),
+            "model_epochs": float(epoch), "model_steps": float(steps)}
+
+
+def _member_params(model: ProbabilisticEnsemble) -> list[Tensor]:
+    """The parameters with a leading member axis (weights and biases)."""
+    return [*model.weights, *model.biases]
+
+
+@torch.no_grad()
+def _member_mse(model: ProbabilisticEnsemble, xn: Tensor, yn: Tensor) -> Tensor:
+    """Per-member MSE of the predicted mean (normalised units) on a common set: (E,)."""
+    mean, _ = model.forward_normed(xn.expand(model.members, *xn.shape))
+    return ((mean - yn) ** 2).mean(dim=(1, 2))
