@@ -25,12 +25,19 @@ class LatentGoal:
     ``reward(y)`` is the vectorised latent reward for embeddings (..., E).
     """
 
-    def __init__(self, model: EmbeddingNet, goal_image: np.ndarray):
+    def __init__(self, model: EmbeddingNet, goal_image: np.ndarray | None):
         self.model = model.eval()
         self.size = model.cfg.image_size
         self.dim = model.cfg.embedding_dim
+        self.goal = np.zeros(self.dim, np.float32)
+        if goal_image is not None:
+            self.set_goal(goal_image)
+
+    def set_goal(self, goal_image: np.ndarray) -> np.ndarray:
+        """Embed ``goal_image`` ((H, W, 3) uint8, any size) as the new goal; returns y_e(x_goal)."""
         self.goal_image = resize_frame(np.asarray(goal_image, np.uint8), self.size)
         self.goal = self.encode(self.goal_image)
+        return self.goal
 
     @classmethod
     def from_files(cls, model_path: str | Path, goal_image: str | Path) -> LatentGoal:
