@@ -1,0 +1,237 @@
+"""``arm-reach-image``: the sim arm reaching the pose shown in a goal image (seed 000 §2.3-2.5, Fig. 10).
+
+The whole system of seed 000: the env loads a trained embedding model (``teachbot perception
+train``), turns every camera frame x_t into a state y_e(x_t), and rewards the latent distance to the
+goal image, r = -||y_e(x_t) - y_e(x_goal)||^2 (§2.4). Observation (Fetch-style dict, so PETS's
+goal-distance cost and DDPG+HER work unchanged):
+
+* ``observation`` = 4 joint angles + 4 joint velocities (the "joints' angles" of the state, §2.5);
+* ``achieved_goal`` = y_e(x_t), the embedding of the newest frame (E values);
+* ``desired_goal`` = y_e(x_goal), the embedding of the goal image.
+
+``compute_reward(achieved, desired)`` = -||achieved - desired||^2, vectorised (HER relabels with
+it). ``info["distance"]`` is the *true* tool-to-goal distance [m] when the goal's tool position is
+known (``goal_xyz``, or ``goal.json`` next to the goal image as written by ``make-demos``), and
+``info["is_success"]`` is that distance <= ``distance_threshold``; both NaN otherwise. Reward and
+the agent never see the true position: it is for reporting only.
+
+Frames come from the sim arm's offscreen renderer (the perception camera of
+:mod:`teachbot.perception.demos`, goal marker hidden) or, with ``camera=SPEC``, from the
+buffer-less :mod:`teachbot.robots.camera` (a USB index, file or URL): the first frame grabbed
+after each move. Actions, safety and dynamics are arm-reach's (joint offsets of ``action_scale``
+rad, joint ranges, max change per command, effort lockdown).
+
+With no ``model``, an *untrained* embedding (seeded, 32x32) stands in, so the env builds with
+default arguments (contract tests, smoke runs); the reward is then meaningless and a warning says so.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from teachbot.envs.arm.model import JOINT_HIGH, JOINT_LOW
+from teachbot.envs.arm.reach import EFFORT_LIMIT, FIXED_GOAL, arm_safety, goal_distance
+from teachbot.envs.base import RobotTaskEnv, Task
+from teachbot.registry import register
+from teachbot.robots.base import RobotDriver, RobotState
+
+
+def _goal_xyz_beside(goal_image: str | None) -> np.ndarray | None:
+    """The goal tool position from ``goal.json`` beside the image (``make-demos`` writes it)."""
+    if not goal_image:
+        return None
+    p = Path(goal_image).with_suffix(".json")
+    if not p.is_file():
+        return None
+    return np.asarray(json.loads(p.read_text())["goal_xyz"], float)
+
+
+class ArmImageTask(Task):
+    """Reward = latent distance of the newest frame to the goal image; robot-independent."""
+
+    def __init__(
+        self,
+        latent: Any,
+        frame_fn: Any,
+        goal_xyz: np.ndarray | None,
+        goal_frame_fn: Any,
+        action_scale: float = 0.1,
+        distance_threshold: float = 0.04,
+        start_mode: str = "random",
+        bound: float = 1.0,
+    ):
+        if start_mode not in ("random", "home"):
+            raise ValueError(f"start_mode={start_mode!r}: must be 'random' or 'home'")
+        self.latent, self.frame_fn, self.goal_frame_fn = latent, frame_fn, goal_frame_fn
+        self.goal_xyz = goal_xyz
+        self.action_scale, self.distance_threshold, self.start_mode = (
+            float(action_scale),
+            float(distance_threshold),
+            start_mode,
+        )
+        e = int(latent.dim)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        jl, jh = (JOINT_LOW - 0.5).astype(np.float32), (JOINT_HIGH + 0.5).astype(np.float32)
+        vmax = np.full(4, 100.0, np.float32)
+        b = np.float32(bound)
+        self.observation_space = spaces.Dict(
+            {
+                "observation": spaces.Box(
+                    np.concatenate([jl, -vmax]), np.concatenate([jh, vmax]), dtype=np.float32
+                ),
+                "achieved_goal": spaces.Box(-b, b, (e,), np.float32),
+                "desired_goal": spaces.Box(-b, b, (e,), np.float32),
+            }
+        )
+        self.bound = float(bound)
+        self.goal: np.ndarray | None = (
+            None  # y_e(x_goal), made at the first reset (rendering is slow to start)
+        )
+
+    def reset(
+        self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None
+    ) -> RobotState:
+        from teachbot.envs.arm.model import HOME
+        from teachbot.perception.demos import random_start
+
+        if self.goal is None:
+            self.latent.set_goal(self.goal_frame_fn())
+            self.goal = self._clip(self.latent.goal)
+        options = options or {}
+        start = options.get("start", random_start(rng) if self.start_mode == "random" else HOME)
+        return robot.reset(np.asarray(start, float), rng=rng)
+
+    def target(self, action: np.ndarray, state: RobotState) -> np.ndarray:
+        return state.positions + self.action_scale * np.asarray(action, dtype=np.float64)
+
+    def _clip(self, y: np.ndarray) -> np.ndarray:
+        return np.clip(y, -self.bound, self.bound).astype(
+            np.float32
+        )  # normalised embeddings lie inside already
+
+    def observe(self, state: RobotState) -> dict[str, np.ndarray]:
+        frame = state.frame if state.frame is not None else self.frame_fn()
+        assert self.goal is not None
+        return {
+            "observation": np.concatenate([state.positions, state.velocities]).astype(np.float32),
+            "achieved_goal": self._clip(self.latent.encode(frame)),
+            "desired_goal": self.goal.copy(),
+        }
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info: Any = None) -> np.ndarray:
+        """r = -||y_e(x) - y_e(x_goal)||^2 (seed 000 §2.4), vectorised over leading dims."""
+        d = np.asarray(achieved, np.float64) - np.asarray(desired, np.float64)
+        return -np.sum(d * d, axis=-1).astype(np.float32)
+
+    def reward(self, state: RobotState, obs: Any) -> tuple[float, bool, dict[str, Any]]:
+        r = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        info: dict[str, Any] = {
+            "latent_distance": float(np.sqrt(-r)),
+            "distance": float("nan"),
+            "is_success": float("nan"),
+        }
+        if self.goal_xyz is not None and "tool" in state.sensors:
+            d = float(goal_distance(state.sensors["tool"], self.goal_xyz))
+            info.update(distance=d, is_success=float(d <= self.distance_threshold))
+        return r, False, info
+
+
+class ArmImageEnv(RobotTaskEnv):
+    def compute_reward(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
+    ) -> np.ndarray:
+        return self.task.compute_reward(achieved_goal, desired_goal, info)  # type: ignore[attr-defined]
+
+    def close(self) -> None:
+        cam = getattr(self, "camera", None)
+        try:
+            super().close()
+        finally:
+            if cam is not None:
+                cam.close()
+
+
+@register(
+    "env",
+    "arm-reach-image",
+    description="sim arm reaching the pose of a goal image; state = embedding + joints, reward = latent distance",
+)
+def make_arm_reach_image(
+    model: str | None = None,
+    goal_image: str | None = None,
+    goal_xyz: Any = None,
+    start_mode: str = "random",
+    max_episode_steps: int = 50,
+    action_scale: float = 0.1,
+    distance_threshold: float = 0.04,
+    camera: str | None = None,
+    effort_limit: float | None = EFFORT_LIMIT,
+    torch_threads: int = 1,
+    robot: RobotDriver | None = None,
+) -> ArmImageEnv:
+    """``model``: a ``teachbot perception train`` model file; ``goal_image``: the goal (png/jpg, or a
+    video whose last frame is the goal); ``goal_xyz``: the goal's true tool position for reporting
+    (default: ``goal.json`` beside the image; with neither image nor xyz, the arm's FIXED_GOAL pose
+    rendered). ``camera``: read frames from this camera instead of the sim renderer.
+    ``torch_threads``: torch CPU threads for the encoder (0: leave torch's setting): one thread avoids
+    oversubscribing a shared CPU for this one-image forward pass."""
+    import torch
+
+    from teachbot.perception.demos import ArmCamera, goal_configuration
+    from teachbot.perception.model import EmbeddingConfig, build_model, load_model
+    from teachbot.perception.reward import LatentGoal
+    from teachbot.perception.video import read_image
+    from teachbot.robots.sim_arm import SimArm
+
+    if torch_threads:
+        torch.set_num_threads(int(torch_threads))
+    if model is None:
+        warnings.warn(
+            "arm-reach-image without model=: an untrained embedding stands in (smoke tests only)",
+            stacklevel=2,
+        )
+        net = build_model(EmbeddingConfig(image_size=32), seed=0)
+    else:
+        net = load_model(model)
+    robot = robot or SimArm()
+    size = net.cfg.image_size
+    render = ArmCamera(robot, size) if hasattr(robot, "render") else None
+    cam = None
+    if camera:
+        from teachbot.robots.camera import open_camera
+
+        cam = open_camera(camera)
+        assert cam is not None
+        cam.start()
+        frame_fn = lambda: cam.read_next(timeout=2.0)[0]  # noqa: E731 - the first frame after the move
+    elif render is not None:
+        frame_fn = render
+    else:
+        raise ValueError("arm-reach-image needs a robot that renders, or camera=SPEC")
+    gxyz = np.asarray(goal_xyz, float) if goal_xyz is not None else _goal_xyz_beside(goal_image)
+    if goal_image is not None:
+        img = read_image(goal_image, size)
+        goal_frame_fn = lambda: img  # noqa: E731
+    else:
+        gxyz = np.asarray(FIXED_GOAL, float) if gxyz is None else gxyz
+        gq = goal_configuration(gxyz)
+
+        def goal_frame_fn() -> np.ndarray:  # render the goal pose, then leave the arm where it was
+            assert render is not None, "no goal_image and a robot that cannot render"
+            robot.reset(gq)
+            return render()
+
+    latent = LatentGoal(net, None)
+    bound = 1.0 if net.cfg.normalize else 1e3
+    task = ArmImageTask(
+        latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound
+    )
+    env = ArmImageEnv(robot, task, arm_safety(action_scale, effort_limit), max_episode_steps)
+    env.camera = cam  # type: ignore[attr-defined]
+    return env
