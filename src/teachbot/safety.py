@@ -122,10 +122,11 @@ class SafetyLayer:
         hi = np.minimum(self.limits.high, c + self.limits.max_delta)
         lo = np.minimum(lo, self.limits.high)  # present state outside limits: move back towards them
         hi = np.maximum(hi, self.limits.low)
-        safe = np.clip(t, lo, hi)
-        safe = np.clip(safe, self.limits.low, self.limits.high)
+        # ufuncs instead of np.clip / np.allclose (same results: this runs on every env step)
+        safe = np.minimum(np.maximum(t, lo), hi)
+        safe = np.minimum(np.maximum(safe, self.limits.low), self.limits.high)
         self.commands += 1
-        if not np.allclose(safe, t):
+        if (np.abs(safe - t) > 1e-8 + 1e-5 * np.abs(t)).any():  # == not np.allclose(safe, t)
             self.clipped += 1
         return safe
 
