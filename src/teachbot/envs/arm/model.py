@@ -101,7 +101,8 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
 <mujoco model="open_manipulator_x">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{spec.timestep}" integrator="implicitfast" gravity="0 0 -9.81"/>
-  <visual><global offwidth="{s}" offheight="{s}"/><quality shadowsize="1024"/></visual>
+  <visual><global offwidth="{s}" offheight="{s}"/><quality shadowsize="2048"/>
+    <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35"/></visual>
   <default>
     <joint damping="{spec.damping}" frictionloss="{FRICTIONLOSS}" armature="{ARMATURE}"/>
     <geom contype="0" conaffinity="0" rgba="0.85 0.85 0.88 1"/>
@@ -114,8 +115,8 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
   <worldbody>
     <light name="key" pos="0.3 -0.4 1.0" dir="-0.3 0.4 -1" diffuse="0.8 0.8 0.8" specular="0.2 0.2 0.2"/>
     <geom name="floor" type="plane" size="0.6 0.6 0.01" material="board" {floor_col}/>
-    <camera name="workspace" pos="0.75 -0.75 0.55" xyaxes="0.707 0.707 0 -0.32 0.32 0.89" fovy="45"/>
-    <camera name="top" pos="0 0 1.0" xyaxes="1 0 0 0 1 0" fovy="60"/>
+    <camera name="workspace" pos="0.55 -0.5 0.42" xyaxes="0.700 0.714 0 -0.277 0.271 0.922" fovy="45"/>
+    <camera name="top" pos="0 0 0.9" xyaxes="1 0 0 0 1 0" fovy="45"/>
     <body name="base" pos="0 0 0">
       <geom name="base_plate" type="box" pos="0 0 0.0085" size="0.05 0.05 0.0085" rgba="0.2 0.2 0.22 1"/>
       <geom name="base_servo" type="box" pos="0.012 0 0.0255" size="0.0185 0.0145 0.009" rgba="0.15 0.15 0.15 1"/>
