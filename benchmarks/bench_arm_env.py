@@ -7,7 +7,9 @@ Contenders, interleaved round by round so a shared machine's load hits them alik
 * ``arm_single``: ``make_env("arm-reach")`` (safety layer, dict obs, sparse reward, resets);
 * ``arm_vec_<n>``: ``ArmReachVec(n)``, total env steps/s over n envs (next-step autoreset).
 
-The medians over rounds are compared; targets (issue 3): arm single >= 5x Fetch, batched >= 20x.
+The medians over rounds are compared (wall clock; CPU time of this process is recorded too, as
+it is less disturbed by other jobs on a shared machine); targets (issue 3): arm single >= 5x
+Fetch, batched >= 20x (the targets are judged on wall clock).
 Writes ``benchmarks/results/arm_env.json`` (``--smoke``: a few seconds, writes under runs/).
 
     python benchmarks/bench_arm_env.py            # full (~2-4 min on a shared 2-core machine)
@@ -39,22 +41,24 @@ def _fetch():
     return gym.make("FetchReach-v4")
 
 
-def time_single(env: Any, actions: np.ndarray, seed: int) -> float:
+def time_single(env: Any, actions: np.ndarray, seed: int) -> tuple[float, float]:
+    """(wall-clock, CPU-time) env steps per second."""
     env.reset(seed=seed)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions:
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
-    return len(actions) / (time.perf_counter() - t0)
+    return len(actions) / (time.perf_counter() - t0), len(actions) / (time.process_time() - c0)
 
 
-def time_vec(vec: Any, actions: np.ndarray, seed: int) -> float:
+def time_vec(vec: Any, actions: np.ndarray, seed: int) -> tuple[float, float]:
     vec.reset(seed=seed)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions:
         vec.step(a)
-    return actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
+    n = actions.shape[0] * actions.shape[1]
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,24 +93,24 @@ def main(argv: list[str] | None = None) -> int:
     for n, v in vecs.items():
         time_vec(v, vec_actions[n][:2], 0)
 
-    rounds: dict[str, list[float]] = {
-        "fetch_single": [],
-        "arm_single": [],
-        **{f"arm_vec_{n}": [] for n in args.batch},
-    }
+    names = ["fetch_single", "arm_single", *(f"arm_vec_{n}" for n in args.batch)]
+    rounds: dict[str, list[float]] = {k: [] for k in names}
+    cpu_rounds: dict[str, list[float]] = {k: [] for k in names}
     for r in range(args.rounds):
-        rounds["fetch_single"].append(time_single(fetch, fetch_actions, r))
-        rounds["arm_single"].append(time_single(arm, arm_actions, r))
-        for n, v in vecs.items():
-            rounds[f"arm_vec_{n}"].append(time_vec(v, vec_actions[n], r))
+        timed = [time_single(fetch, fetch_actions, r), time_single(arm, arm_actions, r)]
+        timed += [time_vec(v, vec_actions[n], r) for n, v in vecs.items()]
+        for k, (wall, cpu) in zip(names, timed):
+            rounds[k].append(wall)
+            cpu_rounds[k].append(cpu)
         print(
             f"round {r + 1}/{args.rounds}: " + ", ".join(f"{k} {v[-1]:,.0f}/s" for k, v in rounds.items()),
             flush=True,
         )
 
     med = {k: statistics.median(v) for k, v in rounds.items()}
-    fetch_rate = med["fetch_single"]
-    ratios = {k: v / fetch_rate for k, v in med.items() if k != "fetch_single"}
+    cpu_med = {k: statistics.median(v) for k, v in cpu_rounds.items()}
+    ratios = {k: v / med["fetch_single"] for k, v in med.items() if k != "fetch_single"}
+    cpu_ratios = {k: v / cpu_med["fetch_single"] for k, v in cpu_med.items() if k != "fetch_single"}
     best_vec = max((k for k in ratios if k.startswith("arm_vec")), key=lambda k: ratios[k])
     result = {
         "benchmark": "arm-reach random-action env steps/s vs FetchReach-v4 (side by side, interleaved rounds)",
@@ -132,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
         "steps_per_s_median": med,
         "steps_per_s_rounds": rounds,
         "speedup_vs_fetch": ratios,
+        "cpu_time_steps_per_s_median": cpu_med,
+        "cpu_time_steps_per_s_rounds": cpu_rounds,
+        "cpu_time_speedup_vs_fetch": cpu_ratios,
         "targets": {
             "single_5x": {"value": ratios["arm_single"], "met": ratios["arm_single"] >= 5.0},
             "batched_20x": {"value": ratios[best_vec], "env": best_vec, "met": ratios[best_vec] >= 20.0},

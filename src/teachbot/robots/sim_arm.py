@@ -88,14 +88,19 @@ class SimArm(RobotDriver):
     def read(self) -> RobotState:
         if not self.connected:
             raise RobotError("sim-arm: read() before connect()")
-        d, dyn = self.data, self.dynamics
-        q, v = d.qpos.copy(), d.qvel.copy()
+        d = self.data
+        q, v = self.noisy(d.qpos.copy(), d.qvel.copy())
+        sensors = {"tool": d.site_xpos[self._tool].copy(), "goal": d.mocap_pos[0].copy()}
+        return RobotState(q, v, d.actuator_force.copy(), sensors)
+
+    def noisy(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint readings with this arm's observation noise added (in place; from the seeded stream)."""
+        dyn = self.dynamics
         if dyn.obs_noise_pos > 0:
             q += self._noise_rng.normal(0.0, dyn.obs_noise_pos, 4)
         if dyn.obs_noise_vel > 0:
             v += self._noise_rng.normal(0.0, dyn.obs_noise_vel, 4)
-        sensors = {"tool": d.site_xpos[self._tool].copy(), "goal": d.mocap_pos[0].copy()}
-        return RobotState(q, v, d.actuator_force.copy(), sensors)
+        return q, v
 
     def command(self, target: np.ndarray, **kwargs: Any) -> None:
         if not self.connected:
@@ -107,13 +112,17 @@ class SimArm(RobotDriver):
         mujoco.mj_kinematics(self.model, self.data)  # so site_xpos matches the integrated qpos
 
     def advance(self, target: np.ndarray) -> None:
-        """Unchecked command for batched envs that already validated ``target``: apply the action
-        delay, set the servo targets, step ``n_substeps`` (site positions are not refreshed)."""
-        if self.dynamics.action_delay > 0:
-            self._pending.append(np.array(target, dtype=np.float64))
-            target = self._pending.popleft()
-        self.data.ctrl[:] = target
+        """Unchecked command for callers that already validated ``target``: apply the action delay,
+        set the servo targets, step ``n_substeps`` (site positions are not refreshed)."""
+        self.data.ctrl[:] = self.delayed(target)
         mujoco.mj_step(self.model, self.data, nstep=self.n_substeps)
+
+    def delayed(self, target: np.ndarray) -> np.ndarray:
+        """The target that takes effect now: ``target`` itself, or the one ``action_delay`` commands ago."""
+        if self.dynamics.action_delay == 0:
+            return target
+        self._pending.append(np.array(target, dtype=np.float64))
+        return self._pending.popleft()
 
     def stop(self) -> None:
         """Hold the present angles (servos keep torque on, as a Dynamixel in position mode)."""

@@ -26,6 +26,8 @@ period (20 Hz). Measured against a 1 ms-step reference over 200 random env comma
 command moves the tool to within 0.8 mm (mean 0.26 mm) of the reference (5 ms steps: 0.33 mm, at
 twice the cost) -- small against the 4 cm goal radius, and a batched env step costs only five
 MuJoCo steps. (``arm-reach-real`` can use finer steps: discretisation is part of its reality gap.)
+The constraint solver's warm start is disabled, so a step depends only on (qpos, qvel, ctrl):
+``mujoco.rollout`` of many envs is then bit-identical to stepping each MjData (costs nothing here).
 """
 
 from __future__ import annotations
@@ -100,7 +102,9 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
     return f"""
 <mujoco model="open_manipulator_x">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{spec.timestep}" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <option timestep="{spec.timestep}" integrator="implicitfast" gravity="0 0 -9.81">
+    <flag warmstart="disable"/>
+  </option>
   <visual><global offwidth="{s}" offheight="{s}"/><quality shadowsize="2048"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35"/></visual>
   <default>
@@ -158,6 +162,12 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
     <position name="servo3" joint="joint3"/>
     <position name="servo4" joint="joint4"/>
   </actuator>
+  <sensor>
+    <actuatorfrc name="effort1" actuator="servo1"/>
+    <actuatorfrc name="effort2" actuator="servo2"/>
+    <actuatorfrc name="effort3" actuator="servo3"/>
+    <actuatorfrc name="effort4" actuator="servo4"/>
+  </sensor>
 </mujoco>
 """
 

@@ -2,20 +2,25 @@
 
 Same semantics as N copies of ``make_env("arm-reach", ...)`` seeded ``seed, seed + 1, ...`` (the
 ``SyncVectorEnv`` convention) with next-step autoreset: the step after an episode ends resets that
-env and ignores its action (reward 0, not terminated/truncated). The hot path is batched numpy
-(action validation, the safety filter on (N, 4) limits, rewards, FK of the tool) around one tight
-loop of ``mujoco.mj_step(model_i, data_i, nstep)`` calls, one per env; resets reuse the single
-env's task and driver code, so goals and randomised dynamics are drawn exactly as there.
+env and ignores its action (reward 0, not terminated/truncated). The hot path has no Python loop
+over envs: batched numpy (action validation, the safety filter on (N, 4) limits, rewards, FK of
+the tool) around one ``mujoco.rollout`` call that steps all N states ``n_substeps`` in C on one
+cache-hot MjData. The model's solver warm start is off, so this is bit-identical to stepping each
+env's own MjData (tested). Resets reuse the single env's task and driver code, so goals and
+randomised dynamics are drawn exactly as there; delayed and noisy arms use their drivers' seeded
+delay queues and noise streams. The drivers' MjData hold only the reset states (no rendering).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from mujoco import rollout
 
 from teachbot.envs.arm.dynamics import DynamicsRanges
 from teachbot.envs.arm.kinematics import fk
@@ -82,11 +87,27 @@ class ArmReachVec(VectorEnv):
         self.t = np.zeros(n, dtype=np.int64)
         self._autoreset = np.zeros(n, dtype=bool)
         self._reset_called = False
+        # rollout buffers: one shared model unless dynamics differ per env
+        m0 = self.robots[0].model
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        nstate = mujoco.mj_stateSize(m0, self._spec)
+        assert nstate == 1 + 4 + 4, f"unexpected state layout ({nstate}); expected time, qpos, qvel"
+        self._models: Any = m0 if (ranges is None and real_seed is None) else [r.model for r in self.robots]
+        self._rdata = mujoco.MjData(m0)
+        self._nsub = self.robots[0].n_substeps
+        self._state = np.zeros((n, nstate))
+        self._out = np.zeros((n, self._nsub, nstate))
+        self._sens = np.zeros((n, self._nsub, m0.nsensordata))
+        self._delayed = [
+            i for i, r in enumerate(self.robots) if r.dynamics.action_delay > 0 or ranges is not None
+        ]
 
     # --- helpers --------------------------------------------------------------------------------
     def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
-        state = self.tasks[i].reset(self.robots[i], self._rngs[i], options)
-        self.q[i] = self.robots[i].data.qpos
+        robot = self.robots[i]
+        state = self.tasks[i].reset(robot, self._rngs[i], options)
+        mujoco.mj_getState(robot.model, robot.data, self._state[i], self._spec)
+        self.q[i] = robot.data.qpos
         self.q_obs[i], self.v_obs[i], self.effort[i] = state.positions, state.velocities, state.efforts
         self.goals[i] = self.tasks[i].goal
         self.t[i] = 0
@@ -135,19 +156,33 @@ class ArmReachVec(VectorEnv):
         a = validate_action(actions, self.action_space).astype(np.float64)
         safe = self.safety.filter(self.q_obs + self.action_scale * a, self.q_obs)
         resetting = self._autoreset.copy()
-        for i, robot in enumerate(self.robots):
-            if resetting[i]:
-                self._reset_one(i, None)
-                continue
-            robot.advance(safe[i])
-            d = robot.data
-            self.q[i] = d.qpos
-            self.effort[i] = d.actuator_force
-            if self._noisy:
-                st = robot.read()
-                self.q_obs[i], self.v_obs[i] = st.positions, st.velocities
-            else:
-                self.q_obs[i], self.v_obs[i] = d.qpos, d.qvel
+        ctrl = safe
+        if self._delayed:
+            ctrl = safe.copy()
+            for i in self._delayed:
+                if not resetting[i]:
+                    ctrl[i] = self.robots[i].delayed(safe[i])
+        rollout.rollout(
+            self._models,
+            self._rdata,
+            self._state,
+            ctrl[:, None, :],
+            nstep=self._nsub,
+            state=self._out,
+            sensordata=self._sens,
+        )
+        self._state[:] = self._out[:, -1]
+        self.q[:] = self._state[:, 1:5]
+        self.effort[:] = self._sens[:, -1]
+        if self._noisy:
+            for i, robot in enumerate(self.robots):
+                if not resetting[i]:
+                    self.q_obs[i], self.v_obs[i] = robot.noisy(self.q[i].copy(), self._state[i, 5:9].copy())
+        else:
+            self.q_obs[:] = self.q
+            self.v_obs[:] = self._state[:, 5:9]
+        for j in np.flatnonzero(resetting):  # next-step autoreset: overwrite what was simulated
+            self._reset_one(int(j), None)
         self.t[~resetting] += 1
         obs = self._obs()
         dist = goal_distance(fk(self.q), self.goals)  # float64, as the single env's MuJoCo tool site
@@ -156,8 +191,6 @@ class ArmReachVec(VectorEnv):
         terminated = np.zeros(self.num_envs, dtype=bool)
         if self.effort_limit is not None:
             bad = (~np.isfinite(self.effort) | (np.abs(self.effort) > self.effort_limit)).any(axis=1)
-            for j in np.flatnonzero(bad & ~resetting):
-                self.robots[int(j)].stop()
             terminated = bad & ~resetting
         truncated = (self.t >= self.max_episode_steps) & ~terminated & ~resetting
         reward[resetting] = 0.0
