@@ -30,3 +30,14 @@ def point_server():
     with ServerThread(create_app(arm)) as srv:
         yield Served(arm, srv, None)
     arm.shutdown()
+
+
+@pytest.fixture
+def arm_server():
+    """The fake server over the MuJoCo arm with the perturbed "real" dynamics (arm-reach-real's)."""
+    from teachbot.robots.fake_arm_server import make_fake_arm
+
+    arm = make_fake_arm(real=True)
+    with ServerThread(create_app(arm)) as srv:
+        yield Served(arm, srv, None)
+    arm.shutdown()

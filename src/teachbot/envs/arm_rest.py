@@ -101,6 +101,7 @@ class ArmRestEnv(ArmReachEnv):
         self.place_objects = place_objects
         self.rest, self.arm_task = robot, task  # typed handles (self.robot / self.task are the base types)
         self.watchdog = Watchdog(robot, watchdog_s) if watchdog_s else None
+        self._trips_seen = 0
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -126,10 +127,10 @@ class ArmRestEnv(ArmReachEnv):
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        trips = self.watchdog.trips if self.watchdog else 0
         obs, r, term, trunc, info = self._guarded(lambda: super(ArmRestEnv, self).step(action))
-        if self.watchdog and self.watchdog.trips > trips:
-            info["watchdog_stop"] = True
+        if self.watchdog and self.watchdog.trips > self._trips_seen:
+            info["watchdog_stop"] = True  # the watchdog stopped the arm since the last step
+            self._trips_seen = self.watchdog.trips
         if term or trunc:
             if self.watchdog:
                 self.watchdog.armed = False

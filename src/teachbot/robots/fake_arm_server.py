@@ -396,26 +396,36 @@ def check_bind(host: str, token: str | None) -> None:
 
 def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> FakeArm:
     """A FakeArm over the MuJoCo arm driver (``real``: the perturbed "real" dynamics of arm-reach-real)."""
+    from teachbot.envs.arm.model import HOME
     from teachbot.envs.arm_rest import sim_arm_backend
 
     backend, low, high, dt = sim_arm_backend(real)
+    kw.setdefault("home", HOME)
     return FakeArm(backend, low, high, dt=dt, realtime=realtime, **kw)
+
+
+def bind_socket(host: str = "127.0.0.1", port: int = 0) -> Any:
+    """A listening-ready TCP socket on (host, port); ``port=0`` picks a free port."""
+    import socket
+
+    fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(fam, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    # Accepted sockets inherit this; without it Nagle + delayed ACK add ~40 ms to every
+    # keep-alive reply (uvicorn writes headers and body separately).
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    sock.bind((host, port))
+    sock.listen(128)  # connections queue from now on, even before uvicorn serves them
+    return sock
 
 
 class ServerThread:
     """uvicorn serving ``app`` on a thread (tests, notebooks); ``port=0`` picks a free port."""
 
     def __init__(self, app: Any, host: str = "127.0.0.1", port: int = 0):
-        import socket
-
         import uvicorn
 
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        # Accepted sockets inherit this; without it Nagle + delayed ACK add ~40 ms to every
-        # keep-alive reply (uvicorn writes headers and body separately).
-        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.sock.bind((host, port))
+        self.sock = bind_socket(host, port)
         self.host, self.port = host, self.sock.getsockname()[1]
         cfg = uvicorn.Config(app, log_level="warning", lifespan="off", timeout_graceful_shutdown=1)
         self.server = uvicorn.Server(cfg)

@@ -170,7 +170,8 @@ class RestArm(RobotDriver):
             raise BadReply(f"malformed JSON reply {r.text[:80]!r}") from None
         if not isinstance(data, dict):
             raise BadReply(f"reply is not a JSON object: {r.text[:80]!r}")
-        self.last_ok = time.monotonic()
+        if c is self.client:  # a stop answered is not the work the watchdog waits for
+            self.last_ok = time.monotonic()
         return data
 
     def _read_call(self, name: str) -> dict[str, Any]:

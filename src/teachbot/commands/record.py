@@ -1,0 +1,186 @@
+"""``teachbot record --robot URL --camera SRC --out DIR``: record demonstrations.
+
+At ``--hz`` the recorder reads the arm's joint angles, velocities and currents and the camera's
+newest frame (buffer-less, at most ``--max-age`` s old) and appends them to an episode folder of
+:mod:`teachbot.datasets` (flushed every step; frames as PNGs, the episode's video in
+``DIR/videos/`` at its end — the folder the perception pipeline reads)::
+
+    teachbot record --robot http://127.0.0.1:8765 --camera 0 --out runs/demos --episodes 5 --duration 20
+    teachbot perception train --videos runs/demos/videos --out runs/perception/model.pt
+
+``--camera`` is a device index, a video file (played in real time, looping, like a live camera), a
+stream URL or ``none``. The demonstrator moves the arm (by hand, a leader arm, the vendor's
+teach pendant); ``--drive ik`` instead drives it to random reachable goals with the analytic IK
+(scripted demonstrations, e.g. on the fake server). ``--wait`` asks for Enter before each episode.
+A robot or camera failure (or Ctrl-C) stops the arm, closes the episode with its status and
+reason (everything recorded so far stays on disk) and exits with code 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teachbot.commands.robot import robot_errors
+
+
+def open_source(spec: str) -> Any:
+    """``none`` -> None; a digit -> device; an existing file -> looping real-time file; else a URL."""
+    from teachbot.robots.camera import BufferlessCamera, VideoFileCamera
+
+    if spec.lower() == "none":
+        return None
+    if spec.isdigit():
+        return BufferlessCamera(int(spec))
+    if Path(spec).is_file():
+        return VideoFileCamera(spec, loop=True)
+    if "://" not in spec:
+        from teachbot.cli import UsageError
+
+        raise UsageError(
+            f"--camera {spec!r}: not a device index, an existing video file, a stream URL or 'none'"
+        )
+    return BufferlessCamera(spec, reconnect_s=0.5)
+
+
+class IKDriver:
+    """Scripted demonstrations: walk the joints towards ik(goal) by at most ``step`` rad per tick."""
+
+    def __init__(self, rng: np.random.Generator, step: float = 0.05):
+        from teachbot.envs.arm.reach import sample_goal
+
+        self.rng, self.step, self.sample_goal = rng, step, sample_goal
+        self.q_goal: np.ndarray | None = None
+        self.goal = np.zeros(3)
+
+    def new_goal(self, q: np.ndarray) -> None:
+        from teachbot.envs.arm.kinematics import ik
+
+        for _ in range(20):
+            self.goal = self.sample_goal("front", self.rng)
+            q_goal, ok = ik(self.goal, q_ref=q)
+            if ok:
+                self.q_goal = q_goal
+                return
+
+    def target(self, q: np.ndarray) -> np.ndarray:
+        if self.q_goal is None or np.max(np.abs(self.q_goal - q)) < 0.01:
+            self.new_goal(q)
+        assert self.q_goal is not None
+        return q + np.clip(self.q_goal - q, -self.step, self.step)
+
+
+def record(
+    arm: Any,
+    cam: Any,
+    out: str | Path,
+    episodes: int,
+    steps: int | None,
+    duration: float | None,
+    hz: float,
+    max_age: float,
+    drive: str = "none",
+    wait: bool = False,
+    seed: int = 0,
+    meta: dict[str, Any] | None = None,
+) -> list[Path]:
+    """Record ``episodes`` episodes of ``steps`` ticks (or ``duration`` s) each; returns their folders."""
+    from teachbot.datasets import DatasetWriter
+    from teachbot.safety import SafetyLayer, SafetyLimits
+
+    ds = DatasetWriter(out, {"hz": hz, **(meta or {})}, fps=hz, save_frames=cam is not None)
+    driver = IKDriver(np.random.default_rng(seed)) if drive == "ik" else None
+    safety = None
+    if driver is not None:  # scripted motion goes through the safety layer like any command
+        from teachbot.envs.arm.model import JOINT_HIGH, JOINT_LOW
+
+        safety = SafetyLayer(SafetyLimits(JOINT_LOW, JOINT_HIGH, np.full(4, 0.1)))
+    folders = []
+    period = 1.0 / hz
+    for ep in range(episodes):
+        if wait:
+            input(f"episode {ep}: get ready, then press Enter (Ctrl-C ends) ")
+        log = ds.episode({"episode": ep, "drive": drive})
+        folders.append(log.path)
+        with log:
+            try:
+                t_end = time.monotonic() + duration if duration else None
+                i, next_t = 0, time.monotonic()
+                while (steps is None or i < steps) and (t_end is None or time.monotonic() < t_end):
+                    extra: dict[str, Any] = {}
+                    if driver is not None and safety is not None:
+                        q = arm.read().positions
+                        tgt = safety.filter(driver.target(q), q)
+                        arm.command(tgt)
+                        extra = {"target": tgt, "goal": driver.goal}
+                    state = arm.read()
+                    frame, frame_t = cam.read_latest(max_age=max_age) if cam is not None else (None, None)
+                    log.add(state, frame, frame_t, **extra)
+                    i += 1
+                    next_t += period
+                    time.sleep(max(0.0, next_t - time.monotonic()))
+            except BaseException:
+                arm.stop()
+                raise
+    return folders
+
+
+@robot_errors
+def cmd_record(args: argparse.Namespace) -> int:
+    from teachbot.robots.rest_arm import RestArm
+
+    if args.steps is None and args.duration is None:
+        args.steps = 200
+    cam = open_source(args.camera)
+    arm = RestArm(args.robot, token=args.token)
+    if cam is not None:
+        cam.start()
+    try:
+        with arm:
+            folders = record(
+                arm,
+                cam,
+                args.out,
+                args.episodes,
+                args.steps,
+                args.duration,
+                args.hz,
+                args.max_age,
+                args.drive,
+                args.wait,
+                args.seed,
+                {"robot": args.robot, "camera": args.camera},
+            )
+    finally:
+        if cam is not None:
+            cam.close()
+    print(f"recorded {len(folders)} episode(s) into {args.out} (videos in {Path(args.out) / 'videos'})")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    s = sub.add_parser(
+        "record",
+        help="record demonstrations (camera frames + joint states) from a robot",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    s.add_argument("--robot", required=True, help="arm API base URL (e.g. teachbot robot serve-fake)")
+    s.add_argument("--token", help="bearer token of the arm API")
+    s.add_argument("--camera", required=True, help="device index, video file, stream URL, or 'none'")
+    s.add_argument("--out", required=True, help="dataset folder (episodes are appended)")
+    s.add_argument("--episodes", type=int, default=1)
+    s.add_argument("--steps", type=int, help="ticks per episode (default 200 unless --duration)")
+    s.add_argument("--duration", type=float, help="seconds per episode")
+    s.add_argument("--hz", type=float, default=10.0, help="recording rate")
+    s.add_argument("--max-age", type=float, default=0.5, help="oldest acceptable camera frame [s]")
+    s.add_argument(
+        "--drive", choices=("none", "ik"), default="none", help="'ik': scripted motion to random goals"
+    )
+    s.add_argument("--wait", action="store_true", help="press Enter before each episode")
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=cmd_record)
