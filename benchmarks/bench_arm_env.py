@@ -150,7 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     tmp.replace(out)
     print(
         json.dumps(
-            {"steps_per_s_median": med, "speedup_vs_fetch": ratios, "targets": result["targets"]}, indent=2
+            {
+                "steps_per_s_median": med,
+                "speedup_vs_fetch": ratios,
+                "cpu_time_speedup_vs_fetch": cpu_ratios,
+                "targets": result["targets"],
+            },
+            indent=2,
         )
     )
     print(f"wrote {out}")

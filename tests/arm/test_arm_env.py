@@ -112,13 +112,12 @@ def test_action_scaling_and_safety_filter():
     sent: list[np.ndarray] = []
     real = base.robot.command
     base.robot.command = lambda t, **kw: (sent.append(np.array(t)), real(t, **kw))[1]
-    obs, _ = env.reset(seed=0)
-    q = obs["observation"][:4].astype(np.float64)
+    env.reset(seed=0)
     env.step(np.array([1.0, -0.5, 0.0, 0.25], np.float32))
     np.testing.assert_allclose(sent[-1], HOME + [0.1, -0.05, 0.0, 0.025], atol=1e-6)
-    env.step(np.array([1e9, -1e9, 1e9, -1e9]))  # huge: clipped to the action box, then +-0.1 rad
-    q = base._state.positions  # noqa: F841 - read after the step; the command used the previous reading
-    assert np.all(np.abs(sent[-1] - sent[-2]) < 0.1 + 0.05)
+    q = base._state.positions.copy()  # the reading the next command is computed from
+    env.step(np.array([1e9, -1e9, 1e9, -1e9]))  # huge: clipped to the action box, i.e. +-0.1 rad
+    np.testing.assert_allclose(sent[-1], q + [0.1, -0.1, 0.1, -0.1], atol=1e-12)
     start = np.array([JOINT_HIGH[0] - 0.03, 0.0, 0.0, 0.0])
     env.reset(seed=0, options={"start": start})
     env.step(np.array([1.0, 0.0, 0.0, 0.0], np.float32))
@@ -132,9 +131,10 @@ def test_effort_lockdown_terminates_and_blocks_until_reset():
     assert term and info["lockdown"] and "over limit" in info["lockdown_reason"]
     with pytest.raises(SafetyError, match="locked down"):
         env.step(np.zeros(4, np.float32))
-    env.reset(seed=0)
-    env.step(np.zeros(4, np.float32) + 0.0) if False else None  # noqa: B018 - reset cleared it
+    env.reset(seed=0)  # a reset clears the lockdown: the next step runs (and trips again)
     assert not env.unwrapped.safety.lockdown
+    _, _, term, _, _ = env.step(np.zeros(4, np.float32))
+    assert term
 
 
 def test_seeded_determinism_and_seed_sensitivity():
