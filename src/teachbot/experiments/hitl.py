@@ -64,7 +64,11 @@ def run_robot(env: Any, agent: Any, steps: int, seed: int, learn: bool = True,
         if "obstacle" in info:
             obstacle.append(info["obstacle"].tolist())
     env.close()
-    return {"mins": mins, "losses": losses, "hits": hits, "actions": acts, "poses": poses, "outputs": outs,
+    weights = {}
+    if policy == "agent":  # §4.5: do the output rows of actions towards a faulty sensor shrink?
+        weights = {"out_row_norm": agent.net.fc2.weight.detach().norm(dim=1).tolist(),
+                   "in_col_norm": agent.net.fc1.weight.detach().norm(dim=0).tolist()}
+    return {**weights, "mins": mins, "losses": losses, "hits": hits, "actions": acts, "poses": poses, "outputs": outs,
             "obstacle": obstacle}
 
 
@@ -75,6 +79,7 @@ class HitlExperiment(Experiment):
     steps: ClassVar[int] = 50
     agent_defaults: ClassVar[dict[str, Any]] = {}
     default_seeds = 20
+    lower_is_better = ("collisions", "mean_loss")
 
     def __init__(self, **options: Any):
         super().__init__(**options)

@@ -38,7 +38,7 @@ class FakeRover:
         self._garble = 0
         self.received: list[str] = []
         self.bad_lines = 0
-        self._cache: dict[str, bytes] = {}  # last request line -> its reply (for retries)
+        self._cache: dict[bytes, bytes] = {}  # last request line -> its reply (for retries)
         self._last_seq: str | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

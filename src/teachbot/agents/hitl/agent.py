@@ -52,7 +52,7 @@ class HitlConfig:
     pretrain_epochs: int = field(200, "pre-training epochs")
     pretrain_lr: float = field(2.0, "pre-training SGD learning rate")
     pretrain_batch: int = field(10, "pre-training minibatch size")
-    lr: float = field(0.5, "online SGD learning rate")
+    lr: float = field(0.1, "online SGD learning rate")
     momentum: float = field(0.9, "online SGD momentum (decay factor of past gradients)")
     weight_decay: float = field(1e-4, "online SGD weight decay")
     epsilon: float = field(0.0, "probability of a random action (the paper: 0, always the winner)")

@@ -22,7 +22,7 @@ ACTION_NAMES = ("forward", "backward", "right", "left")
 
 
 def _fmt_p(p: float) -> str:
-    return "–" if not np.isfinite(p) else (f"{p:.3g}" if p >= 1e-3 else f"{p:.3e}".replace("e", "×10^") )
+    return "–" if not np.isfinite(p) else (f"{p:.3g}" if p >= 1e-3 else f"{p:.3e}".replace("e", "×10^"))
 
 
 def comparison_rows(pairs: list[tuple[str, str]], results: list[Any]) -> list[dict[str, Any]]:
@@ -51,7 +51,7 @@ def verdict(w: Any) -> str:
 
 
 def tables(rows: list[dict[str, Any]]) -> list[str]:
-    names = [r["pair"][0].replace("/pretrain", "") for r in rows]
+    names = [a.removesuffix("/pretrain") if a.endswith("/pretrain") else f"{a} vs {b}" for a, b in (r["pair"] for r in rows)]
     head = "| statistic | " + " | ".join(names) + " |"
     sep = "|---|" + "---|" * len(names)
     out = ["### Welch's t-test, pre-training vs none, like Tables 2-3", "",
@@ -201,6 +201,14 @@ def hitl_report(exp: Any, results: list[Any], out_dir: Path) -> str:
     pairs = list(exp.comparisons)
     if pairs:
         lines += tables(comparison_rows(pairs, results))
+    if any("out_row_norm" in results[0].extra["runs"][c] for c in exp.conditions):
+        lines += ["", "Norm of each action's hidden->output weight row after the run (mean over seeds; §4.5 "
+                  "reports the rows of actions towards a faulty sensor shrinking):", "",
+                  "| condition | " + " | ".join(ACTION_NAMES) + " |", "|---|" + "---|" * 4]
+        for c in exp.conditions:
+            if "out_row_norm" in results[0].extra["runs"][c]:
+                m = np.mean([r.extra["runs"][c]["out_row_norm"] for r in results], axis=0)
+                lines.append(f"| {c} | " + " | ".join(f"{v:.2f}" for v in m) + " |")
     coll = {c: np.array([r.scalars[c]["collisions"] for r in results]) for c in exp.conditions}
     lines += ["", "Collisions per run (steps ending in contact), mean [min, max] over seeds: " + "; ".join(
         f"{c}: {v.mean():.2f} [{v.min():.0f}, {v.max():.0f}]" for c, v in coll.items())]
