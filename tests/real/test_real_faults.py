@@ -40,6 +40,10 @@ class ScriptedPolicy:
         return self.ik.act(obs)
 
 
+# `python -m teachbot.cli` would import cli twice (as __main__ and teachbot.cli); call main() instead
+CLI = [sys.executable, "-c", "import sys; from teachbot.cli import main; sys.exit(main(sys.argv[1:]))"]
+
+
 def _env(url, **kw):
     kw.setdefault("goal_mode", "front")
     kw.setdefault("max_episode_steps", 20)
@@ -64,7 +68,7 @@ def _check_episode(out, status, reason_re, min_rows):
 
 def test_server_killed_mid_episode(tmp_path):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "teachbot.cli", "robot", "serve-fake", "--port", "0", "--real"],
+        [*CLI, "robot", "serve-fake", "--port", "0", "--real"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

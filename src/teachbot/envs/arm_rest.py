@@ -16,7 +16,8 @@ during an episode (a hung network, or a stuck caller). ``place_objects`` (a call
 ``url=None`` (the default) starts an in-process fake arm server (MuJoCo arm, see
 :mod:`teachbot.robots.fake_arm_server`) on a free loopback port, so the env builds with default
 kwargs; ``real=True`` gives that server the perturbed dynamics of ``arm-reach-real``.
-``move_ticks=1`` asks the fake server for exactly one 50 ms control period per step (the sim
+``jump_reset`` (default: only for that in-process server) resets by jumping to the start angles
+(reproducible seeded episodes) instead of driving there. ``move_ticks=1`` asks the fake server for exactly one 50 ms control period per step (the sim
 env's timing); the default moves to completion, as a real arm does.
 """
 
@@ -49,7 +50,31 @@ def sim_arm_backend(real: bool = False, real_seed: int = 0) -> tuple[Any, np.nda
 
 
 class FKRestArm(RestArm):
-    """A REST arm whose ``sensors["tool"]`` is the forward kinematics of the reported angles."""
+    """A REST arm whose ``sensors["tool"]`` is the forward kinematics of the reported angles.
+
+    ``jump_reset`` (only for the fake server): reset by ``POST /admin/reset`` (jump to the start
+    angles at rest, noise re-seeded from the episode's rng) instead of driving there, so seeded
+    episodes are reproducible bit for bit; a real arm always drives.
+    """
+
+    jump_reset = False
+
+    def reset(
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
+    ) -> RobotState:
+        if not self.jump_reset:
+            return super().reset(positions, rng)
+        if self.client is None:
+            self.connect()
+        assert self.client is not None
+        q = np.zeros(self.n_joints) if positions is None else np.asarray(positions, float)
+        body: dict[str, Any] = {"positions": q.tolist()}
+        if rng is not None:
+            body["seed"] = int(rng.integers(2**31))
+        r = self.client.post("/admin/reset", json=body)
+        if r.status_code != 200:
+            raise RobotError(f"fake arm: /admin/reset answered HTTP {r.status_code}: {r.text[:200]}")
+        return self.read()
 
     def read(self) -> RobotState:
         s = super().read()
@@ -179,6 +204,7 @@ def make_arm_reach_rest(
     move_ticks: int | None = None,
     real: bool = False,
     real_seed: int = 0,
+    jump_reset: bool | None = None,
     **driver: Any,
 ) -> ArmRestEnv:
     """``url``: the arm's API (None: start a fake server here); ``driver``: RestArmConfig fields
@@ -193,6 +219,7 @@ def make_arm_reach_rest(
         srv = ServerThread(create_app(fake, token)).__enter__()
         server, url = (fake, srv), srv.url
     robot = FKRestArm(url, token=token, **driver)
+    robot.jump_reset = server is not None if jump_reset is None else bool(jump_reset)
     if move_ticks:
         robot.move_extra = {"ticks": int(move_ticks)}
     task = ArmReachTask(goal_mode, action_scale, distance_threshold, fixed_goal, start)

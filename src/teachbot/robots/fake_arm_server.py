@@ -8,7 +8,7 @@ real-robot path (driver, env, record, deploy) runs over real HTTP on loopback wi
     POST /move      {"id", "joints", "mode": "absolute"|"relative", "speed"?, "ticks"?} -> {"id", "duplicate"}
     POST /gripper   {"id", "action": "open"|"close"}
     POST /stop      {}            POST /recover {}         GET /health
-    POST /admin/faults {...}      GET /admin/stats         POST /admin/reset {"positions"?}
+    POST /admin/faults {...}      GET /admin/stats         POST /admin/reset {"positions"?, "seed"?}
 
 A motion runs on a worker thread: each tick sends one waypoint to the backend driver (one control
 period of the sim), limited to ``speed * dt`` per tick, until the arm settles or ``max_ticks``
@@ -242,12 +242,14 @@ class FakeArm:
             self.error = None
             return 200, {"error": None}
 
-    def reset(self, positions: list[float] | None = None) -> dict[str, Any]:
-        """Admin: jump the simulated arm to ``positions`` (default zeros), clear error and motion."""
+    def reset(self, positions: list[float] | None = None, seed: int | None = None) -> dict[str, Any]:
+        """Admin: jump the simulated arm to ``positions`` (default zeros), clear error and motion;
+        ``seed`` re-seeds the sim's observation noise (a seeded, reproducible episode)."""
         with self.lock:
             p = np.zeros(self.n) if positions is None else np.asarray(positions, float)
             self.moving, self.error, self._ticks_left = False, None, None
-            self.state = self.backend.reset(p)
+            rng = None if seed is None else np.random.default_rng(int(seed))
+            self.state = self.backend.reset(p, rng=rng) if rng is not None else self.backend.reset(p)
             self._target = self._cmd = self.state.positions.copy()
             return self.read()
 
@@ -355,9 +357,8 @@ def create_app(arm: FakeArm, token: str | None = None) -> Any:
 
     @app.post("/admin/reset")
     async def reset(request: Request) -> Any:
-        body = await request.body()
-        pos = (await request.json()).get("positions") if body else None
-        return arm.reset(pos)
+        body = (await request.json()) if await request.body() else {}
+        return arm.reset(body.get("positions"), body.get("seed"))
 
     return app
 
