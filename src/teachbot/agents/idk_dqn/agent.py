@@ -1,0 +1,244 @@
+"""The "I don't know" Q-learner of seed 003 §V and its epsilon-greedy control (§VI).
+
+**IDK mode** (``idk-dqn``, §V-B2). Act greedily over all 8 outputs. When the IDK output has the
+highest value, execute an action drawn uniformly from the 7 others (the "random action"). The
+**revelation factor** rho then decides, once and at storage time, what the stored transition names:
+with probability rho the revealed action ("as if it had been chosen by the model while in that
+state"), otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s.
+Exactly: ``stored = executed if u < rho else IDK`` with ``u ~ U[0, 1)`` from the agent's generator.
+Departure: the paper says the action is revealed "at a later stage during training" without saying
+when; we draw the decision when the transition is stored, so the replay holds what it claims (one
+label per transition, tested in tests/idk). There is no other exploration: no epsilon.
+
+**Epsilon-greedy mode** (``egreedy-dqn``, Mnih et al. as the paper's control): with probability
+epsilon a uniform action among the 7 real ones, otherwise the greedy one among those 7; the same
+8-output network, whose IDK output is never chosen nor trained. Epsilon follows the paper's
+schedules: ``eps = max(eps_min, eps_start - eps_decay * (epoch // eps_every))``, an epoch being one
+episode (one grasp attempt from an edge start, §VI), decayed "every 10 epochs".
+
+**Learning** (§V-A): SGD, learning rate 0.3, a random batch of 30 from a replay of the last 1,000
+transitions, one step after every action (from the moment the replay holds a batch), targets from
+eq. (1) with gamma (the paper only says gamma > 0.9 matters; default 0.9); no target network (the
+paper has none).
+
+**Why the agent owns its replay.** The stored action is the agent's decision (revealed action or
+IDK), not the executed one that the Trainer's buffer records. So :meth:`make_sampler` hands the
+agent only the newest transition of the Trainer's buffer, once; :meth:`update` relabels it from the
+decision it remembered in :meth:`act`, stores it in the agent's own 1,000-transition ring and takes
+one SGD step on a batch of 30 from that ring. Use ``--set learning_starts=0`` (the paper has no
+warm-up; Trainer warm-up actions are stored under the action the env got).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from teachbot.agents.base import Agent
+from teachbot.agents.idk_dqn.network import IDK, N_ACTIONS, NumpyQ
+from teachbot.buffers import Batch, ReplayBuffer
+from teachbot.config import check, field
+from teachbot.registry import register
+
+
+@dataclass(frozen=True)
+class IdkDQNConfig:
+    mode: Literal["idk", "egreedy"] = field("idk", "idk: 'I don't know' output + revelation; egreedy: control")
+    hidden: int = field(40, "neurons in each of the two ReLU hidden layers (seed 003: 40)")
+    lr: float = field(0.3, "SGD learning rate (seed 003: 0.3)")
+    batch_size: int = field(30, "transitions per SGD step (seed 003: 30)")
+    replay_size: int = field(1000, "experience replay capacity (seed 003: 1000)")
+    gamma: float = field(0.95, "discount factor of eq. (1) (seed 003: > 0.9 matters)")
+    loss: Literal["keras", "action"] = field("keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)")
+    idk_bias: float = field(1.0, "initial bias of the IDK output: > max return, so an untrained net says IDK")
+    revelation: float = field(0.9, "P(an IDK step is stored under the revealed action); else stored as IDK")
+    eps_start: float = field(1.0, "egreedy: epsilon of the first epochs")
+    eps_decay: float = field(0.05, "egreedy: epsilon decrement every eps_every epochs")
+    eps_every: int = field(10, "egreedy: epochs (episodes) between decrements")
+    eps_min: float = field(0.0, "egreedy: lower bound of epsilon")
+
+    def __post_init__(self) -> None:
+        check(self.hidden > 0, "hidden", self.hidden, "must be > 0")
+        check(self.lr > 0, "lr", self.lr, "must be > 0")
+        check(self.batch_size > 0, "batch_size", self.batch_size, "must be > 0")
+        check(self.replay_size >= self.batch_size, "replay_size", self.replay_size, "must be >= batch_size")
+        check(0 <= self.gamma < 1, "gamma", self.gamma, "must be in [0, 1)")
+        check(0 <= self.revelation <= 1, "revelation", self.revelation, "must be in [0, 1]")
+        check(0 <= self.eps_min <= self.eps_start <= 1, "eps_start", self.eps_start, "need 0 <= eps_min <= eps_start <= 1")
+        check(self.eps_decay >= 0, "eps_decay", self.eps_decay, "must be >= 0")
+        check(self.eps_every > 0, "eps_every", self.eps_every, "must be > 0")
+
+
+class LatestSampler:
+    """Gives the agent each newest transition of the Trainer's buffer once (an empty batch after)."""
+
+    def __init__(self) -> None:
+        self._last: tuple[int, int, int] | None = None
+
+    def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch:
+        key = (buffer.pos, buffer.n_episodes, buffer._ep_t)
+        i = (buffer.pos - 1) % buffer.capacity
+        idx = np.array([i] if key != self._last else [], np.int64)
+        self._last = key
+        return buffer.gather(idx)
+
+
+class IdkDQN(Agent):
+    config_cls: ClassVar[type] = IdkDQNConfig
+    contract_env: ClassVar[str] = "grasp-grid"
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: IdkDQNConfig, seed: int = 0):
+        super().__init__(observation_space, action_space, config, seed)
+        if not (isinstance(action_space, gym.spaces.Discrete) and action_space.n == N_ACTIONS):
+            raise ValueError(f"idk-dqn needs Discrete({N_ACTIONS}) actions (grasp-grid), got {action_space}")
+        if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
+            raise ValueError(f"idk-dqn needs a flat Box image observation, got {observation_space}")
+        self.cfg = config
+        self.n_in = int(observation_space.shape[0])
+        self.q = NumpyQ(self.n_in, config.hidden, N_ACTIONS, rng=np.random.default_rng([int(seed), 30]))
+        if config.mode == "idk":
+            self.q.b[2][IDK] = config.idk_bias
+        self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 3]))
+        self.n_greedy = N_ACTIONS if config.mode == "idk" else IDK
+        cap = config.replay_size
+        self.r_obs = np.zeros((cap, self.n_in), np.float32)
+        self.r_next = np.zeros((cap, self.n_in), np.float32)
+        self.r_act = np.zeros(cap, np.int64)
+        self.r_rew = np.zeros(cap, np.float32)
+        self.r_term = np.zeros(cap, np.float32)
+        self.r_pos = self.r_size = 0
+        self.epoch = 0
+        self.counts = {"idk": 0, "eps_random": 0, "steps": 0}
+        self.total_idk = self.total_eps_random = 0
+        self._pending: tuple[np.ndarray, int, int] | None = None  # (obs, executed, stored) of the last act
+
+    # -- acting --------------------------------------------------------------------------------
+    @property
+    def epsilon(self) -> float:
+        c = self.cfg
+        if c.mode != "egreedy":
+            return 0.0
+        return max(c.eps_min, c.eps_start - c.eps_decay * (self.epoch // c.eps_every))
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        return self.q.forward(np.asarray(obs, np.float32).reshape(1, -1))[0]
+
+    def decide(self, obs: np.ndarray, explore: bool) -> tuple[int, int, str]:
+        """(executed action, stored action, why) for one observation; why in greedy|idk|eps_random."""
+        if self.cfg.mode == "egreedy" and explore and self.rng.random() < self.epsilon:
+            a = int(self.rng.integers(IDK))
+            return a, a, "eps_random"
+        best = int(np.argmax(self.q_values(obs)[: self.n_greedy]))
+        if best != IDK:
+            return best, best, "greedy"
+        a = int(self.rng.integers(IDK))  # "I don't know": a random action among the other seven
+        stored = a if self.rng.random() < self.cfg.revelation else IDK
+        return a, stored, "idk"
+
+    def act(self, obs: Any, explore: bool) -> np.ndarray:
+        a, stored, why = self.decide(obs, explore)
+        if explore:  # a training step: remember the decision for the transition update() will get
+            self._pending = (np.array(obs, np.float32, copy=True).reshape(-1), a, stored)
+            self.counts["steps"] += 1
+            if why in ("idk", "eps_random"):
+                self.counts[why] += 1
+        return np.asarray(a, np.int64)
+
+    # -- learning ------------------------------------------------------------------------------
+    def make_sampler(self, env: gym.Env) -> LatestSampler:
+        return LatestSampler()
+
+    def remember(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool) -> int:
+        """Store one transition under the agent's decision; returns the stored action (or -1: dropped)."""
+        o = np.asarray(obs, np.float32).reshape(-1)
+        stored = int(action)
+        p = self._pending
+        if p is not None and p[1] == stored and np.array_equal(p[0], o):
+            stored = p[2]
+        self._pending = None
+        if stored == IDK and self.cfg.mode == "egreedy":
+            return -1  # the env resolved an IDK we did not choose: the control never trains IDK
+        i = self.r_pos
+        self.r_obs[i], self.r_act[i], self.r_rew[i] = o, stored, reward
+        self.r_next[i], self.r_term[i] = np.asarray(next_obs, np.float32).reshape(-1), float(terminated)
+        self.r_pos = (i + 1) % self.cfg.replay_size
+        self.r_size = min(self.r_size + 1, self.cfg.replay_size)
+        return stored
+
+    def train_step(self) -> dict[str, float]:
+        """One SGD step on a random batch from the replay (none until it holds ``batch_size``)."""
+        b = self.cfg.batch_size
+        if self.r_size < b:
+            return {}
+        idx = self.rng.choice(self.r_size, size=b, replace=False)
+        loss = self.q.sgd_step(self.r_obs[idx], self.r_act[idx], self.r_rew[idx], self.r_next[idx],
+                               self.r_term[idx], self.cfg.gamma, self.n_greedy, self.cfg.lr, self.cfg.loss)
+        return {"loss": loss}
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """Store the batch's transitions (normally the single newest one), then one SGD step."""
+        acts = np.asarray(batch.action).reshape(-1)
+        for k in range(len(acts)):
+            self.remember(batch.obs[k], int(acts[k]), float(batch.reward[k]), batch.next_obs[k],
+                          bool(batch.terminated[k]))
+        return self.train_step()
+
+    def on_episode_end(self, buffer: Any = None) -> dict[str, float]:
+        """Close an epoch: report its IDK / epsilon-random counts, then advance epsilon's schedule."""
+        out = {"idk": float(self.counts["idk"]), "eps_random": float(self.counts["eps_random"]),
+               "epsilon": self.epsilon}
+        self.total_idk += self.counts["idk"]
+        self.total_eps_random += self.counts["eps_random"]
+        self.counts = {"idk": 0, "eps_random": 0, "steps": 0}
+        self.epoch += 1
+        self._pending = None
+        return out
+
+    # -- persistence ---------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        n = self.r_size
+        return {
+            "q": self.q.torch_state(),
+            "replay": {"obs": torch.from_numpy(self.r_obs[:n].copy()), "next_obs": torch.from_numpy(self.r_next[:n].copy()),
+                       "action": torch.from_numpy(self.r_act[:n].copy()), "reward": torch.from_numpy(self.r_rew[:n].copy()),
+                       "terminated": torch.from_numpy(self.r_term[:n].copy()), "pos": self.r_pos, "size": n},
+            "rng": self.rng.bit_generator.state,
+            "epoch": self.epoch, "counts": dict(self.counts),
+            "totals": [self.total_idk, self.total_eps_random],
+            "mode": self.cfg.mode, "n_inputs": self.n_in, "hidden": self.cfg.hidden,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state["n_inputs"] != self.n_in or state["hidden"] != self.cfg.hidden:
+            raise ValueError(f"checkpoint is a {state['n_inputs']}-{state['hidden']} network, "
+                             f"this agent is {self.n_in}-{self.cfg.hidden}")
+        self.q.load_torch_state(state["q"])
+        rp = state["replay"]
+        n = int(rp["size"])
+        self.r_obs[:n], self.r_next[:n] = rp["obs"].numpy(), rp["next_obs"].numpy()
+        self.r_act[:n], self.r_rew[:n], self.r_term[:n] = rp["action"].numpy(), rp["reward"].numpy(), rp["terminated"].numpy()
+        self.r_pos, self.r_size = int(rp["pos"]), n
+        self.rng.bit_generator.state = state["rng"]
+        self.epoch = int(state["epoch"])
+        self.counts = {k: int(v) for k, v in state["counts"].items()}
+        self.total_idk, self.total_eps_random = (int(v) for v in state["totals"])
+        self._pending = None
+
+
+@register("agent", "idk-dqn", description="seed 003 Q-network with an 'I don't know' output and revelation factor")
+class IdkDQNAgent(IdkDQN):
+    pass
+
+
+@dataclass(frozen=True)
+class EgreedyDQNConfig(IdkDQNConfig):
+    mode: Literal["idk", "egreedy"] = field("egreedy", "idk: 'I don't know' output + revelation; egreedy: control")
+
+
+@register("agent", "egreedy-dqn", description="seed 003's control: the same Q-network, epsilon-greedy (Mnih et al.)")
+class EgreedyDQNAgent(IdkDQN):
+    config_cls: ClassVar[type] = EgreedyDQNConfig

@@ -1,0 +1,170 @@
+"""The IDK Q-learner (seed 003 §V): IDK -> a random other action, revelation, the update maths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from teachbot.agents.base import build_agent
+from teachbot.agents.idk_dqn.agent import IdkDQN, IdkDQNConfig, LatestSampler
+from teachbot.agents.idk_dqn.network import IDK, NumpyQ, sgd_step
+from teachbot.buffers import Batch, ReplayBuffer
+from teachbot.envs.grasp_grid import GraspGridEnv
+from teachbot.train import Trainer
+
+
+def make(mode: str = "idk", seed: int = 0, **kw) -> tuple[GraspGridEnv, IdkDQN]:
+    env = GraspGridEnv(10)
+    return env, IdkDQN(env.observation_space, env.action_space, IdkDQNConfig(mode=mode, **kw), seed=seed)
+
+
+def test_network_shape_is_the_papers():
+    _, ag = make()
+    assert [w.shape for w in ag.q.W] == [(100, 40), (40, 40), (40, 8)]
+    assert ag.q.to_torch()(torch.zeros(1, 100)).shape == (1, 8)
+
+
+def test_idk_maps_to_a_uniform_random_non_idk_action():
+    env, ag = make(revelation=1.0)
+    ag.q.b[2][IDK] = 1e6  # IDK has the highest value in every state
+    obs, _ = env.reset(seed=0)
+    acts = np.array([int(ag.act(obs, explore=True)) for _ in range(7000)])
+    assert acts.max() < IDK and acts.min() >= 0
+    counts = np.bincount(acts, minlength=7)
+    # uniform over 7: 1000 expected each, binomial sd ~29; 5 sd = 145
+    assert np.all(np.abs(counts - 1000) < 145), counts
+    assert ag.counts["idk"] == 7000 and ag.counts["eps_random"] == 0
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.3, 1.0])
+def test_revelation_stores_what_it_claims(rho):
+    env, ag = make(revelation=rho, seed=1)
+    ag.q.b[2][IDK] = 1e6
+    obs, _ = env.reset(seed=0)
+    stored, executed = [], []
+    for _ in range(1000):
+        a = int(ag.act(obs, explore=True))
+        nobs, r, term, trunc, _ = env.step(a)
+        s = ag.remember(obs, a, r, nobs, term)
+        stored.append(s)
+        executed.append(a)
+        obs = nobs if not (term or trunc) else env.reset()[0]
+    stored_a, executed_a = np.array(stored), np.array(executed)
+    revealed = stored_a != IDK
+    np.testing.assert_array_equal(stored_a[revealed], executed_a[revealed])  # revealed = the executed action
+    np.testing.assert_array_equal(ag.r_act[:1000], stored_a)  # and the replay holds exactly that
+    frac = revealed.mean()
+    if rho in (0.0, 1.0):
+        assert frac == rho
+    else:  # binomial(1000, 0.3): sd 0.0145; 5 sd
+        assert abs(frac - rho) < 0.073
+
+
+def test_a_greedy_step_is_stored_as_taken_and_a_foreign_action_as_given():
+    env, ag = make()
+    ag.q.b[2][IDK] = -1e6
+    obs, _ = env.reset(seed=0)
+    a = int(ag.act(obs, True))
+    nobs, r, term, _, _ = env.step(a)
+    assert ag.remember(obs, a, r, nobs, term) == a
+    assert ag.remember(nobs, 7, -1.0, nobs, False) == 7  # e.g. a Trainer warm-up IDK: stored as sent
+    _, eg = make("egreedy")
+    assert eg.remember(nobs, 7, -1.0, nobs, False) == -1 and eg.r_size == 0  # the control never trains IDK
+
+
+def test_egreedy_never_chooses_idk_and_follows_the_schedule():
+    env, ag = make("egreedy", eps_start=1.0, eps_decay=0.05)
+    ag.q.b[2][IDK] = 1e6
+    obs, _ = env.reset(seed=0)
+    assert all(int(ag.act(obs, True)) < IDK for _ in range(300))
+    assert int(ag.act(obs, explore=False)) < IDK
+    eps = []
+    for _ in range(25):
+        eps.append(ag.on_episode_end()["epsilon"])
+    assert eps[0] == 1.0 and eps[9] == 1.0 and eps[10] == pytest.approx(0.95) and eps[20] == pytest.approx(0.9)
+    _, slow = make("egreedy", eps_start=0.5, eps_decay=0.01)
+    slow.epoch = 490
+    assert slow.epsilon == pytest.approx(0.01)
+    slow.epoch = 500
+    assert slow.epsilon == 0.0
+
+
+@pytest.mark.parametrize("kind", ["keras", "action"])
+@pytest.mark.parametrize("n_greedy", [7, 8])
+def test_numpy_sgd_step_equals_torch_autograd(kind, n_greedy):
+    rng = np.random.default_rng(5)
+    nq = NumpyQ(100, rng=np.random.default_rng(1))
+    tq = nq.to_torch()
+    opt = torch.optim.SGD(tq.parameters(), lr=0.3)
+    o, n = rng.random((30, 100), dtype=np.float32), rng.random((30, 100), dtype=np.float32)
+    a, r = rng.integers(0, 8, 30), rng.choice([-1.0, 1.0], 30).astype(np.float32)
+    t = (rng.random(30) < 0.3).astype(np.float32)
+    for _ in range(3):
+        ln = nq.sgd_step(o, a, r, n, t, 0.95, n_greedy, 0.3, kind)
+        lt = sgd_step(tq, opt, *map(torch.from_numpy, (o, a, r, n, t)), 0.95, n_greedy, kind)
+        assert ln == pytest.approx(lt, rel=1e-5)
+    for k, v in tq.state_dict().items():
+        np.testing.assert_allclose(nq.torch_state()[k].numpy(), v.numpy(), atol=1e-6)
+
+
+def test_keras_loss_by_hand():
+    """One sample: target vector = prediction except y at the action, MSE over the 8 outputs."""
+    nq = NumpyQ(4, hidden=3, rng=np.random.default_rng(0))
+    x = np.array([[1.0, 0.0, 0.5, 0.0]], np.float32)
+    q = nq.forward(x)[0]
+    y = -1.0 + 0.9 * nq.forward(x)[0].max()
+    loss = nq.sgd_step(x, np.array([2]), np.array([-1.0], np.float32), x, np.zeros(1, np.float32), 0.9, 8, 0.0)
+    assert loss == pytest.approx((q[2] - y) ** 2 / 8, rel=1e-5)
+
+
+def test_trainer_runs_idk_dqn_and_its_replay_holds_the_agents_labels(tmp_path):
+    t = Trainer("grasp-grid", "idk-dqn", tmp_path / "run",
+                {"steps": 400, "learning_starts": 0, "batch_size": 30, "buffer_size": 1000, "eval_every": 0,
+                 "eval_episodes": 2, "progress": False, "agent.revelation": "0.5"})
+    assert isinstance(t.sampler, LatestSampler)
+    t.train()
+    ag = t.agent
+    assert ag.r_size == 400  # every executed step reached the agent's replay exactly once
+    idk_stored = (ag.r_act[:400] == IDK).sum()
+    buf_acts = t.buffer.action[:400]
+    assert (buf_acts == IDK).sum() == 0  # the Trainer's buffer records the executed actions
+    same = ag.r_act[:400] == buf_acts
+    assert np.all(same | (ag.r_act[:400] == IDK))  # the agent's replay: executed action or IDK, nothing else
+    assert idk_stored == (~same).sum()
+
+
+def test_latest_sampler_gives_each_transition_once():
+    env = GraspGridEnv(10)
+    buf = ReplayBuffer(10, env.observation_space, env.action_space)
+    s = LatestSampler()
+    o = np.zeros(100, np.float32)
+    buf.add(o, 3, -1.0, o, False, False)
+    b = s.sample(buf, 30, np.random.default_rng(0))
+    assert b.action.tolist() == [3]
+    assert len(s.sample(buf, 30, np.random.default_rng(0)).action) == 0
+    buf.add(o, 5, -1.0, o, True, False)
+    assert s.sample(buf, 30, np.random.default_rng(0)).action.tolist() == [5]
+
+
+def test_state_dict_round_trip_and_seeded_determinism():
+    import io
+
+    env, a1 = make(seed=3)
+    _, a2 = make(seed=3)
+    obs, _ = env.reset(seed=4)
+    for _ in range(60):
+        x1, x2 = int(a1.act(obs, True)), int(a2.act(obs, True))
+        assert x1 == x2
+        nobs, r, term, trunc, _ = env.step(x1)
+        b = Batch(obs[None], np.array([x1]), np.array([r], np.float32), nobs[None], np.array([float(term)]))
+        assert a1.update(b) == a2.update(b)
+        obs = nobs if not (term or trunc) else env.reset()[0]
+    buf = io.BytesIO()
+    torch.save(a1.state_dict(), buf)
+    buf.seek(0)
+    fresh = build_agent("idk-dqn", env.observation_space, env.action_space, {}, seed=99)
+    fresh.load_state_dict(torch.load(buf, weights_only=True))
+    for _ in range(20):
+        assert int(fresh.act(obs, False)) == int(a1.act(obs, False))
+    np.testing.assert_array_equal(fresh.r_obs[: fresh.r_size], a1.r_obs[: a1.r_size])
