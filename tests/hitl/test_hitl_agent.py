@@ -56,8 +56,19 @@ def test_latest_sampler_gives_the_newest_transition():
 def test_trainer_runs_online_learning_each_step(tmp_path):
     from teachbot.train import Trainer
 
-    t = Trainer("arena", "hitl", tmp_path / "run", {"steps": 100, "learning_starts": 0, "eval_every": 0,
-                                                   "eval_episodes": 1, "progress": False, "agent.pretrain_epochs": 30})
+    t = Trainer(
+        "arena",
+        "hitl",
+        tmp_path / "run",
+        {
+            "steps": 100,
+            "learning_starts": 0,
+            "eval_every": 0,
+            "eval_episodes": 1,
+            "progress": False,
+            "agent.pretrain_epochs": 30,
+        },
+    )
     t.train()
     assert t.updates == 100  # one update per step (Algorithm 3)
     rows = (tmp_path / "run" / "episodes.csv").read_text().splitlines()
@@ -83,8 +94,13 @@ def test_pretraining_beats_scratch_in_the_static_arena():
         pre = pretrain_from_config(cfg, seed)
         for pretrained, mins, hits in ((True, pre_min, pre_hits), (False, scr_min, scr_hits)):
             env = make_arena(start="bottom-left")
-            ag = HitlAgent(env.observation_space, env.action_space, override(cfg, {"pretrain": pretrained}), seed,
-                           pretrained=pre)
+            ag = HitlAgent(
+                env.observation_space,
+                env.action_space,
+                override(cfg, {"pretrain": pretrained}),
+                seed,
+                pretrained=pre,
+            )
             run = run_robot(env, ag, 50, seed)
             mins.append(np.mean(run["mins"]))
             hits.append(sum(run["hits"]))

@@ -82,6 +82,10 @@ def test_cli_walk_rule_label_and_train_on_the_file(tmp_path, capsys):
 
     from teachbot.agents.hitl.agent import HitlAgent, HitlConfig
 
-    ag = HitlAgent(spaces.Box(0, 400, (12,), np.float32), spaces.Discrete(4),
-                   HitlConfig(annotations=str(path), pretrain_epochs=50), seed=0)
+    ag = HitlAgent(
+        spaces.Box(0, 400, (12,), np.float32),
+        spaces.Discrete(4),
+        HitlConfig(annotations=str(path), pretrain_epochs=50),
+        seed=0,
+    )
     assert ag.pretrained is not None and len(ag.pretrained.losses) == 50

@@ -43,14 +43,18 @@ def test_distance_gain_hand_cases():
     # the env's numpy reward is the same function
     rng = np.random.default_rng(0)
     a, b = rng.uniform(2, 400, (50, 4)), rng.uniform(2, 400, (50, 4))
-    np.testing.assert_allclose(np_distance_gain(a, b), distance_gain(torch.tensor(a), torch.tensor(b)).numpy())
+    np.testing.assert_allclose(
+        np_distance_gain(a, b), distance_gain(torch.tensor(a), torch.tensor(b)).numpy()
+    )
 
 
 def test_teaching_signal_eqs_3_4():
     winner = torch.tensor([2, 0, 3])
     u = torch.tensor([1.5, 0.0, -0.1])
     t = teaching_signal(winner, u)
-    expect = torch.tensor([[0, 0, 1, 0], [1, 0, 0, 0], [1, 1, 1, 0]], dtype=torch.float32)  # U=0 counts as good
+    expect = torch.tensor(
+        [[0, 0, 1, 0], [1, 0, 0, 0], [1, 1, 1, 0]], dtype=torch.float32
+    )  # U=0 counts as good
     torch.testing.assert_close(t, expect)
 
 
@@ -81,11 +85,15 @@ def test_online_update_reinforces_good_and_suppresses_bad_actions():
 
 def test_rule_annotator_algorithm_2_on_known_readings():
     #            front rear right left  -> nearest -> action
-    readings = np.array([[5, 50, 60, 70],  # front -> backward (1)
-                         [50, 5, 60, 70],  # rear  -> forward (0)
-                         [50, 60, 5, 70],  # right -> left (3)
-                         [50, 60, 70, 5],  # left  -> right (2)
-                         [9, 9, 30, 30]])  # tie front/rear -> first (front) -> backward
+    readings = np.array(
+        [
+            [5, 50, 60, 70],  # front -> backward (1)
+            [50, 5, 60, 70],  # rear  -> forward (0)
+            [50, 60, 5, 70],  # right -> left (3)
+            [50, 60, 70, 5],  # left  -> right (2)
+            [9, 9, 30, 30],
+        ]
+    )  # tie front/rear -> first (front) -> backward
     np.testing.assert_array_equal(label_all(readings, rule_label), [1, 0, 3, 2, 1])
 
 

@@ -97,22 +97,37 @@ def test_observation_history_and_reward_is_u():
 def test_continuous_levels():
     env = make_arena(continuous=True, sensor_noise=False, motion_noise=0.0, start="centre")
     env.reset(seed=0)
-    for act, pwm in (([0.05, 0, 0, 0], [0, 0]), ([0.15, 0, 0, 0], [100, 100]), ([0, 0.3, 0, 0], [-200, -200]),
-                     ([0, 0, 0.9, 0.2], [300, 0]), ([0, 0, 0.2, 0.58], [0, 300])):
+    for act, pwm in (
+        ([0.05, 0, 0, 0], [0, 0]),
+        ([0.15, 0, 0, 0], [100, 100]),
+        ([0, 0.3, 0, 0], [-200, -200]),
+        ([0, 0, 0.9, 0.2], [300, 0]),
+        ([0, 0, 0.2, 0.58], [0, 300]),
+    ):
         env.step(np.array(act, np.float32))
         np.testing.assert_array_equal(env.unwrapped.robot.pwm, pwm)
 
 
-@pytest.mark.parametrize("kw", [{}, {"continuous": True}, {"moving_obstacle": True, "faulty_sensor": "left"},
-                                {"faulty_motor": "right", "history": 1, "start": "bottom-right"}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"continuous": True},
+        {"moving_obstacle": True, "faulty_sensor": "left"},
+        {"faulty_motor": "right", "history": 1, "start": "bottom-right"},
+    ],
+)
 def test_env_contract(kw):
     env = make_arena(**kw)
     check_env(env.unwrapped, skip_render_check=True)
     a, _ = env.reset(seed=5)
     b, _ = make_arena(**kw).reset(seed=5)
     np.testing.assert_array_equal(a, b)
-    for bad in (np.nan, 7, -1, [0, 1], "forward") if not kw.get("continuous") else (
-            np.array([np.nan, 0, 0, 0]), np.zeros(3), None):
+    for bad in (
+        (np.nan, 7, -1, [0, 1], "forward")
+        if not kw.get("continuous")
+        else (np.array([np.nan, 0, 0, 0]), np.zeros(3), None)
+    ):
         with pytest.raises(InvalidActionError):
             env.step(bad)
     rng = np.random.default_rng(0)

@@ -31,11 +31,17 @@ def test_all_seven_registered_with_their_conditions():
 def test_runner_report_has_both_tests_and_plots(tmp_path):
     from teachbot.experiments.runner import run_experiment
 
-    report = run_experiment("hitl-d", seeds=2, workers=1, out=tmp_path, quick=True, options={"steps": "15"},
-                            progress=False)
+    report = run_experiment(
+        "hitl-d", seeds=2, workers=1, out=tmp_path, quick=True, options={"steps": "15"}, progress=False
+    )
     text = report.read_text()
     assert "Per step, one robot" in text and "Per seed" in text and "disagree" in text
-    for png in ("hitl_trajectories.png", "hitl_one_robot.png", "hitl_pretrain_loss.png", "curve_min_sensor_avg10.png"):
+    for png in (
+        "hitl_trajectories.png",
+        "hitl_one_robot.png",
+        "hitl_pretrain_loss.png",
+        "curve_min_sensor_avg10.png",
+    ):
         assert (tmp_path / "plots" / png).stat().st_size > 1000
     res = json.loads((tmp_path / "seeds" / "0" / "result.json").read_text())
     run = res["extra"]["runs"]["dynamic/pretrain"]
@@ -46,5 +52,7 @@ def test_runner_report_has_both_tests_and_plots(tmp_path):
 def test_experiment_g_outputs_plot(tmp_path):
     from teachbot.experiments.runner import run_experiment
 
-    run_experiment("hitl-g", seeds=2, workers=1, out=tmp_path, quick=True, options={"steps": "10"}, progress=False)
+    run_experiment(
+        "hitl-g", seeds=2, workers=1, out=tmp_path, quick=True, options={"steps": "10"}, progress=False
+    )
     assert (tmp_path / "plots" / "hitl_outputs.png").is_file()

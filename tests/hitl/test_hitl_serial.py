@@ -18,7 +18,11 @@ def test_line_format_and_checksum():
     # 'H' ^ ' ' ^ '1' = 0x48 ^ 0x20 ^ 0x31 = 0x59
     assert checksum("H 1") == "59"
     assert encode("H", 1) == b"H 1*59\n"
-    assert decode(b"M 7 200 -200 250*" + checksum("M 7 200 -200 250").encode() + b"\n") == ("M", "7", ["200", "-200", "250"])
+    assert decode(b"M 7 200 -200 250*" + checksum("M 7 200 -200 250").encode() + b"\n") == (
+        "M",
+        "7",
+        ["200", "-200", "250"],
+    )
     assert decode(encode("R", 3, 0.1, 1.5707963267948966))[2] == ["0.1", "1.5707963267948966"]  # floats exact
     for bad in (b"H 1*58\n", b"H 1\n", b"H*2A", b"\xff\xfe*00"):
         with pytest.raises(ProtocolError):

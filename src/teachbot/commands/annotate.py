@@ -29,7 +29,9 @@ def cmd_walk(args: argparse.Namespace) -> int:
     from teachbot.envs.arena import make_arena
     from teachbot.train import coerce_env_kwargs
 
-    kw = coerce_env_kwargs("arena", {k.removeprefix("env."): v for k, v in split_overrides(args.set or []).items()})
+    kw = coerce_env_kwargs(
+        "arena", {k.removeprefix("env."): v for k, v in split_overrides(args.set or []).items()}
+    )
     if args.robot:
         kw["robot"] = args.robot
     env = make_arena(**kw)
@@ -37,8 +39,13 @@ def cmd_walk(args: argparse.Namespace) -> int:
         walk = random_walk(env, args.steps, args.seed)
     finally:
         env.close()
-    ann = Annotations.new(walk["readings"], source=args.robot or "sim", seed=args.seed, steps=args.steps,
-                          actions=walk["actions"].tolist())
+    ann = Annotations.new(
+        walk["readings"],
+        source=args.robot or "sim",
+        seed=args.seed,
+        steps=args.steps,
+        actions=walk["actions"].tolist(),
+    )
     ann.save(args.out)
     print(f"{len(ann.readings)} readings from a {args.steps}-step random walk -> {args.out}")
     print(f"label them: teachbot annotate label {args.out}")
@@ -58,7 +65,9 @@ def interactive(ann: object, path: str, stdin: TextIO, stdout: TextIO, suggest: 
         r = ann.readings[i]
         hint = ACTIONS[rule_label(r)] if suggest else ""
         shown = "  ".join(f"{s} {v:6.1f}" for s, v in zip(SENSORS, r))
-        stdout.write(f"[{i + 1}/{len(ann.labels)}] {shown} cm" + (f"  (rule: {hint})" if hint else "") + " > ")
+        stdout.write(
+            f"[{i + 1}/{len(ann.labels)}] {shown} cm" + (f"  (rule: {hint})" if hint else "") + " > "
+        )
         stdout.flush()
         line = stdin.readline()
         if not line:  # end of input: stop, the file is saved
@@ -97,7 +106,9 @@ def cmd_label(args: argparse.Namespace) -> int:
         ann.labels = label_all(ann.readings, rule)
         ann.annotator = f"expr: {args.expr}" if args.expr else "Algorithm 2"
         ann.save(args.file)
-        print(f"labelled {len(ann.labels)} readings with {ann.annotator}: counts {np.bincount(ann.labels, minlength=4).tolist()}")
+        print(
+            f"labelled {len(ann.labels)} readings with {ann.annotator}: counts {np.bincount(ann.labels, minlength=4).tolist()}"
+        )
         return 0
     if args.annotator:
         ann.annotator = args.annotator
@@ -119,7 +130,9 @@ def cmd_show(args: argparse.Namespace) -> int:
     ann = Annotations.load(args.file)
     done = ann.labels[ann.labels >= 0]
     counts = np.bincount(done, minlength=4)
-    print(f"{args.file}: {len(ann.labels)} readings, {len(done)} labelled by {ann.annotator or '(nobody yet)'}")
+    print(
+        f"{args.file}: {len(ann.labels)} readings, {len(done)} labelled by {ann.annotator or '(nobody yet)'}"
+    )
     print("  " + ", ".join(f"{a}: {c}" for a, c in zip(ACTIONS, counts)))
     return 0
 
@@ -139,8 +152,12 @@ def _usage_errors(func: Callable[[argparse.Namespace], int]) -> Callable[[argpar
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("annotate", help="record a random walk and label its sensor readings (seed 004)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "annotate",
+        help="record a random walk and label its sensor readings (seed 004)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = p.add_subparsers(dest="annotate_command", required=True, metavar="ACTION")
     w = sub.add_parser("walk", help="random walk from the arena centre, readings saved for labelling")
     w.add_argument("--out", required=True, help="annotation file to write (JSON)")
@@ -149,7 +166,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     w.add_argument("--robot", help="robot: sim (default) or serial:/dev/ttyUSB0[@115200]")
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="arena env kwarg (env.key=value)")
     w.set_defaults(func=_usage_errors(cmd_walk))
-    lab = sub.add_parser("label", help="label readings: interactively (default), by Algorithm 2 or an expression")
+    lab = sub.add_parser(
+        "label", help="label readings: interactively (default), by Algorithm 2 or an expression"
+    )
     lab.add_argument("file")
     lab.add_argument("--rule", action="store_true", help="label everything with Algorithm 2")
     lab.add_argument("--expr", help="label everything with this expression over front/rear/right/left")

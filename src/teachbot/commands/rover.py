@@ -19,14 +19,21 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
     from teachbot.robots.fake_rover import FakeRover
     from teachbot.robots.sim_rover import SimRover
 
-    sim = SimRover(width_cm=args.width, height_cm=args.height, sensor_noise=not args.no_sensor_noise,
-                   motion_noise=args.motion_noise, moving_obstacle=args.moving_obstacle)
+    sim = SimRover(
+        width_cm=args.width,
+        height_cm=args.height,
+        sensor_noise=not args.no_sensor_noise,
+        motion_noise=args.motion_noise,
+        moving_obstacle=args.moving_obstacle,
+    )
     fake = FakeRover(sim, realtime=args.realtime)
     port = fake.start()
     print(f"fake rover serving on {port}", flush=True)
     print(f"  try: teachbot rover ping {port}", flush=True)
-    print(f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port} --set learning_starts=0",
-          flush=True)
+    print(
+        f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port} --set learning_starts=0",
+        flush=True,
+    )
 
     def _term(*_: object) -> None:
         raise KeyboardInterrupt
@@ -53,17 +60,25 @@ def cmd_ping(args: argparse.Namespace) -> int:
     except RobotError as e:
         raise UsageError(str(e)) from None
     print(f"{args.port}: rover protocol, capabilities {sorted(rover.caps)}")
-    print("  ultrasonic [cm] front/rear/right/left: " + " ".join(f"{v:.1f}" for v in st.sensors["ultrasonic"]))
+    print(
+        "  ultrasonic [cm] front/rear/right/left: " + " ".join(f"{v:.1f}" for v in st.sensors["ultrasonic"])
+    )
     if "pose" in st.sensors:
         print("  pose x, y [cm], heading [rad]: " + " ".join(f"{v:.3f}" for v in st.sensors["pose"]))
     return 0
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("rover", help="serial rover: run the fake robot on a pty, ping a port",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = subparsers.add_parser(
+        "rover",
+        help="serial rover: run the fake robot on a pty, ping a port",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = p.add_subparsers(dest="rover_command", required=True, metavar="ACTION")
-    s = sub.add_parser("serve-fake", help="serve the arena sim behind the serial protocol on a pseudo-terminal")
+    s = sub.add_parser(
+        "serve-fake", help="serve the arena sim behind the serial protocol on a pseudo-terminal"
+    )
     s.add_argument("--moving-obstacle", action="store_true", help="obstacle robot back and forth (Exp. D)")
     s.add_argument("--realtime", action="store_true", help="take a drive's duration like the real robot")
     s.add_argument("--no-sensor-noise", action="store_true")

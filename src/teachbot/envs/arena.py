@@ -69,9 +69,18 @@ def distance_gain(prev: np.ndarray, new: np.ndarray) -> np.ndarray:
 class ArenaTask(Task):
     """Turns actions into track PWM and readings into the time-delayed observation and U(a) reward."""
 
-    def __init__(self, width: float = 150.0, height: float = 150.0, start: str = "bottom-left",
-                 history: int = 3, speed_pwm: float = 200.0, continuous: bool = False,
-                 faulty_sensor: str | None = None, faulty_motor: str | None = None, fault_cm: float = 150.0):
+    def __init__(
+        self,
+        width: float = 150.0,
+        height: float = 150.0,
+        start: str = "bottom-left",
+        history: int = 3,
+        speed_pwm: float = 200.0,
+        continuous: bool = False,
+        faulty_sensor: str | None = None,
+        faulty_motor: str | None = None,
+        fault_cm: float = 150.0,
+    ):
         if history < 1:
             raise ValueError(f"history={history}: must be >= 1")
         if faulty_sensor is not None and faulty_sensor not in SENSORS:
@@ -87,12 +96,14 @@ class ArenaTask(Task):
         self.healthy = np.array([s != faulty_sensor for s in SENSORS])
         self.motor_scale = np.array([0.5 if m == faulty_motor else 1.0 for m in MOTORS])
         self.observation_space = spaces.Box(0.0, MAX_CM, (4 * history,), np.float32)
-        self.action_space = (spaces.Box(0.0, 1.0, (4,), np.float32) if continuous else spaces.Discrete(4))
+        self.action_space = spaces.Box(0.0, 1.0, (4,), np.float32) if continuous else spaces.Discrete(4)
         self.frames = np.zeros((history, 4))
         self.fault_rng = np.random.default_rng(0)
         self.collisions = 0
 
-    def reset(self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None) -> RobotState:
+    def reset(
+        self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None
+    ) -> RobotState:
         options = options or {}
         if "pose" in options:
             pose = np.asarray(options["pose"], float)
@@ -135,8 +146,13 @@ class ArenaTask(Task):
         u = float(distance_gain(prev, new)) if np.any(prev) else 0.0
         hit = bool(state.sensors.get("collision", np.zeros(1))[0])
         self.collisions += int(hit)
-        info: dict[str, Any] = {"collision": hit, "collisions": self.collisions, "U": u,
-                                "min_sensor": float(new[self.healthy].min()), "is_success": float(self.collisions == 0)}
+        info: dict[str, Any] = {
+            "collision": hit,
+            "collisions": self.collisions,
+            "U": u,
+            "min_sensor": float(new[self.healthy].min()),
+            "is_success": float(self.collisions == 0),
+        }
         for key in ("pose", "obstacle"):
             if key in state.sensors:
                 info[key] = np.asarray(state.sensors[key], float).copy()
@@ -168,28 +184,52 @@ def make_robot(robot: str | RobotDriver | None, world: dict[str, Any]) -> RobotD
         from teachbot.robots.serial_rover import SerialRover
 
         if world.get("moving_obstacle"):
-            raise ValueError("moving_obstacle is part of the robot's world: start the fake robot with "
-                             "`teachbot rover serve-fake --moving-obstacle` (or place one in the real arena)")
-        port, _, baud = robot[len("serial:"):].partition("@")
+            raise ValueError(
+                "moving_obstacle is part of the robot's world: start the fake robot with "
+                "`teachbot rover serve-fake --moving-obstacle` (or place one in the real arena)"
+            )
+        port, _, baud = robot[len("serial:") :].partition("@")
         return SerialRover(port, baudrate=int(baud or 115200), step_ms=int(round(1000 * world["step_s"])))
     raise ValueError(f"robot={robot!r}: expected 'sim', 'serial:/dev/PORT[@BAUD]' or a RobotDriver")
 
 
-@register("env", "arena", description="tracked robot, 4 ultrasonic sensors, panel arena: collision avoidance (seed 004)")
+@register(
+    "env",
+    "arena",
+    description="tracked robot, 4 ultrasonic sensors, panel arena: collision avoidance (seed 004)",
+)
 def make_arena(
-    start: str = "bottom-left", max_episode_steps: int = 50, history: int = 3, continuous: bool = False,
-    faulty_sensor: str | None = None, faulty_motor: str | None = None, moving_obstacle: bool = False,
-    speed_pwm: float = 200.0, max_pwm: float = 400.0, width_cm: float = 150.0, height_cm: float = 150.0,
-    step_s: float = 0.25, sensor_noise: bool = True, motion_noise: float = 0.03,
+    start: str = "bottom-left",
+    max_episode_steps: int = 50,
+    history: int = 3,
+    continuous: bool = False,
+    faulty_sensor: str | None = None,
+    faulty_motor: str | None = None,
+    moving_obstacle: bool = False,
+    speed_pwm: float = 200.0,
+    max_pwm: float = 400.0,
+    width_cm: float = 150.0,
+    height_cm: float = 150.0,
+    step_s: float = 0.25,
+    sensor_noise: bool = True,
+    motion_noise: float = 0.03,
     robot: str | RobotDriver | None = None,
 ) -> ArenaEnv:
     """The arena env; ``robot`` = "sim" (default), "serial:/dev/ttyUSB0[@115200]" or a driver."""
-    world = {"width_cm": width_cm, "height_cm": height_cm, "step_s": step_s, "sensor_noise": sensor_noise,
-             "motion_noise": motion_noise, "moving_obstacle": moving_obstacle}
+    world = {
+        "width_cm": width_cm,
+        "height_cm": height_cm,
+        "step_s": step_s,
+        "sensor_noise": sensor_noise,
+        "motion_noise": motion_noise,
+        "moving_obstacle": moving_obstacle,
+    }
     driver = make_robot(robot, world)
     task = ArenaTask(width_cm, height_cm, start, history, speed_pwm, continuous, faulty_sensor, faulty_motor)
     if not 0 < max_pwm <= 400:
         raise ValueError(f"max_pwm={max_pwm}: must be in (0, 400]")
     # The safety layer limits each track's PWM and lets a command reverse a track fully.
-    limits = SafetyLimits(low=np.full(2, -max_pwm), high=np.full(2, max_pwm), max_delta=np.full(2, 2 * max_pwm))
+    limits = SafetyLimits(
+        low=np.full(2, -max_pwm), high=np.full(2, max_pwm), max_delta=np.full(2, 2 * max_pwm)
+    )
     return ArenaEnv(driver, task, SafetyLayer(limits), max_episode_steps)

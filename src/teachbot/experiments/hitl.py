@@ -39,8 +39,9 @@ def moving_average(x: np.ndarray, window: int = 10) -> np.ndarray:
     return (c[idx] - c[lo]) / (idx - lo)
 
 
-def run_robot(env: Any, agent: Any, steps: int, seed: int, learn: bool = True,
-              policy: str = "agent") -> dict[str, Any]:
+def run_robot(
+    env: Any, agent: Any, steps: int, seed: int, learn: bool = True, policy: str = "agent"
+) -> dict[str, Any]:
     """One robot run: ``steps`` greedy actions with an online update after each (Algorithm 3)."""
     rng = np.random.default_rng(seed + 99)
     obs, _ = env.reset(seed=seed)
@@ -66,10 +67,20 @@ def run_robot(env: Any, agent: Any, steps: int, seed: int, learn: bool = True,
     env.close()
     weights = {}
     if policy == "agent":  # §4.5: do the output rows of actions towards a faulty sensor shrink?
-        weights = {"out_row_norm": agent.net.fc2.weight.detach().norm(dim=1).tolist(),
-                   "in_col_norm": agent.net.fc1.weight.detach().norm(dim=0).tolist()}
-    return {**weights, "mins": mins, "losses": losses, "hits": hits, "actions": acts, "poses": poses, "outputs": outs,
-            "obstacle": obstacle}
+        weights = {
+            "out_row_norm": agent.net.fc2.weight.detach().norm(dim=1).tolist(),
+            "in_col_norm": agent.net.fc1.weight.detach().norm(dim=0).tolist(),
+        }
+    return {
+        **weights,
+        "mins": mins,
+        "losses": losses,
+        "hits": hits,
+        "actions": acts,
+        "poses": poses,
+        "outputs": outs,
+        "obstacle": obstacle,
+    }
 
 
 class HitlExperiment(Experiment):
@@ -106,21 +117,37 @@ class HitlExperiment(Experiment):
         cfg = override(self.agent_cfg, {"pretrain_epochs": 40}) if quick else self.agent_cfg
         readings, labels = annotated_data(cfg, seed)
         pre = pretrain_from_config(cfg, seed, readings, labels)
-        res = SeedResult(extra={"pretrain_loss": pre.losses, "pretrain_accuracy": pre.accuracy,
-                                "label_counts": np.bincount(labels[labels >= 0], minlength=4).tolist(), "runs": {},
-                                "seed": seed})
+        res = SeedResult(
+            extra={
+                "pretrain_loss": pre.losses,
+                "pretrain_accuracy": pre.accuracy,
+                "label_counts": np.bincount(labels[labels >= 0], minlength=4).tolist(),
+                "runs": {},
+                "seed": seed,
+            }
+        )
         for cond, (env_kw, pretrained, learn, policy) in self.cases.items():
             env = make_arena(max_episode_steps=self.n_steps, **env_kw)
-            agent = HitlAgent(env.observation_space, env.action_space, override(cfg, {"pretrain": pretrained}),
-                              seed, pretrained=pre)
+            agent = HitlAgent(
+                env.observation_space,
+                env.action_space,
+                override(cfg, {"pretrain": pretrained}),
+                seed,
+                pretrained=pre,
+            )
             run = run_robot(env, agent, self.n_steps, seed, learn, policy)
             x = [float(t) for t in range(1, self.n_steps + 1)]
-            res.curves[cond] = {"min_sensor_avg10": Curve(x, moving_average(np.array(run["mins"])).tolist()),
-                                "collisions_cumulative": Curve(x, np.cumsum(run["hits"]).astype(float).tolist())}
+            res.curves[cond] = {
+                "min_sensor_avg10": Curve(x, moving_average(np.array(run["mins"])).tolist()),
+                "collisions_cumulative": Curve(x, np.cumsum(run["hits"]).astype(float).tolist()),
+            }
             if run["losses"]:
                 res.curves[cond]["loss"] = Curve(x, run["losses"])
-            res.scalars[cond] = {"mean_min_sensor": float(np.mean(run["mins"])), "collisions": float(sum(run["hits"])),
-                                 "final_min_sensor_avg10": float(moving_average(np.array(run["mins"]))[-1])}
+            res.scalars[cond] = {
+                "mean_min_sensor": float(np.mean(run["mins"])),
+                "collisions": float(sum(run["hits"])),
+                "final_min_sensor_avg10": float(moving_average(np.array(run["mins"]))[-1]),
+            }
             if run["losses"]:
                 res.scalars[cond]["mean_loss"] = float(np.mean(run["losses"]))
             res.extra["runs"][cond] = run
@@ -128,8 +155,11 @@ class HitlExperiment(Experiment):
 
     @property
     def comparisons(self) -> tuple[tuple[str, str], ...]:  # type: ignore[override]
-        return tuple((c, c.replace("pretrain", "scratch")) for c in self.cases if "pretrain" in c
-                     and c.replace("pretrain", "scratch") in self.cases)
+        return tuple(
+            (c, c.replace("pretrain", "scratch"))
+            for c in self.cases
+            if "pretrain" in c and c.replace("pretrain", "scratch") in self.cases
+        )
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
         from teachbot.agents.hitl.report import hitl_report
@@ -138,38 +168,64 @@ class HitlExperiment(Experiment):
 
 
 def _pair(name: str, env_kw: dict[str, Any]) -> dict[str, tuple[dict[str, Any], bool, bool, str]]:
-    return {f"{name}/scratch": (env_kw, False, True, "agent"), f"{name}/pretrain": (env_kw, True, True, "agent")}
+    return {
+        f"{name}/scratch": (env_kw, False, True, "agent"),
+        f"{name}/pretrain": (env_kw, True, True, "agent"),
+    }
 
 
-@register("experiment", "hitl-a", description="seed 004 Exp. A: pre-trained 4-30-4 network alone (no RL) vs untrained and random")
+@register(
+    "experiment",
+    "hitl-a",
+    description="seed 004 Exp. A: pre-trained 4-30-4 network alone (no RL) vs untrained and random",
+)
 class HitlA(HitlExperiment):
-    cases = {"pretrained": ({"history": 1}, True, False, "agent"), "untrained": ({"history": 1}, False, False, "agent"),
-             "random": ({"history": 1}, False, False, "random")}
+    cases = {
+        "pretrained": ({"history": 1}, True, False, "agent"),
+        "untrained": ({"history": 1}, False, False, "agent"),
+        "random": ({"history": 1}, False, False, "random"),
+    }
 
     @property
     def comparisons(self) -> tuple[tuple[str, str], ...]:  # type: ignore[override]
         return (("pretrained", "untrained"), ("pretrained", "random"))
 
 
-@register("experiment", "hitl-b", description="seed 004 Exp. B: online RL without pre-training from three starts")
+@register(
+    "experiment", "hitl-b", description="seed 004 Exp. B: online RL without pre-training from three starts"
+)
 class HitlB(HitlExperiment):
     cases = {f"{k}/scratch": ({"start": v}, False, True, "agent") for k, v in START.items()}
 
 
-@register("experiment", "hitl-c", description="seed 004 Exp. C / Table 2: RL with vs without pre-training from three starts")
+@register(
+    "experiment",
+    "hitl-c",
+    description="seed 004 Exp. C / Table 2: RL with vs without pre-training from three starts",
+)
 class HitlC(HitlExperiment):
     cases = {k: v for s, st in START.items() for k, v in _pair(s, {"start": st}).items()}
 
 
-@register("experiment", "hitl-d", description="seed 004 Exp. D: moving obstacle robot (70 % duty), with vs without pre-training")
+@register(
+    "experiment",
+    "hitl-d",
+    description="seed 004 Exp. D: moving obstacle robot (70 % duty), with vs without pre-training",
+)
 class HitlD(HitlExperiment):
     cases = _pair("dynamic", {"moving_obstacle": True})
 
 
-@register("experiment", "hitl-e", description="seed 004 Exp. E / Table 3: one faulty sensor (+U(-150,150)), 70 steps")
+@register(
+    "experiment",
+    "hitl-e",
+    description="seed 004 Exp. E / Table 3: one faulty sensor (+U(-150,150)), 70 steps",
+)
 class HitlE(HitlExperiment):
     steps = 70
-    cases = {k: v for s in ("front", "rear", "left", "right") for k, v in _pair(s, {"faulty_sensor": s}).items()}
+    cases = {
+        k: v for s in ("front", "rear", "left", "right") for k, v in _pair(s, {"faulty_sensor": s}).items()
+    }
 
 
 @register("experiment", "hitl-f", description="seed 004 Exp. F: one motor at half speed, 70 steps")
@@ -178,7 +234,9 @@ class HitlF(HitlExperiment):
     cases = {k: v for m in ("left", "right") for k, v in _pair(f"{m}-motor", {"faulty_motor": m}).items()}
 
 
-@register("experiment", "hitl-g", description="seed 004 Exp. G: continuous speed control, sigmoid(0.5 x) outputs")
+@register(
+    "experiment", "hitl-g", description="seed 004 Exp. G: continuous speed control, sigmoid(0.5 x) outputs"
+)
 class HitlG(HitlExperiment):
     cases = _pair("continuous", {"continuous": True})
     agent_defaults = {"output_k": 0.5}

@@ -151,5 +151,14 @@ class FakeRover:
 
     @staticmethod
     def _state_reply(seq: str, st: RobotState) -> bytes:
-        return encode("S", seq, *format_state(st.sensors["ultrasonic"], st.positions, bool(st.sensors["collision"][0]),
-                                              st.sensors["pose"], st.sensors.get("obstacle")))
+        return encode(
+            "S",
+            seq,
+            *format_state(
+                st.sensors["ultrasonic"],
+                st.positions,
+                bool(st.sensors["collision"][0]),
+                st.sensors["pose"],
+                st.sensors.get("obstacle"),
+            ),
+        )

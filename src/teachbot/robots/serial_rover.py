@@ -103,8 +103,13 @@ def parse_state(args: list[str]) -> RobotState:
     return RobotState(pwm, np.zeros(2), None, sensors)
 
 
-def format_state(ultrasonic_cm: np.ndarray, pwm: np.ndarray, collision: bool, pose: np.ndarray | None = None,
-                 obstacle: np.ndarray | None = None) -> list[Any]:
+def format_state(
+    ultrasonic_cm: np.ndarray,
+    pwm: np.ndarray,
+    collision: bool,
+    pose: np.ndarray | None = None,
+    obstacle: np.ndarray | None = None,
+) -> list[Any]:
     """The fields of an ``S`` reply (robot side; the fake uses it)."""
     out: list[Any] = [int(round(float(v) * 10.0)) for v in ultrasonic_cm]
     out += [int(round(float(p))) for p in pwm] + [int(bool(collision))]
@@ -115,14 +120,19 @@ def format_state(ultrasonic_cm: np.ndarray, pwm: np.ndarray, collision: bool, po
     return out
 
 
-@register("robot", "serial-rover", description="Arduino tracked robot over a serial line (USB/Bluetooth), line protocol with checksums")
+@register(
+    "robot",
+    "serial-rover",
+    description="Arduino tracked robot over a serial line (USB/Bluetooth), line protocol with checksums",
+)
 class SerialRover(RobotDriver):
     """The host side of the protocol. ``port``: /dev/ttyUSB0, /dev/rfcomm0, a pty of the fake, ..."""
 
     n_joints = 2
 
-    def __init__(self, port: str, baudrate: int = 115200, step_ms: int = 250, timeout_s: float = 0.5,
-                 retries: int = 2):
+    def __init__(
+        self, port: str, baudrate: int = 115200, step_ms: int = 250, timeout_s: float = 0.5, retries: int = 2
+    ):
         if not 1 <= step_ms <= 2000:
             raise ValueError(f"step_ms={step_ms}: must be in [1, 2000]")
         self.port, self.baudrate, self.step_ms = port, int(baudrate), int(step_ms)
@@ -149,10 +159,14 @@ class SerialRover(RobotDriver):
         _, args = self.request("H")
         if len(args) < 2 or args[0] != "rover":
             self.close()
-            raise RobotError(f"serial-rover: {self.port} does not speak the rover protocol (hello reply {args})")
+            raise RobotError(
+                f"serial-rover: {self.port} does not speak the rover protocol (hello reply {args})"
+            )
         if int(args[1]) != PROTOCOL_VERSION:
             self.close()
-            raise RobotError(f"serial-rover: {self.port} speaks protocol {args[1]}, we speak {PROTOCOL_VERSION}")
+            raise RobotError(
+                f"serial-rover: {self.port} speaks protocol {args[1]}, we speak {PROTOCOL_VERSION}"
+            )
         self.caps = set(args[2].split(",")) if len(args) > 2 else set()
 
     def close(self) -> None:
@@ -198,16 +212,22 @@ class SerialRover(RobotDriver):
                 if rseq != seq:
                     continue  # a late reply to an earlier request
                 if rcmd == "E":
-                    raise RobotError(f"serial-rover: {self.port} refused {line.decode().strip()!r}: {' '.join(rargs)}")
+                    raise RobotError(
+                        f"serial-rover: {self.port} refused {line.decode().strip()!r}: {' '.join(rargs)}"
+                    )
                 return rcmd, rargs
         if cmd != "X":
             self._best_effort_stop()
         req = line.decode().strip()
         if seen:
-            raise RobotError(f"serial-rover: no valid reply from {self.port} to {req!r} after "
-                             f"{self.retries + 1} tries; got: {'; '.join(seen[-3:])}")
-        raise RobotTimeout(f"serial-rover: {self.port} did not answer {req!r} within "
-                           f"{self.timeout_s + extra_s:.2f} s ({self.retries + 1} tries); robot stopped")
+            raise RobotError(
+                f"serial-rover: no valid reply from {self.port} to {req!r} after "
+                f"{self.retries + 1} tries; got: {'; '.join(seen[-3:])}"
+            )
+        raise RobotTimeout(
+            f"serial-rover: {self.port} did not answer {req!r} within "
+            f"{self.timeout_s + extra_s:.2f} s ({self.retries + 1} tries); robot stopped"
+        )
 
     def _best_effort_stop(self) -> None:
         try:
@@ -245,8 +265,12 @@ class SerialRover(RobotDriver):
         except RobotError as e:
             log.warning("serial-rover: stop not confirmed: %s", e)
 
-    def reset(self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None,
-              seed: int | None = None) -> RobotState:
+    def reset(
+        self,
+        positions: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+        seed: int | None = None,
+    ) -> RobotState:
         """Simulators jump to ``positions`` (x, y, heading) with noise seed ``seed``; a real robot
         cannot, so it is stopped and must be placed at the start mark by hand."""
         self.connect()

@@ -64,8 +64,9 @@ def panel_walls(width: float, height: float, panels_per_side: int) -> np.ndarray
     return np.asarray(segs)
 
 
-def ray_distances(origins: np.ndarray, dirs: np.ndarray, walls: np.ndarray,
-                  discs: np.ndarray, disc_r: float) -> np.ndarray:
+def ray_distances(
+    origins: np.ndarray, dirs: np.ndarray, walls: np.ndarray, discs: np.ndarray, disc_r: float
+) -> np.ndarray:
     """Distance along each ray (n, 2)+(n, 2 unit) to the nearest wall segment or disc; inf if none.
 
     Batched over rays x segments: solve o + t u = p + s e with t >= 0, s in [0, 1].
@@ -104,21 +105,39 @@ def arc(pose: np.ndarray, vl: float, vr: float, dt: float, track: float) -> np.n
     if abs(w) < 1e-12:
         return np.array([x + v * dt * math.cos(th), y + v * dt * math.sin(th), th])
     th2 = th + w * dt
-    return np.array([x + v / w * (math.sin(th2) - math.sin(th)), y - v / w * (math.cos(th2) - math.cos(th)),
-                     math.atan2(math.sin(th2), math.cos(th2))])
+    return np.array(
+        [
+            x + v / w * (math.sin(th2) - math.sin(th)),
+            y - v / w * (math.cos(th2) - math.cos(th)),
+            math.atan2(math.sin(th2), math.cos(th2)),
+        ]
+    )
 
 
-@register("robot", "sim-rover", description="simulated tracked rover (Zumo-like) with 4 ultrasonic sensors in a panel arena")
+@register(
+    "robot",
+    "sim-rover",
+    description="simulated tracked rover (Zumo-like) with 4 ultrasonic sensors in a panel arena",
+)
 class SimRover(RobotDriver):
     """The arena world and the rover; see the module docstring for the model."""
 
     n_joints = 2  # the two tracks
 
-    def __init__(self, width_cm: float = 150.0, height_cm: float = 150.0, panels_per_side: int = 3,
-                 step_s: float = 0.25, sensor_noise: bool = True, motion_noise: float = 0.03,
-                 moving_obstacle: bool = False, obstacle_duty: float = 0.7,
-                 obstacle_line: tuple[float, float, float] | None = None, substeps: int = 10,
-                 body: RoverBody | None = None):
+    def __init__(
+        self,
+        width_cm: float = 150.0,
+        height_cm: float = 150.0,
+        panels_per_side: int = 3,
+        step_s: float = 0.25,
+        sensor_noise: bool = True,
+        motion_noise: float = 0.03,
+        moving_obstacle: bool = False,
+        obstacle_duty: float = 0.7,
+        obstacle_line: tuple[float, float, float] | None = None,
+        substeps: int = 10,
+        body: RoverBody | None = None,
+    ):
         if width_cm <= 20 or height_cm <= 20:
             raise ValueError(f"arena {width_cm} x {height_cm} cm: too small for the robot")
         if not 0 < step_s <= 2:
@@ -152,11 +171,19 @@ class SimRover(RobotDriver):
         self.pwm[:] = 0.0
         self.speed[:] = 0.0
 
-    def reset(self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None,
-              seed: int | None = None) -> RobotState:
+    def reset(
+        self,
+        positions: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+        seed: int | None = None,
+    ) -> RobotState:
         """Place the robot at pose (x, y, heading) (default: centre, facing up); reseed the noise."""
         self.connect()
-        pose = np.array([self.width / 2, self.height / 2, math.pi / 2]) if positions is None else np.asarray(positions, float)
+        pose = (
+            np.array([self.width / 2, self.height / 2, math.pi / 2])
+            if positions is None
+            else np.asarray(positions, float)
+        )
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise RobotError(f"sim-rover: bad start pose {pose}")
         self.rng = rng if rng is not None else np.random.default_rng(seed)
@@ -187,8 +214,11 @@ class SimRover(RobotDriver):
     def read(self) -> RobotState:
         if not self.connected:
             raise RobotError("sim-rover: read() before connect()")
-        sensors = {"ultrasonic": self.ultrasonic(), "pose": self.pose.copy(),
-                   "collision": np.array([float(self.collided)])}
+        sensors = {
+            "ultrasonic": self.ultrasonic(),
+            "pose": self.pose.copy(),
+            "collision": np.array([float(self.collided)]),
+        }
         if self.moving_obstacle:
             sensors["obstacle"] = self.obstacle.copy()
         return RobotState(self.pwm.copy(), self.speed.copy(), None, sensors)

@@ -96,28 +96,56 @@ def annotated_data(cfg: HitlConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return walk["readings"], label_all(walk["readings"], rule)
 
 
-def pretrain_from_config(cfg: HitlConfig, seed: int, readings: np.ndarray | None = None,
-                         labels: np.ndarray | None = None) -> PretrainResult:
+def pretrain_from_config(
+    cfg: HitlConfig, seed: int, readings: np.ndarray | None = None, labels: np.ndarray | None = None
+) -> PretrainResult:
     if readings is None or labels is None:
         readings, labels = annotated_data(cfg, seed)
-    return pretrain(readings, labels, scale_cm=cfg.scale_cm, hidden=cfg.hidden, epochs=cfg.pretrain_epochs,
-                    lr=cfg.pretrain_lr, batch_size=cfg.pretrain_batch, seed=seed)
+    return pretrain(
+        readings,
+        labels,
+        scale_cm=cfg.scale_cm,
+        hidden=cfg.hidden,
+        epochs=cfg.pretrain_epochs,
+        lr=cfg.pretrain_lr,
+        batch_size=cfg.pretrain_batch,
+        seed=seed,
+    )
 
 
-@register("agent", "hitl", description="human-in-the-loop transfer learning: pre-train 4-30-4, transfer, online U(a) (seed 004)")
+@register(
+    "agent",
+    "hitl",
+    description="human-in-the-loop transfer learning: pre-train 4-30-4, transfer, online U(a) (seed 004)",
+)
 class HitlAgent(Agent):
     config_cls = HitlConfig
     contract_env = "arena"  # the registry-wide contract test builds us on this env
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: HitlConfig | None = None,
-                 seed: int = 0, pretrained: PretrainResult | None = None):
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: HitlConfig | None = None,
+        seed: int = 0,
+        pretrained: PretrainResult | None = None,
+    ):
         config = config or HitlConfig()
         super().__init__(observation_space, action_space, config, seed)
-        if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1 \
-                or observation_space.shape[0] % 4:
-            raise ValueError(f"hitl needs a flat Box observation of 4 x history sensor readings, got {observation_space}")
+        if (
+            not isinstance(observation_space, gym.spaces.Box)
+            or len(observation_space.shape) != 1
+            or observation_space.shape[0] % 4
+        ):
+            raise ValueError(
+                f"hitl needs a flat Box observation of 4 x history sensor readings, got {observation_space}"
+            )
         self.continuous = isinstance(action_space, gym.spaces.Box)
-        n_act = int(np.prod(action_space.shape or (0,))) if self.continuous else int(getattr(action_space, "n", 0))
+        n_act = (
+            int(np.prod(action_space.shape or (0,)))
+            if self.continuous
+            else int(getattr(action_space, "n", 0))
+        )
         if n_act != 4:
             raise ValueError(f"hitl needs 4 actions (forward, backward, right, left), got {action_space}")
         self.n_in = int(observation_space.shape[0])
@@ -129,8 +157,9 @@ class HitlAgent(Agent):
         else:
             self.net = HitlNet(self.n_in, config.hidden, 4, 1.0, gen)
         self.net.k = config.output_k
-        self.opt = torch.optim.SGD(self.net.parameters(), lr=config.lr, momentum=config.momentum,
-                                   weight_decay=config.weight_decay)
+        self.opt = torch.optim.SGD(
+            self.net.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
+        )
         self.rng = np.random.default_rng(seed)
 
     def outputs(self, obs: np.ndarray) -> np.ndarray:
@@ -163,8 +192,12 @@ class HitlAgent(Agent):
         return LatestSampler()
 
     def state_dict(self) -> dict[str, Any]:
-        return {"net": dict(self.net.state_dict()), "opt": self.opt.state_dict(),
-                "rng": self.rng.bit_generator.state, "k": self.net.k}
+        return {
+            "net": dict(self.net.state_dict()),
+            "opt": self.opt.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "k": self.net.k,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.net.load_state_dict(state["net"])

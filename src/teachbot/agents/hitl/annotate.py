@@ -28,8 +28,17 @@ from teachbot.io import atomic_write_json
 FORMAT = "teachbot-hitl-annotations/1"
 #: Algorithm 2: nearest sensor -> action away from it
 AWAY = {"front": "backward", "rear": "forward", "right": "left", "left": "right"}
-ALIASES = {"f": "forward", "forward": "forward", "b": "backward", "back": "backward", "backward": "backward",
-           "r": "right", "right": "right", "l": "left", "left": "left"}
+ALIASES = {
+    "f": "forward",
+    "forward": "forward",
+    "b": "backward",
+    "back": "backward",
+    "backward": "backward",
+    "r": "right",
+    "right": "right",
+    "l": "left",
+    "left": "left",
+}
 
 
 def action_index(value: Any) -> int:
@@ -51,9 +60,33 @@ def rule_label(reading: np.ndarray) -> int:
     return ACTIONS.index(AWAY[nearest])
 
 
-_ALLOWED = (ast.Expression, ast.IfExp, ast.BoolOp, ast.And, ast.Or, ast.UnaryOp, ast.Not, ast.USub, ast.UAdd,
-            ast.Compare, ast.Lt, ast.LtE, ast.Gt, ast.GtE, ast.Eq, ast.NotEq, ast.BinOp, ast.Add, ast.Sub,
-            ast.Mult, ast.Div, ast.Name, ast.Load, ast.Constant, ast.Call)
+_ALLOWED = (
+    ast.Expression,
+    ast.IfExp,
+    ast.BoolOp,
+    ast.And,
+    ast.Or,
+    ast.UnaryOp,
+    ast.Not,
+    ast.USub,
+    ast.UAdd,
+    ast.Compare,
+    ast.Lt,
+    ast.LtE,
+    ast.Gt,
+    ast.GtE,
+    ast.Eq,
+    ast.NotEq,
+    ast.BinOp,
+    ast.Add,
+    ast.Sub,
+    ast.Mult,
+    ast.Div,
+    ast.Name,
+    ast.Load,
+    ast.Constant,
+    ast.Call,
+)
 _FUNCS: dict[str, Callable[..., Any]] = {"min": min, "max": max, "abs": abs}
 
 
@@ -135,10 +168,18 @@ class Annotations:
         return int(todo[0]) if len(todo) else None
 
     def save(self, path: str | Path) -> Path:
-        return atomic_write_json(path, {
-            "format": FORMAT, "sensors": list(SENSORS), "actions": list(ACTIONS), "annotator": self.annotator,
-            "readings_cm": self.readings.round(3).tolist(),
-            "labels": [None if v < 0 else ACTIONS[v] for v in self.labels.tolist()], "meta": self.meta})
+        return atomic_write_json(
+            path,
+            {
+                "format": FORMAT,
+                "sensors": list(SENSORS),
+                "actions": list(ACTIONS),
+                "annotator": self.annotator,
+                "readings_cm": self.readings.round(3).tolist(),
+                "labels": [None if v < 0 else ACTIONS[v] for v in self.labels.tolist()],
+                "meta": self.meta,
+            },
+        )
 
     @classmethod
     def load(cls, path: str | Path) -> Annotations:

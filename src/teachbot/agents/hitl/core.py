@@ -26,8 +26,14 @@ from torch import nn
 class HitlNet(nn.Module):
     """``n_in`` -> ``hidden`` sigmoid -> ``n_out`` sigmoid(k z) (seed 004 Fig. 1)."""
 
-    def __init__(self, n_in: int, hidden: int = 30, n_out: int = 4, k: float = 1.0,
-                 generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        n_in: int,
+        hidden: int = 30,
+        n_out: int = 4,
+        k: float = 1.0,
+        generator: torch.Generator | None = None,
+    ):
         super().__init__()
         self.n_in, self.hidden, self.n_out, self.k = n_in, hidden, n_out, float(k)
         self.fc1 = nn.Linear(n_in, hidden)
@@ -88,8 +94,18 @@ class PretrainResult:
     accuracy: float  # share of annotated readings whose argmax matches the label after training
 
 
-def pretrain(readings: np.ndarray, labels: np.ndarray, *, scale_cm: float, hidden: int = 30, k: float = 1.0,
-             epochs: int = 300, lr: float = 0.5, batch_size: int = 10, seed: int = 0) -> PretrainResult:
+def pretrain(
+    readings: np.ndarray,
+    labels: np.ndarray,
+    *,
+    scale_cm: float,
+    hidden: int = 30,
+    k: float = 1.0,
+    epochs: int = 300,
+    lr: float = 0.5,
+    batch_size: int = 10,
+    seed: int = 0,
+) -> PretrainResult:
     """Supervised pre-training of the 4-input network on annotated readings (Algorithm 1 lines 4-8).
 
     readings: (N, 4) cm; labels: (N,) action index 0..3 (rows labelled -1 are skipped).

@@ -32,51 +32,88 @@ def comparison_rows(pairs: list[tuple[str, str]], results: list[Any]) -> list[di
         runs = [(r.extra["runs"][pre]["mins"], r.extra["runs"][scr]["mins"]) for r in results]
         first = welch(np.array(runs[0][0]), np.array(runs[0][1]))
         each = [welch(np.array(a), np.array(b)) for a, b in runs]
-        seeds = welch(np.array([r.scalars[pre]["mean_min_sensor"] for r in results]),
-                      np.array([r.scalars[scr]["mean_min_sensor"] for r in results]))
+        seeds = welch(
+            np.array([r.scalars[pre]["mean_min_sensor"] for r in results]),
+            np.array([r.scalars[scr]["mean_min_sensor"] for r in results]),
+        )
         coll = [(r.scalars[pre]["collisions"], r.scalars[scr]["collisions"]) for r in results]
         cw = welch(np.array([c[0] for c in coll]), np.array([c[1] for c in coll]))
-        rows.append({"pair": (pre, scr), "step": first, "seed": seeds, "collisions": cw,
-                     "step_sig": sum(w.p < ALPHA and w.t > 0 for w in each),
-                     "step_sig_neg": sum(w.p < ALPHA and w.t < 0 for w in each), "n": len(results),
-                     "coll_pre": float(np.mean([c[0] for c in coll])), "coll_scr": float(np.mean([c[1] for c in coll])),
-                     "coll_fewer": sum(c[0] < c[1] for c in coll), "coll_more": sum(c[0] > c[1] for c in coll)})
+        rows.append(
+            {
+                "pair": (pre, scr),
+                "step": first,
+                "seed": seeds,
+                "collisions": cw,
+                "step_sig": sum(w.p < ALPHA and w.t > 0 for w in each),
+                "step_sig_neg": sum(w.p < ALPHA and w.t < 0 for w in each),
+                "n": len(results),
+                "coll_pre": float(np.mean([c[0] for c in coll])),
+                "coll_scr": float(np.mean([c[1] for c in coll])),
+                "coll_fewer": sum(c[0] < c[1] for c in coll),
+                "coll_more": sum(c[0] > c[1] for c in coll),
+            }
+        )
     return rows
 
 
 def verdict(w: Any) -> str:
     if not np.isfinite(w.p):
         return "n/a"
-    return ("pre-training better" if w.t > 0 else "pre-training worse") if w.p < ALPHA else "no significant difference"
+    return (
+        ("pre-training better" if w.t > 0 else "pre-training worse")
+        if w.p < ALPHA
+        else "no significant difference"
+    )
 
 
 def tables(rows: list[dict[str, Any]]) -> list[str]:
-    names = [a.removesuffix("/pretrain") if a.endswith("/pretrain") else f"{a} vs {b}" for a, b in (r["pair"] for r in rows)]
+    names = [
+        a.removesuffix("/pretrain") if a.endswith("/pretrain") else f"{a} vs {b}"
+        for a, b in (r["pair"] for r in rows)
+    ]
     head = "| statistic | " + " | ".join(names) + " |"
     sep = "|---|" + "---|" * len(names)
-    out = ["### Welch's t-test, pre-training vs none, like Tables 2-3", "",
-           "Per step, one robot (first seed; the paper's test):", "", head, sep,
-           "| t-value | " + " | ".join(f"{r['step'].t:.3g}" for r in rows) + " |",
-           "| p-value | " + " | ".join(_fmt_p(r["step"].p) for r in rows) + " |", "",
-           f"Per seed (mean minimum reading of each run, n = {rows[0]['n']} seeds per arm):", "", head, sep,
-           "| t-value | " + " | ".join(f"{r['seed'].t:.3g}" for r in rows) + " |",
-           "| p-value | " + " | ".join(_fmt_p(r["seed"].p) for r in rows) + " |",
-           "| mean min reading, pre / scratch [cm] | " + " | ".join(
-               f"{r['seed'].mean_a:.1f} / {r['seed'].mean_b:.1f}" for r in rows) + " |",
-           "| collisions per run, pre / scratch | " + " | ".join(
-               f"{r['coll_pre']:.2f} / {r['coll_scr']:.2f}" for r in rows) + " |",
-           "| seeds with fewer / more collisions when pre-trained | " + " | ".join(
-               f"{r['coll_fewer']} / {r['coll_more']}" for r in rows) + " |",
-           "| collisions Welch p (per seed) | " + " | ".join(_fmt_p(r["collisions"].p) for r in rows) + " |",
-           f"| seeds whose own per-step test says better / worse (p < {ALPHA}) | " + " | ".join(
-               f"{r['step_sig']} / {r['step_sig_neg']} of {r['n']}" for r in rows) + " |", "",
-           "Where the two tests disagree (α = 0.01):", ""]
+    out = [
+        "### Welch's t-test, pre-training vs none, like Tables 2-3",
+        "",
+        "Per step, one robot (first seed; the paper's test):",
+        "",
+        head,
+        sep,
+        "| t-value | " + " | ".join(f"{r['step'].t:.3g}" for r in rows) + " |",
+        "| p-value | " + " | ".join(_fmt_p(r["step"].p) for r in rows) + " |",
+        "",
+        f"Per seed (mean minimum reading of each run, n = {rows[0]['n']} seeds per arm):",
+        "",
+        head,
+        sep,
+        "| t-value | " + " | ".join(f"{r['seed'].t:.3g}" for r in rows) + " |",
+        "| p-value | " + " | ".join(_fmt_p(r["seed"].p) for r in rows) + " |",
+        "| mean min reading, pre / scratch [cm] | "
+        + " | ".join(f"{r['seed'].mean_a:.1f} / {r['seed'].mean_b:.1f}" for r in rows)
+        + " |",
+        "| collisions per run, pre / scratch | "
+        + " | ".join(f"{r['coll_pre']:.2f} / {r['coll_scr']:.2f}" for r in rows)
+        + " |",
+        "| seeds with fewer / more collisions when pre-trained | "
+        + " | ".join(f"{r['coll_fewer']} / {r['coll_more']}" for r in rows)
+        + " |",
+        "| collisions Welch p (per seed) | " + " | ".join(_fmt_p(r["collisions"].p) for r in rows) + " |",
+        f"| seeds whose own per-step test says better / worse (p < {ALPHA}) | "
+        + " | ".join(f"{r['step_sig']} / {r['step_sig_neg']} of {r['n']}" for r in rows)
+        + " |",
+        "",
+        "Where the two tests disagree (α = 0.01):",
+        "",
+    ]
     for name, r in zip(names, rows):
         a, b = verdict(r["step"]), verdict(r["seed"])
         agree = "agree" if a == b else "**disagree**"
-        out.append(f"- {name}: per step (first seed's robot): {a}; per seed: {b} — {agree}. "
-                   f"{r['step_sig']} of {r['n']} single-robot tests would call pre-training better, "
-                   f"{r['step_sig_neg']} worse.")
+        out.append(
+            f"- {name}: per step (first seed's robot): {a}; per seed: {b} — {agree}. "
+            f"{r['step_sig']} of {r['n']} single-robot tests would call pre-training better, "
+            f"{r['step_sig_neg']} worse."
+        )
     return out
 
 
@@ -105,8 +142,14 @@ def trajectory_figure(exp: Any, results: list[Any], path: Path) -> None:
             run = r.extra["runs"][cond]
             p = np.array(run["poses"])
             first = i == 0
-            ax.plot(p[:, 0], p[:, 1], "-", lw=1.4 if first else 0.4, alpha=1.0 if first else 0.3,
-                    color="C0" if first else "C7")
+            ax.plot(
+                p[:, 0],
+                p[:, 1],
+                "-",
+                lw=1.4 if first else 0.4,
+                alpha=1.0 if first else 0.3,
+                color="C0" if first else "C7",
+            )
             if first:
                 ax.plot(p[0, 0], p[0, 1], "g+", ms=10, mew=2)
                 hits = np.flatnonzero(np.array(run["hits"])) + 1
@@ -114,9 +157,11 @@ def trajectory_figure(exp: Any, results: list[Any], path: Path) -> None:
                 if run["obstacle"]:
                     o = np.array(run["obstacle"])
                     ax.plot(o[:, 0], o[:, 1], "k:", lw=1)
-        ax.set_title(f"{cond}\n(seed {results[0].extra.get('seed', 'first')}: bold; others grey; x = collision)",
-                     fontsize=7)
-    for ax in list(axes.flat)[len(order):]:
+        ax.set_title(
+            f"{cond}\n(seed {results[0].extra.get('seed', 'first')}: bold; others grey; x = collision)",
+            fontsize=7,
+        )
+    for ax in list(axes.flat)[len(order) :]:
         ax.axis("off")
     savefig(fig, path)
 
@@ -136,8 +181,11 @@ def one_robot_figure(exp: Any, results: list[Any], path: Path) -> None:
         axes[0, 0].plot(x, moving_average(np.array(run["mins"])), ls, label=c)
         if has_loss and run["losses"]:
             axes[0, 1].plot(x, run["losses"], ls, label=c)
-    axes[0, 0].set(xlabel="time step", ylabel="average minimum sensor [cm] (10-step window)",
-                   title="one robot (first seed), as Figs 4/6/8/10/12/16")
+    axes[0, 0].set(
+        xlabel="time step",
+        ylabel="average minimum sensor [cm] (10-step window)",
+        title="one robot (first seed), as Figs 4/6/8/10/12/16",
+    )
     if has_loss:
         axes[0, 1].set(xlabel="time step", ylabel="MSE loss", title="online learning loss (first seed)")
     for ax in axes.flat:
@@ -185,31 +233,51 @@ def hitl_report(exp: Any, results: list[Any], out_dir: Path) -> str:
     plots.mkdir(parents=True, exist_ok=True)
     acc = np.array([r.extra["pretrain_accuracy"] for r in results])
     labels = np.array([r.extra["label_counts"] for r in results]).sum(0)
-    lines = ["## Seed 004 figures", "",
-             f"Pre-training: {len(results)} random walks of 100 actions, Algorithm-2 labels "
-             f"(forward/backward/right/left: {labels.tolist()}); network agrees with its labels on "
-             f"{100 * acc.mean():.1f} % of readings (min {100 * acc.min():.0f} %).", "",
-             "![pre-training loss](plots/hitl_pretrain_loss.png)", ""]
+    lines = [
+        "## Seed 004 figures",
+        "",
+        f"Pre-training: {len(results)} random walks of 100 actions, Algorithm-2 labels "
+        f"(forward/backward/right/left: {labels.tolist()}); network agrees with its labels on "
+        f"{100 * acc.mean():.1f} % of readings (min {100 * acc.min():.0f} %).",
+        "",
+        "![pre-training loss](plots/hitl_pretrain_loss.png)",
+        "",
+    ]
     pretrain_figure(results, plots / "hitl_pretrain_loss.png")
     trajectory_figure(exp, results, plots / "hitl_trajectories.png")
     one_robot_figure(exp, results, plots / "hitl_one_robot.png")
-    lines += ["![trajectories](plots/hitl_trajectories.png)", "", "![one robot](plots/hitl_one_robot.png)", ""]
-    if any(results[0].extra["runs"][c]["outputs"] and np.ndim(results[0].extra["runs"][c]["actions"][0]) == 1
-           for c in exp.conditions):
+    lines += [
+        "![trajectories](plots/hitl_trajectories.png)",
+        "",
+        "![one robot](plots/hitl_one_robot.png)",
+        "",
+    ]
+    if any(
+        results[0].extra["runs"][c]["outputs"] and np.ndim(results[0].extra["runs"][c]["actions"][0]) == 1
+        for c in exp.conditions
+    ):
         outputs_figure(exp, results, plots / "hitl_outputs.png")
         lines += ["![output values](plots/hitl_outputs.png)", ""]
     pairs = list(exp.comparisons)
     if pairs:
         lines += tables(comparison_rows(pairs, results))
     if any("out_row_norm" in results[0].extra["runs"][c] for c in exp.conditions):
-        lines += ["", "Norm of each action's hidden->output weight row after the run (mean over seeds; §4.5 "
-                  "reports the rows of actions towards a faulty sensor shrinking):", "",
-                  "| condition | " + " | ".join(ACTION_NAMES) + " |", "|---|" + "---|" * 4]
+        lines += [
+            "",
+            "Norm of each action's hidden->output weight row after the run (mean over seeds; §4.5 "
+            "reports the rows of actions towards a faulty sensor shrinking):",
+            "",
+            "| condition | " + " | ".join(ACTION_NAMES) + " |",
+            "|---|" + "---|" * 4,
+        ]
         for c in exp.conditions:
             if "out_row_norm" in results[0].extra["runs"][c]:
                 m = np.mean([r.extra["runs"][c]["out_row_norm"] for r in results], axis=0)
                 lines.append(f"| {c} | " + " | ".join(f"{v:.2f}" for v in m) + " |")
     coll = {c: np.array([r.scalars[c]["collisions"] for r in results]) for c in exp.conditions}
-    lines += ["", "Collisions per run (steps ending in contact), mean [min, max] over seeds: " + "; ".join(
-        f"{c}: {v.mean():.2f} [{v.min():.0f}, {v.max():.0f}]" for c, v in coll.items())]
+    lines += [
+        "",
+        "Collisions per run (steps ending in contact), mean [min, max] over seeds: "
+        + "; ".join(f"{c}: {v.mean():.2f} [{v.min():.0f}, {v.max():.0f}]" for c, v in coll.items()),
+    ]
     return "\n".join(lines)
