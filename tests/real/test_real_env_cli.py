@@ -171,3 +171,19 @@ def test_serve_fake_refuses_public_bind_without_token():
         [*CLI, "robot", "serve-fake", "--host", "0.0.0.0"], capture_output=True, text=True, timeout=60
     )
     assert r.returncode == 2 and "without --token" in r.stderr
+
+
+def test_camera_reads_the_fake_servers_mjpeg_stream_url(arm_server):
+    """The stream-URL source over real HTTP: OpenCV decodes the server's MJPEG renders of the arm."""
+    import time
+
+    from teachbot.robots.camera import BufferlessCamera
+
+    with BufferlessCamera(arm_server.url + "/camera.mjpg?fps=10&w=80&h=60") as cam:
+        frame, ts = cam.read_latest(timeout=15.0)
+        assert frame.shape == (60, 80, 3) and frame.dtype == np.uint8 and frame.std() > 1.0  # a picture
+        time.sleep(0.5)
+        frame2, ts2 = cam.read_latest(max_age=1.0, timeout=5.0)
+        assert ts2 > ts and cam.stats()["grabbed"] >= 2
+    t = time.monotonic()
+    assert not cam.running and time.monotonic() - t < 0.1

@@ -9,6 +9,7 @@ real-robot path (driver, env, record, deploy) runs over real HTTP on loopback wi
     POST /gripper   {"id", "action": "open"|"close"}
     POST /stop      {}            POST /recover {}         GET /health
     POST /admin/faults {...}      GET /admin/stats         POST /admin/reset {"positions"?, "seed"?}
+    GET  /camera.jpg, /camera.mjpg?fps=5&w=160&h=120   renders of the sim arm (a camera stream URL)
 
 A motion runs on a worker thread: each tick sends one waypoint to the backend driver (one control
 period of the sim), limited to ``speed * dt`` per tick, until the arm settles or ``max_ticks``
@@ -268,6 +269,16 @@ class FakeArm:
         with self.lock:
             return bool(self.rng.random() < rate)
 
+    def jpeg(self, w: int, h: int) -> bytes:
+        """A JPEG of the simulated arm (needs a backend with ``render``; MUJOCO_GL=osmesa headless)."""
+        import cv2
+
+        render = getattr(self.backend, "render", None)
+        with self.lock:
+            rgb = render(width=w, height=h) if render else np.zeros((h, w, 3), np.uint8)
+        ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[:, :, ::-1]))
+        return bytes(buf) if ok else b""
+
     def shutdown(self) -> None:
         with self.wake:
             self._alive = False
@@ -310,6 +321,29 @@ def create_app(arm: FakeArm, token: str | None = None) -> Any:
     @app.get("/health")
     def health() -> dict[str, Any]:
         return {"ok": True, "n_joints": arm.n}
+
+    @app.get("/camera.jpg")
+    def camera_jpg(w: int = 160, h: int = 120) -> Any:
+        return Response(arm.jpeg(w, h), media_type="image/jpeg")
+
+    @app.get("/camera.mjpg")
+    async def camera_mjpg(fps: float = 5.0, w: int = 160, h: int = 120) -> Any:
+        """An MJPEG stream of the sim arm (what an IP camera serves): a stream URL for OpenCV."""
+        from starlette.concurrency import run_in_threadpool
+        from starlette.responses import StreamingResponse
+
+        async def frames() -> Any:
+            while True:
+                t = time.monotonic()
+                jpg = await run_in_threadpool(arm.jpeg, w, h)
+                yield (
+                    b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpg)
+                    + jpg
+                    + b"\r\n"
+                )
+                await asyncio.sleep(max(0.0, 1.0 / max(fps, 0.1) - (time.monotonic() - t)))
+
+        return StreamingResponse(frames(), media_type="multipart/x-mixed-replace; boundary=frame")
 
     @app.get("/state")
     def state() -> dict[str, Any]:
