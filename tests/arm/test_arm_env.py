@@ -167,3 +167,24 @@ def test_commanding_the_ik_solution_reaches_the_goal(rng):
             arm.command(q)
         err = np.linalg.norm(arm.read().sensors["tool"] - g)
         assert err < 0.01, (g, err)  # residual: gravity sag / kp and frictionloss / kp, ~mm
+
+
+@pytest.mark.parametrize("name, min_success", [("arm-reach", 1.0), ("arm-reach-real", 0.9)])
+def test_ik_baseline_solves_sphere_goals_within_an_episode(name, min_success):
+    """The task is solvable in 50 steps through the env's own actions and safety layer: the IK
+    baseline reaches all 12 sim goals (measured 30/30) and >= 90% on the delayed real arm
+    (measured 29/30; the slowest goals lie behind the arm, ~3 rad of yaw away)."""
+    from teachbot.envs.arm.reach import IKPolicy
+
+    env = make_env(name)
+    succ, dist = [], []
+    for ep in range(12):
+        pol = IKPolicy()
+        obs, _ = env.reset(seed=100 + ep)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(pol(obs))
+            done = term or trunc
+        succ.append(info["is_success"]), dist.append(info["distance"])
+    assert np.mean(succ) >= min_success, (succ, dist)
+    assert np.median(dist) < 0.01  # where it arrives, it is within ~mm (gravity sag, noise)

@@ -105,3 +105,18 @@ def test_dynamics_randomization_redraws_each_episode_within_ranges():
     np.testing.assert_array_equal(robot.model.body_mass[ids], masses[0])  # seeded
     plain = make_env("arm-reach").unwrapped.robot
     np.testing.assert_array_equal(plain.model.body_mass[ids], LINK_MASSES)  # off by default
+
+
+def test_sim_arm_state_snapshot_restores_the_trajectory():
+    from teachbot.robots.sim_arm import SimArm
+
+    arm = SimArm()
+    arm.reset()
+    arm.command(arm.read().positions + 0.1)
+    snap = arm.get_state()
+    ctrl = arm.data.ctrl.copy()
+    arm.command(ctrl)
+    after = arm.read().positions
+    arm.set_state(snap)
+    arm.command(ctrl)
+    np.testing.assert_array_equal(arm.read().positions, after)  # deterministic from the snapshot

@@ -162,6 +162,19 @@ class SimArm(RobotDriver):
         return self.read()
 
     # --- extras -------------------------------------------------------------------------------
+    def get_state(self) -> np.ndarray:
+        """The full physics state (time, 4 qpos, 4 qvel) for save/restore, e.g. by planners."""
+        out = np.zeros(mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+        mujoco.mj_getState(self.model, self.data, out, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        return out
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore a :meth:`get_state` snapshot (servo targets and delay queue are left as they are)."""
+        mujoco.mj_setState(
+            self.model, self.data, np.asarray(state, dtype=np.float64), mujoco.mjtState.mjSTATE_FULLPHYSICS
+        )
+        mujoco.mj_forward(self.model, self.data)
+
     def set_goal(self, xyz: np.ndarray) -> None:
         """Move the (visual only) goal marker."""
         self.data.mocap_pos[0] = np.asarray(xyz, dtype=np.float64)

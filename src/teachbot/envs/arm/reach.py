@@ -24,7 +24,7 @@ import numpy as np
 from gymnasium import spaces
 
 from teachbot.envs.arm.dynamics import REAL_RANGES, DynamicsRanges
-from teachbot.envs.arm.kinematics import reachable
+from teachbot.envs.arm.kinematics import ik, reachable
 from teachbot.envs.arm.model import FORCE_LIMIT, HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS, ArmModelSpec
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
@@ -41,6 +41,11 @@ THETA_MAX = np.pi / 3
 # (MuJoCo clamps it), so in sim the lockdown trips only on a broken (e.g. non-finite) reading;
 # on hardware drivers it is the over-current lockdown.
 EFFORT_LIMIT = FORCE_LIMIT + 0.1
+# Joint offset per unit action [rad] (max change per command). The thesis does not give its
+# constant. 0.15 rad / 50 ms lets the analytic-IK baseline reach every Eq. 4.1 goal within the 50
+# steps on the sim arm and 97% on the one-step-delayed "real" arm (0.1: 100% / 70%; measured over
+# 30 goals), while one step still moves the tool at most ~4.5 cm.
+ACTION_SCALE = 0.15
 # coarse IK grid for the goal check: a found solution is exact, so there is no false "reachable"
 WORKSPACE_N_PITCH = 60
 REAL_TIMESTEP, REAL_N_SUBSTEPS = 0.002, 25  # the "real" arm's physics: 2 ms x 25 = the same 50 ms
@@ -93,7 +98,7 @@ class ArmReachTask(Task):
     def __init__(
         self,
         goal_mode: str = "sphere",
-        action_scale: float = 0.1,
+        action_scale: float = ACTION_SCALE,
         distance_threshold: float = 0.04,
         fixed_goal: Any = None,
         start: Any = None,
@@ -159,6 +164,33 @@ class ArmReachTask(Task):
         )
 
 
+class IKPolicy:
+    """The analytic-IK baseline of Table 4.2 as an arm-reach policy: each step moves every joint
+    ``gain`` x the way towards IK(goal) (the solution nearest the start pose), at most
+    ``action_scale`` -- through the same actions, scaling and safety layer as a learned policy.
+    gain < 1 because the offsets are taken from the *measured* angles: with a one-step command
+    delay (the "real" arm) gain 1 makes e[k+1] = e[k] - e[k-1], which oscillates for ever, while
+    gain 0.5 gives roots of modulus 0.71 (settles)."""
+
+    def __init__(self, action_scale: float = ACTION_SCALE, q_ref: Any = None, gain: float = 0.5):
+        self.action_scale = float(action_scale)
+        self.gain = float(gain)
+        self.q_ref = np.array(HOME if q_ref is None else q_ref, dtype=np.float64)
+        self._goal: np.ndarray | None = None
+        self._q_goal = np.zeros(4)
+
+    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        goal = np.asarray(obs["desired_goal"], dtype=np.float64)
+        if self._goal is None or not np.array_equal(goal, self._goal):
+            q, ok = ik(goal, q_ref=self.q_ref)
+            if not ok:
+                raise WorkspaceError(f"goal {goal.tolist()} has no IK solution")
+            self._goal, self._q_goal = goal, q
+        q_now = np.asarray(obs["observation"][:4], dtype=np.float64)
+        step = self.gain * (self._q_goal - q_now) / self.action_scale
+        return np.clip(step, -1.0, 1.0).astype(np.float32)
+
+
 class ArmReachEnv(RobotTaskEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
@@ -205,7 +237,7 @@ def arm_safety(action_scale: float, effort_limit: float | None = EFFORT_LIMIT) -
 def make_arm_reach(
     goal_mode: str = "sphere",
     max_episode_steps: int = 50,
-    action_scale: float = 0.1,
+    action_scale: float = ACTION_SCALE,
     distance_threshold: float = 0.04,
     fixed_goal: Any = None,
     start: Any = None,

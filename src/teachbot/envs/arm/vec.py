@@ -25,7 +25,7 @@ from mujoco import rollout
 from teachbot.envs.arm.dynamics import DynamicsRanges
 from teachbot.envs.arm.kinematics import fk
 from teachbot.envs.arm.model import JOINT_HIGH, JOINT_LOW, N_SUBSTEPS
-from teachbot.envs.arm.reach import EFFORT_LIMIT, ArmReachTask, goal_distance, real_arm
+from teachbot.envs.arm.reach import ACTION_SCALE, EFFORT_LIMIT, ArmReachTask, goal_distance, real_arm
 from teachbot.robots.sim_arm import SimArm
 from teachbot.safety import SafetyLayer, SafetyLimits, validate_action
 
@@ -41,7 +41,7 @@ class ArmReachVec(VectorEnv):
         num_envs: int = 64,
         goal_mode: str = "sphere",
         max_episode_steps: int = 50,
-        action_scale: float = 0.1,
+        action_scale: float = ACTION_SCALE,
         distance_threshold: float = 0.04,
         fixed_goal: Any = None,
         start: Any = None,
