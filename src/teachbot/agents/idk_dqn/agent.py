@@ -182,9 +182,9 @@ class IdkDQN(Agent):
     def update(self, batch: Batch) -> dict[str, float]:
         """Store the batch's transitions (normally the single newest one), then one SGD step."""
         acts = np.asarray(batch.action).reshape(-1)
+        obs, nxt = np.asarray(batch.obs), np.asarray(batch.next_obs)  # flat Box observations
         for k in range(len(acts)):
-            self.remember(batch.obs[k], int(acts[k]), float(batch.reward[k]), batch.next_obs[k],
-                          bool(batch.terminated[k]))
+            self.remember(obs[k], int(acts[k]), float(batch.reward[k]), nxt[k], bool(batch.terminated[k]))
         return self.train_step()
 
     def on_episode_end(self, buffer: Any = None) -> dict[str, float]:

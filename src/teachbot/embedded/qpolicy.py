@@ -1,0 +1,74 @@
+"""Numpy-only inference of seed 003's Q-network (§V-A), as it would run on a Raspberry Pi.
+
+This file is self-contained (numpy is its only import, no teachbot, no torch): copy it and the
+exported weights file to the Pi and run::
+
+    from qpolicy import QPolicy
+    policy = QPolicy.load("idk_policy.npz")
+    action, q = policy.act(obs)        # obs: (N*N,) grayscale in [0, 1]
+
+Weights file (``.npz``, written by :func:`teachbot.embedded.export.export_npz`, read without
+pickle): ``W1`` (N^2, 40), ``b1`` (40,), ``W2`` (40, 40), ``b2``, ``W3`` (40, 8), ``b3`` (8,), stored
+as float32 or float16 (float16 halves the file: 6,008 parameters are 24 KB as float32, 12 KB as
+float16; inference always computes in float32), and ``meta`` = int64 [format, grid, n_actions,
+idk_index, n_greedy] (n_greedy: 8 when the IDK output may be chosen, 7 for an epsilon-greedy net).
+
+"I don't know" (§V-B2): when the IDK output has the highest value, :meth:`QPolicy.act` returns a
+uniformly random action among the other seven (from the policy's own generator).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FORMAT = 1
+
+
+class QPolicy:
+    """x (N^2,) -> argmax of Q = W3^T relu(W2^T relu(W1^T x + b1) + b2) + b3, IDK resolved."""
+
+    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], grid: int, idk: int = 7,
+                 n_greedy: int = 8, seed: int | None = None):
+        self.W = [np.ascontiguousarray(w, np.float32) for w in weights]
+        self.b = [np.ascontiguousarray(b, np.float32) for b in biases]
+        if len(self.W) != 3 or self.W[0].shape[0] != grid * grid:
+            raise ValueError(f"expected 3 layers with {grid * grid} inputs, got {[w.shape for w in self.W]}")
+        self.grid, self.idk, self.n_greedy = int(grid), int(idk), int(n_greedy)
+        self.n_actions = self.W[2].shape[1]
+        self.rng = np.random.default_rng(seed)
+        self._h1 = np.empty(self.W[0].shape[1], np.float32)  # preallocated: no allocation per step
+        self._h2 = np.empty(self.W[1].shape[1], np.float32)
+        self._q = np.empty(self.n_actions, np.float32)
+
+    @classmethod
+    def load(cls, path: str, seed: int | None = None) -> QPolicy:
+        with np.load(path, allow_pickle=False) as z:
+            meta = z["meta"]
+            if int(meta[0]) != FORMAT:
+                raise ValueError(f"{path}: weights format {int(meta[0])}, this module reads {FORMAT}")
+            return cls([z["W1"], z["W2"], z["W3"]], [z["b1"], z["b2"], z["b3"]], grid=int(meta[1]),
+                       idk=int(meta[3]), n_greedy=int(meta[4]), seed=seed)
+
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q (8,) for one observation (N^2,) in [0, 1]. Returns an internal buffer: copy to keep it."""
+        x = np.asarray(obs, np.float32).reshape(-1)
+        np.dot(x, self.W[0], out=self._h1)
+        self._h1 += self.b[0]
+        np.maximum(self._h1, 0.0, out=self._h1)
+        np.dot(self._h1, self.W[1], out=self._h2)
+        self._h2 += self.b[1]
+        np.maximum(self._h2, 0.0, out=self._h2)
+        np.dot(self._h2, self.W[2], out=self._q)
+        self._q += self.b[2]
+        return self._q
+
+    def greedy(self, obs: np.ndarray) -> int:
+        """The network's choice, IDK included (index ``idk``)."""
+        return int(np.argmax(self.q_values(obs)[: self.n_greedy]))
+
+    def act(self, obs: np.ndarray) -> tuple[int, bool]:
+        """(action to execute in 0..idk-1, whether it came from "I don't know")."""
+        a = self.greedy(obs)
+        if a == self.idk:
+            return int(self.rng.integers(self.idk)), True
+        return a, False
