@@ -105,7 +105,7 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
   <option timestep="{spec.timestep}" integrator="implicitfast" gravity="0 0 -9.81">
     <flag warmstart="disable"/>
   </option>
-  <visual><global offwidth="{s}" offheight="{s}"/><quality shadowsize="2048"/>
+  <visual><global offwidth="{s}" offheight="{s}"/><quality shadowsize="0"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35"/></visual>
   <default>
     <joint damping="{spec.damping}" frictionloss="{FRICTIONLOSS}" armature="{ARMATURE}"/>
@@ -117,7 +117,7 @@ def arm_mjcf(spec: ArmModelSpec | None = None) -> str:
     <material name="board" texture="grid" texrepeat="6 6"/>
   </asset>
   <worldbody>
-    <light name="key" pos="0.3 -0.4 1.0" dir="-0.3 0.4 -1" diffuse="0.8 0.8 0.8" specular="0.2 0.2 0.2"/>
+    <light name="key" castshadow="false" pos="0.3 -0.4 1.0" dir="-0.3 0.4 -1" diffuse="0.8 0.8 0.8" specular="0.2 0.2 0.2"/>
     <geom name="floor" type="plane" size="0.6 0.6 0.01" material="board" {floor_col}/>
     <camera name="workspace" pos="0.55 -0.5 0.42" xyaxes="0.700 0.714 0 -0.277 0.271 0.922" fovy="45"/>
     <camera name="top" pos="0 0 0.9" xyaxes="1 0 0 0 1 0" fovy="45"/>
