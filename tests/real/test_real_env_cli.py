@@ -187,3 +187,25 @@ def test_camera_reads_the_fake_servers_mjpeg_stream_url(arm_server):
         assert ts2 > ts and cam.stats()["grabbed"] >= 2
     t = time.monotonic()
     assert not cam.running and time.monotonic() - t < 0.1
+
+
+def test_deploy_statistics_against_known_values():
+    from teachbot.commands.deploy import IKPolicy, error_table, fisher_p, wilson
+
+    lo, hi = wilson(8, 10)  # Wilson score interval of 8/10 (hand-computed: 0.4902, 0.9433)
+    assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+    # Fisher exact, 10/10 vs 5/10: p = 2 * C(10,5) C(10,10) / C(20,15) = 2 * 252 / 15504
+    assert fisher_p({"success_rate": 1.0, "n": 10}, {"success_rate": 0.5, "n": 10}) == pytest.approx(
+        2 * 252 / 15504, rel=1e-9
+    )
+    row = {"goal": [-0.096, -0.0275, 0.253], "achieved": [-0.1016, -0.0324, 0.2102]}
+    row["error"] = list(np.subtract(row["goal"], row["achieved"]))
+    t = error_table([row], None, 3)  # seed 001 Table 4.2, first row: error 0.0056 0.0049 0.0428
+    assert "| -0.0960 -0.0275 0.2530 | -0.1016 -0.0324 0.2102 | 0.0056 0.0049 0.0428 |" in t
+    from teachbot.envs.arm.kinematics import fk, ik
+
+    q0 = np.array([0.0, -1.05, 0.35, 0.70])
+    goal = fk(np.array([0.3, -0.6, 0.2, 0.5]))
+    a = IKPolicy(0.1).act({"observation": np.r_[q0, np.zeros(4)], "desired_goal": goal})
+    q_star, ok = ik(goal, q_ref=q0)
+    assert ok and np.allclose(a, np.clip((q_star - q0) / 0.1, -1, 1))

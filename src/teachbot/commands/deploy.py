@@ -177,6 +177,25 @@ def error_table(rows: list[dict[str, Any]], ik_rows: list[dict[str, Any]] | None
     return "\n".join(lines)
 
 
+def axis_summary(name: str, s: dict[str, Any]) -> str:
+    """Mean |goal - achieved| per axis over all finished episodes [cm]."""
+    err = np.abs([r["error"] for r in s["episodes"] if "error" in r])
+    if err.size == 0:
+        return f"- {name}: no finished episode"
+    m = 100 * err.mean(axis=0)
+    return (
+        f"- {name}: mean |error| over {len(err)} episodes: x {m[0]:.2f} cm, y {m[1]:.2f} cm, z {m[2]:.2f} cm"
+    )
+
+
+def fisher_p(a: dict[str, Any], b: dict[str, Any]) -> float:
+    """Two-sided Fisher exact test of equal success rates."""
+    from scipy.stats import fisher_exact
+
+    ka, kb = round(a["success_rate"] * a["n"]), round(b["success_rate"] * b["n"])
+    return float(fisher_exact([[ka, a["n"] - ka], [kb, b["n"] - kb]])[1])
+
+
 def _rate(s: dict[str, Any]) -> str:
     n, p = s["n"], s["success_rate"]
     lo, hi = wilson(p * n, n)
@@ -251,7 +270,8 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             sim.close()
             lines.append(
                 f"- same policy, same goals, in simulation `{name}` (no HTTP): success {_rate(s)}, "
-                f"mean final distance {100 * s['final_distance_mean']:.2f} cm"
+                f"mean final distance {100 * s['final_distance_mean']:.2f} cm; robot vs this: "
+                f"Fisher exact p = {fisher_p(res, s):.3f}"
             )
             atomic_write_json(out / f"sim_{name}.json", s)
     lines += [
@@ -264,6 +284,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             args.table_rows,
         ),
     ]
+    lines += ["", axis_summary("policy", res)] + ([axis_summary("analytic IK", ik)] if ik else [])
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
