@@ -50,7 +50,7 @@ class PETSConfig:
     lr: float = field(1e-3, "Adam learning rate of the model")
     model_batch_size: int = field(32, "minibatch per member when training the model")
     max_epochs: int = field(100, "max epochs per retraining (early stopping usually ends sooner)")
-    patience: int = field(5, "epochs without >1% hold-out improvement before stopping")
+    patience: int = field(10, "epochs without >1% hold-out improvement before stopping")
     holdout_ratio: float = field(0.1, "fraction of transitions held out for early stopping / elites")
     max_train_steps: int = field(4000, "cap on gradient steps per retraining (0: no cap)")
     train_every_episodes: int = field(1, "retrain the model every N episodes")
