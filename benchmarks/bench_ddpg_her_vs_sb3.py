@@ -1,0 +1,358 @@
+"""teachbot DDPG+HER vs stable-baselines3 DDPG + HerReplayBuffer, same hyperparameters, side by side.
+
+For each env (FetchReach-v4, arm-reach) and seed, both implementations train with Table 4.1's
+settings (3 x 256 ReLU nets, lr 9e-4, gamma 0.98, batch 256, Gaussian noise 0.2, HER future k=4,
+tau 0.05, observation normalisation clipped at 5), one update round of ``episode_length`` gradient
+steps after every episode (1 gradient step per env step for both), and are evaluated every
+``--eval-every`` env steps on the same 20 noise-free episodes (same reset seeds for both).
+
+Measured: eval success vs env steps; env steps to the first eval with success >= 95 %; training
+gradient steps per second (wall time of the training loop, evaluations excluded); and an update-only
+figure (``--update-steps`` gradient steps on the filled buffer: HER sampling + one DDPG step each).
+
+SB3 has no counterpart of three of Table 4.1's settings: random actions with probability
+eps_r = 0.2, the action L2 penalty lambda = 1 and the target clipping (they are teachbot-only);
+SB3 normalises observations with ``VecNormalize(norm_obs=True, norm_reward=False, clip_obs=5)``.
+
+    python benchmarks/bench_ddpg_her_vs_sb3.py            # full run -> benchmarks/results/ddpg_her_vs_sb3.json
+    python benchmarks/bench_ddpg_her_vs_sb3.py --smoke    # < 1 minute; SB3 skipped if not installed
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from teachbot.registry import make_env
+from teachbot.train import Trainer, episode_seed
+
+RESULTS = Path(__file__).parent / "results" / "ddpg_her_vs_sb3.json"
+HP = {
+    "hidden": (256, 256, 256),
+    "lr": 9e-4,
+    "gamma": 0.98,
+    "batch_size": 256,
+    "tau": 0.05,
+    "noise": 0.2,
+    "her_k": 4,
+    "her_strategy": "future",
+    "learning_starts": 100,
+}
+
+
+def steps_to(curve_x: list[int], curve_y: list[float], level: float = 0.95) -> int | None:
+    for x, y in zip(curve_x, curve_y):
+        if y >= level:
+            return int(x)
+    return None
+
+
+class TimedTrainer(Trainer):
+    """The foundation Trainer, with evaluation wall time kept apart from training time."""
+
+    eval_seconds = 0.0
+    eval_cpu = 0.0
+
+    def run_eval(self, tb: Any) -> dict[str, Any]:
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            return super().run_eval(tb)
+        finally:
+            self.eval_seconds += time.perf_counter() - t0
+            self.eval_cpu += time.process_time() - c0
+
+
+def run_teachbot(
+    env: str, seed: int, steps: int, eval_every: int, grad: int, eval_eps: int, upd: int, out: Path
+) -> dict[str, Any]:
+    ov = {
+        "steps": steps,
+        "seed": seed,
+        "batch_size": HP["batch_size"],
+        "her_strategy": HP["her_strategy"],
+        "her_k": HP["her_k"],
+        "update_schedule": "episode",
+        "train_every": 1,
+        "gradient_steps": grad,
+        "learning_starts": HP["learning_starts"],
+        "eval_every": eval_every,
+        "eval_episodes": eval_eps,
+        "checkpoint_every": 10**9,
+        "save_buffer": False,
+        "progress": False,
+        "agent.hidden": str(HP["hidden"]),
+        "agent.actor_lr": HP["lr"],
+        "agent.critic_lr": HP["lr"],
+        "agent.gamma": HP["gamma"],
+        "agent.tau": HP["tau"],
+        "agent.noise_eps": HP["noise"],
+        "agent.threads": 1,
+    }
+    t = TimedTrainer(env, "ddpg", out, ov)
+    t0, c0 = time.perf_counter(), time.process_time()
+    t.train()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0 - t.eval_cpu
+    rows = t.run.csv("eval").rows()
+    xs, ys = [int(r["step"]) for r in rows], [float(r["success_rate"]) for r in rows]
+    t1, c1 = time.perf_counter(), time.process_time()
+    for _ in range(upd):
+        t.agent.update(t.sampler.sample(t.buffer, HP["batch_size"], t.rng))
+    upd_s, upd_cpu = time.perf_counter() - t1, time.process_time() - c1
+    train_s = wall - t.eval_seconds
+    return {
+        "steps": xs,
+        "success": ys,
+        "steps_to_95": steps_to(xs, ys),
+        "gradient_steps": t.updates,
+        "train_seconds": train_s,
+        "eval_seconds": t.eval_seconds,
+        "train_grad_steps_per_s": t.updates / train_s,
+        "update_only_steps_per_s": upd / upd_s,
+        "train_cpu_grad_steps_per_s": t.updates / cpu,
+        "update_only_cpu_steps_per_s": upd / upd_cpu,
+    }
+
+
+def run_sb3(
+    env_name: str, seed: int, steps: int, eval_every: int, grad: int, eval_eps: int, upd: int
+) -> dict[str, Any]:
+    from stable_baselines3 import DDPG, HerReplayBuffer
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(
+        DummyVecEnv([lambda: make_env(env_name)]), norm_obs=True, norm_reward=False, clip_obs=5.0
+    )
+    eval_env = make_env(env_name)
+    n_act = venv.action_space.shape[0]
+    model = DDPG(
+        "MultiInputPolicy",
+        venv,
+        learning_rate=HP["lr"],
+        buffer_size=1_000_000,
+        learning_starts=HP["learning_starts"],
+        batch_size=HP["batch_size"],
+        tau=HP["tau"],
+        gamma=HP["gamma"],
+        train_freq=(1, "episode"),
+        gradient_steps=grad,
+        action_noise=NormalActionNoise(np.zeros(n_act), HP["noise"] * np.ones(n_act)),
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": HP["her_k"], "goal_selection_strategy": HP["her_strategy"]},
+        policy_kwargs={"net_arch": list(HP["hidden"])},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    xs: list[int] = []
+    ys: list[float] = []
+    clock = {"eval": 0.0, "eval_cpu": 0.0}
+
+    def evaluate() -> float:
+        t0, c0 = time.perf_counter(), time.process_time()
+        succ = []
+        for ep in range(eval_eps):
+            obs, info = eval_env.reset(seed=episode_seed(seed, ep, stream=1))
+            done = False
+            while not done:
+                a, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+                obs, r, term, trunc, info = eval_env.step(a)
+                done = term or trunc
+            succ.append(float(info["is_success"]))
+        clock["eval"] += time.perf_counter() - t0
+        clock["eval_cpu"] += time.process_time() - c0
+        return float(np.mean(succ))
+
+    class EvalCb(BaseCallback):
+        def _on_step(self) -> bool:
+            n = self.model.num_timesteps
+            if n % eval_every == 0:
+                xs.append(n)
+                ys.append(evaluate())
+            return True
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    model.learn(total_timesteps=steps, callback=EvalCb())
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0 - clock["eval_cpu"]
+    train_s = wall - clock["eval"]
+    n_updates = int(model._n_updates)
+    t1, c1 = time.perf_counter(), time.process_time()
+    model.train(gradient_steps=upd, batch_size=HP["batch_size"])
+    upd_s, upd_cpu = time.perf_counter() - t1, time.process_time() - c1
+    return {
+        "steps": xs,
+        "success": ys,
+        "steps_to_95": steps_to(xs, ys),
+        "gradient_steps": n_updates,
+        "train_seconds": train_s,
+        "eval_seconds": clock["eval"],
+        "train_grad_steps_per_s": n_updates / train_s,
+        "update_only_steps_per_s": upd / upd_s,
+        "train_cpu_grad_steps_per_s": n_updates / cpu,
+        "update_only_cpu_steps_per_s": upd / upd_cpu,
+    }
+
+
+def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    s95 = [r["steps_to_95"] for r in runs]
+    return {
+        "steps_to_95": s95,
+        "steps_to_95_mean": float(np.mean(s95)) if all(v is not None for v in s95) else None,
+        "final_success_mean": float(np.mean([r["success"][-1] for r in runs])),
+        "train_grad_steps_per_s_mean": float(np.mean([r["train_grad_steps_per_s"] for r in runs])),
+        "update_only_steps_per_s_mean": float(np.mean([r["update_only_steps_per_s"] for r in runs])),
+        "train_cpu_grad_steps_per_s_mean": float(np.mean([r["train_cpu_grad_steps_per_s"] for r in runs])),
+        "update_only_cpu_steps_per_s_mean": float(np.mean([r["update_only_cpu_steps_per_s"] for r in runs])),
+    }
+
+
+def plot(result: dict[str, Any], path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+
+    envs = list(result["envs"])
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 3.8), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        for impl, color in (("teachbot", "C0"), ("sb3", "C1")):
+            runs = result["envs"][env].get(impl, {}).get("runs", [])
+            for i, r in enumerate(runs):
+                ax.plot(r["steps"], r["success"], color=color, alpha=0.7, label=impl if i == 0 else None)
+        ax.axhline(0.95, color="gray", lw=0.5, ls="--")
+        ax.set(
+            xlabel="env steps",
+            ylabel="eval success rate",
+            title=f"{env}: DDPG+HER (3 seeds each)",
+            ylim=(-0.05, 1.05),
+        )
+        ax.legend()
+    savefig(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--smoke", action="store_true", help="tiny budget (< 1 min), SB3 skipped if absent")
+    p.add_argument("--envs", default="FetchReach-v4,arm-reach")
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--fetch-steps", type=int, default=3000)
+    p.add_argument("--arm-steps", type=int, default=10000)
+    p.add_argument("--eval-every", type=int, default=250)
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--update-steps", type=int, default=300)
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--merge", action="store_true", help="keep other envs already in the output JSON")
+    a = p.parse_args(argv)
+    torch.set_num_threads(1)
+    try:
+        import stable_baselines3
+
+        sb3_version: str | None = stable_baselines3.__version__
+    except ImportError:
+        sb3_version = None
+        print("stable-baselines3 is not installed: SB3 runs skipped (pip install -e '.[bench]')")
+    envs = a.envs.split(",")
+    if a.smoke:
+        envs, a.seeds, a.eval_every, a.eval_episodes, a.update_steps = ["FetchReach-v4"], 1, 100, 2, 20
+        a.fetch_steps = 200
+        out = a.out or Path(tempfile.gettempdir()) / "ddpg_her_vs_sb3_smoke.json"
+    else:
+        out = a.out or RESULTS
+    result: dict[str, Any] = {"envs": {}}
+    if a.merge and out.is_file():
+        result = json.loads(out.read_text())
+    result.update(
+        {
+            "hyperparameters": {k: list(v) if isinstance(v, tuple) else v for k, v in HP.items()},
+            "smoke": a.smoke,
+            "sb3_version": sb3_version,
+            "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads(),
+            "python": platform.python_version(),
+            "note": "1 gradient step per env step for both (episode_length steps after each episode); "
+            "train_grad_steps_per_s excludes evaluation time; *_cpu_* rates divide by process CPU "
+            "time (robust to the shared machine's load); machine shared, see loadavg",
+        }
+    )
+    load: list[list[float]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for env in envs:
+            probe = make_env(env)
+            ep_len = getattr(probe, "max_episode_steps", None) or probe.spec.max_episode_steps  # type: ignore[union-attr]
+            probe.close()
+            steps = a.fetch_steps if env.startswith("Fetch") else a.arm_steps
+            grad = 10 if a.smoke else int(ep_len)
+            res: dict[str, Any] = {
+                "env_steps": steps,
+                "episode_length": int(ep_len),
+                "gradient_steps_per_episode": grad,
+            }
+            impls = ["teachbot"] + (["sb3"] if sb3_version else [])
+            runs_of: dict[str, list[dict[str, Any]]] = {impl: [] for impl in impls}
+            for seed in range(a.seeds):  # interleaved, so both see the same (shared-machine) load
+                for impl in impls:
+                    load.append(list(os.getloadavg()))
+                    t0 = time.perf_counter()
+                    if impl == "teachbot":
+                        r = run_teachbot(
+                            env,
+                            seed,
+                            steps,
+                            a.eval_every,
+                            grad,
+                            a.eval_episodes,
+                            a.update_steps,
+                            Path(tmp) / f"{env}-{seed}",
+                        )
+                    else:
+                        r = run_sb3(env, seed, steps, a.eval_every, grad, a.eval_episodes, a.update_steps)
+                    r["seed"], r["wall_seconds"], r["loadavg_before"] = (
+                        seed,
+                        time.perf_counter() - t0,
+                        load[-1],
+                    )
+                    runs_of[impl].append(r)
+                    print(
+                        f"{env} {impl} seed {seed}: steps to 95% {r['steps_to_95']}, final {r['success'][-1]:.2f}, "
+                        f"train {r['train_grad_steps_per_s']:.1f} grad steps/s, update-only "
+                        f"{r['update_only_steps_per_s']:.1f}/s (CPU time: train {r['train_cpu_grad_steps_per_s']:.1f}/s, "
+                        f"update {r['update_only_cpu_steps_per_s']:.1f}/s), load {load[-1][0]:.1f}",
+                        flush=True,
+                    )
+            for impl, runs in runs_of.items():
+                res[impl] = {"runs": runs, **summarise(runs)}
+            if sb3_version:
+                tb, sb = res["teachbot"], res["sb3"]
+                res["speedup_train"] = tb["train_grad_steps_per_s_mean"] / sb["train_grad_steps_per_s_mean"]
+                res["speedup_train_cpu"] = (
+                    tb["train_cpu_grad_steps_per_s_mean"] / sb["train_cpu_grad_steps_per_s_mean"]
+                )
+                res["speedup_update_only_cpu"] = (
+                    tb["update_only_cpu_steps_per_s_mean"] / sb["update_only_cpu_steps_per_s_mean"]
+                )
+                res["speedup_update_only"] = (
+                    tb["update_only_steps_per_s_mean"] / sb["update_only_steps_per_s_mean"]
+                )
+            result["envs"][env] = res
+    load.append(list(os.getloadavg()))
+    result["loadavg"] = load
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    if not a.smoke:
+        plot(result, out.with_suffix(".png"))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""``sim2real``: learned policy vs analytic IK on the "real" arm (seed 001 §4.3 Table 4.2, §2.1.5).
+
+Per seed, two DDPG+HER policies are trained on the nominal sim arm (sphere goals, Eq. 4.1): one
+plain (``plain``) and one with dynamics randomization (``dynrand``: masses, damping, servo gain,
+friction, observation noise and a 0/1-step delay re-drawn every episode, after Peng et al. [20]).
+Both, and the analytic-IK baseline (``ik``: each step moves the joints half-way to IK(goal) through
+the same action interface and safety layer), then try to reach ``goals`` random Eq. 4.1 points on
+``arm-reach-real`` (the perturbed arm standing in for hardware) and on the sim arm. Scalars per
+condition: mean final tool error on the real arm [cm], success rate (inside 4 cm) on it, the same
+on sim, and the sim-to-real gap (real error - sim error). The runner Welch-tests the conditions over
+seeds (``plain`` vs ``dynrand`` answers "does dynamics randomization reduce the sim-to-real error?").
+
+The report adds Table 4.2's layout (goal point, achieved point and per-axis error of the learned
+policy and of IK) for the first seed's first three goals, and mean |per-axis error| over everything.
+
+Domain randomization (colours/lighting of rendered frames, ``env.domain_randomization``) only changes
+what a camera sees; these policies observe joint angles and the goal, never pixels, so it cannot
+change their behaviour and is not a condition here (it matters for image-based policies).
+
+Options (``--set``): ``steps`` (training env steps per policy), ``n_batches`` (gradient steps per
+episode), ``goals`` (>= 3), ``real_seed`` (which "real" arm).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teachbot.experiments.base import Experiment, SeedResult
+from teachbot.experiments.her_reach import train_arm
+from teachbot.registry import make_env, register
+from teachbot.train import episode_seed
+
+CONDITIONS = ("plain", "dynrand", "ik")
+
+
+def reach(env: Any, policy: Any, goal: np.ndarray, seed: int) -> np.ndarray:
+    """Run one episode towards ``goal``; return the final (true) tool position."""
+    obs, _ = env.reset(seed=seed, options={"goal": goal})
+    done = False
+    while not done:
+        obs, _, term, trunc, _ = env.step(policy(obs))
+        done = term or trunc
+    return np.asarray(obs["achieved_goal"], np.float64)
+
+
+@register(
+    "experiment",
+    "sim2real",
+    description="learned policy (with/without dynamics randomization) vs IK on the 'real' arm (Table 4.2)",
+)
+class Sim2Real(Experiment):
+    conditions = CONDITIONS
+    comparisons = (("plain", "dynrand"), ("plain", "ik"), ("dynrand", "ik"))
+    lower_is_better = ("real_error_cm", "sim_error_cm", "gap_cm")
+    default_seeds = 3
+
+    def __init__(self, **options: Any):
+        super().__init__(**options)
+        o = options
+        self.steps = int(o.get("steps", 20_000))
+        self.n_batches = int(o.get("n_batches", 25))
+        self.n_goals = int(o.get("goals", 10))
+        self.real_seed = int(o.get("real_seed", 0))
+        self.T = 50
+        if self.n_goals < 3:
+            raise ValueError(f"sim2real: goals={self.n_goals}: Table 4.2 needs at least 3")
+        unknown = set(o) - {"steps", "n_batches", "goals", "real_seed"}
+        if unknown:
+            raise ValueError(f"sim2real: unknown option(s) {sorted(unknown)}")
+
+    def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
+        from teachbot.envs.arm.reach import IKPolicy, sample_goal
+
+        steps, nb, n_goals = (600, 10, 3) if quick else (self.steps, self.n_batches, self.n_goals)
+        episodes = 10
+        epochs = max(1, steps // (episodes * self.T))
+        policies: dict[str, Any] = {}
+        for cond, extra in (("plain", {}), ("dynrand", {"env.dynamics_randomization": True})):
+            t = train_arm(out_dir / cond, seed, "sphere", epochs, episodes, nb, self.T, 10, extra=extra)
+            policies[cond] = (lambda ag: lambda obs: ag.act(obs, explore=False))(t.agent)
+        ik = IKPolicy()
+        policies["ik"] = ik
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 4242]))
+        goals = np.array([sample_goal("sphere", rng) for _ in range(n_goals)])
+        envs = {
+            "real": make_env("arm-reach-real", real_seed=self.real_seed, goal_mode="sphere"),
+            "sim": make_env("arm-reach", goal_mode="sphere"),
+        }
+        res = SeedResult()
+        table: dict[str, Any] = {"goals": goals.tolist()}
+        for cond, pol in policies.items():
+            errs: dict[str, np.ndarray] = {}
+            for where, env in envs.items():
+                achieved = np.array(
+                    [reach(env, pol, g, episode_seed(seed, i, stream=3)) for i, g in enumerate(goals)]
+                )
+                errs[where] = np.linalg.norm(goals - achieved, axis=1)
+                table[f"{cond}/{where}/achieved"] = achieved.tolist()
+            res.scalars[cond] = {
+                "real_error_cm": 100 * float(errs["real"].mean()),
+                "real_success": float((errs["real"] < 0.04).mean()),
+                "sim_error_cm": 100 * float(errs["sim"].mean()),
+                "sim_success": float((errs["sim"] < 0.04).mean()),
+                "gap_cm": 100 * float(errs["real"].mean() - errs["sim"].mean()),
+            }
+        for env in envs.values():
+            env.close()
+        res.extra = {
+            "table": table,
+            "train_steps": epochs * episodes * self.T,
+            "gradient_steps_per_episode": nb,
+        }
+        return res
+
+    def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
+        if not results or "table" not in results[0].extra:
+            return ""
+        tab = results[0].extra["table"]
+        goals = np.array(tab["goals"])
+
+        def fmt(v: np.ndarray) -> str:
+            return " ".join(f"{x:.4f}" for x in v)
+
+        lines = [
+            "## Table 4.2 layout (seed 0, first three goals, on the 'real' arm; metres; error = goal - achieved)",
+            "",
+            "| goal point | learned (plain) achieved | learned error | learned + DR achieved | learned + DR error "
+            "| IK achieved | IK error |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for i in range(min(3, len(goals))):
+            cells = [fmt(goals[i])]
+            for cond in ("plain", "dynrand", "ik"):
+                a = np.array(tab[f"{cond}/real/achieved"][i])
+                cells += [fmt(a), fmt(goals[i] - a)]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines += [
+            "",
+            "## Mean |error| per axis over all seeds and goals [cm]",
+            "",
+            "| condition | where | x | y | z | distance |",
+            "|---|---|---|---|---|---|",
+        ]
+        for cond in CONDITIONS:
+            for where in ("sim", "real"):
+                d = np.concatenate(
+                    [
+                        np.array(r.extra["table"]["goals"])
+                        - np.array(r.extra["table"][f"{cond}/{where}/achieved"])
+                        for r in results
+                    ]
+                )
+                m = 100 * np.abs(d).mean(0)
+                lines.append(
+                    f"| {cond} | {where} | {m[0]:.2f} | {m[1]:.2f} | {m[2]:.2f} | "
+                    f"{100 * np.linalg.norm(d, axis=1).mean():.2f} |"
+                )
+        ex = results[0].extra
+        lines += [
+            "",
+            f"Each policy trained for {ex.get('train_steps')} env steps on the sim arm "
+            f"({ex.get('gradient_steps_per_episode')} gradient steps per 50-step episode). Thesis Table 4.2 "
+            "(real OpenMANIPULATOR-X, 3 goals): learned policy errors 1.0-4.3 cm, IK 0.2-0.6 cm.",
+            "",
+            "Domain randomization (rendered colours/lighting) is not a condition: these policies never "
+            "see pixels, so it cannot change what they do; it matters for image-based policies.",
+        ]
+        return "\n".join(lines)
