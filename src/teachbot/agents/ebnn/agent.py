@@ -89,6 +89,9 @@ class QLambdaAgent(Agent):
                 or len(observation_space.shape) != 1:
             raise ValueError(f"{type(self).__name__} needs a flat Box observation and Discrete actions")
         self.n_actions, self.obs_dim = int(action_space.n), int(observation_space.shape[0])
+        # nets of 8 hidden units gain nothing from intra-op threads, and on a shared 2-core machine
+        # two threads made these small ops ~15x slower (measured): run them on one thread
+        torch.set_num_threads(1)
         self.gen = torch.Generator().manual_seed(seed)
         self.q = PerActionMLP(self.n_actions, self.obs_dim, config.hidden, 1, self.gen, zero_output=True)
         self.opt = torch.optim.Adam(self.q.parameters(), lr=config.lr)

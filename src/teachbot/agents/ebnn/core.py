@@ -102,7 +102,7 @@ def ebnn_slopes(q: PerActionMLP, next_obs: torch.Tensor, jac_m: torch.Tensor, gr
     flat = next_obs.reshape(E * T, D)
     with torch.no_grad():
         a_star = q.all(flat)[..., 0].argmax(-1)
-    gq = q_input_grads(q, flat, a_star).reshape(E, T, D)
+        gq = q.taken_with_input_grad(flat, a_star)[1].reshape(E, T, D) * Q_SCALE
     g = torch.zeros(E, T, D)
     nxt = torch.zeros(E, D)
     for t in range(T - 1, -1, -1):
@@ -122,18 +122,16 @@ def fit_q(q: PerActionMLP, opt: torch.optim.Optimizer, s: torch.Tensor, a: torch
     """Minimise E = Σ E_value + α·α_t·E_slope over all stored transitions (full batch, ``steps`` Adam steps).
 
     E_value = (Q(s, a) - Q_tgt)² is plain Backpropagation; E_slope = |∂Q(s, a)/∂s - ∇Q_tgt|² is
-    Tangent-Prop (the input gradient is built with ``create_graph`` and differentiated again).
+    Tangent-Prop (the net's input gradient, in closed form, differentiated w.r.t. the weights).
     s (N, D), a (N,), y (N,) env units; slope (N, D), weight (N,) = LOB* α_t, or None (plain Q).
     """
     use_slopes = slope is not None and weight is not None and slope_gain > 0
     ev = es = torch.zeros(())
     for _ in range(steps):
-        x = s.clone().requires_grad_(use_slopes)
-        out = q.taken(x, a)[:, 0]
+        out, gx = q.taken_with_input_grad(s, a)
         ev = ((out - y / Q_SCALE) ** 2).mean()
         loss = ev
         if use_slopes:
-            (gx,) = torch.autograd.grad(out.sum(), x, create_graph=True)
             es = (weight * ((gx - slope / Q_SCALE) ** 2).sum(-1)).mean()  # type: ignore[operator]
             loss = ev + slope_gain * es
         opt.zero_grad()

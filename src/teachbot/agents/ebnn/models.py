@@ -51,7 +51,7 @@ class ActionModels:
 
 def train_action_models(obs: np.ndarray, act: np.ndarray, reward: np.ndarray, next_obs: np.ndarray,
                         n_actions: int, hidden: int = 15, seed: int = 0, val_frac: float = 0.25,
-                        lr: float = 3e-3, max_epochs: int = 3000, patience: int = 200,
+                        lr: float = 1e-2, max_epochs: int = 1500, patience: int = 150,
                         reward_weight: float = 1.0) -> ActionModels:
     """Fit one model per action (batched as one net stack) with early stopping on a held-out split.
 

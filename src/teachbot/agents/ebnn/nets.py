@@ -36,6 +36,20 @@ class PerActionMLP(nn.Module):
         h = torch.tanh(torch.einsum("bi,aih->bah", x, self.w1) + self.b1)
         return torch.einsum("bah,aho->bao", h, self.w2) + self.b2
 
+    def taken_with_input_grad(self, x: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(out (B,), ∂out/∂x (B, in)) of each row's own action's net, for n_out = 1.
+
+        The input gradient of a one-hidden-layer tanh net in closed form, W1 ((1 - h²) ⊙ w2): this is
+        what Tangent-Prop differentiates, here with one ordinary backward pass through the formula
+        (no double backprop). Computed for every action, then the row's action is picked (no
+        weight gathers, whose backward is a slow scatter).
+        """
+        h = torch.tanh(torch.einsum("bi,aih->bah", x, self.w1) + self.b1)
+        out = torch.einsum("bah,ah->ba", h, self.w2[..., 0]) + self.b2[:, 0]
+        grad = torch.einsum("bah,aih->bai", (1 - h * h) * self.w2[..., 0], self.w1)
+        rows = torch.arange(len(x))
+        return out[rows, a], grad[rows, a]
+
     def taken(self, x: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
         """(B, in), (B,) long -> (B, out): row b through the net of action a[b]."""
         h = torch.tanh(torch.einsum("bi,bih->bh", x, self.w1[a]) + self.b1[a])

@@ -100,6 +100,15 @@ def raycast(origin: np.ndarray, angles: np.ndarray, segs: np.ndarray, max_range:
     return np.minimum(np.where(hit, t, np.inf).min(-1), max_range)
 
 
+def wall_distance(xy: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Distance from points xy (N, K, 2) to the nearest of each robot's segments (N, S, 4): (N, K)."""
+    a = segs[:, None, :, :2]
+    e = segs[:, None, :, 2:] - a
+    q = xy[:, :, None, :] - a
+    u = np.clip((q * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(q - u[..., None] * e, axis=-1).min(-1)
+
+
 def _mix(z: np.ndarray) -> np.ndarray:
     """splitmix64 finaliser (uint64 arrays wrap on overflow, which is what we want)."""
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -314,6 +323,12 @@ class NavBatch:
             avoided |= move & ((pick > 0) | (clear < p.slow_dist))
             scale = np.clip((clear - p.stop_dist) / (p.slow_dist - p.stop_dist), 0.0, 1.0)
             dist = np.where(move, np.minimum(travel * scale, np.maximum(clear - p.stop_dist, 0.0)), 0.0)
+            # the disc must stay clear of every segment: shorten the move (full, 1/2, 1/4, none)
+            frac = np.array([1.0, 0.5, 0.25, 0.0])
+            cand_xy = self.pose[:, None, :2] + (dist[:, None] * frac)[..., None] * np.stack(
+                [np.cos(head), np.sin(head)], -1)[:, None, :]
+            free = (wall_distance(cand_xy, segs) > p.radius + 0.02) | (frac == 0.0)
+            dist = dist * frac[free.argmax(1)]
             self.pose[:, 2] = wrap(head)
             self.pose[:, 0] += dist * np.cos(head)
             self.pose[:, 1] += dist * np.sin(head)

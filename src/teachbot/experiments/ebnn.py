@@ -1,0 +1,280 @@
+"""Seed 002 (Thrun 1994) §IV: learning to navigate to a marker with and without action models.
+
+``ebnn-static``     marker fixed for the whole experiment (Fig. 6; paper: < 19 episodes with models, 24 without)
+``ebnn-moving``     marker moved every episode (paper: < 25 with, 35 without)
+``ebnn-obstacles``  trained without obstacles, tested with obstacles on the path (Fig. 7; paper: > 90 % with models)
+``ebnn-transfer``   models learned in room A (task A), used in room B with another marker (task B)
+
+Each seed trains the action models once on random exploration (or loads them from the knowledge
+store, ``--set store=DIR``), then learns Q twice from the same episode seeds: ``ebnn`` (with the
+models) and ``qlambda`` (plain Q-learning, no models). Criterion: the robot has *learned* after the
+first run of ``streak`` (5) consecutive successful training episodes (ε-greedy, as trained);
+``episodes_to_learn`` counts the episodes before that run, and is ``max_episodes`` when it never
+happened (censored). Training stops once learned; the greedy policy is then tested on new starts.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from teachbot.experiments.base import Curve, Experiment, SeedResult
+from teachbot.io import atomic_save_torch, load_torch
+from teachbot.registry import register
+from teachbot.train import episode_seed
+
+
+def _models(store_dir: Path, room: str, seed: int, n_examples: int) -> tuple[Any, dict[str, Any]]:
+    """Action models for ``room`` from the knowledge store, trained (and stored) if missing."""
+    from teachbot.agents.ebnn.explore import collect_exploration
+    from teachbot.agents.ebnn.models import ModelStore, train_action_models
+
+    store = ModelStore(store_dir)
+    name = f"room{room}-seed{seed}-n{n_examples}"
+    if store.path(name).is_file():
+        m = store.load(name)
+        return m, m.meta
+    d = collect_exploration(n_examples, room=room, marker="moving", seed=10_000 + seed)
+    m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed)
+    trained_on = {"room": room, "marker": "moving", "policy": "random", "examples": n_examples,
+                  "episodes": int(d["episodes"]), "seed": seed}
+    store.save(name, m, trained_on)
+    m = store.load(name)  # what a later task sees: the stored, weights-only copy
+    return m, m.meta
+
+
+def learn(agent: Any, env_kwargs: dict[str, Any], seed: int, max_episodes: int, streak: int,
+          keep: tuple[int, ...]) -> dict[str, Any]:
+    """Train ``agent`` episode by episode until ``streak`` consecutive successes or ``max_episodes``."""
+    from teachbot.envs.nav.marker import NavMarkerEnv
+
+    env = NavMarkerEnv(**env_kwargs)
+    succ: list[float] = []
+    lengths: list[int] = []
+    traj: dict[str, Any] = {}
+    learned_at = None
+    for ep in range(max_episodes):
+        o, info = env.reset(seed=episode_seed(seed, ep))
+        poses = [info["pose"][:2].tolist()]
+        O, A, R, N = [], [], [], []
+        while True:
+            a = int(agent.act(o, explore=True))
+            no, r, term, trunc, info = env.step(a)
+            O.append(o), A.append(a), R.append(r), N.append(no)
+            poses.append(info["pose"][:2].tolist())
+            o = no
+            if term or trunc:
+                break
+        agent.add_episode(np.array(O), np.array(A), np.array(R), np.array(N), term)
+        succ.append(float(info["is_success"]))
+        lengths.append(len(A))
+        traj[str(ep)] = {"xy": poses, "success": succ[-1], "marker": env.batch.marker[0, :2].tolist()}
+        if len(succ) >= streak and all(succ[-streak:]):
+            learned_at = ep + 1 - streak
+            break
+    n = len(succ)
+    keep_eps = sorted({k if k >= 0 else n + k for k in keep if -n <= k < n})
+    return {"success": succ, "lengths": lengths, "learned_at": learned_at,
+            "trajectories": {str(k): traj[str(k)] for k in keep_eps}}
+
+
+def greedy_test(agent: Any, n: int, seed: int, plot: int = 3, **env_kwargs: Any) -> dict[str, Any]:
+    """Success rate of the greedy policy over ``n`` new starts, all robots at once (vectorised world)."""
+    from teachbot.envs.nav.world import NavBatch
+
+    b = NavBatch(n, **env_kwargs)
+    obs = b.reset(seeds=[episode_seed(seed, i, stream=3) for i in range(n)])
+    done = np.zeros(n, bool)
+    success = np.zeros(n, bool)
+    xy = [b.pose[:plot, :2].copy()]
+    ends = np.full(plot, -1)
+    for t in range(b.max_steps):
+        a = agent.q_values(obs).argmax(-1)
+        obs, _, term, trunc, info = b.step(a)
+        success |= ~done & info["is_success"]
+        newly = ~done & (term | trunc)
+        ends[newly[:plot] & (ends < 0)] = t + 1
+        done |= term | trunc
+        xy.append(b.pose[:plot, :2].copy())
+        if done.all():
+            break
+    paths = [np.array(xy)[: (ends[i] if ends[i] > 0 else len(xy)) + 1, i].tolist() for i in range(plot)]
+    return {"success_rate": float(success.mean()), "paths": paths, "success": success[:plot].tolist(),
+            "obstacles": b.obstacles[:plot].tolist(), "markers": b.marker[:plot, :2].tolist(),
+            "room": b.room.name}
+
+
+def _occupancy_axes(ax: Any, room: str, boxes: list[list[float]] | None = None) -> None:
+    """Draw the room's occupancy map (dark = occupied), like the paper's sonar maps."""
+    from teachbot.envs.nav.world import NavBatch
+
+    b = NavBatch(1, room=room, obstacles=len(boxes or []))
+    if boxes:
+        b.obstacles[0] = np.asarray(boxes, float)
+    ax.imshow(1 - b.occupancy(0), cmap="gray", origin="lower", vmin=0, vmax=1,
+              extent=(0, b.room.width, 0, b.room.depth))
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _path(ax: Any, xy: list[list[float]], ok: bool, marker: list[float]) -> None:
+    p = np.asarray(xy)
+    ax.plot(p[:, 0], p[:, 1], "-o", ms=2.5, lw=1.2, color="tab:green" if ok else "tab:red")
+    ax.plot(p[0, 0], p[0, 1], "s", ms=4, color="tab:blue")
+    ax.plot(marker[0], marker[1], "x", ms=9, mew=2.5, color="tab:orange")
+
+
+def trajectory_figures(results: list[SeedResult], out_dir: Path, conditions: tuple[str, ...], room: str) -> str:
+    """Fig. 6 (early and late training episodes) and Fig. 7 (greedy test runs) of the first seed."""
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+
+    r = results[0]
+    lines = ["## Trajectories (first seed; green: success, red: failure; x: marker, square: start)", ""]
+    fig, axes = plt.subplots(len(conditions), 6, figsize=(15, 2.6 * len(conditions)), squeeze=False)
+    for row, cond in enumerate(conditions):
+        trajs = r.extra[cond]["trajectories"]
+        for col, (k, tr) in enumerate(sorted(trajs.items(), key=lambda kv: int(kv[0]))[:6]):
+            ax = axes[row, col]
+            _occupancy_axes(ax, room)
+            _path(ax, tr["xy"], bool(tr["success"]), tr["marker"])
+            ax.set_title(f"{cond}: episode {int(k) + 1}", fontsize=8)
+    savefig(fig, out_dir / "plots" / "fig6_training_trajectories.png")
+    lines += ["Training episodes (three early, three late), as in the paper's Fig. 6:", "",
+              "![training trajectories](plots/fig6_training_trajectories.png)", ""]
+    tests = list(r.extra[conditions[0]]["tests"])
+    fig, axes = plt.subplots(len(conditions), len(tests) * 3, figsize=(2.6 * 3 * len(tests), 2.6 * len(conditions)),
+                             squeeze=False)
+    for row, cond in enumerate(conditions):
+        for j, name in enumerate(tests):
+            t = r.extra[cond]["tests"][name]
+            for i in range(min(3, len(t["paths"]))):
+                ax = axes[row, 3 * j + i]
+                boxes = [bx for bx in t["obstacles"][i] if bx[0] > -5]
+                _occupancy_axes(ax, t.get("room", room), boxes)
+                _path(ax, t["paths"][i], bool(t["success"][i]), t["markers"][i])
+                ax.set_title(f"{cond}: {name.removeprefix('test_success').strip('_') or 'test'} {i + 1}", fontsize=8)
+    savefig(fig, out_dir / "plots" / "fig7_test_trajectories.png")
+    lines += ["Greedy test runs after training (new starts; obstacles / moved marker where named), as in Fig. 7:",
+              "", "![test trajectories](plots/fig7_test_trajectories.png)", ""]
+    ep = {c: [x.scalars[c]["episodes_to_learn"] for x in results] for c in conditions}
+    lines += ["## Episodes to learn, per seed", "", "| seed | " + " | ".join(conditions) + " |",
+              "|---|" + "---|" * len(conditions)]
+    lines += [f"| {i} | " + " | ".join(f"{ep[c][i]:.0f}" for c in conditions) + " |" for i in range(len(results))]
+    mv = [x.extra["models"]["val_rmse"] for x in results]
+    lines += ["", f"Action models: held-out RMS error {np.mean(mv):.4f} (mean over seeds); trained on "
+              f"{results[0].extra['models']['trained_on']}."]
+    return "\n".join(lines)
+
+
+class _NavExperiment(Experiment):
+    """Shared loop; subclasses set the training task, the tests and the model room."""
+
+    conditions: ClassVar[tuple[str, ...]] = ("ebnn", "qlambda")
+    comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (("ebnn", "qlambda"),)
+    lower_is_better: ClassVar[tuple[str, ...]] = ("episodes_to_learn",)
+    default_seeds: ClassVar[int] = 10
+    train_task: ClassVar[dict[str, Any]] = {"room": "A", "marker": "fixed"}
+    tests: ClassVar[dict[str, dict[str, Any]]] = {"test_success": {"room": "A", "marker": "fixed"}}
+    models_room: ClassVar[str] = "A"
+
+    def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
+        import torch
+
+        from teachbot.agents.ebnn.agent import EBNNAgent, EBNNConfig, QLambdaAgent, QLambdaConfig
+        from teachbot.config import override
+
+        torch.set_num_threads(1)
+        o = self.options
+        max_eps = int(o.get("max_episodes", 8 if quick else 40))
+        streak = int(o.get("streak", 5))
+        n_test = int(o.get("test_episodes", 10 if quick else 50))
+        n_ex = int(o.get("model_examples", 600 if quick else 3000))
+        agent_ov = {k[6:]: v for k, v in o.items() if k.startswith("agent.")}
+        store = Path(o["store"]) if o.get("store") else out_dir / "store"
+        models, meta = _models(store, self.models_room, seed, n_ex)
+        res = SeedResult(extra={"models": {"val_rmse": meta["val_rmse"], "trained_on": meta["trained_on"]}})
+        from teachbot.envs.nav.marker import NavMarkerEnv
+
+        space = NavMarkerEnv()
+        for cond in self.conditions:
+            if cond == "ebnn":
+                agent: Any = EBNNAgent(space.observation_space, space.action_space,
+                                       override(EBNNConfig(), agent_ov), seed, models=models)
+            else:
+                agent = QLambdaAgent(space.observation_space, space.action_space,
+                                     override(QLambdaConfig(), agent_ov), seed)
+            # the learned controller goes into the store too: experiments that train the same task
+            # with the same settings (ebnn-static and ebnn-obstacles) learn it once
+            key = json.dumps([cond, self.train_task, self.models_room, seed, max_eps, streak, n_ex,
+                              sorted(agent_ov.items())], sort_keys=True)
+            ck = store / "controllers" / f"{hashlib.sha1(key.encode()).hexdigest()[:16]}.pt"
+            if ck.is_file():
+                saved = load_torch(ck)
+                agent.load_state_dict(saved["agent"])
+                run = json.loads(saved["run"])
+            else:
+                run = learn(agent, self.train_task, seed, max_eps, streak, keep=(0, 1, 2, -3, -2, -1))
+                atomic_save_torch(ck, {"agent": agent.state_dict(), "run": json.dumps(run), "key": key})
+            learned = run["learned_at"] is not None
+            n_learn = run["learned_at"] if learned else max_eps
+            scal = {"episodes_to_learn": float(n_learn), "learned": float(learned),
+                    "train_success_rate": float(np.mean(run["success"]))}
+            tests = {}
+            for name, kw in self.tests.items():
+                t = greedy_test(agent, n_test, seed, **kw)
+                scal[name] = t["success_rate"]
+                tests[name] = {k: v for k, v in t.items() if k != "success_rate"}
+            res.scalars[cond] = scal
+            x = list(range(1, max_eps + 1))
+            res.curves[cond] = {"fraction_learned": Curve([float(v) for v in x],
+                                                          [float(learned and n_learn + streak <= k) for k in x])}
+            res.extra[cond] = {"trajectories": run["trajectories"], "tests": tests,
+                               "success": run["success"], "room": self.train_task["room"]}
+        return res
+
+    def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
+        return trajectory_figures(results, out_dir, self.conditions, self.train_task["room"])
+
+
+@register("experiment", "ebnn-static", description="Thrun 1994 §IV: EBNN vs plain Q-learning, marker fixed (Fig. 6)")
+class EBNNStatic(_NavExperiment):
+    tests: ClassVar[dict[str, dict[str, Any]]] = {
+        "test_success": {"room": "A", "marker": "fixed"},
+        "test_success_obstacles": {"room": "A", "marker": "fixed", "obstacles": 1},
+    }
+
+
+@register("experiment", "ebnn-moving", description="Thrun 1994 §IV: EBNN vs plain Q-learning, marker moved every episode")
+class EBNNMoving(_NavExperiment):
+    train_task: ClassVar[dict[str, Any]] = {"room": "A", "marker": "moving"}
+    tests: ClassVar[dict[str, dict[str, Any]]] = {
+        "test_success": {"room": "A", "marker": "moving"},
+        "test_success_obstacles": {"room": "A", "marker": "moving", "obstacles": 1},
+    }
+
+
+@register("experiment", "ebnn-obstacles", description="Thrun 1994 Fig. 7: trained without obstacles, tested with "
+          "obstacles on the path and with the marker moved")
+class EBNNObstacles(_NavExperiment):
+    tests: ClassVar[dict[str, dict[str, Any]]] = {
+        "test_success_obstacles": {"room": "A", "marker": "fixed", "obstacles": 1},
+        "test_success_two_obstacles": {"room": "A", "marker": "fixed", "obstacles": 2},
+        "test_success_marker_moved": {"room": "A", "marker": "moving"},
+    }
+
+
+@register("experiment", "ebnn-transfer", description="lifelong transfer: action models learned in room A speed "
+          "up learning in room B with another marker")
+class EBNNTransfer(_NavExperiment):
+    train_task: ClassVar[dict[str, Any]] = {"room": "B", "marker": "fixed"}
+    tests: ClassVar[dict[str, dict[str, Any]]] = {
+        "test_success": {"room": "B", "marker": "fixed"},
+        "test_success_obstacles": {"room": "B", "marker": "fixed", "obstacles": 1},
+    }
+    models_room: ClassVar[str] = "A"  # the models come from task A's room: that is the transfer

@@ -1,0 +1,135 @@
+"""nav-marker: env contract, seeded determinism, percept semantics, the avoidance routine, batch == single."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from teachbot.envs.nav.marker import NavMarkerEnv
+from teachbot.envs.nav.world import N_CAMERA, N_LASER, N_SONAR, TURN_DEG, NavBatch, hash_normal
+from teachbot.registry import make_env
+from teachbot.safety import InvalidActionError
+
+
+def test_env_checker_and_registry():
+    env = make_env("nav-marker")
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (46,) and obs.dtype == np.float32 and env.observation_space.contains(obs)
+    assert env.action_space.n == 7
+
+
+def test_seeded_determinism_and_seed_matters():
+    a, b = NavMarkerEnv(obstacles=1), NavMarkerEnv(obstacles=1)
+    oa, _ = a.reset(seed=11)
+    ob, _ = b.reset(seed=11)
+    np.testing.assert_array_equal(oa, ob)
+    for act in [3, 2, 4, 3, 0, 6, 3, 3]:
+        ra, rb = a.step(act), b.step(act)
+        np.testing.assert_array_equal(ra[0], rb[0])
+        assert ra[1:4] == rb[1:4] and np.isfinite(ra[0]).all()
+        if ra[2] or ra[3]:
+            break
+    oc, _ = a.reset(seed=12)
+    assert not np.array_equal(oc, oa)
+
+
+def test_invalid_actions_are_refused():
+    env = NavMarkerEnv()
+    env.reset(seed=0)
+    for bad in (7, -1, 2.5, np.nan, "left", [0, 1]):
+        with pytest.raises(InvalidActionError):
+            env.step(bad)
+
+
+def test_vectorised_batch_equals_single_envs():
+    seeds = [3, 4, 5, 6, 7]
+    singles = [NavMarkerEnv(marker="moving", obstacles=1) for _ in seeds]
+    obs_single = [e.reset(seed=s)[0] for e, s in zip(singles, seeds)]
+    # the single env seeds its robot from gymnasium's np_random (PCG64(SeedSequence(seed)))
+    subs = [int(np.random.default_rng(s).integers(0, 2**63)) for s in seeds]
+    batch = NavBatch(len(seeds), marker="moving", obstacles=1)
+    obs_b = batch.reset(seeds=subs)
+    np.testing.assert_array_equal(obs_b, np.stack(obs_single))
+    rng = np.random.default_rng(0)
+    live = np.ones(len(seeds), bool)
+    for _ in range(25):
+        act = rng.integers(0, 7, len(seeds))
+        ob, r, term, trunc, info = batch.step(act)
+        for i, e in enumerate(singles):
+            if not live[i]:
+                continue
+            o1, r1, t1, tr1, inf1 = e.step(int(act[i]))
+            np.testing.assert_array_equal(ob[i], o1)
+            assert (r[i], term[i], trunc[i]) == (r1, t1, tr1)
+            live[i] = not (t1 or tr1)
+        if not live.any():
+            break
+
+
+def test_percepts_mean_what_the_paper_says():
+    b = NavBatch(1)
+    b.reset(seeds=[0])
+    mx, my = b.marker[0, :2]
+    # robot 4 m in front of the marker, facing it: marker straight ahead
+    b.pose[0] = (mx, my - 4.0, np.pi / 2)
+    o = b.observe()[0]
+    sonar, laser, cam = o[:N_SONAR], o[N_SONAR:N_SONAR + N_LASER], o[N_SONAR + N_LASER:]
+    assert cam.shape == (N_CAMERA,) and cam[5:7].min() > 0.9 * cam.max()  # the centre bins fire
+    # laser: the wall 4 m ahead, accurate: 4 m / 4 m range (minus a little averaging)
+    assert 0.97 < laser.mean() <= 1.0
+    # sonar 0 points ahead (4 m wall), log scale: log(4/0.15)/log(6/0.15) = 0.89 (± noise)
+    assert abs(sonar[0] - np.log(4 / 0.15) / np.log(6 / 0.15)) < 0.05
+    # turn the robot 40 deg left: the marker moves to the right half of the image
+    b.pose[0, 2] += np.deg2rad(40)
+    cam = b.observe()[0, N_SONAR + N_LASER:]
+    assert np.argmax(cam) < 5
+    # face away: the marker is out of view, the camera reads all zeros
+    b.pose[0, 2] = -np.pi / 2
+    assert np.all(b.observe()[0, N_SONAR + N_LASER:] == 0)
+
+
+def _min_wall_distance(batch: NavBatch) -> np.ndarray:
+    segs = batch.segments()
+    p = batch.pose[:, None, :2]
+    a, e = segs[..., :2], segs[..., 2:] - segs[..., :2]
+    u = np.clip(((p - a) * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-12), 0, 1)
+    return np.linalg.norm(a + u[..., None] * e - p, axis=-1).min(-1)
+
+
+def test_avoidance_keeps_the_robot_off_walls_whatever_the_command():
+    b = NavBatch(64, marker="moving", obstacles=2)
+    b.reset(seeds=list(range(64)))
+    worst = np.inf
+    for t in range(60):
+        act = np.full(64, 3) if t % 2 else np.random.default_rng(t).integers(0, 7, 64)  # straight into walls
+        _, _, term, trunc, _ = b.step(act)
+        worst = min(worst, _min_wall_distance(b).min())
+        if (term | trunc).any():
+            b.reset(mask=term | trunc)
+    assert worst > b.p.radius  # never touches a wall, furniture or obstacle
+
+
+def test_rewards_and_termination():
+    b = NavBatch(200)
+    b.reset(seeds=list(range(200)))
+    done = np.zeros(200, bool)
+    succ = np.zeros(200, bool)
+    for _ in range(25):  # a controller that steers at the marker (it sees the true bearing)
+        br, _, _ = b.bearing()
+        act = np.argmin(np.abs(np.deg2rad(TURN_DEG)[None] - 0.8 * br[:, None]), 1)
+        _, r, term, trunc, info = b.step(act)
+        assert np.all(r[term & info["is_success"]] == 100) and np.all(r[term & info["lost"]] == -100)
+        assert np.all(r[~term] == 0)
+        succ |= ~done & info["is_success"]
+        done |= term | trunc
+    assert succ.mean() > 0.95  # steering at the marker solves the obstacle-free task
+
+
+def test_hash_noise_is_standard_normal_and_deterministic():
+    key = np.arange(2000, dtype=np.uint64)
+    z = hash_normal(key, np.zeros(2000, np.int64), 34)
+    assert abs(z.mean()) < 0.02 and abs(z.std() - 1) < 0.02
+    np.testing.assert_array_equal(z, hash_normal(key, np.zeros(2000, np.int64), 34))
+    assert not np.array_equal(z, hash_normal(key, np.ones(2000, np.int64), 34))
