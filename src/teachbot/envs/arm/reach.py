@@ -44,10 +44,12 @@ EFFORT_LIMIT = FORCE_LIMIT + 0.1
 # Joint offset per unit action [rad] (max change per command). The thesis does not give its
 # constant. 0.15 rad / 50 ms lets the analytic-IK baseline reach every Eq. 4.1 goal within the 50
 # steps on the sim arm and 97% on the one-step-delayed "real" arm (0.1: 100% / 70%; measured over
-# 30 goals), while one step still moves the tool at most ~4.5 cm.
+# 30 goals), while one joint's step moves the tool at most ~5 cm.
 ACTION_SCALE = 0.15
-# coarse IK grid for the goal check: a found solution is exact, so there is no false "reachable"
-WORKSPACE_N_PITCH = 60
+# IK pitch grids for the goal check: a found solution is exact, so a grid never says "reachable"
+# wrongly; the coarse grid alone misses 0.04% (sphere) / 0.14% (front) of reachable goals near the
+# edge of reach, so those are re-checked on the fine grid
+WORKSPACE_N_PITCH = (60, 360)
 REAL_TIMESTEP, REAL_N_SUBSTEPS = 0.002, 25  # the "real" arm's physics: 2 ms x 25 = the same 50 ms
 
 
@@ -69,13 +71,18 @@ def sample_goal_params(mode: str, rng: np.random.Generator, n: int) -> np.ndarra
     return np.stack([r * np.sin(th) * np.cos(ph), r * np.sin(th) * np.sin(ph), r * np.cos(th)], axis=-1)
 
 
+def in_workspace(g: np.ndarray) -> bool:
+    """True if the tool can reach the point g (3,) (exact IK within the joint ranges, above the table)."""
+    return any(bool(reachable(g[None], n_pitch=n)[0]) for n in WORKSPACE_N_PITCH)
+
+
 def sample_goal(mode: str, rng: np.random.Generator, fixed_goal: np.ndarray = FIXED_GOAL) -> np.ndarray:
     """One goal of ``mode``; unreachable draws are re-drawn (rare)."""
     if mode == "fixed":
         return np.array(fixed_goal, dtype=np.float64)
     for _ in range(100):
         g = sample_goal_params(mode, rng, 1)[0]
-        if reachable(g[None], n_pitch=WORKSPACE_N_PITCH)[0]:
+        if in_workspace(g):
             return g
     raise RuntimeError(f"no reachable {mode} goal in 100 draws")  # pragma: no cover - ~1e-430
 
@@ -84,7 +91,7 @@ def check_goal(goal: Any) -> np.ndarray:
     g = np.asarray(goal, dtype=np.float64)
     if g.shape != (3,) or not np.isfinite(g).all():
         raise WorkspaceError(f"goal {goal!r}: expected 3 finite coordinates [m]")
-    if not reachable(g[None], n_pitch=WORKSPACE_N_PITCH)[0]:
+    if not in_workspace(g):
         raise WorkspaceError(
             f"goal {np.round(g, 4).tolist()} is outside the OpenMANIPULATOR-X workspace (no inverse-kinematics "
             f"solution within the joint ranges above the table; the arm reaches ~0.38 m from its shoulder)"
