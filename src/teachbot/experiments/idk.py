@@ -14,8 +14,10 @@ the experimental setup for corresponding epochs"): for each seed every condition
 of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and starts from the same initial weights
 (the agent's seed), so the Welch tests compare methods, not luck of the draw.
 
-Conditions: ``idk`` (the proposed method), ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs) and
-``egreedy-0.5`` (epsilon 0.5, -0.01 every 10 epochs). ``--set epochs=N`` and agent fields
+Conditions: ``idk`` (the proposed method, with the agent's default ``idk_margin`` 0.5),
+``idk-argmax`` (the same with the paper's strict argmax, ``idk_margin`` 0: an ablation), ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs) and
+``egreedy-0.5`` (epsilon 0.5, -0.01 every 10 epochs); ``--set conditions=idk,egreedy-1.0`` runs a
+subset. ``--set epochs=N`` and agent fields
 (``--set gamma=0.9``, ``--set revelation=0.5``, ``--set lr=0.1`` ...) override the defaults.
 """
 
@@ -36,6 +38,7 @@ from teachbot.registry import register
 
 SCHEDULES: dict[str, dict[str, Any]] = {
     "idk": {"mode": "idk"},
+    "idk-argmax": {"mode": "idk", "idk_margin": 0.0},
     "egreedy-1.0": {"mode": "egreedy", "eps_start": 1.0, "eps_decay": 0.05},
     "egreedy-0.5": {"mode": "egreedy", "eps_start": 0.5, "eps_decay": 0.01},
 }
@@ -76,8 +79,9 @@ class _IdkExperiment(Experiment):
     grid: ClassVar[int] = 10
     epochs: ClassVar[int] = 500
     undecidable: ClassVar[bool] = False
-    conditions = ("idk", "egreedy-1.0", "egreedy-0.5")
-    comparisons = (("idk", "egreedy-1.0"), ("idk", "egreedy-0.5"))
+    conditions: ClassVar[tuple[str, ...]] = ("idk", "egreedy-1.0", "egreedy-0.5", "idk-argmax")
+    comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (
+        ("idk", "egreedy-1.0"), ("idk", "egreedy-0.5"), ("idk", "idk-argmax"), ("idk-argmax", "egreedy-1.0"))
     lower_is_better = ("steps_mean", "steps_last100", "steps_over_optimal")
     default_seeds = 10
 
@@ -86,9 +90,17 @@ class _IdkExperiment(Experiment):
         self.n_epochs = int(options.get("epochs", self.epochs))
         self.max_steps = int(options["max_steps"]) if "max_steps" in options else None
         self.agent_overrides = {k: v for k, v in options.items() if k in _AGENT_FIELDS}
-        unknown = set(options) - _AGENT_FIELDS - {"epochs", "max_steps"}
+        unknown = set(options) - _AGENT_FIELDS - {"epochs", "max_steps", "conditions"}
         if unknown:
-            raise ValueError(f"unknown option(s) {sorted(unknown)}; known: epochs, max_steps, {sorted(_AGENT_FIELDS)}")
+            raise ValueError(f"unknown option(s) {sorted(unknown)}; known: epochs, max_steps, conditions, "
+                             f"{sorted(_AGENT_FIELDS)}")
+        if "conditions" in options:  # e.g. --set conditions=idk,egreedy-1.0 (a smaller run)
+            conds = tuple(c for c in str(options["conditions"]).replace(";", ",").split(",") if c)
+            bad = [c for c in conds if c not in SCHEDULES]
+            if bad or "idk" not in conds:
+                raise ValueError(f"conditions={options['conditions']!r}: need idk and any of {sorted(SCHEDULES)}")
+            self.conditions = conds  # type: ignore[misc]  # per-instance subset of the class default
+            self.comparisons = tuple(p for p in type(self).comparisons or () if p[0] in conds and p[1] in conds)  # type: ignore[misc]
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         epochs = min(self.n_epochs, 20) if quick else self.n_epochs

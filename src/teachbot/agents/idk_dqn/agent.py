@@ -56,6 +56,7 @@ class IdkDQNConfig:
     loss: Literal["keras", "action"] = field("keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)")
     idk_bias: float = field(1.0, "initial bias of the IDK output: > max return, so an untrained net says IDK")
     revelation: float = field(0.9, "P(an IDK step is stored under the revealed action); else stored as IDK")
+    idk_margin: float = field(0.5, "IDK also wins when the best other action beats it by less than this (paper: 0)")
     eps_start: float = field(1.0, "egreedy: epsilon of the first epochs")
     eps_decay: float = field(0.05, "egreedy: epsilon decrement every eps_every epochs")
     eps_every: int = field(10, "egreedy: epochs (episodes) between decrements")
@@ -69,6 +70,7 @@ class IdkDQNConfig:
         check(0 <= self.gamma < 1, "gamma", self.gamma, "must be in [0, 1)")
         check(0 <= self.revelation <= 1, "revelation", self.revelation, "must be in [0, 1]")
         check(0 <= self.eps_min <= self.eps_start <= 1, "eps_start", self.eps_start, "need 0 <= eps_min <= eps_start <= 1")
+        check(self.idk_margin >= 0, "idk_margin", self.idk_margin, "must be >= 0")
         check(self.eps_decay >= 0, "eps_decay", self.eps_decay, "must be >= 0")
         check(self.eps_every > 0, "eps_every", self.eps_every, "must be > 0")
 
@@ -132,8 +134,9 @@ class IdkDQN(Agent):
         if self.cfg.mode == "egreedy" and explore and self.rng.random() < self.epsilon:
             a = int(self.rng.integers(IDK))
             return a, a, "eps_random"
-        best = int(np.argmax(self.q_values(obs)[: self.n_greedy]))
-        if best != IDK:
+        q = self.q_values(obs)
+        best = int(np.argmax(q[:IDK]))
+        if self.cfg.mode != "idk" or q[IDK] < q[best] - self.cfg.idk_margin:
             return best, best, "greedy"
         a = int(self.rng.integers(IDK))  # "I don't know": a random action among the other seven
         stored = a if self.rng.random() < self.cfg.revelation else IDK

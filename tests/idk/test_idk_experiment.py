@@ -1,0 +1,55 @@
+"""Fig. 3 experiments: paired starts, per-epoch counts, and a small learning run with a threshold."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teachbot.agents.idk_dqn.agent import IdkDQNConfig
+from teachbot.envs.grasp_grid import GraspGridEnv, edge_starts
+from teachbot.experiments.idk import SCHEDULES, IdkUndecidable, run_condition
+from teachbot.registry import entries
+
+
+def test_experiments_are_registered():
+    assert {"idk-grid10", "idk-grid20", "idk-undecidable"} <= set(entries("experiment"))
+
+
+def test_quick_seed_pairs_conditions_on_the_same_starts(tmp_path):
+    exp = IdkUndecidable(epochs="8", conditions="idk,egreedy-1.0")
+    res = exp.run_seed(3, tmp_path, quick=True)
+    assert set(res.scalars) == {"idk", "egreedy-1.0"} and exp.comparisons == (("idk", "egreedy-1.0"),)
+    assert res.extra["starts"] == [list(s) for s in edge_starts(10, 8, 3)]
+    for cond in res.scalars:
+        steps = np.array(res.curves[cond]["steps"].y)
+        assert len(steps) == 8 and np.all((steps >= 1) & (steps <= 100))
+        assert res.scalars[cond]["steps_mean"] == pytest.approx(steps.mean())
+    assert res.scalars["idk"]["eps_random_per_epoch"] == 0.0
+    assert res.scalars["egreedy-1.0"]["idk_per_epoch"] == 0.0
+    # epsilon = 1 for the first 10 epochs: every step of the control is epsilon-random
+    rnd = np.array(res.curves["egreedy-1.0"]["random_actions"].y)
+    np.testing.assert_array_equal(rnd, res.curves["egreedy-1.0"]["steps"].y)
+    with pytest.raises(ValueError):
+        IdkUndecidable(bogus="1")
+
+
+def test_idk_agent_learns_grid10():
+    """100 epochs of online learning on the 10x10 grid (~2k steps). A uniformly random policy succeeds
+    in 14 % of attempts here (measured, 2,000 episodes) and needs ~80 steps; the learner must succeed in
+    >= 80 % of the last 30 attempts with a mean of <= 3x the optimal number of steps."""
+    starts = edge_starts(10, 100, seed=11)
+    r, _ = run_condition(10, False, starts, IdkDQNConfig(), seed=11)
+    env = GraspGridEnv(10)
+    optimal = []
+    for s in starts[-30:]:
+        env.reset(options={"start": s})
+        optimal.append(env.optimal_steps())
+    assert r["success"][-30:].mean() >= 0.8, r["success"][-30:]
+    assert r["steps"][-30:].mean() <= 3 * np.mean(optimal), (r["steps"][-30:].mean(), np.mean(optimal))
+    assert r["idk"][:10].sum() > 0, "an untrained network should say 'I don't know' somewhere"
+
+
+def test_schedules_are_the_papers():
+    assert SCHEDULES["egreedy-1.0"] == {"mode": "egreedy", "eps_start": 1.0, "eps_decay": 0.05}
+    assert SCHEDULES["egreedy-0.5"] == {"mode": "egreedy", "eps_start": 0.5, "eps_decay": 0.01}
+    assert IdkDQNConfig().eps_every == 10 and IdkDQNConfig().lr == 0.3 and IdkDQNConfig().batch_size == 30
