@@ -73,3 +73,17 @@ def test_augment_identity_determinism_and_rotation():
     finally:
         T.torch.rand = orig  # type: ignore[assignment]
     assert r[0, 0, 4, :].mean() > 0.9 and r[0, 0, 0, 4] < 0.1
+
+
+def test_per_triplet_margins_and_multiscale_draws():
+    from teachbot.perception.triplets import multiscale_margins
+
+    rng = np.random.default_rng(1)
+    pos, neg = multiscale_margins(2000, 0.03, rng)
+    assert np.all((pos >= 0.03) & (pos <= 0.3)) and np.allclose(neg, np.minimum(2 * pos, 0.95))
+    idx = TripletSampler([100], rng).sample(2000, pos, neg)
+    pm = np.array([margins_in_frames(100, p, n)[0] for p, n in zip(pos, neg)])
+    nm = np.array([margins_in_frames(100, p, n)[1] for p, n in zip(pos, neg)])
+    dp, dn = np.abs(idx.positive - idx.anchor), np.abs(idx.negative - idx.anchor)
+    assert np.all((dp >= 1) & (dp <= pm)) and np.all(dn >= nm)
+    assert dp.max() > 20  # wide positives do occur (pos margin up to 30 frames)

@@ -24,7 +24,7 @@ import torch
 
 from teachbot.config import check, field
 from teachbot.perception.model import EmbeddingNet
-from teachbot.perception.triplets import MarginSchedule, TripletSampler, augment, to_tensor
+from teachbot.perception.triplets import MarginSchedule, TripletSampler, augment, multiscale_margins, to_tensor
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,7 @@ class TCNConfig:
     neg_margin_final: float = field(0.1, "final negative margin")
     margin_every: int = field(100, "steps between margin updates ('updated every while')")
     margin_decay: float = field(0.8, "factor applied to both margins at each update (down to the finals)")
+    multiscale: float = field(0.5, "fraction of each batch with random wide margins (pos U(pos_final, .3), neg 2 pos)")
     jitter: float = field(0.3, "colour jitter strength (brightness/contrast/saturation in 1 +- jitter)")
     rotation: float = field(10.0, "random rotation range in degrees (+-)")
     seed: int = field(0, "seed of the model init, triplet sampling and augmentation")
@@ -61,6 +62,7 @@ class TCNConfig:
             (self.pos_margin_final, self.neg_margin_final),
             "need 0 < pos_margin_final < neg_margin_final",
         )
+        check(0 <= self.multiscale <= 1, "multiscale", self.multiscale, "must be in [0, 1]")
         check(0 < self.margin_decay <= 1, "margin_decay", self.margin_decay, "must be in (0, 1]")
 
     def schedule(self) -> MarginSchedule:
@@ -154,7 +156,11 @@ def train_tcn(
     )
     for step in bar:
         pm, nm = sched.at(step)
-        idx = sampler.sample(cfg.batch_size, pm, nm)
+        n_wide = int(round(cfg.multiscale * cfg.batch_size))
+        pos_m, neg_m = np.full(cfg.batch_size, pm), np.full(cfg.batch_size, nm)
+        if n_wide:
+            pos_m[:n_wide], neg_m[:n_wide] = multiscale_margins(n_wide, cfg.pos_margin_final, rng)
+        idx = sampler.sample(cfg.batch_size, pos_m, neg_m)
         frames = np.concatenate(
             [
                 np.stack([videos[v][t] for v, t in zip(idx.video, ts)])

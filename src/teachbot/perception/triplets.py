@@ -10,6 +10,11 @@ videos of different lengths (a user's own) are treated alike.
 ``decay`` towards ``neg_final`` (and the positive margin towards ``pos_final``), so negatives start
 easy (far in time) and become harder (closer in time) as the embedding improves.
 
+Multi-scale triplets (a departure from the seed; on by default, ``TCNConfig.multiscale = 0.5``): a fraction ``multiscale`` of each batch draws its positive margin uniformly in
+[pos_final, 0.3] with the negative margin twice as wide (:func:`multiscale_margins`). The
+narrow margins alone only order frames locally; on arm demos the latent path then curls on the
+unit sphere and the distance to the last frame dips mid-video. Wide pairs keep the coarse order.
+
 Augmentation (torch ops, no torchvision): colour jitter (brightness, contrast, saturation, per
 image) and a random rotation (affine grid + bilinear sampling, border padding).
 """
@@ -74,14 +79,18 @@ class TripletSampler:
             raise ValueError(f"every video needs >= 3 frames for a triplet; lengths {self.lengths.tolist()}")
         self.rng = rng
 
-    def sample(self, batch: int, pos_margin: float, neg_margin: float) -> TripletIndex:
-        """``batch`` triplets; videos are drawn in proportion to their length (every frame alike)."""
+    def sample(self, batch: int, pos_margin: float | np.ndarray, neg_margin: float | np.ndarray) -> TripletIndex:
+        """``batch`` triplets; videos are drawn in proportion to their length (every frame alike).
+
+        Margins are scalars or (batch,) arrays (one pair per triplet)."""
         p_video = self.lengths / self.lengths.sum()
         vids = self.rng.choice(len(self.lengths), size=batch, p=p_video)
+        pos_m = np.broadcast_to(np.asarray(pos_margin, float), (batch,))
+        neg_m = np.broadcast_to(np.asarray(neg_margin, float), (batch,))
         a_out, p_out, n_out = (np.empty(batch, int) for _ in range(3))
         for i, v in enumerate(vids):
             T = int(self.lengths[v])
-            pm, nm = margins_in_frames(T, pos_margin, neg_margin)
+            pm, nm = margins_in_frames(T, float(pos_m[i]), float(neg_m[i]))
             # anchors with at least one negative: a <= T-1-nm or a >= nm
             valid = np.concatenate([np.arange(0, T - nm), np.arange(nm, T)])
             a = int(self.rng.choice(np.unique(valid)))
@@ -90,6 +99,12 @@ class TripletSampler:
             neg = np.concatenate([np.arange(0, a - nm + 1), np.arange(a + nm, T)])
             a_out[i], p_out[i], n_out[i] = a, self.rng.choice(pos), self.rng.choice(neg)
         return TripletIndex(vids, a_out, p_out, n_out)
+
+
+def multiscale_margins(n: int, pos_min: float, rng: np.random.Generator, pos_max: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """n (pos, neg) margin pairs: pos ~ U(pos_min, pos_max), neg = min(2 pos, 0.95)."""
+    pos = rng.uniform(pos_min, max(pos_min, pos_max), n)
+    return pos, np.minimum(2.0 * pos, 0.95)
 
 
 def to_tensor(frames: np.ndarray) -> torch.Tensor:
