@@ -8,7 +8,8 @@ Measured: ``QPolicy.act`` (forward + argmax + IDK resolution) on one 10x10 / 20x
 comparison the same network in PyTorch (``QNet``, no_grad, 1 thread) and the per-frame
 preprocessing of a 640x480 RGB webcam frame (grayscale + 10x10 area downsampling). The policy is
 an IDK agent trained briefly on grasp-grid (weights' values do not change the latency). Timings are
-medians of repeated timeit blocks; the machine is shared, so os.getloadavg() is recorded.
+medians of repeated timeit blocks, wall clock and process CPU time; the machine is shared, so
+os.getloadavg() is recorded (the wall clock includes waiting for a core).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import json
 import os
 import platform
 import tempfile
+import time
 import timeit
 from pathlib import Path
 
@@ -41,8 +43,12 @@ def train(grid: int, steps: int):
 
 
 def per_call_us(fn, number: int, repeat: int) -> dict[str, float]:
-    t = np.array(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
-    return {"median_us": float(np.median(t)), "min_us": float(t.min()), "max_us": float(t.max())}
+    """Wall-clock and CPU (process) time per call. On a shared machine the wall clock includes the
+    time the process waited for a core; the CPU time is what the call itself costs."""
+    wall = np.array(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+    cpu = np.array(timeit.Timer(fn, timer=time.process_time).repeat(number=number, repeat=repeat)) / number * 1e6
+    return {"median_us": float(np.median(wall)), "min_us": float(wall.min()), "max_us": float(wall.max()),
+            "cpu_median_us": float(np.median(cpu)), "cpu_min_us": float(cpu.min())}
 
 
 def main() -> int:
@@ -89,7 +95,8 @@ def main() -> int:
     res["preprocess_640x480_to_10x10"] = per_call_us(lambda: preprocess(frame, 10), max(number // 50, 20), repeat)
     res["loadavg_after"] = list(os.getloadavg())
     g10 = res["grid10"]["float16"]
-    res["meets_targets_grid10_float16"] = {"inference": g10["act"]["median_us"] <= 50,
+    res["meets_targets_grid10_float16"] = {"inference_wall_median": g10["act"]["median_us"] <= 50,
+                                            "inference_cpu_median": g10["act"]["cpu_median_us"] <= 50,
                                             "file": g10["file_bytes"] <= 20 * 1024}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

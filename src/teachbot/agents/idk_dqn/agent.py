@@ -1,25 +1,42 @@
 """The "I don't know" Q-learner of seed 003 §V and its epsilon-greedy control (§VI).
 
-**IDK mode** (``idk-dqn``, §V-B2). Act greedily over all 8 outputs. When the IDK output has the
-highest value, execute an action drawn uniformly from the 7 others (the "random action"). The
-**revelation factor** rho then decides, once and at storage time, what the stored transition names:
-with probability rho the revealed action ("as if it had been chosen by the model while in that
-state"), otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s.
-Exactly: ``stored = executed if u < rho else IDK`` with ``u ~ U[0, 1)`` from the agent's generator.
-Departure: the paper says the action is revealed "at a later stage during training" without saying
-when; we draw the decision when the transition is stored, so the replay holds what it claims (one
-label per transition, tested in tests/idk). There is no other exploration: no epsilon.
+**IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs. When the IDK output wins,
+execute an action drawn uniformly from the 7 others (the "random action"). The **revelation
+factor** rho then decides, once and at storage time, what the stored transition names: with
+probability rho the revealed action ("as if it had been chosen by the model while in that state"),
+otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s. Exactly:
+``stored = executed if u < rho else IDK`` with ``u ~ U[0, 1)`` from the agent's generator. There is
+no other exploration (no epsilon).
 
-**Epsilon-greedy mode** (``egreedy-dqn``, Mnih et al. as the paper's control): with probability
+Departures from the paper, each a config field whose paper value is one setting away:
+
+* *When the revelation happens*: the paper says "at a later stage during training" without saying
+  when; we draw it when the transition is stored, so the replay holds what it claims (tested).
+* ``idk_bias`` (default 1, paper: Keras' zero bias): the IDK output starts above every achievable
+  return (+1), so an untrained network says "I don't know" - the paper's "if there is no prior
+  information about a state then a random action has more apparent value than any particular action".
+* ``idk_margin`` (default 0.5, paper: 0 = strict argmax): IDK also wins when the best other action
+  beats it by less than the margin. Why: with the paper's -1 per step and lr 0.3, all 8 values of a
+  network that has not yet found the goal collapse within a few epochs to the same floor
+  -1/(1-gamma); the strict argmax then follows noise-level differences into loops (pushing against a
+  joint stop, zooming out at zoom 0) and never explores again. Tuning run (seeds 100-103, not the
+  experiments' 0-9; grid 10, 200 epochs): strict argmax with revelation 0.97 collapsed in 2 of 4
+  seeds (0 % success in all 200 attempts) with ``idk_bias`` 0 and with 1; margin 0.5 (revelation 0.9,
+  bias 1) learned in 4 of 4 (94.5 % of all attempts, 9.5 steps over the last 100). The experiments
+  keep the strict argmax as the ``idk-argmax`` condition, so the paper's rule is measured too.
+
+**Epsilon-greedy mode** (``egreedy-dqn``, Mnih et al., the paper's control): with probability
 epsilon a uniform action among the 7 real ones, otherwise the greedy one among those 7; the same
 8-output network, whose IDK output is never chosen nor trained. Epsilon follows the paper's
 schedules: ``eps = max(eps_min, eps_start - eps_decay * (epoch // eps_every))``, an epoch being one
 episode (one grasp attempt from an edge start, §VI), decayed "every 10 epochs".
 
-**Learning** (§V-A): SGD, learning rate 0.3, a random batch of 30 from a replay of the last 1,000
-transitions, one step after every action (from the moment the replay holds a batch), targets from
-eq. (1) with gamma (the paper only says gamma > 0.9 matters; default 0.9); no target network (the
-paper has none).
+**Learning** (§V-A): SGD, learning rate 0.3, a random batch of 30 (without replacement) from a
+replay of the last 1,000 transitions, one step after every action (once the replay holds a batch),
+targets from eq. (1); gamma 0.95 (the paper only says gamma > 0.9 matters; in 4-seed grid-10 trials
+gamma 0.99 with lr 0.3 overflowed to inf/NaN, and gamma 0.9 succeeded in 2 % of attempts against
+70 % for 0.95, both with idk_bias 1, revelation 0.5); no target network (the paper has none).
+lr 0.3 itself did not diverge with gamma 0.95 (the experiments log max |Q| per epoch).
 
 **Why the agent owns its replay.** The stored action is the agent's decision (revealed action or
 IDK), not the executed one that the Trainer's buffer records. So :meth:`make_sampler` hands the
