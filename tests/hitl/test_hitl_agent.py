@@ -104,7 +104,8 @@ def test_pretraining_beats_scratch_in_the_static_arena():
             run = run_robot(env, ag, 50, seed)
             mins.append(np.mean(run["mins"]))
             hits.append(sum(run["hits"]))
-    # Measured over 20 seeds: ~45 cm vs ~13 cm mean minimum reading, 0 vs ~8 collisions. A robot
-    # that drives straight into the top wall averages ~18 cm, so 25 cm needs real avoidance.
+    # hitl-c, 20 seeds: 54.7 cm vs 13.4 cm mean minimum reading, 0 vs 12.4 collisions per run. A robot
+    # that drives straight into the top wall averages 8.7 cm, one turning on the spot 16.5 cm, so 25 cm
+    # needs real avoidance.
     assert np.mean(pre_min) > 25.0 and np.mean(pre_min) > np.mean(scr_min) + 10.0
     assert sum(pre_hits) < sum(scr_hits)
