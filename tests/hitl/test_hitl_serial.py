@@ -109,3 +109,46 @@ def test_unopenable_port_and_non_rover():
         SerialRover("/dev/does-not-exist").connect()
     with pytest.raises(ValueError, match="moving_obstacle"):
         make_arena(robot="serial:/dev/null", moving_obstacle=True)
+
+
+def test_killed_fake_gives_a_clear_error_not_a_hang():
+    fake = FakeRover(SimRover())
+    port = fake.start()
+    rover = SerialRover(port, timeout_s=0.2, retries=1)
+    rover.connect()
+    rover.read()
+    fake.close()  # the robot's end of the link goes away
+    t0 = time.monotonic()
+    with pytest.raises(RobotError, match=r"link to .* lost|did not answer"):
+        rover.read()
+    assert time.monotonic() - t0 < 2.0
+    rover.stop()  # stop on a dead link logs, does not raise
+    rover.close()
+
+
+def test_whole_method_over_the_serial_port(fake, tmp_path):
+    """Random walk, Algorithm 2, pre-training and online learning, all through the pty."""
+    from teachbot.agents.hitl.annotate import Annotations, label_all, random_walk, rule_label
+    from teachbot.train import Trainer
+
+    walk_env = make_arena(robot=f"serial:{fake.port}")
+    walk = random_walk(walk_env, 100, seed=0)
+    ann = Annotations.new(walk["readings"])
+    ann.labels = label_all(ann.readings, rule_label)
+    ann.save(tmp_path / "walk.json")
+    t = Trainer(
+        "arena",
+        "hitl",
+        tmp_path / "run",
+        {
+            "steps": 50,
+            "learning_starts": 0,
+            "eval_every": 0,
+            "eval_episodes": 1,
+            "progress": False,
+            "env.robot": f"serial:{fake.port}",
+            "agent.annotations": str(tmp_path / "walk.json"),
+        },
+    )
+    t.train()
+    assert t.updates == 50 and sum(r.startswith("M ") for r in fake.received) >= 100 + 50

@@ -180,7 +180,10 @@ class SerialRover(RobotDriver):
         while b"\n" not in self._buf:
             if time.monotonic() >= deadline:
                 return None
-            chunk = self.ser.read(max(1, self.ser.in_waiting))
+            try:
+                chunk = self.ser.read(max(1, self.ser.in_waiting))
+            except (OSError, ValueError) as e:  # serial.SerialException is an OSError
+                raise RobotError(f"serial-rover: link to {self.port} lost while reading: {e}") from None
             self._buf += chunk
         line, _, self._buf = self._buf.partition(b"\n")
         return line
@@ -194,7 +197,10 @@ class SerialRover(RobotDriver):
         line = encode(cmd, seq, *args)
         seen: list[str] = []
         for _attempt in range(self.retries + 1):
-            self.ser.write(line)
+            try:
+                self.ser.write(line)
+            except (OSError, ValueError) as e:
+                raise RobotError(f"serial-rover: link to {self.port} lost while writing: {e}") from None
             deadline = time.monotonic() + self.timeout_s + extra_s
             while True:
                 raw = self._readline(deadline)
