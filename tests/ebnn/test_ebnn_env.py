@@ -75,7 +75,7 @@ def test_percepts_mean_what_the_paper_says():
     # robot 4 m in front of the marker, facing it: marker straight ahead
     b.pose[0] = (mx, my - 4.0, np.pi / 2)
     o = b.observe()[0]
-    sonar, laser, cam = o[:N_SONAR], o[N_SONAR:N_SONAR + N_LASER], o[N_SONAR + N_LASER:]
+    sonar, laser, cam = o[:N_SONAR], o[N_SONAR : N_SONAR + N_LASER], o[N_SONAR + N_LASER :]
     assert cam.shape == (N_CAMERA,) and cam[5:7].min() > 0.9 * cam.max()  # the centre bins fire
     # laser: the wall 4 m ahead, accurate: 4 m / 4 m range (minus a little averaging)
     assert 0.97 < laser.mean() <= 1.0
@@ -83,11 +83,11 @@ def test_percepts_mean_what_the_paper_says():
     assert abs(sonar[0] - np.log(4 / 0.15) / np.log(6 / 0.15)) < 0.05
     # turn the robot 40 deg left: the marker moves to the right half of the image
     b.pose[0, 2] += np.deg2rad(40)
-    cam = b.observe()[0, N_SONAR + N_LASER:]
+    cam = b.observe()[0, N_SONAR + N_LASER :]
     assert np.argmax(cam) < 5
     # face away: the marker is out of view, the camera reads all zeros
     b.pose[0, 2] = -np.pi / 2
-    assert np.all(b.observe()[0, N_SONAR + N_LASER:] == 0)
+    assert np.all(b.observe()[0, N_SONAR + N_LASER :] == 0)
 
 
 def _min_wall_distance(batch: NavBatch) -> np.ndarray:

@@ -36,8 +36,15 @@ def test_lambda_targets_hand_computed_episodes():
 def test_lambda_zero_is_one_step_q_learning_and_failure_is_minus_100():
     reward = torch.tensor([[0.0, -100.0]])
     qn = torch.tensor([[30.0, 0.0]])
-    y = core.lambda_targets(reward, qn, torch.ones(1, 2, dtype=torch.bool), torch.tensor([2]),
-                            torch.tensor([True]), gamma=0.9, lam=0.0)
+    y = core.lambda_targets(
+        reward,
+        qn,
+        torch.ones(1, 2, dtype=torch.bool),
+        torch.tensor([2]),
+        torch.tensor([True]),
+        gamma=0.9,
+        lam=0.0,
+    )
     torch.testing.assert_close(y, torch.tensor([[27.0, -100.0]]))
 
 
@@ -95,8 +102,17 @@ def test_ebnn_slopes_match_finite_differences_of_composed_models(f64, terminated
     a_star = q.all(next_obs)[..., 0].argmax(-1).tolist()
     jac, gr = core.model_jacobians(models, obs.detach(), a)
     T = len(actions)
-    slopes = core.ebnn_slopes(q, next_obs[None], jac[None], gr[None], torch.ones(1, T, dtype=torch.bool),
-                              torch.tensor([T]), torch.tensor([terminated]), 0.9, 0.7)[0]
+    slopes = core.ebnn_slopes(
+        q,
+        next_obs[None],
+        jac[None],
+        gr[None],
+        torch.ones(1, T, dtype=torch.bool),
+        torch.tensor([T]),
+        torch.tensor([terminated]),
+        0.9,
+        0.7,
+    )[0]
     eps = 1e-6
     fd = torch.zeros(D)
     for j in range(D):

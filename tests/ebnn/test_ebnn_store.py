@@ -20,7 +20,9 @@ torch.set_num_threads(1)  # tiny nets; threads only contend on the shared 2-core
 @pytest.fixture(scope="module")
 def small_models():
     d = collect_exploration(700, room="A", seed=1)
-    m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=0, max_epochs=400, patience=50)
+    m = train_action_models(
+        d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=0, max_epochs=400, patience=50
+    )
     return d, m
 
 
@@ -70,17 +72,19 @@ def test_store_refuses_corrupt_files(tmp_path):
 
 def _episode(env, agent, seed):
     o, _ = env.reset(seed=seed)
-    O, A, R, N = [], [], [], []
+    obs_l, A, R, N = [], [], [], []
     while True:
         a = int(agent.act(o, explore=True))
         no, r, te, tr, _ = env.step(a)
-        O.append(o), A.append(a), R.append(r), N.append(no)
+        obs_l.append(o), A.append(a), R.append(r), N.append(no)
         o = no
         if te or tr:
-            return np.array(O), np.array(A), np.array(R), np.array(N), te
+            return np.array(obs_l), np.array(A), np.array(R), np.array(N), te
 
 
-@pytest.mark.parametrize("cls,cfg", [(QLambdaAgent, QLambdaConfig(fit_steps=5)), (EBNNAgent, EBNNConfig(fit_steps=5))])
+@pytest.mark.parametrize(
+    "cls,cfg", [(QLambdaAgent, QLambdaConfig(fit_steps=5)), (EBNNAgent, EBNNConfig(fit_steps=5))]
+)
 def test_agent_state_round_trip_and_seeded_determinism(small_models, cls, cfg):
     _, m = small_models
     env = NavMarkerEnv()

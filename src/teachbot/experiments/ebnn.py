@@ -40,15 +40,22 @@ def _models(store_dir: Path, room: str, seed: int, n_examples: int) -> tuple[Any
         return m, m.meta
     d = collect_exploration(n_examples, room=room, marker="moving", seed=10_000 + seed)
     m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed)
-    trained_on = {"room": room, "marker": "moving", "policy": "random", "examples": n_examples,
-                  "episodes": int(d["episodes"]), "seed": seed}
+    trained_on = {
+        "room": room,
+        "marker": "moving",
+        "policy": "random",
+        "examples": n_examples,
+        "episodes": int(d["episodes"]),
+        "seed": seed,
+    }
     store.save(name, m, trained_on)
     m = store.load(name)  # what a later task sees: the stored, weights-only copy
     return m, m.meta
 
 
-def learn(agent: Any, env_kwargs: dict[str, Any], seed: int, max_episodes: int, streak: int,
-          keep: tuple[int, ...]) -> dict[str, Any]:
+def learn(
+    agent: Any, env_kwargs: dict[str, Any], seed: int, max_episodes: int, streak: int, keep: tuple[int, ...]
+) -> dict[str, Any]:
     """Train ``agent`` episode by episode until ``streak`` consecutive successes or ``max_episodes``."""
     from teachbot.envs.nav.marker import NavMarkerEnv
 
@@ -60,16 +67,22 @@ def learn(agent: Any, env_kwargs: dict[str, Any], seed: int, max_episodes: int, 
     for ep in range(max_episodes):
         o, info = env.reset(seed=episode_seed(seed, ep))
         poses = [info["pose"][:2].tolist()]
-        O, A, R, N = [], [], [], []
+        obs_l: list[np.ndarray] = []
+        N: list[np.ndarray] = []
+        A: list[int] = []
+        R: list[float] = []
         while True:
             a = int(agent.act(o, explore=True))
             no, r, term, trunc, info = env.step(a)
-            O.append(o), A.append(a), R.append(r), N.append(no)
+            obs_l.append(o)
+            A.append(a)
+            R.append(r)
+            N.append(no)
             poses.append(info["pose"][:2].tolist())
             o = no
             if term or trunc:
                 break
-        agent.add_episode(np.array(O), np.array(A), np.array(R), np.array(N), term)
+        agent.add_episode(np.array(obs_l), np.array(A), np.array(R), np.array(N), term)
         succ.append(float(info["is_success"]))
         lengths.append(len(A))
         traj[str(ep)] = {"xy": poses, "success": succ[-1], "marker": env.batch.marker[0, :2].tolist()}
@@ -78,8 +91,12 @@ def learn(agent: Any, env_kwargs: dict[str, Any], seed: int, max_episodes: int, 
             break
     n = len(succ)
     keep_eps = sorted({k if k >= 0 else n + k for k in keep if -n <= k < n})
-    return {"success": succ, "lengths": lengths, "learned_at": learned_at,
-            "trajectories": {str(k): traj[str(k)] for k in keep_eps}}
+    return {
+        "success": succ,
+        "lengths": lengths,
+        "learned_at": learned_at,
+        "trajectories": {str(k): traj[str(k)] for k in keep_eps},
+    }
 
 
 def greedy_test(agent: Any, n: int, seed: int, plot: int = 3, **env_kwargs: Any) -> dict[str, Any]:
@@ -103,9 +120,14 @@ def greedy_test(agent: Any, n: int, seed: int, plot: int = 3, **env_kwargs: Any)
         if done.all():
             break
     paths = [np.array(xy)[: (ends[i] if ends[i] > 0 else len(xy)) + 1, i].tolist() for i in range(plot)]
-    return {"success_rate": float(success.mean()), "paths": paths, "success": success[:plot].tolist(),
-            "obstacles": b.obstacles[:plot].tolist(), "markers": b.marker[:plot, :2].tolist(),
-            "room": b.room.name}
+    return {
+        "success_rate": float(success.mean()),
+        "paths": paths,
+        "success": success[:plot].tolist(),
+        "obstacles": b.obstacles[:plot].tolist(),
+        "markers": b.marker[:plot, :2].tolist(),
+        "room": b.room.name,
+    }
 
 
 def _occupancy_axes(ax: Any, room: str, boxes: list[list[float]] | None = None) -> None:
@@ -115,8 +137,14 @@ def _occupancy_axes(ax: Any, room: str, boxes: list[list[float]] | None = None) 
     b = NavBatch(1, room=room, obstacles=len(boxes or []))
     if boxes:
         b.obstacles[0] = np.asarray(boxes, float)
-    ax.imshow(1 - b.occupancy(0), cmap="gray", origin="lower", vmin=0, vmax=1,
-              extent=(0, b.room.width, 0, b.room.depth))
+    ax.imshow(
+        1 - b.occupancy(0),
+        cmap="gray",
+        origin="lower",
+        vmin=0,
+        vmax=1,
+        extent=(0, b.room.width, 0, b.room.depth),
+    )
     ax.set_xticks([])
     ax.set_yticks([])
 
@@ -128,7 +156,9 @@ def _path(ax: Any, xy: list[list[float]], ok: bool, marker: list[float]) -> None
     ax.plot(marker[0], marker[1], "x", ms=9, mew=2.5, color="tab:orange")
 
 
-def trajectory_figures(results: list[SeedResult], out_dir: Path, conditions: tuple[str, ...], room: str) -> str:
+def trajectory_figures(
+    results: list[SeedResult], out_dir: Path, conditions: tuple[str, ...], room: str
+) -> str:
     """Fig. 6 (early and late training episodes) and Fig. 7 (greedy test runs) of the first seed."""
     import matplotlib.pyplot as plt
 
@@ -145,11 +175,16 @@ def trajectory_figures(results: list[SeedResult], out_dir: Path, conditions: tup
             _path(ax, tr["xy"], bool(tr["success"]), tr["marker"])
             ax.set_title(f"{cond}: episode {int(k) + 1}", fontsize=8)
     savefig(fig, out_dir / "plots" / "fig6_training_trajectories.png")
-    lines += ["Training episodes (three early, three late), as in the paper's Fig. 6:", "",
-              "![training trajectories](plots/fig6_training_trajectories.png)", ""]
+    lines += [
+        "Training episodes (three early, three late), as in the paper's Fig. 6:",
+        "",
+        "![training trajectories](plots/fig6_training_trajectories.png)",
+        "",
+    ]
     tests = list(r.extra[conditions[0]]["tests"])
-    fig, axes = plt.subplots(len(conditions), len(tests) * 3, figsize=(2.6 * 3 * len(tests), 2.6 * len(conditions)),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(conditions), len(tests) * 3, figsize=(2.6 * 3 * len(tests), 2.6 * len(conditions)), squeeze=False
+    )
     for row, cond in enumerate(conditions):
         for j, name in enumerate(tests):
             t = r.extra[cond]["tests"][name]
@@ -158,17 +193,32 @@ def trajectory_figures(results: list[SeedResult], out_dir: Path, conditions: tup
                 boxes = [bx for bx in t["obstacles"][i] if bx[0] > -5]
                 _occupancy_axes(ax, t.get("room", room), boxes)
                 _path(ax, t["paths"][i], bool(t["success"][i]), t["markers"][i])
-                ax.set_title(f"{cond}: {name.removeprefix('test_success').strip('_') or 'test'} {i + 1}", fontsize=8)
+                ax.set_title(
+                    f"{cond}: {name.removeprefix('test_success').strip('_') or 'test'} {i + 1}", fontsize=8
+                )
     savefig(fig, out_dir / "plots" / "fig7_test_trajectories.png")
-    lines += ["Greedy test runs after training (new starts; obstacles / moved marker where named), as in Fig. 7:",
-              "", "![test trajectories](plots/fig7_test_trajectories.png)", ""]
+    lines += [
+        "Greedy test runs after training (new starts; obstacles / moved marker where named), as in Fig. 7:",
+        "",
+        "![test trajectories](plots/fig7_test_trajectories.png)",
+        "",
+    ]
     ep = {c: [x.scalars[c]["episodes_to_learn"] for x in results] for c in conditions}
-    lines += ["## Episodes to learn, per seed", "", "| seed | " + " | ".join(conditions) + " |",
-              "|---|" + "---|" * len(conditions)]
-    lines += [f"| {i} | " + " | ".join(f"{ep[c][i]:.0f}" for c in conditions) + " |" for i in range(len(results))]
+    lines += [
+        "## Episodes to learn, per seed",
+        "",
+        "| seed | " + " | ".join(conditions) + " |",
+        "|---|" + "---|" * len(conditions),
+    ]
+    lines += [
+        f"| {i} | " + " | ".join(f"{ep[c][i]:.0f}" for c in conditions) + " |" for i in range(len(results))
+    ]
     mv = [x.extra["models"]["val_rmse"] for x in results]
-    lines += ["", f"Action models: held-out RMS error {np.mean(mv):.4f} (mean over seeds); trained on "
-              f"{results[0].extra['models']['trained_on']}."]
+    lines += [
+        "",
+        f"Action models: held-out RMS error {np.mean(mv):.4f} (mean over seeds); trained on "
+        f"{results[0].extra['models']['trained_on']}.",
+    ]
     return "\n".join(lines)
 
 
@@ -204,15 +254,32 @@ class _NavExperiment(Experiment):
         space = NavMarkerEnv()
         for cond in self.conditions:
             if cond == "ebnn":
-                agent: Any = EBNNAgent(space.observation_space, space.action_space,
-                                       override(EBNNConfig(), agent_ov), seed, models=models)
+                agent: Any = EBNNAgent(
+                    space.observation_space,
+                    space.action_space,
+                    override(EBNNConfig(), agent_ov),
+                    seed,
+                    models=models,
+                )
             else:
-                agent = QLambdaAgent(space.observation_space, space.action_space,
-                                     override(QLambdaConfig(), agent_ov), seed)
+                agent = QLambdaAgent(
+                    space.observation_space, space.action_space, override(QLambdaConfig(), agent_ov), seed
+                )
             # the learned controller goes into the store too: experiments that train the same task
             # with the same settings (ebnn-static and ebnn-obstacles) learn it once
-            key = json.dumps([cond, self.train_task, self.models_room, seed, max_eps, streak, n_ex,
-                              sorted(agent_ov.items())], sort_keys=True)
+            key = json.dumps(
+                [
+                    cond,
+                    self.train_task,
+                    self.models_room,
+                    seed,
+                    max_eps,
+                    streak,
+                    n_ex,
+                    sorted(agent_ov.items()),
+                ],
+                sort_keys=True,
+            )
             ck = store / "controllers" / f"{hashlib.sha1(key.encode()).hexdigest()[:16]}.pt"
             if ck.is_file():
                 saved = load_torch(ck)
@@ -223,8 +290,11 @@ class _NavExperiment(Experiment):
                 atomic_save_torch(ck, {"agent": agent.state_dict(), "run": json.dumps(run), "key": key})
             learned = run["learned_at"] is not None
             n_learn = run["learned_at"] if learned else max_eps
-            scal = {"episodes_to_learn": float(n_learn), "learned": float(learned),
-                    "train_success_rate": float(np.mean(run["success"]))}
+            scal = {
+                "episodes_to_learn": float(n_learn),
+                "learned": float(learned),
+                "train_success_rate": float(np.mean(run["success"])),
+            }
             tests = {}
             for name, kw in self.tests.items():
                 t = greedy_test(agent, n_test, seed, **kw)
@@ -232,17 +302,26 @@ class _NavExperiment(Experiment):
                 tests[name] = {k: v for k, v in t.items() if k != "success_rate"}
             res.scalars[cond] = scal
             x = list(range(1, max_eps + 1))
-            res.curves[cond] = {"fraction_learned": Curve([float(v) for v in x],
-                                                          [float(learned and n_learn + streak <= k) for k in x])}
-            res.extra[cond] = {"trajectories": run["trajectories"], "tests": tests,
-                               "success": run["success"], "room": self.train_task["room"]}
+            res.curves[cond] = {
+                "fraction_learned": Curve(
+                    [float(v) for v in x], [float(learned and n_learn + streak <= k) for k in x]
+                )
+            }
+            res.extra[cond] = {
+                "trajectories": run["trajectories"],
+                "tests": tests,
+                "success": run["success"],
+                "room": self.train_task["room"],
+            }
         return res
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
         return trajectory_figures(results, out_dir, self.conditions, self.train_task["room"])
 
 
-@register("experiment", "ebnn-static", description="Thrun 1994 §IV: EBNN vs plain Q-learning, marker fixed (Fig. 6)")
+@register(
+    "experiment", "ebnn-static", description="Thrun 1994 §IV: EBNN vs plain Q-learning, marker fixed (Fig. 6)"
+)
 class EBNNStatic(_NavExperiment):
     tests: ClassVar[dict[str, dict[str, Any]]] = {
         "test_success": {"room": "A", "marker": "fixed"},
@@ -250,7 +329,11 @@ class EBNNStatic(_NavExperiment):
     }
 
 
-@register("experiment", "ebnn-moving", description="Thrun 1994 §IV: EBNN vs plain Q-learning, marker moved every episode")
+@register(
+    "experiment",
+    "ebnn-moving",
+    description="Thrun 1994 §IV: EBNN vs plain Q-learning, marker moved every episode",
+)
 class EBNNMoving(_NavExperiment):
     train_task: ClassVar[dict[str, Any]] = {"room": "A", "marker": "moving"}
     tests: ClassVar[dict[str, dict[str, Any]]] = {
@@ -259,8 +342,12 @@ class EBNNMoving(_NavExperiment):
     }
 
 
-@register("experiment", "ebnn-obstacles", description="Thrun 1994 Fig. 7: trained without obstacles, tested with "
-          "obstacles on the path and with the marker moved")
+@register(
+    "experiment",
+    "ebnn-obstacles",
+    description="Thrun 1994 Fig. 7: trained without obstacles, tested with "
+    "obstacles on the path and with the marker moved",
+)
 class EBNNObstacles(_NavExperiment):
     tests: ClassVar[dict[str, dict[str, Any]]] = {
         "test_success_obstacles": {"room": "A", "marker": "fixed", "obstacles": 1},
@@ -269,8 +356,12 @@ class EBNNObstacles(_NavExperiment):
     }
 
 
-@register("experiment", "ebnn-transfer", description="lifelong transfer: action models learned in room A speed "
-          "up learning in room B with another marker")
+@register(
+    "experiment",
+    "ebnn-transfer",
+    description="lifelong transfer: action models learned in room A speed "
+    "up learning in room B with another marker",
+)
 class EBNNTransfer(_NavExperiment):
     train_task: ClassVar[dict[str, Any]] = {"room": "B", "marker": "fixed"}
     tests: ClassVar[dict[str, dict[str, Any]]] = {

@@ -40,7 +40,9 @@ class QLambdaConfig:
     epsilon: float = field(0.1, "ε-greedy exploration while training")
     slope_gain: float = field(0.0, "α: weight of the slope error E_slope (0: plain Q-learning)")
     delta_max: float = field(0.0, "LOB* δ_max; 0 = 3 x the action models' validation RMS error")
-    models_path: str = field("", "action-model store file (.pt) to load; '' = train models on exploration data")
+    models_path: str = field(
+        "", "action-model store file (.pt) to load; '' = train models on exploration data"
+    )
     models_room: str = field("A", "room of the exploration data when models are trained here")
     models_examples: int = field(3000, "exploration examples for the action models (paper: 800-3,000)")
     models_seed: int = field(0, "seed of the exploration data and model initialisation")
@@ -48,11 +50,19 @@ class QLambdaConfig:
     def __post_init__(self) -> None:
         check(0 <= self.gamma <= 1, "gamma", self.gamma, "must be in [0, 1]")
         check(0 <= self.lam <= 1, "lam", self.lam, "must be in [0, 1]")
-        check(self.hidden > 0 and self.fit_steps >= 0 and self.sweeps >= 1, "hidden/fit_steps/sweeps",
-              (self.hidden, self.fit_steps, self.sweeps), "must be positive")
+        check(
+            self.hidden > 0 and self.fit_steps >= 0 and self.sweeps >= 1,
+            "hidden/fit_steps/sweeps",
+            (self.hidden, self.fit_steps, self.sweeps),
+            "must be positive",
+        )
         check(0 <= self.epsilon <= 1, "epsilon", self.epsilon, "must be in [0, 1]")
-        check(self.slope_gain >= 0 and self.delta_max >= 0, "slope_gain/delta_max",
-              (self.slope_gain, self.delta_max), "must be >= 0")
+        check(
+            self.slope_gain >= 0 and self.delta_max >= 0,
+            "slope_gain/delta_max",
+            (self.slope_gain, self.delta_max),
+            "must be >= 0",
+        )
         check(self.models_examples >= 100, "models_examples", self.models_examples, "must be >= 100")
 
 
@@ -69,24 +79,42 @@ def default_models(room: str, n_examples: int, seed: int) -> ActionModels:
     if key not in _MODEL_CACHE:
         d = collect_exploration(n_examples, room=room, seed=seed)
         m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed)
-        m.meta["trained_on"] = {"room": room, "marker": "moving", "policy": "random",
-                                "episodes": int(d["episodes"]), "seed": seed}
+        m.meta["trained_on"] = {
+            "room": room,
+            "marker": "moving",
+            "policy": "random",
+            "episodes": int(d["episodes"]),
+            "seed": seed,
+        }
         _MODEL_CACHE[key] = m
     return _MODEL_CACHE[key]
 
 
-@register("agent", "qlambda", description="Q-learning, one 46-8-1 net per action, λ-returns + episode replay (Thrun 1994)")
+@register(
+    "agent",
+    "qlambda",
+    description="Q-learning, one 46-8-1 net per action, λ-returns + episode replay (Thrun 1994)",
+)
 class QLambdaAgent(Agent):
     config_cls: ClassVar[type] = QLambdaConfig
     wants_updates: ClassVar[bool] = False  # learns only in on_episode_end (episode replay)
     contract_env: ClassVar[str] = "nav-marker"
     uses_models: ClassVar[bool] = False
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: QLambdaConfig, seed: int = 0,
-                 models: ActionModels | None = None):
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: QLambdaConfig,
+        seed: int = 0,
+        models: ActionModels | None = None,
+    ):
         super().__init__(observation_space, action_space, config, seed)
-        if not isinstance(action_space, gym.spaces.Discrete) or not isinstance(observation_space, gym.spaces.Box) \
-                or len(observation_space.shape) != 1:
+        if (
+            not isinstance(action_space, gym.spaces.Discrete)
+            or not isinstance(observation_space, gym.spaces.Box)
+            or len(observation_space.shape) != 1
+        ):
             raise ValueError(f"{type(self).__name__} needs a flat Box observation and Discrete actions")
         self.n_actions, self.obs_dim = int(action_space.n), int(observation_space.shape[0])
         # nets of 8 hidden units gain nothing from intra-op threads, and on a shared 2-core machine
@@ -142,14 +170,17 @@ class QLambdaAgent(Agent):
         b = buffer.gather(eps[-1])
         return self.add_episode(b.obs, b.action, b.reward, b.next_obs, bool(b.terminated[-1]))
 
-    def add_episode(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray,
-                    terminated: bool) -> dict[str, float]:
+    def add_episode(
+        self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, terminated: bool
+    ) -> dict[str, float]:
         """Memorise one episode (T steps) and replay every memorised episode."""
-        ep = {"obs": torch.as_tensor(np.asarray(obs, np.float32)),
-              "next_obs": torch.as_tensor(np.asarray(next_obs, np.float32)),
-              "action": torch.as_tensor(np.asarray(action).reshape(-1), dtype=torch.long),
-              "reward": torch.as_tensor(np.asarray(reward, np.float32).reshape(-1)),
-              "terminated": torch.tensor(bool(terminated))}
+        ep = {
+            "obs": torch.as_tensor(np.asarray(obs, np.float32)),
+            "next_obs": torch.as_tensor(np.asarray(next_obs, np.float32)),
+            "action": torch.as_tensor(np.asarray(action).reshape(-1), dtype=torch.long),
+            "reward": torch.as_tensor(np.asarray(reward, np.float32).reshape(-1)),
+            "terminated": torch.tensor(bool(terminated)),
+        }
         m = self.models
         if m is not None:  # explain the episode once: the models are frozen, so this is cached
             jac, gr = core.model_jacobians(m.net, ep["obs"], ep["action"])
@@ -162,8 +193,11 @@ class QLambdaAgent(Agent):
         E, T = len(self.episodes), max(len(e["action"]) for e in self.episodes)
         length = torch.tensor([len(e["action"]) for e in self.episodes])
         mask = torch.arange(T)[None, :] < length[:, None]
-        out: dict[str, torch.Tensor] = {"length": length, "mask": mask,
-                                        "terminated": torch.stack([e["terminated"] for e in self.episodes])}
+        out: dict[str, torch.Tensor] = {
+            "length": length,
+            "mask": mask,
+            "terminated": torch.stack([e["terminated"] for e in self.episodes]),
+        }
         for k in ("obs", "next_obs", "action", "reward", "jac_m", "grad_r", "delta"):
             if k not in self.episodes[0]:
                 continue
@@ -182,17 +216,40 @@ class QLambdaAgent(Agent):
         stats: dict[str, float] = {}
         for _ in range(c.sweeps):
             with torch.no_grad():
-                qn = self.q.all(p["next_obs"].reshape(E * T, D))[..., 0].max(-1).values.reshape(E, T) * core.Q_SCALE
+                qn = (
+                    self.q.all(p["next_obs"].reshape(E * T, D))[..., 0].max(-1).values.reshape(E, T)
+                    * core.Q_SCALE
+                )
             y = core.lambda_targets(p["reward"], qn, m, p["length"], p["terminated"], c.gamma, c.lam)
             slope = weight = None
             if self.uses_models and c.slope_gain > 0:
-                g = core.ebnn_slopes(self.q, p["next_obs"], p["jac_m"], p["grad_r"], m, p["length"],
-                                     p["terminated"], c.gamma, c.lam)
+                g = core.ebnn_slopes(
+                    self.q,
+                    p["next_obs"],
+                    p["jac_m"],
+                    p["grad_r"],
+                    m,
+                    p["length"],
+                    p["terminated"],
+                    c.gamma,
+                    c.lam,
+                )
                 alpha = core.lob_weights(p["delta"], m, p["length"], self.delta_max)
                 slope, weight = g[m], alpha[m]
                 stats["lob_alpha_mean"] = float(weight.mean())
-            stats.update(core.fit_q(self.q, self.opt, p["obs"][m], p["action"][m], y[m], slope, weight,
-                                    c.slope_gain, c.fit_steps))
+            stats.update(
+                core.fit_q(
+                    self.q,
+                    self.opt,
+                    p["obs"][m],
+                    p["action"][m],
+                    y[m],
+                    slope,
+                    weight,
+                    c.slope_gain,
+                    c.fit_steps,
+                )
+            )
         stats["memory_transitions"] = float(m.sum())
         return stats
 
@@ -203,13 +260,18 @@ class QLambdaAgent(Agent):
 
     # -- persistence -------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
-        state: dict[str, Any] = {"q": {k: v.clone() for k, v in self.q.state_dict().items()},
-                                 "opt": self.opt.state_dict(), "rng": self.rng.bit_generator.state,
-                                 "episodes": [{k: v.clone() for k, v in e.items()} for e in self.episodes],
-                                 "seen": self._seen_buffer_episodes}
+        state: dict[str, Any] = {
+            "q": {k: v.clone() for k, v in self.q.state_dict().items()},
+            "opt": self.opt.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "episodes": [{k: v.clone() for k, v in e.items()} for e in self.episodes],
+            "seen": self._seen_buffer_episodes,
+        }
         if self._models is not None:
-            state["models"] = {"weights": {k: v.clone() for k, v in self._models.net.state_dict().items()},
-                               "val_rmse": self._models.val_rmse}
+            state["models"] = {
+                "weights": {k: v.clone() for k, v in self._models.net.state_dict().items()},
+                "val_rmse": self._models.val_rmse,
+            }
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -228,7 +290,11 @@ class QLambdaAgent(Agent):
             self._models = ActionModels(net, float(state["models"]["val_rmse"]))
 
 
-@register("agent", "ebnn", description="EBNN: Q-learning + slopes from frozen neural action models (Tangent-Prop, LOB*)")
+@register(
+    "agent",
+    "ebnn",
+    description="EBNN: Q-learning + slopes from frozen neural action models (Tangent-Prop, LOB*)",
+)
 class EBNNAgent(QLambdaAgent):
     config_cls: ClassVar[type] = EBNNConfig
     uses_models: ClassVar[bool] = True

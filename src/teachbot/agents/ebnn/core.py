@@ -19,8 +19,15 @@ from teachbot.agents.ebnn.nets import PerActionMLP
 Q_SCALE = 100.0  # nets fit Q / 100 and slopes / 100: targets of ±100 would saturate tanh nets
 
 
-def lambda_targets(reward: torch.Tensor, q_next_max: torch.Tensor, mask: torch.Tensor, length: torch.Tensor,
-                   terminated: torch.Tensor, gamma: float, lam: float) -> torch.Tensor:
+def lambda_targets(
+    reward: torch.Tensor,
+    q_next_max: torch.Tensor,
+    mask: torch.Tensor,
+    length: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    lam: float,
+) -> torch.Tensor:
     """Eq. (2), replayed backwards over each episode. Returns (E, T) targets (0 where masked).
 
     Q_tgt(s_t, a_t) = r_T                                          t = T (final action, terminal)
@@ -44,7 +51,9 @@ def lambda_targets(reward: torch.Tensor, q_next_max: torch.Tensor, mask: torch.T
     return tgt
 
 
-def lob_weights(delta: torch.Tensor, mask: torch.Tensor, length: torch.Tensor, delta_max: float) -> torch.Tensor:
+def lob_weights(
+    delta: torch.Tensor, mask: torch.Tensor, length: torch.Tensor, delta_max: float
+) -> torch.Tensor:
     """LOB*: α_t = Π_{τ=t}^{T-1} (1 - δ_τ / δ_max), δ = model RMS error at (s_τ, a_τ). (E, T).
 
     The product runs over the transition models the slope at t was chained through (t .. T-1);
@@ -58,7 +67,9 @@ def lob_weights(delta: torch.Tensor, mask: torch.Tensor, length: torch.Tensor, d
     return torch.where(mask, alpha, torch.zeros_like(alpha))
 
 
-def model_jacobians(models: PerActionMLP, s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def model_jacobians(
+    models: PerActionMLP, s: torch.Tensor, a: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Jacobians of the action models at (s, a), batched with torch.func.vmap(jacrev).
 
     s (B, D), a (B,). Returns (∂M(s, a)/∂s (B, D, D), ∂r(M(s, a))/∂s (B, D)) in env units. The
@@ -84,9 +95,17 @@ def q_input_grads(q: PerActionMLP, s: torch.Tensor, a: torch.Tensor) -> torch.Te
         return vmap(jacrev(f))(s, a) * Q_SCALE
 
 
-def ebnn_slopes(q: PerActionMLP, next_obs: torch.Tensor, jac_m: torch.Tensor, grad_r: torch.Tensor,
-                mask: torch.Tensor, length: torch.Tensor, terminated: torch.Tensor,
-                gamma: float, lam: float) -> torch.Tensor:
+def ebnn_slopes(
+    q: PerActionMLP,
+    next_obs: torch.Tensor,
+    jac_m: torch.Tensor,
+    grad_r: torch.Tensor,
+    mask: torch.Tensor,
+    length: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    lam: float,
+) -> torch.Tensor:
     """Eq. (3): target slopes ∇_{s_t} Q_tgt(s_t, a_t), (E, T, D), replayed backwards.
 
     g_T = ∂r(M(s, a_T))/∂s |_{s_T}                                              (final action)
@@ -117,8 +136,17 @@ def ebnn_slopes(q: PerActionMLP, next_obs: torch.Tensor, jac_m: torch.Tensor, gr
     return g
 
 
-def fit_q(q: PerActionMLP, opt: torch.optim.Optimizer, s: torch.Tensor, a: torch.Tensor, y: torch.Tensor,
-          slope: torch.Tensor | None, weight: torch.Tensor | None, slope_gain: float, steps: int) -> dict[str, float]:
+def fit_q(
+    q: PerActionMLP,
+    opt: torch.optim.Optimizer,
+    s: torch.Tensor,
+    a: torch.Tensor,
+    y: torch.Tensor,
+    slope: torch.Tensor | None,
+    weight: torch.Tensor | None,
+    slope_gain: float,
+    steps: int,
+) -> dict[str, float]:
     """Minimise E = Σ E_value + α·α_t·E_slope over all stored transitions (full batch, ``steps`` Adam steps).
 
     E_value = (Q(s, a) - Q_tgt)² is plain Backpropagation; E_slope = |∂Q(s, a)/∂s - ∇Q_tgt|² is

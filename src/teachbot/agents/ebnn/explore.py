@@ -13,8 +13,14 @@ import numpy as np
 from teachbot.envs.nav.world import N_ACTIONS, NavBatch
 
 
-def collect_exploration(n_examples: int, room: str = "A", marker: str = "moving", obstacles: int = 0,
-                        seed: int = 0, n_robots: int = 64) -> dict[str, np.ndarray]:
+def collect_exploration(
+    n_examples: int,
+    room: str = "A",
+    marker: str = "moving",
+    obstacles: int = 0,
+    seed: int = 0,
+    n_robots: int = 64,
+) -> dict[str, np.ndarray]:
     """``n_examples`` random-action transitions: obs, action, reward, next_obs, terminated (numpy)."""
     rng = np.random.default_rng(seed)
     batch = NavBatch(n_robots, room=room, marker=marker, obstacles=obstacles)

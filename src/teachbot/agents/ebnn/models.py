@@ -49,10 +49,20 @@ class ActionModels:
         return ((pred - s_next) ** 2).mean(-1).sqrt()
 
 
-def train_action_models(obs: np.ndarray, act: np.ndarray, reward: np.ndarray, next_obs: np.ndarray,
-                        n_actions: int, hidden: int = 15, seed: int = 0, val_frac: float = 0.25,
-                        lr: float = 1e-2, max_epochs: int = 1500, patience: int = 150,
-                        reward_weight: float = 1.0) -> ActionModels:
+def train_action_models(
+    obs: np.ndarray,
+    act: np.ndarray,
+    reward: np.ndarray,
+    next_obs: np.ndarray,
+    n_actions: int,
+    hidden: int = 15,
+    seed: int = 0,
+    val_frac: float = 0.25,
+    lr: float = 1e-2,
+    max_epochs: int = 1500,
+    patience: int = 150,
+    reward_weight: float = 1.0,
+) -> ActionModels:
     """Fit one model per action (batched as one net stack) with early stopping on a held-out split.
 
     Full-batch Adam; every ``max_epochs`` step evaluates the validation MSE of each action's net
@@ -117,8 +127,16 @@ def train_action_models(obs: np.ndarray, act: np.ndarray, reward: np.ndarray, ne
         rmse = float((rms * va_m).sum() / va_m.sum().clamp(min=1))
     for p in net.parameters():
         p.requires_grad_(False)
-    return ActionModels(net, rmse, {"n_examples": len(obs), "n_val": int(val_np.sum()), "hidden": hidden,
-                                    "val_mse_per_action": best_val.tolist()})
+    return ActionModels(
+        net,
+        rmse,
+        {
+            "n_examples": len(obs),
+            "n_val": int(val_np.sum()),
+            "hidden": hidden,
+            "val_mse_per_action": best_val.tolist(),
+        },
+    )
 
 
 class ModelStore:
@@ -132,10 +150,17 @@ class ModelStore:
 
     def save(self, name: str, models: ActionModels, trained_on: dict[str, Any]) -> Path:
         net = models.net
-        meta = {**models.meta, "trained_on": trained_on, "val_rmse": models.val_rmse,
-                "n_actions": net.n_actions, "n_in": net.n_in, "n_hidden": net.n_hidden, "n_out": net.n_out,
-                "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-                "format": STORE_FORMAT}
+        meta = {
+            **models.meta,
+            "trained_on": trained_on,
+            "val_rmse": models.val_rmse,
+            "n_actions": net.n_actions,
+            "n_in": net.n_in,
+            "n_hidden": net.n_hidden,
+            "n_out": net.n_out,
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "format": STORE_FORMAT,
+        }
         state = {k: v.detach().clone() for k, v in net.state_dict().items()}
         return atomic_save_torch(self.path(name), {"weights": state, "meta": meta})
 

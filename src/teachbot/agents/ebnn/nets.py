@@ -19,8 +19,15 @@ from torch import nn
 class PerActionMLP(nn.Module):
     """A tanh MLP with one hidden layer per action, batched over actions."""
 
-    def __init__(self, n_actions: int, n_in: int, n_hidden: int, n_out: int, generator: torch.Generator,
-                 zero_output: bool = False):
+    def __init__(
+        self,
+        n_actions: int,
+        n_in: int,
+        n_hidden: int,
+        n_out: int,
+        generator: torch.Generator,
+        zero_output: bool = False,
+    ):
         super().__init__()
         self.n_actions, self.n_in, self.n_hidden, self.n_out = n_actions, n_in, n_hidden, n_out
         k1, k2 = 1.0 / math.sqrt(n_in), 1.0 / math.sqrt(n_hidden)

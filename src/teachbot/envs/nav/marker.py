@@ -28,13 +28,17 @@ class NavMarkerEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, room: str = "A", marker: str = "fixed", obstacles: int = 0, max_episode_steps: int = 25):
+    def __init__(
+        self, room: str = "A", marker: str = "fixed", obstacles: int = 0, max_episode_steps: int = 25
+    ):
         self.batch = NavBatch(1, room=room, marker=marker, obstacles=obstacles, max_steps=max_episode_steps)
         self.observation_space = spaces.Box(0.0, 1.0, (OBS_DIM,), np.float32)
         self.action_space = spaces.Discrete(N_ACTIONS)
         self._needs_reset = True
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         # the robot's generator follows gymnasium's np_random: reseeded by ``seed``, else continued
         sub = int(self.np_random.integers(0, 2**63))
@@ -49,13 +53,27 @@ class NavMarkerEnv(gym.Env):
         obs, r, term, trunc, info = self.batch.step(a.reshape(1))
         done = bool(term[0] or trunc[0])
         self._needs_reset = done
-        return obs[0], float(r[0]), bool(term[0]), bool(trunc[0]), {
-            "is_success": float(info["is_success"][0]), "lost": bool(info["lost"][0]),
-            "avoided": bool(info["avoided"][0]), "pose": self.batch.pose[0].copy()}
+        return (
+            obs[0],
+            float(r[0]),
+            bool(term[0]),
+            bool(trunc[0]),
+            {
+                "is_success": float(info["is_success"][0]),
+                "lost": bool(info["lost"][0]),
+                "avoided": bool(info["avoided"][0]),
+                "pose": self.batch.pose[0].copy(),
+            },
+        )
 
 
-@register("env", "nav-marker", description="mobile robot with sonar/laser/camera navigating to a marker "
-          "(Thrun 1994, 46-d percepts, 7 actions)")
-def make_nav_marker(room: str = "A", marker: str = "fixed", obstacles: int = 0,
-                    max_episode_steps: int = 25) -> NavMarkerEnv:
+@register(
+    "env",
+    "nav-marker",
+    description="mobile robot with sonar/laser/camera navigating to a marker "
+    "(Thrun 1994, 46-d percepts, 7 actions)",
+)
+def make_nav_marker(
+    room: str = "A", marker: str = "fixed", obstacles: int = 0, max_episode_steps: int = 25
+) -> NavMarkerEnv:
     return NavMarkerEnv(room=room, marker=marker, obstacles=obstacles, max_episode_steps=max_episode_steps)

@@ -29,6 +29,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teachbot.envs.nav.geometry import box_segments, hash_normal, raycast, wall_distance, wrap
+
+__all__ = [
+    "NavBatch",
+    "NavParams",
+    "ROOMS",
+    "Room",
+    "box_segments",
+    "hash_normal",
+    "raycast",
+    "wall_distance",
+    "wrap",
+]
+
 N_SONAR, N_LASER, N_CAMERA = 24, 10, 12
 OBS_DIM = N_SONAR + N_LASER + N_CAMERA  # 46
 N_ACTIONS = 7
@@ -56,79 +70,37 @@ class Room:
 
 ROOMS: dict[str, Room] = {
     # task A: the "laboratory": desks and a cabinet along the walls
-    "A": Room("A", 10.0, 8.0,
-              furniture=((0.0, 6.6, 1.6, 8.0), (3.0, 0.0, 5.0, 0.8), (9.2, 2.0, 10.0, 4.0)),
-              markers=((6.5, 8.0, 0.0, -1.0), (10.0, 6.0, -1.0, 0.0), (0.0, 3.5, 1.0, 0.0),
-                       (7.0, 0.0, 0.0, 1.0), (3.5, 8.0, 0.0, -1.0))),
+    "A": Room(
+        "A",
+        10.0,
+        8.0,
+        furniture=((0.0, 6.6, 1.6, 8.0), (3.0, 0.0, 5.0, 0.8), (9.2, 2.0, 10.0, 4.0)),
+        markers=(
+            (6.5, 8.0, 0.0, -1.0),
+            (10.0, 6.0, -1.0, 0.0),
+            (0.0, 3.5, 1.0, 0.0),
+            (7.0, 0.0, 0.0, 1.0),
+            (3.5, 8.0, 0.0, -1.0),
+        ),
+    ),
     # task B: another room, another marker: a long office with a partition and a pillar
-    "B": Room("B", 12.0, 7.0,
-              furniture=((5.9, 0.0, 6.1, 2.4), (8.5, 4.5, 9.3, 5.3), (0.0, 0.0, 1.2, 1.2)),
-              markers=((12.0, 4.0, -1.0, 0.0), (3.0, 7.0, 0.0, -1.0), (9.0, 0.0, 0.0, 1.0),
-                       (0.0, 4.5, 1.0, 0.0))),
+    "B": Room(
+        "B",
+        12.0,
+        7.0,
+        furniture=((5.9, 0.0, 6.1, 2.4), (8.5, 4.5, 9.3, 5.3), (0.0, 0.0, 1.2, 1.2)),
+        markers=((12.0, 4.0, -1.0, 0.0), (3.0, 7.0, 0.0, -1.0), (9.0, 0.0, 0.0, 1.0), (0.0, 4.5, 1.0, 0.0)),
+    ),
 }
-
-
-def box_segments(b: np.ndarray) -> np.ndarray:
-    """(..., 4) boxes x0,y0,x1,y1 -> (..., 4, 4) segments ax, ay, bx, by (the 4 sides)."""
-    x0, y0, x1, y1 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack([np.stack([x0, y0, x1, y0], -1), np.stack([x1, y0, x1, y1], -1),
-                     np.stack([x1, y1, x0, y1], -1), np.stack([x0, y1, x0, y0], -1)], -2)
 
 
 def room_segments(room: Room) -> np.ndarray:
     """(S, 4) wall + furniture segments of a room."""
     walls = box_segments(np.array([0.0, 0.0, room.width, room.depth]))
-    furn = box_segments(np.array(room.furniture, float)).reshape(-1, 4) if room.furniture else np.zeros((0, 4))
+    furn = (
+        box_segments(np.array(room.furniture, float)).reshape(-1, 4) if room.furniture else np.zeros((0, 4))
+    )
     return np.concatenate([walls, furn], 0)
-
-
-def raycast(origin: np.ndarray, angles: np.ndarray, segs: np.ndarray, max_range: float) -> np.ndarray:
-    """Distance along each ray to the nearest segment.
-
-    origin (N, 2); angles (N, R) world-frame ray angles; segs (N, S, 4). Returns (N, R),
-    ``max_range`` where nothing is hit. Solves p + t d = a + u e for all N x R x S at once.
-    """
-    d = np.stack([np.cos(angles), np.sin(angles)], -1)[:, :, None, :]  # N R 1 2
-    a = segs[:, None, :, 0:2]
-    e = segs[:, None, :, 2:4] - a  # N 1 S 2
-    ap = a - origin[:, None, None, :]
-    denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]  # N R S
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (ap[..., 0] * e[..., 1] - ap[..., 1] * e[..., 0]) / denom
-        u = (ap[..., 0] * d[..., 1] - ap[..., 1] * d[..., 0]) / denom
-    hit = (np.abs(denom) > 1e-12) & (t > 1e-9) & (u >= 0.0) & (u <= 1.0)
-    return np.minimum(np.where(hit, t, np.inf).min(-1), max_range)
-
-
-def wall_distance(xy: np.ndarray, segs: np.ndarray) -> np.ndarray:
-    """Distance from points xy (N, K, 2) to the nearest of each robot's segments (N, S, 4): (N, K)."""
-    a = segs[:, None, :, :2]
-    e = segs[:, None, :, 2:] - a
-    q = xy[:, :, None, :] - a
-    u = np.clip((q * e).sum(-1) / np.maximum((e * e).sum(-1), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(q - u[..., None] * e, axis=-1).min(-1)
-
-
-def _mix(z: np.ndarray) -> np.ndarray:
-    """splitmix64 finaliser (uint64 arrays wrap on overflow, which is what we want)."""
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return z ^ (z >> np.uint64(31))
-
-
-def hash_normal(key: np.ndarray, counter: np.ndarray, k: int) -> np.ndarray:
-    """(N, k) standard normals, a pure function of (key[i], counter[i], column): Box-Muller."""
-    col = np.arange(k, dtype=np.uint64)[None, :]
-    base = _mix(key.astype(np.uint64)[:, None] ^ _mix(counter.astype(np.uint64)[:, None] + np.uint64(0x9E3779B97F4A7C15)))
-    z1 = _mix(base + col * np.uint64(2) + np.uint64(1))
-    z2 = _mix(base + col * np.uint64(2) + np.uint64(2))
-    u1 = ((z1 >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
-    u2 = (z2 >> np.uint64(11)).astype(np.float64) * 2.0**-53
-    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
-
-
-def wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
@@ -165,14 +137,23 @@ class NavBatch:
     #: deflections (deg) the avoidance routine tries, smallest first
     _AVOID_OFFSETS = np.array([0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0])
 
-    def __init__(self, n: int, room: str = "A", marker: str = "fixed", obstacles: int = 0,
-                 max_steps: int = 25, params: NavParams | None = None):
+    def __init__(
+        self,
+        n: int,
+        room: str = "A",
+        marker: str = "fixed",
+        obstacles: int = 0,
+        max_steps: int = 25,
+        params: NavParams | None = None,
+    ):
         if room not in ROOMS:
             raise ValueError(f"room={room!r}: known rooms {sorted(ROOMS)}")
         if marker not in ("fixed", "moving"):
             raise ValueError(f"marker={marker!r}: expected 'fixed' or 'moving'")
         if obstacles < 0 or n < 1 or max_steps < 1:
-            raise ValueError(f"need n >= 1, obstacles >= 0, max_steps >= 1 (got {n}, {obstacles}, {max_steps})")
+            raise ValueError(
+                f"need n >= 1, obstacles >= 0, max_steps >= 1 (got {n}, {obstacles}, {max_steps})"
+            )
         self.n, self.room, self.marker_mode, self.n_obstacles = n, ROOMS[room], marker, obstacles
         self.max_steps, self.p = max_steps, params or NavParams()
         self.static_segs = room_segments(self.room)
@@ -200,11 +181,27 @@ class NavBatch:
     def occupied(self, xy: np.ndarray, boxes: np.ndarray, margin: float) -> np.ndarray:
         """(m,) whether points (m, 2) are within ``margin`` of a wall, furniture or a box (m, k, 4)."""
         r = self.room
-        out = (xy[:, 0] < margin) | (xy[:, 1] < margin) | (xy[:, 0] > r.width - margin) | (xy[:, 1] > r.depth - margin)
-        allb = np.concatenate([np.broadcast_to(np.array(r.furniture, float).reshape(1, -1, 4), (len(xy), len(r.furniture), 4)),
-                               boxes], 1)
-        inside = ((xy[:, None, 0] > allb[..., 0] - margin) & (xy[:, None, 0] < allb[..., 2] + margin)
-                  & (xy[:, None, 1] > allb[..., 1] - margin) & (xy[:, None, 1] < allb[..., 3] + margin))
+        out = (
+            (xy[:, 0] < margin)
+            | (xy[:, 1] < margin)
+            | (xy[:, 0] > r.width - margin)
+            | (xy[:, 1] > r.depth - margin)
+        )
+        allb = np.concatenate(
+            [
+                np.broadcast_to(
+                    np.array(r.furniture, float).reshape(1, -1, 4), (len(xy), len(r.furniture), 4)
+                ),
+                boxes,
+            ],
+            1,
+        )
+        inside = (
+            (xy[:, None, 0] > allb[..., 0] - margin)
+            & (xy[:, None, 0] < allb[..., 2] + margin)
+            & (xy[:, None, 1] > allb[..., 1] - margin)
+            & (xy[:, None, 1] < allb[..., 3] + margin)
+        )
         return out | inside.any(-1)
 
     def bearing(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -235,14 +232,20 @@ class NavBatch:
 
     def _reset_one(self, i: int, rng: np.random.Generator) -> None:
         p, r = self.p, self.room
-        self.marker[i] = r.markers[rng.integers(len(r.markers))] if self.marker_mode == "moving" else r.markers[0]
+        self.marker[i] = (
+            r.markers[rng.integers(len(r.markers))] if self.marker_mode == "moving" else r.markers[0]
+        )
         mx, my, nx, ny = self.marker[i]
         no_boxes = np.zeros((1, 0, 4))
         for _ in range(10_000):
             xy = rng.uniform([0.0, 0.0], [r.width, r.depth])
             d = np.hypot(xy[0] - mx, xy[1] - my)
             depth = (xy[0] - mx) * nx + (xy[1] - my) * ny
-            if p.start_dist[0] <= d <= p.start_dist[1] and depth > 1.0 and not self.occupied(xy[None], no_boxes, 0.7)[0]:
+            if (
+                p.start_dist[0] <= d <= p.start_dist[1]
+                and depth > 1.0
+                and not self.occupied(xy[None], no_boxes, 0.7)[0]
+            ):
                 break
         else:  # pragma: no cover - every shipped room has room to start in
             raise RuntimeError(f"room {r.name}: found no start pose")
@@ -294,7 +297,9 @@ class NavBatch:
         # a ray at angle o from the heading must clear the disc's edge: project onto the heading
         return (d.reshape(n, h, len(offs)) * np.cos(offs)).min(-1) - self.p.radius
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Apply one action per robot (validated by the caller). Returns obs, reward, terminated,
         truncated, info{"is_success", "lost", "avoided"}; finished robots must be reset by the caller."""
         p = self.p
@@ -325,8 +330,10 @@ class NavBatch:
             dist = np.where(move, np.minimum(travel * scale, np.maximum(clear - p.stop_dist, 0.0)), 0.0)
             # the disc must stay clear of every segment: shorten the move (full, 1/2, 1/4, none)
             frac = np.array([1.0, 0.5, 0.25, 0.0])
-            cand_xy = self.pose[:, None, :2] + (dist[:, None] * frac)[..., None] * np.stack(
-                [np.cos(head), np.sin(head)], -1)[:, None, :]
+            cand_xy = (
+                self.pose[:, None, :2]
+                + (dist[:, None] * frac)[..., None] * np.stack([np.cos(head), np.sin(head)], -1)[:, None, :]
+            )
             free = (wall_distance(cand_xy, segs) > p.radius + 0.02) | (frac == 0.0)
             dist = dist * frac[free.argmax(1)]
             self.pose[:, 2] = wrap(head)
@@ -339,7 +346,13 @@ class NavBatch:
         terminated = success | lost
         truncated = ~terminated & (self.t >= self.max_steps)
         reward = np.where(success, 100.0, np.where(lost, -100.0, 0.0))
-        return self.observe(), reward, terminated, truncated, {"is_success": success, "lost": lost, "avoided": avoided}
+        return (
+            self.observe(),
+            reward,
+            terminated,
+            truncated,
+            {"is_success": success, "lost": lost, "avoided": avoided},
+        )
 
     # -- maps for plots ----------------------------------------------------------------------
     def occupancy(self, i: int = 0, res: float = 0.05) -> np.ndarray:
@@ -348,5 +361,7 @@ class NavBatch:
         ys = np.arange(0, self.room.depth, res) + res / 2
         gx, gy = np.meshgrid(xs, ys)
         pts = np.stack([gx.ravel(), gy.ravel()], 1)
-        occ = self.occupied(pts, np.broadcast_to(self.obstacles[i], (len(pts), *self.obstacles[i].shape)), 0.0)
+        occ = self.occupied(
+            pts, np.broadcast_to(self.obstacles[i], (len(pts), *self.obstacles[i].shape)), 0.0
+        )
         return occ.reshape(gy.shape).astype(np.float32)
