@@ -41,21 +41,46 @@ def main(argv: list[str] | None = None) -> int:
     m = train_from_videos(out / "demos", out / "run", EmbeddingConfig(), tcn, holdout=holdout, progress=False)
     res = {
         "what": "TCN training on sim-arm demos (CPU, 1 torch thread); Spearman of reward vs frame on held-out demos",
-        "videos_train": len(m["train_videos"]), "videos_heldout": len(m["eval_videos"]), "frames_per_video": frames,
-        "image_size": 64, "tcn_steps": steps, "batch_size": tcn.batch_size,
-        "train_seconds": m["train_seconds"], "demo_render_seconds": t_demos,
-        "spearman_untrained": m["spearman_before"], "spearman_trained": m["spearman_after"],
+        "videos_train": len(m["train_videos"]),
+        "videos_heldout": len(m["eval_videos"]),
+        "frames_per_video": frames,
+        "image_size": 64,
+        "tcn_steps": steps,
+        "batch_size": tcn.batch_size,
+        "train_seconds": m["train_seconds"],
+        "train_cpu_seconds": m["train_cpu_seconds"],
+        "demo_render_seconds": t_demos,
+        "spearman_untrained": m["spearman_before"],
+        "spearman_trained": m["spearman_after"],
         "spearman_train_videos_trained": m["spearman_train_after"],
-        "spearman_untrained_mean": m["spearman_before_mean"], "spearman_trained_mean": m["spearman_after_mean"],
+        "spearman_untrained_mean": m["spearman_before_mean"],
+        "spearman_trained_mean": m["spearman_after_mean"],
         "spearman_trained_min": m["spearman_after_min"],
-        "targets": {"spearman_trained_min>=0.9": m["spearman_after_min"] >= 0.9,
-                    "train_seconds<=600": m["train_seconds"] <= 600},
-        "loadavg_start": list(load0), "loadavg_end": list(os.getloadavg()), "cpu_count": os.cpu_count(),
-        "python": sys.version.split()[0], "report": str(out / "run" / "report.md"),
+        "targets": {
+            "spearman_trained_min>=0.9": m["spearman_after_min"] >= 0.9,
+            "train_seconds<=600": m["train_seconds"] <= 600,
+            "train_cpu_seconds<=600": m["train_cpu_seconds"] <= 600,
+        },
+        "loadavg_start": list(load0),
+        "loadavg_end": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
+        "python": sys.version.split()[0],
+        "report": str(out / "run" / "report.md"),
     }
     name = "perception_smoke.json" if args.smoke else "perception.json"
     atomic_write_json(Path(__file__).parent / "results" / name, res)
-    print({k: res[k] for k in ("train_seconds", "spearman_untrained_mean", "spearman_trained_mean", "targets")})
+    print(
+        {
+            k: res[k]
+            for k in (
+                "train_seconds",
+                "train_cpu_seconds",
+                "spearman_untrained_mean",
+                "spearman_trained_mean",
+                "targets",
+            )
+        }
+    )
     return 0
 
 

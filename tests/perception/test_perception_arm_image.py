@@ -88,3 +88,23 @@ def test_goal_without_known_position_reports_nan(demos, tmp_path):
     _, r, _, _, info = env.step(np.zeros(4, np.float32))
     assert np.isnan(info["distance"]) and np.isnan(info["is_success"]) and np.isfinite(r)
     env.close()
+
+
+def test_frames_can_come_from_the_bufferless_camera(demos, tmp_path):
+    from teachbot.perception.reward import LatentGoal
+    from teachbot.robots.camera import VideoFileCamera
+
+    out, _ = demos
+    model = build_model(EmbeddingConfig(image_size=32, embedding_dim=8), seed=5)
+    save_model(tmp_path / "m.pt", model)
+    cam = VideoFileCamera(out / "demo_000.avi", fps=200.0, loop=True)
+    env = make_env("arm-reach-image", model=str(tmp_path / "m.pt"), goal_image=str(out / "goal.png"), camera=cam)
+    frames = read_folder(out, size=32)[0][0]
+    ys = LatentGoal(model, None).encode(frames)
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(4, np.float32))
+        # the state is the embedding of a frame of the camera's video, not of the sim render
+        assert np.min(np.abs(ys - obs["achieved_goal"]).max(axis=1)) < 1e-5
+    env.close()
+    assert not cam.running  # env.close() closes its camera

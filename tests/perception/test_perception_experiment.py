@@ -14,8 +14,14 @@ from teachbot.perception.model import EmbeddingConfig, build_model, save_model
 def test_perception_arm_tiny_run(tmp_path):
     make_demos(tmp_path / "demos", n=1, frames=5, size=32, seed=0, suffix=".avi", progress=False)
     save_model(tmp_path / "m.pt", build_model(EmbeddingConfig(image_size=32, embedding_dim=8), seed=0))
-    exp = PerceptionArm(model=str(tmp_path / "m.pt"), goal_image=str(tmp_path / "demos" / "goal.png"),
-                        steps="60", eval_every="60", eval_episodes="1", learning_starts="50")
+    exp = PerceptionArm(
+        model=str(tmp_path / "m.pt"),
+        goal_image=str(tmp_path / "demos" / "goal.png"),
+        steps="60",
+        eval_every="60",
+        eval_episodes="1",
+        learning_starts="50",
+    )
     res = exp.run_seed(0, tmp_path / "out", quick=True)
     for agent in ("pets", "ddpg"):
         s = res.scalars[agent]

@@ -170,7 +170,7 @@ def make_arm_reach_image(
     max_episode_steps: int = 50,
     action_scale: float = 0.1,
     distance_threshold: float = 0.04,
-    camera: str | None = None,
+    camera: Any = None,
     effort_limit: float | None = EFFORT_LIMIT,
     torch_threads: int = 1,
     robot: RobotDriver | None = None,
@@ -178,7 +178,8 @@ def make_arm_reach_image(
     """``model``: a ``teachbot perception train`` model file; ``goal_image``: the goal (png/jpg, or a
     video whose last frame is the goal); ``goal_xyz``: the goal's true tool position for reporting
     (default: ``goal.json`` beside the image; with neither image nor xyz, the arm's FIXED_GOAL pose
-    rendered). ``camera``: read frames from this camera instead of the sim renderer.
+    rendered). ``camera``: read frames from this camera instead of the sim renderer: a spec string
+    for :func:`teachbot.robots.camera.open_camera`, or a ``BufferlessCamera`` (e.g. a fake).
     ``torch_threads``: torch CPU threads for the encoder (0: leave torch's setting): one thread avoids
     oversubscribing a shared CPU for this one-image forward pass."""
     import torch
@@ -203,12 +204,13 @@ def make_arm_reach_image(
     size = net.cfg.image_size
     render = ArmCamera(robot, size) if hasattr(robot, "render") else None
     cam = None
-    if camera:
+    if camera is not None and camera != "":
         from teachbot.robots.camera import open_camera
 
-        cam = open_camera(camera)
+        cam = open_camera(camera) if isinstance(camera, (str, int)) else camera
         assert cam is not None
-        cam.start()
+        if not cam.running:
+            cam.start()
         frame_fn = lambda: cam.read_next(timeout=2.0)[0]  # noqa: E731 - the first frame after the move
     elif render is not None:
         frame_fn = render

@@ -20,10 +20,20 @@ import numpy as np
 from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.registry import register
 
-#: CPU-sized PETS: the paper's reacher settings (population 400 x 20 particles x horizon 25) cost
-#: ~100 GFLOP per step; these cost ~0.3 GFLOP, which a shared 2-core machine plans in ~0.1 s.
-PETS_CPU = {"hidden": 64, "layers": 3, "population": 100, "elites": 10, "particles": 5, "horizon": 10,
-            "iterations": 3, "max_epochs": 30, "max_train_steps": 600, "threads": 1}
+#: CPU-sized PETS: the PETS paper's reacher settings (population 400 x 20 particles x horizon 25 x 5 CEM
+#: iterations, 4 x 200 hidden) cost ~300 GFLOP per env step (multiply-add = 2); these ~0.7 GFLOP.
+PETS_CPU = {
+    "hidden": 64,
+    "layers": 3,
+    "population": 100,
+    "elites": 10,
+    "particles": 5,
+    "horizon": 15,
+    "iterations": 3,
+    "max_epochs": 100,
+    "max_train_steps": 2000,
+    "threads": 1,
+}
 #: DDPG: rewards are in [-4, 0] per step (not Fetch's {-1, 0}), so no target clipping to [-1/(1-gamma), 0].
 DDPG_CPU = {"clip_target": "false", "hidden": "(128,128)", "threads": 1}
 
@@ -33,13 +43,29 @@ def agent_overrides(agent: str) -> dict[str, Any]:
     return {f"agent.{k}": v for k, v in src.items()}
 
 
-def train_one(agent: str, out: Path, seed: int, env_kwargs: dict[str, Any], steps: int, eval_every: int,
-              eval_episodes: int, learning_starts: int) -> dict[str, Any]:
+def train_one(
+    agent: str,
+    out: Path,
+    seed: int,
+    env_kwargs: dict[str, Any],
+    steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    learning_starts: int,
+) -> dict[str, Any]:
     from teachbot.train import Trainer
 
-    ov: dict[str, Any] = {"steps": steps, "seed": seed, "eval_every": eval_every, "eval_episodes": eval_episodes,
-                          "learning_starts": learning_starts, "progress": False, "checkpoint_every": steps,
-                          "save_buffer": False, **agent_overrides(agent)}
+    ov: dict[str, Any] = {
+        "steps": steps,
+        "seed": seed,
+        "eval_every": eval_every,
+        "eval_episodes": eval_episodes,
+        "learning_starts": learning_starts,
+        "progress": False,
+        "checkpoint_every": steps,
+        "save_buffer": False,
+        **agent_overrides(agent),
+    }
     if agent == "ddpg":
         ov.update({"batch_size": 128, "train_every": 1, "gradient_steps": 1, "her_strategy": "future"})
     t = Trainer("arm-reach-image", agent, out, ov, env_kwargs)
@@ -54,7 +80,9 @@ def _col(rows: list[dict[str, str]], key: str) -> list[float]:
     return [float(r[key]) if r.get(key, "") not in ("", None) else float("nan") for r in rows]
 
 
-@register("experiment", "perception-arm", description="PETS vs DDPG on arm-reach-image: latent reward, true error")
+@register(
+    "experiment", "perception-arm", description="PETS vs DDPG on arm-reach-image: latent reward, true error"
+)
 class PerceptionArm(Experiment):
     conditions = ("pets", "ddpg")
     lower_is_better = ("final_distance_m",)
@@ -65,18 +93,34 @@ class PerceptionArm(Experiment):
         if "model" not in o or "goal_image" not in o:
             raise ValueError("perception-arm needs --set model=MODEL.pt --set goal_image=GOAL.png")
         steps = int(o.get("steps", 200 if quick else 1500))
-        env_kwargs = {"model": str(o["model"]), "goal_image": str(o["goal_image"]),
-                      "start_mode": str(o.get("start_mode", "random"))}
+        env_kwargs = {
+            "model": str(o["model"]),
+            "goal_image": str(o["goal_image"]),
+            "start_mode": str(o.get("start_mode", "random")),
+        }
         res = SeedResult()
         for agent in self.conditions:
-            r = train_one(agent, Path(out_dir) / agent, seed, env_kwargs, steps,
-                          int(o.get("eval_every", max(steps // 6, 50))), int(o.get("eval_episodes", 3 if quick else 5)),
-                          int(o.get("learning_starts", 100 if quick else 250)))
+            r = train_one(
+                agent,
+                Path(out_dir) / agent,
+                seed,
+                env_kwargs,
+                steps,
+                int(o.get("eval_every", max(steps // 6, 50))),
+                int(o.get("eval_episodes", 3 if quick else 5)),
+                int(o.get("learning_starts", 100 if quick else 250)),
+            )
             es, ret = _col(r["episodes"], "step"), _col(r["episodes"], "return")
             vs, dist = _col(r["evals"], "step"), _col(r["evals"], "final_distance_mean")
-            res.curves[agent] = {"episode_return": Curve(es, ret), "eval_final_distance_m": Curve(vs, dist),
-                                 "eval_return": Curve(vs, _col(r["evals"], "return_mean"))}
-            res.scalars[agent] = {"final_distance_m": dist[-1], "final_eval_return": _col(r["evals"], "return_mean")[-1],
-                                  "final_success_rate": _col(r["evals"], "success_rate")[-1],
-                                  "last5_episode_return": float(np.mean(ret[-5:]))}
+            res.curves[agent] = {
+                "episode_return": Curve(es, ret),
+                "eval_final_distance_m": Curve(vs, dist),
+                "eval_return": Curve(vs, _col(r["evals"], "return_mean")),
+            }
+            res.scalars[agent] = {
+                "final_distance_m": dist[-1],
+                "final_eval_return": _col(r["evals"], "return_mean")[-1],
+                "final_success_rate": _col(r["evals"], "success_rate")[-1],
+                "last5_episode_return": float(np.mean(ret[-5:])),
+            }
         return res

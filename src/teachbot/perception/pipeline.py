@@ -73,6 +73,7 @@ def train_from_videos(
         "spearman_after_mean": float(np.mean(rho_after)),
         "spearman_after_min": float(np.min(rho_after)),
         "train_seconds": hist["train_seconds"],
+        "train_cpu_seconds": hist["train_cpu_seconds"],
         "final_loss": float(np.mean(hist["loss"][-20:])),
         "loadavg": list(os.getloadavg()),
         "cpu": platform.processor() or platform.machine(),
@@ -106,7 +107,8 @@ def write_report(out: Path, m: dict[str, Any]) -> Path:
         f"| per video | {fmt(f'{r:.3f}' for r in m['spearman_before'])} | {fmt(f'{r:.3f}' for r in m['spearman_after'])} |",
         "",
         f"Training: {m['tcn_config']['steps']} steps x {m['tcn_config']['batch_size']} triplets in "
-        f"{m['train_seconds']:.1f} s on CPU ({m['torch_threads']} thread(s), load average "
+        f"{m['train_seconds']:.1f} s wall, {m.get('train_cpu_seconds', float('nan')):.1f} s process CPU "
+        f"({m['torch_threads']} thread(s), load average "
         f"{m['loadavg'][0]:.2f}); final hinge loss {m['final_loss']:.4f}. Model: `{m['model']}`.",
         "",
         "Reward r(x_t) = -||y(x_t) - y(x_goal)||^2 with the goal = each video's last frame; it should rise "

@@ -24,7 +24,13 @@ import torch
 
 from teachbot.config import check, field
 from teachbot.perception.model import EmbeddingNet
-from teachbot.perception.triplets import MarginSchedule, TripletSampler, augment, multiscale_margins, to_tensor
+from teachbot.perception.triplets import (
+    MarginSchedule,
+    TripletSampler,
+    augment,
+    multiscale_margins,
+    to_tensor,
+)
 
 
 @dataclass(frozen=True)
@@ -39,7 +45,9 @@ class TCNConfig:
     neg_margin_final: float = field(0.1, "final negative margin")
     margin_every: int = field(100, "steps between margin updates ('updated every while')")
     margin_decay: float = field(0.8, "factor applied to both margins at each update (down to the finals)")
-    multiscale: float = field(0.5, "fraction of each batch with random wide margins (pos U(pos_final, .3), neg 2 pos)")
+    multiscale: float = field(
+        0.5, "fraction of each batch with random wide margins (pos U(pos_final, .3), neg 2 pos)"
+    )
     jitter: float = field(0.3, "colour jitter strength (brightness/contrast/saturation in 1 +- jitter)")
     rotation: float = field(10.0, "random rotation range in degrees (+-)")
     seed: int = field(0, "seed of the model init, triplet sampling and augmentation")
@@ -129,7 +137,7 @@ def train_tcn(
     """Train ``model`` in place on ``videos`` ((T_i, H, W, 3) uint8 each, already at model size).
 
     Returns a history dict: per-step loss, fraction of active (violated) triplets, margins, and
-    the wall-clock training time.
+    the wall-clock and process-CPU training times.
     """
     from tqdm import tqdm
 
@@ -145,7 +153,7 @@ def train_tcn(
     opt = torch.optim.Adam(model.trainable_parameters(), lr=cfg.lr)
     hist: dict[str, list[float]] = {"loss": [], "active": [], "pos_margin": [], "neg_margin": []}
     model.train()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     bar = tqdm(
         range(cfg.steps),
         disable=not progress,
@@ -184,4 +192,10 @@ def train_tcn(
         if callback is not None:
             callback(step, row)
     model.eval()
-    return {**hist, "train_seconds": time.perf_counter() - t0, "config": asdict(cfg)}
+    # wall time depends on what else the machine runs; process CPU time does not (1 thread)
+    return {
+        **hist,
+        "train_seconds": time.perf_counter() - t0,
+        "train_cpu_seconds": time.process_time() - c0,
+        "config": asdict(cfg),
+    }

@@ -79,7 +79,9 @@ class TripletSampler:
             raise ValueError(f"every video needs >= 3 frames for a triplet; lengths {self.lengths.tolist()}")
         self.rng = rng
 
-    def sample(self, batch: int, pos_margin: float | np.ndarray, neg_margin: float | np.ndarray) -> TripletIndex:
+    def sample(
+        self, batch: int, pos_margin: float | np.ndarray, neg_margin: float | np.ndarray
+    ) -> TripletIndex:
         """``batch`` triplets; videos are drawn in proportion to their length (every frame alike).
 
         Margins are scalars or (batch,) arrays (one pair per triplet)."""
@@ -101,7 +103,9 @@ class TripletSampler:
         return TripletIndex(vids, a_out, p_out, n_out)
 
 
-def multiscale_margins(n: int, pos_min: float, rng: np.random.Generator, pos_max: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+def multiscale_margins(
+    n: int, pos_min: float, rng: np.random.Generator, pos_max: float = 0.3
+) -> tuple[np.ndarray, np.ndarray]:
     """n (pos, neg) margin pairs: pos ~ U(pos_min, pos_max), neg = min(2 pos, 0.95)."""
     pos = rng.uniform(pos_min, max(pos_min, pos_max), n)
     return pos, np.minimum(2.0 * pos, 0.95)
