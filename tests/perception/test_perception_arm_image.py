@@ -98,7 +98,9 @@ def test_frames_can_come_from_the_bufferless_camera(demos, tmp_path):
     model = build_model(EmbeddingConfig(image_size=32, embedding_dim=8), seed=5)
     save_model(tmp_path / "m.pt", model)
     cam = VideoFileCamera(out / "demo_000.avi", fps=200.0, loop=True)
-    env = make_env("arm-reach-image", model=str(tmp_path / "m.pt"), goal_image=str(out / "goal.png"), camera=cam)
+    env = make_env(
+        "arm-reach-image", model=str(tmp_path / "m.pt"), goal_image=str(out / "goal.png"), camera=cam
+    )
     frames = read_folder(out, size=32)[0][0]
     ys = LatentGoal(model, None).encode(frames)
     obs, _ = env.reset(seed=0)
