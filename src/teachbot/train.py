@@ -29,7 +29,7 @@ from teachbot.agents.base import Agent, build_agent
 from teachbot.buffers import ReplayBuffer, UniformSampler
 from teachbot.config import ConfigError, _coerce, check, field, override
 from teachbot.io import atomic_save_torch, load_torch
-from teachbot.registry import entries, make_env
+from teachbot.registry import entries, get, make_env
 from teachbot.rundir import RunDir
 
 
@@ -155,6 +155,10 @@ class Trainer:
     ):
         tr, ag, en = split_sections(overrides or {})
         en = {**(env_kwargs or {}), **en}
+        # an agent may ask for its own trainer defaults (e.g. the paper's batch size, no random warm-up);
+        # the user's values win
+        agent_cls = get("agent", agent).factory
+        tr = {**getattr(agent_cls, "trainer_defaults", {}), **tr}
         self.cfg: TrainConfig = override(TrainConfig(), tr)
         self.env_name, self.agent_name = env, agent
         self.env_kwargs = coerce_env_kwargs(env, en)

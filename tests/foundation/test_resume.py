@@ -11,28 +11,23 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from teachbot.io import CheckpointError, load_torch
 
-STEPS = 6000
-ARGS = [
-    "--env",
-    "point-reach",
-    "--agent",
-    "random",
-    "--steps",
-    str(STEPS),
-    "--seed",
-    "3",
-    "--set",
-    "checkpoint_every=400",
-    "--set",
-    "eval_every=2000",
-    "--set",
-    "eval_episodes=3",
-    "--set",
-    "progress=false",
-]
+# random: fast, many checkpoints; ddpg: a learning agent, so weights, optimiser state, observation
+# normaliser and noise RNG must all come back for the resumed run to equal the uninterrupted one.
+CASES = {
+    "random": (6000, ["--agent", "random", "--set", "checkpoint_every=400", "--set", "eval_every=2000"]),
+    "ddpg": (1500, ["--agent", "ddpg", "--set", "checkpoint_every=200", "--set", "eval_every=500",
+                    "--set", "learning_starts=300", "--set", "batch_size=64"]),
+}
+
+
+def _args(case: str) -> tuple[int, list[str]]:
+    steps, extra = CASES[case]
+    common = ["--env", "point-reach", "--steps", str(steps), "--seed", "3", "--set", "eval_episodes=3"]
+    return steps, [*common, "--set", "progress=false", *extra]
 
 
 def _train(*args: str, **kw) -> subprocess.Popen:
@@ -52,32 +47,34 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def test_kill_9_then_resume_continues_without_lost_or_duplicated_rows(tmp_path):
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_kill_9_then_resume_continues_without_lost_or_duplicated_rows(tmp_path, case):
+    steps_total, args = _args(case)
     # an uninterrupted reference run with the same seed
     ref = tmp_path / "ref"
-    p = _train(*ARGS, "--out", str(ref))
-    assert p.wait(timeout=300) == 0, p.stderr.read()
+    p = _train(*args, "--out", str(ref))
+    assert p.wait(timeout=900) == 0, p.stderr.read()
 
     run = tmp_path / "run"
-    p = _train(*ARGS, "--out", str(run), "--set", "eval_every=2000")
+    p = _train(*args, "--out", str(run))
     ck = run / "checkpoints" / "last.pt"
-    deadline = time.time() + 240
+    deadline = time.time() + 900
     killed_at = None
     while time.time() < deadline:  # wait until it is past halfway with a checkpoint on disk
         if ck.exists() and (run / "episodes.csv").exists():
             rows = _rows(run / "episodes.csv")
-            if rows and int(rows[-1]["step"]) > STEPS // 2:
+            if rows and int(rows[-1]["step"]) > steps_total // 2:
                 os.kill(p.pid, signal.SIGKILL)
                 killed_at = int(rows[-1]["step"])
                 break
         time.sleep(0.002)
     p.wait(timeout=30)
-    assert killed_at is not None and killed_at < STEPS, "the run finished before it could be killed"
+    assert killed_at is not None and killed_at < steps_total, "the run finished before it could be killed"
     ck_step = load_torch(ck)["trainer"]["step"]
     assert 0 < ck_step <= killed_at
 
     r = _train("--resume", str(run))
-    out, err = r.communicate(timeout=300)
+    out, err = r.communicate(timeout=900)
     assert r.returncode == 0, err
     assert f"resuming {run} at step {ck_step}" in out
 
@@ -85,14 +82,14 @@ def test_kill_9_then_resume_continues_without_lost_or_duplicated_rows(tmp_path):
     steps = [int(x["step"]) for x in rows]
     assert steps == sorted(set(steps)), "duplicated or out-of-order rows"
     assert [int(x["episode"]) for x in rows] == list(range(1, len(rows) + 1)), "missing episodes"
-    assert steps[-1] == STEPS
+    assert steps[-1] == steps_total
     # same seed, restored RNG states: the resumed run is the uninterrupted run
-    assert [x["return"] for x in rows] == [x["return"] for x in ref_rows]
+    assert rows == ref_rows  # every column: returns, successes and (ddpg) losses
     evals = [int(x["step"]) for x in _rows(run / "eval.csv")]
     assert evals == [int(x["step"]) for x in _rows(ref / "eval.csv")]
 
     with np.load(run / "buffer.npz") as z, np.load(ref / "buffer.npz") as zr:
-        assert int(z["meta"][2]) == STEPS  # every transition kept
+        assert int(z["meta"][2]) == steps_total  # every transition kept
         np.testing.assert_array_equal(z["action"], zr["action"])
         np.testing.assert_array_equal(z["obs/observation"], zr["obs/observation"])
     assert (run / "report.md").exists() and (run / "plots" / "learning_curve.png").exists()

@@ -7,7 +7,9 @@ config, seed)`` (see :func:`build_agent`). Optional hooks the trainer calls when
 * ``on_episode_end(buffer) -> dict[str, float]`` after every training episode (PETS retrains its
   model here, EBNN replays episodes);
 * ``wants_updates: bool`` (default True): False for agents that learn only in ``on_episode_end``;
-* ``make_sampler(env, rng)`` to replace the uniform replay sampler (HER relabelling).
+* ``make_sampler(env, rng)`` to replace the uniform replay sampler (HER relabelling);
+* ``trainer_defaults: dict`` — TrainConfig values this agent needs by default (the user's win),
+  e.g. ``{"learning_starts": 0, "batch_size": 30}``.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ class NoConfig:
 class Agent(ABC):
     config_cls: ClassVar[type] = NoConfig
     wants_updates: ClassVar[bool] = True
+    trainer_defaults: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: Any, seed: int = 0):
         self.observation_space = observation_space

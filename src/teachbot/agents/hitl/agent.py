@@ -11,8 +11,8 @@ supplies a sampler that hands the trainer's ``update`` the newest transition (ba
 ``update`` computes U(a(t)) from that transition's readings, the teaching signal (Eqs 3-4) and one
 SGD step. We learn in ``update`` rather than ``on_episode_end`` because the paper updates after
 every action, within the run (the policy changes during the 50 steps). Run it with
-``teachbot train --env arena --agent hitl --set learning_starts=0 --steps 50`` (the trainer's
-default learning_starts would replace the first 1000 actions by random ones).
+``teachbot train --env arena --agent hitl --steps 50`` (``trainer_defaults`` sets
+learning_starts=0, so the robot's first actions are its own, not the trainer's random warm-up).
 """
 
 from __future__ import annotations
@@ -121,6 +121,8 @@ def pretrain_from_config(
 class HitlAgent(Agent):
     config_cls = HitlConfig
     contract_env = "arena"  # the registry-wide contract test builds us on this env
+    # online learning from the first step: no random warm-up (seed 004 learns on every action)
+    trainer_defaults = {"learning_starts": 0}
 
     def __init__(
         self,
