@@ -46,9 +46,18 @@ def per_call_us(fn, number: int, repeat: int) -> dict[str, float]:
     """Wall-clock and CPU (process) time per call. On a shared machine the wall clock includes the
     time the process waited for a core; the CPU time is what the call itself costs."""
     wall = np.array(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
-    cpu = np.array(timeit.Timer(fn, timer=time.process_time).repeat(number=number, repeat=repeat)) / number * 1e6
-    return {"median_us": float(np.median(wall)), "min_us": float(wall.min()), "max_us": float(wall.max()),
-            "cpu_median_us": float(np.median(cpu)), "cpu_min_us": float(cpu.min())}
+    cpu = (
+        np.array(timeit.Timer(fn, timer=time.process_time).repeat(number=number, repeat=repeat))
+        / number
+        * 1e6
+    )
+    return {
+        "median_us": float(np.median(wall)),
+        "min_us": float(wall.min()),
+        "max_us": float(wall.max()),
+        "cpu_median_us": float(np.median(cpu)),
+        "cpu_min_us": float(cpu.min()),
+    }
 
 
 def main() -> int:
@@ -65,9 +74,16 @@ def main() -> int:
 
     torch.set_num_threads(1)
     number, repeat = (200, 3) if args.smoke else (5000, 7)
-    res: dict = {"loadavg_before": list(os.getloadavg()), "cpu_count": os.cpu_count(),
-                 "machine": platform.machine(), "python": platform.python_version(), "numpy": np.__version__,
-                 "torch": torch.__version__, "smoke": args.smoke, "targets": {"inference_us": 50, "file_kb": 20}}
+    res: dict = {
+        "loadavg_before": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
+        "machine": platform.machine(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "smoke": args.smoke,
+        "targets": {"inference_us": 50, "file_kb": 20},
+    }
     tmp = Path(tempfile.mkdtemp(prefix="idk_bench_"))
     for grid in (10, 20):
         env, ag = train(grid, 300 if args.smoke else 3000)
@@ -76,12 +92,22 @@ def main() -> int:
         for dtype in ("float16", "float32"):
             p = export_agent(ag, tmp / f"g{grid}_{dtype}.npz", dtype=dtype)
             pol = QPolicy.load(str(p), seed=0)
-            row[dtype] = {"file_bytes": p.stat().st_size,
-                          "act": per_call_us(lambda pol=pol, obs=obs: pol.act(obs), number, repeat)}
-            imgs = np.stack([render_image(grid, r, c, z).reshape(-1) for r in range(grid) for c in range(grid)
-                             for z in (0, 1)])
+            row[dtype] = {
+                "file_bytes": p.stat().st_size,
+                "act": per_call_us(lambda pol=pol, obs=obs: pol.act(obs), number, repeat),
+            }
+            imgs = np.stack(
+                [
+                    render_image(grid, r, c, z).reshape(-1)
+                    for r in range(grid)
+                    for c in range(grid)
+                    for z in (0, 1)
+                ]
+            )
             ref = ag.q.forward(imgs).argmax(1)
-            row[dtype]["greedy_agreement_with_training_net"] = float(np.mean([pol.greedy(x) == a for x, a in zip(imgs, ref)]))
+            row[dtype]["greedy_agreement_with_training_net"] = float(
+                np.mean([pol.greedy(x) == a for x, a in zip(imgs, ref)])
+            )
         net = ag.q.to_torch()
         xt = torch.from_numpy(obs[None])
 
@@ -92,12 +118,16 @@ def main() -> int:
         row["torch_forward_argmax"] = per_call_us(torch_act, max(number // 5, 50), repeat)
         res[f"grid{grid}"] = row
     frame = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
-    res["preprocess_640x480_to_10x10"] = per_call_us(lambda: preprocess(frame, 10), max(number // 50, 20), repeat)
+    res["preprocess_640x480_to_10x10"] = per_call_us(
+        lambda: preprocess(frame, 10), max(number // 50, 20), repeat
+    )
     res["loadavg_after"] = list(os.getloadavg())
     g10 = res["grid10"]["float16"]
-    res["meets_targets_grid10_float16"] = {"inference_wall_median": g10["act"]["median_us"] <= 50,
-                                            "inference_cpu_median": g10["act"]["cpu_median_us"] <= 50,
-                                            "file": g10["file_bytes"] <= 20 * 1024}
+    res["meets_targets_grid10_float16"] = {
+        "inference_wall_median": g10["act"]["median_us"] <= 50,
+        "inference_cpu_median": g10["act"]["cpu_median_us"] <= 50,
+        "file": g10["file_bytes"] <= 20 * 1024,
+    }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")

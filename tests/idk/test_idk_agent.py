@@ -82,7 +82,9 @@ def test_egreedy_never_chooses_idk_and_follows_the_schedule():
     eps = []
     for _ in range(25):
         eps.append(ag.on_episode_end()["epsilon"])
-    assert eps[0] == 1.0 and eps[9] == 1.0 and eps[10] == pytest.approx(0.95) and eps[20] == pytest.approx(0.9)
+    assert (
+        eps[0] == 1.0 and eps[9] == 1.0 and eps[10] == pytest.approx(0.95) and eps[20] == pytest.approx(0.9)
+    )
     _, slow = make("egreedy", eps_start=0.5, eps_decay=0.01)
     slow.epoch = 490
     assert slow.epsilon == pytest.approx(0.01)
@@ -114,14 +116,28 @@ def test_keras_loss_by_hand():
     x = np.array([[1.0, 0.0, 0.5, 0.0]], np.float32)
     q = nq.forward(x)[0]
     y = -1.0 + 0.9 * nq.forward(x)[0].max()
-    loss = nq.sgd_step(x, np.array([2]), np.array([-1.0], np.float32), x, np.zeros(1, np.float32), 0.9, 8, 0.0)
+    loss = nq.sgd_step(
+        x, np.array([2]), np.array([-1.0], np.float32), x, np.zeros(1, np.float32), 0.9, 8, 0.0
+    )
     assert loss == pytest.approx((q[2] - y) ** 2 / 8, rel=1e-5)
 
 
 def test_trainer_runs_idk_dqn_and_its_replay_holds_the_agents_labels(tmp_path):
-    t = Trainer("grasp-grid", "idk-dqn", tmp_path / "run",
-                {"steps": 400, "learning_starts": 0, "batch_size": 30, "buffer_size": 1000, "eval_every": 0,
-                 "eval_episodes": 2, "progress": False, "agent.revelation": "0.5"})
+    t = Trainer(
+        "grasp-grid",
+        "idk-dqn",
+        tmp_path / "run",
+        {
+            "steps": 400,
+            "learning_starts": 0,
+            "batch_size": 30,
+            "buffer_size": 1000,
+            "eval_every": 0,
+            "eval_episodes": 2,
+            "progress": False,
+            "agent.revelation": "0.5",
+        },
+    )
     assert isinstance(t.sampler, LatestSampler)
     t.train()
     ag = t.agent

@@ -32,8 +32,12 @@ def trained_agent(grid: int = 10, steps: int = 600, undecidable: bool = True) ->
 
 def all_images(grid: int, margin: int = 5) -> np.ndarray:
     """Every image the (undecidable) sim can show: all cells incl. the margin, both zoom levels."""
-    imgs = {render_image(grid, r, c, z).tobytes(): render_image(grid, r, c, z).reshape(-1)
-            for r in range(-margin, grid + margin) for c in range(-margin, grid + margin) for z in (0, 1)}
+    imgs = {
+        render_image(grid, r, c, z).tobytes(): render_image(grid, r, c, z).reshape(-1)
+        for r in range(-margin, grid + margin)
+        for c in range(-margin, grid + margin)
+        for z in (0, 1)
+    }
     return np.stack(list(imgs.values()))
 
 
@@ -90,7 +94,7 @@ sys.modules['teachbot'] = None
 spec = importlib.util.spec_from_file_location('qpolicy', {str(QPOLICY)!r})
 m = importlib.util.module_from_spec(spec); spec.loader.exec_module(m)
 p = m.QPolicy.load({str(path)!r})
-print(','.join(str(p.greedy(xi)) for xi in np.load({str(tmp_path / 'x.npy')!r})))
+print(','.join(str(p.greedy(xi)) for xi in np.load({str(tmp_path / "x.npy")!r})))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr

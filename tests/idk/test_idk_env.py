@@ -21,19 +21,19 @@ def test_motor_directions_zoom_and_grasp_by_hand():
     assert img(obs)[0, 3] == 1.0 and obs.sum() == 1.0 and info["object"] == (0, 3, 0)
     obs, r, term, trunc, info = env.step(0)  # motor 1 CW: one column right
     assert info["object"] == (0, 4, 0) and img(obs)[0, 4] == 1.0 and r == -1.0 and not term
-    obs, *_ , info = env.step(1)  # motor 1 CCW: back left
+    obs, *_, info = env.step(1)  # motor 1 CCW: back left
     assert info["object"] == (0, 3, 0)
-    obs, *_ , info = env.step(3)  # motor 2 CCW: up, but row 0 is the stop: a no-op
+    obs, *_, info = env.step(3)  # motor 2 CCW: up, but row 0 is the stop: a no-op
     assert info["object"] == (0, 3, 0)
     for _ in range(4):
-        obs, *_ , info = env.step(2)  # motor 2 CW: down
+        obs, *_, info = env.step(2)  # motor 2 CW: down
     assert info["object"] == (4, 3, 0)
     obs, r, term, *_ = env.step(6)  # grasp off-centre and zoomed out: -1, goes on
     assert r == -1.0 and not term
-    obs, *_ , info = env.step(4)  # motor 3 CW: zoom in -> a 3x3 square
+    obs, *_, info = env.step(4)  # motor 3 CW: zoom in -> a 3x3 square
     assert info["object"] == (4, 3, 1)
     np.testing.assert_array_equal(np.argwhere(img(obs)), [(r, c) for r in (3, 4, 5) for c in (2, 3, 4)])
-    obs, *_ , info = env.step(4)  # already fully zoomed in: no-op
+    obs, *_, info = env.step(4)  # already fully zoomed in: no-op
     assert info["object"] == (4, 3, 1)
     obs, r, term, *_ = env.step(6)  # (4, 3) is not a centre cell
     assert r == -1.0 and not term

@@ -17,8 +17,15 @@ from teachbot.embedded.qpolicy import FORMAT
 from teachbot.io import atomic_write
 
 
-def export_npz(path: str | Path, weights: list[np.ndarray], biases: list[np.ndarray], grid: int,
-               idk: int = 7, n_greedy: int = 8, dtype: str = "float16") -> Path:
+def export_npz(
+    path: str | Path,
+    weights: list[np.ndarray],
+    biases: list[np.ndarray],
+    grid: int,
+    idk: int = 7,
+    n_greedy: int = 8,
+    dtype: str = "float16",
+) -> Path:
     """Write W1..W3 ((in, out) layout), b1..b3 and meta as an uncompressed, pickle-free ``.npz``."""
     if dtype not in ("float16", "float32"):
         raise ValueError(f"dtype={dtype!r}: float16 or float32")
@@ -31,7 +38,9 @@ def export_npz(path: str | Path, weights: list[np.ndarray], biases: list[np.ndar
     return atomic_write(path, lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
 
 
-def export_state(state: dict[str, Any], path: str | Path, grid: int | None = None, dtype: str = "float16") -> Path:
+def export_state(
+    state: dict[str, Any], path: str | Path, grid: int | None = None, dtype: str = "float16"
+) -> Path:
     """From an ``IdkDQN.state_dict()`` (``q`` holds nn.Linear-layout tensors: weight (out, in))."""
     q = state["q"]
     weights = [np.asarray(q[f"l{k}.weight"].detach().cpu().numpy()).T for k in (1, 2, 3)]

@@ -27,8 +27,15 @@ FORMAT = 1
 class QPolicy:
     """x (N^2,) -> argmax of Q = W3^T relu(W2^T relu(W1^T x + b1) + b2) + b3, IDK resolved."""
 
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], grid: int, idk: int = 7,
-                 n_greedy: int = 8, seed: int | None = None):
+    def __init__(
+        self,
+        weights: list[np.ndarray],
+        biases: list[np.ndarray],
+        grid: int,
+        idk: int = 7,
+        n_greedy: int = 8,
+        seed: int | None = None,
+    ):
         self.W = [np.ascontiguousarray(w, np.float32) for w in weights]
         self.b = [np.ascontiguousarray(b, np.float32) for b in biases]
         if len(self.W) != 3 or self.W[0].shape[0] != grid * grid:
@@ -46,8 +53,14 @@ class QPolicy:
             meta = z["meta"]
             if int(meta[0]) != FORMAT:
                 raise ValueError(f"{path}: weights format {int(meta[0])}, this module reads {FORMAT}")
-            return cls([z["W1"], z["W2"], z["W3"]], [z["b1"], z["b2"], z["b3"]], grid=int(meta[1]),
-                       idk=int(meta[3]), n_greedy=int(meta[4]), seed=seed)
+            return cls(
+                [z["W1"], z["W2"], z["W3"]],
+                [z["b1"], z["b2"], z["b3"]],
+                grid=int(meta[1]),
+                idk=int(meta[3]),
+                n_greedy=int(meta[4]),
+                seed=seed,
+            )
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q (8,) for one observation (N^2,) in [0, 1]. Returns an internal buffer: copy to keep it."""

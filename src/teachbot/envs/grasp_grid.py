@@ -67,8 +67,16 @@ IDK = 7
 GRIP = 6
 #: (d_row, d_col, d_zoom) of actions 0-5 (motor 1 CW/CCW, motor 2 CW/CCW, motor 3 CW/CCW)
 MOVES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], np.int64)
-ACTION_NAMES = ("motor1_cw", "motor1_ccw", "motor2_cw", "motor2_ccw", "motor3_cw", "motor3_ccw",
-                "gripper", "idk")
+ACTION_NAMES = (
+    "motor1_cw",
+    "motor1_ccw",
+    "motor2_cw",
+    "motor2_ccw",
+    "motor3_cw",
+    "motor3_ccw",
+    "gripper",
+    "idk",
+)
 
 
 def edge_start(grid: int, rng: np.random.Generator) -> tuple[int, int]:
@@ -106,9 +114,16 @@ class GraspGridEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, grid: int = 10, max_steps: int | None = None, zoom_levels: int = 2,
-                 undecidable: bool = False, margin: int = 5, render_mode: str | None = None,
-                 render_scale: int = 8):
+    def __init__(
+        self,
+        grid: int = 10,
+        max_steps: int | None = None,
+        zoom_levels: int = 2,
+        undecidable: bool = False,
+        margin: int = 5,
+        render_mode: str | None = None,
+        render_scale: int = 8,
+    ):
         if grid < 3:
             raise ValueError(f"grid={grid}: must be >= 3")
         if zoom_levels < 1:
@@ -133,8 +148,9 @@ class GraspGridEnv(gym.Env):
         self._started = False
 
     # -- gymnasium API -------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         if options and options.get("start") is not None:
             start = tuple(int(v) for v in options["start"])
@@ -143,8 +159,10 @@ class GraspGridEnv(gym.Env):
             r, c = start[0], start[1]
             z = start[2] if len(start) == 3 else 0
             if not (self.lo <= r <= self.hi and self.lo <= c <= self.hi and 0 <= z < self.zoom_levels):
-                raise ValueError(f"start={start}: outside rows/cols [{self.lo}, {self.hi}], "
-                                 f"zoom [0, {self.zoom_levels - 1}]")
+                raise ValueError(
+                    f"start={start}: outside rows/cols [{self.lo}, {self.hi}], "
+                    f"zoom [0, {self.zoom_levels - 1}]"
+                )
         else:
             r, c = edge_start(self.grid, self.np_random)
             z = 0
@@ -196,18 +214,38 @@ class GraspGridEnv(gym.Env):
         return self.image().reshape(-1)
 
     def _info(self, executed: int, success: bool = False) -> dict[str, Any]:
-        return {"is_success": float(success), "executed_action": executed, "visible": self.visible(),
-                "object": (self.row, self.col, self.zoom)}
+        return {
+            "is_success": float(success),
+            "executed_action": executed,
+            "visible": self.visible(),
+            "object": (self.row, self.col, self.zoom),
+        }
 
 
-@register("env", "grasp-grid", description="seed 003 grid grasper: centre, zoom in, grasp; N x N image, 8 actions")
-def make_grasp_grid(grid: int = 10, max_steps: int | None = None, zoom_levels: int = 2,
-                    undecidable: bool = False, margin: int = 5, render_mode: str | None = None) -> GraspGridEnv:
+@register(
+    "env", "grasp-grid", description="seed 003 grid grasper: centre, zoom in, grasp; N x N image, 8 actions"
+)
+def make_grasp_grid(
+    grid: int = 10,
+    max_steps: int | None = None,
+    zoom_levels: int = 2,
+    undecidable: bool = False,
+    margin: int = 5,
+    render_mode: str | None = None,
+) -> GraspGridEnv:
     return GraspGridEnv(grid, max_steps, zoom_levels, undecidable, margin, render_mode)
 
 
-@register("env", "grasp-grid-undecidable",
-          description="grasp-grid where the object may leave the image by 5 cells (seed 003 Fig. 3e)")
-def make_grasp_grid_undecidable(grid: int = 10, max_steps: int | None = None, zoom_levels: int = 2,
-                                margin: int = 5, render_mode: str | None = None) -> GraspGridEnv:
+@register(
+    "env",
+    "grasp-grid-undecidable",
+    description="grasp-grid where the object may leave the image by 5 cells (seed 003 Fig. 3e)",
+)
+def make_grasp_grid_undecidable(
+    grid: int = 10,
+    max_steps: int | None = None,
+    zoom_levels: int = 2,
+    margin: int = 5,
+    render_mode: str | None = None,
+) -> GraspGridEnv:
     return GraspGridEnv(grid, max_steps, zoom_levels, True, margin, render_mode)

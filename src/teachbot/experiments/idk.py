@@ -45,14 +45,32 @@ SCHEDULES: dict[str, dict[str, Any]] = {
 _AGENT_FIELDS = {f.name for f in dataclasses.fields(IdkDQNConfig)}
 
 
-def run_condition(grid: int, undecidable: bool, starts: list[tuple[int, int]], agent_cfg: IdkDQNConfig,
-                  seed: int, max_steps: int | None = None) -> tuple[dict[str, np.ndarray], IdkDQN]:
+def run_condition(
+    grid: int,
+    undecidable: bool,
+    starts: list[tuple[int, int]],
+    agent_cfg: IdkDQNConfig,
+    seed: int,
+    max_steps: int | None = None,
+) -> tuple[dict[str, np.ndarray], IdkDQN]:
     """Train one agent online over ``len(starts)`` epochs; per-epoch arrays of what Fig. 3 plots."""
     env = GraspGridEnv(grid, max_steps=max_steps, undecidable=undecidable)
     agent = IdkDQN(env.observation_space, env.action_space, agent_cfg, seed=seed)
     n = len(starts)
-    out = {k: np.zeros(n) for k in ("steps", "success", "idk", "eps_random", "epsilon", "loss", "q_abs_max",
-                                     "optimal", "dark_steps")}
+    out = {
+        k: np.zeros(n)
+        for k in (
+            "steps",
+            "success",
+            "idk",
+            "eps_random",
+            "epsilon",
+            "loss",
+            "q_abs_max",
+            "optimal",
+            "dark_steps",
+        )
+    }
     for ep, start in enumerate(starts):
         obs, info = env.reset(options={"start": start})
         out["optimal"][ep] = env.optimal_steps()
@@ -60,8 +78,15 @@ def run_condition(grid: int, undecidable: bool, starts: list[tuple[int, int]], a
         while not done:
             a = agent.act(obs, explore=True)
             nobs, r, term, trunc, info = env.step(a)
-            logs = agent.update(Batch(obs[None], np.asarray([a]), np.asarray([r], np.float32), nobs[None],
-                                      np.asarray([float(term)], np.float32)))
+            logs = agent.update(
+                Batch(
+                    obs[None],
+                    np.asarray([a]),
+                    np.asarray([r], np.float32),
+                    nobs[None],
+                    np.asarray([float(term)], np.float32),
+                )
+            )
             if "loss" in logs:
                 losses.append(logs["loss"])
             dark += int(not info["visible"])
@@ -69,7 +94,11 @@ def run_condition(grid: int, undecidable: bool, starts: list[tuple[int, int]], a
         qmax = float(np.abs(agent.q_values(obs)).max())
         ep_log = agent.on_episode_end()
         out["steps"][ep], out["success"][ep] = t, info["is_success"]
-        out["idk"][ep], out["eps_random"][ep], out["epsilon"][ep] = ep_log["idk"], ep_log["eps_random"], ep_log["epsilon"]
+        out["idk"][ep], out["eps_random"][ep], out["epsilon"][ep] = (
+            ep_log["idk"],
+            ep_log["eps_random"],
+            ep_log["epsilon"],
+        )
         out["loss"][ep] = float(np.mean(losses)) if losses else np.nan
         out["q_abs_max"][ep], out["dark_steps"][ep] = qmax, dark
     return out, agent
@@ -81,7 +110,11 @@ class _IdkExperiment(Experiment):
     undecidable: ClassVar[bool] = False
     conditions: ClassVar[tuple[str, ...]] = ("idk", "egreedy-1.0", "egreedy-0.5", "idk-argmax")
     comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (
-        ("idk", "egreedy-1.0"), ("idk", "egreedy-0.5"), ("idk", "idk-argmax"), ("idk-argmax", "egreedy-1.0"))
+        ("idk", "egreedy-1.0"),
+        ("idk", "egreedy-0.5"),
+        ("idk", "idk-argmax"),
+        ("idk-argmax", "egreedy-1.0"),
+    )
     lower_is_better = ("steps_mean", "steps_last100", "steps_over_optimal")
     default_seeds = 10
 
@@ -92,15 +125,20 @@ class _IdkExperiment(Experiment):
         self.agent_overrides = {k: v for k, v in options.items() if k in _AGENT_FIELDS}
         unknown = set(options) - _AGENT_FIELDS - {"epochs", "max_steps", "conditions"}
         if unknown:
-            raise ValueError(f"unknown option(s) {sorted(unknown)}; known: epochs, max_steps, conditions, "
-                             f"{sorted(_AGENT_FIELDS)}")
+            raise ValueError(
+                f"unknown option(s) {sorted(unknown)}; known: epochs, max_steps, conditions, "
+                f"{sorted(_AGENT_FIELDS)}"
+            )
         if "conditions" in options:  # e.g. --set conditions=idk,egreedy-1.0 (a smaller run)
             conds = tuple(c for c in str(options["conditions"]).replace(";", ",").split(",") if c)
             bad = [c for c in conds if c not in SCHEDULES]
             if bad or "idk" not in conds:
-                raise ValueError(f"conditions={options['conditions']!r}: need idk and any of {sorted(SCHEDULES)}")
+                raise ValueError(
+                    f"conditions={options['conditions']!r}: need idk and any of {sorted(SCHEDULES)}"
+                )
             self.conditions = conds  # type: ignore[misc]  # per-instance subset of the class default
-            self.comparisons = tuple(p for p in type(self).comparisons or () if p[0] in conds and p[1] in conds)  # type: ignore[misc]
+            pairs = tuple(p for p in type(self).comparisons or () if p[0] in conds and p[1] in conds)
+            self.comparisons = pairs  # type: ignore[misc]
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         epochs = min(self.n_epochs, 20) if quick else self.n_epochs
@@ -127,8 +165,11 @@ class _IdkExperiment(Experiment):
                 "eps_random_per_epoch": float(r["eps_random"].mean()),
                 "diverged": float(diverged),
             }
-            res.extra[cond] = {k: v.tolist() for k, v in r.items() if k in ("idk", "eps_random", "epsilon", "loss",
-                                                                           "q_abs_max", "dark_steps")}
+            res.extra[cond] = {
+                k: v.tolist()
+                for k, v in r.items()
+                if k in ("idk", "eps_random", "epsilon", "loss", "q_abs_max", "dark_steps")
+            }
             if cond == "idk" and not quick:
                 from teachbot.embedded.export import export_agent
 
@@ -159,14 +200,18 @@ class _IdkExperiment(Experiment):
         for eps in ("egreedy-1.0", "egreedy-0.5"):
             fig, ax = plt.subplots(figsize=(7, 4))
             for cond, key, colour, label in (
-                (eps, "steps", "tab:red", f"{eps}: steps"), ("idk", "steps", "tab:blue", "IDK: steps"),
+                (eps, "steps", "tab:red", f"{eps}: steps"),
+                ("idk", "steps", "tab:blue", "IDK: steps"),
                 ("idk", "idk", "tab:green", "IDK: 'I don't know' steps"),
                 (eps, "eps_random", "gold", f"{eps}: epsilon-random steps"),
             ):
                 y = mean_curve(cond, key)
                 ax.plot(np.arange(len(y)) + 10, y, color=colour, label=label, lw=1.2)
-            ax.set(xlabel="epoch", ylabel="steps (mean over seeds, 10-epoch window)",
-                   title=f"{type(self).__name__}: IDK vs {eps} ({len(results)} seeds)")
+            ax.set(
+                xlabel="epoch",
+                ylabel="steps (mean over seeds, 10-epoch window)",
+                title=f"{type(self).__name__}: IDK vs {eps} ({len(results)} seeds)",
+            )
             ax.legend(fontsize=8)
             name = f"fig3_{eps}.png"
             savefig(fig, out_dir / "plots" / name)
@@ -174,17 +219,28 @@ class _IdkExperiment(Experiment):
         return "\n".join(lines)
 
 
-@register("experiment", "idk-grid10", description="seed 003 Fig. 3a-b: IDK vs epsilon-greedy, 10x10 grid, 500 epochs")
+@register(
+    "experiment",
+    "idk-grid10",
+    description="seed 003 Fig. 3a-b: IDK vs epsilon-greedy, 10x10 grid, 500 epochs",
+)
 class IdkGrid10(_IdkExperiment):
     grid, epochs, undecidable = 10, 500, False
 
 
-@register("experiment", "idk-grid20", description="seed 003 Fig. 3c-d: IDK vs epsilon-greedy, 20x20 grid, 500 epochs")
+@register(
+    "experiment",
+    "idk-grid20",
+    description="seed 003 Fig. 3c-d: IDK vs epsilon-greedy, 20x20 grid, 500 epochs",
+)
 class IdkGrid20(_IdkExperiment):
     grid, epochs, undecidable = 20, 500, False
 
 
-@register("experiment", "idk-undecidable",
-          description="seed 003 Fig. 3e: undecidable grid 10 (object may leave the image by 5), 100 epochs")
+@register(
+    "experiment",
+    "idk-undecidable",
+    description="seed 003 Fig. 3e: undecidable grid 10 (object may leave the image by 5), 100 epochs",
+)
 class IdkUndecidable(_IdkExperiment):
     grid, epochs, undecidable = 10, 100, True

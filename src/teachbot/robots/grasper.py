@@ -68,7 +68,7 @@ def preprocess(frame: np.ndarray, grid: int) -> np.ndarray:
     h, w = g.shape
     bh, bw = h // grid, w // grid
     top, left = (h - bh * grid) // 2, (w - bw * grid) // 2
-    g = g[top: top + bh * grid, left: left + bw * grid]
+    g = g[top : top + bh * grid, left : left + bw * grid]
     small = g.reshape(grid, bh, grid, bw).mean(axis=(1, 3))
     return (np.round(small) / np.float32(255.0)).astype(np.float32).reshape(-1)
 
@@ -87,8 +87,17 @@ def action_target(action: int, current: np.ndarray, step_deg: float = 1.0) -> np
 class Grasper:
     """The robot loop: camera -> policy -> SafetyLayer -> motors, one fixed step per frame."""
 
-    def __init__(self, camera: Any, robot: RobotDriver, policy: Policy, safety: SafetyLayer, grid: int,
-                 step_deg: float = 1.0, max_age: float | None = 0.5, timeout: float = 2.0):
+    def __init__(
+        self,
+        camera: Any,
+        robot: RobotDriver,
+        policy: Policy,
+        safety: SafetyLayer,
+        grid: int,
+        step_deg: float = 1.0,
+        max_age: float | None = 0.5,
+        timeout: float = 2.0,
+    ):
         self.camera, self.robot, self.policy, self.safety = camera, robot, policy, safety
         self.grid, self.step_deg, self.max_age, self.timeout = grid, step_deg, max_age, timeout
         self.log: list[dict[str, Any]] = []
@@ -103,12 +112,19 @@ class Grasper:
         current = self.robot.read().positions
         safe = self.safety.filter(action_target(a, current, self.step_deg), current)
         self.robot.command(safe)
-        rec = {"action": a, "idk": idk, "frame_age_s": time.monotonic() - ts, "infer_s": infer_s,
-               "target": safe.tolist()}
+        rec = {
+            "action": a,
+            "idk": idk,
+            "frame_age_s": time.monotonic() - ts,
+            "infer_s": infer_s,
+            "target": safe.tolist(),
+        }
         self.log.append(rec)
         return rec
 
-    def run(self, max_steps: int, grasped: Callable[[], bool] | None = None, settle_s: float = 0.0) -> dict[str, Any]:
+    def run(
+        self, max_steps: int, grasped: Callable[[], bool] | None = None, settle_s: float = 0.0
+    ) -> dict[str, Any]:
         """Step until ``grasped()`` after a gripper action (a pressure switch on the real arm) or ``max_steps``."""
         for k in range(max_steps):
             rec = self.step()
@@ -127,8 +143,6 @@ class Grasper:
         return self.safety.filter(t, cur)
 
 
-
-
 class GridWorld:
     """The fake world for :class:`Grasper`: joint angles -> the grid sim's object cell and zoom.
 
@@ -137,15 +151,26 @@ class GridWorld:
     level in (as the env's actions 0-5). ``render()`` gives the (N*s, N*s, 3) frame a webcam would.
     """
 
-    def __init__(self, robot: Any, grid: int, start: tuple[int, int], zoom_levels: int = 2, scale: int = 8,
-                 step_deg: float = 1.0):
+    def __init__(
+        self,
+        robot: Any,
+        grid: int,
+        start: tuple[int, int],
+        zoom_levels: int = 2,
+        scale: int = 8,
+        step_deg: float = 1.0,
+    ):
         self.robot, self.grid, self.start, self.zoom_levels = robot, grid, start, zoom_levels
         self.scale, self.step_deg = scale, step_deg
         self.origin = np.asarray(robot.start, float)
 
     def state(self) -> tuple[int, int, int]:
         d = np.round((self.robot.positions() - self.origin) / self.step_deg).astype(int)
-        return self.start[0] + int(d[1]), self.start[1] + int(d[0]), int(np.clip(d[2], 0, self.zoom_levels - 1))
+        return (
+            self.start[0] + int(d[1]),
+            self.start[1] + int(d[0]),
+            int(np.clip(d[2], 0, self.zoom_levels - 1)),
+        )
 
     def render(self) -> np.ndarray:
         r, c, z = self.state()
@@ -157,8 +182,14 @@ class GridWorld:
         """Joint limits that keep the object in the image (the sim's motor stops), 1 step per command."""
         r0, c0 = self.start
         lo, hi = JOINT_LOW.copy(), JOINT_HIGH.copy()
-        lo[0], hi[0] = self.origin[0] - c0 * self.step_deg, self.origin[0] + (self.grid - 1 - c0) * self.step_deg
-        lo[1], hi[1] = self.origin[1] - r0 * self.step_deg, self.origin[1] + (self.grid - 1 - r0) * self.step_deg
+        lo[0], hi[0] = (
+            self.origin[0] - c0 * self.step_deg,
+            self.origin[0] + (self.grid - 1 - c0) * self.step_deg,
+        )
+        lo[1], hi[1] = (
+            self.origin[1] - r0 * self.step_deg,
+            self.origin[1] + (self.grid - 1 - r0) * self.step_deg,
+        )
         lo[2], hi[2] = self.origin[2], self.origin[2] + (self.zoom_levels - 1) * self.step_deg
         return arm_safety(self.step_deg, np.maximum(lo, JOINT_LOW), np.minimum(hi, JOINT_HIGH))
 

@@ -139,7 +139,12 @@ class GpiozeroGPIO:  # pragma: no cover - needs gpiozero and a pin factory
 
 def gpio_backend(kind: str = "auto") -> GPIOBackend:
     """``auto``: RPi.GPIO, else gpiozero, else the recording fake; or name one of them."""
-    tries = {"auto": ("rpi", "gpiozero", "fake"), "rpi": ("rpi",), "gpiozero": ("gpiozero",), "fake": ("fake",)}
+    tries = {
+        "auto": ("rpi", "gpiozero", "fake"),
+        "rpi": ("rpi",),
+        "gpiozero": ("gpiozero",),
+        "fake": ("fake",),
+    }
     if kind not in tries:
         raise ValueError(f"gpio backend {kind!r}: auto, rpi, gpiozero or fake")
     errors = []
@@ -162,8 +167,15 @@ class StepperMotor:
     degree (seed 003's hip). Fractions of a step are carried over, so positions never drift.
     """
 
-    def __init__(self, gpio: GPIOBackend, step_pin: int, dir_pin: int, steps_per_degree: float = 7 / 1.8,
-                 pulse_s: float = 0.0, cw_level: bool = True):
+    def __init__(
+        self,
+        gpio: GPIOBackend,
+        step_pin: int,
+        dir_pin: int,
+        steps_per_degree: float = 7 / 1.8,
+        pulse_s: float = 0.0,
+        cw_level: bool = True,
+    ):
         self.gpio, self.step_pin, self.dir_pin = gpio, step_pin, dir_pin
         self.steps_per_degree, self.pulse_s, self.cw_level = steps_per_degree, pulse_s, cw_level
         gpio.setup_output(step_pin)
@@ -197,10 +209,21 @@ class StepperMotor:
 class PWMJoint:
     """A window-comparator servo: duty ``duty_min``..``duty_max`` % maps linearly to ``lo``..``hi`` deg."""
 
-    def __init__(self, gpio: GPIOBackend, pin: int, lo: float = 0.0, hi: float = 90.0, duty_min: float = 10.0,
-                 duty_max: float = 90.0, freq_hz: float = 50.0, start: float | None = None):
+    def __init__(
+        self,
+        gpio: GPIOBackend,
+        pin: int,
+        lo: float = 0.0,
+        hi: float = 90.0,
+        duty_min: float = 10.0,
+        duty_max: float = 90.0,
+        freq_hz: float = 50.0,
+        start: float | None = None,
+    ):
         if not (hi > lo and 0 <= duty_min < duty_max <= 100):
-            raise ValueError(f"PWMJoint: need lo < hi and 0 <= duty_min < duty_max <= 100, got {lo, hi, duty_min, duty_max}")
+            raise ValueError(
+                f"PWMJoint: need lo < hi and 0 <= duty_min < duty_max <= 100, got {lo, hi, duty_min, duty_max}"
+            )
         self.gpio, self.pin, self.lo, self.hi = gpio, pin, lo, hi
         self.duty_min, self.duty_max, self.freq_hz = duty_min, duty_max, freq_hz
         gpio.setup_output(pin)
@@ -233,20 +256,37 @@ JOINT_LOW = np.array([-90.0, 0.0, 0.0, 0.0])
 JOINT_HIGH = np.array([90.0, 90.0, 90.0, 1.0])
 
 
-def arm_safety(step_deg: float = 1.0, low: np.ndarray = JOINT_LOW, high: np.ndarray = JOINT_HIGH) -> SafetyLayer:
+def arm_safety(
+    step_deg: float = 1.0, low: np.ndarray = JOINT_LOW, high: np.ndarray = JOINT_HIGH
+) -> SafetyLayer:
     """Joint limits, and at most one fixed step (seed 003: 1 degree) per joint per command."""
-    return SafetyLayer(SafetyLimits(low=np.asarray(low, float), high=np.asarray(high, float),
-                                    max_delta=np.array([step_deg, step_deg, step_deg, 1.0])))
+    return SafetyLayer(
+        SafetyLimits(
+            low=np.asarray(low, float),
+            high=np.asarray(high, float),
+            max_delta=np.array([step_deg, step_deg, step_deg, 1.0]),
+        )
+    )
 
 
-@register("robot", "pi-arm", description="seed 003's 3-DOF arm: hip stepper, PWM shoulder/elbow, gripper (GPIO or fake)")
+@register(
+    "robot",
+    "pi-arm",
+    description="seed 003's 3-DOF arm: hip stepper, PWM shoulder/elbow, gripper (GPIO or fake)",
+)
 class ArmMotors(RobotDriver):
     """[hip, shoulder, elbow, gripper] in degrees (gripper 0/1) over a GPIO backend."""
 
     n_joints = 4
 
-    def __init__(self, gpio: GPIOBackend | str = "auto", pins: ArmPins = ArmPins(), start: np.ndarray | None = None,
-                 steps_per_degree: float = 7 / 1.8, pulse_s: float = 0.0):
+    def __init__(
+        self,
+        gpio: GPIOBackend | str = "auto",
+        pins: ArmPins = ArmPins(),
+        start: np.ndarray | None = None,
+        steps_per_degree: float = 7 / 1.8,
+        pulse_s: float = 0.0,
+    ):
         self._gpio_spec, self.pins = gpio, pins
         self.steps_per_degree, self.pulse_s = steps_per_degree, pulse_s
         self.start = np.array([0.0, 45.0, 0.0, 0.0]) if start is None else np.asarray(start, float)
@@ -260,7 +300,9 @@ class ArmMotors(RobotDriver):
         p = self.pins
         self.hip = StepperMotor(self.gpio, p.hip_step, p.hip_dir, self.steps_per_degree, self.pulse_s)
         self.hip_zero = float(self.start[0])
-        self.shoulder = PWMJoint(self.gpio, p.shoulder_pwm, JOINT_LOW[1], JOINT_HIGH[1], start=float(self.start[1]))
+        self.shoulder = PWMJoint(
+            self.gpio, p.shoulder_pwm, JOINT_LOW[1], JOINT_HIGH[1], start=float(self.start[1])
+        )
         self.elbow = PWMJoint(self.gpio, p.elbow_pwm, JOINT_LOW[2], JOINT_HIGH[2], start=float(self.start[2]))
         self.gpio.setup_output(p.gripper)
         self.gripper = float(self.start[3] > 0.5)
@@ -268,7 +310,9 @@ class ArmMotors(RobotDriver):
         self.connected = True
 
     def positions(self) -> np.ndarray:
-        return np.array([self.hip_zero + self.hip.degrees, self.shoulder.angle, self.elbow.angle, self.gripper])
+        return np.array(
+            [self.hip_zero + self.hip.degrees, self.shoulder.angle, self.elbow.angle, self.gripper]
+        )
 
     def read(self) -> RobotState:
         if not self.connected:
@@ -279,7 +323,12 @@ class ArmMotors(RobotDriver):
         if not self.connected or self.gpio is None:
             raise RobotError("pi-arm: command() before connect()")
         t = np.asarray(target, float)
-        if t.shape != (4,) or not np.isfinite(t).all() or np.any(t < JOINT_LOW - 1e-9) or np.any(t > JOINT_HIGH + 1e-9):
+        if (
+            t.shape != (4,)
+            or not np.isfinite(t).all()
+            or np.any(t < JOINT_LOW - 1e-9)
+            or np.any(t > JOINT_HIGH + 1e-9)
+        ):
             raise RobotError(f"pi-arm: refusing target {t} (limits {JOINT_LOW} .. {JOINT_HIGH})")
         self.hip.move(t[0] - self.positions()[0])
         self.shoulder.set_angle(t[1])

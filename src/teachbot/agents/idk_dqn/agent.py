@@ -64,16 +64,22 @@ from teachbot.registry import register
 
 @dataclass(frozen=True)
 class IdkDQNConfig:
-    mode: Literal["idk", "egreedy"] = field("idk", "idk: 'I don't know' output + revelation; egreedy: control")
+    mode: Literal["idk", "egreedy"] = field(
+        "idk", "idk: 'I don't know' output + revelation; egreedy: control"
+    )
     hidden: int = field(40, "neurons in each of the two ReLU hidden layers (seed 003: 40)")
     lr: float = field(0.3, "SGD learning rate (seed 003: 0.3)")
     batch_size: int = field(30, "transitions per SGD step (seed 003: 30)")
     replay_size: int = field(1000, "experience replay capacity (seed 003: 1000)")
     gamma: float = field(0.95, "discount factor of eq. (1) (seed 003: > 0.9 matters)")
-    loss: Literal["keras", "action"] = field("keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)")
+    loss: Literal["keras", "action"] = field(
+        "keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)"
+    )
     idk_bias: float = field(1.0, "initial bias of the IDK output: > max return, so an untrained net says IDK")
     revelation: float = field(0.9, "P(an IDK step is stored under the revealed action); else stored as IDK")
-    idk_margin: float = field(0.5, "IDK also wins when the best other action beats it by less than this (paper: 0)")
+    idk_margin: float = field(
+        0.5, "IDK also wins when the best other action beats it by less than this (paper: 0)"
+    )
     eps_start: float = field(1.0, "egreedy: epsilon of the first epochs")
     eps_decay: float = field(0.05, "egreedy: epsilon decrement every eps_every epochs")
     eps_every: int = field(10, "egreedy: epochs (episodes) between decrements")
@@ -86,7 +92,12 @@ class IdkDQNConfig:
         check(self.replay_size >= self.batch_size, "replay_size", self.replay_size, "must be >= batch_size")
         check(0 <= self.gamma < 1, "gamma", self.gamma, "must be in [0, 1)")
         check(0 <= self.revelation <= 1, "revelation", self.revelation, "must be in [0, 1]")
-        check(0 <= self.eps_min <= self.eps_start <= 1, "eps_start", self.eps_start, "need 0 <= eps_min <= eps_start <= 1")
+        check(
+            0 <= self.eps_min <= self.eps_start <= 1,
+            "eps_start",
+            self.eps_start,
+            "need 0 <= eps_min <= eps_start <= 1",
+        )
         check(self.idk_margin >= 0, "idk_margin", self.idk_margin, "must be >= 0")
         check(self.eps_decay >= 0, "eps_decay", self.eps_decay, "must be >= 0")
         check(self.eps_every > 0, "eps_every", self.eps_every, "must be > 0")
@@ -110,7 +121,9 @@ class IdkDQN(Agent):
     config_cls: ClassVar[type] = IdkDQNConfig
     contract_env: ClassVar[str] = "grasp-grid"
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: IdkDQNConfig, seed: int = 0):
+    def __init__(
+        self, observation_space: gym.Space, action_space: gym.Space, config: IdkDQNConfig, seed: int = 0
+    ):
         super().__init__(observation_space, action_space, config, seed)
         if not (isinstance(action_space, gym.spaces.Discrete) and action_space.n == N_ACTIONS):
             raise ValueError(f"idk-dqn needs Discrete({N_ACTIONS}) actions (grasp-grid), got {action_space}")
@@ -172,7 +185,9 @@ class IdkDQN(Agent):
     def make_sampler(self, env: gym.Env) -> LatestSampler:
         return LatestSampler()
 
-    def remember(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool) -> int:
+    def remember(
+        self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool
+    ) -> int:
         """Store one transition under the agent's decision; returns the stored action (or -1: dropped)."""
         o = np.asarray(obs, np.float32).reshape(-1)
         stored = int(action)
@@ -195,8 +210,17 @@ class IdkDQN(Agent):
         if self.r_size < b:
             return {}
         idx = self.rng.choice(self.r_size, size=b, replace=False)
-        loss = self.q.sgd_step(self.r_obs[idx], self.r_act[idx], self.r_rew[idx], self.r_next[idx],
-                               self.r_term[idx], self.cfg.gamma, self.n_greedy, self.cfg.lr, self.cfg.loss)
+        loss = self.q.sgd_step(
+            self.r_obs[idx],
+            self.r_act[idx],
+            self.r_rew[idx],
+            self.r_next[idx],
+            self.r_term[idx],
+            self.cfg.gamma,
+            self.n_greedy,
+            self.cfg.lr,
+            self.cfg.loss,
+        )
         return {"loss": loss}
 
     def update(self, batch: Batch) -> dict[str, float]:
@@ -209,8 +233,11 @@ class IdkDQN(Agent):
 
     def on_episode_end(self, buffer: Any = None) -> dict[str, float]:
         """Close an epoch: report its IDK / epsilon-random counts, then advance epsilon's schedule."""
-        out = {"idk": float(self.counts["idk"]), "eps_random": float(self.counts["eps_random"]),
-               "epsilon": self.epsilon}
+        out = {
+            "idk": float(self.counts["idk"]),
+            "eps_random": float(self.counts["eps_random"]),
+            "epsilon": self.epsilon,
+        }
         self.total_idk += self.counts["idk"]
         self.total_eps_random += self.counts["eps_random"]
         self.counts = {"idk": 0, "eps_random": 0, "steps": 0}
@@ -223,24 +250,39 @@ class IdkDQN(Agent):
         n = self.r_size
         return {
             "q": self.q.torch_state(),
-            "replay": {"obs": torch.from_numpy(self.r_obs[:n].copy()), "next_obs": torch.from_numpy(self.r_next[:n].copy()),
-                       "action": torch.from_numpy(self.r_act[:n].copy()), "reward": torch.from_numpy(self.r_rew[:n].copy()),
-                       "terminated": torch.from_numpy(self.r_term[:n].copy()), "pos": self.r_pos, "size": n},
+            "replay": {
+                "obs": torch.from_numpy(self.r_obs[:n].copy()),
+                "next_obs": torch.from_numpy(self.r_next[:n].copy()),
+                "action": torch.from_numpy(self.r_act[:n].copy()),
+                "reward": torch.from_numpy(self.r_rew[:n].copy()),
+                "terminated": torch.from_numpy(self.r_term[:n].copy()),
+                "pos": self.r_pos,
+                "size": n,
+            },
             "rng": self.rng.bit_generator.state,
-            "epoch": self.epoch, "counts": dict(self.counts),
+            "epoch": self.epoch,
+            "counts": dict(self.counts),
             "totals": [self.total_idk, self.total_eps_random],
-            "mode": self.cfg.mode, "n_inputs": self.n_in, "hidden": self.cfg.hidden,
+            "mode": self.cfg.mode,
+            "n_inputs": self.n_in,
+            "hidden": self.cfg.hidden,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state["n_inputs"] != self.n_in or state["hidden"] != self.cfg.hidden:
-            raise ValueError(f"checkpoint is a {state['n_inputs']}-{state['hidden']} network, "
-                             f"this agent is {self.n_in}-{self.cfg.hidden}")
+            raise ValueError(
+                f"checkpoint is a {state['n_inputs']}-{state['hidden']} network, "
+                f"this agent is {self.n_in}-{self.cfg.hidden}"
+            )
         self.q.load_torch_state(state["q"])
         rp = state["replay"]
         n = int(rp["size"])
         self.r_obs[:n], self.r_next[:n] = rp["obs"].numpy(), rp["next_obs"].numpy()
-        self.r_act[:n], self.r_rew[:n], self.r_term[:n] = rp["action"].numpy(), rp["reward"].numpy(), rp["terminated"].numpy()
+        self.r_act[:n], self.r_rew[:n], self.r_term[:n] = (
+            rp["action"].numpy(),
+            rp["reward"].numpy(),
+            rp["terminated"].numpy(),
+        )
         self.r_pos, self.r_size = int(rp["pos"]), n
         self.rng.bit_generator.state = state["rng"]
         self.epoch = int(state["epoch"])
@@ -249,16 +291,22 @@ class IdkDQN(Agent):
         self._pending = None
 
 
-@register("agent", "idk-dqn", description="seed 003 Q-network with an 'I don't know' output and revelation factor")
+@register(
+    "agent", "idk-dqn", description="seed 003 Q-network with an 'I don't know' output and revelation factor"
+)
 class IdkDQNAgent(IdkDQN):
     pass
 
 
 @dataclass(frozen=True)
 class EgreedyDQNConfig(IdkDQNConfig):
-    mode: Literal["idk", "egreedy"] = field("egreedy", "idk: 'I don't know' output + revelation; egreedy: control")
+    mode: Literal["idk", "egreedy"] = field(
+        "egreedy", "idk: 'I don't know' output + revelation; egreedy: control"
+    )
 
 
-@register("agent", "egreedy-dqn", description="seed 003's control: the same Q-network, epsilon-greedy (Mnih et al.)")
+@register(
+    "agent", "egreedy-dqn", description="seed 003's control: the same Q-network, epsilon-greedy (Mnih et al.)"
+)
 class EgreedyDQNAgent(IdkDQN):
     config_cls: ClassVar[type] = EgreedyDQNConfig

@@ -32,8 +32,13 @@ IDK = 7
 class QNet(nn.Module):
     """x (B, N^2) in [0, 1] -> Q (B, 8)."""
 
-    def __init__(self, n_inputs: int, hidden: int = 40, n_actions: int = N_ACTIONS,
-                 generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        n_inputs: int,
+        hidden: int = 40,
+        n_actions: int = N_ACTIONS,
+        generator: torch.Generator | None = None,
+    ):
         super().__init__()
         self.l1 = nn.Linear(n_inputs, hidden)
         self.l2 = nn.Linear(hidden, hidden)
@@ -46,8 +51,14 @@ class QNet(nn.Module):
         return self.l3(torch.relu(self.l2(torch.relu(self.l1(x)))))
 
 
-def q_targets(qnet: QNet, reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor,
-              gamma: float, n_greedy: int) -> torch.Tensor:
+def q_targets(
+    qnet: QNet,
+    reward: torch.Tensor,
+    next_obs: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    n_greedy: int,
+) -> torch.Tensor:
     """y = R + gamma * max_a' Q(s', a') (seed 003 eq. 1), no bootstrap from a terminal s'.
 
     ``n_greedy`` is how many outputs the policy can pick: 8 with IDK (choosing "I don't know" at s'
@@ -59,8 +70,9 @@ def q_targets(qnet: QNet, reward: torch.Tensor, next_obs: torch.Tensor, terminat
     return reward + gamma * (1.0 - terminated) * best
 
 
-def td_loss(qnet: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor,
-            kind: LossKind = "keras") -> torch.Tensor:
+def td_loss(
+    qnet: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor, kind: LossKind = "keras"
+) -> torch.Tensor:
     """The regression loss towards eq. (1)'s targets.
 
     ``keras`` (default): the paper's Keras recipe (the usual Keras DQN of 2018): the target vector is
@@ -76,9 +88,18 @@ def td_loss(qnet: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.T
     return (err**2).mean()
 
 
-def sgd_step(qnet: QNet, opt: torch.optim.Optimizer, obs: torch.Tensor, action: torch.Tensor,
-             reward: torch.Tensor, next_obs: torch.Tensor, terminated: torch.Tensor, gamma: float,
-             n_greedy: int, kind: LossKind = "keras") -> float:
+def sgd_step(
+    qnet: QNet,
+    opt: torch.optim.Optimizer,
+    obs: torch.Tensor,
+    action: torch.Tensor,
+    reward: torch.Tensor,
+    next_obs: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    n_greedy: int,
+    kind: LossKind = "keras",
+) -> float:
     """One SGD step of eq. (3) on a batch (the learning rate lives in ``opt``); returns the loss."""
     y = q_targets(qnet, reward, next_obs, terminated, gamma, n_greedy)
     loss = td_loss(qnet, obs, action, y, kind)
@@ -91,8 +112,13 @@ def sgd_step(qnet: QNet, opt: torch.optim.Optimizer, obs: torch.Tensor, action: 
 class NumpyQ:
     """The same network in numpy: ``W[k]`` is (in, out) so that ``h = x @ W + b``."""
 
-    def __init__(self, n_inputs: int, hidden: int = 40, n_actions: int = N_ACTIONS,
-                 rng: np.random.Generator | None = None):
+    def __init__(
+        self,
+        n_inputs: int,
+        hidden: int = 40,
+        n_actions: int = N_ACTIONS,
+        rng: np.random.Generator | None = None,
+    ):
         rng = rng or np.random.default_rng(0)
         sizes = [n_inputs, hidden, hidden, n_actions]
         self.W: list[np.ndarray] = []
@@ -109,8 +135,18 @@ class NumpyQ:
             h = np.maximum(h @ self.W[k] + self.b[k], 0.0)
         return h @ self.W[2] + self.b[2]
 
-    def sgd_step(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray,
-                 terminated: np.ndarray, gamma: float, n_greedy: int, lr: float, kind: LossKind = "keras") -> float:
+    def sgd_step(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        gamma: float,
+        n_greedy: int,
+        lr: float,
+        kind: LossKind = "keras",
+    ) -> float:
         """One SGD step of eq. (3): exactly :func:`sgd_step` (same targets, loss and gradient)."""
         y = reward + gamma * (1.0 - terminated) * self.forward(next_obs)[:, :n_greedy].max(axis=1)
         h1 = np.maximum(obs @ self.W[0] + self.b[0], 0.0)
