@@ -150,13 +150,13 @@ def test_tangent_prop_fits_slopes_not_only_values():
     a = torch.tensor([0, 0, 1])
     y = torch.tensor([10.0, -20.0, 30.0])
     slope = torch.tensor([[50.0, 0.0, -50.0, 0.0]]).repeat(3, 1)
-    opt = torch.optim.Adam(q.parameters(), lr=1e-2)
-    core.fit_q(q, opt, s, a, y, slope, torch.ones(3), slope_gain=1.0, steps=1500)
+    opt = torch.optim.Adam(q.parameters(), lr=3e-2)
+    core.fit_q(q, opt, s, a, y, slope, torch.ones(3), slope_gain=1.0, steps=500)
     torch.testing.assert_close(core.q_input_grads(q, s, a), slope, atol=2.0, rtol=0.0)
     torch.testing.assert_close(q.taken(s, a)[:, 0].detach() * core.Q_SCALE, y, atol=1.0, rtol=0.0)
     # weight 0 (LOB* says "do not trust this slope"): the slope is not fitted
     q2 = PerActionMLP(2, 4, 8, 1, torch.Generator().manual_seed(1), zero_output=False)
-    core.fit_q(q2, torch.optim.Adam(q2.parameters(), lr=1e-2), s, a, y, slope, torch.zeros(3), 1.0, 1500)
+    core.fit_q(q2, torch.optim.Adam(q2.parameters(), lr=3e-2), s, a, y, slope, torch.zeros(3), 1.0, 500)
     assert (core.q_input_grads(q2, s, a) - slope).abs().max() > 10.0
 
 

@@ -3,7 +3,8 @@
 ``ebnn-static``     marker fixed for the whole experiment (Fig. 6; paper: < 19 episodes with models, 24 without)
 ``ebnn-moving``     marker moved every episode (paper: < 25 with, 35 without)
 ``ebnn-obstacles``  trained without obstacles, tested with obstacles on the path (Fig. 7; paper: > 90 % with models)
-``ebnn-transfer``   models learned in room A (task A), used in room B with another marker (task B)
+``ebnn-transfer``   models learned in room A (task A), used in room B with another marker (task B);
+                    ``ebnn-own`` is the in-domain reference (models learned in room B itself)
 
 Each seed trains the action models once on random exploration (or loads them from the knowledge
 store, ``--set store=DIR``), then learns Q twice from the same episode seeds: ``ebnn`` (with the
@@ -253,13 +254,15 @@ class _NavExperiment(Experiment):
 
         space = NavMarkerEnv()
         for cond in self.conditions:
-            if cond == "ebnn":
+            if cond.startswith("ebnn"):
+                # "ebnn-own": the in-domain reference, models trained in the task's own room
+                own = cond == "ebnn-own"
                 agent: Any = EBNNAgent(
                     space.observation_space,
                     space.action_space,
                     override(EBNNConfig(), agent_ov),
                     seed,
-                    models=models,
+                    models=_models(store, self.train_task["room"], seed, n_ex)[0] if own else models,
                 )
             else:
                 agent = QLambdaAgent(
@@ -363,6 +366,12 @@ class EBNNObstacles(_NavExperiment):
     "up learning in room B with another marker",
 )
 class EBNNTransfer(_NavExperiment):
+    conditions: ClassVar[tuple[str, ...]] = ("ebnn", "qlambda", "ebnn-own")
+    comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (
+        ("ebnn", "qlambda"),
+        ("ebnn-own", "qlambda"),
+        ("ebnn", "ebnn-own"),
+    )
     train_task: ClassVar[dict[str, Any]] = {"room": "B", "marker": "fixed"}
     tests: ClassVar[dict[str, dict[str, Any]]] = {
         "test_success": {"room": "B", "marker": "fixed"},
