@@ -94,3 +94,30 @@ def test_grasper_loop_grasps_through_camera_safety_and_fake_motors():
     assert world.state()[2] == 1 and (world.state()[0], world.state()[1]) in {(4, 4), (4, 5), (5, 4), (5, 5)}
     assert out["steps"] >= 4 + 3 + 1 + 1  # 4 rows down, 3 cols left, zoom, grasp (some frames seen twice)
     assert arm.gpio.rising_edges(arm.pins.hip_step) > 0
+
+
+def test_trained_exported_policy_grasps_through_the_real_loop(tmp_path):
+    """Train 100 epochs in the sim, export float16, run the numpy policy on the fake arm + camera.
+
+    The learned policy is near-optimal after 100 epochs (test_idk_experiment); through the camera loop
+    it must grasp from at least 3 of 4 edge starts within 40 steps (a random policy: 3.4 % in 40 steps,
+    measured over 3,000 episodes)."""
+    from teachbot.agents.idk_dqn.agent import IdkDQNConfig
+    from teachbot.embedded.export import export_agent
+    from teachbot.embedded.qpolicy import QPolicy
+    from teachbot.envs.grasp_grid import edge_starts
+    from teachbot.experiments.idk import run_condition
+
+    _, agent = run_condition(10, False, edge_starts(10, 100, seed=11), IdkDQNConfig(), seed=11)
+    policy = QPolicy.load(str(export_agent(agent, tmp_path / "p.npz")), seed=0)
+    wins = 0
+    for start in [(0, 2), (9, 7), (3, 0), (6, 9)]:
+        arm = ArmMotors(gpio=FakeGPIO())
+        arm.connect()
+        world = GridWorld(arm, 10, start)
+        with RenderCamera(world.render, fps=200.0) as cam:
+            out = Grasper(cam, arm, policy, world.safety(), 10, max_age=None).run(
+                40, world.grasped, settle_s=0.02
+            )
+        wins += out["success"]
+    assert wins >= 3

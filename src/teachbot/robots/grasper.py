@@ -196,3 +196,45 @@ class GridWorld:
     def grasped(self) -> bool:
         r, c, z = self.state()
         return (r, c) in centre_cells(self.grid) and z == self.zoom_levels - 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m teachbot.robots.grasper --policy idk_policy.npz`` (fake world, fake GPIO), or on a
+    Pi ``--camera 0 --gpio rpi`` (no world model: runs until the gripper closes or ``--steps``)."""
+    import argparse
+
+    from teachbot.embedded.qpolicy import QPolicy
+    from teachbot.robots.camera import RenderCamera, open_camera
+    from teachbot.robots.motors import ArmMotors, arm_safety
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--policy", required=True, help="weights exported by teachbot.embedded.export")
+    ap.add_argument("--camera", default="", help="device index / file / URL; empty: the fake GridWorld")
+    ap.add_argument("--gpio", default="fake", help="auto | rpi | gpiozero | fake")
+    ap.add_argument("--start", default="0,7", help="fake world: the object's start cell row,col")
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    policy = QPolicy.load(a.policy, seed=a.seed)
+    arm = ArmMotors(gpio=a.gpio)
+    arm.connect()
+    try:
+        if a.camera:
+            cam = open_camera(a.camera)
+            assert cam is not None
+            with cam:
+                out = Grasper(cam, arm, policy, arm_safety(), policy.grid).run(a.steps, grasped=lambda: True)
+        else:
+            r, c = (int(v) for v in a.start.split(","))
+            world = GridWorld(arm, policy.grid, (r, c))
+            with RenderCamera(world.render, fps=100.0) as cam:
+                g = Grasper(cam, arm, policy, world.safety(), policy.grid, max_age=None)
+                out = g.run(a.steps, grasped=world.grasped, settle_s=0.03)
+        print(out)
+        return 0 if out["success"] else 1
+    finally:
+        arm.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
