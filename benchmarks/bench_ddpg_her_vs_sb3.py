@@ -3,7 +3,7 @@
 For each env (FetchReach-v4, arm-reach) and seed, both implementations train with Table 4.1's
 settings (3 x 256 ReLU nets, lr 9e-4, gamma 0.98, batch 256, Gaussian noise 0.2, HER future k=4,
 tau 0.05, observation normalisation clipped at 5), one update round of ``episode_length`` gradient
-steps after every episode (1 gradient step per env step for both), and are evaluated every
+steps after every episode (``--grad-ratio`` gradient steps per env step, the same for both; default 1), and are evaluated every
 ``--eval-every`` env steps on the same 20 noise-free episodes (same reset seeds for both).
 
 Measured: eval success vs env steps; env steps to the first eval with success >= 95 %; training
@@ -217,6 +217,33 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def fold(res: dict[str, Any], runs_of: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """Summaries of the finished runs (and the teachbot / SB3 speed ratios) into ``res``."""
+    for impl, runs in runs_of.items():
+        if runs:
+            res[impl] = {"runs": runs, **summarise(runs)}
+    if "teachbot" in res and "sb3" in res:
+        tb, sb = res["teachbot"], res["sb3"]
+        for key in ("train", "update_only", "train_cpu", "update_only_cpu"):
+            metric = {
+                "train": "train_grad_steps_per_s",
+                "update_only": "update_only_steps_per_s",
+                "train_cpu": "train_cpu_grad_steps_per_s",
+                "update_only_cpu": "update_only_cpu_steps_per_s",
+            }[key]
+            res[f"speedup_{key}"] = tb[f"{metric}_mean"] / sb[f"{metric}_mean"]
+    return res
+
+
+def save(result: dict[str, Any], out: Path, load: list[list[float]], partial: bool) -> None:
+    result["loadavg"] = load + [list(os.getloadavg())]
+    result["partial"] = partial
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=2) + "\n")
+    tmp.replace(out)
+
+
 def plot(result: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
@@ -250,6 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-every", type=int, default=250)
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--update-steps", type=int, default=300)
+    p.add_argument(
+        "--grad-ratio", type=float, default=1.0, help="gradient steps per env step (both implementations)"
+    )
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--merge", action="store_true", help="keep other envs already in the output JSON")
     a = p.parse_args(argv)
@@ -279,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             "torch": torch.__version__,
             "torch_threads": torch.get_num_threads(),
             "python": platform.python_version(),
-            "note": "1 gradient step per env step for both (episode_length steps after each episode); "
+            "note": f"{a.grad_ratio} gradient steps per env step for both (after each episode); "
             "train_grad_steps_per_s excludes evaluation time; *_cpu_* rates divide by process CPU "
             "time (robust to the shared machine's load); machine shared, see loadavg",
         }
@@ -291,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
             ep_len = getattr(probe, "max_episode_steps", None) or probe.spec.max_episode_steps  # type: ignore[union-attr]
             probe.close()
             steps = a.fetch_steps if env.startswith("Fetch") else a.arm_steps
-            grad = 10 if a.smoke else int(ep_len)
+            grad = 10 if a.smoke else max(1, int(round(a.grad_ratio * int(ep_len))))
             res: dict[str, Any] = {
                 "env_steps": steps,
                 "episode_length": int(ep_len),
@@ -322,6 +352,8 @@ def main(argv: list[str] | None = None) -> int:
                         load[-1],
                     )
                     runs_of[impl].append(r)
+                    result["envs"][env] = fold(res, runs_of)
+                    save(result, out, load, partial=True)  # a killed run keeps what finished
                     print(
                         f"{env} {impl} seed {seed}: steps to 95% {r['steps_to_95']}, final {r['success'][-1]:.2f}, "
                         f"train {r['train_grad_steps_per_s']:.1f} grad steps/s, update-only "
@@ -329,25 +361,10 @@ def main(argv: list[str] | None = None) -> int:
                         f"update {r['update_only_cpu_steps_per_s']:.1f}/s), load {load[-1][0]:.1f}",
                         flush=True,
                     )
-            for impl, runs in runs_of.items():
-                res[impl] = {"runs": runs, **summarise(runs)}
-            if sb3_version:
-                tb, sb = res["teachbot"], res["sb3"]
-                res["speedup_train"] = tb["train_grad_steps_per_s_mean"] / sb["train_grad_steps_per_s_mean"]
-                res["speedup_train_cpu"] = (
-                    tb["train_cpu_grad_steps_per_s_mean"] / sb["train_cpu_grad_steps_per_s_mean"]
-                )
-                res["speedup_update_only_cpu"] = (
-                    tb["update_only_cpu_steps_per_s_mean"] / sb["update_only_cpu_steps_per_s_mean"]
-                )
-                res["speedup_update_only"] = (
-                    tb["update_only_steps_per_s_mean"] / sb["update_only_steps_per_s_mean"]
-                )
+            fold(res, runs_of)
             result["envs"][env] = res
-    load.append(list(os.getloadavg()))
-    result["loadavg"] = load
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
+            save(result, out, load, partial=True)
+    save(result, out, load, partial=False)
     if not a.smoke:
         plot(result, out.with_suffix(".png"))
     print(f"wrote {out}")
