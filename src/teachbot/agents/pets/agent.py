@@ -41,7 +41,9 @@ from teachbot.registry import register
 
 @dataclass(frozen=True)
 class PETSConfig:
-    """Defaults are the PETS paper's reacher settings (Chua et al. 2018, App. A)."""
+    """Model defaults are PETS' (Chua et al. 2018, App. A); the planner defaults are the 10 Hz
+    real-time preset. PETS' reacher planner (20 particles, H 25, CEM 400/40 x 5) is
+    ``configs/pets_paper.toml`` / :data:`teachbot.agents.pets.rollout.PAPER`."""
 
     ensemble_size: int = field(5, "members of the probabilistic ensemble")
     hidden: int = field(200, "units per hidden layer (swish)")
@@ -52,15 +54,15 @@ class PETSConfig:
     max_epochs: int = field(100, "max epochs per retraining (early stopping usually ends sooner)")
     patience: int = field(10, "epochs without >1% hold-out improvement before stopping")
     holdout_ratio: float = field(0.1, "fraction of transitions held out for early stopping / elites")
-    max_train_steps: int = field(4000, "cap on gradient steps per retraining (0: no cap)")
+    max_train_steps: int = field(300, "cap on gradient steps per retraining (0: no cap)")
     train_every_episodes: int = field(1, "retrain the model every N episodes")
     optimizer: Literal["cem", "random"] = field("cem", "action-sequence optimiser: CEM or random shooting")
     propagation: Literal["ts_inf", "ts1", "expectation"] = field("ts_inf", "particle propagation scheme")
-    particles: int = field(20, "particles per candidate (multiple of num_elites)")
-    horizon: int = field(25, "planning horizon H (steps)")
-    population: int = field(400, "candidate action sequences per CEM iteration")
-    elites: int = field(40, "J: elites kept per CEM iteration")
-    iterations: int = field(5, "m: CEM iterations per action")
+    particles: int = field(5, "particles per candidate (multiple of num_elites); PETS: 20")
+    horizon: int = field(10, "planning horizon H (steps); PETS: 25")
+    population: int = field(100, "candidate action sequences per CEM iteration; PETS: 400")
+    elites: int = field(10, "J: elites kept per CEM iteration; PETS: 40")
+    iterations: int = field(3, "m: CEM iterations per action; PETS: 5")
     alpha: float = field(0.9, "CEM smoothing weight of the new elite statistics (seed 000's alpha)")
     action_cost: float = field(0.0, "weight of ||a||^2 in the default goal-distance cost")
     warm_start: bool = field(True, "initialise CEM with the previous plan shifted by one step")

@@ -9,12 +9,13 @@ import numpy as np
 
 from teachbot.buffers import ReplayBuffer
 
-#: the 10 Hz preset: one particle per member, H = 10, 100 x 3 CEM samples (<= 100 ms per action on
-#: the project's 2-core machines when unloaded; see docs/pets.md), and a capped model retraining
+#: the 10 Hz preset (= the agent's defaults): one particle per member, H = 10, 100 x 3 CEM samples
+#: (<= 100 ms per action on one unloaded core of the project's machines; see docs/pets.md)
 REALTIME: dict[str, Any] = {"particles": 5, "horizon": 10, "population": 100, "elites": 10, "iterations": 3,
                             "max_train_steps": 300, "threads": 1}
-#: PETS' reacher planner settings (the agent's defaults), with the same capped retraining
-PAPER: dict[str, Any] = {"max_train_steps": 300, "threads": 1}
+#: PETS' reacher planner: 20 particles (TS-inf), H = 25, CEM 400 / 40 elites x 5 iterations
+PAPER: dict[str, Any] = {"particles": 20, "horizon": 25, "population": 400, "elites": 40, "iterations": 5,
+                         "max_train_steps": 300, "threads": 1}
 PRESETS = {"realtime": REALTIME, "paper": PAPER}
 
 
