@@ -41,14 +41,46 @@ MBRL_PY = Path(os.environ.get("MBRL_PYTHON", "/tmp/mbrl-venv/bin/python"))
 
 PRESETS: dict[str, dict[str, Any]] = {
     # PETS (Chua et al. 2018) reacher: ensemble 5, 20 particles, TS-inf, CEM 400/40, H 25, 5 iterations
-    "pets_reacher": dict(ensemble=5, hidden=200, layers=4, particles=20, propagation="ts_inf",
-                         population=400, elites=40, horizon=25, iterations=5, alpha=0.9),
+    "pets_reacher": dict(
+        ensemble=5,
+        hidden=200,
+        layers=4,
+        particles=20,
+        propagation="ts_inf",
+        population=400,
+        elites=40,
+        horizon=25,
+        iterations=5,
+        alpha=0.9,
+    ),
     # the 10 Hz preset (configs/pets_realtime.toml): one particle per member, shorter horizon
-    "realtime": dict(ensemble=5, hidden=200, layers=4, particles=5, propagation="ts_inf",
-                     population=100, elites=10, horizon=10, iterations=3, alpha=0.9),
+    "realtime": dict(
+        ensemble=5,
+        hidden=200,
+        layers=4,
+        particles=5,
+        propagation="ts_inf",
+        population=100,
+        elites=10,
+        horizon=10,
+        iterations=3,
+        alpha=0.9,
+    ),
 }
-SMOKE = {"tiny": dict(ensemble=5, hidden=32, layers=2, particles=5, propagation="ts_inf",
-                      population=20, elites=4, horizon=3, iterations=2, alpha=0.9)}
+SMOKE = {
+    "tiny": dict(
+        ensemble=5,
+        hidden=32,
+        layers=2,
+        particles=5,
+        propagation="ts_inf",
+        population=20,
+        elites=4,
+        horizon=3,
+        iterations=2,
+        alpha=0.9,
+    )
+}
 
 
 def arm_spaces() -> tuple[gym.spaces.Dict, gym.spaces.Box]:
@@ -58,9 +90,19 @@ def arm_spaces() -> tuple[gym.spaces.Dict, gym.spaces.Box]:
 
 
 def teachbot_agent(p: dict[str, Any]) -> PETSAgent:
-    cfg = PETSConfig(ensemble_size=p["ensemble"], num_elites=p["ensemble"], hidden=p["hidden"], layers=p["layers"],
-                     particles=p["particles"], propagation=p["propagation"], population=p["population"],
-                     elites=p["elites"], horizon=p["horizon"], iterations=p["iterations"], alpha=p["alpha"])
+    cfg = PETSConfig(
+        ensemble_size=p["ensemble"],
+        num_elites=p["ensemble"],
+        hidden=p["hidden"],
+        layers=p["layers"],
+        particles=p["particles"],
+        propagation=p["propagation"],
+        population=p["population"],
+        elites=p["elites"],
+        horizon=p["horizon"],
+        iterations=p["iterations"],
+        alpha=p["alpha"],
+    )
     obs_space, act_space = arm_spaces()
     agent = PETSAgent(obs_space, act_space, cfg, seed=0)
     agent.trained = True  # latency does not depend on the weights: plan with the initial model
@@ -68,8 +110,11 @@ def teachbot_agent(p: dict[str, Any]) -> PETSAgent:
 
 
 def arm_obs() -> dict[str, np.ndarray]:
-    return {"observation": np.zeros(8, np.float32), "achieved_goal": np.array([0.28, 0.0, 0.2], np.float32),
-            "desired_goal": np.array([0.17, 0.0, 0.17], np.float32)}
+    return {
+        "observation": np.zeros(8, np.float32),
+        "achieved_goal": np.array([0.28, 0.0, 0.2], np.float32),
+        "desired_goal": np.array([0.17, 0.0, 0.17], np.float32),
+    }
 
 
 def time_teachbot(agent: PETSAgent, reps: int) -> list[float]:
@@ -95,12 +140,19 @@ def matmul_peak(threads: int, n: int = 2048, reps: int = 5) -> float:
 
 class MbrlWorker:
     def __init__(self) -> None:
-        self.proc = subprocess.Popen([str(MBRL_PY), str(ROOT / "mbrl_planner_worker.py")], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True, bufsize=1)
+        self.proc = subprocess.Popen(
+            [str(MBRL_PY), str(ROOT / "mbrl_planner_worker.py")],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
 
     def time(self, preset: dict[str, Any], reps: int, threads: int) -> dict[str, Any]:
         assert self.proc.stdin and self.proc.stdout
-        self.proc.stdin.write(json.dumps({"cmd": "time", "preset": preset, "reps": reps, "threads": threads}) + "\n")
+        self.proc.stdin.write(
+            json.dumps({"cmd": "time", "preset": preset, "reps": reps, "threads": threads}) + "\n"
+        )
         line = self.proc.stdout.readline()
         if not line:
             raise RuntimeError("mbrl worker died")
@@ -119,8 +171,9 @@ def flops_per_action(agent: PETSAgent) -> int:
     return ev.flops(c.population, c.horizon) * c.iterations
 
 
-def run(presets: dict[str, dict[str, Any]], threads_list: list[int], rounds: int, reps: int,
-        use_mbrl: bool) -> dict[str, Any]:
+def run(
+    presets: dict[str, dict[str, Any]], threads_list: list[int], rounds: int, reps: int, use_mbrl: bool
+) -> dict[str, Any]:
     worker = MbrlWorker() if use_mbrl else None
     results: dict[str, Any] = {}
     try:
@@ -156,9 +209,15 @@ def run(presets: dict[str, dict[str, Any]], threads_list: list[int], rounds: int
                         row["speedup_vs_mbrl"] = row["mbrl_s"] / row["teachbot_s"]
                     row["load_after"] = list(os.getloadavg())
                     rows.append(row)
-                    print(name, f"threads={th}", json.dumps({k: (round(v, 4) if isinstance(v, float) else v)
-                                                             for k, v in row.items()}), flush=True)
-                med = {k: statistics.median(rw[k] for rw in rows) for k in rows[0] if not k.startswith("load")}
+                    print(
+                        name,
+                        f"threads={th}",
+                        json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()}),
+                        flush=True,
+                    )
+                med = {
+                    k: statistics.median(rw[k] for rw in rows) for k in rows[0] if not k.startswith("load")
+                }
                 results[name]["threads"][str(th)] = {"rounds": rows, "median": med}
     finally:
         if worker:
@@ -186,10 +245,17 @@ def main() -> int:
     res = run(presets, threads, rounds, reps, use_mbrl)
     out = {
         "benchmark": "pets planner latency per action (teachbot vs mbrl-lib 0.2.0), FLOP/s vs matmul peak",
-        "smoke": a.smoke, "mbrl": use_mbrl, "wall_s": time.time() - t0,
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "processor": platform.processor(),
-                    "torch": torch.__version__, "python": platform.python_version(),
-                    "note": "shared by many agents while measured: see load_before/load_after per round"},
+        "smoke": a.smoke,
+        "mbrl": use_mbrl,
+        "wall_s": time.time() - t0,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "torch": torch.__version__,
+            "python": platform.python_version(),
+            "note": "shared by many agents while measured: see load_before/load_after per round",
+        },
         "results": res,
     }
     if "pets_reacher" in res:
@@ -203,9 +269,13 @@ def main() -> int:
         out["targets"] = tgt
     if "realtime" in res:
         out.setdefault("targets", {})["realtime<=0.1s"] = {
-            th: r["median"]["teachbot_s"] <= 0.1 for th, r in res["realtime"]["threads"].items()}
-    path = Path(a.out) if a.out else (Path("/tmp/pets_planner_smoke.json") if a.smoke
-                                      else ROOT / "results" / "pets_planner.json")
+            th: r["median"]["teachbot_s"] <= 0.1 for th, r in res["realtime"]["threads"].items()
+        }
+    path = (
+        Path(a.out)
+        if a.out
+        else (Path("/tmp/pets_planner_smoke.json") if a.smoke else ROOT / "results" / "pets_planner.json")
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {path}")

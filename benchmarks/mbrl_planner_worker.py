@@ -22,12 +22,11 @@ import sys
 import time
 
 import gymnasium as gym
+import mbrl.models
+import mbrl.planning
 import numpy as np
 import omegaconf
 import torch
-
-import mbrl.models
-import mbrl.planning
 
 S, A, GOAL = 11, 4, slice(8, 11)
 
@@ -42,11 +41,20 @@ class _ShapeEnv(gym.Env):
 def build(preset: dict, seed: int = 0):
     torch.manual_seed(seed)
     goal = torch.tensor([0.17, 0.0, 0.17])
-    net = mbrl.models.GaussianMLP(S + A, S, "cpu", num_layers=preset["layers"], ensemble_size=preset["ensemble"],
-                                  hid_size=preset["hidden"], deterministic=False,
-                                  propagation_method=preset.get("mbrl_propagation", "fixed_model"),
-                                  activation_fn_cfg={"_target_": "torch.nn.SiLU"})
-    dyn = mbrl.models.OneDTransitionRewardModel(net, target_is_delta=True, normalize=True, learned_rewards=False)
+    net = mbrl.models.GaussianMLP(
+        S + A,
+        S,
+        "cpu",
+        num_layers=preset["layers"],
+        ensemble_size=preset["ensemble"],
+        hid_size=preset["hidden"],
+        deterministic=False,
+        propagation_method=preset.get("mbrl_propagation", "fixed_model"),
+        activation_fn_cfg={"_target_": "torch.nn.SiLU"},
+    )
+    dyn = mbrl.models.OneDTransitionRewardModel(
+        net, target_is_delta=True, normalize=True, learned_rewards=False
+    )
 
     def reward_fn(actions: torch.Tensor, next_obs: torch.Tensor) -> torch.Tensor:
         return -torch.linalg.vector_norm(next_obs[..., GOAL] - goal, dim=-1, keepdim=True)
@@ -55,20 +63,35 @@ def build(preset: dict, seed: int = 0):
         return torch.zeros(next_obs.shape[0], 1, dtype=torch.bool)
 
     env = _ShapeEnv()
-    model_env = mbrl.models.ModelEnv(env, dyn, term_fn, reward_fn, generator=torch.Generator().manual_seed(seed))
-    cfg = omegaconf.OmegaConf.create({
-        "_target_": "mbrl.planning.TrajectoryOptimizerAgent",
-        "action_lb": [-1.0] * A, "action_ub": [1.0] * A,
-        "planning_horizon": preset["horizon"], "replan_freq": 1, "verbose": False,
-        "optimizer_cfg": {
-            "_target_": "mbrl.planning.CEMOptimizer", "num_iterations": preset["iterations"],
-            "elite_ratio": preset["elites"] / preset["population"], "population_size": preset["population"],
-            "alpha": 1.0 - preset["alpha"], "device": "cpu", "lower_bound": "???", "upper_bound": "???",
-            "return_mean_elites": True, "clipped_normal": False,
-        },
-        "_recursive_": False,  # needed with hydra-core >= 1.1 (mbrl 0.2.0 was written for 1.0)
-    })
-    return mbrl.planning.create_trajectory_optim_agent_for_model(model_env, cfg, num_particles=preset["particles"])
+    model_env = mbrl.models.ModelEnv(
+        env, dyn, term_fn, reward_fn, generator=torch.Generator().manual_seed(seed)
+    )
+    cfg = omegaconf.OmegaConf.create(
+        {
+            "_target_": "mbrl.planning.TrajectoryOptimizerAgent",
+            "action_lb": [-1.0] * A,
+            "action_ub": [1.0] * A,
+            "planning_horizon": preset["horizon"],
+            "replan_freq": 1,
+            "verbose": False,
+            "optimizer_cfg": {
+                "_target_": "mbrl.planning.CEMOptimizer",
+                "num_iterations": preset["iterations"],
+                "elite_ratio": preset["elites"] / preset["population"],
+                "population_size": preset["population"],
+                "alpha": 1.0 - preset["alpha"],
+                "device": "cpu",
+                "lower_bound": "???",
+                "upper_bound": "???",
+                "return_mean_elites": True,
+                "clipped_normal": False,
+            },
+            "_recursive_": False,  # needed with hydra-core >= 1.1 (mbrl 0.2.0 was written for 1.0)
+        }
+    )
+    return mbrl.planning.create_trajectory_optim_agent_for_model(
+        model_env, cfg, num_particles=preset["particles"]
+    )
 
 
 def main() -> int:
@@ -91,8 +114,13 @@ def main() -> int:
                 t0 = time.perf_counter()
                 agent.act(obs)
                 times.append(time.perf_counter() - t0)
-            out = {"ok": True, "seconds_per_action": times, "load": list(os.getloadavg()),
-                   "torch": torch.__version__, "mbrl": getattr(mbrl, "__version__", "?")}
+            out = {
+                "ok": True,
+                "seconds_per_action": times,
+                "load": list(os.getloadavg()),
+                "torch": torch.__version__,
+                "mbrl": getattr(mbrl, "__version__", "?"),
+            }
         except Exception as e:  # report, keep serving
             out = {"ok": False, "error": f"{type(e).__name__}: {e}"}
         print(json.dumps(out), flush=True)

@@ -13,8 +13,17 @@ from teachbot.buffers import ReplayBuffer
 from teachbot.registry import make_env
 from teachbot.train import episode_seed
 
-TINY = {"hidden": 32, "layers": 2, "population": 40, "elites": 5, "iterations": 2, "horizon": 4,
-        "particles": 5, "max_epochs": 20, "threads": 1}
+TINY = {
+    "hidden": 32,
+    "layers": 2,
+    "population": 40,
+    "elites": 5,
+    "iterations": 2,
+    "horizon": 4,
+    "particles": 5,
+    "max_epochs": 20,
+    "threads": 1,
+}
 
 
 def _run(seed: int, episodes: int, overrides=None, env_kwargs=None):
@@ -63,8 +72,13 @@ def test_state_dict_round_trip_gives_identical_actions() -> None:
 def test_cost_hook_drives_the_plan() -> None:
     """A cost on actions only has a known optimum whatever the model says: a = (0.5, -0.25)."""
     env = make_env("point-reach")
-    agent = build_agent("pets", env.observation_space, env.action_space,
-                        {**TINY, "population": 200, "elites": 20, "iterations": 8}, seed=0)
+    agent = build_agent(
+        "pets",
+        env.observation_space,
+        env.action_space,
+        {**TINY, "population": 200, "elites": 20, "iterations": 8},
+        seed=0,
+    )
     target = torch.tensor([0.5, -0.25])
     agent.set_cost_fn(lambda states, actions: ((actions - target) ** 2).sum(-1))
     agent.trained = True  # plan with the untrained model: the cost ignores the states anyway
@@ -111,7 +125,8 @@ def test_pets_learns_point_reach_in_a_few_episodes() -> None:
     """Fixed goal, 20-step episodes: after 1 random + 5 planned episodes the point ends within 0.1
     (the success radius) of the goal. A random policy ends within 0.1 in < 5 % of episodes (the
     uniform random walk over [-1, 1]^2 rarely stops in a disc of area 0.03)."""
-    _, _, _, _, finals = _run(0, 6, {"horizon": 6, "population": 100, "elites": 10, "iterations": 3},
-                              {"fixed_goal": True})
+    _, _, _, _, finals = _run(
+        0, 6, {"horizon": 6, "population": 100, "elites": 10, "iterations": 3}, {"fixed_goal": True}
+    )
     assert finals[-1] < 0.1, finals
     assert finals[-2] < 0.1, finals

@@ -96,7 +96,10 @@ def test_random_shooting_returns_the_best_sample() -> None:
 
 def test_cem_is_seeded() -> None:
     target = torch.tensor([[0.1, 0.2]])
-    r1 = CEM(-torch.ones(2), torch.ones(2), 1, 64, 8, 3, generator=torch.Generator().manual_seed(5)).plan(_quadratic(target))
-    r2 = CEM(-torch.ones(2), torch.ones(2), 1, 64, 8, 3, generator=torch.Generator().manual_seed(5)).plan(_quadratic(target))
+    r1 = CEM(-torch.ones(2), torch.ones(2), 1, 64, 8, 3, generator=torch.Generator().manual_seed(5)).plan(
+        _quadratic(target)
+    )
+    r2 = CEM(-torch.ones(2), torch.ones(2), 1, 64, 8, 3, generator=torch.Generator().manual_seed(5)).plan(
+        _quadratic(target)
+    )
     assert torch.equal(r1.actions, r2.actions)
-

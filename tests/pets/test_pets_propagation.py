@@ -14,7 +14,9 @@ S, A = 3, 2
 def _model(reward: bool = False) -> FoldedModel:
     g = torch.Generator().manual_seed(0)
     m = ProbabilisticEnsemble(S + A, S + int(reward), members=2, hidden=8, layers=2, generator=g)
-    m.fit_normaliser(torch.randn(50, S + A, generator=g) * 2, torch.randn(50, S + int(reward), generator=g) * 0.3)
+    m.fit_normaliser(
+        torch.randn(50, S + A, generator=g) * 2, torch.randn(50, S + int(reward), generator=g) * 0.3
+    )
     with torch.no_grad():
         m.max_logvar.fill_(-1.0)  # a noticeable but bounded noise, so the noise path is exercised
     return m.folded(elites_only=False)
@@ -75,8 +77,9 @@ def test_batched_propagation_equals_reference_loop(mode: str) -> None:
     s0 = torch.randn(S, generator=g)
     actions = torch.rand(3, 4, A, generator=g) * 2 - 1  # N=3 candidates, H=4
     goal = torch.tensor([0.5, -0.2])
-    ev = ParticleEvaluator(f, S, particles=4, propagation=mode, cost_fn=_cost(goal),
-                           generator=torch.Generator().manual_seed(7))
+    ev = ParticleEvaluator(
+        f, S, particles=4, propagation=mode, cost_fn=_cost(goal), generator=torch.Generator().manual_seed(7)
+    )
     batched = ev(s0, actions)
     ref = _reference(f, s0, actions, 4, mode, 7, goal)
     assert torch.allclose(batched, ref, atol=1e-4), (batched, ref)
@@ -87,8 +90,9 @@ def test_predicted_reward_path_equals_reference_loop() -> None:
     g = torch.Generator().manual_seed(2)
     s0 = torch.randn(S, generator=g)
     actions = torch.rand(2, 3, A, generator=g) * 2 - 1
-    ev = ParticleEvaluator(f, S, particles=2, propagation="ts_inf", reward_index=S,
-                           generator=torch.Generator().manual_seed(3))
+    ev = ParticleEvaluator(
+        f, S, particles=2, propagation="ts_inf", reward_index=S, generator=torch.Generator().manual_seed(3)
+    )
     ref = _reference(f, s0, actions, 2, "ts_inf", 3, torch.zeros(2), reward=True)
     assert torch.allclose(ev(s0, actions), ref, atol=1e-4)
 

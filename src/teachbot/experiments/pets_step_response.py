@@ -26,8 +26,11 @@ from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.registry import register
 
 
-@register("experiment", "pets-step-response",
-          description="PETS on the arm reaching a point: distance over an episode at iterations 1/5/8/50 (seed 000 Fig. 9)")
+@register(
+    "experiment",
+    "pets-step-response",
+    description="PETS on the arm reaching a point: distance over an episode at iterations 1/5/8/50 (seed 000 Fig. 9)",
+)
 class PetsStepResponse(Experiment):
     lower_is_better = ("final_error_cm", "overshoot_cm", "settling_steps")
     default_seeds = 3
@@ -66,7 +69,9 @@ class PetsStepResponse(Experiment):
         env = make_env("arm-reach", goal_mode="fixed", max_episode_steps=T)
         ov = dict(PRESETS[self.preset])
         if quick:
-            ov.update(hidden=32, layers=2, population=30, elites=5, horizon=5, iterations=2, max_train_steps=100)
+            ov.update(
+                hidden=32, layers=2, population=30, elites=5, horizon=5, iterations=2, max_train_steps=100
+            )
         agent = build_agent("pets", env.observation_space, env.action_space, ov, seed)
         buf = ReplayBuffer(100_000, env.observation_space, env.action_space)
         res = SeedResult()
@@ -80,10 +85,17 @@ class PetsStepResponse(Experiment):
             log.append({"iteration": k, "env_steps": len(buf), **m, **stats})
             if k in iters:
                 cond = f"iter{k}"
-                res.curves[cond] = {"distance_cm": Curve([float(t) for t in range(len(ep.distance))],
-                                                         [100 * float(d) for d in ep.distance])}
-                res.scalars[cond] = {"final_error_cm": 100 * m["final_error"], "overshoot_cm": 100 * m["overshoot"],
-                                     "settling_steps": m["settling_steps"], "settled": m["settled"]}
+                res.curves[cond] = {
+                    "distance_cm": Curve(
+                        [float(t) for t in range(len(ep.distance))], [100 * float(d) for d in ep.distance]
+                    )
+                }
+                res.scalars[cond] = {
+                    "final_error_cm": 100 * m["final_error"],
+                    "overshoot_cm": 100 * m["overshoot"],
+                    "settling_steps": m["settling_steps"],
+                    "settled": m["settled"],
+                }
         res.extra["log"] = log
         res.extra["preset"] = {self.preset: ov}
         res.extra["episode_steps"] = T
@@ -108,14 +120,27 @@ class PetsStepResponse(Experiment):
             ax.set_ylabel("tool-to-goal distance [cm]")
         axes.flat[0].legend(fontsize=7)
         savefig(fig, out_dir / "step_response.png")
-        lines = ["## Step response (seed 000 Fig. 9 layout)", "", "![step response](step_response.png)", "",
-                 "| iteration | final error [cm] | overshoot [cm] | settling [steps] | settled |",
-                 "|---|---|---|---|---|"]
+        lines = [
+            "## Step response (seed 000 Fig. 9 layout)",
+            "",
+            "![step response](step_response.png)",
+            "",
+            "| iteration | final error [cm] | overshoot [cm] | settling [steps] | settled |",
+            "|---|---|---|---|---|",
+        ]
+
+        def cell(rows: list[dict[str, float]], key: str) -> str:
+            v = [x[key] for x in rows]
+            return f"{np.mean(v):.2f} ± {np.std(v):.2f}"
+
         for c in conds:
             s = [r.scalars[c] for r in results]
-            f = lambda k: f"{np.mean([x[k] for x in s]):.2f} ± {np.std([x[k] for x in s]):.2f}"  # noqa: E731
-            lines.append(f"| {c[4:]} | {f('final_error_cm')} | {f('overshoot_cm')} | {f('settling_steps')} | "
-                         f"{np.mean([x['settled'] for x in s]):.2f} |")
+            lines.append(
+                f"| {c[4:]} | {cell(s, 'final_error_cm')} | {cell(s, 'overshoot_cm')} | "
+                f"{cell(s, 'settling_steps')} | {np.mean([x['settled'] for x in s]):.2f} |"
+            )
         lines.append("")
-        lines.append(f"(mean ± std over {len(results)} seeds; env steps before iteration k = {results[0].extra['episode_steps']} × k)")
+        lines.append(
+            f"(mean ± std over {len(results)} seeds; env steps before iteration k = {results[0].extra['episode_steps']} × k)"
+        )
         return "\n".join(lines)

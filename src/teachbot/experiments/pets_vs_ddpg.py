@@ -30,9 +30,17 @@ import numpy as np
 from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.registry import register
 
-_OPTIONS = {"preset": "realtime", "pets_steps": 1000, "pets_eval_every": 2, "ddpg_steps": 20000,
-            "ddpg_eval_every": 10, "n_batches": 25, "eval_episodes": 5, "threshold": 0.02,
-            "max_episode_steps": 50}
+_OPTIONS = {
+    "preset": "realtime",
+    "pets_steps": 1000,
+    "pets_eval_every": 2,
+    "ddpg_steps": 20000,
+    "ddpg_eval_every": 10,
+    "n_batches": 25,
+    "eval_episodes": 5,
+    "threshold": 0.02,
+    "max_episode_steps": 50,
+}
 
 
 def _steps_to(steps: list[float], err_cm: list[float], budget: int, cm: float) -> tuple[float, float]:
@@ -40,8 +48,11 @@ def _steps_to(steps: list[float], err_cm: list[float], budget: int, cm: float) -
     return (float(hit), 1.0) if hit is not None else (float(budget + 1), 0.0)
 
 
-@register("experiment", "pets-vs-ddpg",
-          description="env steps to reach random arm goals within 2 cm: PETS (CEM-MPC) vs DDPG+HER")
+@register(
+    "experiment",
+    "pets-vs-ddpg",
+    description="env steps to reach random arm goals within 2 cm: PETS (CEM-MPC) vs DDPG+HER",
+)
 class PetsVsDdpg(Experiment):
     conditions = ("pets", "ddpg")
     lower_is_better = ("steps_to_2cm", "final_error_cm")
@@ -75,7 +86,9 @@ class PetsVsDdpg(Experiment):
         env, eval_env = make_env("arm-reach", **kw), make_env("arm-reach", **kw)
         ov = dict(PRESETS[self.preset])
         if quick:
-            ov.update(hidden=32, layers=2, population=30, elites=5, horizon=5, iterations=2, max_train_steps=100)
+            ov.update(
+                hidden=32, layers=2, population=30, elites=5, horizon=5, iterations=2, max_train_steps=100
+            )
         agent = build_agent("pets", env.observation_space, env.action_space, ov, seed)
         buf = ReplayBuffer(100_000, env.observation_space, env.action_space)
         budget = 4 * T if quick else self.pets_steps
@@ -88,25 +101,40 @@ class PetsVsDdpg(Experiment):
             run_episode(env, agent, episode_seed(seed, ep), buf)
             ep += 1
             if (ep - 1) % self.pets_eval_every == 0 or len(buf) >= budget:
-                finals = [run_episode(eval_env, agent, episode_seed(seed, i, stream=1)).final for i in range(n_eval)]
+                finals = [
+                    run_episode(eval_env, agent, episode_seed(seed, i, stream=1)).final for i in range(n_eval)
+                ]
                 steps.append(float(len(buf)))
                 err.append(100 * float(np.mean(finals)))
                 succ.append(float(np.mean(np.array(finals) <= self.threshold)))
         return steps, err, succ, {"budget": budget, "preset": ov, "episodes": ep}
 
     # -- DDPG+HER ------------------------------------------------------------------------------------
-    def _ddpg(self, seed: int, out: Path, quick: bool) -> tuple[list[float], list[float], list[float], dict[str, Any]]:
+    def _ddpg(
+        self, seed: int, out: Path, quick: bool
+    ) -> tuple[list[float], list[float], list[float], dict[str, Any]]:
         from teachbot.train import Trainer
 
         T = self.T
         budget = 6 * T if quick else self.ddpg_steps
         every = 2 if quick else self.ddpg_eval_every
         ov: dict[str, Any] = {
-            "steps": budget, "seed": seed, "her_strategy": "future", "her_k": 4, "update_schedule": "episode",
-            "train_every": 1, "gradient_steps": 5 if quick else self.n_batches, "learning_starts": T,
-            "eval_every": every * T, "eval_episodes": 2 if quick else self.eval_episodes,
-            "checkpoint_every": budget, "save_buffer": False, "progress": False,
-            "env.goal_mode": "sphere", "env.max_episode_steps": T, "env.distance_threshold": self.threshold,
+            "steps": budget,
+            "seed": seed,
+            "her_strategy": "future",
+            "her_k": 4,
+            "update_schedule": "episode",
+            "train_every": 1,
+            "gradient_steps": 5 if quick else self.n_batches,
+            "learning_starts": T,
+            "eval_every": every * T,
+            "eval_episodes": 2 if quick else self.eval_episodes,
+            "checkpoint_every": budget,
+            "save_buffer": False,
+            "progress": False,
+            "env.goal_mode": "sphere",
+            "env.max_episode_steps": T,
+            "env.distance_threshold": self.threshold,
         }
         Trainer("arm-reach", "ddpg", out, ov).train()
         with open(out / "eval.csv") as f:
@@ -123,22 +151,36 @@ class PetsVsDdpg(Experiment):
         for cond, (steps, err, succ, info) in runs.items():
             s2, reached = _steps_to(steps, err, info["budget"], cm)
             res.curves[cond] = {"final_error_cm": Curve(steps, err), "success_2cm": Curve(steps, succ)}
-            res.scalars[cond] = {"steps_to_2cm": s2, "reached": reached, "final_error_cm": err[-1],
-                                 "success_2cm": succ[-1]}
+            res.scalars[cond] = {
+                "steps_to_2cm": s2,
+                "reached": reached,
+                "final_error_cm": err[-1],
+                "success_2cm": succ[-1],
+            }
             res.extra[cond] = info
         return res
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
-        rows = ["## Env steps to a mean final error <= 2 cm on random goals", "",
-                "| seed | PETS steps | DDPG+HER steps | ratio DDPG/PETS |", "|---|---|---|---|"]
+        rows = [
+            "## Env steps to a mean final error <= 2 cm on random goals",
+            "",
+            "| seed | PETS steps | DDPG+HER steps | ratio DDPG/PETS |",
+            "|---|---|---|---|",
+        ]
         for i, r in enumerate(results):
             p, d = r.scalars["pets"], r.scalars["ddpg"]
             ps = f"{p['steps_to_2cm']:.0f}" if p["reached"] else f"> {r.extra['pets']['budget']}"
             ds = f"{d['steps_to_2cm']:.0f}" if d["reached"] else f"> {r.extra['ddpg']['budget']}"
             ratio = d["steps_to_2cm"] / p["steps_to_2cm"]
-            rs = f"{ratio:.1f}" if (p["reached"] and d["reached"]) else (f">= {ratio:.1f}" if p["reached"] else "n/a")
+            rs = (
+                f"{ratio:.1f}"
+                if (p["reached"] and d["reached"])
+                else (f">= {ratio:.1f}" if p["reached"] else "n/a")
+            )
             rows.append(f"| {i} | {ps} | {ds} | {rs} |")
         rows.append("")
-        rows.append("A censored entry (> budget) means the criterion was not met within the budget; the ratio is "
-                    "then a lower bound.")
+        rows.append(
+            "A censored entry (> budget) means the criterion was not met within the budget; the ratio is "
+            "then a lower bound."
+        )
         return "\n".join(rows)

@@ -69,13 +69,31 @@ class PETSConfig:
     threads: int = field(0, "torch threads (0: leave torch's setting)")
 
     def __post_init__(self) -> None:
-        for name in ("ensemble_size", "hidden", "layers", "num_elites", "model_batch_size", "max_epochs",
-                     "patience", "train_every_episodes", "particles", "horizon", "population", "elites",
-                     "iterations"):
+        for name in (
+            "ensemble_size",
+            "hidden",
+            "layers",
+            "num_elites",
+            "model_batch_size",
+            "max_epochs",
+            "patience",
+            "train_every_episodes",
+            "particles",
+            "horizon",
+            "population",
+            "elites",
+            "iterations",
+        ):
             check(getattr(self, name) >= 1, name, getattr(self, name), "must be >= 1")
-        check(self.num_elites <= self.ensemble_size, "num_elites", self.num_elites, "must be <= ensemble_size")
-        check(self.propagation == "expectation" or self.particles % self.num_elites == 0, "particles",
-              self.particles, f"must be a multiple of num_elites={self.num_elites}")
+        check(
+            self.num_elites <= self.ensemble_size, "num_elites", self.num_elites, "must be <= ensemble_size"
+        )
+        check(
+            self.propagation == "expectation" or self.particles % self.num_elites == 0,
+            "particles",
+            self.particles,
+            f"must be a multiple of num_elites={self.num_elites}",
+        )
         check(self.elites <= self.population, "elites", self.elites, "must be <= population")
         check(0 < self.alpha <= 1, "alpha", self.alpha, "must be in (0, 1]")
         check(0 <= self.holdout_ratio < 1, "holdout_ratio", self.holdout_ratio, "must be in [0, 1)")
@@ -86,17 +104,26 @@ class PETSConfig:
 
 
 def _is_goal_space(space: gym.Space) -> bool:
-    return isinstance(space, gym.spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(space.spaces)
+    return isinstance(space, gym.spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(
+        space.spaces
+    )
 
 
-@register("agent", "pets", description="PETS: probabilistic ensemble + CEM model-predictive control (seed 000 §2.5)")
+@register(
+    "agent", "pets", description="PETS: probabilistic ensemble + CEM model-predictive control (seed 000 §2.5)"
+)
 class PETSAgent(Agent):
     config_cls = PETSConfig
     wants_updates: ClassVar[bool] = False
     random_warmup: ClassVar[bool] = True
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: PETSConfig | None = None,
-                 seed: int = 0):
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: PETSConfig | None = None,
+        seed: int = 0,
+    ):
         config = config or PETSConfig()
         super().__init__(observation_space, action_space, config, seed)
         if not isinstance(action_space, gym.spaces.Box):
@@ -112,7 +139,9 @@ class PETSAgent(Agent):
             self.goal_dim = 0
             self.state_dim = int(np.prod(observation_space.shape))
         else:
-            raise TypeError(f"pets needs a Box or Fetch-style dict observation space, got {observation_space}")
+            raise TypeError(
+                f"pets needs a Box or Fetch-style dict observation space, got {observation_space}"
+            )
         self.action_dim = int(np.prod(action_space.shape))
         self.predicts_reward = not self.goal_conditioned
         self.low = torch.as_tensor(action_space.low, dtype=torch.float32).reshape(-1)
@@ -120,8 +149,15 @@ class PETSAgent(Agent):
         self.gen = torch.Generator().manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         c = config
-        self.model = ProbabilisticEnsemble(self.state_dim + self.action_dim, self.state_dim + int(self.predicts_reward),
-                                           c.ensemble_size, c.hidden, c.layers, c.num_elites, generator=self.gen)
+        self.model = ProbabilisticEnsemble(
+            self.state_dim + self.action_dim,
+            self.state_dim + int(self.predicts_reward),
+            c.ensemble_size,
+            c.hidden,
+            c.layers,
+            c.num_elites,
+            generator=self.gen,
+        )
         self.optim = torch.optim.Adam(self.model.parameters(), lr=c.lr)
         self.trained = False
         self.episodes_seen = 0
@@ -152,7 +188,9 @@ class PETSAgent(Agent):
             return self._cost_fn
         if self.goal_conditioned:
             goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1))
-            return goal_distance_cost(goal, slice(self.state_dim - self.goal_dim, self.state_dim), self.config.action_cost)
+            return goal_distance_cost(
+                goal, slice(self.state_dim - self.goal_dim, self.state_dim), self.config.action_cost
+            )
         return None
 
     # -- acting ------------------------------------------------------------------------------------
@@ -164,7 +202,9 @@ class PETSAgent(Agent):
         c = self.config
         if c.optimizer == "random":
             return RandomShooting(self.low, self.high, c.horizon, c.population, generator=self.gen)
-        return CEM(self.low, self.high, c.horizon, c.population, c.elites, c.iterations, c.alpha, generator=self.gen)
+        return CEM(
+            self.low, self.high, c.horizon, c.population, c.elites, c.iterations, c.alpha, generator=self.gen
+        )
 
     def evaluator(self, obs: Any) -> ParticleEvaluator:
         """The cost of action sequences from ``obs`` under the current model (for planners and tests)."""
@@ -172,8 +212,15 @@ class PETSAgent(Agent):
             self._folded = self.model.folded()
         c = self.config
         cost = self._cost(obs)
-        return ParticleEvaluator(self._folded, self.state_dim, c.particles, c.propagation, cost,
-                                 self.state_dim if cost is None else None, self.gen)
+        return ParticleEvaluator(
+            self._folded,
+            self.state_dim,
+            c.particles,
+            c.propagation,
+            cost,
+            self.state_dim if cost is None else None,
+            self.gen,
+        )
 
     @torch.no_grad()
     def plan(self, obs: Any) -> PlanResult:
@@ -216,9 +263,18 @@ class PETSAgent(Agent):
 
     def train_model(self, inputs: torch.Tensor, targets: torch.Tensor) -> dict[str, float]:
         c = self.config
-        stats = fit_ensemble(self.model, inputs, targets, generator=self.gen, optimizer=self.optim,
-                             max_epochs=c.max_epochs, batch_size=c.model_batch_size, holdout_ratio=c.holdout_ratio,
-                             patience=c.patience, max_steps=c.max_train_steps or None)
+        stats = fit_ensemble(
+            self.model,
+            inputs,
+            targets,
+            generator=self.gen,
+            optimizer=self.optim,
+            max_epochs=c.max_epochs,
+            batch_size=c.model_batch_size,
+            holdout_ratio=c.holdout_ratio,
+            patience=c.patience,
+            max_steps=c.max_train_steps or None,
+        )
         self._folded = self.model.folded()
         self.trained = True
         return stats
@@ -247,7 +303,9 @@ class PETSAgent(Agent):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         dims = [self.state_dim, self.action_dim, int(self.predicts_reward)]
         if list(state["dims"]) != dims:
-            raise ValueError(f"pets checkpoint has (state, action, reward) dims {state['dims']}, env has {dims}")
+            raise ValueError(
+                f"pets checkpoint has (state, action, reward) dims {state['dims']}, env has {dims}"
+            )
         self.model.load_state_dict(state["model"])
         self.optim.load_state_dict(state["optim"])
         self.gen.set_state(state["gen"])
@@ -257,4 +315,3 @@ class PETSAgent(Agent):
         p = state["prev_plan"]
         self.prev_plan = p.clone() if p.numel() else None
         self._folded = self.model.folded()
-

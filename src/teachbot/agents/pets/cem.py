@@ -32,8 +32,9 @@ Objective = Callable[[Tensor], Tensor]  # (N, H, A) action sequences -> (N,) cos
 _SQRT2 = math.sqrt(2.0)
 
 
-def truncated_normal(shape: tuple[int, ...], generator: torch.Generator | None, dtype: torch.dtype,
-                     bound: float = 2.0) -> Tensor:
+def truncated_normal(
+    shape: tuple[int, ...], generator: torch.Generator | None, dtype: torch.dtype, bound: float = 2.0
+) -> Tensor:
     """Standard normal samples truncated to [-bound, bound], by inverse CDF (exact, seeded)."""
     lo = 0.5 * (1.0 + math.erf(-bound / _SQRT2))
     u = torch.rand(shape, generator=generator, dtype=dtype) * (1.0 - 2.0 * lo) + lo
@@ -54,9 +55,18 @@ class PlanResult:
 class CEM:
     """Cross-entropy method over (H, A) action sequences within [low, high] (module docstring)."""
 
-    def __init__(self, low: Tensor, high: Tensor, horizon: int, population: int = 400, elites: int = 40,
-                 iterations: int = 5, alpha: float = 0.9, min_var: float = 1e-6,
-                 generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        low: Tensor,
+        high: Tensor,
+        horizon: int,
+        population: int = 400,
+        elites: int = 40,
+        iterations: int = 5,
+        alpha: float = 0.9,
+        min_var: float = 1e-6,
+        generator: torch.Generator | None = None,
+    ):
         if not 0 < elites <= population:
             raise ValueError(f"elites={elites}: must be in (0, population={population}]")
         if not 0 < alpha <= 1:
@@ -94,8 +104,14 @@ class CEM:
 class RandomShooting:
     """Plain random shooting: N uniform sequences, the one with the lowest predicted cost."""
 
-    def __init__(self, low: Tensor, high: Tensor, horizon: int, population: int = 400,
-                 generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        low: Tensor,
+        high: Tensor,
+        horizon: int,
+        population: int = 400,
+        generator: torch.Generator | None = None,
+    ):
         self.low, self.high, self.H, self.N, self.generator = low, high, horizon, population, generator
         self.iterations = 1
 

@@ -70,8 +70,22 @@ def bound_logvar(lv: Tensor, max_lv: Tensor, min_lv: Tensor) -> Tensor:
 class ProbabilisticEnsemble(nn.Module):
     """E probabilistic MLPs ``(E, B, in) -> mean, logvar (E, B, out)`` in batched weight tensors."""
 
-    def __init__(self, in_dim: int, out_dim: int, members: int = 5, hidden: int = 200, layers: int = 4,
-                 num_elites: int | None = None, generator: torch.Generator | None = None):
+    in_mean: Tensor
+    in_std: Tensor
+    out_mean: Tensor
+    out_std: Tensor
+    elites: Tensor
+
+    def __init__(
+        self,
+        in_dim: int,
+        out_dim: int,
+        members: int = 5,
+        hidden: int = 200,
+        layers: int = 4,
+        num_elites: int | None = None,
+        generator: torch.Generator | None = None,
+    ):
         super().__init__()
         if members < 1 or layers < 1 or hidden < 1:
             raise ValueError(f"members={members}, layers={layers}, hidden={hidden}: must all be >= 1")
@@ -85,8 +99,13 @@ class ProbabilisticEnsemble(nn.Module):
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
             # truncated-normal init with std 1/(2 sqrt(fan_in)), as PETS
             w = torch.empty(members, fan_in, fan_out)
-            nn.init.trunc_normal_(w, std=1.0 / (2.0 * math.sqrt(fan_in)), a=-2.0 / (2.0 * math.sqrt(fan_in)),
-                                  b=2.0 / (2.0 * math.sqrt(fan_in)), generator=generator)
+            nn.init.trunc_normal_(
+                w,
+                std=1.0 / (2.0 * math.sqrt(fan_in)),
+                a=-2.0 / (2.0 * math.sqrt(fan_in)),
+                b=2.0 / (2.0 * math.sqrt(fan_in)),
+                generator=generator,
+            )
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(torch.zeros(members, 1, fan_out)))
         self.max_logvar = nn.Parameter(torch.full((out_dim,), 0.5))
@@ -127,7 +146,9 @@ class ProbabilisticEnsemble(nn.Module):
         mean, lv = self.forward_normed(xn)
         nll = ((mean - yn) ** 2 * torch.exp(-lv) + lv).mean(dim=(1, 2)).sum()
         reg = 0.01 * (self.max_logvar.sum() - self.min_logvar.sum())
-        decay = sum(wd * 0.5 * (w**2).sum() for wd, w in zip(_decays(weight_decay, len(self.weights)), self.weights))
+        decay = sum(
+            wd * 0.5 * (w**2).sum() for wd, w in zip(_decays(weight_decay, len(self.weights)), self.weights)
+        )
         return nll + reg + decay
 
     @torch.no_grad()
@@ -144,9 +165,13 @@ class ProbabilisticEnsemble(nn.Module):
         o = self.out_dim
         ws[-1][..., :o] *= self.out_std
         bs[-1][..., :o] = bs[-1][..., :o] * self.out_std + self.out_mean
-        return FoldedModel([w.contiguous() for w in ws], [b.contiguous() for b in bs],
-                           self.max_logvar.detach().clone(), self.min_logvar.detach().clone(),
-                           2.0 * torch.log(self.out_std).clone())
+        return FoldedModel(
+            [w.contiguous() for w in ws],
+            [b.contiguous() for b in bs],
+            self.max_logvar.detach().clone(),
+            self.min_logvar.detach().clone(),
+            2.0 * torch.log(self.out_std).clone(),
+        )
 
 
 def _decays(wd: tuple[float, ...], n: int) -> tuple[float, ...]:
@@ -171,10 +196,21 @@ def folded_forward(model: FoldedModel, x: Tensor) -> tuple[Tensor, Tensor]:
     return mean, bound_logvar(lv, model.max_logvar, model.min_logvar) + model.logvar_shift
 
 
-def fit_ensemble(model: ProbabilisticEnsemble, inputs: Tensor, targets: Tensor, *, generator: torch.Generator,
-                 optimizer: torch.optim.Optimizer, max_epochs: int = 100, batch_size: int = 32,
-                 holdout_ratio: float = 0.1, max_holdout: int = 5000, patience: int = 5,
-                 bootstrap: bool = True, max_steps: int | None = None) -> dict[str, float]:
+def fit_ensemble(
+    model: ProbabilisticEnsemble,
+    inputs: Tensor,
+    targets: Tensor,
+    *,
+    generator: torch.Generator,
+    optimizer: torch.optim.Optimizer,
+    max_epochs: int = 100,
+    batch_size: int = 32,
+    holdout_ratio: float = 0.1,
+    max_holdout: int = 5000,
+    patience: int = 5,
+    bootstrap: bool = True,
+    max_steps: int | None = None,
+) -> dict[str, float]:
     """Train ``model`` on (N, in) inputs / (N, out) targets (raw units), PETS style (module docstring).
 
     Returns ``{"model_loss", "model_holdout_mse", "model_epochs", "model_steps"}``; the holdout MSE is
@@ -195,13 +231,14 @@ def fit_ensemble(model: ProbabilisticEnsemble, inputs: Tensor, targets: Tensor, 
     boot = train[torch.randint(nt, (E, nt), generator=generator)] if bootstrap else train.expand(E, nt)
     best = torch.full((E,), float("inf"))
     best_state = [p.detach().clone() for p in _member_params(model)]
-    epochs_since, steps, epoch, last_loss = 0, 0, 0, float("nan")
+    epochs_since, steps, epochs_run, last_loss = 0, 0, 0, float("nan")
     for epoch in range(1, max_epochs + 1):
+        epochs_run = epoch
         order = torch.argsort(torch.rand(E, nt, generator=generator), dim=1)
         idx_all = torch.gather(boot, 1, order)
         losses = []
         for s in range(0, nt, batch_size):
-            idx = idx_all[:, s:s + batch_size]  # (E, b)
+            idx = idx_all[:, s : s + batch_size]  # (E, b)
             loss = model.loss(xn[idx], yn[idx])
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -228,8 +265,12 @@ def fit_ensemble(model: ProbabilisticEnsemble, inputs: Tensor, targets: Tensor, 
             p.copy_(keep)
         mse = _member_mse(model, xn[hold] if n_hold else xn[train], yn[hold] if n_hold else yn[train])
         model.elites.copy_(torch.argsort(mse)[: model.num_elites])
-    return {"model_loss": last_loss, "model_holdout_mse": float(mse[model.elites].mean()),
-            "model_epochs": float(epoch), "model_steps": float(steps)}
+    return {
+        "model_loss": last_loss,
+        "model_holdout_mse": float(mse[model.elites].mean()),
+        "model_epochs": float(epochs_run),
+        "model_steps": float(steps),
+    }
 
 
 def _member_params(model: ProbabilisticEnsemble) -> list[Tensor]:

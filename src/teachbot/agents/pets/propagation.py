@@ -45,9 +45,16 @@ class ParticleEvaluator:
     that output column), the per-step cost is the negated predicted reward instead.
     """
 
-    def __init__(self, model: FoldedModel, state_dim: int, particles: int = 20,
-                 propagation: Propagation = "ts_inf", cost_fn: CostFn | None = None,
-                 reward_index: int | None = None, generator: torch.Generator | None = None):
+    def __init__(
+        self,
+        model: FoldedModel,
+        state_dim: int,
+        particles: int = 20,
+        propagation: Propagation = "ts_inf",
+        cost_fn: CostFn | None = None,
+        reward_index: int | None = None,
+        generator: torch.Generator | None = None,
+    ):
         if propagation not in ("ts1", "ts_inf", "expectation"):
             raise ValueError(f"propagation={propagation!r}: must be ts1, ts_inf or expectation")
         E = model.members
@@ -63,7 +70,11 @@ class ParticleEvaluator:
 
     def flops(self, n: int, horizon: int) -> int:
         """Model FLOPs of one call on n candidates (the matmuls; the planner's dominant cost)."""
-        rows = self.model.members * n * (1 if self.propagation == "expectation" else self.P // self.model.members)
+        rows = (
+            self.model.members
+            * n
+            * (1 if self.propagation == "expectation" else self.P // self.model.members)
+        )
         return self.model.flops_per_input() * rows * horizon
 
     def _step_cost(self, s_next: Tensor, out: Tensor, a: Tensor) -> Tensor:

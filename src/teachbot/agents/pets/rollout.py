@@ -11,11 +11,25 @@ from teachbot.buffers import ReplayBuffer
 
 #: the 10 Hz preset (= the agent's defaults): one particle per member, H = 10, 100 x 3 CEM samples
 #: (<= 100 ms per action on one unloaded core of the project's machines; see docs/pets.md)
-REALTIME: dict[str, Any] = {"particles": 5, "horizon": 10, "population": 100, "elites": 10, "iterations": 3,
-                            "max_train_steps": 300, "threads": 1}
+REALTIME: dict[str, Any] = {
+    "particles": 5,
+    "horizon": 10,
+    "population": 100,
+    "elites": 10,
+    "iterations": 3,
+    "max_train_steps": 300,
+    "threads": 1,
+}
 #: PETS' reacher planner: 20 particles (TS-inf), H = 25, CEM 400 / 40 elites x 5 iterations
-PAPER: dict[str, Any] = {"particles": 20, "horizon": 25, "population": 400, "elites": 40, "iterations": 5,
-                         "max_train_steps": 300, "threads": 1}
+PAPER: dict[str, Any] = {
+    "particles": 20,
+    "horizon": 25,
+    "population": 400,
+    "elites": 40,
+    "iterations": 5,
+    "max_train_steps": 300,
+    "threads": 1,
+}
 PRESETS = {"realtime": REALTIME, "paper": PAPER}
 
 
@@ -33,8 +47,14 @@ class Episode:
         return float(self.distance[-1])
 
 
-def run_episode(env: Any, agent: Any, seed: int, buffer: ReplayBuffer | None = None, random: bool = False,
-                options: dict[str, Any] | None = None) -> Episode:
+def run_episode(
+    env: Any,
+    agent: Any,
+    seed: int,
+    buffer: ReplayBuffer | None = None,
+    random: bool = False,
+    options: dict[str, Any] | None = None,
+) -> Episode:
     """Roll out one episode (``random``: uniform actions, the warm-up); store it in ``buffer``."""
     obs, _ = env.reset(seed=seed, options=options)
     rng = np.random.default_rng(seed)
@@ -74,5 +94,9 @@ def step_response(ep: Episode, band: float = 0.02) -> dict[str, float]:
     outside = np.flatnonzero(~inside)
     settle = 0 if outside.size == 0 else int(outside[-1]) + 1
     settled = settle <= T
-    return {"final_error": ep.final, "overshoot": overshoot, "settling_steps": float(settle if settled else T + 1),
-            "settled": float(settled)}
+    return {
+        "final_error": ep.final,
+        "overshoot": overshoot,
+        "settling_steps": float(settle if settled else T + 1),
+        "settled": float(settled),
+    }
