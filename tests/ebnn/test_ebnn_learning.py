@@ -17,9 +17,20 @@ torch.set_num_threads(1)  # tiny nets; threads only contend on the shared 2-core
 def test_trainer_replays_every_episode(tmp_path):
     from teachbot.train import Trainer
 
-    t = Trainer("nav-marker", "ebnn", tmp_path / "run",
-                {"steps": 40, "agent.models_examples": 300, "agent.fit_steps": 3, "progress": False,
-                 "eval_every": 0, "eval_episodes": 2, "checkpoint_every": 10_000})
+    t = Trainer(
+        "nav-marker",
+        "ebnn",
+        tmp_path / "run",
+        {
+            "steps": 40,
+            "agent.models_examples": 300,
+            "agent.fit_steps": 3,
+            "progress": False,
+            "eval_every": 0,
+            "eval_episodes": 2,
+            "checkpoint_every": 10_000,
+        },
+    )
     t.train()
     ag = t.agent
     assert len(ag.episodes) == t.buffer.n_episodes == t.episode

@@ -56,6 +56,9 @@ def test_lob_weights_hand_case():
     # ep 0: α_3 = 1 (empty product), α_2 = 1 - 0.2/0.5 = 0.6, α_1 = (1 - 0.1/0.5) * 0.6 = 0.48
     # ep 1: δ_1 = 0.6 > δ_max is clipped: α_1 = 0, α_2 = 1; padding gets 0
     torch.testing.assert_close(a, torch.tensor([[0.48, 0.6, 1.0], [0.0, 1.0, 0.0]]))
+    # the optional extension to τ = T multiplies in (1 - δ_T/δ_max): 0.9 for ep 0, 1.0 for ep 1
+    a2 = core.lob_weights(delta, mask, length, delta_max=0.5, include_final=True)
+    torch.testing.assert_close(a2, torch.tensor([[0.432, 0.54, 0.9], [0.0, 0.8, 0.0]]))
 
 
 def _rollout(models, s0, actions):

@@ -40,6 +40,7 @@ class QLambdaConfig:
     epsilon: float = field(0.1, "ε-greedy exploration while training")
     slope_gain: float = field(0.0, "α: weight of the slope error E_slope (0: plain Q-learning)")
     delta_max: float = field(0.0, "LOB* δ_max; 0 = 3 x the action models' validation RMS error")
+    lob_final: bool = field(False, "also discount the final slope by its model's error (not in the paper)")
     models_path: str = field(
         "", "action-model store file (.pt) to load; '' = train models on exploration data"
     )
@@ -234,7 +235,7 @@ class QLambdaAgent(Agent):
                     c.gamma,
                     c.lam,
                 )
-                alpha = core.lob_weights(p["delta"], m, p["length"], self.delta_max)
+                alpha = core.lob_weights(p["delta"], m, p["length"], self.delta_max, c.lob_final)
                 slope, weight = g[m], alpha[m]
                 stats["lob_alpha_mean"] = float(weight.mean())
             stats.update(

@@ -52,17 +52,24 @@ def lambda_targets(
 
 
 def lob_weights(
-    delta: torch.Tensor, mask: torch.Tensor, length: torch.Tensor, delta_max: float
+    delta: torch.Tensor,
+    mask: torch.Tensor,
+    length: torch.Tensor,
+    delta_max: float,
+    include_final: bool = False,
 ) -> torch.Tensor:
     """LOB*: α_t = Π_{τ=t}^{T-1} (1 - δ_τ / δ_max), δ = model RMS error at (s_τ, a_τ). (E, T).
 
     The product runs over the transition models the slope at t was chained through (t .. T-1);
     α_T = 1 (the empty product). δ is clipped to δ_max so every factor lies in [0, 1].
+    ``include_final`` (not in the paper) extends the product to τ = T, so the final slope, which
+    comes from the model at (s_T, a_T), is discounted by that model's error too.
     """
     E, T = delta.shape
     steps = torch.arange(T)[None, :]
     f = 1.0 - torch.clamp(delta / delta_max, 0.0, 1.0)
-    f = torch.where((steps < (length - 1)[:, None]) & mask, f, torch.ones_like(f))
+    last = length if include_final else length - 1
+    f = torch.where((steps < last[:, None]) & mask, f, torch.ones_like(f))
     alpha = torch.flip(torch.cumprod(torch.flip(f, [1]), 1), [1])
     return torch.where(mask, alpha, torch.zeros_like(alpha))
 
