@@ -92,12 +92,12 @@ def test_reads_retry_with_backoff_then_fail_clearly(point_server):
 
 
 def test_every_call_times_out(point_server):
-    point_server.faults(latency_s=0.5)
+    point_server.faults(latency_s=1.0)
     arm = RestArm(point_server.url, timeout=0.1, read_retries=1, backoff_s=0.01)
     t = time.monotonic()
     with pytest.raises(RobotTimeout, match="ReadTimeout"):
         arm.connect()
-    assert time.monotonic() - t < 0.6  # 2 tries x 0.1 s + backoff, not 2 x 0.5 s
+    assert time.monotonic() - t < 1.2  # 2 tries x 0.1 s + backoff (+ load), not 2 x 1.0 s
     arm.close()
 
 

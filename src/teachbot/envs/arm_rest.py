@@ -41,11 +41,11 @@ from teachbot.robots.rest_arm import RestArm
 def sim_arm_backend(real: bool = False, real_seed: int = 0) -> tuple[Any, np.ndarray, np.ndarray, float]:
     """(sim-arm driver, joint low, joint high, control period) for the fake server.
 
-    ``real``: the fixed perturbation of ``arm-reach-real`` (REAL_RANGES drawn with ``real_seed``)."""
-    from teachbot.envs.arm.dynamics import REAL_RANGES
+    ``real``: ``arm-reach-real``'s arm (REAL_RANGES drawn with ``real_seed``, 2 ms physics, delay, noise)."""
+    from teachbot.envs.arm.reach import real_arm
     from teachbot.robots.sim_arm import SimArm
 
-    robot = SimArm(dynamics=REAL_RANGES.sample(np.random.default_rng(real_seed)) if real else None)
+    robot = real_arm(real_seed) if real else SimArm()  # the very robot arm-reach / arm-reach-real use
     return robot, JOINT_LOW.copy(), JOINT_HIGH.copy(), robot.control_dt
 
 
