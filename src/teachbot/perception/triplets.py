@@ -10,10 +10,12 @@ videos of different lengths (a user's own) are treated alike.
 ``decay`` towards ``neg_final`` (and the positive margin towards ``pos_final``), so negatives start
 easy (far in time) and become harder (closer in time) as the embedding improves.
 
-Multi-scale triplets (a departure from the seed; on by default, ``TCNConfig.multiscale = 0.5``): a fraction ``multiscale`` of each batch draws its positive margin uniformly in
+Multi-scale triplets (a departure from the seed, off by default: ``TCNConfig.multiscale``): a fraction ``multiscale`` of each batch draws its positive margin uniformly in
 [pos_final, 0.3] with the negative margin twice as wide (:func:`multiscale_margins`). The
 narrow margins alone only order frames locally; on arm demos the latent path then curls on the
-unit sphere and the distance to the last frame dips mid-video. Wide pairs keep the coarse order.
+unit sphere and the distance to the last frame dips mid-video. Wide pairs keep the coarse order
+on the training videos, but did not generalise better to held-out demos in our measurements
+(docs/perception.md), so the seed's plain triplets stay the default.
 
 Augmentation (torch ops, no torchvision): colour jitter (brightness, contrast, saturation, per
 image) and a random rotation (affine grid + bilinear sampling, border padding).
