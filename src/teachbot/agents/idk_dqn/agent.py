@@ -42,8 +42,8 @@ lr 0.3 itself did not diverge with gamma 0.95 (the experiments log max |Q| per e
 IDK), not the executed one that the Trainer's buffer records. So :meth:`make_sampler` hands the
 agent only the newest transition of the Trainer's buffer, once; :meth:`update` relabels it from the
 decision it remembered in :meth:`act`, stores it in the agent's own 1,000-transition ring and takes
-one SGD step on a batch of 30 from that ring. Use ``--set learning_starts=0`` (the paper has no
-warm-up; Trainer warm-up actions are stored under the action the env got).
+one SGD step on a batch of 30 from that ring. ``trainer_defaults`` sets learning_starts=0 (the paper
+has no warm-up; Trainer warm-up actions would be stored under the action the env got).
 """
 
 from __future__ import annotations
@@ -120,6 +120,7 @@ class LatestSampler:
 class IdkDQN(Agent):
     config_cls: ClassVar[type] = IdkDQNConfig
     contract_env: ClassVar[str] = "grasp-grid"
+    trainer_defaults: ClassVar[dict[str, Any]] = {"learning_starts": 0}  # the paper has no warm-up
 
     def __init__(
         self, observation_space: gym.Space, action_space: gym.Space, config: IdkDQNConfig, seed: int = 0
