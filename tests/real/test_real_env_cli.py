@@ -209,3 +209,25 @@ def test_deploy_statistics_against_known_values():
     a = IKPolicy(0.1).act({"observation": np.r_[q0, np.zeros(4)], "desired_goal": goal})
     q_star, ok = ik(goal, q_ref=q0)
     assert ok and np.allclose(a, np.clip((q_star - q0) / 0.1, -1, 1))
+
+
+def test_rest_path_with_sim_timing_reproduces_arm_reach_exactly():
+    """Nominal arm, one control period per move, jump reset: HTTP adds nothing to the dynamics."""
+    from teachbot.commands.deploy import IKPolicy
+
+    a, b = make_env("arm-reach"), make_env("arm-reach-rest", move_ticks=1)
+    try:
+        assert b.unwrapped.task.action_scale == a.unwrapped.task.action_scale
+        oa, _ = a.reset(seed=5)
+        ob, _ = b.reset(seed=5)
+        policy = IKPolicy(a.unwrapped.task.action_scale)
+        for _ in range(15):
+            act = policy.act(oa)
+            oa, ra, *_ = a.step(act)
+            ob, rb, *_ = b.step(act)
+            np.testing.assert_array_equal(oa["observation"], ob["observation"])
+            np.testing.assert_allclose(oa["achieved_goal"], ob["achieved_goal"], atol=1e-7)  # FK vs site
+            assert ra == rb
+    finally:
+        a.close()
+        b.close()

@@ -19,6 +19,7 @@ import pytest
 
 from teachbot.commands.deploy import run_episodes
 from teachbot.datasets import load_episode, read_steps
+from teachbot.envs.arm.reach import ACTION_SCALE
 from teachbot.registry import make_env
 from teachbot.robots.base import RobotError, RobotTimeout
 
@@ -28,7 +29,7 @@ FAULT_AT = 6  # the fault is injected before the 7th action
 class ScriptedPolicy:
     """The analytic IK policy with a hook run before step ``at`` (inject a fault, kill the server...)."""
 
-    def __init__(self, at: int = -1, hook=None, action_scale: float = 0.1):
+    def __init__(self, at: int = -1, hook=None, action_scale: float = ACTION_SCALE):
         from teachbot.commands.deploy import IKPolicy
 
         self.ik, self.at, self.hook, self.t = IKPolicy(action_scale), at, hook, 0

@@ -32,7 +32,7 @@ import numpy as np
 
 from teachbot.envs.arm.kinematics import fk
 from teachbot.envs.arm.model import HOME, JOINT_HIGH, JOINT_LOW
-from teachbot.envs.arm.reach import EFFORT_LIMIT, ArmReachEnv, ArmReachTask, arm_safety
+from teachbot.envs.arm.reach import ACTION_SCALE, EFFORT_LIMIT, ArmReachEnv, ArmReachTask, arm_safety
 from teachbot.registry import register
 from teachbot.robots.base import RobotError, RobotState
 from teachbot.robots.rest_arm import RestArm
@@ -194,7 +194,7 @@ def make_arm_reach_rest(
     token: str | None = None,
     goal_mode: str = "sphere",
     max_episode_steps: int = 50,
-    action_scale: float = 0.1,
+    action_scale: float = ACTION_SCALE,  # the same default as arm-reach (a policy's action units)
     distance_threshold: float = 0.04,
     fixed_goal: Any = None,
     start: Any = None,
