@@ -49,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
         "batch_size": tcn.batch_size,
         "train_seconds": m["train_seconds"],
         "train_cpu_seconds": m["train_cpu_seconds"],
+        "collapsed": m["collapsed"],
+        "plateau_steps": m["plateau_steps"],
         "demo_render_seconds": t_demos,
         "spearman_untrained": m["spearman_before"],
         "spearman_trained": m["spearman_after"],

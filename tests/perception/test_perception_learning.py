@@ -24,11 +24,11 @@ def test_trained_model_gives_monotone_reward_on_a_moving_square():
     before = spearman_to_time(model, held)
     hist = train_tcn(model, train, TCNConfig(steps=150, batch_size=32, seed=1, margin_every=30))
     after = spearman_to_time(model, held)
-    # measured (CPU): untrained mean 0.48 (min 0.13) for this init; trained 0.99 (min 0.97). Thresholds leave
+    # measured (CPU): untrained mean 0.56 (min 0.09) for this init; trained 0.993 (min 0.968). Thresholds leave
     # room for platform float differences, and are far above what the untrained model reaches.
     assert np.mean(before) < 0.8
     assert np.mean(after) >= 0.95 and np.min(after) >= 0.9
-    assert np.mean(hist["loss"][-20:]) < 0.5 * np.mean(hist["loss"][:20])
+    assert np.mean(hist["loss"][-20:]) < 0.25 * 0.2  # far below the hinge's plateau alpha = 0.2 (no collapse)
     r = video_rewards(model, held[0])
     assert r[-1] == pytest.approx(0.0, abs=1e-6) and r.argmax() == len(r) - 1  # reward peaks at the goal
     assert np.mean(np.diff(r) > 0) > 0.7  # mostly increasing step by step

@@ -70,9 +70,10 @@ class SpatialSoftmax(nn.Module):
     temperature T is learned (log-parametrised), as in Levine et al.'s deep spatial autoencoders.
     """
 
-    def __init__(self, learn_temperature: bool = True):
+    def __init__(self, learn_temperature: bool = True, temperature: float = 1.0):
         super().__init__()
-        self.log_temperature = nn.Parameter(torch.zeros(()), requires_grad=learn_temperature)
+        t = torch.tensor(float(temperature)).log()
+        self.log_temperature = nn.Parameter(t, requires_grad=learn_temperature)
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
         b, c, h, w = f.shape
@@ -206,8 +207,14 @@ class EmbeddingNet(nn.Module):
             nn.ReLU(),
             nn.Conv2d(cfg.channels, cfg.keypoints, 3, padding=1),
         )
-        self.spatial_softmax = SpatialSoftmax()
+        # Initialisation matters here: with T = 1 and PyTorch's default FC bias, an untrained net's
+        # keypoints barely move (its feature maps are nearly flat) and the bias dominates the
+        # normalised embedding, so every frame embeds alike and the hinge sits at alpha for ~260 of
+        # 800 steps (and, for one seed, for all 800: a collapsed model). A sharp start (T = 0.02)
+        # and a zero bias leave that plateau after ~40 steps on the arm demos.
+        self.spatial_softmax = SpatialSoftmax(temperature=0.02)
         self.fc = nn.Linear(2 * cfg.keypoints, cfg.embedding_dim)
+        nn.init.zeros_(self.fc.bias)
 
     def trainable_parameters(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]

@@ -75,6 +75,12 @@ def train_from_videos(
         "train_seconds": hist["train_seconds"],
         "train_cpu_seconds": hist["train_cpu_seconds"],
         "final_loss": float(np.mean(hist["loss"][-20:])),
+        # a collapsed embedding (every frame alike) keeps the hinge at alpha; its Spearman values
+        # would rank float noise, so they must not be read as a result
+        "collapsed": bool(np.mean(hist["loss"][-20:]) >= 0.95 * tcn.alpha),
+        "plateau_steps": int(np.argmax(np.asarray(hist["loss"]) < 0.9 * tcn.alpha))
+        if np.any(np.asarray(hist["loss"]) < 0.9 * tcn.alpha)
+        else len(hist["loss"]),
         "loadavg": list(os.getloadavg()),
         "cpu": platform.processor() or platform.machine(),
         "torch_threads": tcn.threads,
@@ -113,6 +119,13 @@ def write_report(out: Path, m: dict[str, Any]) -> Path:
         "",
         "Reward r(x_t) = -||y(x_t) - y(x_goal)||^2 with the goal = each video's last frame; it should rise "
         "monotonically to 0 (seed 000 §2.4).",
+        "",
+        (
+            "**WARNING: training collapsed (the loss stayed at alpha: every frame embeds alike); the Spearman "
+            "values above rank float noise. Retrain with another seed or more steps.**"
+            if m["collapsed"]
+            else ""
+        ),
         "",
         "## Before training (seed 000 Fig. 5)",
         "",
