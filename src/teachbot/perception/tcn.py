@@ -46,7 +46,7 @@ class TCNConfig:
     margin_every: int = field(100, "steps between margin updates ('updated every while')")
     margin_decay: float = field(0.8, "factor applied to both margins at each update (down to the finals)")
     multiscale: float = field(
-        0.5, "fraction of each batch with random wide margins (pos U(pos_final, .3), neg 2 pos)"
+        0.0, "fraction of each batch with random wide margins (pos U(pos_final, .3), neg 2 pos)"
     )
     jitter: float = field(0.3, "colour jitter strength (brightness/contrast/saturation in 1 +- jitter)")
     rotation: float = field(10.0, "random rotation range in degrees (+-)")
