@@ -68,7 +68,9 @@ class ReplayBuffer:
         self.capacity = int(capacity)
         self.observation_space, self.action_space = observation_space, action_space
         self.dict_obs = isinstance(observation_space, gym.spaces.Dict)
-        self.obs = {k: np.zeros((capacity, *(s.shape or ())), _dtype(s)) for k, s in _keys(observation_space).items()}
+        self.obs = {
+            k: np.zeros((capacity, *(s.shape or ())), _dtype(s)) for k, s in _keys(observation_space).items()
+        }
         self.next_obs = {k: np.zeros_like(v) for k, v in self.obs.items()}
         self.action = np.zeros((capacity, *(action_space.shape or ())), _dtype(action_space))
         self.reward = np.zeros(capacity, np.float32)

@@ -155,7 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, help="seed of every random source")
     s.add_argument("--out", help="run directory (default runs/<env>-<agent>-s<seed>)")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable)")
-    s.add_argument("--config", help="TOML or JSON file: [run] env/agent names, [trainer], [agent], [env] tables")
+    s.add_argument(
+        "--config", help="TOML or JSON file: [run] env/agent names, [trainer], [agent], [env] tables"
+    )
     s.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     s.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
     s.set_defaults(func=cmd_train)

@@ -14,14 +14,29 @@ from teachbot.io import load_torch
 
 
 def _cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "teachbot.cli", *args], capture_output=True, text=True,
-                          timeout=300, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "teachbot.cli", *args], capture_output=True, text=True, timeout=300, **kw
+    )
 
 
 def test_eval_prints_and_saves_figures(tmp_path):
     run = tmp_path / "run"
-    assert _cli("train", "--env", "point-reach", "--agent", "random", "--steps", "200", "--out", str(run),
-                "--set", "progress=false").returncode == 0
+    assert (
+        _cli(
+            "train",
+            "--env",
+            "point-reach",
+            "--agent",
+            "random",
+            "--steps",
+            "200",
+            "--out",
+            str(run),
+            "--set",
+            "progress=false",
+        ).returncode
+        == 0
+    )
     r = _cli("eval", str(run), "--episodes", "6")
     assert r.returncode == 0, r.stderr
     printed = json.loads(r.stdout)
@@ -35,11 +50,33 @@ def test_eval_prints_and_saves_figures(tmp_path):
 
 def test_ctrl_c_saves_a_checkpoint_at_the_step_reached(tmp_path):
     run = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-m", "teachbot.cli", "train", "--env", "point-reach", "--agent",
-                          "random", "--steps", "100000000", "--out", str(run), "--set", "progress=false",
-                          "--set", "checkpoint_every=100000000", "--set", "eval_every=0",
-                          "--set", "buffer_size=50000"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "teachbot.cli",
+            "train",
+            "--env",
+            "point-reach",
+            "--agent",
+            "random",
+            "--steps",
+            "100000000",
+            "--out",
+            str(run),
+            "--set",
+            "progress=false",
+            "--set",
+            "checkpoint_every=100000000",
+            "--set",
+            "eval_every=0",
+            "--set",
+            "buffer_size=50000",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     while not (run / "episodes.csv").exists():
         time.sleep(0.05)
     time.sleep(1.0)

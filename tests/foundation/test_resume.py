@@ -19,8 +19,21 @@ from teachbot.io import CheckpointError, load_torch
 # normaliser and noise RNG must all come back for the resumed run to equal the uninterrupted one.
 CASES = {
     "random": (6000, ["--agent", "random", "--set", "checkpoint_every=400", "--set", "eval_every=2000"]),
-    "ddpg": (1500, ["--agent", "ddpg", "--set", "checkpoint_every=200", "--set", "eval_every=500",
-                    "--set", "learning_starts=300", "--set", "batch_size=64"]),
+    "ddpg": (
+        1500,
+        [
+            "--agent",
+            "ddpg",
+            "--set",
+            "checkpoint_every=200",
+            "--set",
+            "eval_every=500",
+            "--set",
+            "learning_starts=300",
+            "--set",
+            "batch_size=64",
+        ],
+    ),
 }
 
 

@@ -60,8 +60,13 @@ class Agent(ABC):
         return {}
 
 
-def build_agent(name: str, observation_space: gym.Space, action_space: gym.Space,
-                overrides: dict[str, Any] | None = None, seed: int = 0) -> Agent:
+def build_agent(
+    name: str,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> Agent:
     """Construct the registered agent ``name`` with its config built from ``overrides``."""
     from teachbot.config import override
 

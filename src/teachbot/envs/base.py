@@ -27,7 +27,9 @@ class Task(ABC):
     action_space: gym.Space
 
     @abstractmethod
-    def reset(self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None) -> RobotState: ...
+    def reset(
+        self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None
+    ) -> RobotState: ...
 
     @abstractmethod
     def target(self, action: np.ndarray, state: RobotState) -> np.ndarray:
@@ -55,7 +57,9 @@ class RobotTaskEnv(gym.Env):
         self._state: RobotState | None = None
         self.robot.connect()
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         self.safety.reset()
         self._t = 0

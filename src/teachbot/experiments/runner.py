@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import logging
 import json
+import logging
 import os
 import time
 from pathlib import Path

@@ -63,7 +63,9 @@ class RobotDriver(ABC):
     @abstractmethod
     def close(self) -> None: ...
 
-    def reset(self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None) -> RobotState:
+    def reset(
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
+    ) -> RobotState:
         """Move to a start configuration (sims jump there; real robots drive there)."""
         raise NotImplementedError(f"{type(self).__name__} cannot reset itself")
 
