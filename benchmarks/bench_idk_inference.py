@@ -63,8 +63,23 @@ def per_call_us(fn, number: int, repeat: int) -> dict[str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--smoke", action="store_true", help="few repetitions (CI)")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "idk_inference.json"))
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="JSON path (default: benchmarks/results/idk_inference.json; "
+        "--smoke: runs/bench_idk_inference_smoke.json, never the committed result)",
+    )
     args = ap.parse_args()
+    if args.out is None:
+        root = Path(__file__).resolve().parents[1]
+        args.out = str(
+            root
+            / (
+                "runs/bench_idk_inference_smoke.json"
+                if args.smoke
+                else "benchmarks/results/idk_inference.json"
+            )
+        )
     import torch
 
     from teachbot.embedded.export import export_agent

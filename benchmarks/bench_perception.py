@@ -2,7 +2,7 @@
 Spearman correlation of the latent reward with the frame index on 5 held-out demos, untrained vs trained.
 
     python benchmarks/bench_perception.py            # full: 15 demos (10 train + 5 held out), 64x64
-    python benchmarks/bench_perception.py --smoke    # CI smoke: 3 short demos, 20 steps
+    python benchmarks/bench_perception.py --smoke    # CI smoke: 3 short demos, 20 steps (JSON under --out)
 
 Writes benchmarks/results/perception.json (or perception_smoke.json), with the load average:
 the machine is shared, so wall times are upper bounds of what an idle core gives.
@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         "report": str(out / "run" / "report.md"),
     }
     name = "perception_smoke.json" if args.smoke else "perception.json"
-    atomic_write_json(Path(__file__).parent / "results" / name, res)
+    # a smoke run goes beside its run directory, never over the committed results
+    atomic_write_json((out if args.smoke else Path(__file__).parent / "results") / name, res)
     print(
         {
             k: res[k]

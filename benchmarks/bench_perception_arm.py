@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     tag = "_".join(args.agents.split(","))
     figure(res, out / f"fig11_{tag}.png")
     name = "perception_arm_smoke.json" if args.smoke else f"perception_arm_{tag}.json"
-    atomic_write_json(Path(__file__).parent / "results" / name, res)
+    # a smoke run goes beside its run directory, never over the committed results
+    atomic_write_json((out if args.smoke else Path(__file__).parent / "results") / name, res)
     return 0
 
 

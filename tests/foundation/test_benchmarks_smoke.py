@@ -1,0 +1,62 @@
+"""Every benchmark script runs in its --smoke mode (seconds) and writes a JSON with figures.
+
+The full benchmarks are not run by CI (they take minutes to hours and need a quiet machine);
+this catches a benchmark that no longer runs against the current code. Outputs go to tmp_path,
+never over the committed ``benchmarks/results``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+# script -> (extra arguments, JSON it writes); {out} is the test's temporary directory
+CASES = {
+    "bench_arm_env.py": (["--out", "{out}/arm.json"], "arm.json"),
+    "bench_ddpg_her_vs_sb3.py": (["--out", "{out}/ddpg.json"], "ddpg.json"),
+    "bench_idk_inference.py": (["--out", "{out}/idk.json"], "idk.json"),
+    "bench_perception.py": (["--out", "{out}"], "perception_smoke.json"),
+    "bench_perception_arm.py": (["--out", "{out}"], "perception_arm_smoke.json"),
+    "bench_pets_planner.py": (["--out", "{out}/pets.json", "--no-mbrl"], "pets.json"),
+}
+
+
+def test_every_benchmark_script_is_covered():
+    scripts = {p.name for p in (ROOT / "benchmarks").glob("bench_*.py")}
+    assert scripts - set(CASES) <= {"bench_nav_env.py"}, "a new benchmark needs a smoke case here"
+
+
+@pytest.mark.parametrize("script", sorted(CASES))
+def test_benchmark_smoke(script, tmp_path):
+    args, produced = CASES[script]
+    args = [a.format(out=tmp_path) for a in args]
+    before = {p: p.stat().st_mtime for p in (ROOT / "benchmarks" / "results").glob("*")}
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / script), "--smoke", *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "MUJOCO_GL": "osmesa"},
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    data = json.loads((tmp_path / produced).read_text())
+    assert data, "empty benchmark result"
+    after = {p: p.stat().st_mtime for p in (ROOT / "benchmarks" / "results").glob("*")}
+    assert after == before, "a smoke run touched the committed benchmark results"
+
+
+def test_nav_env_benchmark_smoke():
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_nav_env.py"), "--smoke"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0 and "steps" in r.stdout.lower(), r.stdout + r.stderr[-2000:]
