@@ -35,37 +35,21 @@ import numpy as np
 import torch
 
 from teachbot.agents.pets.agent import PETSAgent, PETSConfig
+from teachbot.agents.pets.rollout import PAPER, REALTIME
 
 ROOT = Path(__file__).resolve().parent
 MBRL_PY = Path(os.environ.get("MBRL_PYTHON", "/tmp/mbrl-venv/bin/python"))
 
+# The planner settings come from the agent's own presets (teachbot.agents.pets.rollout), so the
+# benchmark measures exactly what `configs/arm-reach-pets*.toml` run; the model settings (PETS:
+# ensemble 5 of 4 x 200 swish, TS-inf, alpha 0.9) are stated here because mbrl-lib needs them too.
+_MODEL: dict[str, Any] = dict(ensemble=5, hidden=200, layers=4, propagation="ts_inf", alpha=0.9)
+_PLANNER_KEYS = ("particles", "horizon", "population", "elites", "iterations")
 PRESETS: dict[str, dict[str, Any]] = {
-    # PETS (Chua et al. 2018) reacher: ensemble 5, 20 particles, TS-inf, CEM 400/40, H 25, 5 iterations
-    "pets_reacher": dict(
-        ensemble=5,
-        hidden=200,
-        layers=4,
-        particles=20,
-        propagation="ts_inf",
-        population=400,
-        elites=40,
-        horizon=25,
-        iterations=5,
-        alpha=0.9,
-    ),
-    # the 10 Hz preset (configs/pets_realtime.toml): one particle per member, shorter horizon
-    "realtime": dict(
-        ensemble=5,
-        hidden=200,
-        layers=4,
-        particles=5,
-        propagation="ts_inf",
-        population=100,
-        elites=10,
-        horizon=10,
-        iterations=3,
-        alpha=0.9,
-    ),
+    # PETS (Chua et al. 2018) reacher: 20 particles, CEM 400/40, H 25, 5 iterations
+    "pets_reacher": {**_MODEL, **{k: PAPER[k] for k in _PLANNER_KEYS}},
+    # the 10 Hz preset (the agent's defaults, configs/arm-reach-pets.toml): one particle per member
+    "realtime": {**_MODEL, **{k: REALTIME[k] for k in _PLANNER_KEYS}},
 }
 SMOKE = {
     "tiny": dict(
