@@ -85,7 +85,7 @@ def main() -> int:
     from teachbot.embedded.export import export_agent
     from teachbot.embedded.qpolicy import QPolicy
     from teachbot.envs.grasp_grid import render_image
-    from teachbot.robots.grasper import preprocess
+    from teachbot.robots.pi_arm.grasper import preprocess
 
     torch.set_num_threads(1)
     number, repeat = (200, 3) if args.smoke else (5000, 7)

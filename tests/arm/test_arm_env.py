@@ -9,9 +9,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from teachbot import make_env
-from teachbot.envs.arm.kinematics import fk, ik
-from teachbot.envs.arm.model import HOME, JOINT_HIGH
 from teachbot.envs.arm.reach import FIXED_GOAL, WorkspaceError, sample_goal
+from teachbot.robots.arm.kinematics import fk, ik
+from teachbot.robots.arm.model import HOME, JOINT_HIGH
 from teachbot.safety import InvalidActionError, SafetyError
 
 
@@ -155,7 +155,7 @@ def test_seeded_determinism_and_seed_sensitivity():
 
 def test_commanding_the_ik_solution_reaches_the_goal(rng):
     """The analytic IK and the MuJoCo arm agree: servoing to IK(goal) puts the tool within 1 cm."""
-    from teachbot.robots.sim_arm import SimArm
+    from teachbot.robots.arm.sim import SimArm
 
     arm = SimArm()
     goals = [sample_goal("sphere", rng) for _ in range(5)]
@@ -174,7 +174,7 @@ def test_ik_baseline_solves_sphere_goals_within_an_episode(name, min_success):
     """The task is solvable in 50 steps through the env's own actions and safety layer: the IK
     baseline reaches all 12 sim goals (measured 30/30) and >= 90% on the delayed real arm
     (measured 29/30; the slowest goals lie behind the arm, ~3 rad of yaw away)."""
-    from teachbot.envs.arm.reach import IKPolicy
+    from teachbot.robots.arm.ik_policy import IKPolicy
 
     env = make_env(name)
     succ, dist = [], []

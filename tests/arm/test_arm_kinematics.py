@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from teachbot.envs.arm.kinematics import fk, fk_points, ik, ik_candidates, reachable
-from teachbot.envs.arm.model import HOME, JOINT_HIGH, JOINT_LOW, load_model
 from teachbot.envs.arm.reach import sample_goal_params
+from teachbot.robots.arm.kinematics import fk, fk_points, ik, ik_candidates, reachable
+from teachbot.robots.arm.model import HOME, JOINT_HIGH, JOINT_LOW, load_model
 
 
 @pytest.mark.parametrize(

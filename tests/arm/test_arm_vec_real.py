@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from teachbot import make_env
-from teachbot.envs.arm.dynamics import DynamicsRanges
-from teachbot.envs.arm.model import LINK_MASSES
 from teachbot.envs.arm.vec import ArmReachVec
+from teachbot.robots.arm.dynamics import DynamicsRanges
+from teachbot.robots.arm.model import LINK_MASSES
 from teachbot.safety import InvalidActionError
 
 
@@ -108,7 +108,7 @@ def test_dynamics_randomization_redraws_each_episode_within_ranges():
 
 
 def test_sim_arm_state_snapshot_restores_the_trajectory():
-    from teachbot.robots.sim_arm import SimArm
+    from teachbot.robots.arm.sim import SimArm
 
     arm = SimArm()
     arm.reset()

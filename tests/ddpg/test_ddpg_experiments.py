@@ -22,7 +22,7 @@ def test_unknown_options_fail_clearly():
 def test_reach_with_ik_policy_lands_on_goal():
     """The analytic-IK baseline reaches an Eq. 4.1 goal on the sim arm to well under the 4 cm
     success radius (the arm helper measured ~0.2 cm); a wrong goal hand-off in reach() would not."""
-    from teachbot.envs.arm.reach import IKPolicy
+    from teachbot.robots.arm.ik_policy import IKPolicy
 
     env = make_env("arm-reach")
     goal = np.array([0.15, 0.08, 0.16])

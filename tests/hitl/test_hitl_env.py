@@ -10,7 +10,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from teachbot.envs.arena import make_arena
-from teachbot.robots.sim_rover import SimRover
+from teachbot.robots.rover.sim import SimRover
 from teachbot.safety import InvalidActionError
 
 

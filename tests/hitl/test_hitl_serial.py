@@ -9,9 +9,9 @@ import pytest
 
 from teachbot.envs.arena import make_arena
 from teachbot.robots.base import RobotError, RobotTimeout
-from teachbot.robots.fake_rover import FakeRover
-from teachbot.robots.serial_rover import ProtocolError, SerialRover, checksum, decode, encode
-from teachbot.robots.sim_rover import SimRover
+from teachbot.robots.rover.fake import FakeRover
+from teachbot.robots.rover.serial import ProtocolError, SerialRover, checksum, decode, encode
+from teachbot.robots.rover.sim import SimRover
 
 
 def test_line_format_and_checksum():

@@ -8,8 +8,15 @@ import pytest
 from teachbot.envs.grasp_grid import GraspGridEnv
 from teachbot.robots.base import RobotError
 from teachbot.robots.camera import RenderCamera
-from teachbot.robots.grasper import Grasper, GridWorld, action_target, preprocess
-from teachbot.robots.motors import ArmMotors, FakeGPIO, PWMJoint, StepperMotor, arm_safety, gpio_backend
+from teachbot.robots.pi_arm.grasper import Grasper, GridWorld, action_target, preprocess
+from teachbot.robots.pi_arm.motors import (
+    ArmMotors,
+    FakeGPIO,
+    PWMJoint,
+    StepperMotor,
+    arm_safety,
+    gpio_backend,
+)
 
 
 def test_stepper_pulses_and_direction_with_carry():

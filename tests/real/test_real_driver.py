@@ -9,10 +9,10 @@ import httpx
 import numpy as np
 import pytest
 
+from teachbot.robots.arm.fake_server import FakeArm, ServerThread, check_bind, create_app
+from teachbot.robots.arm.rest import RestArm, RestArmEndpoints
 from teachbot.robots.base import RobotError, RobotTimeout
-from teachbot.robots.fake_arm_server import FakeArm, ServerThread, check_bind, create_app
-from teachbot.robots.rest_arm import RestArm, RestArmEndpoints
-from teachbot.robots.sim_point import SimPointRobot
+from teachbot.robots.point import SimPointRobot
 
 
 def test_read_and_moves_reach_targets(point_server):

@@ -26,7 +26,7 @@ def test_same_spaces_as_arm_reach_and_fk_tool(arm_server):
     np.testing.assert_array_equal(obs["desired_goal"], obs_sim["desired_goal"])  # same seed, same goal
     # the driven reset reaches the start pose to the server's settle tolerance
     np.testing.assert_allclose(obs["observation"][:4], obs_sim["observation"][:4], atol=0.01)
-    from teachbot.envs.arm.kinematics import fk
+    from teachbot.robots.arm.kinematics import fk
 
     np.testing.assert_allclose(obs["achieved_goal"], fk(obs["observation"][:4].astype(float)), atol=1e-6)
     sim.close()
@@ -121,8 +121,8 @@ def test_record_cli_writes_frames_states_and_videos(tmp_path, arm_server):
 
 def test_record_stops_and_keeps_data_when_the_robot_fails(tmp_path, arm_server):
     from teachbot.commands.record import record
+    from teachbot.robots.arm.rest import RestArm
     from teachbot.robots.base import RobotError
-    from teachbot.robots.rest_arm import RestArm
 
     arm = RestArm(arm_server.url, read_retries=1, backoff_s=0.01)
     arm.connect()
@@ -190,7 +190,8 @@ def test_camera_reads_the_fake_servers_mjpeg_stream_url(arm_server):
 
 
 def test_deploy_statistics_against_known_values():
-    from teachbot.commands.deploy import IKPolicy, error_table, fisher_p, wilson
+    from teachbot.commands.deploy import error_table, fisher_p, wilson
+    from teachbot.robots.arm.ik_policy import IKPolicy
 
     lo, hi = wilson(8, 10)  # Wilson score interval of 8/10 (hand-computed: 0.4902, 0.9433)
     assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
@@ -202,18 +203,19 @@ def test_deploy_statistics_against_known_values():
     row["error"] = list(np.subtract(row["goal"], row["achieved"]))
     t = error_table([row], None, 3)  # seed 001 Table 4.2, first row: error 0.0056 0.0049 0.0428
     assert "| -0.0960 -0.0275 0.2530 | -0.1016 -0.0324 0.2102 | 0.0056 0.0049 0.0428 |" in t
-    from teachbot.envs.arm.kinematics import fk, ik
+    from teachbot.robots.arm.kinematics import fk, ik
 
     q0 = np.array([0.0, -1.05, 0.35, 0.70])
     goal = fk(np.array([0.3, -0.6, 0.2, 0.5]))
     a = IKPolicy(0.1).act({"observation": np.r_[q0, np.zeros(4)], "desired_goal": goal})
     q_star, ok = ik(goal, q_ref=q0)
-    assert ok and np.allclose(a, np.clip((q_star - q0) / 0.1, -1, 1))
+    # the one IK baseline (robots/arm/ik_policy.py): gain 0.5 towards the solution nearest HOME (= q0)
+    assert ok and np.allclose(a, np.clip(0.5 * (q_star - q0) / 0.1, -1, 1))
 
 
 def test_rest_path_with_sim_timing_reproduces_arm_reach_exactly():
     """Nominal arm, one control period per move, jump reset: HTTP adds nothing to the dynamics."""
-    from teachbot.commands.deploy import IKPolicy
+    from teachbot.robots.arm.ik_policy import IKPolicy
 
     a, b = make_env("arm-reach"), make_env("arm-reach-rest", move_ticks=1)
     try:

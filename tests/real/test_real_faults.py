@@ -30,7 +30,7 @@ class ScriptedPolicy:
     """The analytic IK policy with a hook run before step ``at`` (inject a fault, kill the server...)."""
 
     def __init__(self, at: int = -1, hook=None, action_scale: float = ACTION_SCALE):
-        from teachbot.commands.deploy import IKPolicy
+        from teachbot.robots.arm.ik_policy import IKPolicy
 
         self.ik, self.at, self.hook, self.t = IKPolicy(action_scale), at, hook, 0
 

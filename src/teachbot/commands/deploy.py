@@ -29,22 +29,7 @@ import numpy as np
 from teachbot.commands.robot import robot_errors
 from teachbot.datasets import DatasetWriter
 from teachbot.io import atomic_write_json, atomic_write_text
-
-
-class IKPolicy:
-    """Analytic inverse kinematics as a policy: joint offsets towards ik(goal), scaled to [-1, 1]."""
-
-    def __init__(self, action_scale: float = 0.1):
-        self.action_scale = action_scale
-
-    def act(self, obs: dict[str, np.ndarray], explore: bool = False) -> np.ndarray:
-        from teachbot.envs.arm.kinematics import ik
-
-        q = np.asarray(obs["observation"][:4], float)
-        q_star, ok = ik(np.asarray(obs["desired_goal"], float), q_ref=q)
-        if not ok:
-            return np.zeros(4, np.float32)
-        return np.clip((q_star - q) / self.action_scale, -1.0, 1.0).astype(np.float32)
+from teachbot.robots.arm.ik_policy import IKPolicy
 
 
 def load_policy(spec: str, env: Any) -> Any:

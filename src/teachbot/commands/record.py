@@ -58,7 +58,7 @@ class IKDriver:
         self.goal = np.zeros(3)
 
     def new_goal(self, q: np.ndarray) -> None:
-        from teachbot.envs.arm.kinematics import ik
+        from teachbot.robots.arm.kinematics import ik
 
         for _ in range(20):
             self.goal = self.sample_goal("front", self.rng)
@@ -96,7 +96,7 @@ def record(
     driver = IKDriver(np.random.default_rng(seed)) if drive == "ik" else None
     safety = None
     if driver is not None:  # scripted motion goes through the safety layer like any command
-        from teachbot.envs.arm.model import JOINT_HIGH, JOINT_LOW
+        from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 
         safety = SafetyLayer(SafetyLimits(JOINT_LOW, JOINT_HIGH, np.full(4, 0.1)))
     folders = []
@@ -131,7 +131,7 @@ def record(
 
 @robot_errors
 def cmd_record(args: argparse.Namespace) -> int:
-    from teachbot.robots.rest_arm import RestArm
+    from teachbot.robots.arm.rest import RestArm
 
     if args.steps is None and args.duration is None:
         args.steps = 200

@@ -6,7 +6,7 @@
     teachbot robot state http://127.0.0.1:8765 [--token T]
 
 ``serve-fake`` serves the MuJoCo arm (``--real``: the perturbed dynamics of ``arm-reach-real``)
-with the API of :mod:`teachbot.robots.fake_arm_server`. It binds 127.0.0.1 unless told otherwise
+with the API of :mod:`teachbot.robots.arm.fake_server`. It binds 127.0.0.1 unless told otherwise
 and refuses any other address without ``--token``. Faults given here are active from the start;
 ``POST /admin/faults`` changes them at run time. ``--port 0`` picks a free port; the first line
 printed is always ``fake arm: serving on <url>``.
@@ -40,7 +40,7 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
     import uvicorn
 
     from teachbot.cli import UsageError
-    from teachbot.robots.fake_arm_server import bind_socket, check_bind, create_app, make_fake_arm
+    from teachbot.robots.arm.fake_server import bind_socket, check_bind, create_app, make_fake_arm
 
     try:
         check_bind(args.host, args.token)
@@ -76,7 +76,7 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
 
 @robot_errors
 def cmd_state(args: argparse.Namespace) -> int:
-    from teachbot.robots.rest_arm import RestArm
+    from teachbot.robots.arm.rest import RestArm
 
     arm = RestArm(args.url, token=args.token)
     with arm:

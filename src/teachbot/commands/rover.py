@@ -4,7 +4,7 @@
     teachbot rover ping /dev/pts/N                               # hello + one reading
     teachbot train --env arena --agent hitl --set env.robot=serial:/dev/pts/N --set learning_starts=0
 
-The fake runs the ``sim-rover`` arena behind the line protocol of ``teachbot.robots.serial_rover``
+The fake runs the ``sim-rover`` arena behind the line protocol of ``teachbot.robots.rover.serial``
 on a pseudo-terminal, so the whole method runs against a serial port exactly as with the robot.
 """
 
@@ -16,8 +16,8 @@ import sys
 
 
 def cmd_serve_fake(args: argparse.Namespace) -> int:
-    from teachbot.robots.fake_rover import FakeRover
-    from teachbot.robots.sim_rover import SimRover
+    from teachbot.robots.rover.fake import FakeRover
+    from teachbot.robots.rover.sim import SimRover
 
     sim = SimRover(
         width_cm=args.width,
@@ -51,7 +51,7 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
 def cmd_ping(args: argparse.Namespace) -> int:
     from teachbot.cli import UsageError
     from teachbot.robots.base import RobotError
-    from teachbot.robots.serial_rover import SerialRover
+    from teachbot.robots.rover.serial import SerialRover
 
     rover = SerialRover(args.port, baudrate=args.baud, timeout_s=args.timeout)
     try:

@@ -177,11 +177,11 @@ def make_robot(robot: str | RobotDriver | None, world: dict[str, Any]) -> RobotD
     if isinstance(robot, RobotDriver):
         return robot
     if robot in (None, "", "sim"):
-        from teachbot.robots.sim_rover import SimRover
+        from teachbot.robots.rover.sim import SimRover
 
         return SimRover(**world)
     if isinstance(robot, str) and robot.startswith("serial:"):
-        from teachbot.robots.serial_rover import SerialRover
+        from teachbot.robots.rover.serial import SerialRover
 
         if world.get("moving_obstacle"):
             raise ValueError(

@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from teachbot.envs.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.envs.arm.reach import EFFORT_LIMIT, FIXED_GOAL, arm_safety, goal_distance
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
+from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.robots.base import RobotDriver, RobotState
 
 
@@ -97,8 +97,8 @@ class ArmImageTask(Task):
     def reset(
         self, robot: RobotDriver, rng: np.random.Generator, options: dict[str, Any] | None
     ) -> RobotState:
-        from teachbot.envs.arm.model import HOME
         from teachbot.perception.demos import random_start
+        from teachbot.robots.arm.model import HOME
 
         if self.goal is None:
             self.latent.set_goal(self.goal_frame_fn())
@@ -188,7 +188,7 @@ def make_arm_reach_image(
     from teachbot.perception.model import EmbeddingConfig, build_model, load_model
     from teachbot.perception.reward import LatentGoal
     from teachbot.perception.video import read_image
-    from teachbot.robots.sim_arm import SimArm
+    from teachbot.robots.arm.sim import SimArm
 
     if torch_threads:
         torch.set_num_threads(int(torch_threads))

@@ -1,7 +1,7 @@
 """``arm-reach-rest``: the arm-reach task on an arm driven over REST (seed 000 §2.3, seed 001 §4.3).
 
 The same spaces, task (:class:`~teachbot.envs.arm.reach.ArmReachTask`) and safety layer as
-``arm-reach``; only the robot differs: a :class:`~teachbot.robots.rest_arm.RestArm` whose tool
+``arm-reach``; only the robot differs: a :class:`~teachbot.robots.arm.rest.RestArm` whose tool
 position is the arm's forward kinematics of the joint angles it reports (a real arm has no tool
 sensor; ``kinematics.fk`` equals the MuJoCo tool site to 1e-16 m).
 
@@ -14,7 +14,7 @@ during an episode (a hung network, or a stuck caller). ``place_objects`` (a call
 ``"prompt"`` to ask on the terminal) runs after the arm reached its start pose at each reset.
 
 ``url=None`` (the default) starts an in-process fake arm server (MuJoCo arm, see
-:mod:`teachbot.robots.fake_arm_server`) on a free loopback port, so the env builds with default
+:mod:`teachbot.robots.arm.fake_server`) on a free loopback port, so the env builds with default
 kwargs; ``real=True`` gives that server the perturbed dynamics of ``arm-reach-real``.
 ``jump_reset`` (default: only for that in-process server) resets by jumping to the start angles
 (reproducible seeded episodes) instead of driving there. ``move_ticks=1`` asks the fake server for exactly one 50 ms control period per step (the sim
@@ -23,89 +23,18 @@ env's timing); the default moves to completion, as a real arm does.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from teachbot.envs.arm.kinematics import fk
-from teachbot.envs.arm.model import HOME, JOINT_HIGH, JOINT_LOW
-from teachbot.envs.arm.reach import ACTION_SCALE, EFFORT_LIMIT, ArmReachEnv, ArmReachTask, arm_safety
+from teachbot.envs.arm.reach import ACTION_SCALE, ArmReachEnv, ArmReachTask
 from teachbot.registry import register
-from teachbot.robots.base import RobotError, RobotState
-from teachbot.robots.rest_arm import RestArm
-
-
-def sim_arm_backend(real: bool = False, real_seed: int = 0) -> tuple[Any, np.ndarray, np.ndarray, float]:
-    """(sim-arm driver, joint low, joint high, control period) for the fake server.
-
-    ``real``: ``arm-reach-real``'s arm (REAL_RANGES drawn with ``real_seed``, 2 ms physics, delay, noise)."""
-    from teachbot.envs.arm.reach import real_arm
-    from teachbot.robots.sim_arm import SimArm
-
-    robot = real_arm(real_seed) if real else SimArm()  # the very robot arm-reach / arm-reach-real use
-    return robot, JOINT_LOW.copy(), JOINT_HIGH.copy(), robot.control_dt
-
-
-class FKRestArm(RestArm):
-    """A REST arm whose ``sensors["tool"]`` is the forward kinematics of the reported angles.
-
-    ``jump_reset`` (only for the fake server): reset by ``POST /admin/reset`` (jump to the start
-    angles at rest, noise re-seeded from the episode's rng) instead of driving there, so seeded
-    episodes are reproducible bit for bit; a real arm always drives.
-    """
-
-    jump_reset = False
-
-    def reset(
-        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
-    ) -> RobotState:
-        if not self.jump_reset:
-            return super().reset(positions, rng)
-        if self.client is None:
-            self.connect()
-        assert self.client is not None
-        q = np.zeros(self.n_joints) if positions is None else np.asarray(positions, float)
-        body: dict[str, Any] = {"positions": q.tolist()}
-        if rng is not None:
-            body["seed"] = int(rng.integers(2**31))
-        r = self.client.post("/admin/reset", json=body)
-        if r.status_code != 200:
-            raise RobotError(f"fake arm: /admin/reset answered HTTP {r.status_code}: {r.text[:200]}")
-        return self.read()
-
-    def read(self) -> RobotState:
-        s = super().read()
-        s.sensors["tool"] = fk(s.positions)
-        return s
-
-
-class Watchdog:
-    """Sends ``robot.stop()`` once whenever no call succeeded for ``timeout`` s while armed."""
-
-    def __init__(self, robot: RestArm, timeout: float):
-        self.robot, self.timeout = robot, timeout
-        self.armed = False
-        self.trips = 0
-        self._fired_for = -1.0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="rest-arm-watchdog", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        period = min(0.05, self.timeout / 4)
-        while not self._stop.wait(period):
-            last = self.robot.last_ok
-            if self.armed and time.monotonic() - last > self.timeout and self._fired_for != last:
-                self._fired_for = last  # once per silence: re-armed by the next successful call
-                self.trips += 1
-                self.robot.stop()
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(1.0)
+from teachbot.robots.arm.limits import EFFORT_LIMIT, arm_safety
+from teachbot.robots.arm.model import HOME
+from teachbot.robots.arm.rest import FKRestArm, Watchdog, sim_arm_backend
+from teachbot.robots.base import RobotError
 
 
 class ArmRestEnv(ArmReachEnv):
@@ -212,7 +141,7 @@ def make_arm_reach_rest(
     unit (the fake reports |servo torque| in N m as its "current")."""
     server = None
     if url is None:
-        from teachbot.robots.fake_arm_server import FakeArm, ServerThread, create_app
+        from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
 
         backend, low, high, dt = sim_arm_backend(real, real_seed)
         fake = FakeArm(backend, low, high, dt=dt, home=HOME)

@@ -15,7 +15,7 @@ from gymnasium import spaces
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
-from teachbot.robots.sim_point import SimPointRobot
+from teachbot.robots.point import SimPointRobot
 from teachbot.safety import SafetyLayer, SafetyLimits
 
 BOUND = 1.0

@@ -72,7 +72,8 @@ class Sim2Real(Experiment):
             raise ValueError(f"sim2real: unknown option(s) {sorted(unknown)}")
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
-        from teachbot.envs.arm.reach import IKPolicy, sample_goal
+        from teachbot.envs.arm.reach import sample_goal
+        from teachbot.robots.arm.ik_policy import IKPolicy
 
         steps, nb, n_goals = (600, 10, 3) if quick else (self.steps, self.n_batches, self.n_goals)
         episodes = 10

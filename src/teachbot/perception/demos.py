@@ -26,12 +26,12 @@ CAMERA = {"lookat": (0.08, 0.0, 0.12), "distance": 0.75, "azimuth": -60.0, "elev
 
 
 class ArmCamera:
-    """Renders a :class:`~teachbot.robots.sim_arm.SimArm` from the perception camera, marker hidden."""
+    """Renders a :class:`~teachbot.robots.arm.sim.SimArm` from the perception camera, marker hidden."""
 
     def __init__(self, robot: Any, size: int = 64, hide_goal_marker: bool = True):
         import mujoco
 
-        import teachbot.robots.sim_arm  # noqa: F401  (sets MUJOCO_GL=osmesa before mujoco loads)
+        import teachbot.robots.arm.sim  # noqa: F401  (sets MUJOCO_GL=osmesa before mujoco loads)
 
         self.robot, self.size = robot, int(size)
         # Shadows cost ~85 % of an osmesa frame (74 -> 12 ms at 64x64 on this CPU); the demos and the
@@ -58,7 +58,7 @@ def min_jerk(n: int) -> np.ndarray:
 
 
 def goal_configuration(goal: np.ndarray) -> np.ndarray:
-    from teachbot.envs.arm.kinematics import ik
+    from teachbot.robots.arm.kinematics import ik
 
     q, ok = ik(np.asarray(goal, float))
     if not ok:
@@ -68,8 +68,8 @@ def goal_configuration(goal: np.ndarray) -> np.ndarray:
 
 def random_start(rng: np.random.Generator) -> np.ndarray:
     """A varied, safe start: IK of a random reachable tool position in front of the arm."""
-    from teachbot.envs.arm.kinematics import ik
     from teachbot.envs.arm.reach import sample_goal
+    from teachbot.robots.arm.kinematics import ik
 
     return ik(sample_goal("front", rng))[0]
 
@@ -110,7 +110,7 @@ def make_demos(
 
     from teachbot.envs.arm.reach import FIXED_GOAL
     from teachbot.perception.video import write_image, write_video
-    from teachbot.robots.sim_arm import SimArm
+    from teachbot.robots.arm.sim import SimArm
 
     if n < 1 or frames < 3:
         raise ValueError(f"n={n}, frames={frames}: need n >= 1 and frames >= 3")

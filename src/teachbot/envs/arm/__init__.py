@@ -1,1 +1,1 @@
-"""The simulated OpenMANIPULATOR-X: MJCF model, kinematics, dynamics perturbation, reach envs (seed 001)."""
+"""Reach tasks on the OpenMANIPULATOR-X (seed 001): arm-reach, arm-reach-real, the batched ArmReachVec."""

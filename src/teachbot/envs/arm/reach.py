@@ -23,24 +23,21 @@ from typing import Any, Literal
 import numpy as np
 from gymnasium import spaces
 
-from teachbot.envs.arm.dynamics import REAL_RANGES, DynamicsRanges
-from teachbot.envs.arm.kinematics import ik, reachable
-from teachbot.envs.arm.model import FORCE_LIMIT, HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS, ArmModelSpec
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
+from teachbot.robots.arm.dynamics import DynamicsRanges
+from teachbot.robots.arm.kinematics import WorkspaceError, reachable
+from teachbot.robots.arm.limits import EFFORT_LIMIT, arm_safety
+from teachbot.robots.arm.model import HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS
+from teachbot.robots.arm.sim import REAL_N_SUBSTEPS, REAL_TIMESTEP, SimArm, real_arm
 from teachbot.robots.base import RobotDriver, RobotState
-from teachbot.robots.sim_arm import SimArm
-from teachbot.safety import SafetyLayer, SafetyLimits
+from teachbot.safety import SafetyLayer
 
 GoalMode = Literal["fixed", "front", "sphere"]
 GOAL_MODES = ("fixed", "front", "sphere")
 FIXED_GOAL = np.array([0.17, 0.0, 0.17])  # r = 0.24 m, theta = 45 deg, straight in front
 R_RANGE = (0.18, 0.30)
 THETA_MAX = np.pi / 3
-# An effort reading above the XM430's 4.1 N m stall torque is impossible for a healthy servo
-# (MuJoCo clamps it), so in sim the lockdown trips only on a broken (e.g. non-finite) reading;
-# on hardware drivers it is the over-current lockdown.
-EFFORT_LIMIT = FORCE_LIMIT + 0.1
 # Joint offset per unit action [rad] (max change per command). The thesis does not give its
 # constant. 0.15 rad / 50 ms lets the analytic-IK baseline reach every Eq. 4.1 goal within the 50
 # steps on the sim arm and 97% on the one-step-delayed "real" arm (0.1: 100% / 70%; measured over
@@ -50,11 +47,6 @@ ACTION_SCALE = 0.15
 # wrongly; the coarse grid alone misses 0.04% (sphere) / 0.14% (front) of reachable goals near the
 # edge of reach, so those are re-checked on the fine grid
 WORKSPACE_N_PITCH = (60, 360)
-REAL_TIMESTEP, REAL_N_SUBSTEPS = 0.002, 25  # the "real" arm's physics: 2 ms x 25 = the same 50 ms
-
-
-class WorkspaceError(ValueError):
-    """A requested goal lies outside the arm's reachable workspace."""
 
 
 def goal_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -171,33 +163,6 @@ class ArmReachTask(Task):
         )
 
 
-class IKPolicy:
-    """The analytic-IK baseline of Table 4.2 as an arm-reach policy: each step moves every joint
-    ``gain`` x the way towards IK(goal) (the solution nearest the start pose), at most
-    ``action_scale`` -- through the same actions, scaling and safety layer as a learned policy.
-    gain < 1 because the offsets are taken from the *measured* angles: with a one-step command
-    delay (the "real" arm) gain 1 makes e[k+1] = e[k] - e[k-1], which oscillates for ever, while
-    gain 0.5 gives roots of modulus 0.71 (settles)."""
-
-    def __init__(self, action_scale: float = ACTION_SCALE, q_ref: Any = None, gain: float = 0.5):
-        self.action_scale = float(action_scale)
-        self.gain = float(gain)
-        self.q_ref = np.array(HOME if q_ref is None else q_ref, dtype=np.float64)
-        self._goal: np.ndarray | None = None
-        self._q_goal = np.zeros(4)
-
-    def __call__(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        goal = np.asarray(obs["desired_goal"], dtype=np.float64)
-        if self._goal is None or not np.array_equal(goal, self._goal):
-            q, ok = ik(goal, q_ref=self.q_ref)
-            if not ok:
-                raise WorkspaceError(f"goal {goal.tolist()} has no IK solution")
-            self._goal, self._q_goal = goal, q
-        q_now = np.asarray(obs["observation"][:4], dtype=np.float64)
-        step = self.gain * (self._q_goal - q_now) / self.action_scale
-        return np.clip(step, -1.0, 1.0).astype(np.float32)
-
-
 class ArmReachEnv(RobotTaskEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
@@ -226,14 +191,6 @@ class ArmReachEnv(RobotTaskEnv):
             return None
         h, w = self.render_size
         return self.robot.render(width=w, height=h)  # type: ignore[attr-defined]
-
-
-def arm_safety(action_scale: float, effort_limit: float | None = EFFORT_LIMIT) -> SafetyLayer:
-    """Joint ranges, max change per command = action_scale, effort lockdown."""
-    eff = None if effort_limit is None else np.full(4, float(effort_limit))
-    return SafetyLayer(
-        SafetyLimits(JOINT_LOW.copy(), JOINT_HIGH.copy(), np.full(4, float(action_scale)), eff)
-    )
 
 
 @register(
@@ -285,15 +242,3 @@ def make_arm_reach_real(real_seed: int = 0, **kwargs: Any) -> ArmReachEnv:
         )
     robot = real_arm(real_seed, appearance_randomization=kwargs.get("domain_randomization", False))
     return make_arm_reach(robot=robot, **kwargs)
-
-
-def real_arm(real_seed: int = 0, appearance_randomization: bool = False) -> SimArm:
-    """The "real" arm: REAL_RANGES drawn with ``real_seed``, one-step delay, noise, and finer physics
-    (2 ms steps instead of the sim's 10 ms, so time discretisation is part of the reality gap)."""
-    dyn = REAL_RANGES.sample(np.random.default_rng(real_seed))
-    return SimArm(
-        dynamics=dyn,
-        n_substeps=REAL_N_SUBSTEPS,
-        spec=ArmModelSpec(timestep=REAL_TIMESTEP),
-        appearance_randomization=appearance_randomization,
-    )

@@ -22,9 +22,9 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from teachbot.envs.grasp_grid import GRIP, centre_cells, render_image
 from teachbot.robots.base import RobotDriver
-from teachbot.robots.motors import JOINT_HIGH, JOINT_LOW, arm_safety
+from teachbot.robots.pi_arm.grid_world import GRIP, centre_cells, render_image
+from teachbot.robots.pi_arm.motors import JOINT_HIGH, JOINT_LOW, arm_safety
 from teachbot.safety import SafetyLayer, validate_action
 
 #: joint index and sign of each of actions 0-5 (6: gripper)
@@ -199,13 +199,13 @@ class GridWorld:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m teachbot.robots.grasper --policy idk_policy.npz`` (fake world, fake GPIO), or on a
+    """``python -m teachbot.robots.pi_arm.grasper --policy idk_policy.npz`` (fake world, fake GPIO), or on a
     Pi ``--camera 0 --gpio rpi`` (no world model: runs until the gripper closes or ``--steps``)."""
     import argparse
 
     from teachbot.embedded.qpolicy import QPolicy
     from teachbot.robots.camera import RenderCamera, open_camera
-    from teachbot.robots.motors import ArmMotors, arm_safety
+    from teachbot.robots.pi_arm.motors import ArmMotors, arm_safety
 
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("--policy", required=True, help="weights exported by teachbot.embedded.export")

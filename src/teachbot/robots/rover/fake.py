@@ -1,7 +1,7 @@
 """A fake serial rover: the ``sim-rover`` arena behind the serial line protocol, on a pseudo-terminal.
 
 ``FakeRover(SimRover(...)).start()`` opens a pty pair, serves the protocol of
-:mod:`teachbot.robots.serial_rover` on the master side in a thread and returns the slave's path
+:mod:`teachbot.robots.rover.serial` on the master side in a thread and returns the slave's path
 (``/dev/pts/N``), which ``SerialRover`` (pyserial) opens like any USB or Bluetooth serial port.
 ``teachbot rover serve-fake`` runs one in the foreground.
 
@@ -22,8 +22,8 @@ import tty
 import numpy as np
 
 from teachbot.robots.base import RobotError, RobotState
-from teachbot.robots.serial_rover import PROTOCOL_VERSION, ProtocolError, decode, encode, format_state
-from teachbot.robots.sim_rover import SimRover
+from teachbot.robots.rover.serial import PROTOCOL_VERSION, ProtocolError, decode, encode, format_state
+from teachbot.robots.rover.sim import SimRover
 
 
 class FakeRover:

@@ -1,6 +1,6 @@
 """A fake REST arm (FastAPI + uvicorn) backed by a simulated arm, with fault injection.
 
-It speaks the API that :class:`teachbot.robots.rest_arm.RestArm` expects by default, so the whole
+It speaks the API that :class:`teachbot.robots.arm.rest.RestArm` expects by default, so the whole
 real-robot path (driver, env, record, deploy) runs over real HTTP on loopback with no hardware:
 
     GET  /state     {"positions", "velocities", "currents", "gripper", "moving", "error", "t"}
@@ -431,8 +431,8 @@ def check_bind(host: str, token: str | None) -> None:
 
 def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> FakeArm:
     """A FakeArm over the MuJoCo arm driver (``real``: the perturbed "real" dynamics of arm-reach-real)."""
-    from teachbot.envs.arm.model import HOME
-    from teachbot.envs.arm_rest import sim_arm_backend
+    from teachbot.robots.arm.model import HOME
+    from teachbot.robots.arm.rest import sim_arm_backend
 
     backend, low, high, dt = sim_arm_backend(real)
     kw.setdefault("home", HOME)

@@ -35,6 +35,8 @@ import numpy as np
 
 from teachbot.config import check
 from teachbot.registry import register
+from teachbot.robots.arm.kinematics import fk
+from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
 
 
@@ -361,3 +363,72 @@ class RestArm(RobotDriver):
             self.recover()
         self.move(np.zeros(self.n_joints) if positions is None else positions, wait=True)
         return self.read()
+
+
+def sim_arm_backend(real: bool = False, real_seed: int = 0) -> tuple[Any, np.ndarray, np.ndarray, float]:
+    """(sim-arm driver, joint low, joint high, control period) for the fake server.
+
+    ``real``: ``arm-reach-real``'s arm (REAL_RANGES drawn with ``real_seed``, 2 ms physics, delay, noise)."""
+    from teachbot.robots.arm.sim import SimArm, real_arm
+
+    robot = real_arm(real_seed) if real else SimArm()  # the very robot arm-reach / arm-reach-real use
+    return robot, JOINT_LOW.copy(), JOINT_HIGH.copy(), robot.control_dt
+
+
+class FKRestArm(RestArm):
+    """A REST arm whose ``sensors["tool"]`` is the forward kinematics of the reported angles.
+
+    ``jump_reset`` (only for the fake server): reset by ``POST /admin/reset`` (jump to the start
+    angles at rest, noise re-seeded from the episode's rng) instead of driving there, so seeded
+    episodes are reproducible bit for bit; a real arm always drives.
+    """
+
+    jump_reset = False
+
+    def reset(
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
+    ) -> RobotState:
+        if not self.jump_reset:
+            return super().reset(positions, rng)
+        if self.client is None:
+            self.connect()
+        assert self.client is not None
+        q = np.zeros(self.n_joints) if positions is None else np.asarray(positions, float)
+        body: dict[str, Any] = {"positions": q.tolist()}
+        if rng is not None:
+            body["seed"] = int(rng.integers(2**31))
+        r = self.client.post("/admin/reset", json=body)
+        if r.status_code != 200:
+            raise RobotError(f"fake arm: /admin/reset answered HTTP {r.status_code}: {r.text[:200]}")
+        return self.read()
+
+    def read(self) -> RobotState:
+        s = super().read()
+        s.sensors["tool"] = fk(s.positions)
+        return s
+
+
+class Watchdog:
+    """Sends ``robot.stop()`` once whenever no call succeeded for ``timeout`` s while armed."""
+
+    def __init__(self, robot: RestArm, timeout: float):
+        self.robot, self.timeout = robot, timeout
+        self.armed = False
+        self.trips = 0
+        self._fired_for = -1.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="rest-arm-watchdog", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        period = min(0.05, self.timeout / 4)
+        while not self._stop.wait(period):
+            last = self.robot.last_ok
+            if self.armed and time.monotonic() - last > self.timeout and self._fired_for != last:
+                self._fired_for = last  # once per silence: re-armed by the next successful call
+                self.trips += 1
+                self.robot.stop()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)

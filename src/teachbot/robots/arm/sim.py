@@ -26,11 +26,19 @@ if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from teachbot.envs.arm.dynamics import NOMINAL, ArmDynamics, DynamicsRanges, Nominal, apply_dynamics  # noqa: E402
-from teachbot.envs.arm.model import HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS, ArmModelSpec, load_model  # noqa: E402
 from teachbot.registry import register  # noqa: E402
+from teachbot.robots.arm.dynamics import (  # noqa: E402
+    NOMINAL,
+    REAL_RANGES,
+    ArmDynamics,
+    DynamicsRanges,
+    Nominal,
+    apply_dynamics,
+)
+from teachbot.robots.arm.model import HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS, ArmModelSpec, load_model  # noqa: E402
 from teachbot.robots.base import RobotDriver, RobotError, RobotState  # noqa: E402
 
+REAL_TIMESTEP, REAL_N_SUBSTEPS = 0.002, 25  # the "real" arm's physics: 2 ms x 25 = the same 50 ms
 ARM_GEOMS = ("link1_geom", "link2_geom", "link3_geom", "palm", "finger_l", "finger_r", "base_plate")
 
 
@@ -207,3 +215,15 @@ class SimArm(RobotDriver):
                 r.close()
             except Exception:  # noqa: BLE001 - interpreter shutdown
                 pass
+
+
+def real_arm(real_seed: int = 0, appearance_randomization: bool = False) -> SimArm:
+    """The "real" arm: REAL_RANGES drawn with ``real_seed``, one-step delay, noise, and finer physics
+    (2 ms steps instead of the sim's 10 ms, so time discretisation is part of the reality gap)."""
+    dyn = REAL_RANGES.sample(np.random.default_rng(real_seed))
+    return SimArm(
+        dynamics=dyn,
+        n_substeps=REAL_N_SUBSTEPS,
+        spec=ArmModelSpec(timestep=REAL_TIMESTEP),
+        appearance_randomization=appearance_randomization,
+    )

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from teachbot.envs.arm.model import (
+from teachbot.robots.arm.model import (
     J1_POS,
     J2_OFFSET,
     J3_OFFSET,
@@ -139,3 +139,7 @@ def ik(
 def reachable(p: np.ndarray, n_pitch: int = 181, min_height: float = 0.005) -> np.ndarray:
     """True where the tool can reach p (N, 3) within the joint ranges (see :func:`ik`)."""
     return ik(np.atleast_2d(p), n_pitch=n_pitch, min_height=min_height)[1]
+
+
+class WorkspaceError(ValueError):
+    """A requested goal lies outside the arm's reachable workspace."""

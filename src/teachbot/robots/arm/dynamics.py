@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from teachbot.envs.arm.model import LINK_BODIES
+from teachbot.robots.arm.model import LINK_BODIES
 
 
 def _ones() -> tuple[float, ...]:
