@@ -16,8 +16,15 @@ period of the sim), limited to ``speed * dt`` per tick, until the arm settles or
 pass; ``ticks`` runs exactly that many control periods (the sim env's timing, one per step).
 Move ids are de-duplicated (the last 256 are remembered); a duplicate is acknowledged, not run.
 
-The server counts, independently of any client, every commanded target outside its own joint
-limits (``violations``; such moves are refused with 422). Faults (``/admin/faults`` or the CLI):
+Every request is validated before it takes effect (strict pydantic models of
+:mod:`~teachbot.robots.arm.server_models`: finite, signed, ranged fields, bounded ids and bodies);
+a refused request changes nothing and its move id is not recorded. ``speed`` must be in
+(0, ``max_speed``]; the server checks the commanded *path* (every waypoint of the interpolated
+motion), not only the target, and counts, independently of any client, every target or path
+outside its joint limits (``violations``; such moves are refused with 422). Every waypoint the
+motion thread sends is checked once more (``tick_violations``, clamped; 0 unless a bug lets one
+through). The motion thread survives any exception (error latched, safe stop) and ``/stop`` takes
+no input, so it always answers. Faults (``/admin/faults`` or the CLI):
 ``latency_s`` (added to every call), ``drop_rate`` (connection dropped mid-reply, *after* the
 request took effect), ``lose_rate`` (dropped *before* it took effect), ``error_rate`` (HTTP 500 after the request took effect), ``malformed_rate``
 (truncated JSON), ``stuck`` (motions never finish), ``overcurrent`` (amps added to the currents;
@@ -25,24 +32,27 @@ above ``trip_current`` the arm latches an "overload" error until /recover), ``pa
 calls the rate faults hit; default all but admin). Rates use a seeded generator.
 """
 
-# No `from __future__ import annotations`: FastAPI must see the real Request class in the
-# handlers defined inside create_app (fastapi is imported lazily there, so string annotations
-# could not be resolved).
-
-import asyncio
 import collections
-import hmac
 import logging
 import threading
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
+from teachbot.robots.arm.server_http import (  # noqa: F401 - re-exported: the API callers know
+    LOOPBACK,
+    ServerThread,
+    bind_socket,
+    check_bind,
+    create_app,
+)
+from teachbot.robots.arm.server_models import Limits, request_models, short_errors
 from teachbot.robots.base import RobotDriver
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -58,8 +68,14 @@ class Faults:
     seed: int = 0
 
 
-class FakeArm:
-    """The arm state machine behind the HTTP API (thread-safe; usable without HTTP in tests)."""
+class ArmServer:
+    """The arm state machine behind the HTTP API (thread-safe; usable without HTTP in tests).
+
+    ``backend`` is any :class:`RobotDriver` (the MuJoCo sim, the sim point, a real servo bus).
+    Every waypoint the motion planner produces is checked against ``[low, high]`` before it is
+    sent (``tick_violations`` counts the ones that were not, and they are clamped); measured
+    positions beyond ``state_tol`` outside the limits are counted in ``state_excursions``.
+    """
 
     def __init__(
         self,
@@ -72,41 +88,50 @@ class FakeArm:
         realtime: bool = False,
         trip_current: float = 8.0,
         home: np.ndarray | None = None,
+        limits: Limits | None = None,
+        state_tol: float = 0.06,
     ):
-        self.backend, self.low, self.high, self.dt = (
-            backend,
-            np.asarray(low, float),
-            np.asarray(high, float),
-            dt,
-        )
+        self.backend, self.dt = backend, float(dt)
+        self.low, self.high = np.asarray(low, float), np.asarray(high, float)
         self.n = len(self.low)
-        self.max_ticks, self.settle_tol, self.realtime, self.trip_current = (
-            max_ticks,
-            settle_tol,
-            realtime,
-            trip_current,
-        )
+        if self.low.shape != self.high.shape or not np.all(self.low <= self.high):
+            raise ValueError(f"joint limits low {self.low} / high {self.high} do not form a box")
+        self.max_ticks, self.settle_tol, self.realtime = max_ticks, settle_tol, realtime
+        self.trip_current, self.state_tol = trip_current, state_tol
+        self.limits = limits or Limits(n=self.n)
+        if self.limits.n != self.n:
+            raise ValueError(f"limits.n={self.limits.n} but the arm has {self.n} joints")
+        self.models = request_models(self.limits)
         self.lock = threading.RLock()
         self.wake = threading.Condition(self.lock)
         self.faults = Faults()
         self.rng = np.random.default_rng(0)
         self.recent: collections.OrderedDict[str, None] = collections.OrderedDict()
-        self.stats = {"moves": 0, "duplicates": 0, "violations": 0, "ticks": 0, "stops": 0, "requests": 0}
+        self.stats = dict.fromkeys(
+            ("moves", "duplicates", "violations", "refused", "ticks", "tick_violations", "state_excursions")
+            + ("stops", "requests", "motion_faults"),
+            0,
+        )
         self.moving = False
         self.error: str | None = None
         self.gripper = 1.0
         self.last_id = ""
-        self._target = np.zeros(self.n)
-        self._cmd = np.zeros(self.n)
         self._speed: float | None = None
         self._ticks_left: int | None = None
         self._ticks_done = 0
         self._alive = True
         self.backend.connect()
-        self.state = self.backend.reset(np.zeros(self.n) if home is None else home)
-        self._cmd = self.state.positions.copy()
+        start = np.zeros(self.n) if home is None else np.asarray(home, float)
+        self.state = self.backend.reset(start)
+        self._target = self._cmd = self._clip(self.state.positions)
         self.worker = threading.Thread(target=self._run, name="fake-arm-motion", daemon=True)
         self.worker.start()
+
+    def _clip(self, q: np.ndarray) -> np.ndarray:
+        return np.minimum(np.maximum(np.asarray(q, float), self.low), self.high)
+
+    def _outside(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        return bool(np.any(q < self.low - tol) or np.any(q > self.high + tol))
 
     # -- motion worker -----------------------------------------------------------------------
     def _run(self) -> None:
@@ -116,51 +141,73 @@ class FakeArm:
                     self.wake.wait()
                 if not self._alive:
                     return
-                self._tick()
+                try:
+                    self._tick()
+                except Exception as e:  # noqa: BLE001 - the motion thread must survive anything
+                    self._motion_fault(e)
                 stuck = self.faults.stuck
             if self.realtime or stuck:  # a stuck motion must not spin a core while it "moves"
                 time.sleep(self.dt)
 
+    def _motion_fault(self, e: BaseException) -> None:
+        """A tick raised: log it, latch an error (moves refused until /recover) and stop safely."""
+        log.exception("fake arm: motion tick failed; stopping")
+        self.stats["motion_faults"] += 1
+        self.error = f"motion fault: {type(e).__name__}: {str(e)[:120]}"
+        self._halt()
+
+    def _next_waypoint(self, cmd: np.ndarray, target: np.ndarray, speed: float | None) -> np.ndarray:
+        step = target - cmd
+        if speed is not None:
+            lim = speed * self.dt  # speed > 0 is guaranteed by the request model
+            step = np.minimum(np.maximum(step, -lim), lim)
+        return cmd + step
+
     def _tick(self) -> None:
-        step = self._target - self._cmd
-        if self._speed is not None:
-            step = np.clip(step, -self._speed * self.dt, self._speed * self.dt)
-        self._cmd = self._cmd + step
+        wp = self._next_waypoint(self._cmd, self._target, self._speed)
+        if not np.isfinite(wp).all() or self._outside(wp):
+            self.stats["tick_violations"] += 1  # the planner would have left the limits: clamp
+            wp = self._clip(np.nan_to_num(wp, nan=0.0))
+        self._cmd = wp
         self.backend.command(self._cmd)
         self.state = self.backend.read()
         self.stats["ticks"] += 1
         self._ticks_done += 1
+        if self._outside(self.state.positions, self.state_tol):
+            self.stats["state_excursions"] += 1
         self._check_current()
-        if self.faults.stuck:
-            return  # "motion that never finishes": keeps reporting moving
+        if self.faults.stuck or not self.moving:
+            return  # "motion that never finishes" keeps reporting moving; an overload halted it
         if self._ticks_left is not None:
             self._ticks_left -= 1
             done = self._ticks_left <= 0
         else:
-            reached = (
-                np.allclose(self._cmd, self._target)
-                and np.max(np.abs(self.state.positions - self._target)) < self.settle_tol
-            )
-            still = (
-                np.allclose(self._cmd, self._target)
-                and np.max(np.abs(self.state.velocities)) < self.settle_tol
-            )
+            at = np.allclose(self._cmd, self._target)
+            reached = at and np.max(np.abs(self.state.positions - self._target)) < self.settle_tol
+            still = at and np.max(np.abs(self.state.velocities)) < self.settle_tol
             done = reached or (still and self._ticks_done > 2) or self._ticks_done >= self.max_ticks
         if done:
             self.moving = False
 
     def _check_current(self) -> None:
         cur = self.currents()
-        if np.max(np.abs(cur)) > self.trip_current and self.error is None:
+        if self.error is None and (not np.isfinite(cur).all() or np.max(np.abs(cur)) > self.trip_current):
             self.error = f"overload: |current| {np.max(np.abs(cur)):.2f} A > {self.trip_current} A"
             self._halt()
 
-    def _halt(self) -> None:
+    def _halt(self) -> bool:
+        """Stop now; True if the backend acknowledged. Never raises (an e-stop must always answer)."""
         self.moving = False
         self._ticks_left = None
-        self.backend.stop()
-        self.state = self.backend.read()
-        self._target = self._cmd = self.state.positions.copy()
+        ok = True
+        try:
+            self.backend.stop()
+            self.state = self.backend.read()
+        except Exception:  # noqa: BLE001
+            log.exception("fake arm: backend stop/read failed")
+            ok = False
+        self._target = self._cmd = self._clip(self.state.positions)
+        return ok
 
     # -- API -------------------------------------------------------------------------------
     def currents(self) -> np.ndarray:
@@ -189,16 +236,21 @@ class FakeArm:
             st.update(last_id=self.last_id, recent_ids=list(self.recent)[-16:])
             return st
 
-    def _remember(self, cid: str) -> bool:
-        """True if ``cid`` is new (and remember it)."""
-        if cid in self.recent:
-            self.stats["duplicates"] += 1
-            return False
+    def _remember(self, cid: str) -> None:
         self.recent[cid] = None
         while len(self.recent) > 256:
             self.recent.popitem(last=False)
         self.last_id = cid
-        return True
+
+    def planned_path(self, target: np.ndarray, speed: float | None, ticks: int | None) -> np.ndarray:
+        """The waypoints the motion would command (one per tick, at most ``max_ticks`` / ``ticks``)."""
+        n_ticks = ticks if ticks is not None else self.max_ticks
+        if speed is None:
+            return target[None, :]  # one jump; the servo's own controller does the rest
+        dist = float(np.max(np.abs(target - self._cmd)))
+        k = min(n_ticks, int(np.ceil(dist / (speed * self.dt))) + 1)
+        steps = np.arange(1, k + 1)[:, None] * speed * self.dt
+        return self._cmd + np.clip(target - self._cmd, -steps, steps)
 
     def move(
         self,
@@ -208,57 +260,79 @@ class FakeArm:
         speed: float | None = None,
         ticks: int | None = None,
     ) -> tuple[int, dict[str, Any]]:
+        """Validate, then start a motion. A refused move changes nothing (its id is not recorded)."""
+        try:
+            m = self.models["move"].model_validate(
+                {"id": cid, "joints": joints, "mode": mode, "speed": speed, "ticks": ticks}
+            )
+        except ValidationError as e:
+            self.stats["refused"] += 1
+            return 422, {"detail": f"bad move: {short_errors(e)}"}
         with self.wake:
-            if cid in self.recent:
+            if m.id in self.recent:
                 self.stats["duplicates"] += 1
-                return 200, {"id": cid, "duplicate": True}
-            j = np.asarray(joints, float)
-            if j.shape != (self.n,) or not np.isfinite(j).all() or mode not in ("absolute", "relative"):
-                return 422, {"detail": f"bad move: joints {j.shape} (need {self.n} finite), mode {mode!r}"}
+                return 200, {"id": m.id, "duplicate": True}
             if self.error is not None:
+                self.stats["refused"] += 1
                 return 409, {"detail": f"arm in error state: {self.error}; POST /recover"}
-            target = j + (self.state.positions if mode == "relative" else 0.0)
-            if np.any(target < self.low - 1e-9) or np.any(target > self.high + 1e-9):
+            j = np.asarray(m.joints, float)
+            target = j + (self.state.positions if m.mode == "relative" else 0.0)
+            path = self.planned_path(target, m.speed, m.ticks)
+            bad = [i for i, w in enumerate(path) if not np.isfinite(w).all() or self._outside(w)]
+            if self._outside(target) or bad:
                 self.stats["violations"] += 1  # counted by the server, whatever the client believes
-                return 422, {"detail": f"target {np.round(target, 4).tolist()} outside joint limits"}
-            self._remember(cid)
+                self.stats["refused"] += 1
+                where = "target" if self._outside(target) else f"path waypoint {bad[0]}"
+                return 422, {"detail": f"{where} {np.round(target, 4).tolist()} outside joint limits"}
+            self._remember(m.id)
             self.stats["moves"] += 1
-            self._target, self._speed = target, (float(speed) if speed else None)
-            self._ticks_left = int(ticks) if ticks else None
+            self._target, self._speed, self._ticks_left = target, m.speed, m.ticks
             self._ticks_done = 0
             self.moving = True
             self.wake.notify_all()
-            return 200, {"id": cid, "duplicate": False}
+            return 200, {"id": m.id, "duplicate": False}
 
-    def stop(self) -> dict[str, Any]:
+    def stop(self) -> tuple[int, dict[str, Any]]:
         with self.lock:
             self.stats["stops"] += 1
-            self._halt()
-            return {"stopped": True}
+            if self._halt():
+                return 200, {"stopped": True}
+            return 503, {"stopped": False, "detail": "backend did not acknowledge the stop"}
 
     def recover(self) -> tuple[int, dict[str, Any]]:
         with self.lock:
-            if np.max(self.currents()) > self.trip_current:
+            cur = self.currents()
+            if not np.isfinite(cur).all() or np.max(cur) > self.trip_current:
                 return 409, {"detail": "cannot recover: over-current persists"}
             self.error = None
             return 200, {"error": None}
 
     def reset(self, positions: list[float] | None = None, seed: int | None = None) -> dict[str, Any]:
-        """Admin: jump the simulated arm to ``positions`` (default zeros), clear error and motion;
-        ``seed`` re-seeds the sim's observation noise (a seeded, reproducible episode)."""
+        """Admin: jump the simulated arm to ``positions`` (default zeros, inside the joint limits),
+        clear error and motion; ``seed`` re-seeds the sim's observation noise. Bad input: ValueError."""
+        try:
+            m = self.models["reset"].model_validate({"positions": positions, "seed": seed})
+        except ValidationError as e:
+            raise ValueError(f"bad reset: {short_errors(e)}") from None
+        p = np.zeros(self.n) if m.positions is None else np.asarray(m.positions, float)
+        if self._outside(p):
+            raise ValueError(f"bad reset: positions {np.round(p, 4).tolist()} outside joint limits")
         with self.lock:
-            p = np.zeros(self.n) if positions is None else np.asarray(positions, float)
+            rng = None if m.seed is None else np.random.default_rng(m.seed)
+            state = self.backend.reset(p, rng=rng) if rng is not None else self.backend.reset(p)
             self.moving, self.error, self._ticks_left = False, None, None
-            rng = None if seed is None else np.random.default_rng(int(seed))
-            self.state = self.backend.reset(p, rng=rng) if rng is not None else self.backend.reset(p)
-            self._target = self._cmd = self.state.positions.copy()
+            self.state = state
+            self._target = self._cmd = self._clip(self.state.positions)
             return self.read()
 
     def set_faults(self, **kw: Any) -> Faults:
+        """Validate and set the injected faults (ValueError naming the field; nothing changes then)."""
+        try:
+            m = self.models["faults"].model_validate(kw)
+        except ValidationError as e:
+            raise ValueError(f"bad faults: {short_errors(e)}") from None
         with self.lock:
-            if "paths" in kw:
-                kw["paths"] = tuple(kw["paths"] or ())
-            self.faults = replace(Faults(), **kw)
+            self.faults = Faults(**{**m.model_dump(), "paths": tuple(m.paths)})
             self.rng = np.random.default_rng(self.faults.seed)
             return self.faults
 
@@ -285,148 +359,7 @@ class FakeArm:
             self.wake.notify_all()
 
 
-def create_app(arm: FakeArm, token: str | None = None) -> Any:
-    """The FastAPI app over ``arm``; every call needs ``Authorization: Bearer <token>`` if a token is set."""
-    from fastapi import FastAPI, Request
-    from fastapi.responses import JSONResponse, Response
-
-    app = FastAPI(title="teachbot fake arm", version="1")
-
-    @app.middleware("http")
-    async def faults(request: Request, call_next: Any) -> Any:
-        path = request.url.path
-        if token is not None and path != "/health":
-            got = request.headers.get("authorization", "")
-            if not hmac.compare_digest(got.encode(), f"Bearer {token}".encode()):
-                return JSONResponse({"detail": "missing or wrong token"}, status_code=401)
-        f = arm.faults
-        if f.latency_s > 0 and not path.startswith("/admin"):
-            await asyncio.sleep(f.latency_s)
-        arm.stats["requests"] += 1
-        if arm.roll(f.lose_rate, path):
-            return _DroppedResponse()  # dropped before it reached the arm: nothing happened
-        resp = await call_next(request)  # the request takes effect before any injected fault below
-        if arm.roll(f.drop_rate, path):
-            return _DroppedResponse()
-        if arm.roll(f.error_rate, path):
-            return JSONResponse({"detail": "injected HTTP 500"}, status_code=500)
-        if arm.roll(f.malformed_rate, path):
-            return Response(b'{"positions": [0.1, 0.2,', media_type="application/json")
-        return resp
-
-    def reply(code_body: tuple[int, dict[str, Any]]) -> Any:
-        code, body = code_body
-        return JSONResponse(body, status_code=code)
-
-    @app.get("/health")
-    def health() -> dict[str, Any]:
-        return {"ok": True, "n_joints": arm.n}
-
-    @app.get("/camera.jpg")
-    def camera_jpg(w: int = 160, h: int = 120) -> Any:
-        return Response(arm.jpeg(w, h), media_type="image/jpeg")
-
-    @app.get("/camera.mjpg")
-    async def camera_mjpg(fps: float = 5.0, w: int = 160, h: int = 120) -> Any:
-        """An MJPEG stream of the sim arm (what an IP camera serves): a stream URL for OpenCV."""
-        from starlette.concurrency import run_in_threadpool
-        from starlette.responses import StreamingResponse
-
-        async def frames() -> Any:
-            while True:
-                t = time.monotonic()
-                jpg = await run_in_threadpool(arm.jpeg, w, h)
-                yield (
-                    b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpg)
-                    + jpg
-                    + b"\r\n"
-                )
-                await asyncio.sleep(max(0.0, 1.0 / max(fps, 0.1) - (time.monotonic() - t)))
-
-        return StreamingResponse(frames(), media_type="multipart/x-mixed-replace; boundary=frame")
-
-    @app.get("/state")
-    def state() -> dict[str, Any]:
-        return arm.read()
-
-    @app.get("/status")
-    def status() -> dict[str, Any]:
-        return arm.status()
-
-    @app.post("/move")
-    async def move(request: Request) -> Any:
-        try:
-            b = await request.json()
-            args = (str(b["id"]), b["joints"], str(b.get("mode", "absolute")), b.get("speed"), b.get("ticks"))
-        except Exception as e:  # noqa: BLE001 - any bad body is the client's error
-            return JSONResponse({"detail": f"bad move body: {e}"}, status_code=422)
-        return reply(arm.move(*args))
-
-    @app.post("/gripper")
-    async def gripper(request: Request) -> Any:
-        b = await request.json()
-        if b.get("action") not in ("open", "close"):
-            return JSONResponse({"detail": "action must be 'open' or 'close'"}, status_code=422)
-        arm.gripper = 0.0 if b["action"] == "close" else 1.0
-        return {"gripper": arm.gripper}
-
-    @app.post("/stop")
-    def stop() -> dict[str, Any]:
-        return arm.stop()
-
-    @app.post("/recover")
-    def recover() -> Any:
-        return reply(arm.recover())
-
-    @app.post("/admin/faults")
-    async def set_faults(request: Request) -> Any:
-        try:
-            return asdict(arm.set_faults(**(await request.json())))
-        except (TypeError, ValueError) as e:
-            return JSONResponse({"detail": f"bad faults: {e}"}, status_code=422)
-
-    @app.get("/admin/stats")
-    def stats() -> dict[str, Any]:
-        return dict(arm.stats, faults=asdict(arm.faults))
-
-    @app.post("/admin/reset")
-    async def reset(request: Request) -> Any:
-        body = (await request.json()) if await request.body() else {}
-        return arm.reset(body.get("positions"), body.get("seed"))
-
-    return app
-
-
-class _QuietInjectedDrops(logging.Filter):
-    """uvicorn logs every aborted reply with a traceback; the injected ones are expected."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        exc = record.exc_info[1] if record.exc_info else None
-        return not (isinstance(exc, ConnectionAbortedError) and "injected" in str(exc))
-
-
-logging.getLogger("uvicorn.error").addFilter(_QuietInjectedDrops())
-
-
-class _DroppedResponse:
-    """An ASGI response that starts a reply and then aborts it: the client sees a dropped connection."""
-
-    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 200,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", b"400")],
-            }
-        )
-        await send({"type": "http.response.body", "body": b'{"pos', "more_body": True})
-        raise ConnectionAbortedError("injected dropped connection")
-
-
-def check_bind(host: str, token: str | None) -> None:
-    """Refuse to listen beyond loopback without a token (anyone on the network could move the arm)."""
-    if host not in LOOPBACK and not token:
-        raise ValueError(f"refusing to bind {host!r} without --token: only 127.0.0.1 may be unauthenticated")
+FakeArm = ArmServer  # the name every caller knows
 
 
 def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> FakeArm:
@@ -437,49 +370,3 @@ def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> Fake
     backend, low, high, dt = sim_arm_backend(real)
     kw.setdefault("home", HOME)
     return FakeArm(backend, low, high, dt=dt, realtime=realtime, **kw)
-
-
-def bind_socket(host: str = "127.0.0.1", port: int = 0) -> Any:
-    """A listening-ready TCP socket on (host, port); ``port=0`` picks a free port."""
-    import socket
-
-    fam = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(fam, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    # Accepted sockets inherit this; without it Nagle + delayed ACK add ~40 ms to every
-    # keep-alive reply (uvicorn writes headers and body separately).
-    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    sock.bind((host, port))
-    sock.listen(128)  # connections queue from now on, even before uvicorn serves them
-    return sock
-
-
-class ServerThread:
-    """uvicorn serving ``app`` on a thread (tests, notebooks); ``port=0`` picks a free port."""
-
-    def __init__(self, app: Any, host: str = "127.0.0.1", port: int = 0):
-        import uvicorn
-
-        self.sock = bind_socket(host, port)
-        self.host, self.port = host, self.sock.getsockname()[1]
-        cfg = uvicorn.Config(app, log_level="warning", lifespan="off", timeout_graceful_shutdown=1)
-        self.server = uvicorn.Server(cfg)
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
-
-    @property
-    def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
-
-    def __enter__(self) -> "ServerThread":
-        self.thread.start()
-        t_end = time.monotonic() + 10.0
-        while not self.server.started:
-            if time.monotonic() > t_end or not self.thread.is_alive():
-                raise RuntimeError("fake arm server did not start")
-            time.sleep(0.01)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.server.should_exit = True
-        self.thread.join(5.0)
-        self.sock.close()
