@@ -126,3 +126,6 @@ def add_parser(sub: Any) -> None:
     s.add_argument("url")
     s.add_argument("--token")
     s.set_defaults(func=cmd_state)
+    from teachbot.commands.dynamixel import add_serve_parser  # the real arm (issue 19)
+
+    add_serve_parser(rs)

@@ -1,0 +1,267 @@
+"""The real arm behind the fake server's REST API: ``teachbot robot serve-dynamixel``.
+
+The HTTP side, move validation, joint limits (target and path), move-id de-duplication, current
+lockdown, e-stop and token are the fake server's own (:class:`~teachbot.robots.arm.fake_server.FakeArm`
++ ``create_app``): only the backend differs. This module adds what a real bus needs:
+
+* :class:`GuardedArm` wraps the :class:`~teachbot.robots.arm.dynamixel.driver.DynamixelArm`: a fault
+  (a servo that stops answering, a corrupt packet that a retry does not cure, a hardware error such
+  as an overload) never escapes into the motion thread; it is latched with its message, the arm is
+  stopped safely at once (``on_fault="hold"``: goals = present positions; ``"torque-off"``: limp)
+  and every later command is ignored until ``recover``;
+* :class:`DynamixelServerArm` shows a latched fault as the arm's ``error`` (``/state``, ``/status``;
+  moves are refused with 409) and makes ``/recover`` reboot the faulted servo first; it starts by
+  holding the arm where it is (never a jump to a home pose) after checking that pose is inside the
+  calibrated limits;
+* :class:`ClientWatchdog`: when no authorised request arrived for ``timeout_s`` while the arm had
+  been commanded, it stops the arm (``hold``) or switches torque off (``torque-off``), once per silence;
+* :func:`real_arm_app` refuses ``/admin/faults`` (fault injection is for the fake) and feeds the watchdog.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from teachbot.robots.arm.dynamixel.calibration import Calibration
+from teachbot.robots.arm.dynamixel.driver import DynamixelArm
+from teachbot.robots.arm.fake_server import FakeArm
+from teachbot.robots.base import RobotDriver, RobotError, RobotState
+
+log = logging.getLogger(__name__)
+ON_FAULT = ("hold", "torque-off")
+
+
+class GuardedArm(RobotDriver):
+    """A DynamixelArm whose faults are latched (``fault``) and end in a safe stop, never an exception."""
+
+    def __init__(self, arm: DynamixelArm, on_fault: str = "hold"):
+        if on_fault not in ON_FAULT:
+            raise ValueError(f"on_fault={on_fault!r}: one of {ON_FAULT}")
+        self.arm, self.on_fault, self.n_joints = arm, on_fault, arm.n_joints
+        self.fault: str | None = None
+        self.faults_seen = 0
+        self._last: RobotState | None = None
+
+    def _latch(self, e: RobotError) -> None:
+        if self.fault is None:
+            self.fault = str(e)
+            self.faults_seen += 1
+            log.error("%s -> safe stop (%s)", e, self.on_fault)
+        self.safe_stop()
+
+    def safe_stop(self) -> None:
+        """Hold (or torque off); best effort on a bus that may be dead. Never raises."""
+        try:
+            if self.on_fault == "torque-off":
+                self.arm.torque(False)
+            else:
+                self.arm.stop()
+        except Exception as e:  # noqa: BLE001
+            log.warning("dynamixel: safe stop not confirmed: %s", e)
+
+    def connect(self) -> None:
+        self.arm.connect()
+
+    def read(self) -> RobotState:
+        if self.fault is None:
+            try:
+                self._last = self.arm.read()
+            except RobotError as e:
+                self._latch(e)
+        if self._last is None:
+            raise RobotError(self.fault or "dynamixel: no reading yet")
+        return self._last
+
+    def command(self, target: np.ndarray, **kwargs: Any) -> None:
+        if self.fault is not None:
+            return  # latched: nothing moves until recover()
+        try:
+            self.arm.command(target, **kwargs)
+        except RobotError as e:
+            self._latch(e)
+
+    def stop(self) -> None:
+        self.arm.stop()
+
+    def close(self) -> None:
+        self.arm.close()
+
+    def reset(
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
+    ) -> RobotState:
+        if self.fault is not None:
+            raise RobotError(f"cannot reset: {self.fault}; POST /recover first")
+        try:
+            self._last = self.arm.reset(positions)
+        except RobotError as e:
+            self._latch(e)
+            raise
+        return self._last
+
+    def recover(self) -> None:
+        """Reboot servos with hardware errors, configure again, clear the latch (RobotError if not)."""
+        self._last = self.arm.recover()
+        self.fault = None
+
+
+class DynamixelServerArm(FakeArm):
+    """The fake server's state machine over a :class:`GuardedArm` (see the module docstring)."""
+
+    backend: GuardedArm
+
+    def __init__(
+        self, guarded: GuardedArm, cal: Calibration, dt: float = 0.05, realtime: bool = True, **kw: Any
+    ):
+        guarded.connect()
+        q = guarded.arm.read().positions
+        low, high = cal.low_array, cal.high_array
+        out = [k for k in range(len(q)) if not low[k] - 1e-3 <= q[k] <= high[k] + 1e-3]
+        if out:
+            k = out[0]
+            raise RobotError(
+                f"dynamixel-arm: joint {k + 1} is at {q[k]:.3f} rad, outside the calibrated limits "
+                f"[{low[k]:.3f}, {high[k]:.3f}] ({cal.source}); move it inside by hand (torque off) or fix "
+                "the calibration's zero_ticks/direction"
+            )
+        kw.setdefault("trip_current", cal.trip_current_a)
+        super().__init__(guarded, low, high, dt=dt, realtime=realtime, home=np.clip(q, low, high), **kw)
+
+    def _surface_fault(self) -> None:
+        f = self.backend.fault
+        if f is not None and self.error is None:
+            with self.lock:
+                self.error = f
+                self.moving = False
+
+    def read(self) -> dict[str, Any]:
+        self._surface_fault()
+        return super().read()
+
+    def move(self, *args: Any, **kw: Any) -> tuple[int, dict[str, Any]]:
+        self._surface_fault()
+        return super().move(*args, **kw)
+
+    def recover(self) -> tuple[int, dict[str, Any]]:
+        with self.lock:
+            if self.backend.fault is not None or self.error is not None:
+                try:
+                    self.backend.recover()
+                except RobotError as e:
+                    return 409, {"detail": f"cannot recover: {e}"}
+                self.state = self.backend.read()
+            return super().recover()
+
+
+class ClientWatchdog:
+    """Stops the arm once when no authorised request came for ``timeout_s`` (see the module docstring)."""
+
+    def __init__(self, arm: DynamixelServerArm, timeout_s: float = 1.0, action: str = "hold"):
+        if action not in ON_FAULT:
+            raise ValueError(f"watchdog action {action!r}: one of {ON_FAULT}")
+        if not timeout_s > 0:
+            raise ValueError(f"watchdog timeout {timeout_s}: must be > 0")
+        self.arm, self.timeout_s, self.action = arm, float(timeout_s), action
+        self.last_request = time.monotonic()
+        self.in_flight = 0  # a request being served (e.g. a slow /recover) is not silence
+        self.trips = 0
+        self._armed = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="dxl-client-watchdog", daemon=True)
+        self._thread.start()
+
+    def seen(self, path: str) -> None:
+        self.last_request = time.monotonic()
+        if path in ("/move", "/admin/reset"):
+            self._armed = True  # a client is driving the arm: its silence now matters
+
+    def _run(self) -> None:
+        period = min(0.05, self.timeout_s / 4)
+        while not self._stop.wait(period):
+            silent = self.in_flight == 0 and time.monotonic() - self.last_request > self.timeout_s
+            if self._armed and silent:
+                self._armed = False  # once per silence: re-armed by the next move
+                self.trips += 1
+                log.warning("dynamixel: no request for %.2f s: %s", self.timeout_s, self.action)
+                self.arm.stop()
+                if self.action == "torque-off":
+                    try:
+                        self.arm.backend.arm.torque(False)
+                    except Exception as e:  # noqa: BLE001
+                        log.warning("dynamixel: watchdog torque-off not confirmed: %s", e)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+
+
+class RealArmGuard:
+    """ASGI wrapper: refuses fault injection, tells the watchdog about every authorised request."""
+
+    REFUSED = ("/admin/faults",)
+
+    def __init__(self, app: Any, watchdog: ClientWatchdog | None):
+        self.app, self.watchdog = app, watchdog
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope.get("type") != "http":
+            return await self.app(scope, receive, send)
+        path = scope.get("path", "")
+        if path in self.REFUSED:
+            body = json.dumps({"detail": f"{path} is not available on a real arm"}).encode()
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 403,
+                    "headers": [
+                        (b"content-type", b"application/json"),
+                        (b"content-length", b"%d" % len(body)),
+                    ],
+                }
+            )
+            await send({"type": "http.response.body", "body": body})
+            return None
+
+        wd = self.watchdog
+
+        async def noting(msg: Any) -> None:
+            if wd is not None and msg.get("type") == "http.response.start" and msg.get("status") != 401:
+                wd.seen(path)
+            await send(msg)
+
+        if wd is not None:
+            wd.in_flight += 1
+        try:
+            return await self.app(scope, receive, noting)
+        finally:
+            if wd is not None:
+                wd.in_flight -= 1
+
+
+def real_arm_app(arm: DynamixelServerArm, token: str | None, watchdog: ClientWatchdog | None) -> Any:
+    from teachbot.robots.arm.fake_server import create_app
+
+    return RealArmGuard(create_app(arm, token), watchdog)
+
+
+def build(
+    port: str,
+    baud: int,
+    cal: Calibration,
+    on_fault: str = "hold",
+    realtime: bool = True,
+    retries: int = 1,
+    **kw: Any,
+) -> DynamixelServerArm:
+    """Open the bus, configure the servos and wrap them in the server's state machine."""
+    dxl = DynamixelArm(port, baud, cal, retries=retries, pace=realtime)
+    try:
+        return DynamixelServerArm(GuardedArm(dxl, on_fault), cal, dt=dxl.control_dt, realtime=realtime, **kw)
+    except BaseException:
+        dxl.close()
+        raise
