@@ -51,10 +51,19 @@ def cmd_serve_dynamixel(args: argparse.Namespace) -> int:
         bus = FakeDynamixelBus(cal.ids, mounting=cal, sim=SimArm())
         port = bus.start()
         print(f"fake dynamixel bus on {port}", flush=True)
+        args.latency_timer = max(args.latency_timer, 50.0)  # a Python thread answers, not a servo
     elif not port:
         raise UsageError("serve-dynamixel needs --port DEVICE (e.g. /dev/ttyUSB0) or --fake-bus")
     try:
-        arm = build(port, args.baud, cal, on_fault=args.on_fault, realtime=True, retries=args.retries)
+        arm = build(
+            port,
+            args.baud,
+            cal,
+            on_fault=args.on_fault,
+            realtime=True,
+            retries=args.retries,
+            latency_timer_ms=args.latency_timer,
+        )
     except (RobotError, ValueError) as e:
         if bus is not None:
             bus.close()
@@ -121,6 +130,9 @@ def add_serve_parser(rs: Any) -> None:
     s.add_argument("--retries", type=int, default=1, help="re-reads of a packet lost or corrupt, then fault")
     s.add_argument(
         "--fake-bus", action="store_true", help="no hardware: fake XM430 bus on a pty (MuJoCo arm)"
+    )
+    s.add_argument(
+        "--latency-timer", type=float, default=16.0, help="ms; the SDK waits 2x this + 2 ms for a reply"
     )
     s.add_argument("--log-level", default="warning")
     s.set_defaults(func=cmd_serve_dynamixel)

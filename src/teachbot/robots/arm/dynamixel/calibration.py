@@ -3,7 +3,7 @@
 The one place where joint angles (radians, :mod:`teachbot.robots.arm.model`'s convention) become
 servo units and back::
 
-    ticks = zero_ticks + direction * q * 4096 / (2 pi)          (position, 0..4095 in position mode)
+    ticks = zero_ticks + direction * q * 4096 / (2 pi)          (position)
     q     = direction * (ticks - zero_ticks) * 2 pi / 4096
     qdot  = direction * units * 0.229 rpm * 2 pi / 60            (velocity)
     amps  = |units| * 2.69 mA                                    (current, sign dropped)
@@ -16,8 +16,9 @@ File (``openmanipulator_x.json`` next to this module is the default)::
 
 :func:`load_calibration` checks it at start-up: IDs distinct in 0..252, directions +-1, the limits
 inside the model's :data:`~teachbot.robots.arm.model.JOINT_LOW` / ``JOINT_HIGH`` and their tick images
-inside the servo's 0..4095 position range (otherwise the servo could not reach, or would wrap at,
-a commanded angle); any failure is one :class:`CalibrationError` naming the file, field and value.
+inside the goal range of the servos' operating mode (current-based position, mode 5: +-1,048,575;
+joint 1's +-pi is ticks 0..4096 with the default zero, which single-turn mode 3's 0..4095 could not
+hold); any failure is one :class:`CalibrationError` naming the file, field and value.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from teachbot.robots.arm.dynamixel.protocol import AMP_PER_UNIT, POSITION_MAX, RPM_PER_UNIT, TICKS_PER_REV
+from teachbot.robots.arm.dynamixel.protocol import AMP_PER_UNIT, MULTI_TURN_MAX, RPM_PER_UNIT, TICKS_PER_REV
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 
 DEFAULT_FILE = Path(__file__).with_name("openmanipulator_x.json")
@@ -48,9 +49,8 @@ class Calibration:
     ids: tuple[int, ...] = (11, 12, 13, 14)
     zero_ticks: tuple[float, ...] = (2048.0, 2048.0, 2048.0, 2048.0)
     direction: tuple[int, ...] = (1, 1, 1, 1)
-    # joint 1's +-pi would be ticks 0 and 4096 (outside 0..4095): +-3.1 rad, as the packaged file
-    low: tuple[float, ...] = field(default_factory=lambda: (-3.1, *JOINT_LOW[1:].tolist()))
-    high: tuple[float, ...] = field(default_factory=lambda: (3.1, *JOINT_HIGH[1:].tolist()))
+    low: tuple[float, ...] = field(default_factory=lambda: tuple(JOINT_LOW.tolist()))
+    high: tuple[float, ...] = field(default_factory=lambda: tuple(JOINT_HIGH.tolist()))
     current_limit_a: float = 1.5  # the servo's own current limit (current-based position mode)
     trip_current_a: float = 2.0  # the server's over-current lockdown
     velocity_limit_rad_s: float = 4.0
@@ -82,7 +82,7 @@ class Calibration:
         return int(round(amps / AMP_PER_UNIT))
 
     def tick_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """(min, max) position-limit ticks per servo (what the servo's own limit registers get)."""
+        """(min, max) goal ticks per servo: the driver refuses any goal outside them."""
         a, b = self.to_ticks(np.asarray(self.low)), self.to_ticks(np.asarray(self.high))
         return np.minimum(a, b), np.maximum(a, b)
 
@@ -119,10 +119,10 @@ class Calibration:
                 )
             for name, q in (("low", lo), ("high", hi)):
                 t = int(self.to_ticks(np.full(n, q))[k])
-                if not 0 <= t <= POSITION_MAX:
+                if not -MULTI_TURN_MAX <= t <= MULTI_TURN_MAX:
                     raise bad(
-                        f"joint {k + 1} {name} {q:.4f} rad is servo tick {t}, outside the position "
-                        f"range 0..{POSITION_MAX}: narrow '{name}' or change zero_ticks[{k}] "
+                        f"joint {k + 1} {name} {q:.4f} rad is servo tick {t}, outside the goal range "
+                        f"+-{MULTI_TURN_MAX} of current-based position mode: fix zero_ticks[{k}] "
                         f"({self.zero_ticks[k]})"
                     )
         for name in ("current_limit_a", "trip_current_a", "velocity_limit_rad_s"):

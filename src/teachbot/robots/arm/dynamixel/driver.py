@@ -7,8 +7,10 @@ serve-dynamixel`` puts this driver behind the same REST API as the fake server.
 checks the model, refuses a servo that reports a hardware error, then -- torque off -- writes the
 operating mode (5, current-based position: the servo itself caps its current at
 ``current_limit_a``), Current Limit, Velocity Limit and Profile Velocity, and the Min/Max Position
-Limit registers from the calibration (so the servo refuses a goal outside them on its own); sets
-Goal Position = Present Position and switches torque on (the arm holds where it is).
+Limit registers from the calibration (clipped to 0..4095; mode 5 ignores them -- they guard a servo
+switched back to mode 3 -- so the joint limits are enforced here: ``command`` refuses any goal
+outside the calibrated limits, and the server's path check before it); sets Goal Position =
+Present Position and switches torque on (the arm holds where it is).
 
 Each ``read()`` is one SYNC_READ of present current, velocity and position (10 contiguous bytes
 per servo); each ``command()`` one SYNC_WRITE of the goal positions. Every status packet's alert
@@ -64,6 +66,7 @@ class DynamixelArm(RobotDriver):
         reset_speed: float = 0.5,
         control_dt: float = 0.05,
         pace: bool = True,
+        latency_timer_ms: float = 16.0,
     ):
         if int(baudrate) not in P.BAUD_CODES:
             raise ValueError(f"baud rate {baudrate}: the XM430 supports {sorted(P.BAUD_CODES)}")
@@ -76,6 +79,8 @@ class DynamixelArm(RobotDriver):
             control_dt,
             pace,
         )
+        # The SDK waits 2 x LATENCY_TIMER + 2 ms for a reply (16 ms: the FTDI default of a U2D2).
+        self.latency_timer_ms = float(latency_timer_ms)
         self.tick_low, self.tick_high = cal.tick_limits()
         self.port: Any = None
         self.ph: Any = None
@@ -91,6 +96,9 @@ class DynamixelArm(RobotDriver):
         if self.port is not None:
             return
         sdk = _sdk()
+        import dynamixel_sdk.port_handler as sdk_port
+
+        sdk_port.LATENCY_TIMER = self.latency_timer_ms  # module-wide in the SDK (one bus per process)
         self.port, self.ph = sdk.PortHandler(self.port_name), sdk.PacketHandler(2.0)
         try:
             ok = self.port.openPort() and self.port.setBaudRate(self.baudrate)
@@ -184,7 +192,11 @@ class DynamixelArm(RobotDriver):
         """Ping, check models and errors, write modes and limits (torque off), hold, torque on."""
         sdk, cal = _sdk(), self.cal
         for i in self.ids:
-            model, res, err = self.ph.ping(self.port, i)
+            for attempt in range(self.retries + 1):
+                model, res, err = self.ph.ping(self.port, i)
+                if res == sdk.COMM_SUCCESS:
+                    break
+                self.stats["retries"] += attempt < self.retries
             if res != sdk.COMM_SUCCESS:
                 raise self._comm("a ping (is it powered, with this ID and baud rate?)", res, i)
             if model not in P.KNOWN_MODELS:
@@ -202,8 +214,8 @@ class DynamixelArm(RobotDriver):
                 (P.OPERATING_MODE, P.MODE_CURRENT_POSITION),
                 (P.CURRENT_LIMIT, cur),
                 (P.VELOCITY_LIMIT, vel),
-                (P.MAX_POSITION_LIMIT, int(self.tick_high[k])),
-                (P.MIN_POSITION_LIMIT, int(self.tick_low[k])),
+                (P.MAX_POSITION_LIMIT, int(np.clip(self.tick_high[k], 0, P.POSITION_MAX))),
+                (P.MIN_POSITION_LIMIT, int(np.clip(self.tick_low[k], 0, P.POSITION_MAX))),
             ):
                 if self._read(i, reg) != v:  # EEPROM: write only what differs (it wears)
                     self._write(i, reg, v)
@@ -234,6 +246,8 @@ class DynamixelArm(RobotDriver):
             res = self.ph.syncReadTx(self.port, addr, n, param, len(param), False)
             rows, bad = [], None
             if res == sdk.COMM_SUCCESS:
+                wait = max((11 + n) * len(param), 2 * self.latency_timer_ms + 2)
+                self.port.setPacketTimeoutMillis(wait)  # the SDK's own wait ignores the latency timer
                 for i in self.ids:
                     data, res, err = self.ph.readRx(self.port, i, n)
                     if res != sdk.COMM_SUCCESS:

@@ -7,9 +7,9 @@ Framing, byte stuffing and CRC are :mod:`~teachbot.robots.arm.dynamixel.protocol
 
 Instructions served: PING, READ, WRITE, SYNC_READ, SYNC_WRITE, REBOOT (others: "instruction error").
 Servo behaviour modelled from the XM430 e-manual: EEPROM (address < 64) writes refused with an
-access error while torque is on; read-only registers refused; a goal position outside the
-Min/Max Position Limit registers refused with a data-limit error (and ignored in a SYNC_WRITE, which
-has no reply); a hardware error (``overload()``) switches the servo's torque off and sets the alert
+access error while torque is on; read-only registers refused; a goal position outside the goal
+range refused with a data-limit error (and ignored in a SYNC_WRITE, which has no reply) -- the
+Min/Max Position Limit registers in position mode 3, +-1,048,575 in current-based position mode 5; a hardware error (``overload()``) switches the servo's torque off and sets the alert
 bit in every status packet until a REBOOT clears it; a request with a bad CRC is answered with the
 CRC error number; no status packet for broadcast or SYNC_WRITE.
 
@@ -120,7 +120,11 @@ class FakeServo:
         g = P.GOAL_POSITION.addr
         if addr <= g and addr + len(data) >= g + 4:
             goal = P.from_le(data[g - addr : g - addr + 4], signed=True)
-            if not self.get(P.MIN_POSITION_LIMIT) <= goal <= self.get(P.MAX_POSITION_LIMIT):
+            if self.get(P.OPERATING_MODE) == P.MODE_POSITION:
+                lo, hi = self.get(P.MIN_POSITION_LIMIT), self.get(P.MAX_POSITION_LIMIT)
+            else:  # multi-turn modes ignore the position-limit registers
+                lo, hi = -P.MULTI_TURN_MAX, P.MULTI_TURN_MAX
+            if not lo <= goal <= hi:
                 return P.ERR_DATA_LIMIT
         t = P.TORQUE_ENABLE.addr
         if addr <= t < addr + len(data) and data[t - addr] and self.table[P.HARDWARE_ERROR_STATUS.addr]:

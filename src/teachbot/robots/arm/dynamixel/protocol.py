@@ -141,9 +141,11 @@ KNOWN_MODELS = {MODEL_XM430_W350: "XM430-W350", MODEL_XM430_W210: "XM430-W210"}
 MODE_POSITION, MODE_CURRENT_POSITION = 3, 5
 BAUD_CODES = {9600: 0, 57600: 1, 115200: 2, 1_000_000: 3, 2_000_000: 4, 3_000_000: 5, 4_000_000: 6}
 # Units (XM430 e-manual): 4096 position ticks per turn, 0.229 rpm per velocity unit, 2.69 mA per
-# current unit; position mode (3 and 5) goal range 0..4095.
+# current unit. Position mode (3) takes goals 0..4095 and enforces the Min/Max Position Limit
+# registers; current-based position mode (5) takes -1,048,575..1,048,575 (multi-turn) and ignores them.
 TICKS_PER_REV = 4096
 POSITION_MAX = 4095
+MULTI_TURN_MAX = 1_048_575
 RPM_PER_UNIT = 0.229
 AMP_PER_UNIT = 0.00269
 

@@ -256,10 +256,11 @@ def build(
     on_fault: str = "hold",
     realtime: bool = True,
     retries: int = 1,
+    latency_timer_ms: float = 16.0,
     **kw: Any,
 ) -> DynamixelServerArm:
     """Open the bus, configure the servos and wrap them in the server's state machine."""
-    dxl = DynamixelArm(port, baud, cal, retries=retries, pace=realtime)
+    dxl = DynamixelArm(port, baud, cal, retries=retries, pace=realtime, latency_timer_ms=latency_timer_ms)
     try:
         return DynamixelServerArm(GuardedArm(dxl, on_fault), cal, dt=dxl.control_dt, realtime=realtime, **kw)
     except BaseException:
