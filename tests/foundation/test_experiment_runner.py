@@ -33,6 +33,10 @@ def test_trivial_experiment_on_local_ray(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     seeds = sorted(p.parent.name for p in out.glob("seeds/*/result.json"))
     assert seeds == ["0", "1", "2", "3"]
+    # issue 21: the runner's own Ray, on loopback only, 2 CPUs, usage statistics off
+    cluster = json.loads((out / "cluster.json").read_text())
+    assert [(n["node_ip"], n["cpus"]) for n in cluster["nodes"]] == [("127.0.0.1", 2.0)]
+    assert cluster["gcs_address"].startswith("127.0.0.1:") and cluster["usage_stats_enabled"] is False
     summary = json.loads((out / "summary.json").read_text())
     greedy = summary["scalars"]["greedy"]["success_rate"]
     rand = summary["scalars"]["random"]["success_rate"]

@@ -1,18 +1,24 @@
 """Run a registered experiment over N seeds in parallel on Ray and write one aggregated report.
 
-Ray starts locally by default (``num_cpus=workers``); ``address`` joins an existing cluster.
+Without ``address`` the runner always starts its own Ray instance (``address="local"``: it never
+joins a cluster it happens to find) whose services bind and advertise 127.0.0.1 only, with
+usage statistics off — see :func:`local_ray`. ``address`` joins an existing cluster (see
+docs/foundation.md, "Experiments on a cluster"); the cluster's node table is saved as
+``cluster.json`` beside the report.
 Each seed's :class:`SeedResult` is saved as ``seeds/<seed>/result.json`` as soon as it finishes,
 so a crash loses at most the seeds still running, and ``teachbot report`` can re-aggregate.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import itertools
 import json
 import logging
 import os
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +43,117 @@ def _run_one(name: str, options: dict[str, Any], seed: int, out_dir: str, quick:
     out["seconds"] = time.perf_counter() - t0
     atomic_write_json(d / "result.json", out)
     return out
+
+
+LOOPBACK = "127.0.0.1"
+
+
+def _is_loopback(host: str) -> bool:
+    return host == "localhost" or host.startswith("127.") or host == "::1"
+
+
+@contextlib.contextmanager
+def _loopback_node_ip() -> Iterator[None]:
+    """Let Ray keep 127.0.0.1 as this node's address while ``ray.init`` runs.
+
+    Departure from Ray's default: on Linux Ray replaces a loopback node address by the host's
+    network address (``services.resolve_ip_for_localhost``; ray-project/ray#26293), so its raylet,
+    object manager and GCS listen on the LAN. Ray's own switch for the loopback behaviour it uses
+    on macOS/Windows is ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``; it is read when ``ray`` is first
+    imported, so the parsed constant is set too. The processes started inside inherit the
+    variable; both are restored afterwards.
+    """
+    from ray._private import ray_constants
+
+    var = ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR
+    old_env, old_const = os.environ.get(var), ray_constants.ENABLE_RAY_CLUSTER
+    os.environ[var] = "0"
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = old_const
+        if old_env is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = old_env
+
+
+def _worker_env() -> dict[str, str]:
+    src = str(Path(__file__).resolve().parents[2])
+    return {
+        "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]),
+        "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"),
+        "RAY_USAGE_STATS_ENABLED": "0",
+    }
+
+
+def init_ray(address: str | None, num_cpus: int) -> None:
+    """Start a private loopback-only Ray instance (``address=None``) or join the cluster at ``address``.
+
+    A local instance gets ``num_cpus`` CPUs, no dashboard and no usage statistics. For a cluster,
+    ``address`` is its GCS ``host:port``; a loopback host keeps its loopback address (see
+    :func:`_loopback_node_ip`). Usage statistics of a cluster are the head's setting
+    (``RAY_USAGE_STATS_ENABLED=0 ray start --head …``); this process never reports any.
+    """
+    import ray
+
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    common: dict[str, Any] = dict(
+        log_to_driver=False, runtime_env={"env_vars": _worker_env()}, logging_level=logging.ERROR
+    )
+    if address is None:
+        with _loopback_node_ip():
+            ray.init(
+                address="local",
+                num_cpus=num_cpus,
+                _node_ip_address=LOOPBACK,
+                include_dashboard=False,
+                dashboard_host=LOOPBACK,
+                **common,
+            )
+        return
+    # Ray authenticates to a cluster with its token (RAY_AUTH_TOKEN, RAY_AUTH_TOKEN_PATH or
+    # ~/.ray/auth_token) only when it found the cluster itself; with an explicit address it needs
+    # RAY_AUTH_MODE=token. Turn that on when a token is at hand, as Ray does for a found cluster.
+    from ray._private.authentication.authentication_token_setup import (
+        maybe_enable_token_auth_if_token_available,
+    )
+
+    maybe_enable_token_auth_if_token_available(warn_if_disabled=False)
+    host = address.rsplit(":", 1)[0].removeprefix("ray://").strip("[]")
+    ctx = _loopback_node_ip() if _is_loopback(host) else contextlib.nullcontext()
+    with ctx:
+        ray.init(address=address, **common)
+
+
+def cluster_info() -> dict[str, Any]:
+    """The connected cluster's node table (addresses, ports, CPUs) and its usage-statistics state."""
+    import ray
+    from ray._common.usage import usage_lib
+
+    nodes = [
+        {
+            "node_ip": n["NodeManagerAddress"],
+            "node_name": n["NodeName"],
+            "ports": {
+                k: n[k] for k in ("NodeManagerPort", "ObjectManagerPort", "MetricsExportPort") if k in n
+            },
+            "cpus": n["Resources"].get("CPU", 0.0),
+            "alive": n["Alive"],
+        }
+        for n in ray.nodes()
+    ]
+    gcs = ray._private.worker.global_worker.gcs_client
+    meta = usage_lib.get_cluster_metadata(gcs)
+    return {
+        "gcs_address": ray.get_runtime_context().gcs_address,
+        "nodes": nodes,
+        # the head records git_commit/os/session start in the cluster metadata only when usage
+        # statistics are enabled (ray/_common/usage/usage_lib.py, _generate_cluster_metadata)
+        "usage_stats_enabled": "session_start_timestamp_ms" in meta,
+        "ray_version": meta.get("ray_version"),
+    }
 
 
 def result_from_dict(d: dict[str, Any]) -> SeedResult:
@@ -81,20 +198,9 @@ def run_experiment(
     else:
         started_here = not ray.is_initialized()
         if started_here:
-            src = str(Path(__file__).resolve().parents[2])
-            env = {
-                "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]),
-                "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"),
-            }
-            ray.init(
-                address=address,
-                num_cpus=None if address else workers,
-                include_dashboard=False,
-                log_to_driver=False,
-                runtime_env={"env_vars": env},
-                logging_level=logging.ERROR,
-            )
+            init_ray(address, workers)
         try:
+            atomic_write_json(out / "cluster.json", cluster_info())
             remote = ray.remote(num_cpus=1)(_run_one)
             pending = [remote.remote(name, options, s, str(out), quick) for s in seed_list]
             with tqdm(total=len(pending), disable=not progress, desc=name, unit="seed") as bar:
