@@ -160,22 +160,26 @@ class DynamixelArm(RobotDriver):
         what = f"a write of {value} to address {reg.addr}"
         for attempt in range(self.retries + 1):
             res, err = fn(self.port, dxl_id, reg.addr, int(value) & ((1 << (8 * reg.size)) - 1))
-            if res == _sdk().COMM_SUCCESS:
+            if res == _sdk().COMM_SUCCESS and not (err & 0x7F == P.ERR_CRC and attempt < self.retries):
                 self._check_status(what, dxl_id, err)
                 return
             if attempt < self.retries:
                 self.stats["retries"] += 1
+        if res == _sdk().COMM_SUCCESS:  # the servo kept seeing a corrupt request
+            self._check_status(what, dxl_id, err)
         raise self._comm(what, res, dxl_id)
 
     def _read(self, dxl_id: int, reg: P.Reg) -> int:
         fn = {1: self.ph.read1ByteTxRx, 2: self.ph.read2ByteTxRx, 4: self.ph.read4ByteTxRx}[reg.size]
         for attempt in range(self.retries + 1):
             val, res, err = fn(self.port, dxl_id, reg.addr)
-            if res == _sdk().COMM_SUCCESS:
+            if res == _sdk().COMM_SUCCESS and not (err & 0x7F == P.ERR_CRC and attempt < self.retries):
                 self._check_status(f"a read of address {reg.addr}", dxl_id, err)
                 return int(val)
             if attempt < self.retries:
                 self.stats["retries"] += 1
+        if res == _sdk().COMM_SUCCESS:
+            self._check_status(f"a read of address {reg.addr}", dxl_id, err)
         raise self._comm(f"a read of address {reg.addr}", res, dxl_id)
 
     def _who_is_silent(self) -> tuple[int, ...]:
@@ -222,9 +226,18 @@ class DynamixelArm(RobotDriver):
             self._write(i, P.GOAL_CURRENT, cur)
             self._write(i, P.PROFILE_VELOCITY, vel)
         ticks = self._present_ticks()
+        q, low, high = cal.to_rad(ticks), cal.low_array, cal.high_array
+        for k in range(len(q)):  # torque on here would pull the joint into its limits at full speed
+            if not low[k] - 1e-3 <= q[k] <= high[k] + 1e-3:
+                raise DynamixelFault(
+                    f"dynamixel-arm: joint {k + 1} (servo ID {self.ids[k]}) is at {q[k]:.3f} rad, outside "
+                    f"the calibrated limits [{low[k]:.3f}, {high[k]:.3f}] ({cal.source}); torque left off: "
+                    "move it inside by hand, or fix the calibration's zero_ticks/direction",
+                    "refused",
+                    (self.ids[k],),
+                )
         for k, i in enumerate(self.ids):
-            t = int(np.clip(ticks[k], self.tick_low[k], self.tick_high[k]))
-            self._write(i, P.GOAL_POSITION, t)
+            self._write(i, P.GOAL_POSITION, int(np.clip(ticks[k], self.tick_low[k], self.tick_high[k])))
             self._write(i, P.TORQUE_ENABLE, 1)
         self._last_ticks = ticks
 

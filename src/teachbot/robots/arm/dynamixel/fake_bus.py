@@ -167,6 +167,10 @@ class FakeDynamixelBus:
         if sim is not None:
             sim.connect()
             sim.reset(home)
+        else:  # ideal servos start at ``home`` (default: all joints at 0)
+            q0 = np.zeros(len(self.ids)) if home is None else np.asarray(home, float)
+            for s, t in zip(self.servos.values(), self.mounting.to_ticks(q0)):
+                s.set(P.PRESENT_POSITION, int(t))
         self._sync_present()
         for s in self.servos.values():
             s.set(P.GOAL_POSITION, s.get(P.PRESENT_POSITION, signed=True))

@@ -118,17 +118,9 @@ class DynamixelServerArm(FakeArm):
     def __init__(
         self, guarded: GuardedArm, cal: Calibration, dt: float = 0.05, realtime: bool = True, **kw: Any
     ):
-        guarded.connect()
+        guarded.connect()  # refuses a start-up pose outside the calibrated limits (torque stays off)
         q = guarded.arm.read().positions
         low, high = cal.low_array, cal.high_array
-        out = [k for k in range(len(q)) if not low[k] - 1e-3 <= q[k] <= high[k] + 1e-3]
-        if out:
-            k = out[0]
-            raise RobotError(
-                f"dynamixel-arm: joint {k + 1} is at {q[k]:.3f} rad, outside the calibrated limits "
-                f"[{low[k]:.3f}, {high[k]:.3f}] ({cal.source}); move it inside by hand (torque off) or fix "
-                "the calibration's zero_ticks/direction"
-            )
         kw.setdefault("trip_current", cal.trip_current_a)
         super().__init__(guarded, low, high, dt=dt, realtime=realtime, home=np.clip(q, low, high), **kw)
 
