@@ -2,7 +2,7 @@
 
     teachbot perception make-demos --out runs/demos --n 12 --frames 100
     teachbot perception train --videos runs/demos --out runs/perception/model.pt
-    teachbot perception score --model runs/perception/model.pt --videos DIR   # Spearman per video
+    teachbot perception score --model runs/perception/model.pt --videos DIR   # poses + videos scores
 
 then train the arm on images (the env loads the model and the goal image)::
 
@@ -88,7 +88,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 @_usage
 def cmd_make_demos(args: argparse.Namespace) -> int:
-    from teachbot.perception.demos import make_demos
+    from teachbot.perception.demos import Randomization, make_demos
 
     info = make_demos(
         args.out,
@@ -98,6 +98,8 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
         seed=args.seed,
         suffix=args.format,
         progress=not args.no_progress,
+        randomize=Randomization() if args.randomize else None,
+        randomize_seed=args.randomize_seed,
     )
     print(f"wrote {len(info['videos'])} demos to {args.out} (goal image {info['goal_image']})")
     return 0
@@ -105,14 +107,22 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
 
 @_usage
 def cmd_score(args: argparse.Namespace) -> int:
-    from teachbot.perception.model import load_model
-    from teachbot.perception.tcn import spearman_to_time
-    from teachbot.perception.video import read_folder
+    from teachbot.perception.demos import Randomization
+    from teachbot.perception.score import evaluate_model
 
-    model = load_model(args.model)
-    videos, names = read_folder(args.videos, model.cfg.image_size, min_frames=3)
-    rho = spearman_to_time(model, videos)
-    res: dict[str, Any] = {"per_video": dict(zip(names, rho)), "mean": sum(rho) / len(rho), "min": min(rho)}
+    res = evaluate_model(
+        args.model,
+        videos=args.videos,
+        n_poses=args.poses,
+        pose_seed=args.pose_seed,
+        randomize=Randomization() if args.randomize else None,
+        cache=args.pose_cache,
+        untrained=not args.no_untrained,
+    )
+    if args.out:
+        from teachbot.io import atomic_write_json
+
+        atomic_write_json(args.out, res)
     print(json.dumps(res, indent=2))
     return 0
 
@@ -149,10 +159,26 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument("--size", type=int, default=64, help="rendered image size (square)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--format", choices=(".mp4", ".avi"), default=".mp4")
+    s.add_argument(
+        "--randomize",
+        action="store_true",
+        help="domain randomization per video: colours, light, camera jitter (3 cm, 3 deg), 3 distractors",
+    )
+    s.add_argument("--randomize-seed", type=int, help="seed of the randomization (default: --seed)")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=cmd_make_demos)
 
-    s = sub.add_parser("score", help="Spearman rho of the latent reward vs frame index for each video")
+    s = sub.add_parser(
+        "score",
+        help="how good the latent reward is: 'poses' (rho with the true distance over random arm poses) "
+        "and 'videos' (rho with the frame index), trained vs untrained",
+    )
     s.add_argument("--model", required=True)
-    s.add_argument("--videos", required=True)
+    s.add_argument("--videos", help="folder of held-out demos for the 'videos' score (optional)")
+    s.add_argument("--poses", type=int, default=1000, help="random arm poses for the 'poses' score (0: skip)")
+    s.add_argument("--pose-seed", type=int, default=12, help="seed of the poses (and of their randomization)")
+    s.add_argument("--randomize", action="store_true", help="render the poses with domain randomization")
+    s.add_argument("--pose-cache", help="an .npz to read the rendered poses from / write them to")
+    s.add_argument("--no-untrained", action="store_true", help="skip the untrained network's scores")
+    s.add_argument("--out", help="also write the scores to this JSON file")
     s.set_defaults(func=cmd_score)

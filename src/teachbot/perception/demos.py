@@ -15,14 +15,37 @@ every demo), ``goal.json`` (goal tool xyz and joint angles, so envs can report t
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from teachbot.config import check, field
 from teachbot.io import atomic_write_json
 
 CAMERA = {"lookat": (0.08, 0.0, 0.12), "distance": 0.75, "azimuth": -60.0, "elevation": -30.0}
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Domain randomization of demo frames (Tobin et al. 2017), ``make-demos --randomize``.
+
+    Drawn once per video (a demonstration is one recording: one light, one camera placement), from
+    the demos' seed: link/floor colours and the light (:meth:`SimArm.randomize_appearance`), the
+    camera's look-at point and distance moved by up to ``camera_shift`` m and its azimuth/elevation
+    by up to ``camera_degrees``, and ``distractors`` random boxes/spheres/cylinders standing on
+    the floor outside the arm's reach (0.40-0.55 m from its base)."""
+
+    appearance: bool = field(True, "random link/floor colours and light colour/position")
+    camera_shift: float = field(0.03, "max camera look-at/distance change [m]")
+    camera_degrees: float = field(3.0, "max camera azimuth/elevation change [deg]")
+    distractors: int = field(3, "random objects on the floor behind/beside the arm")
+
+    def __post_init__(self) -> None:
+        check(self.camera_shift >= 0, "camera_shift", self.camera_shift, "must be >= 0")
+        check(self.camera_degrees >= 0, "camera_degrees", self.camera_degrees, "must be >= 0")
+        check(0 <= self.distractors <= 20, "distractors", self.distractors, "must be in [0, 20]")
 
 
 class ArmCamera:
@@ -37,18 +60,70 @@ class ArmCamera:
         # Shadows cost ~85 % of an osmesa frame (74 -> 12 ms at 64x64 on this CPU); the demos and the
         # env both render through this class, so frames stay alike.
         robot.model.light_castshadow[:] = 0
+        self._marker = -1
         if hide_goal_marker:
-            gid = mujoco.mj_name2id(robot.model, mujoco.mjtObj.mjOBJ_GEOM, "goal_marker")
-            if gid >= 0:
-                robot.model.geom_rgba[gid, 3] = 0.0
+            self._marker = mujoco.mj_name2id(robot.model, mujoco.mjtObj.mjOBJ_GEOM, "goal_marker")
+        self._hide_marker()
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = CAMERA["lookat"]
-        cam.distance, cam.azimuth, cam.elevation = CAMERA["distance"], CAMERA["azimuth"], CAMERA["elevation"]
         self.cam = cam
+        self.distractors: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._renderer: Any = None
+        self.set_view(CAMERA)
+
+    def _hide_marker(self) -> None:
+        if self._marker >= 0:
+            self.robot.model.geom_rgba[self._marker, 3] = 0.0
+
+    def set_view(self, view: dict[str, Any]) -> None:
+        self.cam.lookat[:] = view["lookat"]
+        self.cam.distance, self.cam.azimuth = view["distance"], view["azimuth"]
+        self.cam.elevation = view["elevation"]
+
+    def randomize(self, r: Randomization, rng: np.random.Generator) -> dict[str, Any]:
+        """Draw a new appearance, camera pose and distractor set; returns what was drawn."""
+        import mujoco
+
+        if r.appearance:
+            self.robot.randomize_appearance(rng)
+            self._hide_marker()  # randomize_appearance restores the original colours first
+        s, d = r.camera_shift, r.camera_degrees
+        view = {
+            "lookat": (np.asarray(CAMERA["lookat"]) + rng.uniform(-s, s, 3)).tolist(),
+            "distance": float(CAMERA["distance"] + rng.uniform(-s, s)),
+            "azimuth": float(CAMERA["azimuth"] + rng.uniform(-d, d)),
+            "elevation": float(CAMERA["elevation"] + rng.uniform(-d, d)),
+        }
+        self.set_view(view)
+        kinds = (mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER)
+        self.distractors = []
+        for _ in range(r.distractors):
+            k = int(rng.integers(len(kinds)))
+            h = rng.uniform(0.02, 0.05)
+            rad, ang = rng.uniform(0.40, 0.55), rng.uniform(-np.pi, np.pi)
+            pos = np.array([rad * np.cos(ang), rad * np.sin(ang), h])
+            rgba = np.append(rng.uniform(0.0, 1.0, 3), 1.0)
+            self.distractors.append((int(kinds[k]), np.array([h, h, h]), pos, rgba))
+        return {**view, "distractors": len(self.distractors)}
 
     def __call__(self) -> np.ndarray:
-        return self.robot.render(width=self.size, height=self.size, camera=self.cam)
+        if not self.distractors:
+            return self.robot.render(width=self.size, height=self.size, camera=self.cam)
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.robot.model, height=self.size, width=self.size)
+        r = self._renderer
+        r.update_scene(self.robot.data, camera=self.cam)
+        sc = r.scene
+        for kind, size, pos, rgba in self.distractors:  # extra scene geoms: drawn, never simulated
+            if sc.ngeom >= sc.maxgeom:
+                break
+            mujoco.mjv_initGeom(
+                sc.geoms[sc.ngeom], kind, size, pos, np.eye(3).ravel(), rgba.astype(np.float32)
+            )
+            sc.ngeom += 1
+        return np.asarray(r.render(), dtype=np.uint8)
 
 
 def min_jerk(n: int) -> np.ndarray:
@@ -104,8 +179,14 @@ def make_demos(
     suffix: str = ".mp4",
     goal: Any = None,
     progress: bool = True,
+    randomize: Randomization | None = None,
+    randomize_seed: int | None = None,
 ) -> dict[str, Any]:
-    """Write ``n`` demos ``demo_000<suffix>`` ... into ``out``; returns what ``demos.json`` holds."""
+    """Write ``n`` demos ``demo_000<suffix>`` ... into ``out``; returns what ``demos.json`` holds.
+
+    ``randomize``: a new :class:`Randomization` draw per video from ``randomize_seed`` (default
+    ``seed``; its own stream, so the starts are those of the clean set of the same seed). The goal
+    image is rendered with the clean camera either way."""
     from tqdm import tqdm
 
     from teachbot.envs.arm.reach import FIXED_GOAL
@@ -131,17 +212,24 @@ def make_demos(
         "videos": [],
         "starts": [],
         "final_error_m": [],
+        "randomize": asdict(randomize) if randomize is not None else None,
+        "randomize_seed": (seed if randomize_seed is None else randomize_seed) if randomize else None,
+        "views": [],
     }
+    robot.reset(gq)
+    goal_img = cam()  # the goal image: rendered before any randomization (clean scene and camera)
+    rrng = np.random.default_rng([seed if randomize_seed is None else randomize_seed, 7])
     for i in tqdm(range(n), disable=not progress, desc="rendering demos", unit="video"):
         start = random_start(rng)
+        if randomize is not None:
+            info["views"].append(cam.randomize(randomize, rrng))
         video = render_demo(robot, cam, start, gq, frames)
         name = f"demo_{i:03d}{suffix}"
         write_video(d / name, video)
         info["videos"].append(name)
         info["starts"].append(start.tolist())
         info["final_error_m"].append(float(np.linalg.norm(robot.read().sensors["tool"] - g)))
-    robot.reset(gq)
-    write_image(d / "goal.png", cam())
+    write_image(d / "goal.png", goal_img)
     atomic_write_json(d / "goal.json", {"goal_xyz": g.tolist(), "goal_joints": gq.tolist()})
     info["goal_image"] = str(d / "goal.png")
     atomic_write_json(d / "demos.json", info)

@@ -6,6 +6,10 @@ Two bases:
 * ``small`` (default): a two-layer CNN trained with the rest. Needs no download. Departure from
   the seed, which freezes an ImageNet Inception: no model hub is reachable at run time here, and
   a 64x64 CPU model trained from scratch is enough for single-scene demos.
+* ``arm``: frozen spatial-softmax keypoints pre-trained by teachbot on its own randomized renders
+  (:mod:`teachbot.perception.pretrain`, shipped ``weights/arm_keypoints.safetensors``); the head is
+  ``linear`` (an FC layer trained by TCN on the user's videos) or ``pose`` (the pre-trained 9-value
+  arm-pose layer itself: nothing is trained on the videos).
 * ``resnet18``: the seed's frozen pretrained base, with torchvision's ResNet-18 layout (conv1,
   bn1, layer1, layer2) cut after ``layer2`` (a middle layer, stride 8, 128 channels), loaded from a
   weights file the user points to (``.safetensors`` or a ``torch.save``'d state dict, read with
@@ -33,11 +37,20 @@ FORMAT = "teachbot-tcn"
 
 @dataclass(frozen=True)
 class EmbeddingConfig:
-    base: Literal["small", "resnet18"] = field(
-        "small", "base CNN: small (trained, no download) or resnet18 (frozen, from --weights)"
+    base: Literal["small", "resnet18", "arm"] = field(
+        "small",
+        "base CNN: small (trained, no download), resnet18 (frozen, from --weights) or arm "
+        "(frozen keypoints pre-trained on teachbot's own randomized renders, shipped)",
     )
     base_weights: str | None = field(
-        None, "resnet18 base: path of a .safetensors / .pt state dict (torchvision key names)"
+        None,
+        "resnet18: path of a .safetensors / .pt state dict (torchvision key names); "
+        "arm: a `perception pretrain` .safetensors (default: the shipped one)",
+    )
+    head: Literal["conv", "linear", "pose"] = field(
+        "conv",
+        "conv: 2 conv + spatial softmax + FC (seed 000 Fig. 4); linear: FC on the arm base's "
+        "keypoints (trained by TCN); pose: the arm base's pre-trained 9-value pose layer (nothing trained)",
     )
     image_size: int = field(64, "input images are resized to image_size x image_size")
     embedding_dim: int = field(32, "E: size of the embedding y_e")
@@ -53,6 +66,18 @@ class EmbeddingConfig:
             "channels",
             (self.channels, self.keypoints),
             "must be > 0",
+        )
+        check(
+            self.head == "conv" or self.base == "arm",
+            "head",
+            self.head,
+            "heads linear and pose need base=arm (they sit on its keypoints)",
+        )
+        check(
+            self.head != "pose" or self.embedding_dim == 9,
+            "embedding_dim",
+            self.embedding_dim,
+            "head=pose gives the 9 pre-trained arm coordinates: set embedding_dim=9",
         )
         check(
             self.base != "resnet18" or self.base_weights is not None,
@@ -197,6 +222,19 @@ class EmbeddingNet(nn.Module):
     def __init__(self, cfg: EmbeddingConfig, trunk: nn.Module | None = None):
         super().__init__()
         self.cfg = cfg
+        if cfg.base == "arm":
+            # the pre-trained keypoint net is the frozen base (its conv layers and spatial softmax)
+            from teachbot.perception.pretrain import WEIGHTS, ArmKeypointNet, load_keypoint_net
+
+            if trunk is None:
+                trunk = load_keypoint_net(cfg.base_weights or WEIGHTS)
+            assert isinstance(trunk, ArmKeypointNet)
+            for prm in trunk.parameters():
+                prm.requires_grad_(False)
+            self.base = trunk
+            self.fc = nn.Linear(2 * trunk.n_keypoints, cfg.embedding_dim)
+            nn.init.zeros_(self.fc.bias)
+            return
         if cfg.base == "small":
             self.base: nn.Module = SmallBase(cfg.channels)
         else:
@@ -216,17 +254,43 @@ class EmbeddingNet(nn.Module):
         self.fc = nn.Linear(2 * cfg.keypoints, cfg.embedding_dim)
         nn.init.zeros_(self.fc.bias)
 
+    def train(self, mode: bool = True) -> EmbeddingNet:
+        super().train(mode)
+        if self.cfg.base == "arm":
+            self.base.train(False)  # frozen
+        return self
+
     def trainable_parameters(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = self.fc(self.spatial_softmax(self.head(self.base(x))))
+        if self.cfg.base == "arm":
+            kp = self.base.keypoints(x)  # type: ignore[operator]
+            y = self.base.pose(kp) if self.cfg.head == "pose" else self.fc(kp)  # type: ignore[operator]
+        else:
+            y = self.fc(self.spatial_softmax(self.head(self.base(x))))
         return nn.functional.normalize(y, dim=-1) if self.cfg.normalize else y
 
 
 def build_model(cfg: EmbeddingConfig, seed: int = 0) -> EmbeddingNet:
     torch.manual_seed(seed)
     return EmbeddingNet(cfg)
+
+
+def untrained_like(model: EmbeddingNet, seed: int = 0) -> EmbeddingNet:
+    """The same architecture with *no* training at all (a random base too: for ``arm`` no
+    pre-training, for ``resnet18`` random instead of the user's weights): the score's baseline."""
+    torch.manual_seed(seed)
+    cfg = model.cfg
+    trunk: nn.Module | None = None
+    if cfg.base == "resnet18":
+        trunk = ResNet18Trunk()
+        trunk.freeze()
+    elif cfg.base == "arm":
+        from teachbot.perception.pretrain import ArmKeypointNet
+
+        trunk = ArmKeypointNet(model.base.channels, model.base.n_keypoints)  # type: ignore[arg-type]
+    return EmbeddingNet(cfg, trunk=trunk).eval()
 
 
 def save_model(path: str | Path, model: EmbeddingNet, meta: dict[str, Any] | None = None) -> Path:
@@ -253,10 +317,17 @@ def load_model(path: str | Path) -> EmbeddingNet:
     if not isinstance(ck, dict) or ck.get("format") != FORMAT:
         raise CheckpointError(f"{str(path)!r} is not a teachbot perception model")
     cfg = EmbeddingConfig(**ck["config"])
-    trunk = None
+    trunk: nn.Module | None = None
     if cfg.base == "resnet18":
         trunk = ResNet18Trunk()
         trunk.freeze()
+    elif cfg.base == "arm":  # the base's weights are in the model file itself
+        from teachbot.perception.pretrain import ArmKeypointNet
+
+        sd = ck["state_dict"]
+        trunk = ArmKeypointNet(
+            int(sd["base.features.2.weight"].shape[0]), int(sd["base.pose.weight"].shape[1]) // 2
+        )
     model = EmbeddingNet(cfg, trunk=trunk)
     model.load_state_dict(ck["state_dict"])
     model.eval()

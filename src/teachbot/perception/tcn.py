@@ -52,6 +52,7 @@ class TCNConfig:
     rotation: float = field(10.0, "random rotation range in degrees (+-)")
     seed: int = field(0, "seed of the model init, triplet sampling and augmentation")
     threads: int = field(1, "torch CPU threads")
+    device: str = field("auto", "auto (CUDA if present) | cpu | cuda; the trained model returns on the CPU")
 
     def __post_init__(self) -> None:
         check(self.steps > 0, "steps", self.steps, "must be > 0")
@@ -99,7 +100,10 @@ def embed(model: EmbeddingNet, frames: np.ndarray, batch: int = 256) -> np.ndarr
     """(T, H, W, 3) uint8 -> (T, E) float32 embeddings (eval mode, no augmentation)."""
     was = model.training
     model.eval()
-    out = [model(to_tensor(frames[i : i + batch])).numpy() for i in range(0, len(frames), batch)]
+    dev = next(model.parameters()).device
+    out = [
+        model(to_tensor(frames[i : i + batch]).to(dev)).cpu().numpy() for i in range(0, len(frames), batch)
+    ]
     model.train(was)
     return np.concatenate(out).astype(np.float32)
 
@@ -150,10 +154,18 @@ def train_tcn(
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     sampler = TripletSampler([len(v) for v in videos], rng)
     sched = cfg.schedule()
-    opt = torch.optim.Adam(model.trainable_parameters(), lr=cfg.lr)
     hist: dict[str, list[float]] = {"loss": [], "active": [], "pos_margin": [], "neg_margin": []}
-    model.train()
     t0, c0 = time.perf_counter(), time.process_time()
+    params = model.trainable_parameters()
+    if not params:  # e.g. head=pose: the pre-trained embedding is used as it is
+        model.eval()
+        return {**hist, "train_seconds": 0.0, "train_cpu_seconds": 0.0, "config": asdict(cfg)}
+    from teachbot.perception.pretrain import resolve_device
+
+    dev = resolve_device(cfg.device)
+    model.to(dev)
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    model.train()
     bar = tqdm(
         range(cfg.steps),
         disable=not progress,
@@ -175,7 +187,7 @@ def train_tcn(
                 for ts in (idx.anchor, idx.positive, idx.negative)
             ]
         )
-        x = augment(to_tensor(frames), gen, cfg.jitter, cfg.rotation)
+        x = augment(to_tensor(frames), gen, cfg.jitter, cfg.rotation).to(dev)
         y = model(x)
         ya, yp, yn = y.split(cfg.batch_size)
         with torch.no_grad():
@@ -192,6 +204,7 @@ def train_tcn(
         if callback is not None:
             callback(step, row)
     model.eval()
+    model.to("cpu")
     # wall time depends on what else the machine runs; process CPU time does not (1 thread)
     return {
         **hist,

@@ -1,0 +1,180 @@
+"""A base network pre-trained by this project on its own rendered arm images (issue 12).
+
+Seed 000 §2.4 freezes a base CNN pre-trained on ImageNet and trains only the layers above it on
+the demos. No model hub is reachable here, so the frozen base is pre-trained by teachbot itself,
+on domain-randomized renders (Tobin et al. 2017: colours, light, camera jitter, distractors;
+:class:`teachbot.perception.demos.Randomization`) of random arm poses, to regress the 3-D
+positions of the arm's joints 3, 4 and its tool (:func:`teachbot.robots.arm.kinematics.fk_points`)
+through a spatial-softmax keypoint bottleneck (Finn et al. 2016's feature points, here supervised):
+
+    x (3, 64, 64) -> conv 5x5/2 -> conv 3x3/2 -> conv 3x3 -> conv 1x1 (K maps, 16x16)
+      -> spatial softmax (K keypoints, 2K coordinates) -> linear -> 9 arm coordinates
+
+``base=arm`` in :class:`~teachbot.perception.model.EmbeddingConfig` loads the conv layers and the
+spatial softmax frozen (the keypoints, the "base"); time-contrastive training then learns the
+layer above on the user's videos (``head=linear``) or the pre-trained pose layer is kept as the
+embedding (``head=pose``). Reproduce the shipped weights (``weights/arm_keypoints.safetensors``)::
+
+    teachbot perception pretrain --out src/teachbot/perception/weights/arm_keypoints.safetensors
+
+(seeded: the poses, their randomization, the init and the batches; the same torch build gives the
+same file). Loaded weights-only with ``safetensors``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from teachbot.config import check, field
+
+WEIGHTS = Path(__file__).parent / "weights" / "arm_keypoints.safetensors"
+POSE_SCALE = 10.0  # targets in decimetres: O(1) for the MSE
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    poses: int = field(4000, "randomized poses rendered for training")
+    size: int = field(64, "image size")
+    channels: int = field(32, "conv channels")
+    keypoints: int = field(16, "spatial-softmax keypoints K")
+    steps: int = field(2000, "Adam steps")
+    batch_size: int = field(64, "images per step")
+    lr: float = field(1e-3, "Adam learning rate (cosine decay to 0)")
+    jitter: float = field(0.2, "colour jitter on top of the rendered randomization")
+    seed: int = field(0, "seed of poses, randomization, init and batches")
+    threads: int = field(1, "torch CPU threads")
+    device: str = field("auto", "auto | cpu | cuda")
+
+    def __post_init__(self) -> None:
+        check(self.poses >= 10, "poses", self.poses, "must be >= 10")
+        check(self.steps > 0 and self.batch_size > 0, "steps", (self.steps, self.batch_size), "must be > 0")
+
+
+def resolve_device(device: str) -> torch.device:
+    """``auto``: CUDA when present, else CPU; ``cuda`` without a GPU is an error naming the value."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device not in ("cpu", "cuda"):
+        raise ValueError(f"device={device!r}: must be auto, cpu or cuda")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device='cuda' but torch sees no CUDA GPU (use device=auto or cpu)")
+    return torch.device(device)
+
+
+class ArmKeypointNet(nn.Module):
+    """Images (B, 3, S, S) in [0, 1] -> keypoints (B, 2K) (:meth:`keypoints`) -> 9 arm coordinates."""
+
+    def __init__(self, channels: int = 32, keypoints: int = 16):
+        from teachbot.perception.model import SpatialSoftmax
+
+        super().__init__()
+        c = channels
+        self.features = nn.Sequential(  # stride 4: keypoints on a 16x16 grid (sub-pixel by the softmax)
+            nn.Conv2d(3, c // 2, 5, stride=2, padding=2),
+            nn.ReLU(),
+            nn.Conv2d(c // 2, c, 3, stride=2, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(c, c, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(c, keypoints, 1),
+        )
+        self.spatial_softmax = SpatialSoftmax(temperature=0.1)
+        self.pose = nn.Linear(2 * keypoints, 9)
+        self.channels, self.n_keypoints = channels, keypoints
+
+    def keypoints(self, x: torch.Tensor) -> torch.Tensor:
+        return self.spatial_softmax(self.features(x))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.pose(self.keypoints(x))
+
+
+def pose_targets(joints: np.ndarray) -> np.ndarray:
+    """(N, 4) joint angles -> (N, 9): joint 3, joint 4 and tool positions, in decimetres."""
+    from teachbot.robots.arm.kinematics import fk_points
+
+    return (fk_points(joints)[:, 1:].reshape(len(joints), 9) * POSE_SCALE).astype(np.float32)
+
+
+def render_dataset(cfg: PretrainConfig, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """(frames (N, S, S, 3) uint8, targets (N, 9)): randomized renders of ``front``/``joints`` poses."""
+    from teachbot.perception.demos import Randomization
+    from teachbot.perception.score import render_poses
+
+    ps = render_poses(cfg.poses, cfg.size, seed=1000 + cfg.seed, randomize=Randomization(), progress=progress)
+    return ps.frames, pose_targets(ps.joints)
+
+
+def pretrain(cfg: PretrainConfig, out: str | Path = WEIGHTS, progress: bool = True) -> dict[str, Any]:
+    """Render, train, write ``out`` (.safetensors, config + metrics in its metadata); returns metrics."""
+    from safetensors.torch import save_file
+    from tqdm import tqdm
+
+    from teachbot.perception.triplets import augment, to_tensor
+
+    torch.set_num_threads(cfg.threads)
+    dev = resolve_device(cfg.device)
+    c0, t0 = time.process_time(), time.perf_counter()
+    frames, targets = render_dataset(cfg, progress)
+    n_val = max(1, len(frames) // 10)
+    x_all, y_all = to_tensor(frames), torch.from_numpy(targets)
+    xv, yv = x_all[:n_val].to(dev), y_all[:n_val].to(dev)
+    xt, yt = x_all[n_val:], y_all[n_val:]
+    torch.manual_seed(cfg.seed)
+    net = ArmKeypointNet(cfg.channels, cfg.keypoints).to(dev)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    losses = []
+    for _step in tqdm(range(cfg.steps), disable=not progress, desc="pretraining keypoints", mininterval=1):
+        idx = torch.randint(len(xt), (cfg.batch_size,), generator=gen)
+        x = augment(xt[idx], gen, cfg.jitter, 0.0).to(dev)
+        loss = nn.functional.mse_loss(net(x), yt[idx].to(dev))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        losses.append(loss.item())
+    net.eval()
+    with torch.no_grad():
+        err = (net(xv) - yv).reshape(-1, 3, 3).norm(dim=-1) / POSE_SCALE  # [m] per point
+    metrics = {
+        "val_error_m_joint3_joint4_tool": err.mean(0).tolist(),
+        "val_tool_error_m_median": float(err[:, 2].median()),
+        "final_train_mse": float(np.mean(losses[-50:])),
+        "cpu_seconds": time.process_time() - c0,
+        "wall_seconds": time.perf_counter() - t0,
+        "loadavg": list(os.getloadavg()),
+        "device": str(dev),
+    }
+    sd = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    save_file(sd, str(out), metadata={"config": json.dumps(asdict(cfg)), "metrics": json.dumps(metrics)})
+    return metrics
+
+
+def load_keypoint_net(path: str | Path = WEIGHTS) -> ArmKeypointNet:
+    """The pre-trained keypoint net from a .safetensors file (weights only, no code), eval mode."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(
+            f"keypoint weights {str(p)!r} do not exist (make them: teachbot perception pretrain --out {p})"
+        )
+    with safe_open(str(p), framework="pt") as f:
+        meta = f.metadata() or {}
+    cfg = json.loads(meta.get("config", "{}"))
+    net = ArmKeypointNet(int(cfg.get("channels", 32)), int(cfg.get("keypoints", 16)))
+    net.load_state_dict(load_file(str(p)))
+    return net.eval()
