@@ -1,5 +1,10 @@
 """Atomic file writes: temp file in the same directory, fsync, rename. A kill at any moment leaves
-either the old file or the new one, never a torn one."""
+either the old file or the new one, never a torn one.
+
+The new file gets the mode an ordinary ``open()`` would give it (``0o666`` less the umask, or the
+old file's mode when it replaces one), not ``mkstemp``'s 0600. The temp file is removed on any
+exception; one left by a killed process (``.<name>.<pid>.*.tmp`` of a pid no longer alive, or an
+older unnamed one) is removed by the next write of the same file."""
 
 from __future__ import annotations
 
@@ -7,17 +12,76 @@ import io
 import json
 import os
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
 
+def _umask() -> int:
+    try:  # Linux: read it without changing it (os.umask is process-wide and racy across threads)
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+STALE_S = 600.0  # an unnamed temp file this old is an orphan
+
+
+def clean_stale_tmp(path: str | Path) -> int:
+    """Remove temp files of ``path`` left by killed writers; returns how many were removed."""
+    path = Path(path)
+    n = 0
+    try:
+        entries = list(path.parent.glob(f".{glob_escape(path.name)}.*.tmp"))
+    except OSError:
+        return 0
+    now = time.time()
+    for t in entries:
+        parts = t.name[len(path.name) + 2 : -4].split(".")
+        pid = int(parts[0]) if len(parts) >= 2 and parts[0].isdigit() else None
+        try:
+            stale = not _pid_alive(pid) if pid is not None else now - t.stat().st_mtime > STALE_S
+            if stale and pid != os.getpid():
+                t.unlink()
+                n += 1
+        except OSError:
+            continue
+    return n
+
+
+def glob_escape(name: str) -> str:
+    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
+
+
 def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    clean_stale_tmp(path)
+    try:
+        mode = path.stat().st_mode & 0o7777
+    except OSError:
+        mode = 0o666 & ~_umask()
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), mode)
             write(f)
             f.flush()
             os.fsync(f.fileno())
