@@ -30,7 +30,7 @@ from teachbot.buffers import ReplayBuffer, UniformSampler
 from teachbot.config import ConfigError, _coerce, check, field, override
 from teachbot.io import atomic_save_torch, load_torch
 from teachbot.registry import entries, get, make_env
-from teachbot.rundir import RunDir
+from teachbot.rundir import RunDir, check_resumable
 
 
 @dataclass(frozen=True)
@@ -178,8 +178,8 @@ class Trainer:
 
     @classmethod
     def resume(cls, out: str | Path, steps: int | None = None) -> Trainer:
+        c = check_resumable(out)  # config, checkpoint and buffer readable, or one clear RunDirError
         run = RunDir(out, create=False)
-        c = run.read_config()
         ov = {**c["trainer"], **{f"agent.{k}": v for k, v in c["agent_overrides"].items()}}
         if steps is not None:
             ov["steps"] = steps
