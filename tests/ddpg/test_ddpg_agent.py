@@ -189,3 +189,51 @@ def test_bad_config_and_spaces():
         build_agent("ddpg", GOAL_OBS, ACT, {"gamma": "1.5"})
     with pytest.raises(TypeError, match="Box action"):
         DDPGAgent(GOAL_OBS, spaces.Discrete(3))
+
+
+def test_device_config_and_checkpoint_loads_on_cpu(tmp_path, monkeypatch):
+    """device=auto|cpu|cuda: a bad value is a ConfigError naming it; 'cuda' without a GPU is a clear
+    error; a checkpoint written from one device loads with map_location cpu (weights only)."""
+    from teachbot.devices import DeviceError, load_checkpoint, resolve_device
+
+    with pytest.raises(ConfigError, match="device='tpu'"):
+        build_agent("ddpg", GOAL_OBS, ACT, {"device": "tpu"})
+    monkeypatch.setenv("TEACHBOT_DEVICE", "cpu")
+    assert resolve_device("auto") == torch.device("cpu")  # what CI pins
+    if not torch.cuda.is_available():
+        with pytest.raises(DeviceError, match="no CUDA"):
+            resolve_device("cuda")
+    dev = "cuda" if torch.cuda.is_available() else "cpu"  # on a GPU machine: written from the GPU
+    ag = build_agent("ddpg", GOAL_OBS, ACT, {"hidden": "(16, 16)", "device": dev}, seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        ag.update(make_batch(rng))
+    torch.save(ag.state_dict(), tmp_path / "ck.pt")
+    state = load_checkpoint(tmp_path / "ck.pt", "cpu")
+    assert all(t.device.type == "cpu" for t in state["actor"].values())
+    other = build_agent("ddpg", GOAL_OBS, ACT, {"hidden": "(16, 16)", "device": "cpu"}, seed=5)
+    other.load_state_dict(state)
+    obs = {k: rng.normal(size=s.shape).astype(np.float32) for k, s in GOAL_OBS.spaces.items()}
+    np.testing.assert_allclose(ag.act(obs, False), other.act(obs, False), rtol=1e-5, atol=1e-6)
+
+
+def test_loads_a_checkpoint_of_the_torch_optim_agent():
+    """Checkpoints written before the fused update (torch.optim.Adam state dicts) still load."""
+    ag = build_agent("ddpg", GOAL_OBS, ACT, {"hidden": "(8,)"}, seed=0)
+    st = ag.state_dict()
+    for name, net in (("actor_opt", ag.actor), ("critic_opt", ag.critic)):
+        ps = list(net.parameters())
+        st[name] = {
+            "state": {
+                i: {
+                    "step": torch.tensor(7.0),
+                    "exp_avg": torch.full_like(p, 0.5),
+                    "exp_avg_sq": torch.ones_like(p),
+                }
+                for i, p in enumerate(ps)
+            },
+            "param_groups": [{"params": list(range(len(ps)))}],
+        }
+    ag.load_state_dict(st)
+    new = ag.state_dict()["actor_opt"]
+    assert new["step"] == 7.0 and all(torch.all(m == 0.5) for m in new["exp_avg"])

@@ -21,9 +21,11 @@ thesis used):
 * the thesis's figure draws a ReLU on the *input*; that would zero every negative normalised
   feature, so (like baselines) the input is not passed through a ReLU.
 
-The hot path is batched tensors: one numpy -> tensor conversion per batch, ``backward(inputs=...)``
-so the actor loss does not compute critic weight gradients, fused Adam, and ``_foreach_lerp_``
-for the soft update of all target parameters at once.
+The hot path is :mod:`teachbot.agents.ddpg.fused`: hand-written forward/backward passes on
+stacked weights (a single agent is one seed of the stack), buffers allocated once, Adam's fused
+kernel and one ``_foreach_lerp_`` for the targets. ``DDPGLosses`` keeps the same maths in autograd
+form as the reference the tests check the fused update against. ``device`` (auto|cpu|cuda) picks
+where the networks live; checkpoints are CPU tensors and load on either.
 """
 
 from __future__ import annotations
@@ -39,9 +41,11 @@ import torch
 from torch import nn
 
 from teachbot.agents.base import Agent
+from teachbot.agents.ddpg.fused import DDPGCore, StackedMLP
 from teachbot.agents.ddpg.normalizer import Normalizer
 from teachbot.buffers import Batch
 from teachbot.config import check, field
+from teachbot.devices import DeviceError, check_device_spec, resolve_device
 from teachbot.registry import register
 
 
@@ -61,6 +65,7 @@ class DDPGConfig:
     clip_obs: float = field(200.0, "raw observations are clipped to +-clip_obs before normalising")
     target_update_every: int = field(1, "gradient steps between soft target updates")
     threads: int = field(1, "torch CPU threads (0: leave torch's setting alone)")
+    device: str = field("auto", "where the networks live: auto (CUDA when present), cpu, cuda, cuda:N")
 
     def __post_init__(self) -> None:
         check(
@@ -80,6 +85,10 @@ class DDPGConfig:
         check(self.norm_eps > 0, "norm_eps", self.norm_eps, "must be > 0")
         check(self.target_update_every > 0, "target_update_every", self.target_update_every, "must be > 0")
         check(self.threads >= 0, "threads", self.threads, "must be >= 0")
+        try:
+            check_device_spec(self.device)
+        except DeviceError as e:
+            check(False, "device", self.device, str(e).split(": ", 1)[1])
 
 
 def mlp(n_in: int, hidden: tuple[int, ...], n_out: int, out_act: nn.Module | None = None) -> nn.Sequential:
@@ -132,13 +141,6 @@ def soft_update(target: Sequence[torch.Tensor], source: Sequence[torch.Tensor], 
         torch._foreach_lerp_(list(target), list(source), tau)
 
 
-def _adam(params: Any, lr: float) -> torch.optim.Adam:
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError):  # fused kernels unavailable for this build/device
-        return torch.optim.Adam(params, lr=lr, foreach=True)
-
-
 @register(
     "agent",
     "ddpg",
@@ -164,6 +166,7 @@ class DDPGAgent(Agent):
             raise TypeError(f"ddpg needs a bounded Box action space, got {action_space}")
         if config.threads:
             torch.set_num_threads(config.threads)
+        self.device = resolve_device(config.device)
         self.goal_conditioned = isinstance(observation_space, gym.spaces.Dict)
         if self.goal_conditioned:
             sp = observation_space.spaces  # type: ignore[attr-defined]
@@ -181,20 +184,62 @@ class DDPGAgent(Agent):
         self.d_a = int(np.prod(action_space.shape))
         self.low, self.high = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
         self.center, self.half = (self.high + self.low) / 2, (self.high - self.low) / 2
+        self._center_t = torch.from_numpy(self.center.reshape(-1)).to(self.device)
+        self._half_t = torch.from_numpy(self.half.reshape(-1)).to(self.device)
         with torch.random.fork_rng():
-            torch.manual_seed(seed)
-            self.actor = mlp(d_o + d_g, config.hidden, self.d_a, nn.Tanh())
-            self.critic = mlp(d_o + d_g + self.d_a, config.hidden, 1)
-        self.actor_t, self.critic_t = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
-        for p in [*self.actor_t.parameters(), *self.critic_t.parameters()]:
-            p.requires_grad_(False)
-        self._pa, self._pc = list(self.actor.parameters()), list(self.critic.parameters())
-        self._targets = [*self.actor_t.parameters(), *self.critic_t.parameters()]
-        self._sources = [*self._pa, *self._pc]
-        self.actor_opt, self.critic_opt = _adam(self._pa, config.actor_lr), _adam(self._pc, config.critic_lr)
-        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
+            torch.manual_seed(seed)  # the same initial weights as nn.Linear's default init gave before
+            actor = mlp(d_o + d_g, config.hidden, self.d_a, nn.Tanh())
+            critic = mlp(d_o + d_g + self.d_a, config.hidden, 1)
+        self._shapes = (actor, critic)  # templates for the nn.Module views below
         self.clip = (-1.0 / (1.0 - config.gamma), 0.0) if config.clip_target else None
+        self.core = DDPGCore(
+            [actor],
+            [critic],
+            config.actor_lr,
+            config.critic_lr,
+            config.gamma,
+            config.tau,
+            config.action_l2,
+            self.clip,
+            self.device,
+        )
+        self.k = 0  # this agent's seed index in ``core`` (see :func:`stack_agents`)
+        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 11]))
         self.n_updates = 0
+
+    # -- the networks as nn.Modules (CPU copies of this seed's weights: tests, export, deploy) ----
+    def _module(self, net: StackedMLP, template: nn.Sequential) -> nn.Sequential:
+        m = copy.deepcopy(template)
+        lins = [x for x in m if isinstance(x, nn.Linear)]
+        with torch.no_grad():
+            for i, lin in enumerate(lins):
+                lin.weight.copy_(net.W(i)[self.k])
+                lin.bias.copy_(net.b(i)[self.k, 0])
+        return m
+
+    def _load_module(self, net: StackedMLP, state: dict[str, Any], template: nn.Sequential) -> None:
+        m = copy.deepcopy(template)
+        m.load_state_dict(state)
+        with torch.no_grad():
+            for i, lin in enumerate(x for x in m if isinstance(x, nn.Linear)):
+                net.W(i)[self.k].copy_(lin.weight)
+                net.b(i)[self.k, 0].copy_(lin.bias)
+
+    @property
+    def actor(self) -> nn.Sequential:
+        return self._module(self.core.actor, self._shapes[0])
+
+    @property
+    def critic(self) -> nn.Sequential:
+        return self._module(self.core.critic, self._shapes[1])
+
+    @property
+    def actor_t(self) -> nn.Sequential:
+        return self._module(self.core.actor_t, self._shapes[0])
+
+    @property
+    def critic_t(self) -> nn.Sequential:
+        return self._module(self.core.critic_t, self._shapes[1])
 
     # -- observations ------------------------------------------------------------------------------
     def _split(self, obs: Any) -> tuple[Any, Any]:
@@ -203,13 +248,13 @@ class DDPGAgent(Agent):
         return obs, None
 
     def preprocess(self, obs: Any) -> torch.Tensor:
-        """Batched (B, ...) observations -> normalised network input (B, d_s)."""
+        """Batched (B, ...) observations -> normalised network input (B, d_s), on the agent's device."""
         o, g = self._split(obs)
         o = torch.as_tensor(np.asarray(o, np.float32)).reshape(len(o), -1)
         x = self.o_norm(o)
         if self.g_norm is not None:
             x = torch.cat([x, self.g_norm(torch.as_tensor(np.asarray(g, np.float32)).reshape(len(g), -1))], 1)
-        return x
+        return x.to(self.device, non_blocking=True)
 
     def update_normalizers(self, obs: Any, goals: np.ndarray | None = None) -> None:
         """Add observations (and goals: desired and achieved, as HER relabels with both) to the stats."""
@@ -240,15 +285,14 @@ class DDPGAgent(Agent):
         return {}
 
     # -- acting ------------------------------------------------------------------------------------
-    def act(self, obs: Any, explore: bool) -> np.ndarray:
+    def batched_obs(self, obs: Any) -> Any:
         o, g = self._split(obs)
-        batched = (
-            {"observation": np.asarray(o)[None], "desired_goal": np.asarray(g)[None]}
-            if self.goal_conditioned
-            else np.asarray(o)[None]
-        )
-        with torch.inference_mode():
-            u = self.actor(self.preprocess(batched))[0].numpy().astype(np.float64)
+        if self.goal_conditioned:
+            return {"observation": np.asarray(o)[None], "desired_goal": np.asarray(g)[None]}
+        return np.asarray(o)[None]
+
+    def finish_action(self, u: np.ndarray, explore: bool) -> np.ndarray:
+        """mu(s) in [-1, 1] (float64, (d_a,)) -> env action: exploration (§4.2) then the action box."""
         if explore:
             u = np.clip(u + self.config.noise_eps * self.rng.standard_normal(self.d_a), -1.0, 1.0)
             if self.rng.random() < self.config.random_eps:
@@ -256,40 +300,37 @@ class DDPGAgent(Agent):
         a = self.center + self.half * u
         return a.astype(self.action_space.dtype).reshape(self.action_space.shape)
 
+    def act(self, obs: Any, explore: bool) -> np.ndarray:
+        x = self.preprocess(self.batched_obs(obs))[None]  # (S=1, B=1, d_s)
+        u = self.core.act(x)[0, 0].cpu().numpy().astype(np.float64)
+        return self.finish_action(u, explore)
+
     # -- learning ----------------------------------------------------------------------------------
-    def update(self, batch: Batch) -> dict[str, float]:
+    def batch_tensors(self, batch: Batch) -> tuple[torch.Tensor, ...]:
+        """(x, a, r, x2, done) on the device: normalised states, actions scaled to [-1, 1]."""
         if self.o_norm.count == 0:  # no episode seen yet (e.g. a hand-made batch): use its stats
             self.update_normalizers(batch.obs)
         x, x2 = self.preprocess(batch.obs), self.preprocess(batch.next_obs)
         a = torch.from_numpy(
             (np.asarray(batch.action, np.float32).reshape(len(x), -1) - self.center) / self.half
-        )
-        r = torch.from_numpy(np.asarray(batch.reward, np.float32))
-        done = torch.from_numpy(np.asarray(batch.terminated, np.float32))
-        return self.update_tensors(x, a, r, x2, done)
+        ).to(self.device, non_blocking=True)
+        r = torch.from_numpy(np.asarray(batch.reward, np.float32)).to(self.device, non_blocking=True)
+        done = torch.from_numpy(np.asarray(batch.terminated, np.float32)).to(self.device, non_blocking=True)
+        return x, a, r, x2, done
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        return self.update_tensors(*self.batch_tensors(batch))
 
     def update_tensors(
         self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor
     ) -> dict[str, float]:
         """One gradient step of critic and actor on normalised tensors; soft target update."""
-        cfg = self.config
-        y = DDPGLosses.target(self.critic_t, self.actor_t, r, x2, done, cfg.gamma, self.clip)
-        critic_loss, q = DDPGLosses.critic(self.critic, x, a, y)
-        actor_loss = DDPGLosses.actor(self.actor, self.critic, x, cfg.action_l2)
-        self.critic_opt.zero_grad(set_to_none=True)
-        self.actor_opt.zero_grad(set_to_none=True)
-        critic_loss.backward(inputs=self._pc)
-        actor_loss.backward(inputs=self._pa)  # through the pre-update critic; critic grads untouched
-        self.critic_opt.step()
-        self.actor_opt.step()
+        out = self.core.update(x[None], a[None], r[None], x2[None], done[None])
         self.n_updates += 1
-        if self.n_updates % cfg.target_update_every == 0:
-            soft_update(self._targets, self._sources, cfg.tau)
-        return {
-            "critic_loss": critic_loss.item(),
-            "actor_loss": actor_loss.item(),
-            "q_mean": q.detach().mean().item(),
-        }
+        if self.n_updates % self.config.target_update_every == 0:
+            self.core.soft_update()
+        c, ac, q = out[0].tolist()
+        return {"critic_loss": c, "actor_loss": ac, "q_mean": q}
 
     # -- persistence -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -298,8 +339,8 @@ class DDPGAgent(Agent):
             "critic": self.critic.state_dict(),
             "actor_target": self.actor_t.state_dict(),
             "critic_target": self.critic_t.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
+            "actor_opt": self.core.actor_opt.seed_state(self.k),
+            "critic_opt": self.core.critic_opt.seed_state(self.k),
             "o_norm": self.o_norm.state_dict(),
             "g_norm": self.g_norm.state_dict() if self.g_norm else {},
             "rng": self.rng.bit_generator.state,
@@ -307,14 +348,41 @@ class DDPGAgent(Agent):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.actor_t.load_state_dict(state["actor_target"])
-        self.critic_t.load_state_dict(state["critic_target"])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
+        a_tpl, c_tpl = self._shapes
+        self._load_module(self.core.actor, state["actor"], a_tpl)
+        self._load_module(self.core.critic, state["critic"], c_tpl)
+        self._load_module(self.core.actor_t, state["actor_target"], a_tpl)
+        self._load_module(self.core.critic_t, state["critic_target"], c_tpl)
+        self.core.actor_opt.load_seed_state(self.k, state["actor_opt"])
+        self.core.critic_opt.load_seed_state(self.k, state["critic_opt"])
         self.o_norm.load_state_dict(state["o_norm"])
         if self.g_norm is not None:
             self.g_norm.load_state_dict(state["g_norm"])
         self.rng.bit_generator.state = state["rng"]
         self.n_updates = int(state["n_updates"])
+
+
+def stack_agents(agents: list[DDPGAgent]) -> DDPGCore:
+    """One :class:`DDPGCore` holding all ``agents``' networks and Adam states (seed k = agents[k]);
+    each agent is re-pointed at its slice, so ``act``/``state_dict`` keep working per seed while
+    ``core.update`` steps all seeds at once. The agents must share config and spaces."""
+    a0 = agents[0]
+    for ag in agents[1:]:
+        if ag.config != a0.config or ag.observation_space != a0.observation_space:
+            raise ValueError("stack_agents: agents differ in config or observation space")
+    core = DDPGCore(
+        [ag.actor for ag in agents],
+        [ag.critic for ag in agents],
+        a0.config.actor_lr,
+        a0.config.critic_lr,
+        a0.config.gamma,
+        a0.config.tau,
+        a0.config.action_l2,
+        a0.clip,
+        a0.device,
+    )
+    states = [(ag.state_dict(), ag) for ag in agents]
+    for k, (st, ag) in enumerate(states):
+        ag.core, ag.k = core, k
+        ag.load_state_dict(st)
+    return core
