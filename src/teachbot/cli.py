@@ -8,12 +8,15 @@ typo'd keys, missing run directories, corrupt checkpoints.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import json
 import pkgutil
 import sys
 from pathlib import Path
 from typing import Any
+
+_DISK_ERRORS = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT)
 
 
 class UsageError(Exception):
@@ -57,6 +60,14 @@ def cmd_train(args: argparse.Namespace) -> int:
     from teachbot.train import Trainer
 
     if args.resume:
+        ignored = [
+            f"--{k}" for k in ("env", "agent", "seed", "out", "set", "config", "force") if getattr(args, k)
+        ]
+        if ignored:  # they would be silently ignored: the run continues as its config.json says
+            raise UsageError(
+                f"--resume {args.resume} continues the run as configured: {', '.join(ignored)} "
+                "cannot change it (only --steps can)"
+            )
         t = Trainer.resume(args.resume, steps=args.steps)
         print(f"resuming {args.resume} at step {t.step} (buffer {len(t.buffer)} transitions)")
     else:
@@ -69,13 +80,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not args.env or not args.agent:
             raise UsageError("train needs --env and --agent (or --resume DIR)")
         out = args.out or f"runs/{args.env}-{args.agent}-s{args.seed or 0}"
-        if Path(out, "checkpoints", "last.pt").exists() and not args.force:
-            raise UsageError(f"{out} already holds a run; use --resume {out}, another --out, or --force")
-        if args.force and Path(out, "config.json").is_file():
-            import shutil
+        from teachbot.config import override
+        from teachbot.registry import get
+        from teachbot.rundir import prepare_new_run
+        from teachbot.train import TrainConfig, split_sections
 
-            shutil.rmtree(out)  # only ever a teachbot run directory (it has config.json)
-        t = Trainer(args.env, args.agent, out, _overrides(args))
+        ov = _overrides(args)
+        get("agent", args.agent)  # bad names and trainer values fail before --force removes anything
+        override(TrainConfig(), split_sections(ov)[0])
+        prepare_new_run(out, force=args.force)  # only teachbot runs; --force removes only what it wrote
+        t = Trainer(args.env, args.agent, out, ov)
     res = t.train()
     print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
     print(f"run directory: {t.run.path}  (report: {t.run.path / 'report.md'})")
@@ -84,6 +98,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from teachbot.evaluate import evaluate_run
+
+    if args.episodes < 1:
+        raise UsageError(f"--episodes {args.episodes}: must be >= 1")
 
     res = evaluate_run(
         args.run,
@@ -102,8 +119,13 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     from teachbot.registry import get
 
     exp = get("experiment", args.name)
-    seeds = args.seeds or getattr(exp.factory, "default_seeds", 4)
+    if args.seeds is not None and args.seeds < 1 or args.workers < 1:
+        raise UsageError(f"--seeds {args.seeds} / --workers {args.workers}: must be >= 1")
+    seeds = args.seeds if args.seeds is not None else getattr(exp.factory, "default_seeds", 4)
     out = args.out or f"runs/experiments/{args.name}"
+    from teachbot.rundir import check_experiment_out
+
+    check_experiment_out(out, force=args.force)  # an earlier run's seeds would mix into the report
     path = run_experiment(
         args.name,
         seeds,
@@ -177,6 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--address", help="address of an existing Ray cluster (default: start a local one)")
     s.add_argument("--out", help="output directory (default runs/experiments/<name>)")
     s.add_argument("--quick", action="store_true", help="small budget (smoke test)")
+    s.add_argument("--force", action="store_true", help="replace an earlier run of the experiment in --out")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="experiment option")
     s.set_defaults(func=cmd_experiment)
 
@@ -202,6 +225,17 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (UsageError, ConfigError, UnknownNameError, CheckpointError, FileNotFoundError) as e:
         print(f"teachbot {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(
+            f"teachbot {args.command}: error: out of memory: a size in the config is too large",
+            file=sys.stderr,
+        )
+        return 2
+    except OSError as e:  # read-only folder, full disk, no permission: one line, nothing half-written
+        if e.errno not in _DISK_ERRORS:
+            raise
+        print(f"teachbot {args.command}: error: {e.strerror}: {e.filename or ''}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("\ninterrupted: last checkpoint saved", file=sys.stderr)
