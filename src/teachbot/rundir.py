@@ -255,6 +255,8 @@ def prepare_new_run(out: str | Path, force: bool = False) -> Path:
     p = Path(out)
     if p.exists() and not p.is_dir():
         raise RunDirError(f"--out {str(p)!r} exists and is not a folder")
+    if force:
+        _refuse_unsafe(p, "--force")
     if is_run(p):
         if not force:
             raise RunDirError(
