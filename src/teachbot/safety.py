@@ -9,7 +9,16 @@ It stands between an agent's action and the robot driver:
 * :meth:`SafetyLayer.check_effort` trips a **lockdown** when a current/effort reading exceeds its
   limit (the episode ends with a safe stop, as seed 000's current lockdown);
 * :meth:`SafetyLayer.estop` latches an emergency stop: every later command raises
-  :class:`EmergencyStop` until :meth:`SafetyLayer.reset_estop`.
+  :class:`EmergencyStop` until :meth:`SafetyLayer.reset_estop`;
+* :meth:`SafetyLayer.check_path` checks a commanded **path** (the waypoints a driver or server
+  interpolates, :func:`interpolate`), not only its end: every waypoint finite, inside the limits,
+  and no step longer than ``max_delta``.
+
+What it guarantees: every target :meth:`~SafetyLayer.filter` returns is finite, inside
+``[low, high]`` and within ``max_delta`` of the present position (or, from a position outside
+the limits, a step back towards them). The limits are a box, which is convex, so the straight
+joint-space path from an in-limit position to a filtered target stays in the limits too; a
+driver that interpolates differently must pass its waypoints through :meth:`check_path`.
 """
 
 from __future__ import annotations
@@ -87,10 +96,17 @@ class SafetyLimits:
 
     def __post_init__(self) -> None:
         low, high = np.asarray(self.low, float), np.asarray(self.high, float)
-        if low.shape != high.shape or np.any(low > high):
+        if low.shape != high.shape or not (np.isfinite(low).all() and np.isfinite(high).all()):
+            raise ValueError(f"SafetyLimits: low {low} and high {high} must be finite, of the same shape")
+        if np.any(low > high):
             raise ValueError(f"SafetyLimits: low {low} must be <= high {high} with the same shape")
-        if np.any(np.asarray(self.max_delta) <= 0):
-            raise ValueError(f"SafetyLimits: max_delta {self.max_delta} must be > 0")
+        md = np.asarray(self.max_delta, float)
+        if md.shape not in ((), low.shape) or not np.isfinite(md).all() or np.any(md <= 0):
+            raise ValueError(f"SafetyLimits: max_delta {self.max_delta} must be finite and > 0")
+        if self.effort_limit is not None:
+            el = np.asarray(self.effort_limit, float)
+            if el.shape not in ((), low.shape) or np.isnan(el).any() or np.any(el <= 0):
+                raise ValueError(f"SafetyLimits: effort_limit {self.effort_limit} must be > 0")
 
 
 class SafetyLayer:
@@ -130,6 +146,29 @@ class SafetyLayer:
             self.clipped += 1
         return safe
 
+    def check_path(self, path: np.ndarray, current: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """Check every waypoint of a commanded path (T, n) from ``current``: finite, inside the
+        limits, each step at most ``max_delta``. Returns the path; raises naming the first bad one."""
+        if self.estopped:
+            raise EmergencyStop("emergency stop is latched; call reset_estop() after checking the robot")
+        p = np.asarray(path, dtype=np.float64)
+        n = self.limits.low.shape
+        if p.ndim != 2 or p.shape[1:] != n:
+            raise InvalidActionError(f"path has shape {p.shape}, expected (T, {n[0] if n else 1})")
+        c = np.asarray(current, dtype=np.float64)
+        if c.shape != n or not np.isfinite(c).all():
+            raise SafetyError(f"robot reports non-finite or wrong-shape state {c}; refusing to move")
+        prev = c
+        for k, w in enumerate(p):
+            if not np.isfinite(w).all():
+                raise InvalidActionError(f"path waypoint {k} {w} is not finite")
+            if not self.within_limits(w, tol):
+                raise SafetyError(f"path waypoint {k} {np.round(w, 4).tolist()} outside the joint limits")
+            if np.any(np.abs(w - prev) > self.limits.max_delta + tol):
+                raise SafetyError(f"path step {k} moves {np.round(np.abs(w - prev), 4).tolist()} > max_delta")
+            prev = w
+        return p
+
     def within_limits(self, target: np.ndarray, tol: float = 1e-9) -> bool:
         t = np.asarray(target)
         return bool(np.all(t >= self.limits.low - tol) and np.all(t <= self.limits.high + tol))
@@ -157,3 +196,18 @@ class SafetyLayer:
 
     def reset_estop(self) -> None:
         self.estopped = False
+
+
+def interpolate(current: np.ndarray, target: np.ndarray, max_step: float | np.ndarray) -> np.ndarray:
+    """Waypoints (T, n) from ``current`` to ``target`` moving each joint at most ``max_step`` per
+    waypoint (what a speed-limited servo loop commands: speed x control period); the last is
+    ``target``. Each joint moves monotonically, so the path stays in any box holding both ends."""
+    c, t = np.asarray(current, dtype=np.float64), np.asarray(target, dtype=np.float64)
+    ms = np.asarray(max_step, dtype=np.float64)
+    if not (np.isfinite(c).all() and np.isfinite(t).all() and np.isfinite(ms).all()) or np.any(ms <= 0):
+        raise InvalidActionError(
+            f"interpolate: current {c}, target {t}, max_step {ms} must be finite, step > 0"
+        )
+    k = max(1, int(np.ceil(np.max(np.abs(t - c) / ms) - 1e-12)))
+    steps = np.arange(1, k + 1)[:, None] * ms
+    return c + np.clip(t - c, -steps, steps)
