@@ -8,7 +8,9 @@
 Fault injection for tests and for trying the host's error handling: ``garble(n)`` corrupts the
 next n replies (one character flipped, so the checksum fails), ``mute = True`` swallows requests
 without answering (a dead link), ``delay_s`` answers late. Every request received is kept in
-``received`` (decoded ``CMD SEQ ARGS``) so a test can check that a stop was sent.
+``received`` (decoded ``CMD SEQ ARGS``) so a test can check that a stop was sent; every request
+*executed* in ``executed`` (``(CMD, SEQ)``): the sequence-number rules of protocol version 2
+(:mod:`teachbot.robots.rover.serial`) guarantee each SEQ appears there at most once per window.
 """
 
 from __future__ import annotations
@@ -22,7 +24,16 @@ import tty
 import numpy as np
 
 from teachbot.robots.base import RobotError, RobotState
-from teachbot.robots.rover.serial import PROTOCOL_VERSION, ProtocolError, decode, encode, format_state
+from teachbot.robots.rover.serial import (
+    MAX_LINE,
+    MAX_SEQ,
+    PROTOCOL_VERSION,
+    ProtocolError,
+    decode,
+    encode,
+    format_state,
+    seq_newer,
+)
 from teachbot.robots.rover.sim import SimRover
 
 
@@ -37,9 +48,12 @@ class FakeRover:
         self.delay_s = 0.0
         self._garble = 0
         self.received: list[str] = []
+        self.executed: list[tuple[str, int]] = []
+        self.refused = {"stale": 0, "reused": 0, "badseq": 0}
         self.bad_lines = 0
-        self._cache: dict[bytes, bytes] = {}  # last request line -> its reply (for retries)
-        self._last_seq: str | None = None
+        self._last_line = b""  # the last executed request and its reply (for retries)
+        self._last_reply = b""
+        self._last_seq = 0  # 0: nothing since start-up (any SEQ is accepted)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.master = self.slave = -1
@@ -113,18 +127,30 @@ class FakeRover:
         if not line.strip():
             return None
         try:
-            cmd, seq, args = decode(line)
+            cmd, seq, args = decode(line, max_len=MAX_LINE)
         except ProtocolError:
             self.bad_lines += 1
             return encode("E", "-", "badline")
         self.received.append(" ".join([cmd, seq, *args]))
-        if seq == self._last_seq and line in self._cache:
-            return self._cache[line]  # a retry: answer again, do not act again
+        n = int(seq) if seq.isdigit() and len(seq) <= 5 else 0
+        if not 1 <= n <= MAX_SEQ:
+            self.refused["badseq"] += 1
+            return encode("E", "-", "badseq")
+        line = line.rstrip(b"\r")
+        if cmd != "H" and self._last_seq and n == self._last_seq:
+            if line == self._last_line:
+                return self._last_reply  # a retry: answer again, do not act again
+            self.refused["reused"] += 1
+            return encode("E", seq, "reused")
+        if cmd != "H" and self._last_seq and not seq_newer(n, self._last_seq):
+            self.refused["stale"] += 1
+            return encode("E", seq, "stale")  # a late duplicate or a replay: never act twice
         try:
             reply = self._execute(cmd, seq, args)
         except (ValueError, IndexError, RobotError) as e:
             reply = encode("E", seq, "badargs", str(e).replace("*", "").split("\n")[0][:60])
-        self._last_seq, self._cache = seq, {line: reply}
+        self.executed.append((cmd, n))
+        self._last_seq, self._last_line, self._last_reply = n, line, reply
         return reply
 
     def _execute(self, cmd: str, seq: str, args: list[str]) -> bytes:
@@ -132,7 +158,7 @@ class FakeRover:
         if cmd == "H":
             return encode("OK", seq, "rover", PROTOCOL_VERSION, "pose,reset,sim")
         if cmd == "M":
-            left, right, ms = float(args[0]), float(args[1]), int(args[2])
+            left, right, ms = int(args[0]), int(args[1]), int(args[2])  # integers, as the firmware
             if not (abs(left) <= 400 and abs(right) <= 400 and 0 < ms <= 2000):
                 return encode("E", seq, "out-of-range")
             sim.command(np.array([left, right]), duration_s=ms / 1000.0)

@@ -12,12 +12,24 @@ The line protocol (ASCII, one request -> one reply; full text in docs/hitl.md)::
     X seq                                 OK seq                            stop now
     R seq <x> <y> <theta> <noise_seed>    S seq ... | E seq unsupported     place robot (simulators only)
     (any bad line)                        E - badline                       seq unknown
+    (SEQ not an integer 1..65535)         E - badseq
+    (SEQ older than the last one)         E seq stale                       not executed
+    (SEQ = the last one, other line)      E seq reused                      not executed
 
 F B R L: front/rear/right/left ranges in mm (integers); LP RP: the tracks' PWM; C: 1 if the last
 motion hit something (0 on robots without bump sensing); X Y [cm], TH [rad] (and OX OY, the
-obstacle [cm]) only from robots that know their pose (the fake). SEQ runs 1..65535 and wraps; a
-request re-sent with the same SEQ (a retry) gets the robot's cached reply and is not executed again,
-so a retried drive never drives twice. The robot stops its motors when a drive's time is up.
+obstacle [cm]) only from robots that know their pose (the fake). SEQ runs 1..65535 and wraps to 1.
+
+Sequence numbers (protocol version 2): the robot remembers the SEQ of the last request it executed.
+A request re-sent with the same SEQ and the same bytes (a retry) gets the cached reply and is not
+executed again; the same SEQ with other bytes is refused (``E seq reused``); a SEQ *older* than the
+last one -- (last - SEQ) mod 65535 in 1..32767, a late duplicate or a replayed line -- is refused
+(``E seq stale``) and not executed. So no command acts twice. ``H`` (hello, no motion) is always
+executed and restarts the window at its SEQ (a new host session; after a reboot the robot accepts
+any SEQ until a hello). Requests longer than ``MAX_LINE`` bytes are bad lines. The robot stops its
+motors when a drive's time is up (at most 2 s). The firmware in ``firmware/rover/`` implements the
+same rules in portable C++ (tested against this driver over a pty). Version 1 (no stale check)
+robots are refused at hello.
 
 Host side (this driver): each request waits ``timeout_s`` (plus the drive time) for the reply with
 its SEQ; lines with a bad checksum or that do not parse are skipped and counted, replies to other
@@ -40,12 +52,23 @@ from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
 
 log = logging.getLogger(__name__)
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAX_SEQ = 65535
+MAX_LINE = 96  # bytes before the newline (the firmware's buffer)
+SEQ_WINDOW = 32767  # SEQs up to this far behind the last one are stale
+
+
+def seq_newer(seq: int, last: int) -> bool:
+    """Is ``seq`` after ``last`` in the 1..65535 wrap-around order (within half the range)?"""
+    return 1 <= (seq - last) % MAX_SEQ <= SEQ_WINDOW
 
 
 class ProtocolError(ValueError):
     """A line that is not a valid protocol line (bad framing, checksum or fields)."""
+
+
+class _Stale(Exception):
+    """The robot refused a request's SEQ as stale or reused: it did not execute it."""
 
 
 def checksum(body: str) -> str:
@@ -64,13 +87,16 @@ def encode(cmd: str, seq: int | str, *args: Any) -> bytes:
     return f"{body}*{checksum(body)}\n".encode("ascii")
 
 
-def decode(line: bytes | str) -> tuple[str, str, list[str]]:
-    """(CMD, SEQ, ARGS) of one line; ProtocolError for bad framing or checksum."""
+def decode(line: bytes | str, max_len: int | None = None) -> tuple[str, str, list[str]]:
+    """(CMD, SEQ, ARGS) of one line; ProtocolError for bad framing or checksum (or, with ``max_len``
+    -- the robot side's ``MAX_LINE`` for requests -- a longer line)."""
     try:
         text = line.decode("ascii") if isinstance(line, bytes) else line
     except UnicodeDecodeError:
         raise ProtocolError(f"non-ASCII line {line!r}") from None
     text = text.strip("\r\n")
+    if max_len is not None and len(text) > max_len:
+        raise ProtocolError(f"line of {len(text)} bytes (at most {max_len}): {text[:40]!r}...")
     body, star, ck = text.rpartition("*")
     if not star or len(ck) != 2:
         raise ProtocolError(f"no checksum in {text!r}")
@@ -140,6 +166,7 @@ class SerialRover(RobotDriver):
         self.ser: Any = None
         self.seq = 0
         self.garbled = 0  # lines skipped for bad framing / checksum
+        self.resyncs = 0  # requests refused as stale, re-sent after a hello
         self.caps: set[str] = set()
         self._buf = b""
         self._last = RobotState(np.zeros(2), np.zeros(2), None, {})
@@ -189,7 +216,25 @@ class SerialRover(RobotDriver):
         return line
 
     def request(self, cmd: str, *args: Any, extra_s: float = 0.0) -> tuple[str, list[str]]:
-        """Send one request and return (reply CMD, reply ARGS); retries, then stop + raise."""
+        """Send one request and return (reply CMD, reply ARGS); retries, then stop + raise.
+
+        ``E seq stale`` / ``E seq reused`` mean the robot did *not* execute this request (another
+        host moved its window, or it rebooted into an old one): the host says hello again (which
+        restarts the window) and sends the request once more under a new SEQ (``resyncs``)."""
+        try:
+            return self._request(cmd, args, extra_s)
+        except _Stale:
+            self.resyncs += 1
+            log.warning("serial-rover: %s refused our SEQ as stale; hello and resend once", self.port)
+            self._request("H", (), 0.0)
+            try:
+                return self._request(cmd, args, extra_s)
+            except _Stale as e:
+                raise RobotError(
+                    f"serial-rover: {self.port} keeps refusing our SEQ ({e}); is another host talking?"
+                ) from None
+
+    def _request(self, cmd: str, args: tuple[Any, ...], extra_s: float) -> tuple[str, list[str]]:
         if self.ser is None:
             raise RobotError(f"serial-rover: {cmd} before connect()")
         self.seq = self.seq % MAX_SEQ + 1
@@ -217,6 +262,8 @@ class SerialRover(RobotDriver):
                     break
                 if rseq != seq:
                     continue  # a late reply to an earlier request
+                if rcmd == "E" and rargs[:1] in (["stale"], ["reused"]) and cmd != "H":
+                    raise _Stale(f"{line.decode().strip()!r}: {rargs[0]}")
                 if rcmd == "E":
                     raise RobotError(
                         f"serial-rover: {self.port} refused {line.decode().strip()!r}: {' '.join(rargs)}"
