@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Set up teachbot on a fresh machine with Python 3.11 and pip: a virtualenv in .venv with
-# torch 2.13.0 (CPU build) installed first, then teachbot and its pinned dependencies.
+# torch 2.13.0 (CPU build) installed first, then teachbot with every extra the tests use
+# (ray, server, fetch, video, lerobot, dynamixel, dev; not bench: SB3 is only for one benchmark, whose
+# --smoke mode skips it when absent, and not pi: GPIO libraries for a Raspberry Pi, which the tests fake).
 # Offscreen MuJoCo rendering needs OSMesa (Debian: libosmesa6); installed when apt is usable.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,7 +13,7 @@ fi
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
 python -m pip install -q "torch==2.13.0"          # first: the CPU build, never a CUDA one
-python -m pip install -q -e ".[dev]"
+python -m pip install -q -e ".[dev,ray,server,fetch,video,lerobot,dynamixel]"
 if ! ldconfig -p 2>/dev/null | grep -q libOSMesa; then
   if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     apt-get install -y -q libosmesa6 >/dev/null 2>&1 || (apt-get update -q >/dev/null 2>&1 && apt-get install -y -q libosmesa6 >/dev/null)

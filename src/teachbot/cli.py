@@ -217,13 +217,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from teachbot.config import ConfigError
+    from teachbot.extras import MissingExtraError
     from teachbot.io import CheckpointError
     from teachbot.registry import UnknownNameError
 
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (UsageError, ConfigError, UnknownNameError, CheckpointError, FileNotFoundError) as e:
+    except (
+        UsageError,
+        ConfigError,
+        UnknownNameError,
+        CheckpointError,
+        FileNotFoundError,
+        MissingExtraError,
+    ) as e:
         print(f"teachbot {args.command}: error: {e}", file=sys.stderr)
         return 2
     except MemoryError:
@@ -236,6 +244,13 @@ def main(argv: list[str] | None = None) -> int:
         if e.errno not in _DISK_ERRORS:
             raise
         print(f"teachbot {args.command}: error: {e.strerror}: {e.filename or ''}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as e:
+        from teachbot.extras import install_hint, missing_message
+
+        if e.name is None or install_hint(e.name) is None:
+            raise
+        print(f"teachbot {args.command}: error: {missing_message(e.name)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("\ninterrupted: last checkpoint saved", file=sys.stderr)

@@ -40,23 +40,24 @@ def write_run_report(path: str | Path) -> Path:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
         s = _col(eps, "step")
         ret = _col(eps, "return")
-        axes[0].plot(s, ret, alpha=0.3, label="episode return")
+        axes[0].plot(s, ret, alpha=0.3, color="C0", label="episode return")
         if len(ret) >= 5:
             win = min(20, len(ret))
             smooth = np.convolve(ret, np.full(win, 1.0 / win), mode="valid")
-            axes[0].plot(s[win - 1 :], smooth, label=f"mean of {win}")
+            axes[0].plot(s[win - 1 :], smooth, color="C1", label=f"mean of {win}")
         axes[0].set(xlabel="env steps", ylabel="return", title="training episodes")
         axes[0].legend()
         if evs:
             es = _col(evs, "step")
             sr = _col(evs, "success_rate")
             if np.isfinite(sr).any():
-                axes[1].plot(es, sr, "o-")
+                axes[1].plot(es, sr, "o-", color="C2", label="success rate")
                 axes[1].set(ylabel="success rate", ylim=(-0.05, 1.05))
             else:
-                axes[1].plot(es, _col(evs, "return_mean"), "o-")
+                axes[1].plot(es, _col(evs, "return_mean"), "o-", color="C2", label="mean return")
                 axes[1].set(ylabel="return")
             axes[1].set(xlabel="env steps", title="evaluation (no exploration)")
+            axes[1].legend()
         savefig(fig, run.plots / "learning_curve.png")
         lines += ["![learning curve](plots/learning_curve.png)", ""]
         lines.append(

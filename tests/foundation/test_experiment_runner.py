@@ -1,4 +1,4 @@
-"""`teachbot experiment` on Ray: 4 seeds, 2 workers, one aggregated report with CIs and Welch tests."""
+"""`teachbot experiment` on Ray: 4 seeds, 2 workers, one report with bootstrap intervals and comparisons."""
 
 from __future__ import annotations
 
@@ -49,10 +49,14 @@ def test_trivial_experiment_on_local_ray(tmp_path):
     # stepping straight at the goal reaches it (20 steps of up to 0.2 cross the 1.8-wide box);
     # a random walk rarely ends within 0.1 of it
     assert greedy["mean"] > 0.9 and rand["mean"] < 0.3
-    (w,) = summary["welch"]
-    assert w["p"] < 0.01 and w["n_a"] == 4
+    (w,) = summary["comparisons"]
+    # 4 seeds each: Welch's t is defined; greedy beats random on every seed pair
+    assert w["p"] < 0.01 and w["n_a"] == 4 and w["note"] == ""
+    assert w["p_improve"] == (1.0 if w["a"] == "greedy" else 0.0)
+    # the bootstrap interval of a success rate stays inside the observed values, so inside [0, 1]
+    assert 0.0 <= rand["low"] <= rand["mean"] <= rand["high"] <= 1.0
     report = (out / "report.md").read_text()
-    assert "Welch" in report and "± " in report and (out / "plots" / "curve_success.png").exists()
+    assert "Welch" in report and "bootstrap" in report and (out / "plots" / "curve_success.png").exists()
     # report re-draws from the saved seeds alone
     (out / "report.md").unlink()
     r = subprocess.run(

@@ -2,8 +2,10 @@
 
 An experiment runs one seed at a time (:meth:`Experiment.run_seed`, executed in a Ray worker)
 and returns a :class:`SeedResult`; :mod:`teachbot.experiments.runner` runs N seeds in parallel on
-Ray, aggregates curves (mean +- 95 % CI), runs Welch t-tests (scipy.stats) between conditions on
-every scalar metric, draws the plots and writes ``report.md``.
+Ray; :mod:`teachbot.experiments.summary` aggregates curves (mean with a 95 % percentile-bootstrap
+band) and scalars (mean, bootstrap interval, IQM), compares conditions (probability of
+improvement, mean difference, Welch's t only at n >= 3 per group; see :mod:`teachbot.stats`),
+draws the plots and writes ``report.md``.
 
     @register("experiment", "her-reach", description="DDPG+HER on fixed/front/sphere goals")
     class HerReach(Experiment):
@@ -40,6 +42,23 @@ class SeedResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+#: x-axis labels of the registered experiments' curves, by module (what their Curve.x counts)
+X_LABELS: dict[str, str] = {
+    "her_reach": "epoch",
+    "ebnn": "episode",
+    "pets_step_response": "time step within the evaluation episode",
+    "perception_arm": "env steps",
+    "hitl": "robot step",
+    "idk": "epoch",
+    "trivial": "episode",
+    "pets_vs_ddpg": "env steps",
+}
+
+
+def x_label_of(exp: Experiment) -> str:
+    return exp.x_label or X_LABELS.get(type(exp).__module__.rsplit(".", 1)[-1], "step")
+
+
 class Experiment:
     """Subclass, set ``conditions``, implement ``run_seed``."""
 
@@ -48,6 +67,8 @@ class Experiment:
     comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = None
     #: metrics where lower is better (for the report's wording only)
     lower_is_better: ClassVar[tuple[str, ...]] = ()
+    #: what the curves' x axis counts (plot label); None = :data:`X_LABELS` by module, else "step"
+    x_label: ClassVar[str | None] = None
     default_seeds: ClassVar[int] = 4
 
     def __init__(self, **options: Any):

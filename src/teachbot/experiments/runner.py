@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import itertools
-import json
 import logging
 import os
 import time
@@ -22,10 +20,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from teachbot.experiments.base import Curve, Experiment, SeedResult
-from teachbot.io import atomic_write_json, atomic_write_text
+from teachbot.experiments.base import Experiment
+from teachbot.experiments.summary import result_from_dict, write_experiment_report  # noqa: F401 (re-exported)
+from teachbot.extras import require
+from teachbot.io import atomic_write_json
 from teachbot.registry import get
 
 
@@ -156,11 +154,6 @@ def cluster_info() -> dict[str, Any]:
     }
 
 
-def result_from_dict(d: dict[str, Any]) -> SeedResult:
-    curves = {c: {m: Curve(**v) for m, v in ms.items()} for c, ms in d.get("curves", {}).items()}
-    return SeedResult(curves, d.get("scalars", {}), d.get("extra", {}))
-
-
 def run_experiment(
     name: str,
     seeds: int,
@@ -172,7 +165,6 @@ def run_experiment(
     first_seed: int = 0,
     progress: bool = True,
 ) -> Path:
-    import ray
     from tqdm import tqdm
 
     get("experiment", name)  # unknown name: fail before starting Ray
@@ -196,6 +188,7 @@ def run_experiment(
         for _ in tqdm(it, total=len(seed_list), disable=not progress, desc=name, unit="seed"):
             pass
     else:
+        ray = require("ray", "seeds in parallel (--workers > 1) or on a cluster (--address)")
         started_here = not ray.is_initialized()
         if started_here:
             init_ray(address, workers)
@@ -212,113 +205,3 @@ def run_experiment(
             if started_here:
                 ray.shutdown()
     return write_experiment_report(out)
-
-
-def _stack(curves: list[Curve]) -> tuple[np.ndarray, np.ndarray]:
-    """Interpolate each seed's curve onto a common x grid (the first seed's x)."""
-    x = np.asarray(curves[0].x, float)
-    ys = [
-        np.interp(x, np.asarray(c.x, float), np.asarray(c.y, float)) if len(c.x) else np.full(len(x), np.nan)
-        for c in curves
-    ]
-    return x, np.vstack(ys)
-
-
-def write_experiment_report(out: str | Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    from teachbot.plots import mean_ci_band, savefig
-    from teachbot.stats import mean_ci, welch
-
-    out = Path(out)
-    meta = json.loads((out / "experiment.json").read_text())
-    raw = [
-        json.loads(p.read_text())
-        for p in sorted((out / "seeds").glob("*/result.json"), key=lambda p: int(p.parent.name))
-    ]
-    if not raw:
-        raise FileNotFoundError(f"{out}: no finished seeds (seeds/*/result.json)")
-    exp: Experiment = get("experiment", meta["name"]).factory(**meta.get("options", {}))
-    results = [result_from_dict(r) for r in raw]
-    conds = list(exp.conditions) or sorted(
-        {c for r in results for c in r.scalars} | {c for r in results for c in r.curves}
-    )
-    entry = get("experiment", meta["name"])
-    lines = [
-        f"# Experiment `{meta['name']}`",
-        "",
-        entry.description,
-        "",
-        f"Seeds: {', '.join(str(r['seed']) for r in raw)} ({len(raw)} finished)"
-        f"{' — quick mode (small budget)' if meta.get('quick') else ''}. "
-        f"Wall time per seed: {np.mean([r['seconds'] for r in raw]):.1f} s.",
-        "",
-    ]
-    (out / "plots").mkdir(exist_ok=True)
-    metrics = sorted({m for r in results for c in r.curves.values() for m in c})
-    for m in metrics:
-        fig, ax = plt.subplots(figsize=(6.5, 4))
-        for c in conds:
-            cs = [r.curves[c][m] for r in results if c in r.curves and m in r.curves[c]]
-            if not cs:
-                continue
-            x, ys = _stack(cs)
-            for y in ys:
-                ax.plot(x, y, lw=0.5, alpha=0.25)
-            mean_ci_band(ax, x, ys, c)
-        ax.set(xlabel="x", ylabel=m, title=f"{meta['name']}: {m} (mean ± 95% CI; thin lines: seeds)")
-        ax.legend(fontsize=8)
-        fname = f"curve_{m.replace('/', '_').replace(' ', '_')}.png"
-        savefig(fig, out / "plots" / fname)
-        lines += [f"![{m}](plots/{fname})", ""]
-    smetrics = sorted({m for r in results for c in r.scalars.values() for m in c})
-    summary: dict[str, Any] = {"scalars": {}, "welch": []}
-    if smetrics:
-        lines += [
-            "## Results (mean ± 95% CI over seeds)",
-            "",
-            "| condition | " + " | ".join(smetrics) + " |",
-            "|---|" + "---|" * len(smetrics),
-        ]
-        for c in conds:
-            cells = []
-            for m in smetrics:
-                v = np.array([r.scalars.get(c, {}).get(m, np.nan) for r in results], float)
-                if np.isfinite(v).any():
-                    mu, h = mean_ci(v[np.isfinite(v)][:, None], axis=0)
-                    cells.append(f"{mu[0]:.4g} ± {h[0]:.3g}")
-                    summary["scalars"].setdefault(c, {})[m] = {
-                        "mean": float(mu[0]),
-                        "ci95": float(h[0]),
-                        "values": v.tolist(),
-                    }
-                else:
-                    cells.append("–")
-            lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        pairs = (
-            list(exp.comparisons) if exp.comparisons is not None else list(itertools.combinations(conds, 2))
-        )
-        if pairs:
-            lines += [
-                "",
-                "## Welch t-tests (per seed)",
-                "",
-                "| metric | A | B | mean A | mean B | t | df | p |",
-                "|---|---|---|---|---|---|---|---|",
-            ]
-            for m in smetrics:
-                for a, b in pairs:
-                    va = [r.scalars.get(a, {}).get(m, np.nan) for r in results]
-                    vb = [r.scalars.get(b, {}).get(m, np.nan) for r in results]
-                    w = welch(np.array(va, float), np.array(vb, float))
-                    if w.n_a == 0 or w.n_b == 0:
-                        continue
-                    lines.append(
-                        f"| {m} | {a} | {b} | {w.mean_a:.4g} | {w.mean_b:.4g} | {w.t:.3f} | {w.df:.1f} | {w.p:.3g} |"
-                    )
-                    summary["welch"].append({"metric": m, "a": a, "b": b, **dataclasses.asdict(w)})
-    extra = exp.report_extra(results, out)
-    if extra:
-        lines += ["", extra]
-    atomic_write_json(out / "summary.json", summary)
-    return atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
