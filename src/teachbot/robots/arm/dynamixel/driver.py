@@ -108,6 +108,9 @@ class DynamixelArm(RobotDriver):
         if not ok:
             self.port = None
             raise RobotError(f"dynamixel-arm: cannot open {self.port_name} at {self.baudrate} baud")
+        # The SDK polls a non-blocking port in a busy loop while it waits for a status packet; a
+        # 1 ms blocking read instead frees the CPU (and the GIL) without adding latency.
+        self.port.ser.timeout = 0.001
         try:
             self.configure()
         except BaseException:

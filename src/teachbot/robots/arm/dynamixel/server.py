@@ -116,13 +116,37 @@ class DynamixelServerArm(FakeArm):
     backend: GuardedArm
 
     def __init__(
-        self, guarded: GuardedArm, cal: Calibration, dt: float = 0.05, realtime: bool = True, **kw: Any
+        self,
+        guarded: GuardedArm,
+        cal: Calibration,
+        dt: float = 0.05,
+        realtime: bool = True,
+        poll_s: float = 0.1,
+        **kw: Any,
     ):
         guarded.connect()  # refuses a start-up pose outside the calibrated limits (torque stays off)
         q = guarded.arm.read().positions
         low, high = cal.low_array, cal.high_array
         kw.setdefault("trip_current", cal.trip_current_a)
         super().__init__(guarded, low, high, dt=dt, realtime=realtime, home=np.clip(q, low, high), **kw)
+        self.poll_s = float(poll_s)
+        self._poller = threading.Thread(target=self._poll, name="dxl-idle-poll", daemon=True)
+        self._poller.start()
+
+    def _poll(self) -> None:
+        """While idle, read the bus every ``poll_s``: /state stays fresh (a hand may push the arm)
+        and a fault while holding (an overload, a servo gone) is latched at once, not at the next move."""
+        while self._alive:
+            time.sleep(self.poll_s)
+            with self.lock:
+                if not self._alive or self.moving:
+                    continue
+                self.state = self.backend.read()
+                cur = np.abs(np.asarray(self.state.efforts if self.state.efforts is not None else 0.0))
+                if self.error is None and (not np.isfinite(cur).all() or np.max(cur) > self.trip_current):
+                    self.error = f"overload: |current| {np.max(cur):.2f} A > {self.trip_current} A"
+                    self.backend.safe_stop()
+            self._surface_fault()
 
     def _surface_fault(self) -> None:
         f = self.backend.fault
