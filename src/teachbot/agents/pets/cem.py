@@ -37,7 +37,8 @@ def truncated_normal(
 ) -> Tensor:
     """Standard normal samples truncated to [-bound, bound], by inverse CDF (exact, seeded)."""
     lo = 0.5 * (1.0 + math.erf(-bound / _SQRT2))
-    u = torch.rand(shape, generator=generator, dtype=dtype) * (1.0 - 2.0 * lo) + lo
+    dev = generator.device if generator is not None else None  # draw where the generator lives
+    u = torch.rand(shape, generator=generator, dtype=dtype, device=dev) * (1.0 - 2.0 * lo) + lo
     return (_SQRT2 * torch.erfinv(2.0 * u - 1.0)).clamp_(-bound, bound)
 
 
@@ -116,7 +117,12 @@ class RandomShooting:
         self.iterations = 1
 
     def plan(self, objective: Objective, init_mean: Tensor | None = None) -> PlanResult:
-        u = torch.rand((self.N, self.H, self.low.shape[-1]), generator=self.generator, dtype=self.low.dtype)
+        u = torch.rand(
+            (self.N, self.H, self.low.shape[-1]),
+            generator=self.generator,
+            dtype=self.low.dtype,
+            device=self.low.device,
+        )
         samples = self.low + (self.high - self.low) * u
         if init_mean is not None:  # keep the shifted previous plan as one candidate (never worse)
             samples[0] = init_mean

@@ -154,7 +154,7 @@ class ProbabilisticEnsemble(nn.Module):
     @torch.no_grad()
     def folded(self, elites_only: bool = True) -> FoldedModel:
         """The planning snapshot: elite members, normalisation folded into first/last layer."""
-        idx = self.elites if elites_only else torch.arange(self.members)
+        idx = self.elites if elites_only else torch.arange(self.members, device=self.elites.device)
         ws = [w.detach()[idx].clone() for w in self.weights]
         bs = [b.detach()[idx].clone() for b in self.biases]
         # first layer on raw x: ((x - m) / s) W + b = x (W / s) + (b - (m / s) W)
@@ -220,7 +220,8 @@ def fit_ensemble(
     if n < 2:
         raise ValueError(f"need at least 2 transitions to train the model, got {n}")
     E = model.members
-    perm = torch.randperm(n, generator=generator)
+    dev = inputs.device  # the data, the model and the generator live on one device
+    perm = torch.randperm(n, generator=generator, device=dev)
     n_hold = min(int(n * holdout_ratio), max_holdout) if n >= 10 else 0
     hold, train = perm[:n_hold], perm[n_hold:]
     model.fit_normaliser(inputs[train], targets[train])
@@ -228,13 +229,17 @@ def fit_ensemble(
     yn = (targets - model.out_mean) / model.out_std
     nt = train.shape[0]
     # bootstrap: each member draws nt indices with replacement (PETS); else each sees the whole set
-    boot = train[torch.randint(nt, (E, nt), generator=generator)] if bootstrap else train.expand(E, nt)
-    best = torch.full((E,), float("inf"))
+    boot = (
+        train[torch.randint(nt, (E, nt), generator=generator, device=dev)]
+        if bootstrap
+        else train.expand(E, nt)
+    )
+    best = torch.full((E,), float("inf"), device=dev)
     best_state = [p.detach().clone() for p in _member_params(model)]
     epochs_since, steps, epochs_run, last_loss = 0, 0, 0, float("nan")
     for epoch in range(1, max_epochs + 1):
         epochs_run = epoch
-        order = torch.argsort(torch.rand(E, nt, generator=generator), dim=1)
+        order = torch.argsort(torch.rand(E, nt, generator=generator, device=dev), dim=1)
         idx_all = torch.gather(boot, 1, order)
         losses = []
         for s in range(0, nt, batch_size):

@@ -94,17 +94,19 @@ class ParticleEvaluator:
         # actions of particle (e, n, k) = actions[n]: (H, E, N*K, A), one strided copy for the horizon
         acts = actions.permute(1, 0, 2)[:, None, :, None, :].expand(H, E, N, K, A).reshape(H, E, M, A)
         s = s0.to(actions.dtype).expand(E, M, S).contiguous()
-        total = torch.zeros(E, M, dtype=actions.dtype)
+        total = torch.zeros(E, M, dtype=actions.dtype, device=actions.device)
         g = self.generator
         for t in range(H):
             a = acts[t]
             if self.propagation == "ts1":  # a fresh member for every particle: permute, step, undo
-                perm = torch.randperm(E * M, generator=g)
+                perm = torch.randperm(E * M, generator=g, device=actions.device)
                 x = torch.cat([s.reshape(E * M, S)[perm], a.reshape(E * M, A)[perm]], -1).view(E, M, S + A)
             else:
                 x = torch.cat([s, a], -1)
             mean, lv = folded_forward(self.model, x)
-            out = mean + torch.exp(0.5 * lv) * torch.randn(mean.shape, generator=g, dtype=mean.dtype)
+            out = mean + torch.exp(0.5 * lv) * torch.randn(
+                mean.shape, generator=g, dtype=mean.dtype, device=mean.device
+            )
             if self.propagation == "ts1":
                 flat = torch.empty_like(out.view(E * M, -1))
                 flat[perm] = out.view(E * M, -1)
@@ -118,7 +120,7 @@ class ParticleEvaluator:
         N, H, A = actions.shape
         E, S = self.model.members, self.S
         s = s0.to(actions.dtype).expand(N, S).contiguous()
-        total = torch.zeros(N, dtype=actions.dtype)
+        total = torch.zeros(N, dtype=actions.dtype, device=actions.device)
         for t in range(H):
             a = actions[:, t]
             x = torch.cat([s, a], -1).expand(E, N, S + A)
