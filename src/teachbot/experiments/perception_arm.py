@@ -52,7 +52,11 @@ def train_one(
     eval_every: int,
     eval_episodes: int,
     learning_starts: int,
+    extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """Train one agent; returns the episode/eval CSV rows and (still open) ``env``, ``eval_env``
+    and ``agent`` when ``extra`` is given (the caller closes them), else closes the envs.
+    ``extra``: more Trainer overrides (``agent.KEY`` for the agent), applied last."""
     from teachbot.train import Trainer
 
     ov: dict[str, Any] = {
@@ -68,12 +72,15 @@ def train_one(
     }
     if agent == "ddpg":
         ov.update({"batch_size": 128, "train_every": 1, "gradient_steps": 1, "her_strategy": "future"})
+    ov.update(extra or {})
     t = Trainer("arm-reach-image", agent, out, ov, env_kwargs)
     t.train()
     eps, evs = t.run.csv("episodes").rows(), t.run.csv("eval").rows()
-    t.env.close()
-    t.eval_env.close()
-    return {"episodes": eps, "evals": evs}
+    if extra is None:
+        t.env.close()
+        t.eval_env.close()
+        return {"episodes": eps, "evals": evs}
+    return {"episodes": eps, "evals": evs, "env": t.env, "eval_env": t.eval_env, "agent": t.agent}
 
 
 def _col(rows: list[dict[str, str]], key: str) -> list[float]:

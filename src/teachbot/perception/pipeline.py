@@ -58,7 +58,9 @@ def train_from_videos(
     rho_after = spearman_to_time(model, eval_v)
     rho_train = spearman_to_time(model, train_v)
     latent_and_reward_figure(model, eval_v, eval_n, "after training", out / "plots" / "after.png")
-    loss_figure(hist, out / "plots" / "loss.png")
+    trained = len(hist["loss"]) > 0  # head=pose: the pre-trained embedding, nothing trained here
+    if trained:
+        loss_figure(hist, out / "plots" / "loss.png")
     mpath = Path(model_path) if model_path else out / "model.pt"
     metrics = {
         "videos_dir": str(videos_dir),
@@ -74,10 +76,10 @@ def train_from_videos(
         "spearman_after_min": float(np.min(rho_after)),
         "train_seconds": hist["train_seconds"],
         "train_cpu_seconds": hist["train_cpu_seconds"],
-        "final_loss": float(np.mean(hist["loss"][-20:])),
+        "final_loss": float(np.mean(hist["loss"][-20:])) if trained else float("nan"),
         # a collapsed embedding (every frame alike) keeps the hinge at alpha; its Spearman values
         # would rank float noise, so they must not be read as a result
-        "collapsed": bool(np.mean(hist["loss"][-20:]) >= 0.95 * tcn.alpha),
+        "collapsed": trained and bool(np.mean(hist["loss"][-20:]) >= 0.95 * tcn.alpha),
         "plateau_steps": int(np.argmax(np.asarray(hist["loss"]) < 0.9 * tcn.alpha))
         if np.any(np.asarray(hist["loss"]) < 0.9 * tcn.alpha)
         else len(hist["loss"]),

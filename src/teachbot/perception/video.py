@@ -2,7 +2,8 @@
 
 Seed 000 §2.3: "the user [...] just wants to collect some video demonstrations to train the
 perception system". Any container/codec OpenCV can decode works (a smartphone's .mp4 included).
-Frames are returned RGB, uint8, resized to a small square (the embedding model runs on CPU).
+Frames are returned RGB, uint8, centre-cropped to a square and resized to a small square (the
+embedding model runs on CPU); goal images get the same crop and resize.
 """
 
 from __future__ import annotations
@@ -19,13 +20,26 @@ class VideoError(RuntimeError):
     """A video file is missing, unreadable or empty; the message names the file."""
 
 
+def center_crop(frame: np.ndarray) -> np.ndarray:
+    """The largest centred square of an (H, W, ...) frame (a phone's 16:9 video keeps its middle)."""
+    h, w = frame.shape[:2]
+    s = min(h, w)
+    top, left = (h - s) // 2, (w - s) // 2
+    return frame[top : top + s, left : left + s]
+
+
 def resize_frame(frame: np.ndarray, size: int | None) -> np.ndarray:
-    """(H, W, 3) uint8 -> (size, size, 3) uint8 with area interpolation (None: unchanged)."""
+    """(H, W, 3) uint8 -> (size, size, 3) uint8: centre-cropped to a square, then resized with area
+    interpolation (None: unchanged). Videos and goal images go through the same crop, so a goal
+    photo of another size or aspect than the videos still shows the scene at the same scale when
+    both come from the same camera."""
     import cv2
 
     if size is None or frame.shape[:2] == (size, size):
         return frame
-    return cv2.resize(frame, (size, size), interpolation=cv2.INTER_AREA)
+    sq = center_crop(frame)
+    interp = cv2.INTER_AREA if sq.shape[0] >= size else cv2.INTER_LINEAR
+    return cv2.resize(np.ascontiguousarray(sq), (size, size), interpolation=interp)
 
 
 def read_video(path: str | Path, size: int | None = 64, max_frames: int | None = None) -> np.ndarray:

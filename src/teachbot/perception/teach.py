@@ -1,0 +1,292 @@
+"""``teachbot teach``: a folder of videos and one goal image -> a trained arm (seed 000 §2.3-2.5, Figs 10-11).
+
+One command runs the whole system of seed 000: (1) check the inputs (every video readable and
+long enough for the time-contrastive margins; the goal image readable, large enough, not too
+elongated), (2) perception training on the videos (:func:`teachbot.perception.pipeline.train_from_videos`),
+(3) the learner (DDPG+HER or PETS) on ``arm-reach-image`` with the latent reward
+r = -||y(x) - y(x_goal)||^2, (4) one report: the reward over training time (Fig. 11), the true
+final tool error of the evaluations over env steps (when the goal's true position is known:
+``goal.json`` beside the goal image, as ``make-demos`` writes), the goal image, and an evaluation
+filmstrip of the arm.
+
+Real cameras: videos and the goal photo may have any size and aspect: every frame is centre-
+cropped to a square and resized to the model's input (:func:`teachbot.perception.video.resize_frame`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from teachbot.io import atomic_write_json, atomic_write_text
+from teachbot.perception.video import VideoError, list_videos, read_video, write_image
+
+MIN_GOAL_SIDE = 32  # [px] a smaller goal image cannot show the arm's pose
+MAX_ASPECT = 3.0  # a wider/taller goal image would lose > 2/3 of itself to the centre crop
+
+
+def min_frames_for(pos_margin_final: float) -> int:
+    """Frames a video needs so that the final positive margin is at least one frame."""
+    return max(3, math.ceil(1.0 / pos_margin_final))
+
+
+def check_videos(folder: str | Path, min_frames: int) -> list[Path]:
+    """The video files of ``folder``; a VideoError naming the file if one is unreadable or too short."""
+    files = list_videos(folder)
+    for f in files:
+        n = len(read_video(f, 16))
+        if n < min_frames:
+            raise VideoError(
+                f"video file {str(f)!r} has {n} frames; time-contrastive training with the final positive "
+                f"margin needs >= {min_frames} (record a longer demo, or --set pos_margin_final=...)"
+            )
+    return files
+
+
+def read_goal_image(path: str | Path, size: int) -> np.ndarray:
+    """The goal photo as (size, size, 3) RGB uint8 (centre-crop + resize); VideoError naming the file
+    if it cannot be read, is smaller than MIN_GOAL_SIDE, or more elongated than MAX_ASPECT."""
+    import cv2
+
+    from teachbot.perception.video import VIDEO_SUFFIXES, resize_frame
+
+    p = Path(path)
+    if not p.is_file():
+        raise VideoError(f"goal image {str(p)!r} does not exist")
+    if p.suffix.lower() in VIDEO_SUFFIXES:
+        img = read_video(p, None)[-1]
+    else:
+        raw = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        if raw is None or raw.size == 0:
+            raise VideoError(f"goal image {str(p)!r} cannot be read by OpenCV (not an image, or corrupt)")
+        if raw.ndim == 3 and raw.shape[2] not in (1, 3, 4):
+            raise VideoError(f"goal image {str(p)!r} has {raw.shape[2]} channels; need grey, RGB or RGBA")
+        if raw.dtype != np.uint8:  # 16-bit PNG/TIFF: scale to 8 bits
+            raw = (raw.astype(np.float64) * 255.0 / max(float(np.iinfo(raw.dtype).max), 1.0)).astype(np.uint8)
+        if raw.ndim == 2 or raw.shape[2] == 1:
+            img = cv2.cvtColor(raw.reshape(raw.shape[:2]), cv2.COLOR_GRAY2RGB)
+        elif raw.shape[2] == 4:
+            img = cv2.cvtColor(raw, cv2.COLOR_BGRA2RGB)
+        else:
+            img = cv2.cvtColor(raw, cv2.COLOR_BGR2RGB)
+    h, w = img.shape[:2]
+    if min(h, w) < MIN_GOAL_SIDE:
+        raise VideoError(
+            f"goal image {str(p)!r} is {w}x{h} px: too small (need >= {MIN_GOAL_SIDE} px a side)"
+        )
+    if max(h, w) / min(h, w) > MAX_ASPECT:
+        raise VideoError(
+            f"goal image {str(p)!r} is {w}x{h} px: aspect {max(h, w) / min(h, w):.1f} > {MAX_ASPECT} "
+            "(the centre crop would drop most of it)"
+        )
+    return resize_frame(img, size)
+
+
+def filmstrip(
+    env: Any, agent: Any, path: Path, seed: int, frames: int = 8, size: int = 128
+) -> dict[str, Any]:
+    """One noise-free evaluation episode, ``frames`` snapshots of the arm (a larger render) in a PNG."""
+    import matplotlib.pyplot as plt
+
+    from teachbot.perception.demos import ArmCamera
+    from teachbot.plots import savefig
+
+    base = env.unwrapped
+    cam = ArmCamera(base.robot, size)
+    obs, info = env.reset(seed=seed)
+    agent.reset()
+    T = int(base.max_episode_steps)
+    keep = set(np.linspace(0, T, frames).round().astype(int).tolist())
+    shots, dist = [], []
+    for t in range(T + 1):
+        if t in keep:
+            shots.append((t, cam(), float(info.get("distance", np.nan))))
+        if t == T:
+            break
+        obs, _, term, trunc, info = env.step(agent.act(obs, explore=False))
+        dist.append(float(info.get("distance", np.nan)))
+        if term or trunc:
+            shots.append((t + 1, cam(), dist[-1]))
+            break
+    fig, ax = plt.subplots(1, len(shots), figsize=(1.6 * len(shots), 2.0))
+    for a, (t, img, d) in zip(np.atleast_1d(ax), shots):
+        a.imshow(img)
+        a.set_title(f"step {t}\n{d * 100:.1f} cm" if np.isfinite(d) else f"step {t}", fontsize=7)
+        a.axis("off")
+    fig.suptitle("evaluation episode (true tool-goal distance)", fontsize=8)
+    savefig(fig, path)
+    return {"final_distance_m": dist[-1] if dist else float("nan"), "steps": len(dist)}
+
+
+def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
+    from teachbot.experiments.perception_arm import _col
+    from teachbot.plots import savefig
+
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    x, y = np.asarray(_col(eps, "step")), np.asarray(_col(eps, "return"))
+    ax[0].plot(x, y, color="tab:blue", alpha=0.35, label="training episode")
+    k = min(5, len(y))
+    if k:
+        ax[0].plot(
+            x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), color="tab:blue", label=f"mean of {k}"
+        )
+    ax[0].set(
+        xlabel="env steps", ylabel="episode return (sum of -||y - y_goal||^2)", title="reward (Fig. 11)"
+    )
+    vs = _col(evs, "step")
+    ax[1].plot(
+        vs, np.asarray(_col(evs, "final_distance_mean")) * 100, "o-", color="tab:orange", label="eval mean"
+    )
+    ax[1].axhline(4, ls="--", color="0.5", lw=0.8, label="4 cm")
+    ax[1].set(xlabel="env steps", ylabel="true final tool-goal error [cm]", title="true error (evaluation)")
+    ax[2].plot(vs, _col(evs, "success_rate"), "s-", color="tab:green", label="within 4 cm")
+    ax[2].set(xlabel="env steps", ylabel="fraction of eval episodes", ylim=(-0.05, 1.05), title="success")
+    for a in ax:
+        a.legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    savefig(fig, path)
+
+
+def teach(
+    videos: str | Path,
+    goal: str | Path,
+    out: str | Path,
+    learner: str = "ddpg",
+    steps: int | None = None,
+    seed: int = 0,
+    emb: Any = None,
+    tcn: Any = None,
+    holdout: int = 2,
+    eval_every: int | None = None,
+    eval_episodes: int = 10,
+    learner_overrides: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The whole pipeline; returns (and writes to ``out/report.json``) the summary."""
+    from teachbot.experiments.perception_arm import train_one
+    from teachbot.perception.pipeline import train_from_videos
+    from teachbot.perception.tcn import TCNConfig
+
+    if learner not in ("ddpg", "pets"):
+        raise ValueError(f"learner={learner!r}: must be ddpg or pets")
+    from teachbot.perception.model import EmbeddingConfig
+
+    emb = emb or default_embedding()
+    tcn = tcn or TCNConfig()
+    steps = int(steps or (3000 if learner == "ddpg" else 1500))
+    out = Path(out)
+    c0, t0 = time.process_time(), time.perf_counter()
+    assert isinstance(emb, EmbeddingConfig)
+    check_videos(videos, min_frames_for(tcn.pos_margin_final))
+    goal_img = read_goal_image(goal, emb.image_size)
+    out.mkdir(parents=True, exist_ok=True)
+    write_image(out / "goal.png", goal_img)
+    beside = Path(goal).with_suffix(".json")
+    goal_xyz = None
+    if beside.is_file():  # the true goal position, for reporting only (make-demos writes it)
+        shutil.copyfile(beside, out / "goal.json")
+        goal_xyz = json.loads(beside.read_text()).get("goal_xyz")
+    m = train_from_videos(videos, out / "perception", emb, tcn, holdout=holdout, progress=progress)
+    c1 = time.process_time()
+    env_kwargs = {"model": m["model"], "goal_image": str(out / "goal.png"), "start_mode": "random"}
+    ev = eval_every or max(steps // 6, 50)
+    starts = min(250, steps // 4)
+    r = train_one(
+        learner,
+        out / learner,
+        seed,
+        env_kwargs,
+        steps,
+        ev,
+        eval_episodes,
+        starts,
+        dict(learner_overrides or {}),
+    )
+    c2 = time.process_time()
+    film = filmstrip(r["eval_env"], r["agent"], out / "filmstrip.png", seed=10_000 + seed)
+    r["env"].close()
+    r["eval_env"].close()
+    from teachbot.experiments.perception_arm import _col
+
+    evs = r["evals"]
+    curves_figure(r["episodes"], evs, out / "curves.png", f"teach: {learner}, seed {seed}, {steps} env steps")
+    summary = {
+        "videos": str(videos),
+        "goal": str(goal),
+        "goal_xyz": goal_xyz,
+        "learner": learner,
+        "seed": seed,
+        "env_steps": steps,
+        "perception": {
+            k: m.get(k)
+            for k in (
+                "spearman_after_mean",
+                "spearman_after_min",
+                "train_cpu_seconds",
+                "model",
+                "eval_videos",
+            )
+        },
+        "eval_step": _col(evs, "step"),
+        "eval_final_distance_m": _col(evs, "final_distance_mean"),
+        "eval_success_rate": _col(evs, "success_rate"),
+        "final_success_rate": _col(evs, "success_rate")[-1] if evs else float("nan"),
+        "final_distance_m": _col(evs, "final_distance_mean")[-1] if evs else float("nan"),
+        "filmstrip": film,
+        "cpu_seconds": {"perception": c1 - c0, "learner": c2 - c1, "total": time.process_time() - c0},
+        "wall_seconds": time.perf_counter() - t0,
+        "loadavg": list(os.getloadavg()),
+        "embedding_config": m["embedding_config"],
+    }
+    atomic_write_json(out / "report.json", summary)
+    write_report(out, summary)
+    return summary
+
+
+def default_embedding() -> Any:
+    """The perception default of ``teach`` (issue 12's measured winner; docs/perception.md)."""
+    from teachbot.perception.model import EmbeddingConfig
+
+    return EmbeddingConfig(base="arm", head="linear", embedding_dim=16, normalize=False)
+
+
+def write_report(out: Path, s: dict[str, Any]) -> Path:
+    d = s["eval_final_distance_m"]
+    known = s["goal_xyz"] is not None
+    lines = [
+        f"# teach: {s['learner']} on images (seed {s['seed']})",
+        "",
+        f"Videos `{s['videos']}`, goal image `{s['goal']}` (centre-cropped and resized: `goal.png`).",
+        "",
+        "![goal](goal.png)",
+        "",
+        f"Perception: held-out Spearman(reward, frame index) mean {s['perception']['spearman_after_mean']:.3f}, "
+        f"min {s['perception']['spearman_after_min']:.3f}; report `perception/report.md`.",
+        "",
+        f"Learner: {s['env_steps']} env steps. Final evaluation: "
+        + (
+            f"{s['final_success_rate'] * 100:.0f} % of episodes within 4 cm of the true goal, mean final error "
+            f"{d[-1] * 100:.1f} cm."
+            if known and d
+            else "the goal's true position is unknown (no goal.json beside the goal image): no true error."
+        ),
+        "",
+        "![curves](curves.png)",
+        "",
+        "![filmstrip](filmstrip.png)",
+        "",
+        f"CPU: perception {s['cpu_seconds']['perception']:.0f} s, learner {s['cpu_seconds']['learner']:.0f} s, "
+        f"total {s['cpu_seconds']['total']:.0f} s (this process); wall {s['wall_seconds']:.0f} s at load average "
+        f"{s['loadavg'][0]:.1f}.",
+        "",
+    ]
+    return atomic_write_text(out / "report.md", "\n".join(lines))
