@@ -7,7 +7,8 @@
 
 ``serve-fake`` serves the MuJoCo arm (``--real``: the perturbed dynamics of ``arm-reach-real``)
 with the API of :mod:`teachbot.robots.arm.fake_server`. It binds 127.0.0.1 unless told otherwise
-and refuses any other address without ``--token``. Faults given here are active from the start;
+and refuses any other address without ``--token``; requests from a browser page (an ``Origin``
+header) are refused unless ``--allow-origin`` names that origin. Faults given here are active from the start;
 ``POST /admin/faults`` changes them at run time. ``--port 0`` picks a free port; the first line
 printed is always ``fake arm: serving on <url>``.
 """
@@ -47,15 +48,19 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
     arm = make_fake_arm(real=args.real, realtime=args.realtime)
-    arm.set_faults(
-        latency_s=args.latency,
-        drop_rate=args.drop_rate,
-        error_rate=args.error_rate,
-        malformed_rate=args.malformed_rate,
-        stuck=args.stuck,
-        overcurrent=args.overcurrent,
-        seed=args.fault_seed,
-    )
+    try:
+        arm.set_faults(
+            latency_s=args.latency,
+            drop_rate=args.drop_rate,
+            error_rate=args.error_rate,
+            malformed_rate=args.malformed_rate,
+            stuck=args.stuck,
+            overcurrent=args.overcurrent,
+            seed=args.fault_seed,
+        )
+    except ValueError as e:  # e.g. --drop-rate 2: the same validation as POST /admin/faults
+        arm.shutdown()
+        raise UsageError(str(e)) from None
     sock = bind_socket(args.host, args.port)
     host, port = sock.getsockname()[:2]
     shown = f"[{host}]" if ":" in host else host
@@ -64,7 +69,10 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
         flush=True,
     )
     cfg = uvicorn.Config(
-        create_app(arm, args.token), log_level=args.log_level, lifespan="off", timeout_graceful_shutdown=1
+        create_app(arm, args.token, tuple(args.allow_origin or ())),
+        log_level=args.log_level,
+        lifespan="off",
+        timeout_graceful_shutdown=1,
     )
     try:
         uvicorn.Server(cfg).run(sockets=[sock])
@@ -120,6 +128,12 @@ def add_parser(sub: Any) -> None:
     s.add_argument("--stuck", action="store_true", help="motions never finish")
     s.add_argument("--overcurrent", type=float, default=0.0, help="amps added to every current reading")
     s.add_argument("--fault-seed", type=int, default=0)
+    s.add_argument(
+        "--allow-origin",
+        action="append",
+        metavar="ORIGIN",
+        help="a browser origin (e.g. http://127.0.0.1:3000) allowed to call the API; default none",
+    )
     s.add_argument("--log-level", default="warning")
     s.set_defaults(func=cmd_serve_fake)
     s = rs.add_parser("state", help="print an arm's joint angles, currents and status")

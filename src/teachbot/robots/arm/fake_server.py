@@ -55,6 +55,9 @@ from teachbot.robots.base import RobotDriver
 log = logging.getLogger(__name__)
 
 
+RENDER_SIZES = ((160, 120), (320, 240), (640, 480))  # (w, h); /camera.* sizes are capped at 640 x 480
+
+
 @dataclass(frozen=True)
 class Faults:
     latency_s: float = 0.0
@@ -348,8 +351,13 @@ class ArmServer:
         import cv2
 
         render = getattr(self.backend, "render", None)
+        # Render at one of a few sizes and resize: a renderer per requested size (the sim caches
+        # them) would let query parameters grow memory without bound (found by the fuzz).
+        bw, bh = next(((a, b) for a, b in RENDER_SIZES if a >= w and b >= h), RENDER_SIZES[-1])
         with self.lock:
-            rgb = render(width=w, height=h) if render else np.zeros((h, w, 3), np.uint8)
+            rgb = render(width=bw, height=bh) if render else np.zeros((bh, bw, 3), np.uint8)
+        if rgb.shape[:2] != (h, w):
+            rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
         ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(rgb[:, :, ::-1]))
         return bytes(buf) if ok else b""
 

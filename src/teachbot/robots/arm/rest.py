@@ -4,7 +4,9 @@ Seed 000 §2.3 controls the arm "using RestAPI request[s] ... low-level API cont
 joint angles and motor currents, send angle targets, wait for the movement to finish, then
 acquire the observation. This driver does that with the failure handling a real network needs:
 
-* **timeouts on every call** (``connect_timeout`` / ``timeout``);
+* **a deadline on every whole call** (``timeout``: connect, headers and the whole body, not per
+  read, so a server trickling bytes cannot stretch it; replies over 1 MiB are refused);
+* the config is validated when built (timeouts, retries, ``speed`` finite and > 0, the URL);
 * **reads are retried** with exponential backoff (``read_retries``, ``backoff_s``) on transport
   errors, 5xx and malformed JSON; after that a :class:`RobotTimeout` / :class:`RobotError` says why;
 * **moves are never retried blindly**: each carries a client-generated command id that the server
@@ -27,73 +29,16 @@ import json
 import threading
 import time
 import uuid
-from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import httpx
 import numpy as np
 
-from teachbot.config import check
 from teachbot.registry import register
 from teachbot.robots.arm.kinematics import fk
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
+from teachbot.robots.arm.rest_config import MAX_REPLY, RestArmConfig, RestArmEndpoints, _finite
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
-
-
-@dataclass(frozen=True)
-class RestArmEndpoints:
-    """``"METHOD /path"`` of each call and the JSON field names (defaults: the fake arm server's API)."""
-
-    state: str = "GET /state"
-    status: str = "GET /status"
-    move: str = "POST /move"
-    gripper: str = "POST /gripper"
-    stop: str = "POST /stop"
-    recover: str = "POST /recover"
-    positions_key: str = "positions"
-    velocities_key: str = "velocities"  # missing in a reply -> zeros
-    currents_key: str = "currents"  # missing -> efforts None (no current lockdown possible)
-    gripper_key: str = "gripper"
-    moving_key: str = "moving"
-    error_key: str = "error"
-    recent_ids_key: str = "recent_ids"  # ids of moves the server accepted (for de-duplication)
-    id_key: str = "id"
-    joints_key: str = "joints"
-    mode_key: str = "mode"  # "absolute" | "relative"
-    speed_key: str = "speed"
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> RestArmEndpoints:
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ValueError(f"unknown REST endpoint field(s) {bad}; known: {sorted(known)}")
-        return replace(cls(), **{k: str(v) for k, v in d.items()})
-
-    def route(self, name: str) -> tuple[str, str]:
-        method, _, path = getattr(self, name).partition(" ")
-        return method.upper(), path
-
-
-@dataclass(frozen=True)
-class RestArmConfig:
-    url: str = "http://127.0.0.1:8765"
-    token: str | None = None  # sent as "Authorization: Bearer <token>"
-    connect_timeout: float = 1.0
-    timeout: float = 2.0  # read/write timeout of one call [s]
-    read_retries: int = 3
-    backoff_s: float = 0.05  # first retry pause; doubles each time
-    move_timeout: float = 10.0  # longest a motion may take before a stop is sent [s]
-    poll_s: float = 0.05  # longest pause between status polls (they start at 1 ms and double)
-    speed: float | None = None  # joint speed [rad/s] sent with moves (None: the arm's default)
-    stop_timeout: float = 1.0
-    dedup_ids: bool = True  # the server de-duplicates move ids (so a verified-lost move may be resent)
-    state_in_status: bool = True  # a status reply with positions is the state when the move ended
-
-    def __post_init__(self) -> None:
-        check(self.timeout > 0 and self.connect_timeout > 0, "timeout", self.timeout, "must be > 0")
-        check(self.read_retries >= 0, "read_retries", self.read_retries, "must be >= 0")
-        check(self.move_timeout > 0, "move_timeout", self.move_timeout, "must be > 0")
 
 
 class BadReply(Exception):
@@ -161,20 +106,42 @@ class RestArm(RobotDriver):
         if c is None:
             raise RobotError(f"rest-arm {self.cfg.url}: {name} before connect()")
         method, path = self.ep.route(name)
-        r = c.request(method, path, json=body) if body is not None else c.request(method, path)
-        if 400 <= r.status_code < 500:
-            raise RobotError(f"rest-arm {method} {path}: HTTP {r.status_code}: {r.text[:200]}")
-        if r.status_code >= 500:
-            raise BadReply(f"HTTP {r.status_code}: {r.text[:200]}")
+        status, content = self._request(c, method, path, body)
+        text = content[:400].decode("utf-8", errors="replace")
+        if 400 <= status < 500:
+            raise RobotError(f"rest-arm {method} {path}: HTTP {status}: {text[:200]}")
+        if status >= 500:
+            raise BadReply(f"HTTP {status}: {text[:200]}")
         try:
-            data = r.json()
+            data = json.loads(content)
         except (json.JSONDecodeError, ValueError):
-            raise BadReply(f"malformed JSON reply {r.text[:80]!r}") from None
+            raise BadReply(f"malformed JSON reply {text[:80]!r}") from None
         if not isinstance(data, dict):
-            raise BadReply(f"reply is not a JSON object: {r.text[:80]!r}")
+            raise BadReply(f"reply is not a JSON object: {text[:80]!r}")
         if c is self.client:  # a stop answered is not the work the watchdog waits for
             self.last_ok = time.monotonic()
         return data
+
+    def _request(
+        self, c: httpx.Client, method: str, path: str, body: dict[str, Any] | None
+    ) -> tuple[int, bytes]:
+        """One request under a deadline for the *whole* call (connect, headers and every body
+        chunk), not per read: a server that trickles bytes cannot stretch it. Replies are capped."""
+        limit = c.timeout.read if c.timeout.read is not None else self.cfg.timeout
+        t_end = time.monotonic() + limit
+        t = httpx.Timeout(limit, connect=min(self.cfg.connect_timeout, limit))
+        kw: dict[str, Any] = {"timeout": t} if body is None else {"timeout": t, "json": body}
+        data = bytearray()
+        with c.stream(method, path, **kw) as r:
+            for chunk in r.iter_bytes():
+                data += chunk
+                if len(data) > MAX_REPLY:
+                    raise BadReply(f"reply over {MAX_REPLY} bytes")
+                if time.monotonic() > t_end:
+                    raise httpx.ReadTimeout(f"reply not complete within the {limit:.2f} s deadline")
+            if time.monotonic() > t_end:
+                raise httpx.ReadTimeout(f"reply not complete within the {limit:.2f} s deadline")
+            return r.status_code, bytes(data)
 
     def _read_call(self, name: str) -> dict[str, Any]:
         """A read with retries and exponential backoff (reads are safe to repeat)."""
@@ -246,6 +213,8 @@ class RestArm(RobotDriver):
         j = np.asarray(joints, dtype=np.float64)
         if j.shape != (self.n_joints,) or not np.isfinite(j).all():
             raise RobotError(f"rest-arm: refusing move {j} (expected {self.n_joints} finite values)")
+        if speed is not None and not (_finite(speed) and speed > 0):
+            raise RobotError(f"rest-arm: refusing move with speed {speed!r} (must be a finite number > 0)")
         ep, cid = self.ep, uuid.uuid4().hex
         body: dict[str, Any] = {
             ep.id_key: cid,
