@@ -82,4 +82,42 @@ def write_run_report(path: str | Path) -> Path:
             f"Final evaluation at step {last['step']}: success rate {last.get('success_rate', 'n/a')}, "
             f"mean return {last.get('return_mean', 'n/a')}.",
         ]
+    lines += _saved_outputs(run.path)
     return atomic_write_text(run.path / "report.md", "\n".join(lines) + "\n")
+
+
+def _saved_outputs(path: Path) -> list[str]:
+    """Links to what ``teachbot eval`` and the trainer's eval videos wrote into the run."""
+    lines: list[str] = []
+    evals = sorted(path.glob("eval_*.json"))
+    if evals:
+        lines += [
+            "",
+            "## Saved evaluations (`teachbot eval`)",
+            "",
+            "| file | env | episodes | success rate | plot |",
+        ]
+        lines.append("|---|---|---|---|---|")
+        for f in evals:
+            try:
+                d = json.loads(f.read_text())
+            except (OSError, ValueError):
+                continue
+            png = f"plots/{f.stem}.png"
+            plot = f"[png]({png})" if (path / png).is_file() else "–"
+            n = d.get("episodes_done", d.get("episodes"))
+            lines.append(
+                f"| [{f.name}]({f.name}) | {d.get('env')} | {n} | {d.get('success_rate')} | {plot} |"
+            )
+    vids = sorted((path / "videos").glob("*.mp4")) if (path / "videos").is_dir() else []
+    strips = sorted((path / "videos").glob("*_filmstrip.png")) if (path / "videos").is_dir() else []
+    if vids or strips:
+        lines += ["", "## Episode videos", ""]
+        lines.append("H.264 mp4 (plays in a browser); the filmstrip beside each shows it where video cannot.")
+        lines.append("")
+        for st in strips:
+            mp4 = st.with_name(st.name.removesuffix("_filmstrip.png") + ".mp4")
+            rel = mp4.relative_to(path).as_posix()
+            link = f"[{mp4.name}]({rel})" if mp4.is_file() else f"{mp4.name} (not written: no PyAV)"
+            lines += [f"- {link}", "", f"  ![{st.stem}]({st.relative_to(path).as_posix()})", ""]
+    return lines
