@@ -258,6 +258,11 @@ class Harness:
     def end_sequence(self) -> None:
         """Faults off, then the e-stop must answer and leave the arm idle; no limit was ever left."""
         self.tally.sequences += 1
+        if self.tally.sequences % 250 == 0:
+            print(
+                f"  {self.backend}: {self.tally.sequences} sequences, {self.tally.requests} requests",
+                file=sys.stderr,
+            )
         assert self.client.post("/admin/faults", json={}).status_code == 200
         self.faults = {}
         r = self.client.post("/stop")

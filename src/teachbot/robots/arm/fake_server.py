@@ -19,7 +19,7 @@ Move ids are de-duplicated (the last 256 are remembered); a duplicate is acknowl
 Every request is validated before it takes effect (strict pydantic models of
 :mod:`~teachbot.robots.arm.server_models`: finite, signed, ranged fields, bounded ids and bodies);
 a refused request changes nothing and its move id is not recorded. ``speed`` must be in
-(0, ``max_speed``]; the server checks the commanded *path* (every waypoint of the interpolated
+[``min_speed``, ``max_speed``]; the server checks the commanded *path* (every waypoint of the interpolated
 motion), not only the target, and counts, independently of any client, every target or path
 outside its joint limits (``violations``; such moves are refused with 422). Every waypoint the
 motion thread sends is checked once more (``tick_violations``, clamped; 0 unless a bug lets one
@@ -251,7 +251,7 @@ class ArmServer:
         if speed is None:
             return target[None, :]  # one jump; the servo's own controller does the rest
         dist = float(np.max(np.abs(target - self._cmd)))
-        k = min(n_ticks, int(np.ceil(dist / (speed * self.dt))) + 1)
+        k = min(n_ticks, int(np.ceil(dist / max(speed * self.dt, 1e-12))) + 1)
         steps = np.arange(1, k + 1)[:, None] * speed * self.dt
         return self._cmd + np.clip(target - self._cmd, -steps, steps)
 

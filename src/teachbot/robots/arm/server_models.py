@@ -28,6 +28,7 @@ class Limits(BaseModel):
     """Server-side bounds that shape the request models (and so the OpenAPI schema)."""
 
     n: int
+    min_speed: float = 1e-3  # rad/s
     max_speed: float = 10.0  # rad/s
     max_move_ticks: int = 1000  # control periods one move may ask for
     max_latency_s: float = 10.0  # an injected latency above this would look like a dead server
@@ -44,7 +45,8 @@ def request_models(lim: Limits) -> dict[str, type[BaseModel]]:
         id: CommandId
         joints: Joints
         mode: Literal["absolute", "relative"] = "absolute"
-        speed: Annotated[float, Field(gt=0.0, le=lim.max_speed, allow_inf_nan=False)] | None = None
+        # >= min_speed, not just > 0: a denormal speed times dt underflows to 0 (found by the fuzz)
+        speed: Annotated[float, Field(ge=lim.min_speed, le=lim.max_speed, allow_inf_nan=False)] | None = None
         ticks: Annotated[int, Field(ge=1, le=lim.max_move_ticks)] | None = None
 
     class GripperBody(BaseModel):
