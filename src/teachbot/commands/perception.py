@@ -88,8 +88,11 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 @_usage
 def cmd_make_demos(args: argparse.Namespace) -> int:
+    from teachbot.cli import UsageError
     from teachbot.perception.demos import Randomization, make_demos
 
+    if args.n < 1 or args.frames < 3:  # one clear line, not make_demos' ValueError traceback
+        raise UsageError(f"--n {args.n} / --frames {args.frames}: need n >= 1 and frames >= 3")
     info = make_demos(
         args.out,
         n=args.n,
