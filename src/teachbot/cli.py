@@ -258,4 +258,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m teachbot.cli`: run the imported module's main, so the UsageError that commands
+    # import from teachbot.cli is the class this handler catches (not a second __main__ copy)
+    from teachbot.cli import main as _main
+
+    sys.exit(_main())
