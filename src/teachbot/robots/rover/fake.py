@@ -16,6 +16,7 @@ without answering (a dead link), ``delay_s`` answers late. Every request receive
 from __future__ import annotations
 
 import os
+import re
 import select
 import threading
 import time
@@ -35,6 +36,13 @@ from teachbot.robots.rover.serial import (
     seq_newer,
 )
 from teachbot.robots.rover.sim import SimRover
+
+
+def _int(text: str) -> int:
+    """A strict integer field: optional sign and 1-6 ASCII digits (Python's int() takes more)."""
+    if not re.fullmatch(r"[+-]?[0-9]{1,6}", text):
+        raise ValueError(f"not an integer field: {text!r}")
+    return int(text)
 
 
 class FakeRover:
@@ -127,7 +135,9 @@ class FakeRover:
         if not line.strip():
             return None
         try:
-            cmd, seq, args = decode(line, max_len=MAX_LINE)
+            if len(line) > MAX_LINE:
+                raise ProtocolError(f"request of {len(line)} bytes (at most {MAX_LINE})")
+            cmd, seq, args = decode(line)
         except ProtocolError:
             self.bad_lines += 1
             return encode("E", "-", "badline")
@@ -147,18 +157,21 @@ class FakeRover:
             return encode("E", seq, "stale")  # a late duplicate or a replay: never act twice
         try:
             reply = self._execute(cmd, seq, args)
-        except (ValueError, IndexError, RobotError) as e:
-            reply = encode("E", seq, "badargs", str(e).replace("*", "").split("\n")[0][:60])
+        except (ValueError, IndexError, RobotError):
+            reply = encode("E", seq, "badargs")  # a fixed word, as the firmware's
         self.executed.append((cmd, n))
         self._last_seq, self._last_line, self._last_reply = n, line, reply
         return reply
 
     def _execute(self, cmd: str, seq: str, args: list[str]) -> bytes:
         sim = self.sim
+        want = {"H": 0, "M": 3, "Q": 0, "X": 0, "R": 4}.get(cmd)
+        if want is not None and len(args) != want:
+            raise ValueError(f"{cmd} takes {want} arguments")
         if cmd == "H":
             return encode("OK", seq, "rover", PROTOCOL_VERSION, "pose,reset,sim")
         if cmd == "M":
-            left, right, ms = int(args[0]), int(args[1]), int(args[2])  # integers, as the firmware
+            left, right, ms = (_int(a) for a in args)  # strict integers, as the firmware
             if not (abs(left) <= 400 and abs(right) <= 400 and 0 < ms <= 2000):
                 return encode("E", seq, "out-of-range")
             sim.command(np.array([left, right]), duration_s=ms / 1000.0)

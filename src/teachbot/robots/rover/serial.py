@@ -54,7 +54,7 @@ from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeo
 log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 2
 MAX_SEQ = 65535
-MAX_LINE = 96  # bytes before the newline (the firmware's buffer)
+MAX_LINE = 96  # request bytes before the newline (the firmware's buffer); longer: a bad line
 SEQ_WINDOW = 32767  # SEQs up to this far behind the last one are stale
 
 
@@ -87,19 +87,16 @@ def encode(cmd: str, seq: int | str, *args: Any) -> bytes:
     return f"{body}*{checksum(body)}\n".encode("ascii")
 
 
-def decode(line: bytes | str, max_len: int | None = None) -> tuple[str, str, list[str]]:
-    """(CMD, SEQ, ARGS) of one line; ProtocolError for bad framing or checksum (or, with ``max_len``
-    -- the robot side's ``MAX_LINE`` for requests -- a longer line)."""
+def decode(line: bytes | str) -> tuple[str, str, list[str]]:
+    """(CMD, SEQ, ARGS) of one line; ProtocolError for bad framing or checksum."""
     try:
         text = line.decode("ascii") if isinstance(line, bytes) else line
     except UnicodeDecodeError:
         raise ProtocolError(f"non-ASCII line {line!r}") from None
     text = text.strip("\r\n")
-    if max_len is not None and len(text) > max_len:
-        raise ProtocolError(f"line of {len(text)} bytes (at most {max_len}): {text[:40]!r}...")
     body, star, ck = text.rpartition("*")
-    if not star or len(ck) != 2:
-        raise ProtocolError(f"no checksum in {text!r}")
+    if not star or len(ck) != 2 or "*" in body:
+        raise ProtocolError(f"no checksum (or more than one '*') in {text!r}")
     if checksum(body) != ck.upper():
         raise ProtocolError(f"bad checksum in {text!r} (expected {checksum(body)})")
     fields = body.split()
