@@ -302,7 +302,7 @@ class DDPGAgent(Agent):
 
     def act(self, obs: Any, explore: bool) -> np.ndarray:
         x = self.preprocess(self.batched_obs(obs))[None]  # (S=1, B=1, d_s)
-        u = self.core.act(x)[0, 0].cpu().numpy().astype(np.float64)
+        u = self.core.act(x, self.k, self.k + 1)[0, 0].cpu().numpy().astype(np.float64)
         return self.finish_action(u, explore)
 
     # -- learning ----------------------------------------------------------------------------------
@@ -325,10 +325,11 @@ class DDPGAgent(Agent):
         self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor
     ) -> dict[str, float]:
         """One gradient step of critic and actor on normalised tensors; soft target update."""
-        out = self.core.update(x[None], a[None], r[None], x2[None], done[None])
+        k = self.k
+        out = self.core.update(x[None], a[None], r[None], x2[None], done[None], k, k + 1)
         self.n_updates += 1
         if self.n_updates % self.config.target_update_every == 0:
-            self.core.soft_update()
+            self.core.soft_update(k, k + 1)
         c, ac, q = out[0].tolist()
         return {"critic_loss": c, "actor_loss": ac, "q_mean": q}
 

@@ -76,6 +76,10 @@ class StackedMLP:
                     net.b(i)[k, 0].copy_(lin.bias)
         return net
 
+    def rows(self, lo: int, hi: int) -> StackedMLP:
+        """Seeds ``lo:hi`` (views: writes go to this network)."""
+        return StackedMLP(self.flat[lo:hi], self.shapes, self.tanh)
+
     def clone(self) -> StackedMLP:
         return StackedMLP(self.flat.clone(), self.shapes, self.tanh)
 
@@ -173,28 +177,34 @@ def backward(
 class Adam:
     """torch.optim.Adam (betas 0.9/0.999, eps 1e-8) on a network's flat parameters, fused kernel.
 
-    Adam is elementwise, so on stacked parameters it is S independent Adams. ``grads`` has the
-    network's layout (``grads.params[i]`` is the gradient of ``net.params[i]``); its padding stays 0,
-    so the padding of the parameters stays 0 too."""
+    Adam is elementwise, so on stacked parameters it is S independent Adams; each seed's row is its
+    own tensor in the fused call, with its own step count (seeds may skip update rounds apart).
+    ``grads`` has the network's layout (``grads.params[i]`` is the gradient of ``net.params[i]``);
+    its padding stays 0, so the padding of the parameters stays 0 too."""
 
     def __init__(self, net: StackedMLP, lr: float):
         self.net, self.lr = net, float(lr)
         self.grads = net.zeros_like()
         self.m, self.v = net.zeros_like(), net.zeros_like()
-        self.step_t = torch.zeros((), dtype=torch.float32, device=net.flat.device)
+        S, dev = net.flat.shape[0], net.flat.device
+        self.steps = [torch.zeros((), dtype=torch.float32, device=dev) for _ in range(S)]
         self._fused = hasattr(torch, "_fused_adam_")
 
-    def step(self) -> None:
-        self.step_t.add_(1)
-        p, g, m, v = self.net.flat, self.grads.flat, self.m.flat, self.v.flat
+    def step(self, lo: int = 0, hi: int | None = None) -> None:
+        """One Adam step for seeds ``lo:hi``."""
+        ks = range(lo, self.net.flat.shape[0] if hi is None else hi)
+        p = [self.net.flat[k] for k in ks]
+        g, m, v = [self.grads.flat[k] for k in ks], [self.m.flat[k] for k in ks], [self.v.flat[k] for k in ks]
+        steps = [self.steps[k] for k in ks]
+        torch._foreach_add_(steps, 1)
         if self._fused:
             torch._fused_adam_(
-                [p],
-                [g],
-                [m],
-                [v],
+                p,
+                g,
+                m,
+                v,
                 [],
-                [self.step_t],
+                steps,
                 lr=self.lr,
                 beta1=BETAS[0],
                 beta2=BETAS[1],
@@ -204,16 +214,17 @@ class Adam:
                 maximize=False,
             )
             return
-        t = float(self.step_t)  # fallback: the textbook update (Kingma & Ba, Algorithm 1)
-        m.lerp_(g, 1 - BETAS[0])
-        v.mul_(BETAS[1]).addcmul_(g, g, value=1 - BETAS[1])
-        denom = (v / (1 - BETAS[1] ** t)).sqrt_().add_(ADAM_EPS)
-        p.addcdiv_(m, denom, value=-self.lr / (1 - BETAS[0] ** t))
+        for pk, gk, mk, vk, sk in zip(p, g, m, v, steps):  # fallback: Kingma & Ba, Algorithm 1
+            t = float(sk)
+            mk.lerp_(gk, 1 - BETAS[0])
+            vk.mul_(BETAS[1]).addcmul_(gk, gk, value=1 - BETAS[1])
+            denom = (vk / (1 - BETAS[1] ** t)).sqrt_().add_(ADAM_EPS)
+            pk.addcdiv_(mk, denom, value=-self.lr / (1 - BETAS[0] ** t))
 
     def seed_state(self, k: int) -> dict[str, Any]:
         """Seed ``k``'s moments and step count (weights-only safe CPU tensors)."""
         return {
-            "step": float(self.step_t),
+            "step": float(self.steps[k]),
             "exp_avg": [x[k].clone().cpu() for x in self.m.params],
             "exp_avg_sq": [x[k].clone().cpu() for x in self.v.params],
         }
@@ -227,7 +238,7 @@ class Adam:
                 "exp_avg": [st[i]["exp_avg"] for i in range(n)] if st else None,
                 "exp_avg_sq": [st[i]["exp_avg_sq"] for i in range(n)] if st else None,
             }
-        self.step_t.fill_(float(state["step"]))
+        self.steps[k].fill_(float(state["step"]))
         if state["exp_avg"] is None:
             self.m.flat[k].zero_()
             self.v.flat[k].zero_()
@@ -261,44 +272,82 @@ class DDPGCore:
         self.d_a = self.actor.W(self.actor.n_layers - 1).shape[1]
         self.ws = Workspace(device)
 
-    def act(self, x: torch.Tensor) -> torch.Tensor:
-        """mu(s) in [-1, 1] for x (S, n, d_s); a view of a workspace buffer (copy to keep)."""
+    def act(self, x: torch.Tensor, lo: int = 0, hi: int | None = None) -> torch.Tensor:
+        """mu(s) in [-1, 1] of seeds ``lo:hi`` for x (hi - lo, n, d_s); a workspace buffer (copy to keep)."""
+        hi = self.S if hi is None else hi
         with torch.no_grad():
-            return forward(self.actor, x, self.ws, "act")[-1]
+            return forward(self.actor.rows(lo, hi), x, self.ws, "act")[-1]
 
     def update(
-        self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor
+        self,
+        x: torch.Tensor,
+        a: torch.Tensor,
+        r: torch.Tensor,
+        x2: torch.Tensor,
+        done: torch.Tensor,
+        lo: int = 0,
+        hi: int | None = None,
     ) -> torch.Tensor:
-        """One gradient step of critic and actor per seed; x, x2 (S, B, d_s), a (S, B, d_a) in [-1, 1],
-        r, done (S, B). Returns (S, 3): critic loss, actor loss, mean Q(s, a)."""
+        """One gradient step of critic and actor for seeds ``lo:hi`` (default all); x, x2 (n, B, d_s),
+        a (n, B, d_a) in [-1, 1], r, done (n, B) with n = hi - lo. Returns (n, 3): critic loss, actor
+        loss, mean Q(s, a)."""
+        hi = self.S if hi is None else hi
+        if x.shape[0] != hi - lo:
+            raise ValueError(f"a batch for {x.shape[0]} seeds, but seeds {lo}:{hi} asked for")
         with torch.no_grad():
-            return self._update(x, a, r, x2, done)
+            out = self._update(
+                self.actor.rows(lo, hi),
+                self.critic.rows(lo, hi),
+                self.actor_t.rows(lo, hi),
+                self.critic_t.rows(lo, hi),
+                self.actor_opt.grads.rows(lo, hi),
+                self.critic_opt.grads.rows(lo, hi),
+                x,
+                a,
+                r,
+                x2,
+                done,
+            )
+            self.critic_opt.step(lo, hi)
+            self.actor_opt.step(lo, hi)
+        return out
 
     def _update(
-        self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor
+        self,
+        actor: StackedMLP,
+        critic: StackedMLP,
+        actor_t: StackedMLP,
+        critic_t: StackedMLP,
+        actor_g: StackedMLP,
+        critic_g: StackedMLP,
+        x: torch.Tensor,
+        a: torch.Tensor,
+        r: torch.Tensor,
+        x2: torch.Tensor,
+        done: torch.Tensor,
     ) -> torch.Tensor:
         ws, S, B, d_s = self.ws, x.shape[0], x.shape[1], x.shape[2]
         d_a = self.d_a
         # y = r + gamma (1 - done) Q'(s', mu'(s')), clipped (DDPGLosses.target)
-        pi2 = forward(self.actor_t, x2, ws, "ta")[-1]
+        pi2 = forward(actor_t, x2, ws, "ta")[-1]
         xc2 = ws("xc2", S, B, d_s + d_a)
         xc2[..., :d_s] = x2
         xc2[..., d_s:] = pi2
-        q2 = forward(self.critic_t, xc2, ws, "tc")[-1][..., 0]
+        q2 = forward(critic_t, xc2, ws, "tc")[-1][..., 0]
         y = ws("y", S, B)
         torch.mul(done, -1.0, out=y)
         y.add_(1.0).mul_(self.gamma).mul_(q2).add_(r)
         if self.clip is not None:
             y.clamp_(self.clip[0], self.clip[1])
         # critic on [s, a] (rows :B) and [s, mu(s)] (rows B:) in one pass
-        acts_a = forward(self.actor, x, ws, "a")
+        acts_a = forward(actor, x, ws, "a")
         pi = acts_a[-1]
         xc = ws("xc", S, 2 * B, d_s + d_a)
         xc[:, :B, :d_s] = x
         xc[:, B:, :d_s] = x
         xc[:, :B, d_s:] = a
         xc[:, B:, d_s:] = pi
-        acts_c = forward(self.critic, xc, ws, "c")
+        acts_c = forward(critic, xc, ws, "c")
         q = acts_c[-1][..., 0]  # (S, 2B)
         err = ws("err", S, B)
         torch.sub(q[:, :B], y, out=err)  # Q - y
@@ -315,22 +364,21 @@ class DDPGCore:
         gq = ws("gq", S, 2 * B, 1)
         torch.mul(err, 2.0 / B, out=gq[:, :B, 0])
         gq[:, B:].fill_(-1.0 / B)
-        g1 = backward(self.critic, acts_c, gq, self.critic_opt.grads.params, slice(0, B), ws, "c")
+        g1 = backward(critic, acts_c, gq, critic_g.params, slice(0, B), ws, "c")
         # dL/dpi = (dL/dz_1 of the actor rows) @ W_1[:, :, d_s:] + 2 lambda pi / (B d_a)
         gpi = ws("gpi", S, B, d_a)
-        torch.bmm(g1[:, B:], self.critic.W(0)[:, :, d_s:], out=gpi)
+        torch.bmm(g1[:, B:], critic.W(0)[:, :, d_s:], out=gpi)
         gpi.add_(pi, alpha=2.0 * self.action_l2 / (B * d_a))
         gpi.mul_(pi_sq.neg_().add_(1.0))  # through tanh
-        backward(self.actor, acts_a, gpi, self.actor_opt.grads.params, slice(0, B), ws, "a")
-        self.critic_opt.step()
-        self.actor_opt.step()
+        backward(actor, acts_a, gpi, actor_g.params, slice(0, B), ws, "a")
         return out
 
-    def soft_update(self) -> None:
-        """theta' <- tau theta + (1 - tau) theta' for all targets of all seeds in one fused call."""
+    def soft_update(self, lo: int = 0, hi: int | None = None) -> None:
+        """theta' <- tau theta + (1 - tau) theta' for all targets of seeds ``lo:hi`` in one fused call."""
+        hi = self.S if hi is None else hi
         with torch.no_grad():
             torch._foreach_lerp_(
-                [self.actor_t.flat, self.critic_t.flat],
-                [self.actor.flat, self.critic.flat],
+                [self.actor_t.flat[lo:hi], self.critic_t.flat[lo:hi]],
+                [self.actor.flat[lo:hi], self.critic.flat[lo:hi]],
                 self.tau,
             )
