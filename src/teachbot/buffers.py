@@ -22,8 +22,9 @@ the same episode in the ring, without keeping a separate episode list.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -82,6 +83,7 @@ class ReplayBuffer:
         self.pos = 0
         self.size = 0
         self.n_episodes = 0  # finished episodes
+        self.added = 0  # transitions added since construction/load (a monotonic count)
         self._ep_t = 0
         self._ep_slots: list[int] = []
 
@@ -109,6 +111,7 @@ class ReplayBuffer:
         self._ep_t += 1
         self.pos = (self.pos + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
+        self.added += 1
         if terminated or truncated:
             self.end_episode()
         return i
@@ -133,6 +136,12 @@ class ReplayBuffer:
         return Batch(
             pick(self.obs), self.action[idx], self.reward[idx], pick(self.next_obs), self.terminated[idx]
         )
+
+    def newest(self) -> int:
+        """The slot of the most recently added transition."""
+        if self.size == 0:
+            raise ValueError("the replay buffer is empty: no newest transition")
+        return (self.pos - 1) % self.capacity
 
     def sample_indices(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
         if self.size == 0:
@@ -183,9 +192,25 @@ class ReplayBuffer:
                 for name in ("action", "reward", "terminated", "truncated", "episode", "t", "ep_len"):
                     getattr(self, name)[:n] = z[name]
                 self.pos, self.size, self.n_episodes = int(meta[1]), int(meta[2]), int(meta[3])
+                self.added = self.size
         except (OSError, KeyError, ValueError) as e:
             raise CheckpointError(f"replay buffer {str(p)!r} is corrupt or incompatible: {e}") from None
         self._ep_t, self._ep_slots = 0, []
+
+
+@dataclass(frozen=True)
+class ReplayRequest:
+    """What replay the user asked for (``[trainer] her_strategy`` / ``her_k``); the agent's
+    :meth:`~teachbot.agents.base.Agent.make_sampler` turns it into a sampler or refuses it."""
+
+    her_strategy: Literal["none", "future", "final", "episode", "random"] = "none"
+    her_k: int = 4
+
+
+class Sampler(Protocol):
+    """Draws the batch an agent's ``update`` gets from the trainer's replay buffer."""
+
+    def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch: ...
 
 
 class UniformSampler:
@@ -193,3 +218,22 @@ class UniformSampler:
 
     def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch:
         return buffer.sample(batch_size, rng)
+
+
+class LatestSampler:
+    """The newest transition only (a batch of 1): online learners that update once per step.
+
+    ``once=True`` (IDK-DQN, which keeps its own replay of what it decided): each newest transition
+    is handed out once, and an empty batch until the next one is added. ``once=False`` (HITL's
+    online U(a) update): always the newest transition, however often ``sample`` is called.
+    """
+
+    def __init__(self, once: bool = True):
+        self.once = once
+        self._last: int | None = None
+
+    def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch:
+        fresh = buffer.added != self._last
+        self._last = buffer.added
+        idx = [buffer.newest()] if (fresh or not self.once) else []
+        return buffer.gather(np.array(idx, np.int64))

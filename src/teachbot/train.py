@@ -1,6 +1,9 @@
 """The trainer: owns collect / update / evaluate / checkpoint / log (as LeRobot and SB3 do).
 
-Algorithms only implement :class:`~teachbot.agents.base.Agent`. A run is fully described by its
+Algorithms only implement :class:`~teachbot.agents.base.Agent`; the episodes are run by the one
+loop, :func:`teachbot.rollout.rollout`, with the trainer's storing / updating / logging /
+evaluating / checkpointing as its callbacks. The replay sampler is the agent's choice
+(:meth:`~teachbot.agents.base.Agent.make_sampler`, given the user's ``her_strategy`` / ``her_k``). A run is fully described by its
 ``config.json`` (env name + kwargs, agent name + overrides, :class:`TrainConfig`), so ``--resume``
 rebuilds it and continues from the last checkpoint: same step count, same replay buffer, metrics
 truncated to the checkpoint so no row is duplicated or missing.
@@ -25,11 +28,12 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 
-from teachbot.agents.base import Agent, build_agent
-from teachbot.buffers import ReplayBuffer, UniformSampler
+from teachbot.agents.base import Agent, build_agent  # noqa: F401 - Agent: re-exported for type hints
+from teachbot.buffers import ReplayBuffer, ReplayRequest, Sampler
 from teachbot.config import ConfigError, _coerce, check, field, override
 from teachbot.io import atomic_save_torch, load_torch
 from teachbot.registry import entries, get, make_env
+from teachbot.rollout import Callback, EpisodeEnd, Step, episode_seed, rollout
 from teachbot.rundir import RunDir, check_resumable
 
 
@@ -49,7 +53,8 @@ class TrainConfig:
     eval_episodes: int = field(10, "episodes per evaluation, without exploration noise")
     checkpoint_every: int = field(2_000, "env steps between checkpoints (at the next episode end)")
     her_strategy: Literal["none", "future", "final", "episode", "random"] = field(
-        "none", "HER goal relabelling"
+        "none",
+        "HER goal relabelling asked of the agent's replay (make_sampler); agents that own their replay refuse it",
     )
     her_k: int = field(4, "HER: relabelled goals per real goal (ratio k/(k+1))")
     save_buffer: bool = field(True, "save the replay buffer with each checkpoint (needed by --resume)")
@@ -68,9 +73,7 @@ class TrainConfig:
         check(self.her_k >= 0, "her_k", self.her_k, "must be >= 0")
 
 
-def episode_seed(seed: int, episode: int, stream: int = 0) -> int:
-    """A distinct, reproducible reset seed per (run seed, episode, stream)."""
-    return int(np.random.SeedSequence([seed, stream, episode]).generate_state(1)[0])
+__all__ = ["TrainConfig", "Trainer", "episode_seed", "evaluate", "coerce_env_kwargs", "split_sections"]
 
 
 def coerce_env_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -113,33 +116,106 @@ def split_sections(values: dict[str, Any]) -> tuple[dict[str, Any], dict[str, An
     return tr, ag, en
 
 
-def evaluate(env: gym.Env, agent: Agent, episodes: int, seed: int) -> dict[str, Any]:
-    """Run ``episodes`` noise-free episodes; success = info['is_success'] at the last step."""
-    returns, successes, lengths, finals = [], [], [], []
-    for ep in range(episodes):
-        obs, info = env.reset(seed=episode_seed(seed, ep, stream=1))
-        ret, t, done = 0.0, 0, False
-        while not done:
-            obs, r, term, trunc, info = env.step(agent.act(obs, explore=False))
-            ret += float(r)
-            t += 1
-            done = term or trunc
-        returns.append(ret)
-        lengths.append(t)
-        successes.append(float(info.get("is_success", np.nan)))
-        finals.append(float(info.get("distance", np.nan)))
-    out = {
-        "success_rate": float(np.nanmean(successes)) if not np.all(np.isnan(successes)) else float("nan"),
-        "return_mean": float(np.mean(returns)),
-        "return_std": float(np.std(returns)),
-        "length_mean": float(np.mean(lengths)),
-        "returns": returns,
-        "successes": successes,
-    }
-    if not np.all(np.isnan(finals)):
-        out["final_distance_mean"] = float(np.nanmean(finals))
-        out["final_distances"] = finals
-    return out
+def evaluate(
+    env: gym.Env, agent: Any, episodes: int, seed: int, callbacks: typing.Sequence[Callback] = ()
+) -> dict[str, Any]:
+    """Run ``episodes`` noise-free episodes (reset seeds ``episode_seed(seed, i, stream=1)``);
+    success = info['is_success'] at the last step. The agent's ``reset()`` runs at each start."""
+    res = rollout(env, agent, n_episodes=episodes, seed=seed, stream=1, explore=False, callbacks=callbacks)
+    return res.summary()
+
+
+class _BehaviourPolicy:
+    """What the trainer acts with: uniform random for ``learning_starts`` steps when the agent
+    warms up (:meth:`Agent.uses_random_warmup`), else ``agent.act(obs, explore=True)``."""
+
+    def __init__(self, trainer: Trainer):
+        self.t = trainer
+
+    def reset(self) -> None:
+        self.t.agent.reset()
+
+    def act(self, obs: Any, explore: bool) -> Any:
+        t = self.t
+        if t.step < t.cfg.learning_starts and t.agent.uses_random_warmup():
+            sp = t.env.action_space
+            if isinstance(sp, gym.spaces.Discrete):
+                return np.asarray(t.rng.integers(sp.n) + sp.start)
+            return t.rng.uniform(sp.low, sp.high).astype(sp.dtype)
+        return t.agent.act(obs, explore=explore)
+
+
+class _TrainCallback(Callback):
+    """The trainer's part of the loop: store, update, log, evaluate, checkpoint, honour a stop."""
+
+    def __init__(self, trainer: Trainer, tb: Any, bar: Any):
+        self.t, self.tb, self.bar = trainer, tb, bar
+        self.logs: dict[str, list[float]] = {}
+        self.recent_ret: list[float] = []
+        self.recent_succ: list[float] = []
+        self.last_eval: dict[str, Any] = {}
+        self.t0, self.s0 = time.perf_counter(), trainer.step
+
+    def on_episode_start(self, episode: int, obs: Any, info: dict[str, Any]) -> None:
+        self.logs = {}
+
+    def on_step(self, s: Step) -> None:
+        t = self.t
+        t.step += 1
+        t.buffer.add(s.obs, s.action, s.reward, s.next_obs, s.terminated, s.cut)
+        if t.cfg.update_schedule == "step" and t.step % t.cfg.train_every == 0:
+            t._update_round(self.logs)
+        self.bar.update(1)
+
+    def should_stop(self) -> bool:
+        return self.t._stop
+
+    def on_episode_end(self, ep: EpisodeEnd) -> None:
+        t, cfg, logs, info = self.t, self.t.cfg, self.logs, ep.info
+        if not ep.done:
+            t.buffer.end_episode()
+        t.episode += 1
+        for k, v in t.agent.on_episode_end(t.buffer).items():
+            logs.setdefault(k, []).append(float(v))
+        if cfg.update_schedule == "episode" and t.episode % cfg.train_every == 0:
+            t._update_round(logs)
+        succ = float(info.get("is_success", np.nan))
+        self.recent_ret = (self.recent_ret + [ep.ret])[-20:]
+        self.recent_succ = (self.recent_succ + [succ])[-20:]
+        row = {
+            "step": t.step,
+            "episode": t.episode,
+            "return": ep.ret,
+            "length": ep.length,
+            "success": succ,
+            "updates": t.updates,
+            **{k: float(np.mean(v)) for k, v in logs.items()},
+        }
+        if info.get("lockdown"):
+            row["lockdown"] = 1.0
+        if not ep.done and t._stop:
+            row["interrupted"] = 1.0
+        t.run.csv("episodes").append(row)
+        for k, v in row.items():
+            if k != "step" and isinstance(v, float):
+                self.tb.add_scalar(f"train/{k}", v, t.step)
+        if t.step >= t.next_eval or t.step >= cfg.steps:
+            self.last_eval = t.run_eval(self.tb)
+            while t.next_eval <= t.step:
+                t.next_eval += cfg.eval_every or cfg.steps
+        if t.step >= t.next_ckpt or t.step >= cfg.steps or t._stop:
+            t.save_checkpoint()
+            while t.next_ckpt <= t.step:
+                t.next_ckpt += cfg.checkpoint_every
+        sps = (t.step - self.s0) / max(time.perf_counter() - self.t0, 1e-9)
+        rs = self.recent_succ
+        self.bar.set_postfix(
+            ep=t.episode,
+            ret=f"{np.mean(self.recent_ret):.2f}",
+            succ=f"{np.nanmean(rs):.2f}" if not np.all(np.isnan(rs)) else "-",
+            eval=f"{self.last_eval.get('success_rate', float('nan')):.2f}",
+            sps=f"{sps:.0f}",
+        )
 
 
 class Trainer:
@@ -158,7 +234,7 @@ class Trainer:
         # an agent may ask for its own trainer defaults (e.g. the paper's batch size, no random warm-up);
         # the user's values win
         agent_cls = get("agent", agent).factory
-        tr = {**getattr(agent_cls, "trainer_defaults", {}), **tr}
+        tr = {**agent_cls.trainer_defaults, **tr}
         self.cfg: TrainConfig = override(TrainConfig(), tr)
         self.env_name, self.agent_name = env, agent
         self.env_kwargs = coerce_env_kwargs(env, en)
@@ -188,15 +264,9 @@ class Trainer:
             t.load_checkpoint()
         return t
 
-    def _make_sampler(self) -> Any:
-        if hasattr(self.agent, "make_sampler"):
-            return self.agent.make_sampler(self.env)
-        if self.cfg.her_strategy != "none":
-            from teachbot.agents.her import HERSampler  # the DDPG+HER issue provides it
-
-            compute_reward = self.env.unwrapped.compute_reward  # type: ignore[attr-defined]
-            return HERSampler(compute_reward, strategy=self.cfg.her_strategy, k=self.cfg.her_k)
-        return UniformSampler()
+    def _make_sampler(self) -> Sampler:
+        """The agent's replay choice for the user's request (uniform, HER, or its own)."""
+        return self.agent.make_sampler(self.env, ReplayRequest(self.cfg.her_strategy, self.cfg.her_k))
 
     # -- persistence ---------------------------------------------------------------------------
     def config_dict(self) -> dict[str, Any]:
@@ -266,18 +336,6 @@ class Trainer:
                 logs.setdefault(k, []).append(float(v))
             self.updates += 1
 
-    def _act(self, obs: Any) -> Any:
-        # agents that learn only at episode ends (PETS) opt in to the random warm-up with
-        # ``random_warmup = True``; by default it follows ``wants_updates`` as before
-        if self.step < self.cfg.learning_starts and getattr(
-            self.agent, "random_warmup", self.agent.wants_updates
-        ):
-            sp = self.env.action_space
-            if isinstance(sp, gym.spaces.Discrete):
-                return np.asarray(self.rng.integers(sp.n) + sp.start)
-            return self.rng.uniform(sp.low, sp.high).astype(sp.dtype)
-        return self.agent.act(obs, explore=True)
-
     def run_eval(self, tb: Any) -> dict[str, Any]:
         res = evaluate(self.eval_env, self.agent, self.cfg.eval_episodes, self.cfg.seed)
         row = {
@@ -311,70 +369,18 @@ class Trainer:
             dynamic_ncols=True,
             mininterval=0.5,
         )
-        recent_ret: list[float] = []
-        recent_succ: list[float] = []
-        last_eval: dict[str, Any] = {}
-        t0, s0 = time.perf_counter(), self.step
+        loop = _TrainCallback(self, tb, bar)
         try:
-            while self.step < cfg.steps and not self._stop:
-                obs, info = self.env.reset(seed=episode_seed(cfg.seed, self.episode))
-                ep_ret, ep_len, done = 0.0, 0, False
-                logs: dict[str, list[float]] = {}
-                while not done and self.step < cfg.steps and not self._stop:
-                    action = self._act(obs)
-                    nobs, r, term, trunc, info = self.env.step(action)
-                    self.step += 1
-                    ep_ret += float(r)
-                    ep_len += 1
-                    cut = trunc or self.step >= cfg.steps
-                    self.buffer.add(obs, action, float(r), nobs, term, cut and not term)
-                    obs, done = nobs, term or trunc
-                    if cfg.update_schedule == "step" and self.step % cfg.train_every == 0:
-                        self._update_round(logs)
-                    bar.update(1)
-                if not done:
-                    self.buffer.end_episode()
-                self.episode += 1
-                for k, v in self.agent.on_episode_end(self.buffer).items():
-                    logs.setdefault(k, []).append(float(v))
-                if cfg.update_schedule == "episode" and self.episode % cfg.train_every == 0:
-                    self._update_round(logs)
-                succ = float(info.get("is_success", np.nan))
-                recent_ret = (recent_ret + [ep_ret])[-20:]
-                recent_succ = (recent_succ + [succ])[-20:]
-                row = {
-                    "step": self.step,
-                    "episode": self.episode,
-                    "return": ep_ret,
-                    "length": ep_len,
-                    "success": succ,
-                    "updates": self.updates,
-                    **{k: float(np.mean(v)) for k, v in logs.items()},
-                }
-                if info.get("lockdown"):
-                    row["lockdown"] = 1.0
-                if not done and self._stop:
-                    row["interrupted"] = 1.0
-                self.run.csv("episodes").append(row)
-                for k, v in row.items():
-                    if k != "step" and isinstance(v, float):
-                        tb.add_scalar(f"train/{k}", v, self.step)
-                if self.step >= self.next_eval or self.step >= cfg.steps:
-                    last_eval = self.run_eval(tb)
-                    while self.next_eval <= self.step:
-                        self.next_eval += cfg.eval_every or cfg.steps
-                if self.step >= self.next_ckpt or self.step >= cfg.steps or self._stop:
-                    self.save_checkpoint()
-                    while self.next_ckpt <= self.step:
-                        self.next_ckpt += cfg.checkpoint_every
-                sps = (self.step - s0) / max(time.perf_counter() - t0, 1e-9)
-                bar.set_postfix(
-                    ep=self.episode,
-                    ret=f"{np.mean(recent_ret):.2f}",
-                    succ=f"{np.nanmean(recent_succ):.2f}" if not np.all(np.isnan(recent_succ)) else "-",
-                    eval=f"{last_eval.get('success_rate', float('nan')):.2f}",
-                    sps=f"{sps:.0f}",
-                )
+            rollout(
+                self.env,
+                _BehaviourPolicy(self),
+                n_steps=cfg.steps - self.step,
+                seed=cfg.seed,
+                stream=0,
+                first_episode=self.episode,
+                explore=True,
+                callbacks=[loop],
+            )
         except KeyboardInterrupt:  # a second Ctrl-C: stop now, keep the last consistent checkpoint
             raise
         finally:
@@ -389,7 +395,7 @@ class Trainer:
         write_run_report(self.run.path)
         if self._interrupted:
             raise KeyboardInterrupt
-        return last_eval
+        return loop.last_eval
 
     def _on_sigterm(self, *_: Any) -> None:
         self._stop = True  # finish the step, log the episode, checkpoint, exit cleanly

@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from teachbot.agents.base import Agent
+from teachbot.agents.base import Agent, refuse_her
 from teachbot.agents.hitl.annotate import Annotations, expression_rule, label_all, random_walk, rule_label
 from teachbot.agents.hitl.core import (
     HitlNet,
@@ -35,7 +35,7 @@ from teachbot.agents.hitl.core import (
     pretrain,
     teaching_signal,
 )
-from teachbot.buffers import Batch, ReplayBuffer
+from teachbot.buffers import Batch, LatestSampler, ReplayRequest
 from teachbot.config import check, field
 from teachbot.registry import register
 
@@ -73,13 +73,6 @@ class HitlConfig:
                 expression_rule(self.rule)
             except ValueError as e:
                 check(False, "rule", self.rule, str(e))
-
-
-class LatestSampler:
-    """Hands ``update`` the newest transition only (batch of 1): one online update per step."""
-
-    def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch:
-        return buffer.gather(np.array([(buffer.pos - 1) % buffer.capacity]))
 
 
 def annotated_data(cfg: HitlConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -190,8 +183,9 @@ class HitlAgent(Agent):
     def update(self, batch: Batch) -> dict[str, float]:
         return self.learn(np.asarray(batch.obs), np.asarray(batch.action), np.asarray(batch.next_obs))
 
-    def make_sampler(self, env: Any) -> LatestSampler:
-        return LatestSampler()
+    def make_sampler(self, env: Any, replay: ReplayRequest) -> LatestSampler:
+        refuse_her(self, replay, "learns online from the newest transition (Algorithm 3)")
+        return LatestSampler(once=False)
 
     def state_dict(self) -> dict[str, Any]:
         return {

@@ -55,9 +55,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from teachbot.agents.base import Agent
+from teachbot.agents.base import Agent, refuse_her
 from teachbot.agents.idk_dqn.network import IDK, N_ACTIONS, NumpyQ
-from teachbot.buffers import Batch, ReplayBuffer
+from teachbot.buffers import Batch, LatestSampler, ReplayRequest
 from teachbot.config import check, field
 from teachbot.registry import register
 
@@ -101,20 +101,6 @@ class IdkDQNConfig:
         check(self.idk_margin >= 0, "idk_margin", self.idk_margin, "must be >= 0")
         check(self.eps_decay >= 0, "eps_decay", self.eps_decay, "must be >= 0")
         check(self.eps_every > 0, "eps_every", self.eps_every, "must be > 0")
-
-
-class LatestSampler:
-    """Gives the agent each newest transition of the Trainer's buffer once (an empty batch after)."""
-
-    def __init__(self) -> None:
-        self._last: tuple[int, int, int] | None = None
-
-    def sample(self, buffer: ReplayBuffer, batch_size: int, rng: np.random.Generator) -> Batch:
-        key = (buffer.pos, buffer.n_episodes, buffer._ep_t)
-        i = (buffer.pos - 1) % buffer.capacity
-        idx = np.array([i] if key != self._last else [], np.int64)
-        self._last = key
-        return buffer.gather(idx)
 
 
 class IdkDQN(Agent):
@@ -183,8 +169,9 @@ class IdkDQN(Agent):
         return np.asarray(a, np.int64)
 
     # -- learning ------------------------------------------------------------------------------
-    def make_sampler(self, env: gym.Env) -> LatestSampler:
-        return LatestSampler()
+    def make_sampler(self, env: gym.Env, replay: ReplayRequest) -> LatestSampler:
+        refuse_her(self, replay, "stores its own decisions and learns from its own replay")
+        return LatestSampler(once=True)
 
     def remember(
         self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool

@@ -42,8 +42,8 @@ from teachbot.registry import register
 @dataclass(frozen=True)
 class PETSConfig:
     """Model defaults are PETS' (Chua et al. 2018, App. A); the planner defaults are the 10 Hz
-    real-time preset. PETS' reacher planner (20 particles, H 25, CEM 400/40 x 5) is
-    ``configs/pets_paper.toml`` / :data:`teachbot.agents.pets.rollout.PAPER`."""
+    real-time preset. PETS' reacher planner (20 particles, H 25, CEM 400/40 x 5) is the ``paper``
+    preset of :mod:`teachbot.agents.pets.presets` (``configs/arm-reach-pets-paper.toml``)."""
 
     ensemble_size: int = field(5, "members of the probabilistic ensemble")
     hidden: int = field(200, "units per hidden layer (swish)")
@@ -115,7 +115,7 @@ def _is_goal_space(space: gym.Space) -> bool:
 class PETSAgent(Agent):
     config_cls = PETSConfig
     wants_updates: ClassVar[bool] = False
-    random_warmup: ClassVar[bool] = True
+    random_warmup: ClassVar[bool | None] = True
 
     def __init__(
         self,
@@ -243,9 +243,11 @@ class PETSAgent(Agent):
         a = self.plan(obs).actions[0].numpy()
         return a.reshape(self.action_space.shape).astype(self.action_space.dtype)  # type: ignore[union-attr]
 
-    def reset_plan(self) -> None:
-        """Forget the warm start (call at an episode start when driving the agent by hand)."""
+    def reset(self) -> None:
+        """A new episode: forget the warm start, so no episode starts from the previous one's plan."""
         self.prev_plan = None
+
+    reset_plan = reset  # the older name
 
     # -- learning ----------------------------------------------------------------------------------
     def dataset(self, buffer: Any) -> tuple[torch.Tensor, torch.Tensor]:

@@ -1,4 +1,7 @@
-"""Episodes, presets and step-response metrics shared by the PETS experiments and benchmarks."""
+"""Episodes and step-response metrics of the PETS experiments (on :func:`teachbot.rollout.rollout`).
+
+The presets moved to :mod:`teachbot.agents.pets.presets` (re-exported here for older imports).
+"""
 
 from __future__ import annotations
 
@@ -7,30 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from teachbot.agents.pets.presets import PAPER, PRESETS, REALTIME
 from teachbot.buffers import ReplayBuffer
+from teachbot.rollout import Callback, FunctionPolicy, Step, rollout
 
-#: the 10 Hz preset (= the agent's defaults): one particle per member, H = 10, 100 x 3 CEM samples
-#: (<= 100 ms per action on one unloaded core of the project's machines; see docs/pets.md)
-REALTIME: dict[str, Any] = {
-    "particles": 5,
-    "horizon": 10,
-    "population": 100,
-    "elites": 10,
-    "iterations": 3,
-    "max_train_steps": 300,
-    "threads": 1,
-}
-#: PETS' reacher planner: 20 particles (TS-inf), H = 25, CEM 400 / 40 elites x 5 iterations
-PAPER: dict[str, Any] = {
-    "particles": 20,
-    "horizon": 25,
-    "population": 400,
-    "elites": 40,
-    "iterations": 5,
-    "max_train_steps": 300,
-    "threads": 1,
-}
-PRESETS = {"realtime": REALTIME, "paper": PAPER}
+__all__ = ["PAPER", "PRESETS", "REALTIME", "Episode", "run_episode", "step_response"]
 
 
 @dataclass
@@ -47,6 +31,30 @@ class Episode:
         return float(self.distance[-1])
 
 
+class _Trace(Callback):
+    """Records the tool-to-goal distance and the tool position; stores transitions in ``buffer``."""
+
+    def __init__(self, buffer: ReplayBuffer | None):
+        self.buffer = buffer
+        self.dist: list[float] = []
+        self.tool: list[np.ndarray] = []
+        self.goal = np.zeros(3)
+
+    def on_episode_start(self, episode: int, obs: Any, info: dict[str, Any]) -> None:
+        self.dist = [float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))]
+        self.tool = [np.asarray(obs["achieved_goal"], float).copy()]
+        self.goal = np.asarray(obs["desired_goal"], float)
+
+    def on_step(self, step: Step) -> None:
+        if self.buffer is not None:
+            self.buffer.add(
+                step.obs, step.action, step.reward, step.next_obs, step.terminated, step.truncated
+            )
+        self.dist.append(float(step.info["distance"]))
+        self.tool.append(np.asarray(step.next_obs["achieved_goal"], float).copy())
+        self.goal = np.asarray(step.next_obs["desired_goal"], float)
+
+
 def run_episode(
     env: Any,
     agent: Any,
@@ -55,24 +63,19 @@ def run_episode(
     random: bool = False,
     options: dict[str, Any] | None = None,
 ) -> Episode:
-    """Roll out one episode (``random``: uniform actions, the warm-up); store it in ``buffer``."""
-    obs, _ = env.reset(seed=seed, options=options)
-    rng = np.random.default_rng(seed)
-    if hasattr(agent, "reset_plan"):
-        agent.reset_plan()
-    dist = [float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))]
-    tool = [np.asarray(obs["achieved_goal"], float).copy()]
-    ret, done = 0.0, False
-    while not done:
+    """Roll out one episode (``random``: uniform actions, the warm-up); store it in ``buffer``.
+
+    The agent's ``reset()`` runs at the episode start (the rollout loop calls it), so a planned
+    episode never starts from the previous episode's plan.
+    """
+    policy: Any = agent
+    if random:
+        rng = np.random.default_rng(seed)
         sp = env.action_space
-        a = rng.uniform(sp.low, sp.high).astype(sp.dtype) if random else agent.act(obs, explore=True)
-        nobs, r, term, trunc, info = env.step(a)
-        if buffer is not None:
-            buffer.add(obs, a, float(r), nobs, term, trunc)
-        obs, done, ret = nobs, term or trunc, ret + float(r)
-        dist.append(float(info["distance"]))
-        tool.append(np.asarray(obs["achieved_goal"], float).copy())
-    return Episode(np.array(dist), np.array(tool), np.asarray(obs["desired_goal"], float), ret)
+        policy = FunctionPolicy(lambda obs: rng.uniform(sp.low, sp.high).astype(sp.dtype))
+    trace = _Trace(buffer)
+    res = rollout(env, policy, seeds=[seed], options=options, explore=True, callbacks=[trace])
+    return Episode(np.array(trace.dist), np.array(trace.tool), trace.goal, res.returns[0])
 
 
 def step_response(ep: Episode, band: float = 0.02) -> dict[str, float]:
