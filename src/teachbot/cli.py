@@ -234,11 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     ) as e:
         print(f"teachbot {args.command}: error: {e}", file=sys.stderr)
         return 2
-    except MemoryError:
-        print(
-            f"teachbot {args.command}: error: out of memory: a size in the config is too large",
-            file=sys.stderr,
-        )
+    except MemoryError as e:  # numpy names the size: "Unable to allocate 7.3 TiB for an array ..."
+        print(f"teachbot {args.command}: error: out of memory (a size too large?): {e}", file=sys.stderr)
         return 2
     except OSError as e:  # read-only folder, full disk, no permission: one line, nothing half-written
         if e.errno not in _DISK_ERRORS:
