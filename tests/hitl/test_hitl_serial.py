@@ -152,3 +152,98 @@ def test_whole_method_over_the_serial_port(fake, tmp_path):
     )
     t.train()
     assert t.updates == 50 and sum(r.startswith("M ") for r in fake.received) >= 100 + 50
+
+
+# --- protocol v2: sequence numbers (issue 16/19) ---------------------------------------------------
+def _drives(fake: FakeRover) -> list[int]:
+    return [seq for cmd, seq in fake.executed if cmd == "M"]
+
+
+def test_retry_replay_and_reuse_never_act_twice():
+    fake = FakeRover(SimRover())
+    m2 = encode("M", 2, 200, 200, 250).rstrip(b"\n")
+    assert fake.handle(encode("H", 1).rstrip(b"\n")).startswith(b"OK 1 rover 2 ")
+    first = fake.handle(m2)
+    assert first == encode("OK", 2)
+    assert fake.handle(m2) == first  # a retry: the cached reply
+    assert fake.handle(encode("M", 2, 100, 100, 250).rstrip(b"\n")) == encode("E", 2, "reused")
+    assert fake.handle(encode("X", 3).rstrip(b"\n")) == encode("OK", 3)
+    assert fake.handle(m2) == encode("E", 2, "stale")  # a replay after newer requests
+    assert _drives(fake) == [2]  # the drive ran exactly once
+    assert fake.refused == {"stale": 1, "reused": 1, "badseq": 0}
+    assert fake.handle(b"Q 0*" + checksum("Q 0").encode()) == encode("E", "-", "badseq")
+    assert fake.handle(b"Q 1 " + b"9" * 100 + b"*00") == encode("E", "-", "badline")  # over MAX_LINE
+
+
+def test_sequence_window_wraps_and_hello_restarts_it():
+    fake = FakeRover(SimRover())
+    line = lambda *a: encode(*a).rstrip(b"\n")  # noqa: E731
+    fake.handle(line("H", 65534))
+    assert fake.handle(line("X", 65535)) == encode("OK", 65535)
+    assert fake.handle(line("X", 1)) == encode("OK", 1)  # 1 follows 65535
+    assert fake.handle(line("X", 40000)) == encode("E", 40000, "stale")  # 32,767+ behind 1 (wrapped)
+    assert fake.handle(line("H", 40000)).startswith(b"OK 40000 rover")  # a new host session
+    assert fake.handle(line("X", 40001)) == encode("OK", 40001)
+
+
+def test_two_hosts_on_one_robot_resync_and_never_double_drive(fake):
+    a, b = SerialRover(fake.port, timeout_s=1.0), SerialRover(fake.port, timeout_s=1.0)
+    a.connect()
+    for _ in range(5):
+        a.command(np.array([100.0, 100.0]))
+    b.connect()  # b's hello restarts the window at 1: a's next SEQ (7) is still newer
+    b.command(np.array([50.0, 50.0]))  # SEQ 2
+    for _ in range(3):
+        a.command(np.array([100.0, 100.0]))  # a runs far ahead...
+    b.command(np.array([50.0, 50.0]))  # ...so b's SEQ 3 is stale: b says hello and resends once
+    assert b.resyncs == 1 and a.resyncs == 0
+    drives = _drives(fake)
+    assert len(drives) == 10  # 10 commands, 10 drives: the stale one did not run, its resend did
+    a.close()
+    b.close()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fuzzed_streams_on_the_pty_never_act_twice(seed):
+    """Random retries, replays and garbage written raw to the fake's pty (no g++ needed; the C++
+    firmware gets the same fuzz in tests/hardware/test_rover_firmware.py)."""
+    import os
+    import select
+    import tty
+
+    rng = np.random.default_rng(seed)
+    sent: list[bytes] = []
+    stream = []
+    seq = 0
+    for _ in range(300):
+        r = rng.random()
+        if r < 0.5 or not sent:
+            seq = seq % 65535 + 1
+            sent.append(
+                encode(str(rng.choice(list("MQX"))), seq, *([int(rng.integers(-400, 401))] * 2 + [5]))
+            )
+            if not sent[-1].startswith(b"M"):
+                sent[-1] = encode(sent[-1][:1].decode(), seq)
+            stream.append(sent[-1])
+        elif r < 0.7:
+            stream.append(sent[-1])  # retry
+        elif r < 0.9:
+            stream.append(sent[int(rng.integers(len(sent)))])  # replay
+        else:
+            stream.append(
+                bytes(rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8)).replace(b"\n", b"")
+                + b"\n"
+            )
+    with FakeRover(SimRover()) as fake:
+        fd = os.open(fake.port, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(fd)
+        os.write(fd, b"".join(stream) + encode("H", "00001"))
+        got, end = b"", time.monotonic() + 20
+        while b"OK 00001 rover" not in got and time.monotonic() < end:
+            if select.select([fd], [], [], 0.05)[0]:
+                got += os.read(fd, 65536)
+        os.close(fd)
+        assert b"OK 00001 rover" in got
+        seqs = [s for c, s in fake.executed if c != "H"]
+    assert len(seqs) == len(set(seqs)) and seqs == sorted(seqs)  # no wrap in 300 requests
+    assert len(seqs) <= len({ln for ln in sent})
