@@ -59,6 +59,11 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from teachbot.train import Trainer
 
+    if getattr(args, "seeds", None) is not None:  # issue 17: N seeds in one process
+        from teachbot.train_vec import cmd_train_seeds
+
+        return cmd_train_seeds(args, _overrides(args))
+
     if args.resume:
         ignored = [
             f"--{k}" for k in ("env", "agent", "seed", "out", "set", "config", "force") if getattr(args, k)
@@ -182,6 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
     s.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
+    s.add_argument(
+        "--seeds", type=int, metavar="N", help="train seeds SEED..SEED+N-1 in one process (ddpg, arm-reach)"
+    )
     s.set_defaults(func=cmd_train)
 
     s = sub.add_parser("eval", help="evaluate a run's checkpoint; print and save figures")

@@ -22,11 +22,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from mujoco import rollout
 
-from teachbot.envs.arm.reach import ACTION_SCALE, EFFORT_LIMIT, ArmReachTask, goal_distance, real_arm
+from teachbot.envs.arm.reach import ACTION_SCALE, ArmReachTask, goal_distance
 from teachbot.robots.arm.dynamics import DynamicsRanges
 from teachbot.robots.arm.kinematics import fk
+from teachbot.robots.arm.limits import EFFORT_LIMIT
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW, N_SUBSTEPS
-from teachbot.robots.arm.sim import SimArm
+from teachbot.robots.arm.sim import SimArm, real_arm
 from teachbot.safety import SafetyLayer, SafetyLimits, validate_action
 
 
