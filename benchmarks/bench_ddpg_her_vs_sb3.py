@@ -16,6 +16,14 @@ SB3 normalises observations with ``VecNormalize(norm_obs=True, norm_reward=False
 
     python benchmarks/bench_ddpg_her_vs_sb3.py            # full run -> benchmarks/results/ddpg_her_vs_sb3.json
     python benchmarks/bench_ddpg_her_vs_sb3.py --smoke    # < 1 minute; SB3 skipped if not installed
+    python benchmarks/bench_ddpg_her_vs_sb3.py --race-only --out benchmarks/results/ddpg_her_update_race.json
+
+``--race`` (on by default; ``--race-only`` skips the learning curves) is the issue-17 speed figure:
+for each env, both implementations fill a buffer with ``--race-episodes`` random episodes, then run
+``--race-rounds`` alternating rounds of ``--race-steps`` gradient steps each (HER sampling + one
+DDPG step + target update, batch 256, Table 4.1 networks), timed by process CPU time and wall per
+round; the ratio of the medians (SB3 / teachbot time per gradient step) is the speed-up. The
+alternation puts both under the same load on the shared machine.
 """
 
 from __future__ import annotations
@@ -204,6 +212,96 @@ def run_sb3(
     }
 
 
+def race(env_name: str, seed: int, episodes: int, steps: int, rounds: int, tmp: Path) -> dict[str, Any]:
+    """Update-only race on filled buffers (see the module docstring)."""
+    ep_len = 50
+    n_fill = episodes * ep_len
+    ov = {
+        "steps": n_fill,
+        "seed": seed,
+        "batch_size": HP["batch_size"],
+        "her_strategy": HP["her_strategy"],
+        "her_k": HP["her_k"],
+        "learning_starts": n_fill,
+        "eval_every": 10**9,
+        "eval_episodes": 1,
+        "checkpoint_every": 10**9,
+        "save_buffer": False,
+        "progress": False,
+        "agent.hidden": str(HP["hidden"]),
+        "agent.actor_lr": HP["lr"],
+        "agent.critic_lr": HP["lr"],
+        "agent.gamma": HP["gamma"],
+        "agent.tau": HP["tau"],
+        "agent.noise_eps": HP["noise"],
+        "agent.threads": 1,
+        "agent.device": "cpu",
+    }
+    t = Trainer(env_name, "ddpg", tmp / f"race-{env_name}-{seed}", ov)
+    t.train()
+    impls: dict[str, Any] = {
+        "teachbot": lambda: [
+            t.agent.update(t.sampler.sample(t.buffer, HP["batch_size"], t.rng)) for _ in range(steps)
+        ]
+    }
+    try:
+        from stable_baselines3 import DDPG, HerReplayBuffer
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+        venv = VecNormalize(
+            DummyVecEnv([lambda: make_env(env_name)]), norm_obs=True, norm_reward=False, clip_obs=5.0
+        )
+        model = DDPG(
+            "MultiInputPolicy",
+            venv,
+            learning_rate=HP["lr"],
+            buffer_size=1_000_000,
+            learning_starts=n_fill + 1,
+            batch_size=HP["batch_size"],
+            tau=HP["tau"],
+            gamma=HP["gamma"],
+            replay_buffer_class=HerReplayBuffer,
+            replay_buffer_kwargs={
+                "n_sampled_goal": HP["her_k"],
+                "goal_selection_strategy": HP["her_strategy"],
+            },
+            policy_kwargs={"net_arch": list(HP["hidden"])},
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
+        model.learn(total_timesteps=n_fill)
+        impls["sb3"] = lambda: model.train(gradient_steps=steps, batch_size=HP["batch_size"])
+    except ImportError:
+        pass
+    times: dict[str, dict[str, list[float]]] = {k: {"cpu": [], "wall": []} for k in impls}
+    for _ in range(rounds):
+        for name, fn in impls.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            times[name]["wall"].append((time.perf_counter() - t0) / steps)
+            times[name]["cpu"].append((time.process_time() - c0) / steps)
+    out: dict[str, Any] = {
+        "seed": seed,
+        "buffer_transitions": n_fill,
+        "steps_per_round": steps,
+        "rounds": rounds,
+    }
+    for name, tt in times.items():
+        out[name] = {
+            "cpu_ms_per_step": [1e3 * v for v in tt["cpu"]],
+            "wall_ms_per_step": [1e3 * v for v in tt["wall"]],
+            "median_cpu_ms": 1e3 * float(np.median(tt["cpu"])),
+            "median_wall_ms": 1e3 * float(np.median(tt["wall"])),
+        }
+    if "sb3" in out:
+        out["speedup_cpu"] = out["sb3"]["median_cpu_ms"] / out["teachbot"]["median_cpu_ms"]
+        out["speedup_wall"] = out["sb3"]["median_wall_ms"] / out["teachbot"]["median_wall_ms"]
+        per_round = [s_ / t_ for s_, t_ in zip(times["sb3"]["cpu"], times["teachbot"]["cpu"])]
+        out["speedup_cpu_per_round"] = per_round
+    return out
+
+
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     s95 = [r["steps_to_95"] for r in runs]
     return {
@@ -280,6 +378,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--grad-ratio", type=float, default=1.0, help="gradient steps per env step (both implementations)"
     )
+    p.add_argument("--race-only", action="store_true", help="only the update-only race (no learning curves)")
+    p.add_argument("--no-race", action="store_true", help="skip the update-only race")
+    p.add_argument("--race-episodes", type=int, default=40)
+    p.add_argument("--race-steps", type=int, default=50)
+    p.add_argument("--race-rounds", type=int, default=10)
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--merge", action="store_true", help="keep other envs already in the output JSON")
     a = p.parse_args(argv)
@@ -295,6 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.smoke:
         envs, a.seeds, a.eval_every, a.eval_episodes, a.update_steps = ["FetchReach-v4"], 1, 100, 2, 20
         a.fetch_steps = 200
+        a.race_episodes, a.race_steps, a.race_rounds = 4, 5, 2
         out = a.out or Path(tempfile.gettempdir()) / "ddpg_her_vs_sb3_smoke.json"
     else:
         out = a.out or RESULTS
@@ -316,7 +420,26 @@ def main(argv: list[str] | None = None) -> int:
     )
     load: list[list[float]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for env in envs:
+        if not a.no_race:
+            result["race"] = result.get("race", {}) if a.merge else {}
+            for env in envs:
+                load.append(list(os.getloadavg()))
+                r = race(env, 0, a.race_episodes, a.race_steps, a.race_rounds, Path(tmp))
+                r["loadavg_before"], r["loadavg_after"] = load[-1], list(os.getloadavg())
+                result["race"][env] = r
+                save(result, out, load, partial=True)
+                print(
+                    f"{env} update race: teachbot {r['teachbot']['median_cpu_ms']:.2f} ms CPU/step"
+                    + (
+                        f", SB3 {r['sb3']['median_cpu_ms']:.2f} -> x{r['speedup_cpu']:.2f} CPU, "
+                        f"x{r['speedup_wall']:.2f} wall"
+                        if "sb3" in r
+                        else ""
+                    )
+                    + f" (load {load[-1][0]:.1f})",
+                    flush=True,
+                )
+        for env in [] if a.race_only else envs:
             probe = make_env(env)
             ep_len = getattr(probe, "max_episode_steps", None) or probe.spec.max_episode_steps  # type: ignore[union-attr]
             probe.close()
