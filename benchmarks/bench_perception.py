@@ -1,11 +1,30 @@
-"""Benchmark (issue 5): CPU time-contrastive training on 10 sim-arm demo videos x 100 frames, and the
-Spearman correlation of the latent reward with the frame index on 5 held-out demos, untrained vs trained.
+"""Benchmark (issues 5, 12): is the learned reward r(x) = -||y(x) - y(x_goal)||^2 good for a learner?
 
-    python benchmarks/bench_perception.py            # full: 15 demos (10 train + 5 held out), 64x64
-    python benchmarks/bench_perception.py --smoke    # CI smoke: 3 short demos, 20 steps (JSON under --out)
+For each perception approach: train on the default demo set (15 sim-arm demos x 100 frames, seed 0,
+64x64; the last 5 by name held out inside training), then score it (``teachbot perception score``):
 
-Writes benchmarks/results/perception.json (or perception_smoke.json), with the load average:
-the machine is shared, so wall times are upper bounds of what an idle core gives.
+* ``poses``: 1,000 random reachable poses (pose seed 12) rendered by the same camera: Spearman of
+  r(x) with -||tool(x) - goal|| and the fraction of correctly ordered pose pairs within 5 cm of the
+  goal, trained vs untrained network;
+* ``videos``: Spearman of the reward with the frame index on 5 held-out demos made with another
+  seed of starts (seed 1), mean and minimum;
+* both again on a *randomized* held-out set (make-demos --randomize, randomization seeds 21 for the
+  demos and 12 for the poses: colours, light, camera jitter, distractors), and the drop.
+
+Approaches (``--approaches``, comma-separated; all by default):
+
+* ``tcn``: seed 000's TCN, small CNN base trained from scratch (the previous default);
+* ``tcn_e8_raw``: the same with E = 8 and no L2 normalisation (lower-dimensional, unnormalised latent);
+* ``tcn_rand``: the seed's TCN on the clean + randomized demo sets (30 videos, augmentation by data);
+* ``kp_linear``: the shipped keypoint base pre-trained on teachbot's own randomized renders
+  (``perception pretrain``), frozen, plus one linear layer (E = 16, unnormalised) trained by TCN;
+* ``kp_pose``: the pre-trained base's own 9-value arm-pose layer as the embedding (nothing trained).
+
+    python benchmarks/bench_perception.py                  # all approaches -> results/perception.json
+    python benchmarks/bench_perception.py --smoke          # CI: 3 short demos, 30 poses, 20 steps
+
+Records process CPU time of training and the load average (the machine is shared: wall times are
+upper bounds of what an idle core gives).
 """
 
 from __future__ import annotations
@@ -14,76 +33,139 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from teachbot.io import atomic_write_json
-from teachbot.perception.demos import make_demos
+from teachbot.perception.demos import Randomization, make_demos
 from teachbot.perception.model import EmbeddingConfig
 from teachbot.perception.pipeline import train_from_videos
+from teachbot.perception.score import evaluate_model
 from teachbot.perception.tcn import TCNConfig
+
+KP = EmbeddingConfig(base="arm", head="linear", embedding_dim=16, normalize=False)
+APPROACHES: dict[str, tuple[EmbeddingConfig, str]] = {
+    "tcn": (EmbeddingConfig(), "demos"),
+    "tcn_e8_raw": (EmbeddingConfig(embedding_dim=8, normalize=False), "demos"),
+    "tcn_rand": (EmbeddingConfig(), "demos_both"),
+    "kp_linear": (KP, "demos"),
+    "kp_pose": (replace(KP, head="pose", embedding_dim=9), "demos"),
+}
+
+
+def datasets(out: Path, smoke: bool) -> dict[str, Path]:
+    n, frames, n_ho = (3, 36, 2) if smoke else (15, 100, 5)
+    r = Randomization()
+    sets = {
+        "demos": dict(n=n, seed=0),
+        "heldout": dict(n=n_ho, seed=1),
+        "heldout_rand": dict(n=n_ho, seed=1, randomize=r, randomize_seed=21),
+        "demos_rand": dict(n=n, seed=0, randomize=r, randomize_seed=20),
+    }
+    paths = {}
+    for name, kw in sets.items():
+        d = out / name
+        if not (d / "demos.json").is_file():
+            make_demos(d, frames=frames, size=64, progress=False, **kw)  # type: ignore[arg-type]
+        paths[name] = d
+    both = out / "demos_both"  # clean + randomized training videos side by side (links)
+    both.mkdir(parents=True, exist_ok=True)
+    for src, tag in ((paths["demos"], "c"), (paths["demos_rand"], "r")):
+        for f in sorted(src.glob("demo_*")):
+            link = both / f"{tag}_{f.name}"
+            if not link.exists():
+                link.symlink_to(f.resolve())
+    paths["demos_both"] = both
+    return paths
+
+
+def run_approach(
+    name: str, paths: dict[str, Path], out: Path, steps: int, n_poses: int, reuse: bool
+) -> dict[str, Any]:
+    emb, train_set = APPROACHES[name]
+    model = out / name / "model.pt"
+    tcn = TCNConfig(steps=steps)
+    if reuse and model.is_file():
+        import json
+
+        m = json.loads((out / name / "metrics.json").read_text())
+    else:
+        m = train_from_videos(paths[train_set], out / name, emb, tcn, holdout=5 if n_poses >= 1000 else 1,
+                              model_path=model, progress=False)  # fmt: skip
+    clean = evaluate_model(
+        model, paths["heldout"], n_poses, 12, None, out / "poses_clean.npz", progress=False
+    )
+    rand = evaluate_model(
+        model, paths["heldout_rand"], n_poses, 12, Randomization(), out / "poses_rand.npz", progress=False
+    )
+    res = {
+        "train_set": train_set,
+        "train_cpu_seconds": m["train_cpu_seconds"],
+        "clean": clean,
+        "randomized": rand,
+    }
+    res["drop"] = {
+        "poses_spearman": clean["poses"]["trained"]["spearman"] - rand["poses"]["trained"]["spearman"],
+        "videos_mean": clean["videos"]["trained"]["mean"] - rand["videos"]["trained"]["mean"],
+    }
+    return res
+
+
+def summary_row(name: str, r: dict[str, Any]) -> dict[str, Any]:
+    c, z = r["clean"], r["randomized"]
+    return {
+        "approach": name,
+        "poses_trained": c["poses"]["trained"]["spearman"],
+        "poses_untrained": c["poses"]["untrained"]["spearman"],
+        "near_pairs_trained": c["poses"]["trained"]["near_pairs_correct"],
+        "videos_mean": c["videos"]["trained"]["mean"],
+        "videos_min": c["videos"]["trained"]["min"],
+        "videos_untrained_mean": c["videos"]["untrained"]["mean"],
+        "rand_poses_trained": z["poses"]["trained"]["spearman"],
+        "rand_videos_mean": z["videos"]["trained"]["mean"],
+        "rand_videos_min": z["videos"]["trained"]["min"],
+        "train_cpu_seconds": r["train_cpu_seconds"],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--smoke", action="store_true")
     p.add_argument("--out", default="runs/bench_perception")
+    p.add_argument("--approaches", default=",".join(APPROACHES))
     p.add_argument("--steps", type=int, default=None, help="TCN steps (default: TCNConfig's)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--reuse", action="store_true", help="score models already trained in --out")
     args = p.parse_args(argv)
-    n, frames, holdout = (3, 12, 1) if args.smoke else (15, 100, 5)
     out = Path(args.out)
-    load0 = os.getloadavg()
-    t0 = time.perf_counter()
-    make_demos(out / "demos", n=n, frames=frames, size=64, seed=args.seed, progress=False)
-    t_demos = time.perf_counter() - t0
+    load0, c0, t0 = os.getloadavg(), time.process_time(), time.perf_counter()
+    paths = datasets(out, args.smoke)
     steps = args.steps or (20 if args.smoke else TCNConfig().steps)
-    tcn = TCNConfig(steps=steps, seed=args.seed)
-    m = train_from_videos(out / "demos", out / "run", EmbeddingConfig(), tcn, holdout=holdout, progress=False)
-    res = {
-        "what": "TCN training on sim-arm demos (CPU, 1 torch thread); Spearman of reward vs frame on held-out demos",
-        "videos_train": len(m["train_videos"]),
-        "videos_heldout": len(m["eval_videos"]),
-        "frames_per_video": frames,
-        "image_size": 64,
+    n_poses = 30 if args.smoke else 1000
+    names = args.approaches.split(",")
+    if args.smoke:
+        names = [n for n in names if n in ("tcn", "kp_linear")]
+    res: dict[str, Any] = {
+        "what": "poses / videos scores of each perception approach (CPU, 1 torch thread)",
         "tcn_steps": steps,
-        "batch_size": tcn.batch_size,
-        "train_seconds": m["train_seconds"],
-        "train_cpu_seconds": m["train_cpu_seconds"],
-        "collapsed": m["collapsed"],
-        "plateau_steps": m["plateau_steps"],
-        "demo_render_seconds": t_demos,
-        "spearman_untrained": m["spearman_before"],
-        "spearman_trained": m["spearman_after"],
-        "spearman_train_videos_trained": m["spearman_train_after"],
-        "spearman_untrained_mean": m["spearman_before_mean"],
-        "spearman_trained_mean": m["spearman_after_mean"],
-        "spearman_trained_min": m["spearman_after_min"],
-        "targets": {
-            "spearman_trained_min>=0.9": m["spearman_after_min"] >= 0.9,
-            "train_seconds<=600": m["train_seconds"] <= 600,
-            "train_cpu_seconds<=600": m["train_cpu_seconds"] <= 600,
-        },
-        "loadavg_start": list(load0),
-        "loadavg_end": list(os.getloadavg()),
-        "cpu_count": os.cpu_count(),
-        "python": sys.version.split()[0],
-        "report": str(out / "run" / "report.md"),
+        "n_poses": n_poses,
+        "approaches": {},
     }
+    for name in names:
+        res["approaches"][name] = run_approach(name, paths, out, steps, n_poses, args.reuse)
+        print(summary_row(name, res["approaches"][name]), flush=True)
+    res["table"] = [summary_row(n, r) for n, r in res["approaches"].items()]
+    res.update(
+        loadavg_start=list(load0),
+        loadavg_end=list(os.getloadavg()),
+        cpu_seconds=time.process_time() - c0,
+        wall_seconds=time.perf_counter() - t0,
+        cpu_count=os.cpu_count(),
+        python=sys.version.split()[0],
+    )
     name = "perception_smoke.json" if args.smoke else "perception.json"
     # a smoke run goes beside its run directory, never over the committed results
     atomic_write_json((out if args.smoke else Path(__file__).parent / "results") / name, res)
-    print(
-        {
-            k: res[k]
-            for k in (
-                "train_seconds",
-                "train_cpu_seconds",
-                "spearman_untrained_mean",
-                "spearman_trained_mean",
-                "targets",
-            )
-        }
-    )
     return 0
 
 

@@ -1,133 +1,226 @@
-"""Benchmark (issue 5, seed 000 Fig. 11): the arm trained from images — PETS vs DDPG+HER on
-``arm-reach-image`` with a trained embedding and a goal image. Records the latent reward of every
-training episode (the reward over training time) and the true tool-to-goal error of noise-free
-evaluations, per agent, and draws them.
+"""Benchmark (issues 5, 12; seed 000 Figs 10-11): the arm trained from images, DDPG+HER vs PETS.
 
-    python benchmarks/bench_perception_arm.py --model runs/perception/model.pt \
-        --goal-image runs/demos/goal.png --steps 1500
-    python benchmarks/bench_perception_arm.py --smoke     # untrained model, 60 steps
+Pre-registered (issue 12, written before the runs):
 
-Writes benchmarks/results/perception_arm_<agents>.json (or perception_arm_smoke.json) and
-<out>/fig11_<agents>.png; ``--plot A.json B.json`` redraws one figure from several result files. The load average is recorded: the machine is shared.
+* Perception: ``teach``'s default (the shipped pre-trained keypoint base + a linear layer trained
+  by TCN, E = 16, unnormalised) trained once, TCN seed 0, on the default demo set (15 sim demos x
+  100 frames, make-demos seed 0); goal image = that set's ``goal.png`` (goal (0.17, 0, 0.17) m).
+* Learners: DDPG+HER for 3,000 env steps and PETS for 1,500 env steps on ``arm-reach-image``
+  (random starts, 50-step episodes, the first 250 steps random), settings of
+  :mod:`teachbot.experiments.perception_arm` (DDPG: batch 128, 1 gradient step per env step,
+  HER future; PETS: the CPU preset, horizon 15). Seeds **0, 1, 2, 3, 4** for each learner.
+* Metric: success = fraction of 10 noise-free evaluation episodes (fixed reset seeds) whose true
+  final tool-goal distance is <= 4 cm, at the last evaluation; also the mean final distance.
+* Statistics: per learner the median over the 5 seeds with the distribution-free order-statistic
+  interval [min, max] of 5 values (coverage 1 - 2 * 0.5^5 = 93.75 % for the median); DDPG vs PETS
+  by a two-sided Mann-Whitney U test on the 5 + 5 final success rates.
+* Target: median success >= 0.8 for each learner.
+
+    python benchmarks/bench_perception_arm.py --workers 2        # full: trains the perception model too
+    python benchmarks/bench_perception_arm.py --smoke            # CI: untrained model, 60 steps, 1 seed
+
+Per-seed results are kept in ``<out>/<learner>_s<seed>.json`` (a rerun skips finished seeds);
+the summary goes to benchmarks/results/perception_arm.json and ``<out>/fig11.png``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from teachbot.experiments.perception_arm import PETS_CPU, _col, train_one
 from teachbot.io import atomic_write_json
+
+SEEDS = (0, 1, 2, 3, 4)
+STEPS = {"ddpg": 3000, "pets": 1500}
+EVAL_EVERY = {"ddpg": 750, "pets": 500}
+
+
+def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int, eval_every: int,
+            eval_episodes: int, starts: int) -> dict[str, Any]:  # fmt: skip
+    import torch
+
+    from teachbot.experiments.perception_arm import _col, train_one
+
+    torch.set_num_threads(1)
+    c0, t0 = time.process_time(), time.perf_counter()
+    env_kwargs = {"model": model, "goal_image": goal, "start_mode": "random"}
+    r = train_one(
+        learner, Path(out) / f"{learner}_s{seed}", seed, env_kwargs, steps, eval_every, eval_episodes, starts
+    )
+    eps, evs = r["episodes"], r["evals"]
+    res = {
+        "learner": learner,
+        "seed": seed,
+        "steps": steps,
+        "episode_step": _col(eps, "step"),
+        "episode_return": _col(eps, "return"),
+        "eval_step": _col(evs, "step"),
+        "eval_final_distance_m": _col(evs, "final_distance_mean"),
+        "eval_success_rate": _col(evs, "success_rate"),
+        "final_success_rate": _col(evs, "success_rate")[-1],
+        "final_distance_m": _col(evs, "final_distance_mean")[-1],
+        "cpu_seconds": time.process_time() - c0,
+        "wall_seconds": time.perf_counter() - t0,
+        "loadavg": list(os.getloadavg()),
+    }
+    atomic_write_json(Path(out) / f"{learner}_s{seed}.json", res)
+    return res
+
+
+def summarize(runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    from scipy.stats import mannwhitneyu
+
+    out: dict[str, Any] = {}
+    for learner, rs in runs.items():
+        s = np.array([r["final_success_rate"] for r in rs])
+        d = np.array([r["final_distance_m"] for r in rs])
+        out[learner] = {
+            "seeds": [r["seed"] for r in rs],
+            "final_success_rate": s.tolist(),
+            "final_distance_m": d.tolist(),
+            "median_success": float(np.median(s)) if len(s) else float("nan"),
+            "median_success_interval_min_max": [float(s.min()), float(s.max())] if len(s) else None,
+            "interval_coverage": 1 - 2 * 0.5 ** len(s) if len(s) else None,
+            "median_distance_m": float(np.median(d)) if len(d) else float("nan"),
+            "cpu_seconds_mean": float(np.mean([r["cpu_seconds"] for r in rs])) if rs else float("nan"),
+            "target_median_success>=0.8": bool(len(s) == len(SEEDS) and np.median(s) >= 0.8),
+        }
+    a, b = runs.get("ddpg", []), runs.get("pets", [])
+    if len(a) >= 2 and len(b) >= 2:
+        sa, sb = [r["final_success_rate"] for r in a], [r["final_success_rate"] for r in b]
+        if np.ptp(sa + sb) > 0:
+            out["ddpg_vs_pets_mannwhitney_p"] = float(mannwhitneyu(sa, sb, alternative="two-sided").pvalue)
+    return out
+
+
+def figure(runs: dict[str, list[dict[str, Any]]], path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+
+    colours = {"ddpg": "tab:blue", "pets": "tab:orange"}
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
+    for learner, rs in runs.items():
+        c = colours.get(learner, "tab:gray")
+        for i, r in enumerate(rs):
+            lab = learner if i == 0 else None
+            x, y = np.asarray(r["episode_step"]), np.asarray(r["episode_return"])
+            k = min(5, len(y))
+            if k:
+                ax[0].plot(x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), color=c, alpha=0.6, label=lab)
+            ax[1].plot(
+                r["eval_step"],
+                np.asarray(r["eval_final_distance_m"]) * 100,
+                "o-",
+                color=c,
+                alpha=0.6,
+                label=lab,
+            )
+            ax[2].plot(r["eval_step"], r["eval_success_rate"], "s-", color=c, alpha=0.6, label=lab)
+    ax[0].set(
+        xlabel="env steps", ylabel="episode return (mean of 5)", title="latent reward (Fig. 11), per seed"
+    )
+    ax[1].axhline(4, ls="--", color="0.5", lw=0.8, label="4 cm")
+    ax[1].set(xlabel="env steps", ylabel="true final error [cm]", title="true error (evaluation)")
+    ax[2].axhline(0.8, ls="--", color="0.5", lw=0.8, label="target 0.8")
+    ax[2].set(xlabel="env steps", ylabel="eval episodes within 4 cm", ylim=(-0.05, 1.05), title="success")
+    for a in ax:
+        a.legend(fontsize=7)
+    savefig(fig, path)
+
+
+def perception_model(out: Path) -> tuple[str, str]:
+    """Train teach's default perception on the default demo set (made if missing); (model, goal)."""
+    from teachbot.perception.demos import make_demos
+    from teachbot.perception.pipeline import train_from_videos
+    from teachbot.perception.tcn import TCNConfig
+    from teachbot.perception.teach import default_embedding
+
+    demos = out / "demos"
+    if not (demos / "demos.json").is_file():
+        make_demos(demos, n=15, frames=100, size=64, seed=0, progress=False)
+    model = out / "perception" / "model.pt"
+    if not model.is_file():
+        train_from_videos(demos, out / "perception", default_embedding(), TCNConfig(seed=0), holdout=5,
+                          model_path=model, progress=False)  # fmt: skip
+    return str(model), str(demos / "goal.png")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--model")
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--model", help="perception model (default: train teach's default on the default demos)")
     p.add_argument("--goal-image")
-    p.add_argument("--steps", type=int, default=1500)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--agents", default="pets,ddpg")
+    p.add_argument("--learners", default="ddpg,pets")
+    p.add_argument("--seeds", default=",".join(map(str, SEEDS)))
+    p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", default="runs/bench_perception_arm")
     p.add_argument("--smoke", action="store_true")
-    p.add_argument("--plot", nargs="+", help="only draw <out>/fig11.png from these result JSON files")
     args = p.parse_args(argv)
-    if args.plot:
-        import json
-
-        merged: dict = {"agents": {}}
-        for f in args.plot:
-            merged["agents"].update(json.loads(Path(f).read_text())["agents"])
-        Path(args.out).mkdir(parents=True, exist_ok=True)
-        figure(merged, Path(args.out) / "fig11.png")
-        return 0
     out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    load0 = list(os.getloadavg())
+    seeds = [int(s) for s in args.seeds.split(",")]
+    learners = args.learners.split(",")
+    steps, every, n_eval, starts = dict(STEPS), dict(EVAL_EVERY), 10, 250
     if args.smoke:
         from teachbot.perception.demos import make_demos
         from teachbot.perception.model import EmbeddingConfig, build_model, save_model
 
         make_demos(out / "demos", n=1, frames=5, size=32, progress=False)
         save_model(out / "m.pt", build_model(EmbeddingConfig(image_size=32)))
-        args.model, args.goal_image, args.steps = str(out / "m.pt"), str(out / "demos" / "goal.png"), 60
-    if not args.model or not args.goal_image:
-        p.error("--model and --goal-image are needed (or --smoke)")
-    env_kwargs = {"model": args.model, "goal_image": args.goal_image, "start_mode": "random"}
-    eval_every = max(args.steps // 6, 50)
-    res: dict = {
-        "steps": args.steps,
-        "seed": args.seed,
-        "model": args.model,
-        "goal_image": args.goal_image,
-        "pets_settings": PETS_CPU,
-        "loadavg_start": list(os.getloadavg()),
-        "agents": {},
+        args.model, args.goal_image, seeds = str(out / "m.pt"), str(out / "demos" / "goal.png"), [0]
+        steps, every, n_eval, starts = {k: 60 for k in steps}, {k: 60 for k in every}, 1, 30
+    if not args.model:
+        args.model, args.goal_image = perception_model(out)
+    goal = args.goal_image or str(Path(args.model).parent / "goal.png")
+    jobs = [
+        (lr, s) for lr in learners for s in seeds if args.smoke or not (out / f"{lr}_s{s}.json").is_file()
+    ]
+    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as ex:
+        futs = [ex.submit(one_run, lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts)
+                for lr, s in jobs]  # fmt: skip
+        for f in futs:
+            r = f.result()
+            print(
+                r["learner"],
+                r["seed"],
+                "success",
+                r["final_success_rate"],
+                "dist",
+                r["final_distance_m"],
+                flush=True,
+            )
+    runs = {
+        lr: [
+            json.loads((out / f"{lr}_s{s}.json").read_text())
+            for s in seeds
+            if (out / f"{lr}_s{s}.json").is_file()
+        ]
+        for lr in learners
     }
-    for agent in args.agents.split(","):
-        t0 = time.perf_counter()
-        r = train_one(
-            agent,
-            out / agent,
-            args.seed,
-            env_kwargs,
-            args.steps,
-            eval_every,
-            5 if not args.smoke else 1,
-            250 if not args.smoke else 50,
-        )
-        eps, evs = r["episodes"], r["evals"]
-        res["agents"][agent] = {
-            "wall_seconds": time.perf_counter() - t0,
-            "episode_step": _col(eps, "step"),
-            "episode_return": _col(eps, "return"),
-            "eval_step": _col(evs, "step"),
-            "eval_return": _col(evs, "return_mean"),
-            "eval_final_distance_m": _col(evs, "final_distance_mean"),
-            "eval_success_rate": _col(evs, "success_rate"),
-            "final_distance_m": _col(evs, "final_distance_mean")[-1],
-            "best_eval_distance_m": float(np.nanmin(_col(evs, "final_distance_mean"))),
-        }
-        print(agent, {k: v for k, v in res["agents"][agent].items() if not isinstance(v, list)}, flush=True)
-    res["loadavg_end"] = list(os.getloadavg())
-    tag = "_".join(args.agents.split(","))
-    figure(res, out / f"fig11_{tag}.png")
-    name = "perception_arm_smoke.json" if args.smoke else f"perception_arm_{tag}.json"
+    res = {
+        "preregistered": "see the module docstring (seeds 0-4, 10 eval episodes, median + [min, max], Mann-Whitney)",
+        "model": args.model,
+        "goal_image": goal,
+        "steps": steps,
+        "summary": summarize(runs),
+        "runs": runs,
+        "loadavg_start": load0,
+        "loadavg_end": list(os.getloadavg()),
+    }
+    figure(runs, out / "fig11.png")
+    name = "perception_arm_smoke.json" if args.smoke else "perception_arm.json"
     # a smoke run goes beside its run directory, never over the committed results
     atomic_write_json((out if args.smoke else Path(__file__).parent / "results") / name, res)
+    print(json.dumps(res["summary"], indent=2))
     return 0
-
-
-def figure(res: dict, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    from teachbot.plots import savefig
-
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
-    for agent, a in res["agents"].items():
-        x, y = np.asarray(a["episode_step"]), np.asarray(a["episode_return"])
-        line = ax[0].plot(x, y, alpha=0.3)[0]
-        k = min(5, len(y))
-        ax[0].plot(
-            x[k - 1 :],
-            np.convolve(y, np.ones(k) / k, "valid"),
-            color=line.get_color(),
-            label=f"{agent} (mean of {k})",
-        )
-        ax[1].plot(a["eval_step"], np.asarray(a["eval_final_distance_m"]) * 100, "o-", label=agent)
-    ax[0].set(
-        xlabel="env steps",
-        ylabel="episode return (sum of -||y - y_goal||^2)",
-        title="reward over training time",
-    )
-    ax[1].axhline(4, ls="--", color="0.5", lw=0.8, label="4 cm")
-    ax[1].set(
-        xlabel="env steps", ylabel="final tool-goal error [cm]", title="true error (evaluation, no noise)"
-    )
-    for a in ax:
-        a.legend(fontsize=7)
-    savefig(fig, path)
 
 
 if __name__ == "__main__":

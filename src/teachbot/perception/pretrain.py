@@ -88,7 +88,11 @@ class ArmKeypointNet(nn.Module):
             nn.Conv2d(c, keypoints, 1),
         )
         self.spatial_softmax = SpatialSoftmax(temperature=0.1)
-        self.pose = nn.Linear(2 * keypoints, 9)
+        # an MLP, not one linear layer: 3-D positions are a nonlinear function of 2-D keypoints
+        # (perspective; depth along the camera ray). A linear layer left 9 cm of tool error.
+        self.pose = nn.Sequential(
+            nn.Linear(2 * keypoints, 128), nn.ReLU(), nn.Linear(128, 128), nn.ReLU(), nn.Linear(128, 9)
+        )
         self.channels, self.n_keypoints = channels, keypoints
 
     def keypoints(self, x: torch.Tensor) -> torch.Tensor:
@@ -105,16 +109,28 @@ def pose_targets(joints: np.ndarray) -> np.ndarray:
     return (fk_points(joints)[:, 1:].reshape(len(joints), 9) * POSE_SCALE).astype(np.float32)
 
 
-def render_dataset(cfg: PretrainConfig, progress: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """(frames (N, S, S, 3) uint8, targets (N, 9)): randomized renders of ``front``/``joints`` poses."""
+def render_dataset(
+    cfg: PretrainConfig, progress: bool = True, cache: str | Path | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(frames (N, S, S, 3) uint8, targets (N, 9)): randomized renders of random poses (the pose
+    groups of :func:`teachbot.perception.score.render_poses`, seed 1000 + cfg.seed, disjoint from the
+    score's seed 12). ``cache``: an .npz to read them from / write them to."""
     from teachbot.perception.demos import Randomization
-    from teachbot.perception.score import render_poses
+    from teachbot.perception.score import PoseSet, render_poses
 
+    if cache is not None and Path(cache).is_file():
+        ps = PoseSet.load(cache)
+        if len(ps.tool) == cfg.poses and ps.frames.shape[1] == cfg.size:
+            return ps.frames, pose_targets(ps.joints)
     ps = render_poses(cfg.poses, cfg.size, seed=1000 + cfg.seed, randomize=Randomization(), progress=progress)
+    if cache is not None:
+        ps.save(cache)
     return ps.frames, pose_targets(ps.joints)
 
 
-def pretrain(cfg: PretrainConfig, out: str | Path = WEIGHTS, progress: bool = True) -> dict[str, Any]:
+def pretrain(
+    cfg: PretrainConfig, out: str | Path = WEIGHTS, progress: bool = True, cache: str | Path | None = None
+) -> dict[str, Any]:
     """Render, train, write ``out`` (.safetensors, config + metrics in its metadata); returns metrics."""
     from safetensors.torch import save_file
     from tqdm import tqdm
@@ -124,7 +140,7 @@ def pretrain(cfg: PretrainConfig, out: str | Path = WEIGHTS, progress: bool = Tr
     torch.set_num_threads(cfg.threads)
     dev = resolve_device(cfg.device)
     c0, t0 = time.process_time(), time.perf_counter()
-    frames, targets = render_dataset(cfg, progress)
+    frames, targets = render_dataset(cfg, progress, cache)
     n_val = max(1, len(frames) // 10)
     x_all, y_all = to_tensor(frames), torch.from_numpy(targets)
     xv, yv = x_all[:n_val].to(dev), y_all[:n_val].to(dev)
