@@ -169,8 +169,8 @@ class ArmServer:
     def _tick(self) -> None:
         wp = self._next_waypoint(self._cmd, self._target, self._speed)
         if not np.isfinite(wp).all() or self._outside(wp):
-            self.stats["tick_violations"] += 1  # the planner would have left the limits: clamp
-            wp = self._clip(np.nan_to_num(wp, nan=0.0))
+            self.stats["tick_violations"] += 1  # the planner would have left the limits (> 1e-9 rad)
+        wp = self._clip(np.nan_to_num(wp, nan=0.0))  # and rounding error never leaves them either
         self._cmd = wp
         self.backend.command(self._cmd)
         self.state = self.backend.read()

@@ -1,0 +1,31 @@
+"""Helpers of the hardening tests (a module of its own: tests/real has a conftest too)."""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+
+from teachbot.robots.arm.fake_server import FakeArm, ServerThread
+
+
+class Served:
+    def __init__(self, arm: FakeArm, srv: ServerThread):
+        self.arm, self.srv, self.url = arm, srv, srv.url
+        self.http = httpx.Client(base_url=srv.url, timeout=5.0)
+
+    def post(self, path: str, body: object = None, **kw) -> httpx.Response:
+        return self.http.post(path, json=body, **kw) if body is not None else self.http.post(path, **kw)
+
+    def raw(self, path: str, text: str, ctype: str = "application/json", **headers) -> httpx.Response:
+        return self.http.post(path, content=text.encode(), headers={"content-type": ctype, **headers})
+
+
+def wait_idle(s: Served, timeout: float = 5.0) -> dict:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        st = s.http.get("/status").json()
+        if not st["moving"]:
+            return st
+        time.sleep(0.005)
+    raise AssertionError("the arm never became idle")
