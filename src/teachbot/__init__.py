@@ -7,4 +7,8 @@ __all__ = ["entries", "make", "make_env", "register", "__version__"]
 
 # Register every teachbot env with gymnasium (``gymnasium.make("teachbot/ArmReach-v0")``).
 # Env modules import only numpy/mujoco at top level, so this stays cheap.
-entries("env")
+try:
+    entries("env")
+except ModuleNotFoundError as _e:  # a numpy-only install (the Pi grasper, issue 19): no MuJoCo envs
+    if _e.name not in ("mujoco", "torch"):
+        raise

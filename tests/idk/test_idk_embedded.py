@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -99,3 +100,49 @@ print(','.join(str(p.greedy(xi)) for xi in np.load({str(tmp_path / "x.npy")!r}))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert [int(v) for v in out.stdout.strip().split(",")] == expected
+
+
+BLOCKER = """
+import sys
+class _NoTorchNoMujoco:  # a Raspberry Pi install: neither package exists
+    def find_spec(self, name, path=None, target=None):
+        top = name.split(".")[0]
+        if top in ("torch", "mujoco"):
+            raise ModuleNotFoundError(f"No module named {top!r} (blocked by the test)", name=top)
+        return None
+sys.meta_path.insert(0, _NoTorchNoMujoco())
+"""
+
+
+def test_pi_grasper_runs_with_neither_torch_nor_mujoco(tmp_path):
+    """``python -m teachbot.robots.pi_arm.grasper`` in a subprocess whose sitecustomize makes every
+    torch / mujoco import fail: the exported policy grasps through camera + safety + fake GPIO.
+    The policy is the one test_idk_robot trains (100 epochs, seed 11): it grasps from these edge
+    starts within 40 steps in-process; a random policy does so 3.4 % of the time."""
+    import os
+
+    from teachbot.agents.idk_dqn.agent import IdkDQNConfig
+    from teachbot.envs.grasp_grid import edge_starts
+    from teachbot.experiments.idk import run_condition
+
+    _, agent = run_condition(10, False, edge_starts(10, 100, seed=11), IdkDQNConfig(), seed=11)
+    policy = export_agent(agent, tmp_path / "p.npz")
+    (tmp_path / "site").mkdir()
+    (tmp_path / "site" / "sitecustomize.py").write_text(BLOCKER)
+    src = str(Path(__file__).resolve().parents[2] / "src")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path / "site"), src])}
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=120, env=env)
+
+    probe = run("-c", "import torch")
+    assert probe.returncode != 0 and "blocked by the test" in probe.stderr  # the blocker is active
+    for start in ("0,2", "9,7"):
+        out = run(
+            "-m", "teachbot.robots.pi_arm.grasper", "--policy", str(policy), "--start", start, "--steps", "40"
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+        res = json.loads(out.stdout.strip().splitlines()[-1])
+        assert res["success"] and res["steps"] <= 40
+    out = run("-m", "teachbot.robots.pi_arm.grasper", "--policy", str(tmp_path / "missing.npz"))
+    assert out.returncode == 2 and "cannot load policy" in out.stderr

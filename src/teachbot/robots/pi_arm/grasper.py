@@ -200,10 +200,17 @@ class GridWorld:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m teachbot.robots.pi_arm.grasper --policy idk_policy.npz`` (fake world, fake GPIO), or on a
-    Pi ``--camera 0 --gpio rpi`` (no world model: runs until the gripper closes or ``--steps``)."""
+    Pi ``--camera 0 --gpio auto`` (no world model: runs until the gripper closes or ``--steps``).
+
+    Needs numpy, OpenCV (for a camera) and gymnasium only: neither torch nor MuJoCo is imported
+    (docs/real_robots.md, "Pi grasper"). Prints one JSON line; exit 0 if grasped, 1 if not,
+    2 for bad input (a missing or broken policy file, a camera that does not open, no GPIO)."""
     import argparse
+    import json
+    import sys
 
     from teachbot.embedded.qpolicy import QPolicy
+    from teachbot.robots.base import RobotError
     from teachbot.robots.camera import RenderCamera, open_camera
     from teachbot.robots.pi_arm.motors import ArmMotors, arm_safety
 
@@ -215,13 +222,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    policy = QPolicy.load(a.policy, seed=a.seed)
-    arm = ArmMotors(gpio=a.gpio)
-    arm.connect()
+
+    def fail(msg: str) -> int:
+        print(f"grasper: error: {msg}", file=sys.stderr)
+        return 2
+
+    try:
+        policy = QPolicy.load(a.policy, seed=a.seed)
+    except (OSError, KeyError, ValueError) as e:
+        return fail(f"cannot load policy {a.policy!r}: {type(e).__name__}: {e}")
+    try:
+        arm = ArmMotors(gpio=a.gpio)
+        arm.connect()
+    except (RobotError, ValueError) as e:
+        return fail(f"GPIO {a.gpio!r}: {e}")
     try:
         if a.camera:
-            cam = open_camera(a.camera)
-            assert cam is not None
+            cam = open_camera(int(a.camera) if a.camera.isdigit() else a.camera)
+            if cam is None:
+                return fail(f"no camera for {a.camera!r}")
             with cam:
                 out = Grasper(cam, arm, policy, arm_safety(), policy.grid).run(a.steps, grasped=lambda: True)
         else:
@@ -230,10 +249,12 @@ def main(argv: list[str] | None = None) -> int:
             with RenderCamera(world.render, fps=100.0) as cam:
                 g = Grasper(cam, arm, policy, world.safety(), policy.grid, max_age=None)
                 out = g.run(a.steps, grasped=world.grasped, settle_s=0.03)
-        print(out)
-        return 0 if out["success"] else 1
+    except RobotError as e:
+        return fail(str(e))
     finally:
         arm.close()
+    print(json.dumps(out))
+    return 0 if out["success"] else 1
 
 
 if __name__ == "__main__":
