@@ -107,15 +107,25 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise UsageError(f"--episodes {args.episodes}: must be >= 1")
 
+    if args.video < 0:
+        raise UsageError(f"--video {args.video}: must be >= 0")
     res = evaluate_run(
         args.run,
         episodes=args.episodes,
         env=args.env,
         seed=args.seed,
         env_overrides=dict(s.split("=", 1) for s in (args.set or [])),
+        video=args.video,
     )
     print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
-    return 0
+    if res["interrupted"]:
+        print(
+            f"interrupted by {res['interrupted']} after {res['episodes_done']} of {res['episodes']} "
+            "episodes: the files below hold those episodes only",
+            file=sys.stderr,
+        )
+    print("wrote:\n  " + "\n  ".join(res["outputs"]), file=sys.stderr)  # stdout stays pure JSON
+    return 130 if res["interrupted"] else 0
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -174,7 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
         "train",
         help="train an agent on an env into a run directory",
         description="Train AGENT on ENV. Config keys: trainer fields (steps, batch_size, ...), "
-        "agent.<field>, env.<kwarg>. Example: --set agent.lr=3e-4 --set env.goal_mode=sphere",
+        "agent.<field>, env.<kwarg> (list them: teachbot config show trainer|AGENT|ENV). "
+        "Example: --set agent.actor_lr=3e-4 --set env.goal_mode=sphere",
     )
     s.add_argument("--env", help="teachbot env name (see `teachbot list`) or any gymnasium id")
     s.add_argument("--agent", help="agent name (see `teachbot list`)")
@@ -198,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--env", help="evaluate on another env (same spaces), e.g. the perturbed 'real' arm")
     s.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="env kwarg override")
+    s.add_argument(
+        "--video",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also render the first N evaluation episodes to H.264 mp4 + filmstrip PNG in RUN/videos",
+    )
     s.set_defaults(func=cmd_eval)
 
     s = sub.add_parser("experiment", help="run a registered experiment over seeds on Ray; write one report")

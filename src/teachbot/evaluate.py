@@ -12,7 +12,7 @@ from teachbot.agents.base import build_agent
 from teachbot.io import atomic_write_json, load_torch
 from teachbot.registry import make_env
 from teachbot.rundir import RunDir
-from teachbot.train import coerce_env_kwargs, evaluate
+from teachbot.train import coerce_env_kwargs
 
 
 def load_agent(run_dir: str | Path, observation_space: Any = None, action_space: Any = None) -> Any:
@@ -36,10 +36,21 @@ def evaluate_run(
     env: str | None = None,
     seed: int = 12345,
     env_overrides: dict[str, str] | None = None,
+    video: int = 0,
+    progress: bool = True,
 ) -> dict[str, Any]:
+    """Evaluate ``episodes`` noise-free episodes; write ``eval_<env>_<stamp>.json``/``.png`` and, with
+    ``video`` > 0, that many of the same episodes as mp4 + filmstrip under ``videos/``.
+
+    A tqdm bar counts episodes; the first Ctrl-C/SIGTERM stops after the present step and the
+    files then hold the finished episodes only (``interrupted`` and ``episodes_done`` say so).
+    ``res["outputs"]`` lists every file written.
+    """
     import matplotlib.pyplot as plt
 
+    from teachbot.interrupt import EpisodeBar, StopOnSignal
     from teachbot.plots import savefig
+    from teachbot.rollout import RolloutResult, rollout
 
     run = RunDir(run_dir, create=False)
     cfg = run.read_config()
@@ -48,11 +59,33 @@ def evaluate_run(
     kwargs.update(coerce_env_kwargs(env_name, env_overrides or {}))
     e = make_env(env_name, **kwargs)
     agent = load_agent(run_dir, e.observation_space, e.action_space)
-    res = evaluate(e, agent, episodes, seed)
-    e.close()
-    res.update({"env": env_name, "episodes": episodes, "seed": seed})
+    bar = EpisodeBar(episodes, f"eval {env_name}", disable=not progress)
+    try:
+        with StopOnSignal() as stop:  # the same episodes as train.evaluate (stream 1, no noise)
+            r = rollout(e, agent, n_episodes=episodes, seed=seed, stream=1, callbacks=[bar, stop])
+    finally:
+        bar.close()
+        e.close()
+    k = len(r.returns) - (0 if stop.last_done else 1)  # a cut-short episode is not counted
+    if k == 0:
+        raise KeyboardInterrupt  # stopped inside the first episode: nothing to write
+    part = RolloutResult(r.returns[:k], r.lengths[:k], r.infos[:k], r.seeds[:k], r.steps, r.stopped)
+    res = part.summary()
+    res.update({"env": env_name, "episodes": episodes, "episodes_done": k, "seed": seed})
+    res["interrupted"] = stop.signal  # None, or the signal that stopped it after k episodes
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    atomic_write_json(run.path / f"eval_{env_name.replace('/', '_')}_{stamp}.json", res)
+    name = f"eval_{env_name.replace('/', '_')}_{stamp}"
+    outputs = [run.path / f"{name}.json", run.plots / f"{name}.png"]
+    if video > 0 and not stop.signal:
+        from teachbot.video import record_episodes
+
+        made = record_episodes(env_name, kwargs, agent, min(video, episodes), seed, run.path / "videos", name)
+        res["videos"] = [str(m["mp4"]) for m in made if m["mp4"]]
+        res["filmstrips"] = [str(m["filmstrip"]) for m in made]
+        outputs += [Path(p) for p in res["videos"] + res["filmstrips"]]
+    res["outputs"] = [str(p) for p in outputs]
+    run.record(*[p.relative_to(run.path).as_posix() for p in outputs])  # --force may remove them
+    atomic_write_json(outputs[0], res)
     fig, ax = plt.subplots(1, 2 if "final_distances" in res else 1, figsize=(9, 3.4), squeeze=False)
     ax[0, 0].hist(res["returns"], bins=min(20, episodes))
     ax[0, 0].set(
@@ -61,5 +94,5 @@ def evaluate_run(
     if "final_distances" in res:
         ax[0, 1].hist(np.asarray(res["final_distances"]) * 100, bins=min(20, episodes))
         ax[0, 1].set(xlabel="final distance to goal [cm]", title="final error")
-    savefig(fig, run.plots / f"eval_{env_name.replace('/', '_')}_{stamp}.png")
+    savefig(fig, outputs[1])
     return res

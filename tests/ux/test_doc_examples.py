@@ -1,0 +1,153 @@
+"""Issue 20 (4): every ``teachbot …`` example in the docs and in ``--help`` parses and names real config.
+
+Each command line in a fenced code block of README.md and docs/*.md is parsed by the real CLI
+parser; ``train`` examples also resolve their config (trainer fields, ``agent.*`` against the
+agent's dataclass, ``env.*`` against the env factory, ``--config`` files), and ``experiment``
+examples build the experiment with their options, which rejects unknown ones. Running them all
+would take hours; the cheap ones (``list``, ``config show``) run for real. ``config show``
+lists every field of every agent config, with type, default and doc.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from teachbot.cli import _overrides, build_parser, main
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def doc_commands() -> list[tuple[str, str]]:
+    """(where, command) for every ``teachbot …`` line in fenced code blocks (continuations joined)."""
+    out = []
+    for f in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        in_code, buf, start = False, "", 0
+        for i, line in enumerate(f.read_text().splitlines(), 1):
+            if line.lstrip().startswith("```"):
+                in_code, buf = not in_code, ""
+                continue
+            if not in_code:
+                continue
+            s = line.strip()
+            if buf:
+                buf += " " + s
+            elif s.startswith("teachbot "):
+                buf, start = s, i
+            else:
+                continue
+            if buf.endswith("\\"):
+                buf = buf[:-1].rstrip()
+                continue
+            out.append((f"{f.name}:{start}", buf))
+            buf = ""
+    return out
+
+
+def _argv(cmd: str) -> list[str]:
+    cmd = re.sub(r"\s#.*$", "", cmd)  # trailing comment
+    cmd = re.sub(r"\[[^\]]*\]", "", cmd)  # [--optional ...] in usage-style lines
+    cmd = cmd.replace("$HEAD_IP", "127.0.0.1").rstrip(" &")
+    return shlex.split(cmd)[1:]
+
+
+def check_semantics(args: argparse.Namespace) -> None:
+    """Resolve what a command names without running it (raises on a bad name, key or value)."""
+    from teachbot.config import load_file, override, split_overrides
+    from teachbot.registry import entries, get
+    from teachbot.train import TrainConfig, coerce_env_kwargs, split_sections
+
+    if args.command == "train" and not args.resume:
+        env, agent = args.env, args.agent
+        if args.config:
+            run = load_file(ROOT / args.config).get("run", {})
+            env, agent = env or run.get("env"), agent or run.get("agent")
+            args.config = str(ROOT / args.config)
+        assert env and agent, "train example without --env/--agent"
+        tr, ag, en = split_sections(_overrides(args))
+        cls = get("agent", agent).factory
+        override(TrainConfig(), {**cls.trainer_defaults, **tr})
+        override(cls.config_cls(), ag, prefix="agent.")
+        if env in entries("env"):
+            coerce_env_kwargs(env, en)
+        else:
+            assert env.startswith(("Fetch", "Hand")) or "-v" in env, env  # a gymnasium id
+    elif args.command == "experiment":
+        get("experiment", args.name).factory(**split_overrides(args.set or []))
+    elif args.command == "config":
+        from teachbot.commands.config import rows_for
+
+        rows_for(args.name)
+
+
+CASES = doc_commands()
+
+
+def test_docs_have_examples():
+    assert len(CASES) > 40  # README + docs hold ~70 command lines; a broken extractor finds few
+
+
+@pytest.mark.parametrize(("where", "cmd"), CASES, ids=[w for w, _ in CASES])
+def test_doc_example_parses_and_resolves(where, cmd):
+    parser = build_parser()
+    try:
+        args = parser.parse_args(_argv(cmd))
+    except SystemExit as exc:
+        pytest.fail(f"{where}: `{cmd}` does not parse (exit {exc.code})")
+    check_semantics(args)
+
+
+def _help_examples() -> list[str]:
+    """``Example: …`` sentences of every sub-command's --help, as train/… command lines."""
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    out = []
+    for name, p in subs.choices.items():
+        text = " ".join((p.description or "").split())
+        for m in re.finditer(r"Example: ((?:teachbot )?[^.(]*?)(?:\.|$|\()", text):
+            ex = m.group(1).strip()
+            out.append(
+                ex if ex.startswith("teachbot ") else f"teachbot {name} --env arm-reach --agent ddpg {ex}"
+            )
+    return out
+
+
+def test_help_examples_parse_and_resolve(capsys):
+    exs = _help_examples()
+    assert any("agent.actor_lr" in e for e in exs)  # the train --help example (was agent.lr, unknown)
+    for ex in exs:
+        check_semantics(build_parser().parse_args(_argv(ex)))
+    # every sub-command's --help renders
+    subs = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for p in subs.choices.values():
+        assert p.format_help()
+
+
+def test_config_show_lists_every_agent_field(capsys):
+    from teachbot.registry import entries
+
+    for name, e in entries("agent").items():
+        assert main(["config", "show", name]) == 0
+        text = capsys.readouterr().out
+        cls = e.factory.config_cls
+        for f in dataclasses.fields(cls) if dataclasses.is_dataclass(cls) else []:
+            row = next((ln for ln in text.splitlines() if ln.split(" ")[0] == f.name), None)
+            assert row is not None, f"{name}.{f.name} missing from config show"
+            assert repr(f.default)[:10] in row or f.default is dataclasses.MISSING
+    assert main(["config", "show", "trainer"]) == 0
+    out = capsys.readouterr().out
+    assert "eval_every" in out and "2000" in out and "env steps between evaluations" in out
+    assert main(["config", "show", "arm-reach"]) == 0 and "goal_mode" in capsys.readouterr().out
+    assert main(["config", "show", "her-reach"]) == 0
+    assert "sphere_factor" in capsys.readouterr().out
+    assert main(["config", "show", "no-such-thing"]) == 2
+    assert "known:" in capsys.readouterr().err
+
+
+def test_cheap_doc_commands_run(capsys):
+    assert main(["list"]) == 0 and "experiments:" in capsys.readouterr().out
