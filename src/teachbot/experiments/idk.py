@@ -1,24 +1,43 @@
 """Seed 003 Fig. 3: "I don't know" vs epsilon-greedy on the grid grasper.
 
-* ``idk-grid10`` / ``idk-grid20`` (Fig. 3a-d): 500 epochs on a 10 x 10 / 20 x 20 grid; steps to
-  termination (goal or step limit) per epoch, with the IDK count and the epsilon-random count.
-* ``idk-undecidable`` (Fig. 3e): grid 10, the object may leave the image by 5 cells, 100 epochs;
-  success rate and steps.
+* ``idk-grid10`` / ``idk-grid20`` (Fig. 3a-d): 500 epochs on a 10 x 10 / 20 x 20 grid.
+* ``idk-undecidable`` (Fig. 3e): grid 10, the object may leave the image by 5 cells, 100 epochs.
 
-An epoch is one attempt (episode) from an edge start, as in §VI ("every epoch was initialized with
-the object at a random position within a random edge of the grid"); learning is online (one SGD step
-after every action), and the curves are the training attempts themselves, as in the paper.
+**How the paper counts (§VI, Fig. 3).** An epoch is one attempt from an edge start ("every epoch was
+initialized with the object at a random position within a random edge of the grid"), ending at the
+goal or in failure (the step limit); Fig. 3 plots the steps of each epoch. "Successful ... 91 % of
+the time" (Fig. 3e) is the fraction of the run's epochs - all 100 of them, during online learning,
+with no moving window - that end at the goal. We measure exactly that per seed
+(``success_rate``); ``steps_mean`` is the mean of Fig. 3's curve (steps per epoch over all epochs).
+The paper ran one run per method; we run seeds and compare per-seed values.
 
 Pairing (§VI: "the initial position of the object in the control was used as the initial position in
 the experimental setup for corresponding epochs"): for each seed every condition sees the same list
-of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and starts from the same initial weights
-(the agent's seed), so the Welch tests compare methods, not luck of the draw.
+of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and the same initial weights.
 
-Conditions: ``idk`` (the proposed method, with the agent's default ``idk_margin`` 0.5),
-``idk-argmax`` (the same with the paper's strict argmax, ``idk_margin`` 0: an ablation), ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs) and
-``egreedy-0.5`` (epsilon 0.5, -0.01 every 10 epochs); ``--set conditions=idk,egreedy-1.0`` runs a
-subset. ``--set epochs=N`` and agent fields
-(``--set gamma=0.9``, ``--set revelation=0.5``, ``--set lr=0.1`` ...) override the defaults.
+Conditions (agent fields in :data:`SCHEDULES`): ``idk`` - the paper's rule (strict argmax over the
+8 outputs; the agent's defaults); ``idk-margin`` - this project's departure, IDK also wins when the
+best other action beats it by less than 0.5; ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
+control of Fig. 3c-e) and ``egreedy-0.5`` (0.5, -0.01: Fig. 3b); ``*-noclip`` - the same without the
+target clipping stabilisation (``target_clip=False``), to measure its effect; ``*-store`` - the
+revelation drawn once when a step is stored instead of at each replay (``reveal_at="store"``).
+
+**Pre-registration** (written and committed before the runs it describes; docs/idk.md has the
+results). Seeds 0-19 (``--seeds 20``), 20 per condition; lr 0.3 and every other setting the agent's
+defaults; step limit 10 N (100 / 200). Test: Welch's two-sided t-test over the 20 per-seed values,
+alpha 0.05; intervals: 95 % percentile bootstrap of the mean over seeds.
+
+* ``idk-undecidable`` (conditions idk, idk-margin, egreedy-1.0, egreedy-0.5, idk-noclip,
+  idk-margin-noclip, egreedy-1.0-noclip, idk-store, idk-margin-store). H1: mean ``success_rate`` of ``idk`` >= 0.91 (the
+  paper's figure) and > ``egreedy-1.0`` (p < 0.05). H1m: the same for ``idk-margin``. Baselines
+  are reported the same way.
+* ``idk-grid20`` (idk, idk-margin, egreedy-1.0). H2: ``steps_mean`` of ``idk`` < ``egreedy-1.0``
+  (p < 0.05), Fig. 3c-d's "much more prominent" advantage. H2m: the same for ``idk-margin``.
+* Divergence (every run): ``diverged`` (max |Q| > 1e3 or non-finite in any epoch) is 0 in every
+  run with target clipping at lr 0.3; its effect: each ``X`` vs ``X-noclip``.
+
+``--set conditions=idk,egreedy-1.0`` runs a subset; ``--set epochs=N``, ``--set max_steps=N`` and
+agent fields (``--set gamma=0.9``, ``--set revelation=0.5`` ...) override the defaults.
 """
 
 from __future__ import annotations
@@ -36,13 +55,33 @@ from teachbot.envs.grasp_grid import GraspGridEnv, edge_starts
 from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.registry import register
 
+_EG1 = {"mode": "egreedy", "eps_start": 1.0, "eps_decay": 0.05}
 SCHEDULES: dict[str, dict[str, Any]] = {
     "idk": {"mode": "idk"},
-    "idk-argmax": {"mode": "idk", "idk_margin": 0.0},
-    "egreedy-1.0": {"mode": "egreedy", "eps_start": 1.0, "eps_decay": 0.05},
+    "idk-margin": {"mode": "idk", "idk_margin": 0.5},
+    "egreedy-1.0": _EG1,
     "egreedy-0.5": {"mode": "egreedy", "eps_start": 0.5, "eps_decay": 0.01},
+    "idk-noclip": {"mode": "idk", "target_clip": False},
+    "idk-margin-noclip": {"mode": "idk", "idk_margin": 0.5, "target_clip": False},
+    "egreedy-1.0-noclip": {**_EG1, "target_clip": False},
+    "idk-store": {"mode": "idk", "reveal_at": "store"},
+    "idk-margin-store": {"mode": "idk", "idk_margin": 0.5, "reveal_at": "store"},
 }
+#: every pair an experiment tests (those whose two conditions it runs)
+COMPARISONS: tuple[tuple[str, str], ...] = (
+    ("idk", "egreedy-1.0"),
+    ("idk-margin", "egreedy-1.0"),
+    ("idk", "idk-margin"),
+    ("idk", "egreedy-0.5"),
+    ("idk-margin", "egreedy-0.5"),
+    ("idk", "idk-noclip"),
+    ("idk-margin", "idk-margin-noclip"),
+    ("egreedy-1.0", "egreedy-1.0-noclip"),
+    ("idk", "idk-store"),
+    ("idk-margin", "idk-margin-store"),
+)
 _AGENT_FIELDS = {f.name for f in dataclasses.fields(IdkDQNConfig)}
+DIVERGED_Q = 1e3  # |Q| above this (true values lie in [-1/(1-gamma), 1]) or non-finite: diverged
 
 
 def run_condition(
@@ -56,6 +95,7 @@ def run_condition(
     """Train one agent online over ``len(starts)`` epochs; per-epoch arrays of what Fig. 3 plots."""
     env = GraspGridEnv(grid, max_steps=max_steps, undecidable=undecidable)
     agent = IdkDQN(env.observation_space, env.action_space, agent_cfg, seed=seed)
+    probe = probe_images(grid)  # max |Q| over every image the sim can show, after each epoch
     n = len(starts)
     out = {
         k: np.zeros(n)
@@ -74,7 +114,7 @@ def run_condition(
     for ep, start in enumerate(starts):
         obs, info = env.reset(options={"start": start})
         out["optimal"][ep] = env.optimal_steps()
-        done, t, losses, qmax, dark = False, 0, [], 0.0, 0
+        done, t, losses, dark = False, 0, [], 0
         while not done:
             a = agent.act(obs, explore=True)
             nobs, r, term, trunc, info = env.step(a)
@@ -91,7 +131,8 @@ def run_condition(
                 losses.append(logs["loss"])
             dark += int(not info["visible"])
             obs, done, t = nobs, term or trunc, t + 1
-        qmax = float(np.abs(agent.q_values(obs)).max())
+        with np.errstate(all="ignore"):
+            qmax = float(np.abs(agent.q.forward(probe)).max())
         ep_log = agent.on_episode_end()
         out["steps"][ep], out["success"][ep] = t, info["is_success"]
         out["idk"][ep], out["eps_random"][ep], out["epsilon"][ep] = (
@@ -104,19 +145,23 @@ def run_condition(
     return out, agent
 
 
+def probe_images(grid: int) -> np.ndarray:
+    """Every distinct image of the (undecidable) grid: each cell at each zoom level, and black."""
+    from teachbot.robots.pi_arm.grid_world import render_image
+
+    imgs = [render_image(grid, r, c, z).reshape(-1) for r in range(grid) for c in range(grid) for z in (0, 1)]
+    return np.asarray(imgs + [np.zeros(grid * grid, np.float32)], np.float32)
+
+
 class _IdkExperiment(Experiment):
     grid: ClassVar[int] = 10
     epochs: ClassVar[int] = 500
     undecidable: ClassVar[bool] = False
-    conditions: ClassVar[tuple[str, ...]] = ("idk", "egreedy-1.0", "egreedy-0.5", "idk-argmax")
-    comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (
-        ("idk", "egreedy-1.0"),
-        ("idk", "egreedy-0.5"),
-        ("idk", "idk-argmax"),
-        ("idk-argmax", "egreedy-1.0"),
-    )
-    lower_is_better = ("steps_mean", "steps_last100", "steps_over_optimal")
-    default_seeds = 10
+    conditions: ClassVar[tuple[str, ...]] = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5")
+    comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = None  # set per instance: COMPARISONS
+    lower_is_better = ("steps_mean", "steps_last100", "steps_over_optimal", "diverged")
+    x_label = "epoch (one grasp attempt)"
+    default_seeds = 20
 
     def __init__(self, **options: Any):
         super().__init__(**options)
@@ -129,16 +174,14 @@ class _IdkExperiment(Experiment):
                 f"unknown option(s) {sorted(unknown)}; known: epochs, max_steps, conditions, "
                 f"{sorted(_AGENT_FIELDS)}"
             )
+        conds = type(self).conditions
         if "conditions" in options:  # e.g. --set conditions=idk,egreedy-1.0 (a smaller run)
             conds = tuple(c for c in str(options["conditions"]).replace(";", ",").split(",") if c)
             bad = [c for c in conds if c not in SCHEDULES]
-            if bad or "idk" not in conds:
-                raise ValueError(
-                    f"conditions={options['conditions']!r}: need idk and any of {sorted(SCHEDULES)}"
-                )
-            self.conditions = conds  # type: ignore[misc]  # per-instance subset of the class default
-            pairs = tuple(p for p in type(self).comparisons or () if p[0] in conds and p[1] in conds)
-            self.comparisons = pairs  # type: ignore[misc]
+            if bad or not conds:
+                raise ValueError(f"conditions={options['conditions']!r}: need some of {sorted(SCHEDULES)}")
+        self.conditions = conds  # type: ignore[misc]  # per-instance subset of the class default
+        self.comparisons = tuple(p for p in COMPARISONS if p[0] in conds and p[1] in conds)  # type: ignore[misc]
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         epochs = min(self.n_epochs, 20) if quick else self.n_epochs
@@ -154,16 +197,18 @@ class _IdkExperiment(Experiment):
                 "random_actions": Curve(x, (r["idk"] + r["eps_random"]).tolist()),
                 "success": Curve(x, r["success"].tolist()),
             }
-            diverged = not np.isfinite(r["q_abs_max"]).all() or float(np.nanmax(r["q_abs_max"])) > 1e3
+            q = r["q_abs_max"]
+            diverged = not np.isfinite(q).all() or float(np.nanmax(q)) > DIVERGED_Q
             res.scalars[cond] = {
-                "success_rate": float(r["success"].mean()),
-                "success_last100": float(r["success"][-last:].mean()),
-                "steps_mean": float(r["steps"].mean()),
+                "success_rate": float(r["success"].mean()),  # the paper's: all epochs of the run
+                "success_last20": float(r["success"][-min(20, epochs) :].mean()),
+                "steps_mean": float(r["steps"].mean()),  # the mean of Fig. 3's curve
                 "steps_last100": float(r["steps"][-last:].mean()),
                 "steps_over_optimal": float((r["steps"][-last:] / r["optimal"][-last:]).mean()),
                 "idk_per_epoch": float(r["idk"].mean()),
                 "eps_random_per_epoch": float(r["eps_random"].mean()),
                 "diverged": float(diverged),
+                "q_abs_max": float(np.nanmax(q)) if np.isfinite(q).any() else float("inf"),
             }
             res.extra[cond] = {
                 k: v.tolist()
@@ -177,46 +222,89 @@ class _IdkExperiment(Experiment):
         return res
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
-        """A Fig. 3-style plot: steps per epoch (IDK blue, epsilon-greedy red), IDK (green) and
-        epsilon-random (yellow) steps per epoch; means over seeds, smoothed over 10 epochs."""
-        import matplotlib.pyplot as plt
+        """The paper's figures: success rate and steps per epoch with 95 % bootstrap intervals over
+        seeds, Welch tests (none at n < 3) and Fig. 3-style curves."""
+        return idk_report(self, results, out_dir)
 
-        from teachbot.plots import savefig
 
-        def mean_curve(cond: str, key: str) -> np.ndarray:
-            ys = []
-            for r in results:
-                if cond not in r.curves:
-                    continue
-                if key in r.curves[cond]:
-                    ys.append(r.curves[cond][key].y)
-                else:
-                    ys.append(r.extra[cond][key])
-            a = np.mean(np.asarray(ys, float), axis=0)
-            k = min(10, len(a))
-            return np.convolve(a, np.ones(k) / k, mode="valid")
+def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
+    """Trailing-free moving mean over ``k`` epochs along the last axis (a plot aid only)."""
+    k = max(1, min(k, y.shape[-1]))
+    ker = np.ones(k) / k
+    return np.apply_along_axis(lambda v: np.convolve(v, ker, mode="valid"), -1, y)
 
-        lines = ["## Fig. 3-style plots", ""]
-        for eps in ("egreedy-1.0", "egreedy-0.5"):
-            fig, ax = plt.subplots(figsize=(7, 4))
-            for cond, key, colour, label in (
-                (eps, "steps", "tab:red", f"{eps}: steps"),
-                ("idk", "steps", "tab:blue", "IDK: steps"),
-                ("idk", "idk", "tab:green", "IDK: 'I don't know' steps"),
-                (eps, "eps_random", "gold", f"{eps}: epsilon-random steps"),
+
+def idk_report(exp: _IdkExperiment, results: list[SeedResult], out_dir: Path) -> str:
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import condition_colors, mean_band, savefig
+    from teachbot.stats import compare, interval
+
+    conds = [c for c in exp.conditions if any(c in r.scalars for r in results)]
+    vals = {
+        c: {m: np.array([r.scalars[c][m] for r in results if c in r.scalars]) for m in results[0].scalars[c]}
+        for c in conds
+    }
+    lines = [
+        "## The paper's measures (95 % percentile-bootstrap intervals over seeds)",
+        "",
+        "success rate = fraction of all epochs of a run that end at the goal (Fig. 3e's 91 % / 58 %);"
+        " steps / epoch = the mean of Fig. 3's curve.",
+        "",
+        "| condition | success rate | steps / epoch | success, last 20 | IDK steps / epoch "
+        "| epsilon-random / epoch | diverged runs | max abs Q |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for c in conds:
+        v = vals[c]
+        lines.append(
+            f"| {c} | {interval(v['success_rate']).fmt()} | {interval(v['steps_mean']).fmt()} "
+            f"| {interval(v['success_last20']).fmt()} | {v['idk_per_epoch'].mean():.3g} "
+            f"| {v['eps_random_per_epoch'].mean():.3g} | {int(v['diverged'].sum())} / {len(v['diverged'])} "
+            f"| {np.max(v['q_abs_max']):.3g} |"
+        )
+    lines += [
+        "",
+        "| metric | A | B | mean A | mean B | A - B [95 % CI] | P(A > B) | Welch |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for m in ("success_rate", "steps_mean"):
+        for a, b in exp.comparisons or ():
+            if a in vals and b in vals:
+                cmp = compare(vals[a][m], vals[b][m])
+                lines.append(
+                    f"| {m} | {a} | {b} | {cmp.mean_a:.4g} | {cmp.mean_b:.4g} | {cmp.diff.fmt()} "
+                    f"| {cmp.p_improve:.2f} | {cmp.fmt_test()} |"
+                )
+    colors = condition_colors(list(SCHEDULES))
+    name = type(exp).__name__
+    figs = []
+    for key, ylabel, fname in (
+        ("steps", "steps to termination (goal or step limit)", "fig3_steps.png"),
+        ("success", "success (fraction of seeds reaching the goal)", "fig3_success.png"),
+    ):
+        fig, ax = plt.subplots(figsize=(7.5, 4.2))
+        for c in conds:
+            ys = np.asarray([r.curves[c][key].y for r in results if c in r.curves], float)
+            sm = _smooth(ys)
+            mean_band(ax, np.arange(sm.shape[1]) + 10, sm, c, colors[c])
+        if key == "steps":  # the paper's green (IDK) and yellow (epsilon-random) counts
+            for c, k2, col, lab in (
+                ("idk", "idk", "tab:green", "idk: 'I don't know' steps"),
+                ("egreedy-1.0", "eps_random", "gold", "egreedy-1.0: epsilon-random steps"),
             ):
-                y = mean_curve(cond, key)
-                ax.plot(np.arange(len(y)) + 10, y, color=colour, label=label, lw=1.2)
-            ax.set(
-                xlabel="epoch",
-                ylabel="steps (mean over seeds, 10-epoch window)",
-                title=f"{type(self).__name__}: IDK vs {eps} ({len(results)} seeds)",
-            )
-            ax.legend(fontsize=8)
-            name = f"fig3_{eps}.png"
-            savefig(fig, out_dir / "plots" / name)
-            lines += [f"![fig3 {eps}](plots/{name})", ""]
-        return "\n".join(lines)
+                if c in conds:
+                    ys = _smooth(np.asarray([r.extra[c][k2] for r in results if c in r.extra], float))
+                    ax.plot(np.arange(ys.shape[1]) + 10, ys.mean(0), color=col, ls="--", lw=1.2, label=lab)
+        ax.set(
+            xlabel="epoch (10-epoch moving mean)",
+            ylabel=ylabel,
+            title=f"{name}: {key} per epoch ({len(results)} seeds)",
+        )
+        ax.legend(fontsize=7)
+        savefig(fig, out_dir / "plots" / fname)
+        figs += [f"![{key}](plots/{fname})", ""]
+    return "\n".join(lines + [""] + figs)
 
 
 @register(
@@ -235,6 +323,7 @@ class IdkGrid10(_IdkExperiment):
 )
 class IdkGrid20(_IdkExperiment):
     grid, epochs, undecidable = 20, 500, False
+    conditions = ("idk", "idk-margin", "egreedy-1.0")
 
 
 @register(
@@ -244,3 +333,14 @@ class IdkGrid20(_IdkExperiment):
 )
 class IdkUndecidable(_IdkExperiment):
     grid, epochs, undecidable = 10, 100, True
+    conditions = (
+        "idk",
+        "idk-margin",
+        "egreedy-1.0",
+        "egreedy-0.5",
+        "idk-noclip",
+        "idk-margin-noclip",
+        "egreedy-1.0-noclip",
+        "idk-store",
+        "idk-margin-store",
+    )

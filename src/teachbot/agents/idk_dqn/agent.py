@@ -76,9 +76,18 @@ class IdkDQNConfig:
         "keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)"
     )
     idk_bias: float = field(1.0, "initial bias of the IDK output: > max return, so an untrained net says IDK")
-    revelation: float = field(0.9, "P(an IDK step is stored under the revealed action); else stored as IDK")
+    revelation: float = field(0.9, "rho: P(an IDK step is replayed as its revealed action); else as IDK")
     idk_margin: float = field(
-        0.5, "IDK also wins when the best other action beats it by less than this (paper: 0)"
+        0.0, "IDK also wins when the best other action beats it by less than this (paper: 0 = argmax)"
+    )
+    reveal_at: Literal["replay", "store"] = field(
+        "replay", "when the revelation draw happens: each time a sample is replayed, or once when stored"
+    )
+    td_clip: float = field(
+        0.0, "clip the TD error of the gradient to [-c, c] (Mnih et al.'s DQN; Huber loss); 0 = off"
+    )
+    target_clip: bool = field(
+        True, "clip eq. (1)'s targets into the return range [-1/(1-gamma), +1] (stabilisation)"
     )
     eps_start: float = field(1.0, "egreedy: epsilon of the first epochs")
     eps_decay: float = field(0.05, "egreedy: epsilon decrement every eps_every epochs")
@@ -99,6 +108,8 @@ class IdkDQNConfig:
             "need 0 <= eps_min <= eps_start <= 1",
         )
         check(self.idk_margin >= 0, "idk_margin", self.idk_margin, "must be >= 0")
+        check(self.td_clip >= 0, "td_clip", self.td_clip, "must be >= 0 (0 = no clipping)")
+        check(self.reveal_at in ("replay", "store"), "reveal_at", self.reveal_at, "must be replay|store")
         check(self.eps_decay >= 0, "eps_decay", self.eps_decay, "must be >= 0")
         check(self.eps_every > 0, "eps_every", self.eps_every, "must be > 0")
 
@@ -126,14 +137,16 @@ class IdkDQN(Agent):
         cap = config.replay_size
         self.r_obs = np.zeros((cap, self.n_in), np.float32)
         self.r_next = np.zeros((cap, self.n_in), np.float32)
-        self.r_act = np.zeros(cap, np.int64)
+        self.r_act = np.zeros(cap, np.int64)  # the executed action (0-6), or IDK
+        self.r_idk = np.zeros(cap, bool)  # an "I don't know" step: replayed as r_act or as IDK
+        self.r_u = np.zeros(cap, np.float32)  # the storage-time revelation draw (reveal_at=store)
         self.r_rew = np.zeros(cap, np.float32)
         self.r_term = np.zeros(cap, np.float32)
         self.r_pos = self.r_size = 0
         self.epoch = 0
         self.counts = {"idk": 0, "eps_random": 0, "steps": 0}
         self.total_idk = self.total_eps_random = 0
-        self._pending: tuple[np.ndarray, int, int] | None = None  # (obs, executed, stored) of the last act
+        self._pending: tuple[np.ndarray, int, bool] | None = None  # (obs, executed, was IDK) of the last act
 
     # -- acting --------------------------------------------------------------------------------
     @property
@@ -146,23 +159,27 @@ class IdkDQN(Agent):
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         return self.q.forward(np.asarray(obs, np.float32).reshape(1, -1))[0]
 
-    def decide(self, obs: np.ndarray, explore: bool) -> tuple[int, int, str]:
-        """(executed action, stored action, why) for one observation; why in greedy|idk|eps_random."""
+    def decide(self, obs: np.ndarray, explore: bool) -> tuple[int, str]:
+        """(executed action, why) for one observation; why in greedy|idk|eps_random.
+
+        IDK mode: the strict argmax over all 8 outputs (§V-B2: "if the model finds that choosing a
+        random action has more value than all other actions then it will execute that random
+        action"); ``idk_margin`` > 0 is this project's departure (IDK also wins near-ties).
+        """
         if self.cfg.mode == "egreedy" and explore and self.rng.random() < self.epsilon:
-            a = int(self.rng.integers(IDK))
-            return a, a, "eps_random"
+            return int(self.rng.integers(IDK)), "eps_random"
         q = self.q_values(obs)
         best = int(np.argmax(q[:IDK]))
-        if self.cfg.mode != "idk" or q[IDK] < q[best] - self.cfg.idk_margin:
-            return best, best, "greedy"
-        a = int(self.rng.integers(IDK))  # "I don't know": a random action among the other seven
-        stored = a if self.rng.random() < self.cfg.revelation else IDK
-        return a, stored, "idk"
+        m = self.cfg.idk_margin
+        idk_wins = q[IDK] > q[best] if m == 0 else q[IDK] >= q[best] - m
+        if self.cfg.mode != "idk" or not idk_wins:
+            return best, "greedy"
+        return int(self.rng.integers(IDK)), "idk"  # "I don't know": a random one of the other seven
 
     def act(self, obs: Any, explore: bool) -> np.ndarray:
-        a, stored, why = self.decide(obs, explore)
+        a, why = self.decide(obs, explore)
         if explore:  # a training step: remember the decision for the transition update() will get
-            self._pending = (np.array(obs, np.float32, copy=True).reshape(-1), a, stored)
+            self._pending = (np.array(obs, np.float32, copy=True).reshape(-1), a, why == "idk")
             self.counts["steps"] += 1
             if why in ("idk", "eps_random"):
                 self.counts[why] += 1
@@ -176,21 +193,40 @@ class IdkDQN(Agent):
     def remember(
         self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, terminated: bool
     ) -> int:
-        """Store one transition under the agent's decision; returns the stored action (or -1: dropped)."""
+        """Store one transition under the agent's decision.
+
+        Returns the label it would be replayed under with a storage-time draw: the executed action,
+        or IDK for an "I don't know" step that the draw did not reveal (with ``reveal_at="replay"``
+        that draw is only recorded; each replay draws again). -1: dropped.
+        """
         o = np.asarray(obs, np.float32).reshape(-1)
-        stored = int(action)
+        act, was_idk = int(action), False
         p = self._pending
-        if p is not None and p[1] == stored and np.array_equal(p[0], o):
-            stored = p[2]
+        if p is not None and p[1] == act and np.array_equal(p[0], o):
+            was_idk = p[2]
         self._pending = None
-        if stored == IDK and self.cfg.mode == "egreedy":
+        if act == IDK and self.cfg.mode == "egreedy":
             return -1  # the env resolved an IDK we did not choose: the control never trains IDK
         i = self.r_pos
-        self.r_obs[i], self.r_act[i], self.r_rew[i] = o, stored, reward
+        u = float(self.rng.random()) if was_idk else 0.0
+        self.r_obs[i], self.r_act[i], self.r_rew[i] = o, act, reward
+        self.r_idk[i], self.r_u[i] = was_idk, u
         self.r_next[i], self.r_term[i] = np.asarray(next_obs, np.float32).reshape(-1), float(terminated)
         self.r_pos = (i + 1) % self.cfg.replay_size
         self.r_size = min(self.r_size + 1, self.cfg.replay_size)
-        return stored
+        return IDK if was_idk and u >= self.cfg.revelation else act
+
+    def replay_labels(self, idx: np.ndarray) -> np.ndarray:
+        """The action each replayed sample trains (the revelation factor rho, §V-B2).
+
+        An "I don't know" step is "revealed as if it had been chosen by the model" (its executed
+        action) with probability rho, else trained as the choice of a random action (IDK). The paper
+        reveals "at a later stage during training": ``reveal_at="replay"`` draws anew each time the
+        sample is replayed (so one experience teaches both Q(s, a) and Q(s, IDK)); ``"store"`` uses
+        the one draw made when it was stored.
+        """
+        u = self.rng.random(len(idx)) if self.cfg.reveal_at == "replay" else self.r_u[idx]
+        return np.where(self.r_idk[idx] & (u >= self.cfg.revelation), IDK, self.r_act[idx])
 
     def train_step(self) -> dict[str, float]:
         """One SGD step on a random batch from the replay (none until it holds ``batch_size``)."""
@@ -200,7 +236,7 @@ class IdkDQN(Agent):
         idx = self.rng.choice(self.r_size, size=b, replace=False)
         loss = self.q.sgd_step(
             self.r_obs[idx],
-            self.r_act[idx],
+            self.replay_labels(idx),
             self.r_rew[idx],
             self.r_next[idx],
             self.r_term[idx],
@@ -208,6 +244,8 @@ class IdkDQN(Agent):
             self.n_greedy,
             self.cfg.lr,
             self.cfg.loss,
+            self.cfg.td_clip,
+            (-1.0 / (1.0 - self.cfg.gamma), 1.0) if self.cfg.target_clip else None,
         )
         return {"loss": loss}
 
@@ -242,6 +280,8 @@ class IdkDQN(Agent):
                 "obs": torch.from_numpy(self.r_obs[:n].copy()),
                 "next_obs": torch.from_numpy(self.r_next[:n].copy()),
                 "action": torch.from_numpy(self.r_act[:n].copy()),
+                "idk": torch.from_numpy(self.r_idk[:n].copy()),
+                "u": torch.from_numpy(self.r_u[:n].copy()),
                 "reward": torch.from_numpy(self.r_rew[:n].copy()),
                 "terminated": torch.from_numpy(self.r_term[:n].copy()),
                 "pos": self.r_pos,
@@ -271,6 +311,10 @@ class IdkDQN(Agent):
             rp["reward"].numpy(),
             rp["terminated"].numpy(),
         )
+        if "idk" in rp:
+            self.r_idk[:n], self.r_u[:n] = rp["idk"].numpy(), rp["u"].numpy()
+        else:  # an older checkpoint stored the drawn label: IDK steps are already resolved
+            self.r_idk[:n], self.r_u[:n] = False, 0.0
         self.r_pos, self.r_size = int(rp["pos"]), n
         self.rng.bit_generator.state = state["rng"]
         self.epoch = int(state["epoch"])

@@ -58,8 +58,12 @@ def q_targets(
     terminated: torch.Tensor,
     gamma: float,
     n_greedy: int,
+    y_range: tuple[float, float] | None = None,
 ) -> torch.Tensor:
     """y = R + gamma * max_a' Q(s', a') (seed 003 eq. 1), no bootstrap from a terminal s'.
+
+    ``y_range`` (lo, hi): clip y into the range every true return lies in (a stabilisation the paper
+    does not have; see :class:`~teachbot.agents.idk_dqn.agent.IdkDQNConfig` ``target_clip``).
 
     ``n_greedy`` is how many outputs the policy can pick: 8 with IDK (choosing "I don't know" at s'
     is one of the agent's options, so its value counts in the max), 7 for the epsilon-greedy
@@ -67,11 +71,17 @@ def q_targets(
     """
     with torch.no_grad():
         best = qnet(next_obs)[:, :n_greedy].max(dim=1).values
-    return reward + gamma * (1.0 - terminated) * best
+    y = reward + gamma * (1.0 - terminated) * best
+    return y if y_range is None else y.clamp(y_range[0], y_range[1])
 
 
 def td_loss(
-    qnet: QNet, obs: torch.Tensor, action: torch.Tensor, target: torch.Tensor, kind: LossKind = "keras"
+    qnet: QNet,
+    obs: torch.Tensor,
+    action: torch.Tensor,
+    target: torch.Tensor,
+    kind: LossKind = "keras",
+    td_clip: float = 0.0,
 ) -> torch.Tensor:
     """The regression loss towards eq. (1)'s targets.
 
@@ -79,13 +89,22 @@ def td_loss(
     the network's own prediction with the taken action's entry replaced by y, and the loss is Keras'
     ``mse`` over all 8 outputs and the batch, so only the taken action gets a gradient, scaled by 1/8.
     ``action``: mean over the batch of (Q(s, a) - y)^2 (a PyTorch DQN's usual loss; 8x the step).
+
+    ``td_clip`` c > 0: Mnih et al.'s error clipping (seed 003's reference [2]): each squared error
+    becomes 2 * Huber_c(err), equal to err^2 for |err| <= c and linear beyond, so the gradient's TD
+    error is clipped to [-c, c]. A stabilisation the paper does not mention (see docs/idk.md).
     """
     q = qnet(obs)
     q_a = q.gather(1, action.long().view(-1, 1)).squeeze(1)
     err = q_a - target
+    sq = (
+        err**2
+        if td_clip <= 0
+        else 2.0 * nn.functional.huber_loss(q_a, target, reduction="none", delta=td_clip)
+    )
     if kind == "keras":
-        return (err**2).sum() / q.numel()
-    return (err**2).mean()
+        return sq.sum() / q.numel()
+    return sq.mean()
 
 
 def sgd_step(
@@ -99,10 +118,12 @@ def sgd_step(
     gamma: float,
     n_greedy: int,
     kind: LossKind = "keras",
+    td_clip: float = 0.0,
+    y_range: tuple[float, float] | None = None,
 ) -> float:
     """One SGD step of eq. (3) on a batch (the learning rate lives in ``opt``); returns the loss."""
-    y = q_targets(qnet, reward, next_obs, terminated, gamma, n_greedy)
-    loss = td_loss(qnet, obs, action, y, kind)
+    y = q_targets(qnet, reward, next_obs, terminated, gamma, n_greedy, y_range)
+    loss = td_loss(qnet, obs, action, y, kind, td_clip)
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
@@ -146,16 +167,26 @@ class NumpyQ:
         n_greedy: int,
         lr: float,
         kind: LossKind = "keras",
+        td_clip: float = 0.0,
+        y_range: tuple[float, float] | None = None,
     ) -> float:
         """One SGD step of eq. (3): exactly :func:`sgd_step` (same targets, loss and gradient)."""
         y = reward + gamma * (1.0 - terminated) * self.forward(next_obs)[:, :n_greedy].max(axis=1)
+        if y_range is not None:
+            y = np.clip(y, y_range[0], y_range[1])
         h1 = np.maximum(obs @ self.W[0] + self.b[0], 0.0)
         h2 = np.maximum(h1 @ self.W[1] + self.b[1], 0.0)
         q = h2 @ self.W[2] + self.b[2]
         rows = np.arange(len(action))
         err = q[rows, action] - y
         denom = q.size if kind == "keras" else len(action)
-        loss = float((err**2).sum() / denom)
+        if td_clip > 0:  # 2 * Huber_c: quadratic inside [-c, c], linear outside; gradient 2 clip(err)
+            a = np.abs(err)
+            sq = np.where(a <= td_clip, err**2, 2.0 * td_clip * (a - 0.5 * td_clip))
+            err = np.clip(err, -td_clip, td_clip)
+        else:
+            sq = err**2
+        loss = float(sq.sum() / denom)
         dq = np.zeros_like(q)
         dq[rows, action] = 2.0 * err / denom
         dh2 = (dq @ self.W[2].T) * (h2 > 0)
