@@ -43,6 +43,8 @@ agent fields (``--set gamma=0.9``, ``--set revelation=0.5`` ...) override the de
 from __future__ import annotations
 
 import dataclasses
+import os
+import time
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -191,7 +193,10 @@ class _IdkExperiment(Experiment):
         last = min(100, epochs)
         for cond in self.conditions:
             cfg = override(IdkDQNConfig(), {**SCHEDULES[cond], **self.agent_overrides}, prefix="agent.")
+            cpu0 = time.process_time()
             r, agent = run_condition(self.grid, self.undecidable, starts, cfg, seed, self.max_steps)
+            res.extra.setdefault("cpu_s", {})[cond] = time.process_time() - cpu0
+            res.extra.setdefault("loadavg", {})[cond] = os.getloadavg()[0]
             res.curves[cond] = {
                 "steps": Curve(x, r["steps"].tolist()),
                 "random_actions": Curve(x, (r["idk"] + r["eps_random"]).tolist()),
