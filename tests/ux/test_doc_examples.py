@@ -109,7 +109,7 @@ def _help_examples() -> list[str]:
     out = []
     for name, p in subs.choices.items():
         text = " ".join((p.description or "").split())
-        for m in re.finditer(r"Example: ((?:teachbot )?[^.(]*?)(?:\.|$|\()", text):
+        for m in re.finditer(r"Example: (.+?)(?=\.\s|\.$|$)", text):
             ex = m.group(1).strip()
             out.append(
                 ex if ex.startswith("teachbot ") else f"teachbot {name} --env arm-reach --agent ddpg {ex}"
