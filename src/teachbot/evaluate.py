@@ -38,13 +38,16 @@ def evaluate_run(
     env_overrides: dict[str, str] | None = None,
     video: int = 0,
     progress: bool = True,
+    robot: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``episodes`` noise-free episodes; write ``eval_<env>_<stamp>.json``/``.png`` and, with
     ``video`` > 0, that many of the same episodes as mp4 + filmstrip under ``videos/``.
 
     A tqdm bar counts episodes; the first Ctrl-C/SIGTERM stops after the present step and the
     files then hold the finished episodes only (``interrupted`` and ``episodes_done`` say so).
-    ``res["outputs"]`` lists every file written.
+    ``res["outputs"]`` lists every file written. ``robot``: evaluate on this robot spec
+    (:mod:`teachbot.robots.spec`) instead of the run's robot, with the run's task settings (an arm
+    reacher on a REST arm runs in ``arm-reach-rest``, as ``teachbot deploy`` does).
     """
     import matplotlib.pyplot as plt
 
@@ -56,7 +59,16 @@ def evaluate_run(
     cfg = run.read_config()
     env_name = env or cfg["env"]
     kwargs = dict(cfg["env_kwargs"]) if env is None else {}
+    if robot is not None:
+        from teachbot.commands.deploy import deploy_env, task_kwargs
+
+        env_name = deploy_env(cfg["env"], robot, env)
+        kwargs = {**task_kwargs(env_name, kwargs), "robot": robot}
     kwargs.update(coerce_env_kwargs(env_name, env_overrides or {}))
+    if video > 0:  # fail before evaluating if this env cannot render
+        from teachbot.video import make_render_env
+
+        make_render_env(env_name, kwargs).close()
     e = make_env(env_name, **kwargs)
     agent = load_agent(run_dir, e.observation_space, e.action_space)
     bar = EpisodeBar(episodes, f"eval {env_name}", disable=not progress)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Callable
 from types import FrameType
 from typing import Any
 
@@ -49,13 +50,23 @@ class StopOnSignal(Callback):
     last_done: bool = True
 
 
+class StopWhen(Callback):
+    """Stop a rollout after the step at which ``predicate()`` turns true (e.g. the trainer's stop flag)."""
+
+    def __init__(self, predicate: Callable[[], bool]):
+        self.predicate = predicate
+
+    def should_stop(self) -> bool:
+        return bool(self.predicate())
+
+
 class EpisodeBar(Callback):
     """tqdm over ``total`` episodes."""
 
-    def __init__(self, total: int, desc: str, disable: bool = False):
+    def __init__(self, total: int, desc: str, disable: bool = False, leave: bool = True):
         from tqdm import tqdm
 
-        self.bar = tqdm(total=total, desc=desc, unit="ep", disable=disable)
+        self.bar = tqdm(total=total, desc=desc, unit="ep", disable=disable, leave=leave)
 
     def on_episode_end(self, ep: EpisodeEnd) -> None:
         self.bar.set_postfix(ret=f"{ep.ret:.3g}", refresh=False)

@@ -32,7 +32,7 @@ from teachbot.agents.base import Agent, build_agent  # noqa: F401 - Agent: re-ex
 from teachbot.buffers import ReplayBuffer, ReplayRequest, Sampler
 from teachbot.config import ConfigError, _coerce, check, field, override
 from teachbot.io import atomic_save_torch, load_torch
-from teachbot.registry import entries, get, make_env
+from teachbot.registry import get, has, make_env
 from teachbot.rollout import Callback, EpisodeEnd, Step, episode_seed, rollout
 from teachbot.rundir import RunDir, check_resumable
 
@@ -59,6 +59,9 @@ class TrainConfig:
     her_k: int = field(4, "HER: relabelled goals per real goal (ratio k/(k+1))")
     save_buffer: bool = field(True, "save the replay buffer with each checkpoint (needed by --resume)")
     progress: bool = field(True, "show a progress bar")
+    eval_videos: int = field(
+        0, "evaluation episodes rendered to mp4 + filmstrip (videos/) and TensorBoard at each evaluation"
+    )
 
     def __post_init__(self) -> None:
         check(self.steps > 0, "steps", self.steps, "must be > 0")
@@ -71,6 +74,7 @@ class TrainConfig:
         check(self.eval_episodes > 0, "eval_episodes", self.eval_episodes, "must be > 0")
         check(self.checkpoint_every > 0, "checkpoint_every", self.checkpoint_every, "must be > 0")
         check(self.her_k >= 0, "her_k", self.her_k, "must be >= 0")
+        check(self.eval_videos >= 0, "eval_videos", self.eval_videos, "must be >= 0")
 
 
 __all__ = ["TrainConfig", "Trainer", "episode_seed", "evaluate", "coerce_env_kwargs", "split_sections"]
@@ -78,10 +82,9 @@ __all__ = ["TrainConfig", "Trainer", "episode_seed", "evaluate", "coerce_env_kwa
 
 def coerce_env_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     """Convert ``--set env.key=value`` strings using the env factory's annotations."""
-    known = entries("env")
-    if env_name not in known:
+    if not has("env", env_name):
         return kwargs  # a gymnasium id: pass through
-    fac = known[env_name].factory
+    fac = get("env", env_name).factory
     sig = inspect.signature(fac)
     try:
         hints = typing.get_type_hints(fac)
@@ -337,7 +340,21 @@ class Trainer:
             self.updates += 1
 
     def run_eval(self, tb: Any) -> dict[str, Any]:
-        res = evaluate(self.eval_env, self.agent, self.cfg.eval_episodes, self.cfg.seed)
+        from teachbot.interrupt import EpisodeBar, StopWhen
+
+        # a signal during a long evaluation (PETS: minutes) stops it too; its partial figures are not logged
+        bar = EpisodeBar(self.cfg.eval_episodes, "evaluating", disable=not self.cfg.progress, leave=False)
+        cbs = [bar, StopWhen(lambda: self._stop)]
+        try:
+            res = evaluate(self.eval_env, self.agent, self.cfg.eval_episodes, self.cfg.seed, callbacks=cbs)
+        finally:
+            bar.close()
+        if self._stop:
+            return {**res, "interrupted_eval": True}
+        if self.cfg.eval_videos > 0:
+            from teachbot.video import log_eval_videos
+
+            res["videos"] = log_eval_videos(self, tb)
         row = {
             "step": self.step,
             "episode": self.episode,

@@ -22,12 +22,13 @@ from typing import Any
 
 import numpy as np
 
+from teachbot.config import ConfigError
 from teachbot.extras import MissingExtraError, require
 from teachbot.rollout import Callback, EpisodeEnd, Step
 
 
-class VideoError(RuntimeError):
-    """The env cannot render, or frames are malformed; the message names the env or file."""
+class VideoError(ConfigError):
+    """The env cannot render, or frames are malformed; the message names the env or file (exit 2)."""
 
 
 def _as_frames(frames: Sequence[np.ndarray] | np.ndarray, what: str) -> np.ndarray:
@@ -199,3 +200,24 @@ def record_episodes(
         )
         made.append({"mp4": mp4, "filmstrip": strip, "frames": frames, "return": rec.returns[i], "fps": fps})
     return made
+
+
+def log_eval_videos(trainer: Any, tb: Any) -> list[str]:
+    """The trainer's ``eval_videos`` option: render that many evaluation episodes (the same reset
+    seeds as the evaluation just run) to ``videos/step<N>_ep<i>.mp4`` + filmstrips, and the first
+    to TensorBoard (``eval/video``). Returns the files written."""
+    t = trainer
+    made = record_episodes(
+        t.env_name,
+        t.env_kwargs,
+        t.agent,
+        t.cfg.eval_videos,
+        t.cfg.seed,
+        t.run.path / "videos",
+        f"step{t.step}",
+    )
+    if made:
+        tb_add_video(tb, "eval/video", made[0]["frames"], t.step, made[0]["fps"])
+    files = [p for m in made for p in (m["mp4"], m["filmstrip"]) if p is not None]
+    t.run.record(*[Path(f).relative_to(t.run.path).as_posix() for f in files])
+    return [str(f) for f in files]
