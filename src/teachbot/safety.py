@@ -210,4 +210,6 @@ def interpolate(current: np.ndarray, target: np.ndarray, max_step: float | np.nd
         )
     k = max(1, int(np.ceil(np.max(np.abs(t - c) / ms) - 1e-12)))
     steps = np.arange(1, k + 1)[:, None] * ms
-    return c + np.clip(t - c, -steps, steps)
+    path = c + np.clip(t - c, -steps, steps)
+    path[-1] = t  # exactly: c + (t - c) can differ from t in the last bit (found by hypothesis)
+    return path

@@ -286,7 +286,7 @@ class ArmServer:
                 self.stats["violations"] += 1  # counted by the server, whatever the client believes
                 self.stats["refused"] += 1
                 where = "target" if self._outside(target) else f"path waypoint {bad[0]}"
-                return 422, {"detail": f"{where} {np.round(target, 4).tolist()} outside joint limits"}
+                return 422, {"detail": f"{where} {_show(target)} outside joint limits"}
             self._remember(m.id)
             self.stats["moves"] += 1
             self._target, self._speed, self._ticks_left = target, m.speed, m.ticks
@@ -319,7 +319,7 @@ class ArmServer:
             raise ValueError(f"bad reset: {short_errors(e)}") from None
         p = np.zeros(self.n) if m.positions is None else np.asarray(m.positions, float)
         if self._outside(p):
-            raise ValueError(f"bad reset: positions {np.round(p, 4).tolist()} outside joint limits")
+            raise ValueError(f"bad reset: positions {_show(p)} outside joint limits")
         with self.lock:
             rng = None if m.seed is None else np.random.default_rng(m.seed)
             state = self.backend.reset(p, rng=rng) if rng is not None else self.backend.reset(p)
@@ -368,6 +368,11 @@ class ArmServer:
 
 
 FakeArm = ArmServer  # the name every caller knows
+
+
+def _show(q: np.ndarray) -> list[float]:
+    """Joint values for a message (4 significant digits; np.round overflows on 1e308)."""
+    return [float(f"{x:.4g}") for x in np.asarray(q, float)]
 
 
 def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> FakeArm:
