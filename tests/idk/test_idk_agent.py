@@ -37,28 +37,79 @@ def test_idk_maps_to_a_uniform_random_non_idk_action():
     assert ag.counts["idk"] == 7000 and ag.counts["eps_random"] == 0
 
 
-@pytest.mark.parametrize("rho", [0.0, 0.3, 1.0])
-def test_revelation_stores_what_it_claims(rho):
-    env, ag = make(revelation=rho, seed=1)
-    ag.q.b[2][IDK] = 1e6
+def idk_steps(ag: IdkDQN, env: GraspGridEnv, n: int) -> tuple[list[int], list[int]]:
+    """Store ``n`` steps of an agent that always says IDK; (storage-time labels, executed actions)."""
     obs, _ = env.reset(seed=0)
     stored, executed = [], []
-    for _ in range(1000):
+    for _ in range(n):
         a = int(ag.act(obs, explore=True))
         nobs, r, term, trunc, _ = env.step(a)
-        s = ag.remember(obs, a, r, nobs, term)
-        stored.append(s)
+        stored.append(ag.remember(obs, a, r, nobs, term))
         executed.append(a)
         obs = nobs if not (term or trunc) else env.reset()[0]
+    return stored, executed
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.3, 1.0])
+def test_revelation_at_storage_replays_what_it_claims(rho):
+    env, ag = make(revelation=rho, seed=1, reveal_at="store")
+    ag.q.b[2][IDK] = 1e6
+    stored, executed = idk_steps(ag, env, 1000)
     stored_a, executed_a = np.array(stored), np.array(executed)
     revealed = stored_a != IDK
     np.testing.assert_array_equal(stored_a[revealed], executed_a[revealed])  # revealed = the executed action
-    np.testing.assert_array_equal(ag.r_act[:1000], stored_a)  # and the replay holds exactly that
+    np.testing.assert_array_equal(ag.r_act[:1000], executed_a)  # the replay keeps the executed action
+    assert ag.r_idk[:1000].all()  # ... and that it was an IDK step
+    idx = np.arange(1000)
+    np.testing.assert_array_equal(ag.replay_labels(idx), stored_a)  # every replay: the one draw
+    np.testing.assert_array_equal(ag.replay_labels(idx), stored_a)
     frac = revealed.mean()
     if rho in (0.0, 1.0):
         assert frac == rho
     else:  # binomial(1000, 0.3): sd 0.0145; 5 sd
         assert abs(frac - rho) < 0.073
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.3, 1.0])
+def test_revelation_at_replay_draws_again_each_time(rho):
+    """reveal_at=replay (default): an IDK step is replayed as its executed action with probability rho
+    and as IDK otherwise, drawn anew on every replay; a greedy step is always its own action."""
+    env, ag = make(revelation=rho, seed=2)
+    assert ag.cfg.reveal_at == "replay"
+    ag.q.b[2][IDK] = 1e6
+    _, executed = idk_steps(ag, env, 200)
+    ag.q.b[2][IDK] = -1e6  # now every step is greedy
+    idk_steps(ag, env, 100)
+    assert ag.r_idk[:200].all() and not ag.r_idk[200:300].any()
+    idx = np.tile(np.arange(300), 40)
+    labels = ag.replay_labels(idx).reshape(40, 300)
+    np.testing.assert_array_equal(labels[:, 200:], np.broadcast_to(ag.r_act[200:300], (40, 100)))
+    revealed = labels[:, :200] != IDK
+    assert np.all(labels[:, :200][revealed] == np.broadcast_to(executed, (40, 200))[revealed])
+    if rho in (0.0, 1.0):
+        assert revealed.mean() == rho
+    else:  # 8,000 draws: sd 0.0051; 5 sd. Some steps must be replayed both ways (a fresh draw each time)
+        assert abs(revealed.mean() - rho) < 0.026
+        assert np.any(revealed.any(0) & ~revealed.all(0))
+
+
+def test_strict_argmax_is_the_default_and_margin_is_a_departure():
+    """§V-B2: IDK is executed iff it has more value than all other actions (a tie: the action)."""
+    env, ag = make()
+    assert ag.cfg.idk_margin == 0.0
+    obs, _ = env.reset(seed=0)
+    ag.q.W[2][:] = 0.0  # Q(s, .) = the output bias, whatever s
+    ag.q.b[2][:] = np.array([0, 0, 0.5, 0, 0, 0, 0, 0.5], np.float32)
+    assert ag.decide(obs, True) == (2, "greedy")  # a tie goes to the action
+    ag.q.b[2][IDK] = 0.501
+    assert ag.decide(obs, True)[1] == "idk"
+    ag.q.b[2][IDK] = 0.2
+    assert ag.decide(obs, True) == (2, "greedy")
+    _, m = make(idk_margin=0.5)
+    m.q = ag.q
+    assert m.decide(obs, True)[1] == "idk"  # within the margin IDK wins: the departure
+    ag.q.b[2][IDK] = -0.1
+    assert m.decide(obs, True) == (2, "greedy")
 
 
 def test_a_greedy_step_is_stored_as_taken_and_a_foreign_action_as_given():
@@ -67,8 +118,9 @@ def test_a_greedy_step_is_stored_as_taken_and_a_foreign_action_as_given():
     obs, _ = env.reset(seed=0)
     a = int(ag.act(obs, True))
     nobs, r, term, _, _ = env.step(a)
-    assert ag.remember(obs, a, r, nobs, term) == a
+    assert ag.remember(obs, a, r, nobs, term) == a and not ag.r_idk[0]
     assert ag.remember(nobs, 7, -1.0, nobs, False) == 7  # e.g. a Trainer warm-up IDK: stored as sent
+    assert ag.replay_labels(np.array([1]))[0] == IDK
     _, eg = make("egreedy")
     assert eg.remember(nobs, 7, -1.0, nobs, False) == -1 and eg.r_size == 0  # the control never trains IDK
 
@@ -92,9 +144,11 @@ def test_egreedy_never_chooses_idk_and_follows_the_schedule():
     assert slow.epsilon == 0.0
 
 
+@pytest.mark.parametrize("clips", [(0.0, None), (1.0, None), (0.0, (-2.0, 1.0)), (0.5, (-20.0, 1.0))])
 @pytest.mark.parametrize("kind", ["keras", "action"])
 @pytest.mark.parametrize("n_greedy", [7, 8])
-def test_numpy_sgd_step_equals_torch_autograd(kind, n_greedy):
+def test_numpy_sgd_step_equals_torch_autograd(kind, n_greedy, clips):
+    td_clip, y_range = clips
     rng = np.random.default_rng(5)
     nq = NumpyQ(100, rng=np.random.default_rng(1))
     tq = nq.to_torch()
@@ -103,8 +157,10 @@ def test_numpy_sgd_step_equals_torch_autograd(kind, n_greedy):
     a, r = rng.integers(0, 8, 30), rng.choice([-1.0, 1.0], 30).astype(np.float32)
     t = (rng.random(30) < 0.3).astype(np.float32)
     for _ in range(3):
-        ln = nq.sgd_step(o, a, r, n, t, 0.95, n_greedy, 0.3, kind)
-        lt = sgd_step(tq, opt, *map(torch.from_numpy, (o, a, r, n, t)), 0.95, n_greedy, kind)
+        ln = nq.sgd_step(o, a, r, n, t, 0.95, n_greedy, 0.3, kind, td_clip, y_range)
+        lt = sgd_step(
+            tq, opt, *map(torch.from_numpy, (o, a, r, n, t)), 0.95, n_greedy, kind, td_clip, y_range
+        )
         assert ln == pytest.approx(lt, rel=1e-5)
     for k, v in tq.state_dict().items():
         np.testing.assert_allclose(nq.torch_state()[k].numpy(), v.numpy(), atol=1e-6)
@@ -120,6 +176,21 @@ def test_keras_loss_by_hand():
         x, np.array([2]), np.array([-1.0], np.float32), x, np.zeros(1, np.float32), 0.9, 8, 0.0
     )
     assert loss == pytest.approx((q[2] - y) ** 2 / 8, rel=1e-5)
+
+
+def test_target_clip_and_td_clip_by_hand():
+    """y is clipped into the return range; a TD error beyond c is linear (gradient clipped to c)."""
+    nq = NumpyQ(4, hidden=3, rng=np.random.default_rng(0))
+    nq.b[2][:] = 100.0  # next-state values far above any return: y = -1 + 0.9 * ~100 -> clipped to 1
+    x = np.array([[1.0, 0.0, 0.5, 0.0]], np.float32)
+    q = float(nq.forward(x)[0, 2])
+    args = (x, np.array([2]), np.array([-1.0], np.float32), x, np.zeros(1, np.float32), 0.9, 8, 0.0)
+    loss = nq.sgd_step(*args, "keras", 0.0, (-10.0, 1.0))
+    assert loss == pytest.approx((q - 1.0) ** 2 / 8, rel=1e-5)
+    err = q - 1.0  # ~99: beyond c = 2, 2 * Huber_2(err) = 2 * 2 * (|err| - 1)
+    assert nq.sgd_step(*args, "keras", 2.0, (-10.0, 1.0)) == pytest.approx(4 * (abs(err) - 1) / 8, rel=1e-5)
+    with pytest.raises(ValueError):
+        IdkDQNConfig(td_clip=-1.0)
 
 
 def test_trainer_runs_idk_dqn_and_its_replay_holds_the_agents_labels(tmp_path):
@@ -142,12 +213,10 @@ def test_trainer_runs_idk_dqn_and_its_replay_holds_the_agents_labels(tmp_path):
     t.train()
     ag = t.agent
     assert ag.r_size == 400  # every executed step reached the agent's replay exactly once
-    idk_stored = (ag.r_act[:400] == IDK).sum()
     buf_acts = t.buffer.action[:400]
     assert (buf_acts == IDK).sum() == 0  # the Trainer's buffer records the executed actions
-    same = ag.r_act[:400] == buf_acts
-    assert np.all(same | (ag.r_act[:400] == IDK))  # the agent's replay: executed action or IDK, nothing else
-    assert idk_stored == (~same).sum()
+    np.testing.assert_array_equal(ag.r_act[:400], buf_acts)  # so does the agent's replay ...
+    assert ag.r_idk[:400].sum() == ag.total_idk + ag.counts["idk"] > 0  # ... plus which were IDK steps
 
 
 def test_latest_sampler_gives_each_transition_once():

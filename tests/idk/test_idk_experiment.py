@@ -24,6 +24,11 @@ def test_quick_seed_pairs_conditions_on_the_same_starts(tmp_path):
         steps = np.array(res.curves[cond]["steps"].y)
         assert len(steps) == 8 and np.all((steps >= 1) & (steps <= 100))
         assert res.scalars[cond]["steps_mean"] == pytest.approx(steps.mean())
+        # the paper's success rate: the fraction of *all* epochs of the run that reached the goal
+        succ = np.array(res.curves[cond]["success"].y)
+        assert res.scalars[cond]["success_rate"] == pytest.approx(succ.mean())
+        assert res.scalars[cond]["success_last20"] == pytest.approx(succ[-20:].mean())
+        assert np.all(succ[steps < 100] == 1)  # an attempt that stopped before the limit reached the goal
     assert res.scalars["idk"]["eps_random_per_epoch"] == 0.0
     assert res.scalars["egreedy-1.0"]["idk_per_epoch"] == 0.0
     # epsilon = 1 for the first 10 epochs: every step of the control is epsilon-random
@@ -31,6 +36,19 @@ def test_quick_seed_pairs_conditions_on_the_same_starts(tmp_path):
     np.testing.assert_array_equal(rnd, res.curves["egreedy-1.0"]["steps"].y)
     with pytest.raises(ValueError):
         IdkUndecidable(bogus="1")
+    with pytest.raises(ValueError):
+        IdkUndecidable(conditions="idk,nope")
+
+
+def test_conditions_and_comparisons_exist():
+    from teachbot.experiments.idk import COMPARISONS, IdkGrid10, IdkGrid20
+
+    for cls in (IdkGrid10, IdkGrid20, IdkUndecidable):
+        exp = cls()
+        assert set(exp.conditions) <= set(SCHEDULES) and exp.comparisons
+        assert ("idk", "egreedy-1.0") in exp.comparisons  # the pre-registered primary test
+    assert all(a in SCHEDULES and b in SCHEDULES for a, b in COMPARISONS)
+    assert SCHEDULES["idk"] == {"mode": "idk"}  # the paper's rule is the agent's default
 
 
 def test_idk_agent_learns_grid10():
@@ -52,4 +70,6 @@ def test_idk_agent_learns_grid10():
 def test_schedules_are_the_papers():
     assert SCHEDULES["egreedy-1.0"] == {"mode": "egreedy", "eps_start": 1.0, "eps_decay": 0.05}
     assert SCHEDULES["egreedy-0.5"] == {"mode": "egreedy", "eps_start": 0.5, "eps_decay": 0.01}
-    assert IdkDQNConfig().eps_every == 10 and IdkDQNConfig().lr == 0.3 and IdkDQNConfig().batch_size == 30
+    c = IdkDQNConfig()
+    assert c.eps_every == 10 and c.lr == 0.3 and c.batch_size == 30 and c.replay_size == 1000
+    assert c.idk_margin == 0.0 and c.hidden == 40
