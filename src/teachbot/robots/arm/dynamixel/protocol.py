@@ -268,5 +268,5 @@ def le(value: int, size: int) -> bytes:
     return int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
 
 
-def from_le(data: bytes, signed: bool = False) -> int:
+def from_le(data: bytes | bytearray, signed: bool = False) -> int:
     return int.from_bytes(bytes(data), "little", signed=signed)

@@ -204,12 +204,13 @@ class ClientWatchdog:
                 self._armed = False  # once per silence: re-armed by the next move
                 self.trips += 1
                 log.warning("dynamixel: no request for %.2f s: %s", self.timeout_s, self.action)
-                self.arm.stop()
-                if self.action == "torque-off":
-                    try:
-                        self.arm.backend.arm.torque(False)
-                    except Exception as e:  # noqa: BLE001
-                        log.warning("dynamixel: watchdog torque-off not confirmed: %s", e)
+                with self.arm.lock:  # the bus is shared with the motion thread and the idle poll
+                    self.arm.stop()
+                    if self.action == "torque-off":
+                        try:
+                            self.arm.backend.arm.torque(False)
+                        except Exception as e:  # noqa: BLE001
+                            log.warning("dynamixel: watchdog torque-off not confirmed: %s", e)
 
     def close(self) -> None:
         self._stop.set()
