@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -245,10 +246,35 @@ def _imread(path: Path) -> np.ndarray:
 
 
 def write_video(pngs: list[Path], out: Path, fps: float) -> Path:
+    """The episode's PNG frames as an H.264/yuv420p mp4 (browser-playable; PyAV, the [video] extra).
+
+    Without PyAV it falls back to OpenCV's ``mp4v`` (OpenCV reads it back; browsers do not play it)
+    and says so once on stderr.
+    """
     import cv2
+
+    from teachbot.extras import MissingExtraError
 
     h, w = _imread(pngs[0]).shape[:2]
     out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        from teachbot.video import Mp4Writer
+
+        mw = Mp4Writer(out, fps)
+        try:
+            for f in pngs:
+                img = _imread(f)
+                img = img if img.shape[:2] == (h, w) else cv2.resize(img, (w, h))
+                mw.write(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+        except BaseException:
+            mw.abort()
+            raise
+        return mw.close()
+    except MissingExtraError as exc:
+        global _WARNED_MP4V
+        if not _WARNED_MP4V:
+            print(f"note: {exc}; writing mp4v videos, which browsers cannot play", file=sys.stderr)
+            _WARNED_MP4V = True
     tmp = out.with_name(f".{out.stem}.tmp{out.suffix}")
     vw = cv2.VideoWriter(str(tmp), cv2.VideoWriter.fourcc(*"mp4v"), float(fps), (w, h))
     if not vw.isOpened():
@@ -259,6 +285,9 @@ def write_video(pngs: list[Path], out: Path, fps: float) -> Path:
     vw.release()
     os.replace(tmp, out)
     return out
+
+
+_WARNED_MP4V = False
 
 
 @dataclass

@@ -40,31 +40,66 @@ def _as_frames(frames: Sequence[np.ndarray] | np.ndarray, what: str) -> np.ndarr
     return arr
 
 
+class Mp4Writer:
+    """Stream RGB uint8 frames into an H.264/yuv420p mp4 (``+faststart``), via a temp file that
+    replaces ``path`` on :meth:`close` (an error leaves no half-written video)."""
+
+    def __init__(self, path: str | Path, fps: float = 20.0, crf: int = 23):
+        self.av = require("av", "H.264 mp4 videos")
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.path.with_name(f".{self.path.name}.tmp.mp4")
+        self.fps, self.crf = fps, crf
+        self.c: Any = None
+        self.n = 0
+
+    def write(self, frame: np.ndarray) -> None:
+        fr = _as_frames(np.asarray(frame)[None], str(self.path))[0]
+        h, w = fr.shape[:2]
+        if self.c is None:
+            self.size = (h + h % 2, w + w % 2)  # yuv420p needs even sizes: pad one edge row/column
+            self.c = self.av.open(str(self.tmp), mode="w", options={"movflags": "+faststart"})
+            self.s = self.c.add_stream("libx264", rate=int(round(self.fps)))
+            self.s.width, self.s.height, self.s.pix_fmt = self.size[1], self.size[0], "yuv420p"
+            self.s.options = {"crf": str(self.crf), "preset": "veryfast"}
+        eh, ew = self.size
+        if (h, w) != (eh, ew):
+            if h > eh or w > ew:
+                raise VideoError(f"{self.path}: frame {self.n} is {h}x{w}, the first was {eh}x{ew}")
+            fr = np.pad(fr, ((0, eh - h), (0, ew - w), (0, 0)), mode="edge")
+        for pkt in self.s.encode(self.av.VideoFrame.from_ndarray(np.ascontiguousarray(fr), format="rgb24")):
+            self.c.mux(pkt)
+        self.n += 1
+
+    def close(self) -> Path:
+        if self.c is None:
+            raise VideoError(f"{self.path}: no frames to write")
+        try:
+            for pkt in self.s.encode():
+                self.c.mux(pkt)
+            self.c.close()
+            self.tmp.replace(self.path)
+        finally:
+            self.tmp.unlink(missing_ok=True)
+        return self.path
+
+    def abort(self) -> None:
+        if self.c is not None:
+            self.c.close()
+        self.tmp.unlink(missing_ok=True)
+
+
 def write_mp4(path: str | Path, frames: Sequence[np.ndarray] | np.ndarray, fps: float = 20.0) -> Path:
     """Encode RGB uint8 frames to an H.264/yuv420p mp4 at ``path`` (written via a temp file)."""
-    av = require("av", "H.264 mp4 videos")
-    p = Path(path)
-    arr = _as_frames(frames, str(p))
-    t, h, w, _ = arr.shape
-    eh, ew = h + h % 2, w + w % 2  # yuv420p needs even sizes: pad one edge row/column
-    if (eh, ew) != (h, w):
-        arr = np.pad(arr, ((0, 0), (0, eh - h), (0, ew - w), (0, 0)), mode="edge")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(f".{p.name}.tmp.mp4")
+    arr = _as_frames(frames, str(path))
+    w = Mp4Writer(path, fps)
     try:
-        with av.open(str(tmp), mode="w", options={"movflags": "+faststart"}) as c:
-            s = c.add_stream("libx264", rate=int(round(fps)))
-            s.width, s.height, s.pix_fmt = ew, eh, "yuv420p"
-            s.options = {"crf": "23", "preset": "veryfast"}
-            for fr in arr:
-                for pkt in s.encode(av.VideoFrame.from_ndarray(fr, format="rgb24")):
-                    c.mux(pkt)
-            for pkt in s.encode():
-                c.mux(pkt)
-        tmp.replace(p)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return p
+        for fr in arr:
+            w.write(fr)
+    except BaseException:
+        w.abort()
+        raise
+    return w.close()
 
 
 def probe_mp4(path: str | Path) -> dict[str, Any]:

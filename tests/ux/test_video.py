@@ -84,3 +84,22 @@ def test_eval_video_on_an_env_that_cannot_render_fails_clearly(tmp_path):
     r = _cli("eval", str(run), "--episodes", "2", "--video", "1")
     assert r.returncode == 2 and "point-reach" in r.stderr and "cannot render" in r.stderr
     assert not list(run.glob("eval_*.json"))  # refused before evaluating: nothing half-written
+
+
+def test_recorded_episode_video_is_browser_playable(tmp_path):
+    # `teachbot record` / deploy datasets encode each episode's PNGs with datasets.write_video
+    import cv2
+
+    from teachbot.datasets import write_video
+
+    pngs = []
+    for t in range(5):
+        img = np.full((31, 41, 3), 40 * t, np.uint8)  # BGR on disk, as OpenCV writes them
+        img[..., 2] = 200  # red channel (BGR order): must come back as R in RGB
+        pngs.append(tmp_path / f"{t:04d}.png")
+        cv2.imwrite(str(pngs[-1]), img)
+    p = write_video(pngs, tmp_path / "videos" / "episode_0000.mp4", fps=10)
+    info = probe_mp4(p)
+    assert (info["codec"], info["pix_fmt"], info["frames"]) == ("h264", "yuv420p", 5)
+    back = read_mp4(p)
+    assert abs(float(back[:, :31, :41, 0].mean()) - 200) < 8  # red stayed red
