@@ -37,9 +37,11 @@ from typing import Any
 
 import httpx
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import seed as hseed
 from hypothesis import strategies as st
+
+from teachbot.robots.arm.server_models import MAX_BODY
 
 RESULTS = Path(__file__).parent / "results" / "fuzz_arm_server.json"
 SKIP = {"/camera.mjpg"}  # an endless stream: its query parameters are validated like /camera.jpg's
@@ -190,6 +192,9 @@ class Tally:
     by_kind: dict[str, int] = field(default_factory=dict)
     by_status: dict[str, int] = field(default_factory=dict)
     injected: int = 0
+    early_413: int = 0
+    max_latency_s: float = 0.0
+    n_failures: int = 0
     failures: list[str] = field(default_factory=list)
 
 
@@ -214,7 +219,8 @@ class Harness:
         self.arm = FakeArm(robot, low, high, dt=dt, home=home, limits=lim)
         self.low, self.high, self.backend = low, high, backend
         self.srv = ServerThread(create_app(self.arm)).__enter__()
-        self.client = httpx.Client(base_url=self.srv.url, timeout=10.0)
+        # generous: a 640x480 software render under a load of 30 can take seconds; a hang cannot
+        self.client = httpx.Client(base_url=self.srv.url, timeout=60.0)
         self.ops = operations(self.client.get("/openapi.json").json())
         self.faults: dict[str, Any] = {}
         self.tally = Tally()
@@ -225,10 +231,19 @@ class Harness:
         self.srv.__exit__(None, None, None)
         self.arm.shutdown()
 
+    def fail(self, what: str) -> None:
+        """Record a failure and go on (a long fuzz counts them; the server keeps its state, so
+        hypothesis could not replay a failing sequence faithfully anyway)."""
+        self.tally.n_failures += 1
+        if len(self.tally.failures) < 50:
+            self.tally.failures.append(what[:600])
+
     def send(self, req: dict[str, Any]) -> None:
         t = self.tally
         t.requests += 1
         t.by_kind[req["kind"]] = t.by_kind.get(req["kind"], 0) + 1
+        what = f"{req['method']} {req['path']} ({req['kind']}, body {str(req['content'])[:200]})"
+        t0 = time.perf_counter()
         try:
             r = self.client.request(
                 req["method"],
@@ -240,18 +255,18 @@ class Harness:
         except httpx.TransportError as e:
             if self.faults.get("drop_rate", 0) > 0 or self.faults.get("lose_rate", 0) > 0:
                 t.injected += 1
-                return
-            raise AssertionError(
-                f"{req['method']} {req['path']}: transport error {e!r} with no drop fault"
-            ) from e
+            elif req["content"] is not None and len(req["content"]) > MAX_BODY:
+                t.early_413 += 1  # refused before the body was read: the server closed the connection
+            else:
+                self.fail(f"{what}: transport error {e!r} with no drop fault")
+            return
+        t.max_latency_s = max(t.max_latency_s, time.perf_counter() - t0)
         t.by_status[str(r.status_code)] = t.by_status.get(str(r.status_code), 0) + 1
         if r.status_code >= 500:
             if r.status_code == 500 and r.text == '{"detail":"injected HTTP 500"}':
                 t.injected += 1
                 return
-            raise AssertionError(
-                f"{req['method']} {req['path']} ({req['kind']}): HTTP {r.status_code}: {r.text[:200]}"
-            )
+            self.fail(f"{what}: HTTP {r.status_code}: {r.text[:200]}")
         if req["path"] == "/admin/faults" and r.status_code == 200:
             self.faults = r.json()
 
@@ -263,25 +278,64 @@ class Harness:
                 f"  {self.backend}: {self.tally.sequences} sequences, {self.tally.requests} requests",
                 file=sys.stderr,
             )
-        assert self.client.post("/admin/faults", json={}).status_code == 200
-        self.faults = {}
-        r = self.client.post("/stop")
-        assert r.status_code == 200 and r.json() == {"stopped": True}, r.text
-        st_ = self.client.get("/status").json()
-        assert st_["moving"] is False
-        s = self.arm.stats
-        assert s["tick_violations"] == 0, f"{s['tick_violations']} planned waypoints outside the joint limits"
-        assert s["state_excursions"] == 0, f"{s['state_excursions']} ticks with the arm outside its limits"
-        assert len(self.arm.recent) <= 256 and self.arm.worker.is_alive()
+        try:
+            ok = self.client.post("/admin/faults", json={}).status_code == 200
+            self.faults = {}
+            r = self.client.post("/stop")
+            if not (ok and r.status_code == 200 and r.json() == {"stopped": True}):
+                self.fail(
+                    f"after sequence {self.tally.sequences}: /stop answered {r.status_code} {r.text[:100]}"
+                )
+            st_ = self.client.get("/status").json()
+        except httpx.HTTPError as e:
+            self.fail(f"after sequence {self.tally.sequences}: /stop or /status failed: {e!r}")
+            return
+        if st_["moving"] is not False:
+            self.fail(f"after sequence {self.tally.sequences}: still moving after /stop")
+        if len(self.arm.recent) > 256 or not self.arm.worker.is_alive():
+            self.fail(f"after sequence {self.tally.sequences}: ids {len(self.arm.recent)}, worker dead?")
         if st_["error"] is not None:  # an overload latched by a fuzzed fault: clear it for the next one
             self.client.post("/recover")
         if self.tally.sequences == self.warm_after:
             self.rss_warm = rss_mb()  # renderers, caches and pools exist by now; later growth is a leak
 
 
-def run(backend: str, sequences: int, seq_len: int, seed: int, tally_out: dict[str, Any]) -> None:
+def summary(h: Harness, rss0: float, t0: float, c0: float, seed: int) -> dict[str, Any]:
+    t, stats, rss = h.tally, dict(h.arm.stats), rss_mb()
+    return {
+        "requests": t.requests,
+        "sequences": t.sequences,
+        "by_kind": t.by_kind,
+        "by_status": t.by_status,
+        "injected_faults_seen": t.injected,
+        "refused_before_reading_body": t.early_413,
+        "max_latency_s": round(t.max_latency_s, 3),
+        "n_failures": t.n_failures,
+        "failures": t.failures,
+        "server_stats": stats,
+        "tick_violations": stats["tick_violations"],
+        "state_excursions": stats["state_excursions"],
+        "rss_growth_mb": round(rss - rss0, 1),
+        "rss_growth_after_warmup_mb": round(rss - h.rss_warm, 1),
+        "warmup_sequences": h.warm_after,
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "cpu_s": round(time.process_time() - c0, 1),
+        "seed": seed,
+    }
+
+
+def run(
+    backend: str,
+    sequences: int,
+    seq_len: int,
+    seed: int,
+    tally_out: dict[str, Any],
+    save: Any = None,
+) -> None:
+    """Fuzz ``sequences`` request sequences; ``save(partial)`` is called every 100 sequences (a long
+    run that is stopped keeps its counts)."""
     h = Harness(backend)
-    h.warm_after = max(1, sequences // 5)
+    h.warm_after = max(1, min(sequences // 5, 200))
     rss0 = rss_mb()
     t0, c0 = time.perf_counter(), time.process_time()
 
@@ -291,7 +345,7 @@ def run(backend: str, sequences: int, seq_len: int, seed: int, tally_out: dict[s
         deadline=None,
         database=None,
         suppress_health_check=list(HealthCheck),
-        print_blob=True,
+        phases=[Phase.generate],  # the property records failures instead of raising: no shrinking
     )
     @given(st.data())
     def prop(data: Any) -> None:
@@ -299,34 +353,16 @@ def run(backend: str, sequences: int, seq_len: int, seed: int, tally_out: dict[s
         for _ in range(n):
             h.send(data.draw(request(h.ops, h.low, h.high)))
         h.end_sequence()
+        if save is not None and h.tally.sequences % 100 == 0:
+            save({backend: summary(h, rss0, t0, c0, seed), "partial": True})
 
     try:
         prop()
-    except Exception as e:  # noqa: BLE001 - a falsified property is recorded, not hidden
-        h.tally.failures.append(f"{type(e).__name__}: {str(e)[:500]}")
+    except Exception as e:  # noqa: BLE001 - an error of the harness itself is recorded, not hidden
+        h.fail(f"{type(e).__name__}: {str(e)[:500]}")
     finally:
-        rss_end = rss_mb()
-        growth, growth_warm = rss_end - rss0, rss_end - h.rss_warm
-        stats = dict(h.arm.stats)
+        tally_out[backend] = summary(h, rss0, t0, c0, seed)
         h.close()
-    t = h.tally
-    tally_out[backend] = {
-        "requests": t.requests,
-        "sequences": t.sequences,
-        "by_kind": t.by_kind,
-        "by_status": t.by_status,
-        "injected_faults_seen": t.injected,
-        "failures": t.failures,
-        "server_stats": stats,
-        "tick_violations": stats["tick_violations"],
-        "state_excursions": stats["state_excursions"],
-        "rss_growth_mb": round(growth, 1),
-        "rss_growth_after_warmup_mb": round(growth_warm, 1),
-        "warmup_sequences": h.warm_after,
-        "wall_s": round(time.perf_counter() - t0, 1),
-        "cpu_s": round(time.process_time() - c0, 1),
-        "seed": seed,
-    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -341,19 +377,26 @@ def main(argv: list[str] | None = None) -> int:
     backends = a.backend or ["point", "arm"]
     total = 300 if a.smoke else a.requests
     out = a.out or (Path(tempfile.gettempdir()) / "fuzz_arm_server_smoke.json" if a.smoke else RESULTS)
+    out.parent.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"load_avg_start": os.getloadavg()}
     for b in backends:
         # mean sequence length is (1 + seq_len) / 2 requests, plus the 3-4 checks of end_sequence
         per = max(1, int(total / len(backends) / ((1 + a.seq_len) / 2)))
-        run(b, per, a.seq_len, a.seed, res)
+        run(
+            b,
+            per,
+            a.seq_len,
+            a.seed,
+            res,
+            save=lambda part: out.write_text(json.dumps(part, indent=2) + "\n"),
+        )
         print(json.dumps({b: {k: v for k, v in res[b].items() if k != "server_stats"}}, indent=1), flush=True)
     res["load_avg_end"] = os.getloadavg()
     res["total_requests"] = sum(res[b]["requests"] for b in backends)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
     print(f"total fuzzed requests: {res['total_requests']}; saved {out}")
     bad = [
-        b for b in backends if res[b]["failures"] or res[b]["tick_violations"] or res[b]["state_excursions"]
+        b for b in backends if res[b]["n_failures"] or res[b]["tick_violations"] or res[b]["state_excursions"]
     ]
     return 1 if bad else 0
 

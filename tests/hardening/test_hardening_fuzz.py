@@ -212,7 +212,7 @@ def test_server_fuzz_no_5xx_no_limit_violation_stop_always_answers(backend, sequ
     res: dict = {}
     fz.run(backend, sequences, 12, 16, res)
     r = res[backend]
-    assert r["failures"] == [], r["failures"]
+    assert r["n_failures"] == 0, r["failures"]
     assert r["tick_violations"] == 0 and r["state_excursions"] == 0
     assert r["sequences"] == sequences and r["requests"] >= sequences
     assert r["server_stats"]["moves"] > 0 and r["server_stats"]["refused"] > 0  # both paths reached

@@ -279,13 +279,16 @@ class ArmServer:
                 self.stats["refused"] += 1
                 return 409, {"detail": f"arm in error state: {self.error}; POST /recover"}
             j = np.asarray(m.joints, float)
-            target = j + (self.state.positions if m.mode == "relative" else 0.0)
-            path = self.planned_path(target, m.speed, m.ticks)
+            with np.errstate(over="ignore"):  # 1.7e308 + 1.7e308 = inf: refused just below
+                target = j + (self.state.positions if m.mode == "relative" else 0.0)
+            # the target first: planning towards an infinite one overflowed (HTTP 500, found by the fuzz)
+            off = not np.isfinite(target).all() or self._outside(target)
+            path = target[None, :] if off else self.planned_path(target, m.speed, m.ticks)
             bad = [i for i, w in enumerate(path) if not np.isfinite(w).all() or self._outside(w)]
-            if self._outside(target) or bad:
+            if off or bad:
                 self.stats["violations"] += 1  # counted by the server, whatever the client believes
                 self.stats["refused"] += 1
-                where = "target" if self._outside(target) else f"path waypoint {bad[0]}"
+                where = "target" if off else f"path waypoint {bad[0]}"
                 return 422, {"detail": f"{where} {_show(target)} outside joint limits"}
             self._remember(m.id)
             self.stats["moves"] += 1
