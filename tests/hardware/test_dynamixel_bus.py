@@ -79,6 +79,7 @@ def test_direction_and_zero_offset_come_from_the_calibration(bus):
         arm.connect()
         np.testing.assert_allclose(arm.read().positions, HOME, atol=2 * np.pi / 4096)
         arm.command(HOME + 0.1)
+        arm.read()  # a SYNC_WRITE has no reply: the next exchange orders it
         assert b.servos[11].get(P.GOAL_POSITION, signed=True) == round(
             1000 - (HOME[0] + 0.1) * 4096 / (2 * np.pi)
         )
