@@ -10,6 +10,13 @@ Pre-registered (issue 19, before the first run):
   Metric: success (tool within 4 cm at the last of 50 steps) with a 95% Wilson interval, the
   Table 4.2-style per-axis error table. Expectation: IK success >= 0.95 as on the fake server
   (1.00 [0.96, 1.00] there); a lower figure is reported as a miss, not tuned away.
+* **Sim-trained policy** (added before its run, second look): a DDPG+HER policy trained on
+  ``arm-reach`` (the docs' command, seed 0) but with a reduced budget -- the checkpoint reached by
+  06:15 UTC on the loaded machine, its step count reported -- deployed the same way (``--run DIR
+  --compare-sim``): success with Wilson 95% intervals through serve-dynamixel and, on the same
+  goals, in the ``arm-reach-real`` sim (no HTTP, no bus); two-sided Fisher exact test between the
+  two. No success threshold is set for this reduced budget; the question is whether the bus path
+  changes the policy's success (expected: p > 0.05, as on the fake server).
 * **Limit audit**: 10,000 random move requests straight into the server (no client-side safety
   layer): even k: an absolute target drawn uniformly from the joint box widened by 30% of its span
   on each side; odd k: a relative move uniform in +-0.5 rad per joint; speed None or U(0.05, 3)
@@ -97,6 +104,30 @@ def deploy(run: str, episodes: int, seed: int) -> dict:
     }
 
 
+def compare_sim(run: str, episodes: int, seed: int, dep: dict) -> dict:
+    """The same policy on the same goals in ``arm-reach-real`` (no HTTP, no bus); Fisher exact test."""
+    from scipy.stats import fisher_exact
+
+    from teachbot.commands.deploy import load_policy, run_config, run_episodes, wilson
+    from teachbot.registry import make_env
+
+    env = make_env("arm-reach-real", **run_config(run))
+    try:
+        s = run_episodes(env, load_policy(run, env), episodes, seed, None, label="arm-reach-real")
+    finally:
+        env.close()
+    n, k_sim = s["n"], int(round(s["success_rate"] * s["n"]))
+    k_bus = int(round(dep["success_rate"] * dep["episodes"]))
+    p = fisher_exact([[k_bus, dep["episodes"] - k_bus], [k_sim, n - k_sim]])[1]
+    print(f"sim arm-reach-real: success {s['success_rate']:.2f} over {n}; bus vs sim Fisher p = {p:.3f}")
+    return {
+        "success_rate": s["success_rate"],
+        "wilson95": list(wilson(k_sim, n)),
+        "final_distance_mean_m": s["final_distance_mean"],
+        "fisher_p_bus_vs_sim": float(p),
+    }
+
+
 def audit(n_actions: int, seed: int = 0) -> dict:
     from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 
@@ -142,6 +173,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--actions", type=int, default=10_000)
     ap.add_argument("--run", default="ik", help="'ik' or a run directory of a sim-trained policy")
     ap.add_argument("--seed", type=int, default=12345, help="goal seed of the deploy")
+    ap.add_argument(
+        "--compare-sim", action="store_true", help="the same policy on the same goals in arm-reach-real"
+    )
+    ap.add_argument("--no-audit", action="store_true")
     ap.add_argument("--smoke", action="store_true")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
@@ -154,16 +189,18 @@ def main(argv: list[str] | None = None) -> int:
             if a.smoke
             else ROOT / "benchmarks/results/dynamixel_deploy.json"
         )
-    res = {
-        "load_avg_start": os.getloadavg(),
-        "deploy": deploy(a.run, a.episodes, a.seed),
-        "audit": audit(a.actions),
-        "load_avg_end": os.getloadavg(),
-        "smoke": a.smoke,
-    }
+    res = {"load_avg_start": os.getloadavg(), "deploy": deploy(a.run, a.episodes, a.seed), "smoke": a.smoke}
+    if a.compare_sim:
+        res["sim"] = compare_sim(a.run, a.episodes, a.seed, res["deploy"])
+    res["audit"] = None if a.no_audit else audit(a.actions)
+    res["load_avg_end"] = os.getloadavg()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2, default=str))
-    d, au = res["deploy"], res["audit"]
+    d, au = (
+        res["deploy"],
+        res["audit"]
+        or {"actions": 0, "server_refusals_outside_limits": 0, "bus_goal_writes": 0, "bus_violations": 0},
+    )
     print(
         f"deploy {d['run']}: success {d['success_rate']:.2f} [{d['wilson95'][0]:.2f}, {d['wilson95'][1]:.2f}] "
         f"over {d['episodes']} episodes; bus violations {d['bus']['violations']} of {d['bus']['goal_writes']} writes"
