@@ -83,6 +83,19 @@ COMPARISONS: tuple[tuple[str, str], ...] = (
     ("idk-margin", "idk-margin-store"),
 )
 _AGENT_FIELDS = {f.name for f in dataclasses.fields(IdkDQNConfig)}
+#: plot colours: the paper's blue (IDK) and red (epsilon-greedy); green / gold are its count lines
+COLOURS = {
+    "idk": "tab:blue",
+    "idk-margin": "tab:cyan",
+    "egreedy-1.0": "tab:red",
+    "egreedy-0.5": "tab:orange",
+    "idk-noclip": "tab:purple",
+    "idk-margin-noclip": "tab:pink",
+    "egreedy-1.0-noclip": "tab:brown",
+    "idk-store": "tab:gray",
+    "idk-margin-store": "tab:olive",
+}
+MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5")  # the Fig. 3-style curves
 DIVERGED_Q = 1e3  # |Q| above this (true values lie in [-1/(1-gamma), 1]) or non-finite: diverged
 
 
@@ -242,7 +255,7 @@ def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
 def idk_report(exp: _IdkExperiment, results: list[SeedResult], out_dir: Path) -> str:
     import matplotlib.pyplot as plt
 
-    from teachbot.plots import condition_colors, mean_band, savefig
+    from teachbot.plots import mean_band, savefig
     from teachbot.stats import compare, interval
 
     conds = [c for c in exp.conditions if any(c in r.scalars for r in results)]
@@ -281,15 +294,47 @@ def idk_report(exp: _IdkExperiment, results: list[SeedResult], out_dir: Path) ->
                     f"| {m} | {a} | {b} | {cmp.mean_a:.4g} | {cmp.mean_b:.4g} | {cmp.diff.fmt()} "
                     f"| {cmp.p_improve:.2f} | {cmp.fmt_test()} |"
                 )
-    colors = condition_colors(list(SCHEDULES))
+    colors = COLOURS
     name = type(exp).__name__
     figs = []
+    # when each run first reached the goal (not pre-registered: a diagnostic of exploration)
+    first: dict[str, np.ndarray] = {}
+    for c in conds:
+        ys = np.asarray([r.curves[c]["success"].y for r in results if c in r.curves], float)
+        first[c] = np.array([np.argmax(y > 0) + 1 if y.any() else np.inf for y in ys])
+    lines += [
+        "",
+        "Epoch of the first success (a diagnostic, not pre-registered): median over seeds, and how many"
+        " seeds never reached the goal.",
+        "",
+        "| condition | median first-success epoch | seeds that never succeeded |",
+        "|---|---|---|",
+    ]
+    for c in conds:
+        lines.append(
+            f"| {c} | {np.median(first[c]):.4g} | {int(np.isinf(first[c]).sum())} / {len(first[c])} |"
+        )
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for c in conds:
+        n_ep = len(results[0].curves[c]["success"].y)
+        e = np.arange(1, n_ep + 1)
+        ls = "--" if c.endswith("-noclip") else ":" if c.endswith("-store") else "-"
+        ax.step(e, [(first[c] <= k).mean() for k in e], where="post", color=colors[c], ls=ls, label=c)
+    ax.set(
+        xlabel="epoch",
+        ylabel="fraction of seeds that have reached the goal",
+        title=f"{name}: first success ({len(results)} seeds)",
+        ylim=(0, 1.02),
+    )
+    ax.legend(fontsize=7)
+    savefig(fig, out_dir / "plots" / "first_success.png")
+    figs += ["![first success](plots/first_success.png)", ""]
     for key, ylabel, fname in (
         ("steps", "steps to termination (goal or step limit)", "fig3_steps.png"),
         ("success", "success (fraction of seeds reaching the goal)", "fig3_success.png"),
     ):
         fig, ax = plt.subplots(figsize=(7.5, 4.2))
-        for c in conds:
+        for c in [c for c in conds if c in MAIN]:
             ys = np.asarray([r.curves[c][key].y for r in results if c in r.curves], float)
             sm = _smooth(ys)
             mean_band(ax, np.arange(sm.shape[1]) + 10, sm, c, colors[c])
