@@ -129,6 +129,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         seed=args.seed,
         env_overrides=dict(s.split("=", 1) for s in (args.set or [])),
         video=args.video,
+        robot=args.robot,
     )
     print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
     if res["interrupted"]:
@@ -222,6 +223,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--env", help="evaluate on another env (same spaces), e.g. the perturbed 'real' arm")
     s.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="env kwarg override")
+    s.add_argument(
+        "--robot",
+        metavar="SPEC",
+        help="evaluate on this robot (a robot spec: sim-real, rest:URL, fake, serial:PORT, ...)",
+    )
     s.add_argument(
         "--video",
         type=int,

@@ -5,18 +5,30 @@ Modules register a factory with a decorator::
     @register("env", "arm-reach", description="4-joint arm reaching a 3-D goal")
     def make_arm_reach(**kwargs) -> gymnasium.Env: ...
 
-and users build them by name with :func:`make`. Plugins are discovered by importing every module
-under ``teachbot.envs``, ``teachbot.agents``, ``teachbot.robots`` and ``teachbot.experiments``
-(lazily, the first time a kind is asked for), so adding a file is all a new plugin needs.
-Every env is also registered with gymnasium as ``teachbot/<CamelName>-v0``.
+and users build them by name with :func:`make`. Plugins are discovered in the modules under
+``teachbot.envs``, ``teachbot.agents``, ``teachbot.robots`` and ``teachbot.experiments``, so adding
+a file is all a new plugin needs. Discovery is light: :func:`get` / :func:`make` first find the
+module that registers a name by reading the package's source text (a regex over ``register("kind",
+"name"``, no import) and import only that module; a name the scan misses imports the whole
+package (as :func:`entries`, used for listing, always does). So ``make("env", "arena")`` never
+loads MuJoCo or torch.
+
+Every env is also registered with gymnasium as ``teachbot/<CamelName>-v0``, without importing
+gymnasium at ``import teachbot`` (it costs ~0.2 CPU-s): :func:`register_gym_envs` runs at once if
+gymnasium is already imported, else from a post-import hook when it is (see :func:`install_gym_hook`).
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
 import pkgutil
+import re
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 Kind = Literal["env", "agent", "robot", "experiment"]
@@ -78,14 +90,92 @@ def register(kind: Kind, name: str, description: str = "") -> Callable[[Any], An
 
 
 def _register_with_gymnasium(gid: str, name: str) -> None:
+    if "gymnasium" not in sys.modules:
+        return  # the post-import hook registers every env when gymnasium is imported
     import gymnasium
 
     if gid not in gymnasium.registry:
         gymnasium.register(id=gid, entry_point="teachbot.registry:_gym_entry_point", kwargs={"_name": name})
 
 
+def register_gym_envs() -> None:
+    """Register every teachbot env (found by the source scan, nothing imported) with gymnasium."""
+    for name in names("env"):
+        _register_with_gymnasium(gym_id_for(name), name)
+
+
+class _GymPostImportHook(importlib.abc.MetaPathFinder):
+    """Runs :func:`register_gym_envs` right after ``gymnasium`` is imported (PEP 369's idea)."""
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if fullname != "gymnasium":
+            return None
+        sys.meta_path.remove(self)  # find the real module with the other finders
+        spec = importlib.util.find_spec("gymnasium")
+        if spec is None or spec.loader is None:
+            return spec
+        loader = spec.loader
+        exec_module = loader.exec_module
+
+        def exec_and_register(module: Any) -> None:
+            exec_module(module)
+            register_gym_envs()
+
+        loader.exec_module = exec_and_register  # type: ignore[method-assign]
+        return spec
+
+
+def install_gym_hook() -> None:
+    """Make ``gymnasium.make("teachbot/...")`` work whether gymnasium is imported before or after."""
+    if "gymnasium" in sys.modules:
+        register_gym_envs()
+    elif not any(isinstance(f, _GymPostImportHook) for f in sys.meta_path):
+        sys.meta_path.insert(0, _GymPostImportHook())
+
+
 def _gym_entry_point(_name: str, **kwargs: Any) -> Any:
     return make("env", _name, **kwargs)
+
+
+_REGISTER_RE = re.compile(r"""register\(\s*["'](env|agent|robot|experiment)["']\s*,\s*["']([\w.\-]+)["']""")
+_SCANNED: dict[Kind, dict[str, str]] = {}
+
+
+def scan(kind: Kind) -> dict[str, str]:
+    """{name: module} of every ``register("kind", "name"`` in the kind's package source (no import)."""
+    if kind in _SCANNED:
+        return _SCANNED[kind]
+    spec = importlib.util.find_spec(_PACKAGES[kind])
+    found: dict[str, str] = {}
+    for root in spec.submodule_search_locations or [] if spec else []:
+        base = Path(root)
+        for f in sorted(base.rglob("*.py")):
+            rel = f.relative_to(base).with_suffix("")
+            if any(part.startswith("_") for part in rel.parts) or rel.name == "base":
+                continue
+            try:
+                text = f.read_text(encoding="utf-8")
+            except OSError:
+                continue
+            module = ".".join([_PACKAGES[kind], *rel.parts])
+            for k, name in _REGISTER_RE.findall(text):
+                if k == kind:
+                    found.setdefault(name, module)
+    _SCANNED[kind] = found
+    return found
+
+
+def names(kind: Kind) -> list[str]:
+    """Every known name of ``kind`` (registered, or found by the source scan), nothing imported."""
+    return sorted({*_REGISTRY[kind], *scan(kind)})
+
+
+def has(kind: Kind, name: str) -> bool:
+    """Whether ``name`` is a registered ``kind`` or one the source scan finds (imports at most the
+    module that registers it; never the whole package)."""
+    if name not in _REGISTRY[kind] and name in scan(kind):
+        importlib.import_module(scan(kind)[name])
+    return name in _REGISTRY[kind]
 
 
 def load(kind: Kind) -> None:
@@ -107,10 +197,18 @@ def entries(kind: Kind) -> dict[str, Entry]:
 
 
 def get(kind: Kind, name: str) -> Entry:
-    known = entries(kind)
-    if name not in known:
+    """The entry ``name``: imports only the module that registers it (the whole package if the
+    source scan does not know the name)."""
+    if name not in _REGISTRY[kind]:
+        module = scan(kind).get(name)
+        if module is not None:
+            importlib.import_module(module)
+        if name not in _REGISTRY[kind]:
+            load(kind)
+    if name not in _REGISTRY[kind]:
+        known = names(kind)
         raise UnknownNameError(f"unknown {kind} {name!r}; known {kind}s: {', '.join(known) or '(none)'}")
-    return known[name]
+    return _REGISTRY[kind][name]
 
 
 def make(kind: Kind, name: str, **kwargs: Any) -> Any:
@@ -120,10 +218,10 @@ def make(kind: Kind, name: str, **kwargs: Any) -> Any:
 
 def make_env(name: str, **kwargs: Any) -> Any:
     """A teachbot env by name, or any installed gymnasium id (``FetchReach-v4``, ``Pendulum-v1``)."""
+    if has("env", name):
+        return make("env", name, **kwargs)
     import gymnasium
 
-    if name in entries("env"):
-        return make("env", name, **kwargs)
     if name.startswith("Fetch") or name.startswith("Hand"):
         import gymnasium_robotics
 
@@ -131,7 +229,7 @@ def make_env(name: str, **kwargs: Any) -> Any:
     try:
         return gymnasium.make(name, **kwargs)
     except gymnasium.error.Error as exc:
-        known = ", ".join(entries("env"))
+        known = ", ".join(names("env"))
         raise UnknownNameError(
             f"unknown env {name!r}: not a teachbot env ({known}) and gymnasium says: {exc}"
         ) from exc

@@ -145,7 +145,7 @@ class Callback:
 
 @dataclass
 class RolloutResult:
-    """What a rollout did: per-episode returns, lengths, final infos and seeds."""
+    """What a rollout did: per-episode returns, lengths, final infos, seeds and final observations."""
 
     returns: list[float] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
@@ -153,6 +153,7 @@ class RolloutResult:
     seeds: list[int | None] = field(default_factory=list)
     steps: int = 0
     stopped: bool = False
+    final_obs: list[Any] = field(default_factory=list)
 
     def success(self) -> list[float]:
         """info['is_success'] at each episode's last step (NaN where the env has none)."""
@@ -244,6 +245,7 @@ def rollout(
         res.lengths.append(t)
         res.infos.append(info)
         res.seeds.append(ep_seed)
+        res.final_obs.append(obs)
         for cb in callbacks:
             cb.on_episode_end(end)
         i += 1

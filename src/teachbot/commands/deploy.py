@@ -1,4 +1,4 @@
-"""``teachbot deploy RUN --robot URL``: run a trained policy on a (REST) arm and log every step.
+"""``teachbot deploy RUN --robot SPEC``: run a trained policy on a robot and log every step.
 
 Seed 001 §4.3: the policy learned in simulation drives the real arm to goals from Eq. 4.1, and
 Table 4.2 compares its per-axis error with the analytic inverse kinematics'. Here::
@@ -8,7 +8,10 @@ Table 4.2 compares its per-axis error with the analytic inverse kinematics'. Her
         --compare-sim --ik-baseline --out runs/deploy
 
 ``RUN`` is a run directory (its checkpoint, via ``teachbot.evaluate.load_agent``) or ``ik`` (the
-analytic IK controller). ``--robot fake`` / ``fake-real`` starts a fake server in-process (real
+analytic IK controller). ``--robot`` is any robot spec of :mod:`teachbot.robots.spec`; the env is
+the run's own (``--env`` picks another) with ``robot=SPEC`` and the run's task settings, so a rover
+run deploys with ``--robot serial:/dev/ttyACM0``; an arm reacher on a REST arm runs in
+``arm-reach-rest`` (watchdog, a stop on every failure). ``--robot fake`` / ``fake-real`` starts a fake server in-process (real
 HTTP on loopback). Each episode is an episode folder of :mod:`teachbot.datasets` (steps flushed
 as they happen); ``deploy.json`` (rewritten after each episode) and ``report.md`` hold the
 success rate, the Table 4.2-style error table and, with ``--compare-sim``, the same policy's
@@ -29,10 +32,12 @@ import numpy as np
 from teachbot.commands.robot import robot_errors
 from teachbot.datasets import DatasetWriter
 from teachbot.io import atomic_write_json, atomic_write_text
-from teachbot.robots.arm.ik_policy import IKPolicy
+from teachbot.rollout import Callback, EpisodeEnd, Step, rollout
 
 
 def load_policy(spec: str, env: Any) -> Any:
+    from teachbot.robots.arm.ik_policy import IKPolicy
+
     if spec == "ik":
         return IKPolicy(getattr(env.unwrapped.task, "action_scale", 0.1))
     from teachbot.evaluate import load_agent
@@ -41,12 +46,54 @@ def load_policy(spec: str, env: Any) -> Any:
 
 
 def run_config(spec: str) -> dict[str, Any]:
-    """The env kwargs of a run directory's config (task settings to reuse on the robot)."""
+    """The run directory's config.json (``{}`` for ``ik``)."""
     if spec == "ik":
         return {}
-    cfg = json.loads((Path(spec) / "config.json").read_text())
-    keep = ("goal_mode", "max_episode_steps", "action_scale", "distance_threshold", "fixed_goal", "start")
-    return {k: v for k, v in cfg.get("env_kwargs", {}).items() if k in keep}
+    return json.loads((Path(spec) / "config.json").read_text())
+
+
+#: keys that pick the robot, not the task: never carried from the training env to the robot
+ROBOT_KEYS = ("robot", "url", "token", "real", "real_seed", "jump_reset", "move_ticks")
+#: an arm reacher run deployed on a REST arm uses the REST env (watchdog, stop on every failure)
+REST_VARIANT = {"arm-reach": "arm-reach-rest", "arm-reach-real": "arm-reach-rest"}
+
+
+def _is_rest_spec(robot: str) -> bool:
+    return robot in ("fake", "fake-real") or robot.startswith(("rest:", "http://", "https://"))
+
+
+def deploy_env(run_env: str | None, robot: str, env: str | None = None) -> str:
+    """The env a deployment runs: ``--env``, else the run's env (``arm-reach-rest`` for ``ik``),
+    switched to its REST variant when the robot is a REST arm."""
+    name = env or run_env or "arm-reach-rest"
+    return REST_VARIANT.get(name, name) if _is_rest_spec(robot) else name
+
+
+#: the arm reacher's task settings (its other kwargs configure the sim arm: not carried to a robot)
+ARM_TASK_KEYS = (
+    "goal_mode",
+    "max_episode_steps",
+    "action_scale",
+    "distance_threshold",
+    "fixed_goal",
+    "start",
+)
+
+
+def task_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The training env's kwargs that ``env_name``'s factory names as parameters (the task
+    settings), without the robot-selection keys; for the arm reachers, ``ARM_TASK_KEYS`` only."""
+    if env_name.startswith("arm-reach"):
+        return {k: v for k, v in kwargs.items() if k in ARM_TASK_KEYS}
+    import inspect
+
+    from teachbot.registry import get, has
+
+    if not has("env", env_name):
+        return {}
+    params = inspect.signature(get("env", env_name).factory).parameters
+    named = {n for n, p in params.items() if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
+    return {k: v for k, v in kwargs.items() if k in named and k not in ROBOT_KEYS}
 
 
 def _status_of(e: BaseException) -> str:
@@ -55,6 +102,100 @@ def _status_of(e: BaseException) -> str:
     if isinstance(e, KeyboardInterrupt):
         return "interrupted"
     return "timeout" if isinstance(e, RobotTimeout) else "error"
+
+
+class DeployLog(Callback):
+    """Logs every step of a deployment (flushed) and keeps per-episode results and the summary."""
+
+    EXTRA_INFO = ("collision", "min_sensor")  # the rover's, on every step
+
+    def __init__(self, env: Any, writer: Any, out: str | Path | None, label: str, seed: int, episodes: int):
+        self.env, self.writer, self.out = env, writer, out
+        self.label, self.seed, self.episodes = label, seed, episodes
+        self.results: list[dict[str, Any]] = []
+        self.log: Any = None
+        self.res: dict[str, Any] = {}
+        self.goal: np.ndarray | None = None
+        self.stop_after_lockdown = False
+
+    def _state(self) -> Any:
+        return getattr(self.env.unwrapped, "robot_state", None)
+
+    def _open(self, episode: int) -> None:
+        from teachbot.rollout import episode_seed
+
+        ep_seed = episode_seed(self.seed, episode, stream=1)
+        self.res = {"episode": episode, "seed": ep_seed, "status": "ok", "reason": ""}
+        self.log = self.writer.episode({"episode": episode, "seed": ep_seed}) if self.writer else None
+
+    def on_episode_start(self, episode: int, obs: Any, info: dict[str, Any]) -> None:
+        self._open(episode)
+        goal_obs = isinstance(obs, dict) and "desired_goal" in obs
+        self.goal = np.asarray(obs["desired_goal"], float) if goal_obs else None
+        extra: dict[str, Any] = {}
+        if self.goal is not None:
+            self.res["goal"] = self.goal.tolist()
+            extra = {"tool": obs.get("achieved_goal"), "goal": self.goal}
+        if self.log:
+            if self.goal is not None:
+                self.log.update_meta(goal=self.goal)
+            self.log.add(self._state(), action=None, **extra)
+
+    def on_step(self, step: Step) -> None:
+        if self.log:
+            info = step.info
+            extra: dict[str, Any] = {}
+            if isinstance(step.next_obs, dict) and "achieved_goal" in step.next_obs:
+                extra["tool"] = step.next_obs["achieved_goal"]
+            extra.update(distance=info.get("distance"), is_success=info.get("is_success"))
+            extra["lockdown"] = bool(info.get("lockdown", False))
+            extra.update({k: info[k] for k in self.EXTRA_INFO if k in info})  # every step has them
+            self.log.add(self._state(), action=np.asarray(step.action), reward=step.reward, **extra)
+
+    def on_episode_end(self, ep: EpisodeEnd) -> None:
+        info, obs = ep.info, ep.obs
+        self.res.update(steps=ep.length, success=float(info.get("is_success", 0.0)), ret=ep.ret)
+        if self.goal is not None:
+            achieved = np.asarray(obs["achieved_goal"], float)
+            self.res.update(
+                achieved=achieved.tolist(),
+                error=(self.goal - achieved).tolist(),
+                distance=float(info.get("distance", np.linalg.norm(self.goal - achieved))),
+            )
+        elif "distance" in info:
+            self.res["distance"] = float(info["distance"])
+        if info.get("lockdown"):
+            self.res.update(status="lockdown", reason=str(info.get("lockdown_reason", "")))
+            self.stop_after_lockdown = True
+        if self.log:
+            self.log.close(self.res["status"], self.res["reason"])
+        self.results.append(self.res)
+        self.summary()
+
+    def on_episode_error(self, episode: int, error: BaseException) -> None:
+        if not self.res or self.res.get("episode") != episode:
+            self._open(episode)  # the reset itself failed: the episode folder still says why
+        self.res.update(status=_status_of(error), reason=f"{type(error).__name__}: {error}")
+        if self.log:
+            self.log.close(self.res["status"], self.res["reason"])
+        self.results.append(self.res)
+        self.summary()
+
+    def summary(self) -> dict[str, Any]:
+        done = [r for r in self.results if r["status"] in ("ok", "lockdown")]
+        dists = [r["distance"] for r in done if "distance" in r]
+        s = {
+            "label": self.label,
+            "seed": self.seed,
+            "episodes_requested": self.episodes,
+            "episodes": self.results,
+            "n": len(done),
+            "success_rate": float(np.mean([r["success"] for r in done])) if done else float("nan"),
+            "final_distance_mean": float(np.mean(dists)) if dists else float("nan"),
+        }
+        if self.out:
+            atomic_write_json(Path(self.out) / "deploy.json", s)
+        return s
 
 
 def run_episodes(
@@ -66,83 +207,29 @@ def run_episodes(
     label: str = "robot",
     stop_on_lockdown: bool = True,
 ) -> dict[str, Any]:
-    """Run ``episodes`` noise-free episodes, logging each step (flushed) to ``out`` if given.
+    """Run ``episodes`` noise-free episodes (:func:`teachbot.rollout.rollout`), logging each step
+    (flushed) to ``out`` if given; any env (goal-conditioned envs also get goal/achieved/error).
 
     Returns {"episodes": [per-episode dicts], "success_rate", ...}. A robot error closes the
     episode (status error/timeout/interrupted, reason), writes the summary and re-raises.
     """
-    from teachbot.train import episode_seed
-
     writer = DatasetWriter(out, {"label": label, "seed": seed}, save_frames=False) if out else None
-    results: list[dict[str, Any]] = []
-    base = env.unwrapped
+    log = DeployLog(env, writer, out, label, seed, episodes)
 
-    def summary() -> dict[str, Any]:
-        done = [r for r in results if r["status"] in ("ok", "lockdown")]
-        s = {
-            "label": label,
-            "seed": seed,
-            "episodes_requested": episodes,
-            "episodes": results,
-            "n": len(done),
-            "success_rate": float(np.mean([r["success"] for r in done])) if done else float("nan"),
-            "final_distance_mean": float(np.mean([r["distance"] for r in done])) if done else float("nan"),
-        }
-        if out:
-            atomic_write_json(Path(out) / "deploy.json", s)
-        return s
+    class _StopOnLockdown(Callback):
+        def should_stop(self) -> bool:
+            return stop_on_lockdown and log.stop_after_lockdown
 
-    for ep in range(episodes):
-        ep_seed = episode_seed(seed, ep, stream=1)
-        log = writer.episode({"episode": ep, "seed": ep_seed}) if writer else None
-        res: dict[str, Any] = {"episode": ep, "seed": ep_seed, "status": "ok", "reason": ""}
-        try:
-            obs, info = env.reset(seed=ep_seed)
-            goal = np.asarray(obs["desired_goal"], float)
-            res["goal"] = goal.tolist()
-            if log:
-                log.update_meta(goal=goal)
-                log.add(base._state, action=None, tool=obs["achieved_goal"], goal=goal)
-            done, t = False, 0
-            while not done:
-                a = np.asarray(policy.act(obs, explore=False))
-                obs, r, term, trunc, info = env.step(a)
-                t += 1
-                done = term or trunc
-                if log:
-                    log.add(
-                        base._state,
-                        action=a,
-                        reward=r,
-                        tool=obs["achieved_goal"],
-                        distance=info.get("distance"),
-                        is_success=info.get("is_success"),
-                        lockdown=bool(info.get("lockdown", False)),
-                    )
-            achieved = np.asarray(obs["achieved_goal"], float)
-            res.update(
-                achieved=achieved.tolist(),
-                error=(goal - achieved).tolist(),
-                steps=t,
-                distance=float(info.get("distance", np.linalg.norm(goal - achieved))),
-                success=float(info.get("is_success", 0.0)),
-            )
-            if info.get("lockdown"):
-                res.update(status="lockdown", reason=str(info.get("lockdown_reason", "")))
-            if log:
-                log.close(res["status"], res["reason"])
-        except BaseException as e:
-            res.update(status=_status_of(e), reason=f"{type(e).__name__}: {e}")
-            if log:
-                log.close(res["status"], res["reason"])
-            results.append(res)
-            summary()
-            raise
-        results.append(res)
-        summary()
-        if res["status"] == "lockdown" and stop_on_lockdown:
-            break
-    return summary()
+    rollout(
+        env,
+        policy,
+        n_episodes=episodes,
+        seed=seed,
+        stream=1,
+        explore=False,
+        callbacks=[log, _StopOnLockdown()],
+    )
+    return log.summary()
 
 
 def error_table(rows: list[dict[str, Any]], ik_rows: list[dict[str, Any]] | None, n: int) -> str:
@@ -197,6 +284,14 @@ def wilson(k: float, n: int, z: float = 1.96) -> tuple[float, float]:
     return float(c - h), float(c + h)
 
 
+def _env_params(env_name: str) -> set[str]:
+    import inspect
+
+    from teachbot.registry import get, has
+
+    return set(inspect.signature(get("env", env_name).factory).parameters) if has("env", env_name) else set()
+
+
 @robot_errors
 def cmd_deploy(args: argparse.Namespace) -> int:
     import os
@@ -207,17 +302,27 @@ def cmd_deploy(args: argparse.Namespace) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if args.run != "ik" and not (Path(args.run) / "config.json").is_file():
         raise UsageError(f"{args.run!r} is not a run directory (no config.json) and not 'ik'")
-    kw = run_config(args.run)
+    cfg = run_config(args.run)
+    env_name = deploy_env(cfg.get("env"), args.robot, args.env)
+    is_arm = env_name.startswith("arm-reach")
+    if args.run == "ik" and not is_arm:
+        raise UsageError(f"'ik' is the arm's analytic IK controller; env {env_name!r} is not an arm reacher")
+    if args.ik_baseline and not is_arm:
+        raise UsageError(f"--ik-baseline: env {env_name!r} is not an arm reacher")
+    kw = task_kwargs(env_name, cfg.get("env_kwargs", {}))
+    params = _env_params(env_name)
+    for flag, key, value in (
+        ("--token", "token", args.token),
+        ("--move-ticks", "move_ticks", args.move_ticks),
+    ):
+        if value is not None:
+            if key not in params:
+                raise UsageError(f"{flag}: env {env_name!r} takes no {key}")
+            kw[key] = value
+    if "robot" not in params:
+        raise UsageError(f"env {env_name!r} takes no robot= (it is not robot-backed)")
     out = Path(args.out or f"runs/deploy-{time.strftime('%Y%m%d-%H%M%S')}")
-    url = None if args.robot in ("fake", "fake-real") else args.robot
-    env = make_env(
-        "arm-reach-rest",
-        url=url,
-        token=args.token,
-        real=args.robot == "fake-real",
-        move_ticks=args.move_ticks,
-        **kw,
-    )
+    env = make_env(env_name, robot=args.robot, **kw)
     policy = load_policy(args.run, env)
     t0 = time.monotonic()
     try:
@@ -226,6 +331,8 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         )
         ik = None
         if args.ik_baseline and args.run != "ik":
+            from teachbot.robots.arm.ik_policy import IKPolicy
+
             ik = run_episodes(
                 env,
                 IKPolicy(env.unwrapped.task.action_scale),
@@ -241,7 +348,8 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         "",
         f"{res['n']} episodes, seed {args.seed}, {time.monotonic() - t0:.1f} s, load {os.getloadavg()}",
         "",
-        f"- robot: success {_rate(res)}, mean final distance {100 * res['final_distance_mean']:.2f} cm",
+        f"env `{env_name}`; robot: success {_rate(res)}, mean final distance "
+        f"{100 * res['final_distance_mean']:.2f} cm",
     ]
     if ik:
         lines.append(
@@ -249,8 +357,10 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             f"{100 * ik['final_distance_mean']:.2f} cm"
         )
     if args.compare_sim:
-        for name in ("arm-reach", "arm-reach-real"):
-            sim = make_env(name, **kw)
+        sims = ("arm-reach", "arm-reach-real") if is_arm else (cfg.get("env") or env_name,)
+        for name in sims:
+            sim_kw = task_kwargs(name, cfg.get("env_kwargs", {}))
+            sim = make_env(name, **sim_kw)
             s = run_episodes(sim, load_policy(args.run, sim), args.episodes, args.seed, None, label=name)
             sim.close()
             lines.append(
@@ -259,17 +369,18 @@ def cmd_deploy(args: argparse.Namespace) -> int:
                 f"Fisher exact p = {fisher_p(res, s):.3f}"
             )
             atomic_write_json(out / f"sim_{name}.json", s)
-    lines += [
-        "",
-        "Per-axis error (Table 4.2 of seed 001; metres, error = goal - achieved):",
-        "",
-        error_table(
-            [r for r in res["episodes"] if "error" in r],
-            [r for r in ik["episodes"] if "error" in r] if ik else None,
-            args.table_rows,
-        ),
-    ]
-    lines += ["", axis_summary("policy", res)] + ([axis_summary("analytic IK", ik)] if ik else [])
+    if any("error" in r for r in res["episodes"]):  # goal-conditioned: Table 4.2's per-axis errors
+        lines += [
+            "",
+            "Per-axis error (Table 4.2 of seed 001; metres, error = goal - achieved):",
+            "",
+            error_table(
+                [r for r in res["episodes"] if "error" in r],
+                [r for r in ik["episodes"] if "error" in r] if ik else None,
+                args.table_rows,
+            ),
+        ]
+        lines += ["", axis_summary("policy", res)] + ([axis_summary("analytic IK", ik)] if ik else [])
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
@@ -278,13 +389,20 @@ def cmd_deploy(args: argparse.Namespace) -> int:
 def add_parser(sub: Any) -> None:
     s = sub.add_parser(
         "deploy",
-        help="run a trained policy on a robot (REST arm) and log every episode",
+        help="run a trained policy on a robot (any robot spec: REST arm, serial rover, ...) and log every episode",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     s.add_argument("run", help="run directory (its checkpoint) or 'ik' (analytic inverse kinematics)")
     s.add_argument(
-        "--robot", required=True, help="arm API base URL, or 'fake' / 'fake-real' (in-process fake server)"
+        "--robot",
+        required=True,
+        help="robot spec (teachbot.robots.spec): an arm API URL or rest:URL, 'fake' / 'fake-real' (in-process "
+        "fake arm server), serial:/dev/ttyACM0 (rover), sim, a registered robot name",
+    )
+    s.add_argument(
+        "--env",
+        help="env to deploy in (default: the run's env; an arm reacher on a REST arm uses arm-reach-rest)",
     )
     s.add_argument("--token", help="bearer token of the arm API")
     s.add_argument("--episodes", type=int, default=20)

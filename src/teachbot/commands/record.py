@@ -1,4 +1,4 @@
-"""``teachbot record --robot URL --camera SRC --out DIR``: record demonstrations.
+"""``teachbot record --robot SPEC --camera SRC --out DIR``: record demonstrations.
 
 At ``--hz`` the recorder reads the arm's joint angles, velocities and currents and the camera's
 newest frame (buffer-less, at most ``--max-age`` s old) and appends them to an episode folder of
@@ -8,7 +8,9 @@ newest frame (buffer-less, at most ``--max-age`` s old) and appends them to an e
     teachbot record --robot http://127.0.0.1:8765 --camera 0 --out runs/demos --episodes 5 --duration 20
     teachbot perception train --videos runs/demos/videos --out runs/perception/model.pt
 
-``--camera`` is a device index, a video file (played in real time, looping, like a live camera), a
+``--robot`` is a robot spec (:mod:`teachbot.robots.spec`): an arm by default (a bare URL is a REST
+arm); with ``--env arena`` a rover spec (``serial:/dev/ttyACM0``, ``sim``), whose sensor readings are
+stored too. ``--camera`` is a device index, a video file (played in real time, looping, like a live camera), a
 stream URL or ``none``. The demonstrator moves the arm (by hand, a leader arm, the vendor's
 teach pendant); ``--drive ik`` instead drives it to random reachable goals with the analytic IK
 (scripted demonstrations, e.g. on the fake server). ``--wait`` asks for Enter before each episode.
@@ -87,8 +89,12 @@ def record(
     wait: bool = False,
     seed: int = 0,
     meta: dict[str, Any] | None = None,
+    sensors: bool = False,
 ) -> list[Path]:
-    """Record ``episodes`` episodes of ``steps`` ticks (or ``duration`` s) each; returns their folders."""
+    """Record ``episodes`` episodes of ``steps`` ticks (or ``duration`` s) each; returns their folders.
+
+    ``sensors``: also store each reading's named sensors (a rover's ultrasonic ranges, ...) as
+    ``sensor_<name>`` fields."""
     from teachbot.datasets import DatasetWriter
     from teachbot.safety import SafetyLayer, SafetyLimits
 
@@ -118,6 +124,8 @@ def record(
                         arm.command(tgt)
                         extra = {"target": tgt, "goal": driver.goal}
                     state = arm.read()
+                    if sensors:
+                        extra.update({f"sensor_{k}": v for k, v in state.sensors.items()})
                     frame, frame_t = cam.read_latest(max_age=max_age) if cam is not None else (None, None)
                     log.add(state, frame, frame_t, **extra)
                     i += 1
@@ -129,14 +137,34 @@ def record(
     return folders
 
 
+def open_robot(spec: str, env: str | None, token: str | None) -> tuple[Any, Any, str]:
+    """(robot driver, env or None, family): the robot of ``env`` built with ``robot=spec``, or
+    without ``--env`` an arm robot spec (:mod:`teachbot.robots.spec`; a bare URL is a REST arm)."""
+    if env is None:
+        from teachbot.robots.spec import make_robot
+
+        return make_robot(spec, "arm", {"token": token}), None, "arm"
+    from teachbot.registry import make_env
+
+    kw: dict[str, Any] = {"robot": spec}
+    if token is not None:
+        kw["token"] = token
+    e = make_env(env, **kw)
+    robot = e.unwrapped.robot
+    family = "arm" if env.startswith("arm-reach") else "other"
+    return robot, e, family
+
+
 @robot_errors
 def cmd_record(args: argparse.Namespace) -> int:
-    from teachbot.robots.arm.rest import RestArm
+    from teachbot.cli import UsageError
 
     if args.steps is None and args.duration is None:
         args.steps = 200
     cam = open_source(args.camera)
-    arm = RestArm(args.robot, token=args.token)
+    arm, env, family = open_robot(args.robot, args.env, args.token)
+    if args.drive == "ik" and family != "arm":
+        raise UsageError(f"--drive ik drives an arm; env {args.env!r} is not an arm reacher")
     if cam is not None:
         cam.start()
     try:
@@ -153,11 +181,14 @@ def cmd_record(args: argparse.Namespace) -> int:
                 args.drive,
                 args.wait,
                 args.seed,
-                {"robot": args.robot, "camera": args.camera},
+                {"robot": args.robot, "camera": args.camera, "env": args.env},
+                sensors=family != "arm",
             )
     finally:
         if cam is not None:
             cam.close()
+        if env is not None:
+            env.close()
     print(f"recorded {len(folders)} episode(s) into {args.out} (videos in {Path(args.out) / 'videos'})")
     return 0
 
@@ -169,7 +200,13 @@ def add_parser(sub: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    s.add_argument("--robot", required=True, help="arm API base URL (e.g. teachbot robot serve-fake)")
+    s.add_argument(
+        "--robot",
+        required=True,
+        help="robot spec (teachbot.robots.spec): an arm API URL (e.g. teachbot robot serve-fake), rest:URL, "
+        "sim, serial:/dev/ttyACM0 with --env arena, a registered robot name",
+    )
+    s.add_argument("--env", help="build the robot as this env does (e.g. arena for a rover); default: an arm")
     s.add_argument("--token", help="bearer token of the arm API")
     s.add_argument("--camera", required=True, help="device index, video file, stream URL, or 'none'")
     s.add_argument("--out", required=True, help="dataset folder (episodes are appended)")

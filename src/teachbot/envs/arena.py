@@ -1,7 +1,8 @@
 """``arena``: collision avoidance of a tracked robot with four ultrasonic sensors (seed 004).
 
-Robot + task + safety, as every teachbot env. The robot is a driver: the in-process simulator
-``sim-rover`` (default), or the ``serial-rover`` driver on a serial port (``robot="serial:/dev/pts/3"``,
+Robot + task + safety, as every teachbot env. The robot is a driver picked by a robot spec
+(:func:`teachbot.robots.spec.make_robot`, family ``rover``): the in-process simulator ``sim-rover``
+(``"sim"``, default), or the ``serial-rover`` driver on a serial port (``robot="serial:/dev/pts/3"``,
 a real Arduino robot or ``teachbot rover serve-fake``), so the same task and learner run on both.
 
 Observation: the four readings front, rear, right, left [cm] at t, t-1, t-2 (``history`` frames,
@@ -33,6 +34,8 @@ from gymnasium import spaces
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
+from teachbot.robots.rover.sim import SimRover
+from teachbot.robots.spec import make_robot
 from teachbot.safety import SafetyLayer, SafetyLimits
 
 SENSORS = ("front", "rear", "right", "left")
@@ -109,11 +112,11 @@ class ArenaTask(Task):
             pose = np.asarray(options["pose"], float)
         else:
             pose = start_pose(options.get("start", self.start), self.width, self.height)
-        seed = int(rng.integers(2**31 - 1))
+        state = robot.reset(pose, rng=rng)  # the rovers draw their noise seed from rng first
         self.fault_rng = np.random.default_rng(int(rng.integers(2**31 - 1)))
         self.frames = np.zeros((self.history, 4))
         self.collisions = 0
-        return robot.reset(pose, seed=seed)  # type: ignore[call-arg]
+        return state
 
     def level(self, value: float) -> float:
         """Continuous control: the PWM of an activation (stop / low / moderate / fast)."""
@@ -172,27 +175,6 @@ class ArenaEnv(RobotTaskEnv):
         return obs, r, term, trunc, info
 
 
-def make_robot(robot: str | RobotDriver | None, world: dict[str, Any]) -> RobotDriver:
-    """``None``/"sim" -> SimRover(**world); "serial:PORT[@BAUD]" -> SerialRover; a driver as is."""
-    if isinstance(robot, RobotDriver):
-        return robot
-    if robot in (None, "", "sim"):
-        from teachbot.robots.rover.sim import SimRover
-
-        return SimRover(**world)
-    if isinstance(robot, str) and robot.startswith("serial:"):
-        from teachbot.robots.rover.serial import SerialRover
-
-        if world.get("moving_obstacle"):
-            raise ValueError(
-                "moving_obstacle is part of the robot's world: start the fake robot with "
-                "`teachbot rover serve-fake --moving-obstacle` (or place one in the real arena)"
-            )
-        port, _, baud = robot[len("serial:") :].partition("@")
-        return SerialRover(port, baudrate=int(baud or 115200), step_ms=int(round(1000 * world["step_s"])))
-    raise ValueError(f"robot={robot!r}: expected 'sim', 'serial:/dev/PORT[@BAUD]' or a RobotDriver")
-
-
 @register(
     "env",
     "arena",
@@ -213,9 +195,10 @@ def make_arena(
     step_s: float = 0.25,
     sensor_noise: bool = True,
     motion_noise: float = 0.03,
-    robot: str | RobotDriver | None = None,
+    robot: str | dict[str, Any] | RobotDriver | None = None,
 ) -> ArenaEnv:
-    """The arena env; ``robot`` = "sim" (default), "serial:/dev/ttyUSB0[@115200]" or a driver."""
+    """The arena env; ``robot``: a rover spec (:mod:`teachbot.robots.spec`): "sim" (default),
+    "serial:/dev/ttyUSB0[@115200]", a registered robot name, a dict config or a driver."""
     world = {
         "width_cm": width_cm,
         "height_cm": height_cm,
@@ -223,8 +206,14 @@ def make_arena(
         "sensor_noise": sensor_noise,
         "motion_noise": motion_noise,
         "moving_obstacle": moving_obstacle,
+        "step_ms": int(round(1000 * step_s)),
     }
-    driver = make_robot(robot, world)
+    driver = make_robot(robot, "rover", world)
+    if moving_obstacle and not isinstance(driver, SimRover):
+        raise ValueError(
+            "moving_obstacle is part of the robot's world: start the fake robot with "
+            "`teachbot rover serve-fake --moving-obstacle` (or place one in the real arena)"
+        )
     task = ArenaTask(width_cm, height_cm, start, history, speed_pwm, continuous, faulty_sensor, faulty_motor)
     if not 0 < max_pwm <= 400:
         raise ValueError(f"max_pwm={max_pwm}: must be in (0, 400]")

@@ -173,7 +173,7 @@ def make_arm_reach_image(
     camera: Any = None,
     effort_limit: float | None = EFFORT_LIMIT,
     torch_threads: int = 1,
-    robot: RobotDriver | None = None,
+    robot: str | dict[str, Any] | RobotDriver | None = None,
 ) -> ArmImageEnv:
     """``model``: a ``teachbot perception train`` model file; ``goal_image``: the goal (png/jpg, or a
     video whose last frame is the goal); ``goal_xyz``: the goal's true tool position for reporting
@@ -188,7 +188,7 @@ def make_arm_reach_image(
     from teachbot.perception.model import EmbeddingConfig, build_model, load_model
     from teachbot.perception.reward import LatentGoal
     from teachbot.perception.video import read_image
-    from teachbot.robots.arm.sim import SimArm
+    from teachbot.robots.spec import make_robot
 
     if torch_threads:
         torch.set_num_threads(int(torch_threads))
@@ -200,7 +200,7 @@ def make_arm_reach_image(
         net = build_model(EmbeddingConfig(image_size=32), seed=0)
     else:
         net = load_model(model)
-    robot = robot or SimArm()
+    robot = make_robot(robot, "arm")  # an arm spec (teachbot.robots.spec), default the sim arm
     size = net.cfg.image_size
     render = ArmCamera(robot, size) if hasattr(robot, "render") else None
     cam = None

@@ -13,9 +13,11 @@ propagates. A watchdog thread sends a stop when no call succeeded for ``watchdog
 during an episode (a hung network, or a stuck caller). ``place_objects`` (a callback, or
 ``"prompt"`` to ask on the terminal) runs after the arm reached its start pose at each reset.
 
-``url=None`` (the default) starts an in-process fake arm server (MuJoCo arm, see
+``robot``: an arm spec (:mod:`teachbot.robots.spec`): ``"rest:http://HOST:PORT"`` (or the bare
+URL, or ``url=``), a dict config (``{"type": "rest", "url": ..., "timeout": 2}``), a REST driver,
+or ``"fake"`` / ``"fake-real"``. ``robot=None`` / ``"fake"`` with no ``url`` (the default) starts an in-process fake arm server (MuJoCo arm, see
 :mod:`teachbot.robots.arm.fake_server`) on a free loopback port, so the env builds with default
-kwargs; ``real=True`` gives that server the perturbed dynamics of ``arm-reach-real``.
+kwargs; ``real=True`` (or ``robot="fake-real"``) gives that server the perturbed dynamics of ``arm-reach-real``.
 ``jump_reset`` (default: only for that in-process server) resets by jumping to the start angles
 (reproducible seeded episodes) instead of driving there. ``move_ticks=1`` asks the fake server for exactly one 50 ms control period per step (the sim
 env's timing); the default moves to completion, as a real arm does.
@@ -33,8 +35,9 @@ from teachbot.envs.arm.reach import ACTION_SCALE, ArmReachEnv, ArmReachTask
 from teachbot.registry import register
 from teachbot.robots.arm.limits import EFFORT_LIMIT, arm_safety
 from teachbot.robots.arm.model import HOME
-from teachbot.robots.arm.rest import FKRestArm, Watchdog, sim_arm_backend
-from teachbot.robots.base import RobotError
+from teachbot.robots.arm.rest import FKRestArm, RestArm, Watchdog, sim_arm_backend
+from teachbot.robots.base import RobotDriver, RobotError
+from teachbot.robots.spec import make_robot
 
 
 class ArmRestEnv(ArmReachEnv):
@@ -42,7 +45,7 @@ class ArmRestEnv(ArmReachEnv):
 
     def __init__(
         self,
-        robot: FKRestArm,
+        robot: RestArm,
         task: ArmReachTask,
         max_episode_steps: int,
         effort_limit: float | None,
@@ -134,26 +137,43 @@ def make_arm_reach_rest(
     real: bool = False,
     real_seed: int = 0,
     jump_reset: bool | None = None,
+    robot: str | dict[str, Any] | RobotDriver | None = None,
     **driver: Any,
 ) -> ArmRestEnv:
     """``url``: the arm's API (None: start a fake server here); ``driver``: RestArmConfig fields
     (timeout, read_retries, move_timeout, speed, ...). ``effort_limit`` is in the arm's current
     unit (the fake reports |servo torque| in N m as its "current")."""
     server = None
-    if url is None:
+    if url is not None and robot is not None:
+        raise ValueError(f"arm-reach-rest: give url={url!r} or robot={robot!r}, not both")
+    if robot in ("fake", "fake-real"):
+        real, robot = real or robot == "fake-real", None
+    if robot is None and url is None:
         from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
 
         backend, low, high, dt = sim_arm_backend(real, real_seed)
         fake = FakeArm(backend, low, high, dt=dt, home=HOME)
         srv = ServerThread(create_app(fake, token)).__enter__()
         server, url = (fake, srv), srv.url
-    robot = FKRestArm(url, token=token, **driver)
-    robot.jump_reset = server is not None if jump_reset is None else bool(jump_reset)
+    try:
+        spec = robot if robot is not None else f"rest:{url}"
+        arm = make_robot(spec, "arm", {"token": token, **driver}, default="rest")
+        if not isinstance(arm, FKRestArm):
+            raise ValueError(
+                f"arm-reach-rest: robot={spec!r} is a {type(arm).__name__}, not a REST arm reporting its "
+                "tool position; use the 'rest:URL' spec"
+            )
+    except BaseException:
+        if server is not None:
+            server[1].__exit__(None, None, None)
+            server[0].shutdown()
+        raise
+    arm.jump_reset = server is not None if jump_reset is None else bool(jump_reset)
     if move_ticks:
-        robot.move_extra = {"ticks": int(move_ticks)}
+        arm.move_extra = {"ticks": int(move_ticks)}
     task = ArmReachTask(goal_mode, action_scale, distance_threshold, fixed_goal, start)
     try:
-        return ArmRestEnv(robot, task, max_episode_steps, effort_limit, watchdog_s, place_objects, server)
+        return ArmRestEnv(arm, task, max_episode_steps, effort_limit, watchdog_s, place_objects, server)
     except BaseException:
         if server is not None:
             server[1].__exit__(None, None, None)

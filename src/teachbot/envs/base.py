@@ -57,6 +57,14 @@ class RobotTaskEnv(gym.Env):
         self._state: RobotState | None = None
         self.robot.connect()
 
+    @property
+    def robot_state(self) -> RobotState | None:
+        """The robot's newest reading (after the last reset/step; None before the first reset).
+
+        Loggers (``teachbot deploy``, annotation, experiments) read joint angles, currents and
+        sensors here instead of reaching into the env."""
+        return self._state
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:

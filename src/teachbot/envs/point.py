@@ -15,7 +15,7 @@ from gymnasium import spaces
 from teachbot.envs.base import RobotTaskEnv, Task
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
-from teachbot.robots.point import SimPointRobot
+from teachbot.robots.spec import make_robot
 from teachbot.safety import SafetyLayer, SafetyLimits
 
 BOUND = 1.0
@@ -92,9 +92,11 @@ def make_point_reach(
     distance_threshold: float = 0.1,
     fixed_goal: bool = False,
     effort_limit: float = 50.0,
-    robot: RobotDriver | None = None,
+    robot: str | dict[str, Any] | RobotDriver | None = None,
 ) -> PointReachEnv:
-    robot = robot or SimPointRobot()
+    """``robot``: a point-robot spec (:mod:`teachbot.robots.spec`; default "sim" = ``sim-point``)
+    or a driver with 2 positions."""
+    robot = make_robot(robot, "point")
     limits = SafetyLimits(
         low=np.full(2, -BOUND),
         high=np.full(2, BOUND),

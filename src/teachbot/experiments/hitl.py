@@ -26,17 +26,40 @@ import numpy as np
 
 from teachbot.config import ConfigError, override
 from teachbot.experiments.base import Curve, Experiment, SeedResult
+from teachbot.experiments.hitl_report import hitl_report, moving_average
 from teachbot.registry import register
+from teachbot.rollout import Callback, FunctionPolicy, Step, rollout
 
 START = {"left": "bottom-left", "centre": "bottom-centre", "right": "bottom-right"}
 
 
-def moving_average(x: np.ndarray, window: int = 10) -> np.ndarray:
-    """Trailing mean over the last ``window`` values (fewer at the start)."""
-    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
-    idx = np.arange(1, len(x) + 1)
-    lo = np.maximum(idx - window, 0)
-    return (c[idx] - c[lo]) / (idx - lo)
+class _RobotRun(Callback):
+    """Per step: the online update (Algorithm 3) and the readings the report plots."""
+
+    def __init__(self, env: Any, agent: Any, learn: bool, policy: str):
+        self.env, self.agent, self.learn, self.policy = env, agent, learn, policy
+        self.poses: list[Any] = []
+        self.mins: list[float] = []
+        self.losses: list[float] = []
+        self.hits: list[int] = []
+        self.acts: list[Any] = []
+        self.obstacle: list[Any] = []
+
+    def on_episode_start(self, episode: int, obs: Any, info: dict[str, Any]) -> None:
+        self.poses = [self.env.unwrapped.robot_state.sensors["pose"].tolist()]
+
+    def on_step(self, step: Step) -> None:
+        a, info = step.action, step.info
+        if self.learn and self.policy == "agent":
+            self.losses.append(
+                self.agent.learn(step.obs[None], np.asarray(a)[None], step.next_obs[None])["loss"]
+            )
+        self.mins.append(info["min_sensor"])
+        self.hits.append(int(info["collision"]))
+        self.acts.append(np.asarray(a).tolist())
+        self.poses.append(info["pose"].tolist())
+        if "obstacle" in info:
+            self.obstacle.append(info["obstacle"].tolist())
 
 
 def run_robot(
@@ -44,26 +67,16 @@ def run_robot(
 ) -> dict[str, Any]:
     """One robot run: ``steps`` greedy actions with an online update after each (Algorithm 3)."""
     rng = np.random.default_rng(seed + 99)
-    obs, _ = env.reset(seed=seed)
-    st = env.unwrapped._state
-    poses = [st.sensors["pose"].tolist()]
-    mins, losses, hits, acts, outs, obstacle = [], [], [], [], [], []
-    for _ in range(steps):
+    outs: list[Any] = []
+
+    def act(obs: Any) -> np.ndarray:
         if policy == "random":
-            a = np.asarray(rng.integers(4))
-        else:
-            outs.append(agent.outputs(obs).tolist())
-            a = agent.act(obs, explore=False)
-        nobs, _, _, _, info = env.step(a)
-        if learn and policy == "agent":
-            losses.append(agent.learn(obs[None], np.asarray(a)[None], nobs[None])["loss"])
-        obs = nobs
-        mins.append(info["min_sensor"])
-        hits.append(int(info["collision"]))
-        acts.append(np.asarray(a).tolist())
-        poses.append(info["pose"].tolist())
-        if "obstacle" in info:
-            obstacle.append(info["obstacle"].tolist())
+            return np.asarray(rng.integers(4))
+        outs.append(agent.outputs(obs).tolist())
+        return agent.act(obs, explore=False)
+
+    rec = _RobotRun(env, agent, learn, policy)
+    rollout(env, FunctionPolicy(act), seeds=[seed], n_steps=steps, callbacks=[rec])
     env.close()
     weights = {}
     if policy == "agent":  # §4.5: do the output rows of actions towards a faulty sensor shrink?
@@ -73,13 +86,13 @@ def run_robot(
         }
     return {
         **weights,
-        "mins": mins,
-        "losses": losses,
-        "hits": hits,
-        "actions": acts,
-        "poses": poses,
+        "mins": rec.mins,
+        "losses": rec.losses,
+        "hits": rec.hits,
+        "actions": rec.acts,
+        "poses": rec.poses,
         "outputs": outs,
-        "obstacle": obstacle,
+        "obstacle": rec.obstacle,
     }
 
 
@@ -162,8 +175,6 @@ class HitlExperiment(Experiment):
         )
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
-        from teachbot.agents.hitl.report import hitl_report
-
         return hitl_report(self, results, out_dir)
 
 

@@ -11,7 +11,7 @@ recorded at the iterations of seed 000's Fig. 9 (1, 5, 8, 50), each a condition 
   ``settling_steps`` (first step after which the tool stays within 2 cm; 51 = never settled).
 
 Options (``--set key=value``): ``iterations`` (e.g. ``1,5,8,50``), ``preset`` (``realtime`` or
-``paper``: the planner of :mod:`teachbot.agents.pets.rollout`), ``max_episode_steps`` (50),
+``paper``: the planner of :mod:`teachbot.agents.pets.presets`), ``max_episode_steps`` (50),
 ``band`` (0.02 m).
 """
 
@@ -44,7 +44,7 @@ class PetsStepResponse(Experiment):
         self.band = float(o.pop("band", 0.02))
         if o:
             raise ValueError(f"pets-step-response: unknown option(s) {sorted(o)}")
-        from teachbot.agents.pets.rollout import PRESETS
+        from teachbot.agents.pets.presets import PRESETS
 
         if self.preset not in PRESETS:
             raise ValueError(f"preset={self.preset!r}: one of {', '.join(PRESETS)}")
@@ -59,7 +59,8 @@ class PetsStepResponse(Experiment):
         import torch
 
         from teachbot.agents.base import build_agent
-        from teachbot.agents.pets.rollout import PRESETS, run_episode, step_response
+        from teachbot.agents.pets.presets import PRESETS
+        from teachbot.agents.pets.rollout import run_episode, step_response
         from teachbot.buffers import ReplayBuffer
         from teachbot.registry import make_env
 

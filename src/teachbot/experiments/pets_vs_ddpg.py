@@ -7,7 +7,7 @@ it; PETS plans on the distance itself). Both are evaluated on the same ``eval_ep
 exploration noise:
 
 * ``pets``: one random warm-up episode, then model retraining after every episode and a planned
-  episode (the ``realtime`` preset of :mod:`teachbot.agents.pets.rollout` by default); evaluated
+  episode (the ``realtime`` preset of :mod:`teachbot.agents.pets.presets` by default); evaluated
   every ``pets_eval_every`` episodes, up to ``pets_steps`` env steps;
 * ``ddpg``: the ``ddpg`` agent with HER (``future``, k = 4) through the foundation Trainer, as
   ``her-reach`` trains it (``n_batches`` gradient steps after each episode), evaluated every
@@ -75,7 +75,8 @@ class PetsVsDdpg(Experiment):
         import torch
 
         from teachbot.agents.base import build_agent
-        from teachbot.agents.pets.rollout import PRESETS, run_episode
+        from teachbot.agents.pets.presets import PRESETS
+        from teachbot.agents.pets.rollout import run_episode
         from teachbot.buffers import ReplayBuffer
         from teachbot.registry import make_env
         from teachbot.train import episode_seed

@@ -31,19 +31,18 @@ import numpy as np
 from teachbot.experiments.base import Experiment, SeedResult
 from teachbot.experiments.her_reach import train_arm
 from teachbot.registry import make_env, register
-from teachbot.train import episode_seed
+from teachbot.rollout import rollout
 
 CONDITIONS = ("plain", "dynrand", "ik")
 
 
-def reach(env: Any, policy: Any, goal: np.ndarray, seed: int) -> np.ndarray:
-    """Run one episode towards ``goal``; return the final (true) tool position."""
-    obs, _ = env.reset(seed=seed, options={"goal": goal})
-    done = False
-    while not done:
-        obs, _, term, trunc, _ = env.step(policy(obs))
-        done = term or trunc
-    return np.asarray(obs["achieved_goal"], np.float64)
+def reach_all(env: Any, policy: Any, goals: np.ndarray, seed: int) -> np.ndarray:
+    """One episode towards each goal (reset seeds ``episode_seed(seed, i, stream=3)``); the final
+    (true) tool positions (n, 3)."""
+    out = rollout(
+        env, policy, n_episodes=len(goals), seed=seed, stream=3, options=lambda i: {"goal": goals[i]}
+    )
+    return np.array([np.asarray(o["achieved_goal"], np.float64) for o in out.final_obs])
 
 
 @register(
@@ -81,7 +80,7 @@ class Sim2Real(Experiment):
         policies: dict[str, Any] = {}
         for cond, extra in (("plain", {}), ("dynrand", {"env.dynamics_randomization": True})):
             t = train_arm(out_dir / cond, seed, "sphere", epochs, episodes, nb, self.T, 10, extra=extra)
-            policies[cond] = (lambda ag: lambda obs: ag.act(obs, explore=False))(t.agent)
+            policies[cond] = t.agent  # rollout calls act(obs, explore=False) and reset() per episode
         ik = IKPolicy()
         policies["ik"] = ik
         rng = np.random.default_rng(np.random.SeedSequence([seed, 4242]))
@@ -95,9 +94,7 @@ class Sim2Real(Experiment):
         for cond, pol in policies.items():
             errs: dict[str, np.ndarray] = {}
             for where, env in envs.items():
-                achieved = np.array(
-                    [reach(env, pol, g, episode_seed(seed, i, stream=3)) for i, g in enumerate(goals)]
-                )
+                achieved = reach_all(env, pol, goals, seed)
                 errs[where] = np.linalg.norm(goals - achieved, axis=1)
                 table[f"{cond}/{where}/achieved"] = achieved.tolist()
             res.scalars[cond] = {

@@ -13,7 +13,7 @@ import numpy as np
 from teachbot.envs.point import make_point_reach
 from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.registry import register
-from teachbot.train import episode_seed
+from teachbot.rollout import FunctionPolicy, rollout
 
 
 @register(
@@ -28,19 +28,14 @@ class Trivial(Experiment):
         res = SeedResult()
         for cond in self.conditions:
             env = make_point_reach()
-            succ = []
-            for ep in range(episodes):
-                obs, _ = env.reset(seed=episode_seed(seed, ep))
-                done = False
-                while not done:
-                    if cond == "random":
-                        a = rng.uniform(-1, 1, 2)
-                    else:
-                        d = obs["desired_goal"] - obs["achieved_goal"]
-                        a = np.clip(d / 0.2, -1, 1)
-                    obs, r, term, trunc, info = env.step(a)
-                    done = term or trunc
-                succ.append(info["is_success"])
+            if cond == "random":
+                policy = FunctionPolicy(lambda obs: rng.uniform(-1, 1, 2))
+            else:  # step straight at the goal
+                policy = FunctionPolicy(
+                    lambda obs: np.clip((obs["desired_goal"] - obs["achieved_goal"]) / 0.2, -1, 1)
+                )
+            out = rollout(env, policy, n_episodes=episodes, seed=seed, stream=0)
+            succ = out.success()
             res.curves[cond] = {
                 "success": Curve(
                     list(range(1, episodes + 1)), list(np.cumsum(succ) / np.arange(1, episodes + 1))

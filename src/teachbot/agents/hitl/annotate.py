@@ -21,9 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from teachbot.envs.arena import ACTIONS, SENSORS
 from teachbot.io import atomic_write_json
+from teachbot.rollout import Callback, FunctionPolicy, Step, rollout
 
 FORMAT = "teachbot-hitl-annotations/1"
 #: Algorithm 2: nearest sensor -> action away from it
@@ -118,29 +120,56 @@ def label_all(readings: np.ndarray, rule: Callable[[np.ndarray], Any]) -> np.nda
     return np.array([action_index(rule(np.asarray(r, float))) for r in readings], dtype=np.int64)
 
 
+class _Walk(Callback):
+    """Records the readings before each action, the actions and the poses (NaN where unknown)."""
+
+    def __init__(self, env: Any):
+        self.env = env
+        self.readings: list[np.ndarray] = []
+        self.actions: list[int] = []
+        self.poses: list[np.ndarray] = []
+        self.pose = np.full(3, np.nan)
+
+    def on_episode_start(self, episode: int, obs: Any, info: dict[str, Any]) -> None:
+        state = getattr(self.env.unwrapped, "robot_state", None)
+        if state is not None and "pose" in state.sensors:
+            self.pose = np.asarray(state.sensors["pose"], float)
+
+    def on_step(self, step: Step) -> None:
+        self.readings.append(np.asarray(step.obs[:4], float))
+        self.actions.append(int(step.action))
+        self.poses.append(self.pose)
+        self.pose = np.asarray(step.info.get("pose", np.full(3, np.nan)), float)
+
+
 def random_walk(env: Any, steps: int = 100, seed: int = 0) -> dict[str, np.ndarray]:
     """§2.1 data acquisition: ``steps`` uniformly random actions from the centre of the arena.
 
     Returns readings (steps, 4) [cm] taken before each action, the actions, and poses (steps, 3)
-    where the robot reports them (NaN otherwise).
+    where the robot reports them (NaN otherwise). The walk is one run of ``steps`` actions, which
+    may be longer than the env's episodes: its time limit is lifted for the walk.
     """
     rng = np.random.default_rng(seed)
-    obs, info = env.reset(seed=int(rng.integers(2**31 - 1)), options={"start": "centre"})
-    readings, actions, poses = [], [], []
-    pose = np.full(3, np.nan)
-    state = getattr(env.unwrapped, "_state", None)
-    if state is not None and "pose" in state.sensors:
-        pose = np.asarray(state.sensors["pose"], float)
-    if not hasattr(env.action_space, "n"):
+    if not isinstance(env.action_space, spaces.Discrete):
         raise ValueError("random_walk needs the four discrete actions (make the arena with continuous=False)")
-    for _ in range(steps):
-        a = int(rng.integers(env.action_space.n))
-        readings.append(np.asarray(obs[:4], float))
-        actions.append(a)
-        poses.append(pose)
-        obs, _, _, _, info = env.step(a)
-        pose = np.asarray(info.get("pose", np.full(3, np.nan)), float)
-    return {"readings": np.asarray(readings), "actions": np.asarray(actions), "poses": np.asarray(poses)}
+    n = int(env.action_space.n)
+    base = env.unwrapped
+    limit = getattr(base, "max_episode_steps", None)
+    walk = _Walk(env)
+    ep_seed = int(rng.integers(2**31 - 1))
+    try:
+        if limit is not None and limit < steps:
+            base.max_episode_steps = steps
+        policy = FunctionPolicy(lambda obs: int(rng.integers(n)))
+        rollout(env, policy, seeds=[ep_seed], n_steps=steps, options={"start": "centre"}, callbacks=[walk])
+    finally:
+        if limit is not None:
+            base.max_episode_steps = limit
+    return {
+        "readings": np.asarray(walk.readings),
+        "actions": np.asarray(walk.actions),
+        "poses": np.asarray(walk.poses),
+    }
 
 
 @dataclass

@@ -29,8 +29,9 @@ from teachbot.robots.arm.dynamics import DynamicsRanges
 from teachbot.robots.arm.kinematics import WorkspaceError, reachable
 from teachbot.robots.arm.limits import EFFORT_LIMIT, arm_safety
 from teachbot.robots.arm.model import HOME, JOINT_HIGH, JOINT_LOW, N_SUBSTEPS
-from teachbot.robots.arm.sim import REAL_N_SUBSTEPS, REAL_TIMESTEP, SimArm, real_arm
+from teachbot.robots.arm.sim import REAL_N_SUBSTEPS, REAL_TIMESTEP
 from teachbot.robots.base import RobotDriver, RobotState
+from teachbot.robots.spec import make_robot
 from teachbot.safety import SafetyLayer
 
 GoalMode = Literal["fixed", "front", "sphere"]
@@ -209,16 +210,23 @@ def make_arm_reach(
     domain_randomization: bool = False,
     n_substeps: int = N_SUBSTEPS,
     effort_limit: float | None = EFFORT_LIMIT,
-    robot: RobotDriver | None = None,
+    robot: str | dict[str, Any] | RobotDriver | None = None,
     render_mode: str | None = None,
     render_size: tuple[int, int] = (240, 320),
 ) -> ArmReachEnv:
-    """The reacher on the nominal sim arm. ``dynamics_randomization`` re-draws masses, damping, servo
-    gain, friction, noise and a 0/1-step delay every episode (from REAL_RANGES's distribution);
-    ``domain_randomization`` re-draws colours/lighting of rendered frames every episode."""
-    if robot is None:
-        ranges: DynamicsRanges | None = DynamicsRanges() if dynamics_randomization else None
-        robot = SimArm(randomize=ranges, n_substeps=n_substeps, appearance_randomization=domain_randomization)
+    """The reacher on an arm, by default the nominal sim arm. ``robot``: an arm spec
+    (:mod:`teachbot.robots.spec`: "sim", "sim-real[:SEED]", "rest:URL", a registered robot name, a
+    dict config) or a driver. ``dynamics_randomization`` re-draws masses, damping, servo gain,
+    friction, noise and a 0/1-step delay every episode (from REAL_RANGES's distribution);
+    ``domain_randomization`` re-draws colours/lighting of rendered frames every episode (both, and
+    ``n_substeps``, are settings of the sim arm: passed to whichever robot accepts them)."""
+    ranges: DynamicsRanges | None = DynamicsRanges() if dynamics_randomization else None
+    sim_settings = {
+        "randomize": ranges,
+        "n_substeps": n_substeps,
+        "appearance_randomization": domain_randomization,
+    }
+    robot = make_robot(robot, "arm", sim_settings)
     task = ArmReachTask(goal_mode, action_scale, distance_threshold, fixed_goal, start)
     return ArmReachEnv(
         robot, task, arm_safety(action_scale, effort_limit), max_episode_steps, render_mode, render_size
@@ -230,15 +238,19 @@ def make_arm_reach(
     "arm-reach-real",
     description="arm-reach on a perturbed 'real' arm: masses, damping, gain, noise, delay",
 )
-def make_arm_reach_real(real_seed: int = 0, **kwargs: Any) -> ArmReachEnv:
+def make_arm_reach_real(
+    real_seed: int = 0, robot: str | dict[str, Any] | RobotDriver | None = None, **kwargs: Any
+) -> ArmReachEnv:
     """arm-reach on the stand-in for hardware: dynamics drawn once from REAL_RANGES with ``real_seed``
     (masses +-20%, damping, servo gain, friction), observation noise, a one-step action delay and
-    2 ms physics steps (same 50 ms control period)."""
-    if "robot" in kwargs or "dynamics_randomization" in kwargs:
-        raise ValueError("arm-reach-real builds its own perturbed robot")
+    2 ms physics steps (same 50 ms control period). ``robot``: default the ``sim-real`` arm spec
+    (any arm spec or driver is accepted, e.g. "sim-real:3")."""
+    if "dynamics_randomization" in kwargs:
+        raise ValueError("arm-reach-real builds its own perturbed robot (no dynamics_randomization)")
     if kwargs.pop("n_substeps", REAL_N_SUBSTEPS) != REAL_N_SUBSTEPS:
         raise ValueError(
             f"arm-reach-real steps its physics at {REAL_TIMESTEP * 1e3:.0f} ms x {REAL_N_SUBSTEPS}"
         )
-    robot = real_arm(real_seed, appearance_randomization=kwargs.get("domain_randomization", False))
-    return make_arm_reach(robot=robot, **kwargs)
+    settings = {"real_seed": real_seed, "appearance_randomization": kwargs.get("domain_randomization", False)}
+    driver = make_robot(robot, "arm", settings, default="sim-real")
+    return make_arm_reach(robot=driver, **kwargs)

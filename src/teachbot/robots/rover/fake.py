@@ -185,7 +185,7 @@ class FakeRover:
             return encode("OK", seq)
         if cmd == "R":
             pose = np.array([float(args[0]), float(args[1]), float(args[2])])
-            return self._state_reply(seq, sim.reset(pose, seed=int(args[3])))
+            return self._state_reply(seq, sim.reset_seeded(pose, int(args[3])))
         return encode("E", seq, "unknown-command", cmd)
 
     @staticmethod

@@ -158,6 +158,14 @@ class SerialRover(RobotDriver):
     ):
         if not 1 <= step_ms <= 2000:
             raise ValueError(f"step_ms={step_ms}: must be in [1, 2000]")
+        if "@" in port:  # the robot spec "serial:/dev/ttyUSB0@57600" names the baud rate too
+            port, _, baud = port.rpartition("@")
+            try:
+                baudrate = int(baud)
+            except ValueError:
+                raise ValueError(
+                    f"serial-rover port {port}@{baud}: the baud rate after '@' is not a number"
+                ) from None
         self.port, self.baudrate, self.step_ms = port, int(baudrate), int(step_ms)
         self.timeout_s, self.retries = float(timeout_s), int(retries)
         self.ser: Any = None
@@ -316,17 +324,18 @@ class SerialRover(RobotDriver):
             log.warning("serial-rover: stop not confirmed: %s", e)
 
     def reset(
-        self,
-        positions: np.ndarray | None = None,
-        rng: np.random.Generator | None = None,
-        seed: int | None = None,
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
     ) -> RobotState:
-        """Simulators jump to ``positions`` (x, y, heading) with noise seed ``seed``; a real robot
-        cannot, so it is stopped and must be placed at the start mark by hand."""
+        """Simulators jump to ``positions`` (x, y, heading) with the noise seed
+        :func:`~teachbot.robots.rover.sim.noise_seed` draws from ``rng`` (as the in-process sim does);
+        a real robot cannot, so it is stopped and must be placed at the start mark by hand."""
+        from teachbot.robots.rover.sim import noise_seed
+
         self.connect()
         if positions is not None and "reset" in self.caps:
             p = np.asarray(positions, float)
-            return self._state(self.request("R", float(p[0]), float(p[1]), float(p[2]), int(seed or 0)))
+            seed = noise_seed(rng) or 0
+            return self._state(self.request("R", float(p[0]), float(p[1]), float(p[2]), seed))
         self.stop()
         if positions is not None:
             log.warning("serial-rover: %s cannot place itself; put it at %s by hand", self.port, positions)

@@ -114,6 +114,11 @@ def arc(pose: np.ndarray, vl: float, vr: float, dt: float, track: float) -> np.n
     )
 
 
+def noise_seed(rng: np.random.Generator | None) -> int | None:
+    """The rovers' noise seed for a reset: one draw from the caller's ``rng`` (None: fresh entropy)."""
+    return None if rng is None else int(rng.integers(2**31 - 1))
+
+
 @register(
     "robot",
     "sim-rover",
@@ -172,12 +177,14 @@ class SimRover(RobotDriver):
         self.speed[:] = 0.0
 
     def reset(
-        self,
-        positions: np.ndarray | None = None,
-        rng: np.random.Generator | None = None,
-        seed: int | None = None,
+        self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
     ) -> RobotState:
-        """Place the robot at pose (x, y, heading) (default: centre, facing up); reseed the noise."""
+        """Place the robot at pose (x, y, heading) (default: centre, facing up); reseed the noise with
+        :func:`noise_seed` of ``rng`` (the draw the serial rover sends to its robot)."""
+        return self.reset_seeded(positions, noise_seed(rng))
+
+    def reset_seeded(self, positions: np.ndarray | None, seed: int | None) -> RobotState:
+        """:meth:`reset` with the noise seed itself (the serial fake's side of ``R``)."""
         self.connect()
         pose = (
             np.array([self.width / 2, self.height / 2, math.pi / 2])
@@ -186,7 +193,7 @@ class SimRover(RobotDriver):
         )
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise RobotError(f"sim-rover: bad start pose {pose}")
-        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.rng = np.random.default_rng(seed)
         self.pose = pose.copy()
         self.obstacle = np.array([self.obstacle_line[1], self.obstacle_line[0]])
         self.obstacle_dir = 1.0

@@ -1,4 +1,4 @@
-"""The report of the seed-004 experiments: tables laid out like Tables 2-3 and the paper's figures.
+"""The report of the seed-004 experiments (:mod:`teachbot.experiments.hitl`), beside them: tables laid out like Tables 2-3 and the paper's figures.
 
 Two Welch tests per comparison (t > 0: the pre-trained robot kept further from obstacles):
 
@@ -16,6 +16,15 @@ from typing import Any
 import numpy as np
 
 from teachbot.stats import welch
+
+
+def moving_average(x: np.ndarray, window: int = 10) -> np.ndarray:
+    """Trailing mean over the last ``window`` values (fewer at the start)."""
+    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
+    idx = np.arange(1, len(x) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
 
 ALPHA = 0.01
 ACTION_NAMES = ("forward", "backward", "right", "left")
@@ -169,7 +178,6 @@ def trajectory_figure(exp: Any, results: list[Any], path: Path) -> None:
 def one_robot_figure(exp: Any, results: list[Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    from teachbot.experiments.hitl import moving_average
     from teachbot.plots import savefig
 
     has_loss = any(results[0].extra["runs"][c]["losses"] for c in exp.conditions)
