@@ -181,3 +181,28 @@ def test_cli_errors_are_one_line_exit_2(capsys, tmp_path):
     assert "ids has 2 entries" in capsys.readouterr().err
     assert main(["robot", "serve-dynamixel", "--host", "0.0.0.0", "--port", "x"]) == 2
     assert "without --token" in capsys.readouterr().err
+
+
+def test_cli_serves_the_fake_bus_and_holds_on_sigterm():
+    """``teachbot robot serve-dynamixel --fake-bus``: the real command end to end (realtime pacing)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "teachbot.cli", "robot", "serve-dynamixel", "--fake-bus", "--http-port", "0"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ})
+    try:
+        lines = [p.stdout.readline() for _ in range(2)]
+        assert lines[0].startswith("fake dynamixel bus on /dev/pts/"), lines
+        assert lines[1].startswith("dynamixel arm: serving on http://127.0.0.1:"), lines
+        url = lines[1].split()[-1]
+        with RestArm(url) as arm:
+            q0 = arm.read().positions
+            np.testing.assert_allclose(q0, HOME, atol=1e-2)  # the MuJoCo arm sags ~5 mrad under gravity
+            arm.move(q0 + np.array([0.1, 0.0, 0.0, 0.0]))  # paced at 50 ms per control period
+            assert arm.read().positions[0] == pytest.approx(q0[0] + 0.1, abs=5e-3)
+    finally:
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=20)
+    assert p.returncode == 0 and "stopped (holding position, torque on)" in err

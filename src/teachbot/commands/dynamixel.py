@@ -51,7 +51,8 @@ def cmd_serve_dynamixel(args: argparse.Namespace) -> int:
         bus = FakeDynamixelBus(cal.ids, mounting=cal, sim=SimArm())
         port = bus.start()
         print(f"fake dynamixel bus on {port}", flush=True)
-        args.latency_timer = max(args.latency_timer, 50.0)  # a Python thread answers, not a servo
+        # a Python thread in this busy process answers, not a servo: allow it time on a loaded machine
+        args.latency_timer, args.retries = max(args.latency_timer, 250.0), max(args.retries, 2)
     elif not port:
         raise UsageError("serve-dynamixel needs --port DEVICE (e.g. /dev/ttyUSB0) or --fake-bus")
     try:
