@@ -159,13 +159,16 @@ def _loaded(code: str) -> list[str]:
 
 def test_import_teachbot_loads_no_simulator_torch_or_http() -> None:
     assert _loaded("import teachbot") == []
-    assert "MUJOCO_GL" not in subprocess.run(
-        [sys.executable, "-c", "import os, teachbot; print(sorted(os.environ))"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(SRC)},
-    ).stdout  # nothing sets MUJOCO_GL at import of a light module
+    assert (
+        "MUJOCO_GL"
+        not in subprocess.run(
+            [sys.executable, "-c", "import os, teachbot; print(sorted(os.environ))"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(SRC)},
+        ).stdout
+    )  # nothing sets MUJOCO_GL at import of a light module
 
 
 def test_teachbot_help_loads_no_simulator_torch_or_http() -> None:

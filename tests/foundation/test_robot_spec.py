@@ -1,0 +1,62 @@
+"""One way to pick a robot: specs, dict configs and drivers through the robot registry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teachbot.registry import UnknownNameError, make_env
+from teachbot.robots.point import SimPointRobot
+from teachbot.robots.rover.serial import SerialRover
+from teachbot.robots.rover.sim import SimRover
+from teachbot.robots.spec import make_robot, resolve
+
+
+def test_short_specs_resolve_per_family():
+    assert resolve("sim", "rover") == ("sim-rover", None, {})
+    assert resolve("serial:/dev/ttyACM0", "rover") == ("serial-rover", "/dev/ttyACM0", {})
+    assert resolve("sim", "arm") == ("sim-arm", None, {})
+    assert resolve("sim-real:3", "arm") == ("sim-real-arm", "3", {})
+    assert resolve("rest:http://10.0.0.2:8765", "arm") == ("fk-rest-arm", "http://10.0.0.2:8765", {})
+    assert resolve("http://10.0.0.2:8765", "arm") == ("fk-rest-arm", "http://10.0.0.2:8765", {})
+    assert resolve("pi-gpio", "pi-arm") == ("pi-arm", None, {"gpio": "auto"})
+    assert resolve("sim-point", "point") == ("sim-point", None, {})  # a registered name as is
+
+
+def test_make_robot_builds_drivers_with_the_envs_defaults_and_the_specs_keys():
+    r = make_robot({"type": "sim", "motion_noise": 0.0}, "rover", {"width_cm": 200.0, "step_ms": 100})
+    assert isinstance(r, SimRover) and r.width == 200.0 and r.motion_noise == 0.0
+    s = make_robot("serial:/dev/null@57600", "rover", {"step_ms": 100, "width_cm": 200.0})
+    assert isinstance(s, SerialRover) and (s.port, s.baudrate, s.step_ms) == ("/dev/null", 57600, 100)
+    p = SimPointRobot()
+    assert make_robot(p, "point") is p and isinstance(make_robot(None, "point"), SimPointRobot)
+
+
+def test_a_bad_spec_names_itself_and_the_known_ones():
+    with pytest.raises(UnknownNameError, match="robot='warp:9'.*rover.*serial.*sim"):
+        make_robot("warp:9", "rover")
+    with pytest.raises(ValueError, match="needs a 'type'"):
+        make_robot({"motion_noise": 0.0}, "rover")
+    with pytest.raises(TypeError, match="expected a spec string"):
+        make_robot(3.5, "rover")  # type: ignore[arg-type]
+
+
+def test_envs_take_robot_specs():
+    a = make_env("arena", robot={"type": "sim", "sensor_noise": False, "motion_noise": 0.0})
+    b = make_env("arena", robot=SimRover(sensor_noise=False, motion_noise=0.0))
+    np.testing.assert_array_equal(a.reset(seed=1)[0], b.reset(seed=1)[0])
+    for act in (0, 2, 0, 3):
+        np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
+    assert isinstance(make_env("point-reach", robot="sim").unwrapped.robot, SimPointRobot)
+    with pytest.raises(ValueError, match="moving_obstacle is part of the robot's world"):
+        make_env("arena", robot="serial:/dev/null", moving_obstacle=True)
+
+
+def test_arm_reach_real_is_arm_reach_on_the_sim_real_spec():
+    a = make_env("arm-reach-real", real_seed=2)
+    b = make_env("arm-reach", robot="sim-real:2")
+    oa, ob = a.reset(seed=4)[0], b.reset(seed=4)[0]
+    np.testing.assert_array_equal(oa["observation"], ob["observation"])
+    act = np.full(4, 0.5, np.float32)
+    for _ in range(3):
+        np.testing.assert_array_equal(a.step(act)[0]["observation"], b.step(act)[0]["observation"])
