@@ -205,3 +205,23 @@ def test_calibration_files(tmp_path):
     assert load_calibration(None, ids=(1, 2, 3, 4)).ids == (1, 2, 3, 4)
     q = np.array([-np.pi, -1.5, 0.0, 1.97])
     np.testing.assert_allclose(CAL.to_rad(CAL.to_ticks(q)), q, atol=np.pi / 4096)
+
+
+def test_recover_never_lets_the_healthy_joints_go_limp(bus):
+    arm = arm_on(bus)
+    torque_log = []
+    orig = bus.servos[11].write
+
+    def spy(addr, data, _orig=orig):
+        if addr == P.TORQUE_ENABLE.addr:
+            torque_log.append(data[0])
+        return _orig(addr, data)
+
+    bus.servos[11].write = spy  # servo 11 stays healthy
+    bus.overload(13)
+    with pytest.raises(DynamixelFault):
+        arm.read()
+    arm.recover()
+    assert torque_log == [] and bus.servos[11].torque  # never switched off during the recovery
+    assert bus.servos[13].torque
+    arm.close()

@@ -196,7 +196,10 @@ class DynamixelArm(RobotDriver):
 
     # -- set-up ----------------------------------------------------------------------------------
     def configure(self) -> None:
-        """Ping, check models and errors, write modes and limits (torque off), hold, torque on."""
+        """Ping, check models and errors, write modes and limits (torque off), hold, torque on.
+
+        A servo whose torque is already on with the right EEPROM settings keeps its torque (so a
+        ``recover`` after one servo's fault never lets the healthy joints go limp)."""
         sdk, cal = _sdk(), self.cal
         for i in self.ids:
             for attempt in range(self.retries + 1):
@@ -215,17 +218,21 @@ class DynamixelArm(RobotDriver):
             self._check_status("a ping", i, err)
         vel = max(1, int(round(cal.velocity_limit_rad_s * 60 / (2 * np.pi) / P.RPM_PER_UNIT)))
         cur = max(1, cal.amps_to_cur(cal.current_limit_a))
+        enable = []
         for k, i in enumerate(self.ids):
-            self._write(i, P.TORQUE_ENABLE, 0)
-            for reg, v in (
+            eeprom = (
                 (P.OPERATING_MODE, P.MODE_CURRENT_POSITION),
                 (P.CURRENT_LIMIT, cur),
                 (P.VELOCITY_LIMIT, vel),
                 (P.MAX_POSITION_LIMIT, int(np.clip(self.tick_high[k], 0, P.POSITION_MAX))),
                 (P.MIN_POSITION_LIMIT, int(np.clip(self.tick_low[k], 0, P.POSITION_MAX))),
-            ):
-                if self._read(i, reg) != v:  # EEPROM: write only what differs (it wears)
+            )
+            stale = [(reg, v) for reg, v in eeprom if self._read(i, reg) != v]
+            if stale or not self._read(i, P.TORQUE_ENABLE):
+                self._write(i, P.TORQUE_ENABLE, 0)
+                for reg, v in stale:  # EEPROM: write only what differs (it wears)
                     self._write(i, reg, v)
+                enable.append(k)
             self._write(i, P.GOAL_CURRENT, cur)
             self._write(i, P.PROFILE_VELOCITY, vel)
         ticks = self._present_ticks()
@@ -239,7 +246,8 @@ class DynamixelArm(RobotDriver):
                     "refused",
                     (self.ids[k],),
                 )
-        for k, i in enumerate(self.ids):
+        for k in enable:  # goal = where it is, then torque: the joint holds, it does not jump
+            i = self.ids[k]
             self._write(i, P.GOAL_POSITION, int(np.clip(ticks[k], self.tick_low[k], self.tick_high[k])))
             self._write(i, P.TORQUE_ENABLE, 1)
         self._last_ticks = ticks
@@ -330,7 +338,8 @@ class DynamixelArm(RobotDriver):
         self.ph.syncWriteTxOnly(self.port, P.TORQUE_ENABLE.addr, 1, param, len(param))
 
     def recover(self) -> RobotState:
-        """Reboot the servos that report a hardware error (this clears it), configure all again."""
+        """Reboot the servos that report a hardware error (this clears it) and configure them again;
+        healthy servos keep their torque (and their hold)."""
         self._need_port("recover()")
         sdk = _sdk()
         for i in self.ids:
