@@ -488,7 +488,7 @@ def main(argv: list[str] | None = None) -> int:
             result["envs"][env] = res
             save(result, out, load, partial=True)
     save(result, out, load, partial=False)
-    if not a.smoke:
+    if not a.smoke and not a.race_only:
         plot(result, out.with_suffix(".png"))
     print(f"wrote {out}")
     return 0
