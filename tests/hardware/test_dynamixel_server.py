@@ -206,3 +206,24 @@ def test_cli_serves_the_fake_bus_and_holds_on_sigterm():
         p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=20)
     assert p.returncode == 0 and "stopped (holding position, torque on)" in err
+
+
+def test_admin_reset_drives_in_validated_moves_and_stop_interrupts_it(rig):
+    import threading
+
+    arm = rig.arm
+    writes = rig.bus.goal_writes
+    st = arm.reset(list(HOME + np.array([0.3, 0.0, 0.0, 0.0])))  # 0.3 rad at 0.5 rad/s: >= 12 ticks
+    assert st["positions"][0] == pytest.approx(HOME[0] + 0.3, abs=5e-3)
+    assert rig.bus.goal_writes - writes >= 4 * 12 and rig.bus.violations == 0
+    with pytest.raises(ValueError, match="bad reset"):
+        arm.reset([0.0, 1.6, 0.0, 0.0])  # outside the limits: refused like any move
+    arm.backend.arm.reset_speed = 0.01  # slow: 2 rad would take 200 s
+    t = threading.Thread(target=arm.reset, args=(list(HOME + np.array([-1.7, 0, 0, 0])),), daemon=True)
+    t.start()
+    time.sleep(0.3)
+    t0 = time.monotonic()
+    assert httpx.post(rig.url + "/stop", headers=H, timeout=5).status_code == 200
+    assert time.monotonic() - t0 < 1.0  # the e-stop is not blocked by the reset
+    t.join(5)
+    assert not t.is_alive() and not arm.moving

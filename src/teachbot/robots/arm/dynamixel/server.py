@@ -163,6 +163,24 @@ class DynamixelServerArm(FakeArm):
         self._surface_fault()
         return super().move(*args, **kw)
 
+    def reset(self, positions: list[float] | None = None, seed: int | None = None) -> dict[str, Any]:
+        """``/admin/reset`` on a real arm: *drive* to ``positions`` (default zeros) at the driver's
+        reset speed as ordinary validated moves -- never a jump, and never holding the lock, so
+        ``/stop`` interrupts it (a stop or an error ends the reset). ``seed`` has no meaning here."""
+        goal = np.zeros(self.n) if positions is None else np.asarray(positions, float)
+        speed = self.backend.arm.reset_speed
+        stops = self.stats["stops"]
+        for k in range(1000):
+            code, body = self.move(f"reset-{time.monotonic_ns()}-{k}", goal.tolist(), "absolute", speed)
+            if code != 200:
+                raise ValueError(f"bad reset: {body.get('detail')}")
+            while self.moving:
+                time.sleep(0.005)
+            done = np.max(np.abs(self.state.positions - goal)) < 5e-3 or np.allclose(self._cmd, goal)
+            if done or self.error is not None or self.stats["stops"] != stops:
+                break
+        return self.read()
+
     def recover(self) -> tuple[int, dict[str, Any]]:
         with self.lock:
             if self.backend.fault is not None or self.error is not None:
