@@ -2,6 +2,7 @@
 
     teachbot rover serve-fake [--moving-obstacle] [--realtime]   # prints /dev/pts/N, serves until Ctrl-C
     teachbot rover ping /dev/pts/N                               # hello + one reading
+    teachbot rover serve-firmware                                # the C++ firmware's protocol on a pty (g++)
     teachbot train --env arena --agent hitl --set env.robot=serial:/dev/pts/N --set learning_starts=0
 
 The fake runs the ``sim-rover`` arena behind the line protocol of ``teachbot.robots.rover.serial``
@@ -48,6 +49,52 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_serve_firmware(args: argparse.Namespace) -> int:
+    """Compile firmware/rover/protocol.cpp + host/host_main.cpp with g++ and serve it on a pty."""
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+    import tty
+    from pathlib import Path
+
+    from teachbot.cli import UsageError
+
+    fw = Path(__file__).resolve().parents[3] / "firmware" / "rover"
+    gxx = shutil.which("g++")
+    if not (fw / "protocol.cpp").is_file():
+        raise UsageError(f"no firmware sources at {fw} (serve-firmware needs a source checkout)")
+    if gxx is None:
+        raise UsageError("serve-firmware needs a C++ compiler: g++ not found on PATH")
+    exe = Path(tempfile.mkdtemp(prefix="teachbot-fw-")) / "rover_host"
+    src = [str(fw / "protocol.cpp"), str(fw / "host" / "host_main.cpp")]
+    r = subprocess.run([gxx, "-std=c++11", "-O1", "-o", str(exe), *src], capture_output=True, text=True)
+    if r.returncode:
+        raise UsageError(f"g++ failed: {r.stderr[-500:]}")
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    tty.setraw(master)
+    argv = [str(exe), "--time-scale", str(args.time_scale)]
+    proc = subprocess.Popen(argv, stdin=master, stdout=master, stderr=subprocess.DEVNULL)
+    print(f"rover firmware (C++, protocol v2) serving on {os.ttyname(slave)}", flush=True)
+    print(f"  try: teachbot rover ping {os.ttyname(slave)}", flush=True)
+
+    def _term(*_: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
+    try:
+        proc.wait()
+    except KeyboardInterrupt:
+        print("rover firmware stopped", file=sys.stderr)
+    finally:
+        proc.terminate()
+        proc.wait(5)
+        os.close(master)
+        os.close(slave)
+    return 0
+
+
 def cmd_ping(args: argparse.Namespace) -> int:
     from teachbot.cli import UsageError
     from teachbot.robots.base import RobotError
@@ -86,6 +133,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--width", type=float, default=150.0, help="arena width [cm]")
     s.add_argument("--height", type=float, default=150.0, help="arena height [cm]")
     s.set_defaults(func=cmd_serve_fake)
+    f = sub.add_parser("serve-firmware", help="compile the C++ firmware protocol (g++) and serve it on a pty")
+    f.add_argument("--time-scale", type=float, default=1.0, help="the firmware clock runs this much faster")
+    f.set_defaults(func=cmd_serve_firmware)
     q = sub.add_parser("ping", help="say hello to a rover on PORT and print one reading")
     q.add_argument("port")
     q.add_argument("--baud", type=int, default=115200)
