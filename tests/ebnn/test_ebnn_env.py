@@ -133,3 +133,39 @@ def test_hash_noise_is_standard_normal_and_deterministic():
     assert abs(z.mean()) < 0.02 and abs(z.std() - 1) < 0.02
     np.testing.assert_array_equal(z, hash_normal(key, np.zeros(2000, np.int64), 34))
     assert not np.array_equal(z, hash_normal(key, np.ones(2000, np.int64), 34))
+
+
+def test_bearing_steering_reference_gets_round_obstacles():
+    # the simulator's validity check (issue 13): a controller that steers at the true bearing must
+    # reach the marker in >= 90 % of episodes with an obstacle on the path (measured: 94 % of 400 in
+    # room A); before the swept-path avoidance it dead-locked in 83 % of them
+    from teachbot.agents.ebnn.analysis import greedy_outcomes, steer_policy
+
+    res = greedy_outcomes(lambda obs, b: steer_policy(b), NavBatch(200, obstacles=1), list(range(200)))
+    assert res["success"] >= 0.9, res["success"]
+    assert res["cut"] < 0.02  # no dead-locks against the avoidance routine
+
+
+def test_commanded_turn_is_never_undone_at_a_box_corner():
+    # the dead-lock found in issue 13: disc 0.03 m from a box corner, commanded turn towards it;
+    # the old routine undid the turn and refused the move, so the robot froze for 20 actions
+    b = NavBatch(1, obstacles=1)
+    b.reset(seeds=[0])
+    b.obstacles[0, 0] = (6.11, 3.98, 7.09, 4.97)
+    b.pose[0] = (6.09, 3.65, 2.03)
+    start = b.pose[0].copy()
+    b.step(np.array([5]))  # -30 deg
+    assert abs(b.pose[0, 2] - start[2]) > np.deg2rad(5) or np.hypot(*(b.pose[0, :2] - start[:2])) > 0.1
+    assert _min_wall_distance(b)[0] > b.p.radius
+
+
+def test_marker_places_are_validated_and_used():
+    b = NavBatch(3, marker="fixed", marker_index=4)
+    b.reset(seeds=[0, 1, 2])
+    np.testing.assert_array_equal(b.marker[:, :2], np.tile(b.room.markers[4][:2], (3, 1)))
+    m = NavBatch(50, marker="moving", marker_choices=(0, 1))
+    m.reset(seeds=list(range(50)))
+    places = {tuple(x) for x in m.marker[:, :2].tolist()}
+    assert places == {tuple(m.room.markers[k][:2]) for k in (0, 1)}
+    with pytest.raises(ValueError, match="marker_index=9"):
+        NavBatch(1, marker_index=9)

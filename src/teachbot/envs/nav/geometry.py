@@ -22,13 +22,15 @@ def box_segments(b: np.ndarray) -> np.ndarray:
 def raycast(origin: np.ndarray, angles: np.ndarray, segs: np.ndarray, max_range: float) -> np.ndarray:
     """Distance along each ray to the nearest segment.
 
-    origin (N, 2); angles (N, R) world-frame ray angles; segs (N, S, 4). Returns (N, R),
-    ``max_range`` where nothing is hit. Solves p + t d = a + u e for all N x R x S at once.
+    origin (N, 2), or (N, R, 2) for one origin per ray; angles (N, R) world-frame ray angles; segs
+    (N, S, 4). Returns (N, R), ``max_range`` where nothing is hit. Solves p + t d = a + u e for all
+    N x R x S at once.
     """
     d = np.stack([np.cos(angles), np.sin(angles)], -1)[:, :, None, :]  # N R 1 2
     a = segs[:, None, :, 0:2]
     e = segs[:, None, :, 2:4] - a  # N 1 S 2
-    ap = a - origin[:, None, None, :]
+    o = origin[:, None, None, :] if origin.ndim == 2 else origin[:, :, None, :]
+    ap = a - o
     denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]  # N R S
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (ap[..., 0] * e[..., 1] - ap[..., 1] * e[..., 0]) / denom

@@ -29,9 +29,23 @@ class NavMarkerEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(
-        self, room: str = "A", marker: str = "fixed", obstacles: int = 0, max_episode_steps: int = 25
+        self,
+        room: str = "A",
+        marker: str = "fixed",
+        obstacles: int = 0,
+        max_episode_steps: int = 25,
+        marker_index: int = 0,
+        marker_choices: tuple[int, ...] | None = None,
     ):
-        self.batch = NavBatch(1, room=room, marker=marker, obstacles=obstacles, max_steps=max_episode_steps)
+        self.batch = NavBatch(
+            1,
+            room=room,
+            marker=marker,
+            obstacles=obstacles,
+            max_steps=max_episode_steps,
+            marker_index=marker_index,
+            marker_choices=marker_choices,
+        )
         self.observation_space = spaces.Box(0.0, 1.0, (OBS_DIM,), np.float32)
         self.action_space = spaces.Discrete(N_ACTIONS)
         self._needs_reset = True
@@ -74,6 +88,16 @@ class NavMarkerEnv(gym.Env):
     "(Thrun 1994, 46-d percepts, 7 actions)",
 )
 def make_nav_marker(
-    room: str = "A", marker: str = "fixed", obstacles: int = 0, max_episode_steps: int = 25
+    room: str = "A",
+    marker: str = "fixed",
+    obstacles: int = 0,
+    max_episode_steps: int = 25,
+    marker_index: int = 0,
 ) -> NavMarkerEnv:
-    return NavMarkerEnv(room=room, marker=marker, obstacles=obstacles, max_episode_steps=max_episode_steps)
+    return NavMarkerEnv(
+        room=room,
+        marker=marker,
+        obstacles=obstacles,
+        max_episode_steps=max_episode_steps,
+        marker_index=marker_index,
+    )

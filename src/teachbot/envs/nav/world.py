@@ -14,6 +14,20 @@ Percept (46 values, all in [0, 1]), as in §IV:
 * 12 camera values: a Gaussian population code of the marker's horizontal bearing over the
   camera's field of view; all zero when the marker is out of view.
 
+Obstacle avoidance (§IV: "whenever the projected path of the robot was blocked by an obstacle, the
+robot decelerated and, if necessary, changed its motion direction (regardless of the commanded
+action)"): the commanded turn is always executed (a round robot can turn on the spot); the
+projected path is the swept disc of the robot (rays parallel to the heading across its width);
+when it is blocked within ``turn_dist`` the motion direction is changed by the smallest deflection
+(10 ... 90 deg, the commanded turn's side first) that frees it, and the robot decelerates with the
+clearance. Issue 13: the earlier routine probed 5 rays over +-20 deg from the centre, which missed
+box corners beside the robot; the disc check then refused the move while the search undid the
+commanded turn, and the bearing-steering reference dead-locked in 83 % of the obstacle episodes.
+
+Camera: the pan unit tracks the marker ("making heavily use of the robot's pan/tilt unit", §IV)
+over +-90 deg (the paper gives no range; the earlier +-70 deg lost the marker whenever the
+avoidance routine turned the robot round a box: the reference controller then lost it in 19 %).
+
 Departures from the paper (it used a real robot): the world is 2-D and exact; the marker is seen
 over obstacles (it hangs above them), so "lost" means outside the field of view or behind its wall;
 "halting in front of the marker" is reaching ``success_radius`` with the marker near the image
@@ -114,7 +128,7 @@ class NavParams:
     laser_range: float = 4.0
     laser_fov: float = 30.0
     laser_noise: float = 0.01
-    camera_fov: float = 140.0  # the pan unit tracks the marker over +-70 deg
+    camera_fov: float = 180.0  # the pan unit tracks the marker over +-90 deg (see the module docstring)
     camera_sigma: float = 11.0
     success_radius: float = 1.2
     success_bearing: float = 25.0
@@ -129,13 +143,17 @@ class NavParams:
 class NavBatch:
     """``n`` robots at once. ``reset(seeds, mask)`` / ``step(actions)`` on (n,) arrays.
 
-    room: "A" or "B" (see :data:`ROOMS`); marker: "fixed" (the room's first marker for the whole
-    experiment) or "moving" (a random marker place each episode); obstacles: number of 0.9 m
-    boxes put on the way at each reset (the first on the straight line start -> marker).
+    room: "A" or "B" (see :data:`ROOMS`); marker: "fixed" (the room's marker place
+    ``marker_index`` for the whole experiment) or "moving" (a random one of the places
+    ``marker_choices``, all by default, each episode); obstacles: number of 0.8-1.1 m boxes put on
+    the way at each reset (the first on the straight line start -> marker).
     """
 
-    #: deflections (deg) the avoidance routine tries, smallest first
-    _AVOID_OFFSETS = np.array([0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0])
+    #: deflections (deg) of the motion direction the avoidance routine tries, smallest first
+    _AVOID_OFFSETS = np.array(
+        [0.0, 10.0, -10.0, 20.0, -20.0, 30.0, -30.0, 45.0, -45.0, 60.0, -60.0, 90.0, -90.0]
+    )
+    _MARGIN = 0.02  # safety margin (m) around the robot's disc
 
     def __init__(
         self,
@@ -145,11 +163,21 @@ class NavBatch:
         obstacles: int = 0,
         max_steps: int = 25,
         params: NavParams | None = None,
+        marker_index: int = 0,
+        marker_choices: tuple[int, ...] | None = None,
     ):
         if room not in ROOMS:
             raise ValueError(f"room={room!r}: known rooms {sorted(ROOMS)}")
         if marker not in ("fixed", "moving"):
             raise ValueError(f"marker={marker!r}: expected 'fixed' or 'moving'")
+        n_places = len(ROOMS[room].markers)
+        choices = tuple(range(n_places)) if marker_choices is None else tuple(marker_choices)
+        if not choices or not all(0 <= k < n_places for k in (marker_index, *choices)):
+            raise ValueError(
+                f"marker_index={marker_index}, marker_choices={marker_choices}: room {room} has "
+                f"marker places 0..{n_places - 1}"
+            )
+        self.marker_index, self.marker_choices = marker_index, choices
         if obstacles < 0 or n < 1 or max_steps < 1:
             raise ValueError(
                 f"need n >= 1, obstacles >= 0, max_steps >= 1 (got {n}, {obstacles}, {max_steps})"
@@ -159,7 +187,7 @@ class NavBatch:
         self.static_segs = room_segments(self.room)
         self.rngs = [np.random.default_rng(i) for i in range(n)]
         self.pose = np.zeros((n, 3))
-        self.marker = np.tile(np.array(self.room.markers[0], float), (n, 1))
+        self.marker = np.tile(np.array(self.room.markers[marker_index], float), (n, 1))
         self.obstacles = np.full((n, obstacles, 4), -10.0)  # boxes, parked far away until reset
         self.key = np.zeros(n, np.uint64)
         self.t = np.zeros(n, np.int64)
@@ -233,7 +261,9 @@ class NavBatch:
     def _reset_one(self, i: int, rng: np.random.Generator) -> None:
         p, r = self.p, self.room
         self.marker[i] = (
-            r.markers[rng.integers(len(r.markers))] if self.marker_mode == "moving" else r.markers[0]
+            r.markers[self.marker_choices[rng.integers(len(self.marker_choices))]]
+            if self.marker_mode == "moving"
+            else r.markers[self.marker_index]
         )
         mx, my, nx, ny = self.marker[i]
         no_boxes = np.zeros((1, 0, 4))
@@ -289,13 +319,21 @@ class NavBatch:
 
     # -- motion ------------------------------------------------------------------------------
     def _clearance(self, heading: np.ndarray, segs: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
-        """Free distance of the robot's disc along each of ``heading`` (N, H): 5 rays over +-20 deg."""
-        offs = np.deg2rad(np.array([-20.0, -10.0, 0.0, 10.0, 20.0]))
+        """How far the robot's disc can travel along each of ``heading`` (N, H) before it touches
+        anything (less the safety margin): the *projected path* is the swept disc, probed by rays
+        parallel to the heading across the robot's width (§IV: "whenever the projected path of
+        the robot was blocked by an obstacle"). Exact for walls and boxes wider than the ray
+        spacing (every wall, furniture and obstacle here)."""
+        R = self.p.radius + self._MARGIN
+        lat = np.linspace(-R, R, 7)
         n, h = heading.shape
         xy = self.pose[:, :2] if idx is None else self.pose[idx, :2]
-        d = raycast(xy, (heading[:, :, None] + offs).reshape(n, -1), segs, 10.0)
-        # a ray at angle o from the heading must clear the disc's edge: project onto the heading
-        return (d.reshape(n, h, len(offs)) * np.cos(offs)).min(-1) - self.p.radius
+        perp = np.stack([-np.sin(heading), np.cos(heading)], -1)  # n h 2
+        org = xy[:, None, None, :] + lat[None, None, :, None] * perp[:, :, None, :]  # n h L 2
+        ang = np.broadcast_to(heading[:, :, None], (n, h, len(lat)))
+        d = raycast(org.reshape(n, -1, 2), ang.reshape(n, -1), segs, 10.0).reshape(n, h, len(lat))
+        # the disc's front reaches a point at lateral offset y after the centre went t - sqrt(R² - y²)
+        return (d - np.sqrt(np.maximum(R * R - lat * lat, 0.0))).min(-1)
 
     def step(
         self, actions: np.ndarray
@@ -312,19 +350,22 @@ class NavBatch:
         cand = np.deg2rad(self._AVOID_OFFSETS)
         for _ in range(p.substeps):
             move = ~halted
+            # the commanded turn is always executed: a round robot can always turn on the spot
             head = self.pose[:, 2] + np.where(move, dtheta, 0.0)
-            # pre-coded obstacle avoidance: whatever the command, when the projected path is
-            # blocked, deflect by the smallest offset (10-deg steps up to 60) that frees it, and
-            # slow down in proportion to the remaining clearance
+            # pre-coded obstacle avoidance (§IV), whatever the command: when the projected path is
+            # blocked, change the motion direction by the smallest deflection (10 ... 90 deg) that
+            # frees it, and decelerate with the remaining clearance; when no direction is free, stop
             clear = self._clearance(head[:, None], segs)[:, 0]
             pick = np.zeros(self.n, np.int64)
             bl = np.flatnonzero(move & (clear < p.turn_dist))
+            # of two equal deflections, the one on the side of the commanded turn comes first
+            side = np.where(dtheta < 0, -1.0, 1.0)
             if len(bl):  # only the blocked robots search the other deflections
-                clear_c = self._clearance(head[bl, None] + cand[None, :], segs[bl], bl)
+                clear_c = self._clearance(head[bl, None] + side[bl, None] * cand[None, :], segs[bl], bl)
                 ok = clear_c >= p.turn_dist
-                pick[bl] = np.where(ok.any(1), ok.argmax(1), clear_c.argmax(1))
+                pick[bl] = np.where(ok.any(1), ok.argmax(1), 0)
                 clear[bl] = clear_c[np.arange(len(bl)), pick[bl]]
-            head = head + cand[pick]
+            head = head + side * cand[pick]
             avoided |= move & ((pick > 0) | (clear < p.slow_dist))
             scale = np.clip((clear - p.stop_dist) / (p.slow_dist - p.stop_dist), 0.0, 1.0)
             dist = np.where(move, np.minimum(travel * scale, np.maximum(clear - p.stop_dist, 0.0)), 0.0)
@@ -334,7 +375,7 @@ class NavBatch:
                 self.pose[:, None, :2]
                 + (dist[:, None] * frac)[..., None] * np.stack([np.cos(head), np.sin(head)], -1)[:, None, :]
             )
-            free = (wall_distance(cand_xy, segs) > p.radius + 0.02) | (frac == 0.0)
+            free = (wall_distance(cand_xy, segs) > p.radius + self._MARGIN) | (frac == 0.0)
             dist = dist * frac[free.argmax(1)]
             self.pose[:, 2] = wrap(head)
             self.pose[:, 0] += dist * np.cos(head)

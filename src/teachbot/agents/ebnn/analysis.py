@@ -1,0 +1,109 @@
+"""What a learned Q controller attends to, and how its test episodes end (seed 002, §IV mechanism).
+
+The paper's explanation of EBNN's obstacle result (§IV, Fig. 7): the action models' slopes make the
+controller depend on the marker (camera) features and ignore the sonar changes that obstacles
+cause, so a controller trained without obstacles still steers at the marker when one is in the way.
+Three measurements test that on the simulated robot:
+
+* :func:`attention`: the mean |∂Q(s, a*)/∂s| of the greedy action per sensor group (24 sonars,
+  10 laser values, 12 camera values), summed over the group and per sensor;
+* :func:`greedy_outcomes`: greedy test episodes in a :class:`~teachbot.envs.nav.world.NavBatch`,
+  each ending as ``success``, ``lost`` (marker out of view, -100) or ``cut`` (25-action limit, a
+  dead-lock), with the visited percepts; beside each percept, the percept the robot would have
+  had at the same pose with the obstacles removed;
+* ``invariance``: the fraction of those states where the greedy action is the same with and without
+  the obstacles' effect on the percept (1: the obstacles' sonar/laser change is ignored).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from teachbot.envs.nav.world import N_CAMERA, N_LASER, N_SONAR, TURN_DEG, NavBatch
+
+GROUPS: dict[str, slice] = {
+    "sonar": slice(0, N_SONAR),
+    "laser": slice(N_SONAR, N_SONAR + N_LASER),
+    "camera": slice(N_SONAR + N_LASER, N_SONAR + N_LASER + N_CAMERA),
+}
+
+
+def steer_policy(batch: NavBatch, gain: float = 0.8) -> np.ndarray:
+    """The bearing-steering reference: the action whose turn is nearest ``gain`` x the true bearing."""
+    br, _, _ = batch.bearing()
+    return np.argmin(np.abs(np.deg2rad(TURN_DEG)[None] - gain * br[:, None]), 1)
+
+
+def attention(q: Any, obs: np.ndarray) -> dict[str, float]:
+    """Mean over states of |∂Q(s, a*)/∂s| (env units) per group: ``<group>`` summed over the group's
+    sensors, ``<group>_per_sensor`` averaged over them. ``q`` is a ``PerActionMLP`` of Q / 100."""
+    x = torch.as_tensor(np.asarray(obs, np.float32))
+    with torch.no_grad():
+        a = q.all(x)[..., 0].argmax(-1)
+        _, g = q.taken_with_input_grad(x, a)
+    g = g.abs().numpy() * 100.0
+    out: dict[str, float] = {}
+    for name, sl in GROUPS.items():
+        out[name] = float(g[:, sl].sum(1).mean())
+        out[f"{name}_per_sensor"] = float(g[:, sl].mean())
+    return out
+
+
+def greedy_outcomes(
+    policy: Callable[[np.ndarray, NavBatch], np.ndarray], batch: NavBatch, seeds: list[int]
+) -> dict[str, Any]:
+    """Run ``policy(obs, batch)`` greedily on all robots of ``batch`` from ``seeds``.
+
+    Returns the outcome fractions, the percepts of every live step (``obs``), the same poses'
+    obstacle-free percepts (``obs_free``) and whether an obstacle changed the percept (``near``).
+    """
+    n = batch.n
+    obs = batch.reset(seeds=seeds)
+    done = np.zeros(n, bool)
+    outcome = np.full(n, "cut", dtype=object)
+    seen, free = [], []
+    boxes = batch.obstacles.copy()
+    for _ in range(batch.max_steps):
+        live = ~done
+        batch.obstacles[:] = -10.0  # park the obstacles: what the robot would sense without them
+        free.append(batch.observe()[live])
+        batch.obstacles[:] = boxes
+        seen.append(obs[live])
+        obs, _, term, trunc, info = batch.step(policy(obs, batch))
+        new = live & (term | trunc)
+        outcome[new & info["is_success"]] = "success"
+        outcome[new & info["lost"]] = "lost"
+        done |= term | trunc
+        if done.all():
+            break
+    o, f = np.concatenate(seen), np.concatenate(free)
+    return {
+        **{k: float(np.mean(outcome == k)) for k in ("success", "lost", "cut")},
+        "obs": o,
+        "obs_free": f,
+        "near": np.abs(o[:, : N_SONAR + N_LASER] - f[:, : N_SONAR + N_LASER]).max(1) > 0.05,
+    }
+
+
+def q_policy(q_values: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray, NavBatch], np.ndarray]:
+    return lambda obs, batch: q_values(obs).argmax(-1)
+
+
+def diagnose(agent: Any, n: int, seed_of: Callable[[int], int], **env: Any) -> dict[str, float]:
+    """Outcomes with obstacles, attention with/without obstacles, and obstacle invariance of ``agent``."""
+    res = greedy_outcomes(q_policy(agent.q_values), NavBatch(n, **env), [seed_of(i) for i in range(n)])
+    near = res["near"]
+    out = {k: res[k] for k in ("success", "lost", "cut")}
+    if near.any():
+        a_with = agent.q_values(res["obs"][near]).argmax(-1)
+        a_free = agent.q_values(res["obs_free"][near]).argmax(-1)
+        out["invariance"] = float(np.mean(a_with == a_free))
+        for k, v in attention(agent.q, res["obs"][near]).items():
+            out[f"att_obstacle_{k}"] = v
+    for k, v in attention(agent.q, res["obs"][~near] if (~near).any() else res["obs"]).items():
+        out[f"att_free_{k}"] = v
+    return out
