@@ -255,9 +255,8 @@ def axis_summary(name: str, s: dict[str, Any]) -> str:
     if err.size == 0:
         return f"- {name}: no finished episode"
     m = 100 * err.mean(axis=0)
-    return (
-        f"- {name}: mean |error| over {len(err)} episodes: x {m[0]:.2f} cm, y {m[1]:.2f} cm, z {m[2]:.2f} cm"
-    )
+    axes = ", ".join(f"{ax} {v:.2f} cm" for ax, v in zip("xyz" if len(m) <= 3 else range(len(m)), m))
+    return f"- {name}: mean |error| over {len(err)} episodes: {axes}"
 
 
 def fisher_p(a: dict[str, Any], b: dict[str, Any]) -> float:
