@@ -143,7 +143,7 @@ def test_safety_random_and_adversarial_actions(name):
 def _agent_env(agent_name: str):
     """The first env (point-reach first) on which the agent builds and acts."""
     cls = entries("agent")[agent_name].factory
-    order = [getattr(cls, "contract_env", "point-reach")] + ENVS
+    order = [cls.contract_env] + ENVS  # declared on Agent (default point-reach)
     for env_name in dict.fromkeys(order):
         env = make_env(env_name)
         try:

@@ -60,3 +60,60 @@ def test_arm_reach_real_is_arm_reach_on_the_sim_real_spec():
     act = np.full(4, 0.5, np.float32)
     for _ in range(3):
         np.testing.assert_array_equal(a.step(act)[0]["observation"], b.step(act)[0]["observation"])
+
+
+def test_deploy_and_record_take_rover_specs_too(tmp_path):
+    """deploy / record are not arm-only: a rover run deploys on the sim rover and on the serial
+    rover (the pty fake of the firmware), and record reads a rover's sensors."""
+    import json
+
+    from teachbot.cli import main
+    from teachbot.datasets import read_steps
+    from teachbot.robots.rover.fake import FakeRover
+    from teachbot.train import Trainer
+
+    run = tmp_path / "run"
+    Trainer(
+        "arena", "random", run, {"steps": 20, "eval_every": 0, "eval_episodes": 1, "progress": False}
+    ).train()
+    assert main(["deploy", str(run), "--robot", "sim", "--episodes", "2", "--out", str(tmp_path / "d")]) == 0
+    sim = json.loads((tmp_path / "d/robot/deploy.json").read_text())
+    assert sim["n"] == 2 and all(e["steps"] == 50 for e in sim["episodes"])
+    with FakeRover(SimRover()) as fake:
+        rc = main(
+            [
+                "deploy",
+                str(run),
+                "--robot",
+                f"serial:{fake.port}",
+                "--episodes",
+                "1",
+                "--out",
+                str(tmp_path / "s"),
+            ]
+        )
+        assert rc == 0 and any(r.startswith("M ") for r in fake.received)  # it drove over the wire
+    serial = json.loads((tmp_path / "s/robot/deploy.json").read_text())
+    # same seeds, same random agent checkpoint: the wire rover does what the in-process one did
+    assert serial["episodes"][0]["ret"] == sim["episodes"][0]["ret"]
+    out = tmp_path / "rec"
+    rc = main(
+        [
+            "record",
+            "--robot",
+            "sim",
+            "--env",
+            "arena",
+            "--camera",
+            "none",
+            "--out",
+            str(out),
+            "--steps",
+            "3",
+            "--hz",
+            "50",
+        ]
+    )
+    assert rc == 0
+    rows = read_steps(next(out.glob("episode_*")))
+    assert len(rows) == 3 and len(rows[0]["sensor_ultrasonic"]) == 4

@@ -22,8 +22,8 @@ class RandomAgent(Agent):
 
     def act(self, obs: Any, explore: bool) -> np.ndarray:
         space = self.action_space
-        if hasattr(space, "n"):
-            return np.asarray(self.rng.integers(space.n) + getattr(space, "start", 0))
+        if isinstance(space, gym.spaces.Discrete):
+            return np.asarray(self.rng.integers(space.n) + space.start)
         assert isinstance(space, gym.spaces.Box), f"random agent: unsupported action space {space}"
         return np.asarray(self.rng.uniform(space.low, space.high), dtype=space.dtype)
 
