@@ -1,8 +1,10 @@
 """Hindsight Experience Replay as a replay-buffer goal relabeller (seed 001, §2.1.4; Andrychowicz et al.).
 
-Any off-policy agent plugs it in: the trainer builds ``HERSampler(env.compute_reward, strategy, k)``
-when ``her_strategy != "none"`` and calls ``.sample(buffer, batch_size, rng)`` instead of uniform
-replay. A fraction ``k / (k + 1)`` of each batch (rounded to the nearest transition) gets a
+It is an agent's replay choice (as SB3's ``replay_buffer_class``): the default
+:meth:`teachbot.agents.base.Agent.make_sampler` builds ``HERSampler(env.compute_reward, strategy, k)``
+when the user's ``her_strategy`` (``[trainer]`` / ``--set her_strategy=future``) is not ``"none"``,
+and the trainer calls ``.sample(buffer, batch_size, rng)`` instead of uniform replay; agents that
+own their replay refuse the request with a ConfigError. A fraction ``k / (k + 1)`` of each batch (rounded to the nearest transition) gets a
 substituted goal; its reward is recomputed with the env's vectorised ``compute_reward``.
 
 Strategies (seed 001, §2.1.4), for a transition at step ``t`` of an episode of length ``L``; the
