@@ -15,7 +15,7 @@ from types import ModuleType
 # top-level import name -> the extra in pyproject.toml that installs it
 EXTRA_OF: dict[str, str] = {
     "ray": "ray",
-    "optuna": "ray",
+    "optuna": "optuna",
     "fastapi": "server",
     "uvicorn": "server",
     "gymnasium_robotics": "fetch",
