@@ -12,6 +12,21 @@ models) and ``qlambda`` (plain Q-learning, no models). Criterion: the robot has 
 first run of ``streak`` (5) consecutive successful training episodes (ε-greedy, as trained);
 ``episodes_to_learn`` counts the episodes before that run, and is ``max_episodes`` when it never
 happened (censored). Training stops once learned; the greedy policy is then tested on new starts.
+
+Pre-registration (issue 13; committed before any of these runs, on the simulator of commit
+b7dbbf0: swept-path avoidance, pan +-90 deg). Seeds 0-19 (20), all defaults above (max_episodes
+40, streak 5, test_episodes 50, model_examples 3000), ``--workers 2``. Seeds 0-3 were used while
+developing the simulator fix (30-episode probes), so they are not fresh data. Tests: Welch's
+two-sided t-test per metric between conditions over the 20 seeds (scipy.stats), alpha 0.05;
+the runner's bootstrap 95 % intervals of the means in the report.
+
+* H1 ``ebnn-static``: mean ``test_success_obstacles`` of ``ebnn`` >= 0.90, and ``ebnn`` >
+  ``qlambda`` with p < 0.05.
+* H2 ``ebnn-static``: ``episodes_to_learn`` of ``ebnn`` < ``qlambda``, p < 0.05.
+* H3 ``ebnn-lifelong``: on the new task (marker place 4 of room A), ``episodes_to_learn`` of
+  ``ebnn`` with models from the earlier tasks (places 0-3) < ``qlambda``, p < 0.05.
+* H4 ``ebnn-transfer`` (descriptive, no claim): room-A models in room B: ``episodes_to_learn``
+  and test success of ``ebnn`` vs ``qlambda`` vs ``ebnn-own`` (room-B models).
 """
 
 from __future__ import annotations
@@ -29,21 +44,30 @@ from teachbot.registry import register
 from teachbot.train import episode_seed
 
 
-def _models(store_dir: Path, room: str, seed: int, n_examples: int) -> tuple[Any, dict[str, Any]]:
-    """Action models for ``room`` from the knowledge store, trained (and stored) if missing."""
+def _models(
+    store_dir: Path, room: str, seed: int, n_examples: int, choices: tuple[int, ...] | None = None
+) -> tuple[Any, dict[str, Any]]:
+    """Action models for ``room`` from the knowledge store, trained (and stored) if missing.
+
+    ``choices``: the marker places the robot's earlier tasks used (None: all of the room's)."""
     from teachbot.agents.ebnn.explore import collect_exploration
     from teachbot.agents.ebnn.models import ModelStore, train_action_models
 
     store = ModelStore(store_dir)
-    name = f"room{room}-seed{seed}-n{n_examples}"
+    name = f"room{room}-seed{seed}-n{n_examples}" + (
+        "" if choices is None else f"-m{''.join(map(str, choices))}"
+    )
     if store.path(name).is_file():
         m = store.load(name)
         return m, m.meta
-    d = collect_exploration(n_examples, room=room, marker="moving", seed=10_000 + seed)
+    d = collect_exploration(
+        n_examples, room=room, marker="moving", seed=10_000 + seed, marker_choices=choices
+    )
     m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed)
     trained_on = {
         "room": room,
         "marker": "moving",
+        "marker_places": "all" if choices is None else list(choices),
         "policy": "random",
         "examples": n_examples,
         "episodes": int(d["episodes"]),
@@ -233,6 +257,8 @@ class _NavExperiment(Experiment):
     train_task: ClassVar[dict[str, Any]] = {"room": "A", "marker": "fixed"}
     tests: ClassVar[dict[str, dict[str, Any]]] = {"test_success": {"room": "A", "marker": "fixed"}}
     models_room: ClassVar[str] = "A"
+    #: marker places of the tasks the models' data came from (None: all places of the room)
+    models_places: ClassVar[tuple[int, ...] | None] = None
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         import torch
@@ -248,7 +274,7 @@ class _NavExperiment(Experiment):
         n_ex = int(o.get("model_examples", 600 if quick else 3000))
         agent_ov = {k[6:]: v for k, v in o.items() if k.startswith("agent.")}
         store = Path(o["store"]) if o.get("store") else out_dir / "store"
-        models, meta = _models(store, self.models_room, seed, n_ex)
+        models, meta = _models(store, self.models_room, seed, n_ex, self.models_places)
         res = SeedResult(extra={"models": {"val_rmse": meta["val_rmse"], "trained_on": meta["trained_on"]}})
         from teachbot.envs.nav.marker import NavMarkerEnv
 
@@ -275,6 +301,7 @@ class _NavExperiment(Experiment):
                     cond,
                     self.train_task,
                     self.models_room,
+                    *([] if self.models_places is None else [list(self.models_places)]),
                     seed,
                     max_eps,
                     streak,
@@ -319,6 +346,7 @@ class _NavExperiment(Experiment):
         return res
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
+        # the runner's report has the bootstrap intervals and Welch tests; this adds Figs. 6/7
         return trajectory_figures(results, out_dir, self.conditions, self.train_task["room"])
 
 
@@ -378,3 +406,23 @@ class EBNNTransfer(_NavExperiment):
         "test_success_obstacles": {"room": "B", "marker": "fixed", "obstacles": 1},
     }
     models_room: ClassVar[str] = "A"  # the models come from task A's room: that is the transfer
+
+
+@register(
+    "experiment",
+    "ebnn-lifelong",
+    description="lifelong transfer in one world: models learned during earlier tasks in room A "
+    "(marker places 0-3) speed up a new task there (marker place 4)",
+)
+class EBNNLifelong(_NavExperiment):
+    """The paper's lifelong sense (§I, §III): models acquired while doing earlier tasks in a world
+    make a *new* task in that world faster to learn. The models' data come from the robot's earlier
+    tasks in room A, the marker at places 0-3 (random actions, the marker moved between those
+    places); the new task is the marker at place 4 (3.5, 8.0), which the models never saw."""
+
+    train_task: ClassVar[dict[str, Any]] = {"room": "A", "marker": "fixed", "marker_index": 4}
+    tests: ClassVar[dict[str, dict[str, Any]]] = {
+        "test_success": {"room": "A", "marker": "fixed", "marker_index": 4},
+        "test_success_obstacles": {"room": "A", "marker": "fixed", "marker_index": 4, "obstacles": 1},
+    }
+    models_places: ClassVar[tuple[int, ...] | None] = (0, 1, 2, 3)
