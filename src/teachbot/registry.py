@@ -216,9 +216,13 @@ def make(kind: Kind, name: str, **kwargs: Any) -> Any:
     return get(kind, name).factory(**kwargs)
 
 
+def _looks_like_gym_id(name: str) -> bool:
+    return "-v" in name or "/" in name or ":" in name
+
+
 def make_env(name: str, **kwargs: Any) -> Any:
     """A teachbot env by name, or any installed gymnasium id (``FetchReach-v4``, ``Pendulum-v1``)."""
-    if has("env", name):
+    if has("env", name) or (not _looks_like_gym_id(name) and name in entries("env")):
         return make("env", name, **kwargs)
     import gymnasium
 

@@ -193,3 +193,15 @@ def test_gymnasium_make_works_after_import_teachbot(order: str) -> None:
 
 def test_making_a_rover_env_loads_no_mujoco_or_torch() -> None:
     assert _loaded("import teachbot\nteachbot.make_env('arena').reset(seed=0)") == []
+
+
+def test_the_source_scan_finds_exactly_what_importing_registers() -> None:
+    """The light registry lookup (regex over the source) agrees with importing every module."""
+    from teachbot import registry
+
+    for kind in registry.KINDS:
+        found, registered = set(registry.scan(kind)), registry.entries(kind)
+        assert found <= set(registered), (kind, found - set(registered))
+        # plugins registered from outside the package (tests' toy robot/agent) are not scanned
+        inside = {n for n, e in registered.items() if e.factory.__module__.startswith("teachbot.")}
+        assert inside <= found, (kind, inside - found)

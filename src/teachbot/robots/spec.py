@@ -20,7 +20,7 @@ Every robot-backed env takes ``robot=`` as one of (LeRobot's ``--robot.type=...`
 (``arm-reach-rest`` also takes ``fake`` / ``fake-real``: an in-process fake arm server it starts
 and stops itself.) An env hands over its own ``defaults`` (e.g. the rover sim's arena size, the arm sim's substeps);
 only those the chosen factory accepts are passed, and the spec's own keys win. A new robot needs
-nothing here: register its driver (``@register("robot", "my-arm")``) in its own folder and pass
+nothing here: register its driver (``@register("robot", NAME)``) in its own folder and pass
 ``robot="my-arm"`` (or ``"my:ARG"`` for family ``arm``). :func:`register_alias` adds a short name.
 """
 
