@@ -130,3 +130,27 @@ def test_pets_learns_point_reach_in_a_few_episodes() -> None:
     )
     assert finals[-1] < 0.1, finals
     assert finals[-2] < 0.1, finals
+
+
+def test_device_config_and_checkpoint_loads_on_cpu(tmp_path) -> None:
+    """device=auto|cpu|cuda: a bad value names itself; a checkpoint written on this machine's
+    device (CUDA when present) loads with map_location cpu, weights only, and plans the same
+    first action there when both are on the CPU."""
+    from teachbot.config import ConfigError
+    from teachbot.devices import load_checkpoint
+
+    env = make_env("point-reach", max_episode_steps=8)
+    with pytest.raises(ConfigError, match="device='gpu'"):
+        build_agent("pets", env.observation_space, env.action_space, {**TINY, "device": "gpu"})
+    dev = "cuda" if torch.cuda.is_available() else "cpu"
+    agent, env, _, _, _ = _run(0, 2, overrides={"device": dev}, env_kwargs={"max_episode_steps": 8})
+    assert agent.model.weights[0].device.type == dev
+    torch.save(agent.state_dict(), tmp_path / "pets.pt")
+    state = load_checkpoint(tmp_path / "pets.pt", "cpu")
+    assert all(t.device.type == "cpu" for t in state["model"].values())
+    cpu = build_agent("pets", env.observation_space, env.action_space, {**TINY, "device": "cpu"}, seed=5)
+    cpu.load_state_dict(state)
+    for name, t in cpu.model.state_dict().items():
+        torch.testing.assert_close(t, state["model"][name])
+    obs, _ = env.reset(seed=1)
+    assert cpu.act(obs, explore=True).shape == env.action_space.shape

@@ -36,6 +36,7 @@ from teachbot.agents.pets.cem import CEM, PlanResult, RandomShooting
 from teachbot.agents.pets.ensemble import FoldedModel, ProbabilisticEnsemble, fit_ensemble
 from teachbot.agents.pets.propagation import CostFn, ParticleEvaluator, goal_distance_cost
 from teachbot.config import check, field
+from teachbot.devices import DeviceError, check_device_spec, resolve_device
 from teachbot.registry import register
 
 
@@ -67,8 +68,13 @@ class PETSConfig:
     action_cost: float = field(0.0, "weight of ||a||^2 in the default goal-distance cost")
     warm_start: bool = field(True, "initialise CEM with the previous plan shifted by one step")
     threads: int = field(0, "torch threads (0: leave torch's setting)")
+    device: str = field("auto", "where model and planner run: auto (CUDA when present), cpu, cuda, cuda:N")
 
     def __post_init__(self) -> None:
+        try:
+            check_device_spec(self.device)
+        except DeviceError as e:
+            check(False, "device", self.device, str(e).split(": ", 1)[1])
         for name in (
             "ensemble_size",
             "hidden",
@@ -144,9 +150,10 @@ class PETSAgent(Agent):
             )
         self.action_dim = int(np.prod(action_space.shape))
         self.predicts_reward = not self.goal_conditioned
-        self.low = torch.as_tensor(action_space.low, dtype=torch.float32).reshape(-1)
-        self.high = torch.as_tensor(action_space.high, dtype=torch.float32).reshape(-1)
-        self.gen = torch.Generator().manual_seed(seed)
+        self.device = dev = resolve_device(config.device)
+        self.low = torch.as_tensor(action_space.low, dtype=torch.float32).reshape(-1).to(dev)
+        self.high = torch.as_tensor(action_space.high, dtype=torch.float32).reshape(-1).to(dev)
+        self.gen = torch.Generator().manual_seed(seed)  # initial weights: drawn on the CPU everywhere
         self.rng = np.random.default_rng(seed)
         c = config
         self.model = ProbabilisticEnsemble(
@@ -157,7 +164,9 @@ class PETSAgent(Agent):
             c.layers,
             c.num_elites,
             generator=self.gen,
-        )
+        ).to(dev)
+        if dev.type != "cpu":  # planner and training noise come from a generator on the device
+            self.gen = torch.Generator(device=dev).manual_seed(seed)
         self.optim = torch.optim.Adam(self.model.parameters(), lr=c.lr)
         self.trained = False
         self.episodes_seen = 0
@@ -187,7 +196,7 @@ class PETSAgent(Agent):
         if self._cost_fn is not None:
             return self._cost_fn
         if self.goal_conditioned:
-            goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1))
+            goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1)).to(self.device)
             return goal_distance_cost(
                 goal, slice(self.state_dim - self.goal_dim, self.state_dim), self.config.action_cost
             )
@@ -225,7 +234,7 @@ class PETSAgent(Agent):
     @torch.no_grad()
     def plan(self, obs: Any) -> PlanResult:
         """One MPC step: optimise an H-step action sequence from ``obs`` (warm-started)."""
-        s0 = torch.as_tensor(self.state_of(obs).reshape(-1))
+        s0 = torch.as_tensor(self.state_of(obs).reshape(-1)).to(self.device)
         ev = self.evaluator(obs)
         init = None
         if self.config.warm_start and self.prev_plan is not None:
@@ -240,7 +249,7 @@ class PETSAgent(Agent):
         # CEM is stochastic already; ``explore`` changes nothing once the model is trained
         if not self.trained:
             return self._random_action()
-        a = self.plan(obs).actions[0].numpy()
+        a = self.plan(obs).actions[0].cpu().numpy()
         return a.reshape(self.action_space.shape).astype(self.action_space.dtype)  # type: ignore[union-attr]
 
     def reset(self) -> None:
@@ -261,7 +270,7 @@ class PETSAgent(Agent):
         y = s2 - s
         if self.predicts_reward:
             y = np.concatenate([y, np.asarray(b.reward, np.float32)[:, None]], -1)
-        return torch.as_tensor(x), torch.as_tensor(y)
+        return torch.as_tensor(x).to(self.device), torch.as_tensor(y).to(self.device)
 
     def train_model(self, inputs: torch.Tensor, targets: torch.Tensor) -> dict[str, float]:
         c = self.config
@@ -310,10 +319,13 @@ class PETSAgent(Agent):
             )
         self.model.load_state_dict(state["model"])
         self.optim.load_state_dict(state["optim"])
-        self.gen.set_state(state["gen"])
+        try:
+            self.gen.set_state(state["gen"])
+        except (RuntimeError, ValueError, TypeError):  # written on another device type: its stream differs
+            self.gen.manual_seed(self.seed)
         self.rng.bit_generator.state = state["rng"]
         self.trained = bool(state["trained"])
         self.episodes_seen = int(state["episodes_seen"])
         p = state["prev_plan"]
-        self.prev_plan = p.clone() if p.numel() else None
+        self.prev_plan = p.clone().to(self.device) if p.numel() else None
         self._folded = self.model.folded()

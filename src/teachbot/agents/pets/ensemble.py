@@ -181,18 +181,47 @@ def _decays(wd: tuple[float, ...], n: int) -> tuple[float, ...]:
     return tuple(wd[i] if i < len(wd) else wd[-1] for i in range(n))
 
 
-def folded_forward(model: FoldedModel, x: Tensor) -> tuple[Tensor, Tensor]:
-    """Raw inputs (E', B, in) -> raw (mean, logvar), each (E', B, out): the planner's hot path."""
-    h = x
+#: rows per block of the planner's forward: (E, 256, 200) float32 activations are 1 MB, so a block's
+#: matmul output, bias add and swish stay in the core's L2 cache instead of streaming 6 MB tensors
+FORWARD_BLOCK = 256
+_BUFFERS: dict[tuple[object, ...], Tensor] = {}
+
+
+def _buffer(tag: int, shape: tuple[int, ...], like: Tensor) -> Tensor:
+    """A reused scratch tensor (no allocation, hence no page faults, per call)."""
+    key = (tag, shape, like.dtype, like.device)
+    buf = _BUFFERS.get(key)
+    if buf is None:
+        if len(_BUFFERS) > 64:  # shapes change with the presets: keep the cache bounded
+            _BUFFERS.clear()
+        buf = _BUFFERS[key] = torch.empty(shape, dtype=like.dtype, device=like.device)
+    return buf
+
+
+def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) -> tuple[Tensor, Tensor]:
+    """Raw inputs (E', B, in) -> raw (mean, logvar), each (E', B, out): the planner's hot path.
+
+    Rows go through all layers in blocks of ``block`` (cache-resident activations, reused
+    buffers); each block is bmm into a scratch buffer, in-place bias add and swish. (A measured
+    departure from one big bmm per layer: same maths, rounding may differ in the last bit.)"""
+    E, B = x.shape[0], x.shape[1]
     last = len(model.weights) - 1
-    for i in range(last + 1):
-        # bmm + in-place bias add measured faster than baddbmm (which first copies the broadcast
-        # bias into the output) on these CPUs; the activation is in place too
-        h = torch.bmm(h, model.weights[i]).add_(model.biases[i])
-        if i < last:
-            h = _swish(h)
+    n_out = model.weights[-1].shape[-1]
+    out = torch.empty(E, B, n_out, dtype=x.dtype, device=x.device)
+    step = B if x.device.type != "cpu" else block  # a GPU wants the whole batch in one launch
+    for r0 in range(0, B, step):
+        rows = min(step, B - r0)
+        h = x[:, r0 : r0 + rows]
+        for i in range(last + 1):
+            w = model.weights[i]
+            buf = out[:, r0 : r0 + rows] if i == last else _buffer(i % 2, (E, rows, w.shape[-1]), x)
+            torch.bmm(h, w, out=buf)
+            buf.add_(model.biases[i])
+            if i < last:
+                _swish(buf)
+            h = buf
     o = model.max_logvar.shape[0]
-    mean, lv = h[..., :o], h[..., o:]
+    mean, lv = out[..., :o], out[..., o:]
     return mean, bound_logvar(lv, model.max_logvar, model.min_logvar) + model.logvar_shift
 
 
