@@ -325,7 +325,8 @@ class _NavExperiment(Experiment):
                 "learned": float(learned),
                 "train_success_rate": float(np.mean(run["success"])),
             }
-            tests = {}
+            tests: dict[str, Any] = {}
+            scal.update(self.extra_metrics(agent, seed, n_test))
             for name, kw in self.tests.items():
                 t = greedy_test(agent, n_test, seed, **kw)
                 scal[name] = t["success_rate"]
@@ -344,6 +345,10 @@ class _NavExperiment(Experiment):
                 "room": self.train_task["room"],
             }
         return res
+
+    def extra_metrics(self, agent: Any, seed: int, n_test: int) -> dict[str, float]:
+        """Per-condition scalars beyond the tests (none here; see :class:`EBNNAttention`)."""
+        return {}
 
     def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
         # the runner's report has the bootstrap intervals and Welch tests; this adds Figs. 6/7
@@ -426,3 +431,34 @@ class EBNNLifelong(_NavExperiment):
         "test_success_obstacles": {"room": "A", "marker": "fixed", "marker_index": 4, "obstacles": 1},
     }
     models_places: ClassVar[tuple[int, ...] | None] = (0, 1, 2, 3)
+
+
+@register(
+    "experiment",
+    "ebnn-attention",
+    description="issue-13 diagnosis: what the ebnn-static controllers attend to (|dQ/ds| per sensor "
+    "group) and whether their action survives the obstacles' sonar/laser change",
+)
+class EBNNAttention(EBNNStatic):
+    """Loads ``ebnn-static``'s controllers from the store (same task and settings: trained if
+    missing) and measures, on greedy test episodes with one obstacle, the outcome (success / lost /
+    cut), |∂Q(s, a*)/∂s| per sensor group near the obstacle and away from it, and the fraction of
+    near-obstacle states whose greedy action is unchanged when the obstacle's effect on the percept
+    is removed (``invariance``); see :mod:`teachbot.agents.ebnn.analysis`."""
+
+    tests: ClassVar[dict[str, dict[str, Any]]] = {}
+
+    def extra_metrics(self, agent: Any, seed: int, n_test: int) -> dict[str, float]:
+        from teachbot.agents.ebnn.analysis import diagnose
+
+        r = diagnose(agent, n_test, lambda i: episode_seed(seed, i, stream=3), room="A", obstacles=1)
+        return {k: v for k, v in r.items() if k.endswith("per_sensor") or "_" not in k}
+
+    def report_extra(self, results: list[SeedResult], out_dir: Path) -> str:
+        from teachbot.agents.ebnn.analysis import attention_figure
+
+        attention_figure(results, self.conditions, out_dir / "plots" / "attention.png")
+        return (
+            "Mean |dQ(s, a*)/ds| per sensor (env units per percept unit), near an obstacle and away "
+            "from it, mean and 95 % CI over seeds:\n\n![attention](plots/attention.png)\n"
+        )

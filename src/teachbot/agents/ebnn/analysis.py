@@ -107,3 +107,30 @@ def diagnose(agent: Any, n: int, seed_of: Callable[[int], int], **env: Any) -> d
     for k, v in attention(agent.q, res["obs"][~near] if (~near).any() else res["obs"]).items():
         out[f"att_free_{k}"] = v
     return out
+
+
+def attention_figure(results: list[Any], conditions: tuple[str, ...], path: Any) -> None:
+    """Bars: mean |∂Q/∂s| per sensor of each group, near obstacles and away, per condition (± 95 % CI)."""
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+    from teachbot.stats import mean_ci
+
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    colours = {"ebnn": "tab:blue", "qlambda": "tab:orange", "ebnn-own": "tab:green"}
+    bars = [(w, g) for w in ("obstacle", "free") for g in GROUPS]
+    width = 0.8 / len(conditions)
+    for j, c in enumerate(conditions):
+        vals = [[r.scalars[c].get(f"att_{w}_{g}_per_sensor", np.nan) for r in results] for w, g in bars]
+        mu, h = mean_ci(np.array(vals).T, axis=0)
+        x = np.arange(len(bars)) + (j - (len(conditions) - 1) / 2) * width
+        ax.bar(x, mu, width, yerr=h, capsize=3, label=c, color=colours.get(c, f"C{j}"))
+    ax.set_xticks(
+        np.arange(len(bars)),
+        [f"{g}\n({'near obstacle' if w == 'obstacle' else 'no obstacle'})" for w, g in bars],
+        fontsize=8,
+    )
+    ax.set_ylabel("mean |dQ(s, a*)/ds| per sensor")
+    ax.set_title("What the greedy Q attends to (static marker, tested with one obstacle)")
+    ax.legend()
+    savefig(fig, path)
