@@ -93,6 +93,9 @@ def test_deploy_and_record_take_rover_specs_too(tmp_path):
             ]
         )
         assert rc == 0 and any(r.startswith("M ") for r in fake.received)  # it drove over the wire
+        assert main(["eval", str(run), "--episodes", "1", "--robot", f"serial:{fake.port}"]) == 0
+    ev = json.loads(next(run.glob("eval_arena_*.json")).read_text())
+    assert ev["returns"][0] == sim["episodes"][0]["ret"]  # eval --robot: the same seeds as deploy
     serial = json.loads((tmp_path / "s/robot/deploy.json").read_text())
     # same seeds, same random agent checkpoint: the wire rover does what the in-process one did
     assert serial["episodes"][0]["ret"] == sim["episodes"][0]["ret"]
