@@ -10,7 +10,8 @@ Pre-registered (issue 12, written before the runs):
   :mod:`teachbot.experiments.perception_arm` (DDPG: batch 128, 1 gradient step per env step,
   HER future; PETS: the CPU preset, horizon 15). Seeds **0, 1, 2, 3, 4** for each learner.
 * Metric: success = fraction of 10 noise-free evaluation episodes (fixed reset seeds) whose true
-  final tool-goal distance is <= 4 cm, at the last evaluation; also the mean final distance.
+  final tool-goal distance is <= 4 cm, at the last evaluation (evaluations every 1,000 DDPG / 500
+  PETS env steps); also the mean final distance.
 * Statistics: per learner the median over the 5 seeds with the distribution-free order-statistic
   interval [min, max] of 5 values (coverage 1 - 2 * 0.5^5 = 93.75 % for the median); DDPG vs PETS
   by a two-sided Mann-Whitney U test on the 5 + 5 final success rates.
@@ -39,7 +40,7 @@ from teachbot.io import atomic_write_json
 
 SEEDS = (0, 1, 2, 3, 4)
 STEPS = {"ddpg": 3000, "pets": 1500}
-EVAL_EVERY = {"ddpg": 750, "pets": 500}
+EVAL_EVERY = {"ddpg": 1000, "pets": 500}
 
 
 def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int, eval_every: int,

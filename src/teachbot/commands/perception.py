@@ -130,6 +130,17 @@ def cmd_score(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_pretrain(args: argparse.Namespace) -> int:
+    from teachbot.config import override
+    from teachbot.perception.pretrain import PretrainConfig, pretrain
+
+    cfg = override(PretrainConfig(), _split_sets(args.set, PretrainConfig)[0])
+    m = pretrain(cfg, args.out, progress=not args.no_progress, cache=args.cache)
+    print(json.dumps(m, indent=2))
+    print(f"wrote {args.out}")
+    return 0
+
+
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "perception", help="self-supervised perception from video demos (seed 000 §2.4)"
@@ -154,6 +165,16 @@ def add_parser(subparsers: Any) -> None:
     )
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser(
+        "pretrain",
+        help="pre-train the keypoint base on randomized renders of random arm poses (the shipped weights)",
+    )
+    s.add_argument("--out", default="src/teachbot/perception/weights/arm_keypoints.safetensors")
+    s.add_argument("--cache", help="an .npz to keep the rendered poses in (re-used when it matches)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="e.g. steps=3000, poses=4000")
+    s.add_argument("--no-progress", action="store_true")
+    s.set_defaults(func=cmd_pretrain)
 
     s = sub.add_parser("make-demos", help="render scripted reaching demos of the sim arm to video files")
     s.add_argument("--out", required=True, help="folder to write the videos into")

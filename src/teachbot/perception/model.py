@@ -326,7 +326,7 @@ def load_model(path: str | Path) -> EmbeddingNet:
 
         sd = ck["state_dict"]
         trunk = ArmKeypointNet(
-            int(sd["base.features.2.weight"].shape[0]), int(sd["base.features.6.weight"].shape[0])
+            int(sd["base.features.3.weight"].shape[0]), int(sd["base.bottleneck.1.weight"].shape[0])
         )
     model = EmbeddingNet(cfg, trunk=trunk)
     model.load_state_dict(ck["state_dict"])

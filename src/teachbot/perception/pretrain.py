@@ -45,10 +45,10 @@ class PretrainConfig:
     poses: int = field(4000, "randomized poses rendered for training")
     size: int = field(64, "image size")
     channels: int = field(32, "conv channels")
-    keypoints: int = field(16, "spatial-softmax keypoints K")
-    steps: int = field(2000, "Adam steps")
+    keypoints: int = field(64, "size of the pose bottleneck (what head=linear sees)")
+    steps: int = field(1000, "Adam steps")
     batch_size: int = field(64, "images per step")
-    lr: float = field(1e-3, "Adam learning rate (cosine decay to 0)")
+    lr: float = field(3e-3, "Adam learning rate (cosine decay to 0)")
     jitter: float = field(0.2, "colour jitter on top of the rendered randomization")
     seed: int = field(0, "seed of poses, randomization, init and batches")
     threads: int = field(1, "torch CPU threads")
@@ -71,32 +71,30 @@ def resolve_device(device: str) -> torch.device:
 
 
 class ArmKeypointNet(nn.Module):
-    """Images (B, 3, S, S) in [0, 1] -> keypoints (B, 2K) (:meth:`keypoints`) -> 9 arm coordinates."""
+    """Images (B, 3, S, S) in [0, 1] -> a 64-value pose bottleneck (:meth:`keypoints`) -> 9 arm coordinates.
 
-    def __init__(self, channels: int = 32, keypoints: int = 16):
-        from teachbot.perception.model import SpatialSoftmax
+    Conv-BatchNorm-ReLU x 4 (stride 16 overall), flattened, a 64-unit bottleneck, a 2-layer MLP to
+    the 9 coordinates. A spatial-softmax keypoint bottleneck (Finn et al. 2016) was tried first and
+    did not leave the predict-the-mean plateau within the CPU budget (docs/perception.md); BatchNorm
+    and a dense bottleneck did. The bottleneck is what ``head=linear`` builds on."""
 
+    def __init__(self, channels: int = 32, keypoints: int = 64):
         super().__init__()
         c = channels
-        self.features = nn.Sequential(  # stride 4: keypoints on a 16x16 grid (sub-pixel by the softmax)
-            nn.Conv2d(3, c // 2, 5, stride=2, padding=2),
-            nn.ReLU(),
-            nn.Conv2d(c // 2, c, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(c, c, 3, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(c, keypoints, 1),
+
+        def block(cin: int, cout: int, k: int, stride: int) -> list[nn.Module]:
+            return [nn.Conv2d(cin, cout, k, stride, k // 2, bias=False), nn.BatchNorm2d(cout), nn.ReLU()]
+
+        self.features = nn.Sequential(
+            *block(3, c // 2, 5, 2), *block(c // 2, c, 3, 2), *block(c, c, 3, 1), *block(c, c, 3, 2)
         )
-        self.spatial_softmax = SpatialSoftmax(temperature=0.1)
-        # an MLP, not one linear layer: 3-D positions are a nonlinear function of 2-D keypoints
-        # (perspective; depth along the camera ray). A linear layer left 9 cm of tool error.
-        self.pose = nn.Sequential(
-            nn.Linear(2 * keypoints, 128), nn.ReLU(), nn.Linear(128, 128), nn.ReLU(), nn.Linear(128, 9)
-        )
+        self.bottleneck = nn.Sequential(nn.Flatten(), nn.LazyLinear(keypoints), nn.ReLU())
+        self.pose = nn.Sequential(nn.Linear(keypoints, 64), nn.ReLU(), nn.Linear(64, 9))
         self.channels, self.n_keypoints = channels, keypoints
+        self.keypoints(torch.zeros(1, 3, 64, 64))  # materialise the lazy layer (64x64 inputs)
 
     def keypoints(self, x: torch.Tensor) -> torch.Tensor:
-        return self.spatial_softmax(self.features(x))
+        return self.bottleneck(self.features(x))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.pose(self.keypoints(x))
@@ -129,7 +127,11 @@ def render_dataset(
 
 
 def pretrain(
-    cfg: PretrainConfig, out: str | Path = WEIGHTS, progress: bool = True, cache: str | Path | None = None
+    cfg: PretrainConfig,
+    out: str | Path = WEIGHTS,
+    progress: bool = True,
+    cache: str | Path | None = None,
+    log_every: int = 0,
 ) -> dict[str, Any]:
     """Render, train, write ``out`` (.safetensors, config + metrics in its metadata); returns metrics."""
     from safetensors.torch import save_file
@@ -151,7 +153,7 @@ def pretrain(
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
     gen = torch.Generator().manual_seed(cfg.seed)
     losses = []
-    for _step in tqdm(range(cfg.steps), disable=not progress, desc="pretraining keypoints", mininterval=1):
+    for step in tqdm(range(cfg.steps), disable=not progress, desc="pretraining keypoints", mininterval=1):
         idx = torch.randint(len(xt), (cfg.batch_size,), generator=gen)
         x = augment(xt[idx], gen, cfg.jitter, 0.0).to(dev)
         loss = nn.functional.mse_loss(net(x), yt[idx].to(dev))
@@ -160,6 +162,8 @@ def pretrain(
         opt.step()
         sched.step()
         losses.append(loss.item())
+        if log_every and step % log_every == 0:
+            print(f"step {step} loss {np.mean(losses[-log_every:]):.4f}", flush=True)
     net.eval()
     with torch.no_grad():
         err = (net(xv) - yv).reshape(-1, 3, 3).norm(dim=-1) / POSE_SCALE  # [m] per point
@@ -191,6 +195,6 @@ def load_keypoint_net(path: str | Path = WEIGHTS) -> ArmKeypointNet:
     with safe_open(str(p), framework="pt") as f:
         meta = f.metadata() or {}
     cfg = json.loads(meta.get("config", "{}"))
-    net = ArmKeypointNet(int(cfg.get("channels", 32)), int(cfg.get("keypoints", 16)))
+    net = ArmKeypointNet(int(cfg.get("channels", 32)), int(cfg.get("keypoints", 64)))
     net.load_state_dict(load_file(str(p)))
     return net.eval()
