@@ -172,3 +172,22 @@ def test_per_action_nets_batched_equals_one_by_one():
     torch.testing.assert_close(net.taken(x, a), allq[torch.arange(9), a])
     torch.testing.assert_close(net.one(x[4], a[4]), allq[4, a[4]])
     assert torch.all(PerActionMLP(7, 46, 8, 1, g, zero_output=True).all(x) == 0)  # "initially Q = 0"
+
+
+def test_attention_sees_only_the_sensors_a_q_net_reads():
+    # a Q net with no weights from the sonars and laser: its sonar/laser attention is exactly 0,
+    # its camera attention equals the hand-computed mean |W1 ((1 - h²) ⊙ w2)| over the camera inputs
+    from teachbot.agents.ebnn.analysis import GROUPS, attention
+    from teachbot.agents.ebnn.nets import PerActionMLP
+
+    q = PerActionMLP(7, 46, 8, 1, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        q.w1[:, :34] = 0.0
+    x = torch.rand(20, 46, generator=torch.Generator().manual_seed(1))
+    att = attention(q, x.numpy())
+    assert att["sonar"] == 0.0 and att["laser"] == 0.0 and att["camera"] > 0
+    a = q.all(x)[..., 0].argmax(-1)
+    h = torch.tanh(torch.einsum("bi,bih->bh", x, q.w1[a]) + q.b1[a])
+    g = torch.einsum("bh,bih->bi", (1 - h * h) * q.w2[a, :, 0], q.w1[a])
+    expect = float(g[:, GROUPS["camera"]].abs().mean()) * 100.0
+    assert abs(att["camera_per_sensor"] - expect) < 1e-4 * max(1.0, expect)
