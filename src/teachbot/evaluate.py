@@ -93,6 +93,10 @@ def evaluate_run(
 
         made = record_episodes(env_name, kwargs, agent, min(video, episodes), seed, run.path / "videos", name)
         res["videos"] = [str(m["mp4"]) for m in made if m["mp4"]]
+        if not res["videos"]:
+            from teachbot.extras import missing_message
+
+            res["video_note"] = "filmstrips only: " + missing_message("av", "mp4 videos")
         res["filmstrips"] = [str(m["filmstrip"]) for m in made]
         outputs += [Path(p) for p in res["videos"] + res["filmstrips"]]
     res["outputs"] = [str(p) for p in outputs]

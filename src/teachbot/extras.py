@@ -18,6 +18,7 @@ EXTRA_OF: dict[str, str] = {
     "optuna": "optuna",
     "fastapi": "server",
     "uvicorn": "server",
+    "pydantic": "server",
     "gymnasium_robotics": "fetch",
     "stable_baselines3": "bench",
     "av": "video",

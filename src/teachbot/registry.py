@@ -178,6 +178,9 @@ def has(kind: Kind, name: str) -> bool:
     return name in _REGISTRY[kind]
 
 
+_SKIPPED: dict[str, str] = {}  # module -> the missing optional package
+
+
 def load(kind: Kind) -> None:
     """Import every module of ``kind``'s package so their ``@register`` decorators run."""
     if kind in _LOADED:
@@ -188,7 +191,14 @@ def load(kind: Kind) -> None:
         leaf = info.name.rsplit(".", 1)[-1]
         if leaf.startswith("_") or leaf == "base":
             continue
-        importlib.import_module(info.name)
+        try:
+            importlib.import_module(info.name)
+        except ModuleNotFoundError as exc:  # a module needing an extra that is not installed
+            from teachbot.extras import install_hint
+
+            if exc.name is None or install_hint(exc.name) is None:
+                raise
+            _SKIPPED[info.name] = exc.name  # its entries stay unlisted; using one names the extra
 
 
 def entries(kind: Kind) -> dict[str, Entry]:
