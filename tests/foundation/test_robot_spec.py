@@ -30,6 +30,10 @@ def test_make_robot_builds_drivers_with_the_envs_defaults_and_the_specs_keys():
     assert isinstance(s, SerialRover) and (s.port, s.baudrate, s.step_ms) == ("/dev/null", 57600, 100)
     p = SimPointRobot()
     assert make_robot(p, "point") is p and isinstance(make_robot(None, "point"), SimPointRobot)
+    pi = make_robot("pi-fake", "pi-arm")  # the Pi arm on the recording fake GPIO
+    pi.connect()
+    assert type(pi.gpio).__name__ == "FakeGPIO" and pi.read().positions.tolist() == [0.0, 45.0, 0.0, 0.0]
+    pi.close()
 
 
 def test_a_bad_spec_names_itself_and_the_known_ones():
