@@ -232,8 +232,10 @@ class EmbeddingNet(nn.Module):
             for prm in trunk.parameters():
                 prm.requires_grad_(False)
             self.base = trunk
-            self.fc = nn.Linear(2 * trunk.n_keypoints, cfg.embedding_dim)
+            self.fc = nn.Linear(trunk.n_keypoints, cfg.embedding_dim)
             nn.init.zeros_(self.fc.bias)
+            if cfg.head == "pose":  # the pre-trained pose layer is the embedding: nothing to train
+                self.fc.requires_grad_(False)
             return
         if cfg.base == "small":
             self.base: nn.Module = SmallBase(cfg.channels)
