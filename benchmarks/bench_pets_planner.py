@@ -35,12 +35,15 @@ import numpy as np
 import torch
 
 from teachbot.agents.pets.agent import PETSAgent, PETSConfig
-from teachbot.agents.pets.rollout import PAPER, REALTIME
+from teachbot.agents.pets.presets import PAPER, REALTIME
 
 ROOT = Path(__file__).resolve().parent
+# process CPU time on 1 thread (= compute time, robust to the shared machine's load); wall time when
+# timing several threads (CPU time would add the threads up)
+CLOCK = time.process_time if os.environ.get("PETS_BENCH_CLOCK", "cpu") == "cpu" else time.perf_counter
 MBRL_PY = Path(os.environ.get("MBRL_PYTHON", "/tmp/mbrl-venv/bin/python"))
 
-# The planner settings come from the agent's own presets (teachbot.agents.pets.rollout), so the
+# The planner settings come from the agent's own presets (teachbot.agents.pets.presets), so the
 # benchmark measures exactly what `configs/arm-reach-pets*.toml` run; the model settings (PETS:
 # ensemble 5 of 4 x 200 swish, TS-inf, alpha 0.9) are stated here because mbrl-lib needs them too.
 _MODEL: dict[str, Any] = dict(ensemble=5, hidden=200, layers=4, propagation="ts_inf", alpha=0.9)
@@ -86,6 +89,7 @@ def teachbot_agent(p: dict[str, Any]) -> PETSAgent:
         horizon=p["horizon"],
         iterations=p["iterations"],
         alpha=p["alpha"],
+        device=p.get("device", "cpu"),  # the CPU benchmark; bench_gpu.py passes "cuda"
     )
     obs_space, act_space = arm_spaces()
     agent = PETSAgent(obs_space, act_space, cfg, seed=0)
@@ -104,9 +108,9 @@ def arm_obs() -> dict[str, np.ndarray]:
 def time_teachbot(agent: PETSAgent, reps: int) -> list[float]:
     obs, out = arm_obs(), []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         agent.act(obs, explore=True)
-        out.append(time.perf_counter() - t0)
+        out.append(CLOCK() - t0)
     return out
 
 
@@ -116,9 +120,9 @@ def matmul_peak(threads: int, n: int = 2048, reps: int = 5) -> float:
     a @ b
     best = float("inf")
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         a @ b
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, CLOCK() - t0)
     return 2 * n**3 / best / 1e9
 
 
@@ -232,6 +236,7 @@ def main() -> int:
         "smoke": a.smoke,
         "mbrl": use_mbrl,
         "wall_s": time.time() - t0,
+        "clock": "process CPU time" if CLOCK is time.process_time else "wall",
         "machine": {
             "cpus": os.cpu_count(),
             "platform": platform.platform(),

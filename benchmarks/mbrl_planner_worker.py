@@ -29,6 +29,9 @@ import omegaconf
 import torch
 
 S, A, GOAL = 11, 4, slice(8, 11)
+# process CPU time on 1 thread (= compute time, robust to the shared machine's load); wall time when
+# timing several threads (CPU time would add the threads up)
+CLOCK = time.process_time if os.environ.get("PETS_BENCH_CLOCK", "cpu") == "cpu" else time.perf_counter
 
 
 class _ShapeEnv(gym.Env):
@@ -111,9 +114,9 @@ def main() -> int:
             agent = agents[key]
             times = []
             for _ in range(int(req.get("reps", 3))):
-                t0 = time.perf_counter()
+                t0 = CLOCK()
                 agent.act(obs)
-                times.append(time.perf_counter() - t0)
+                times.append(CLOCK() - t0)
             out = {
                 "ok": True,
                 "seconds_per_action": times,

@@ -56,7 +56,9 @@ def test_vec_seeds_bit_identical_to_single_runs(tmp_path):
         for m1, m2 in zip(a["agent"]["critic_opt"]["exp_avg_sq"], b["agent"]["critic_opt"]["exp_avg_sq"]):
             assert torch.equal(m1, m2)
         assert a["trainer"]["rng"] == b["trainer"]["rng"] and a["agent"]["rng"] == b["agent"]["rng"]
-        assert a["trainer"]["updates"] == b["trainer"]["updates"] == 50  # episodes ending at steps 100..300: 5 rounds x 10
+        assert (
+            a["trainer"]["updates"] == b["trainer"]["updates"] == 50
+        )  # episodes ending at steps 100..300: 5 rounds x 10
     e3, e7 = rows(tmp_path / "vec" / "s3" / "episodes.csv"), rows(tmp_path / "vec" / "s7" / "episodes.csv")
     assert [r["critic_loss"] for r in e3] != [r["critic_loss"] for r in e7]  # seeds really differ
 
