@@ -23,6 +23,7 @@ EXTRA_OF: dict[str, str] = {
     "stable_baselines3": "bench",
     "av": "video",
     "pyarrow": "lerobot",
+    "pandas": "lerobot",
     "lerobot": "lerobot",
     "RPi": "pi",
     "gpiozero": "pi",

@@ -1,0 +1,43 @@
+"""``teachbot dataset``: LeRobotDataset v3.0 interop (see teachbot.lerobot_format).
+
+teachbot dataset to-lerobot runs/recorded runs/recorded-lerobot --task "reach the cube"
+teachbot dataset show-lerobot runs/recorded-lerobot
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+
+def cmd_to_lerobot(args: argparse.Namespace) -> int:
+    from teachbot.lerobot_format import from_teachbot_dataset
+
+    out = from_teachbot_dataset(args.src, args.out, task=args.task, camera=args.camera)
+    print(f"wrote LeRobotDataset v3.0: {out}")
+    return 0
+
+
+def cmd_show_lerobot(args: argparse.Namespace) -> int:
+    from teachbot.lerobot_format import read_lerobot_dataset
+
+    eps = read_lerobot_dataset(args.root, video=not args.no_video)
+    for e in eps:
+        shapes = {k: tuple(v.shape) for k, v in e.items() if hasattr(v, "shape")}
+        print(f"episode {e['episode_index']}: tasks {e['tasks']}, {shapes}")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("dataset", help="convert datasets to/from LeRobotDataset v3.0 ([lerobot] extra)")
+    dsub = p.add_subparsers(dest="dataset_command", required=True)
+    s = dsub.add_parser("to-lerobot", help="a record/deploy dataset as a LeRobotDataset v3.0")
+    s.add_argument("src", help="teachbot-episodes folder (dataset.json)")
+    s.add_argument("out", help="new LeRobot dataset folder")
+    s.add_argument("--task", default="", help="task text stored in meta/tasks.parquet")
+    s.add_argument("--camera", default="camera", help="camera name: observation.images.<camera>")
+    s.set_defaults(func=cmd_to_lerobot)
+    s = dsub.add_parser("show-lerobot", help="read a LeRobotDataset v3.0 folder and print its episodes")
+    s.add_argument("root")
+    s.add_argument("--no-video", action="store_true", help="do not decode the videos")
+    s.set_defaults(func=cmd_show_lerobot)
