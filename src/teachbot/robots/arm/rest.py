@@ -82,7 +82,9 @@ class RestArm(RobotDriver):
     def _make_client(self, timeout: float) -> httpx.Client:
         headers = {"Authorization": f"Bearer {self.cfg.token}"} if self.cfg.token else {}
         t = httpx.Timeout(timeout, connect=min(self.cfg.connect_timeout, timeout))
-        return httpx.Client(base_url=self.cfg.url, timeout=t, headers=headers)
+        # plain http: no certificate store to load (that alone took seconds on a loaded machine)
+        verify = self.cfg.url.startswith("https://")
+        return httpx.Client(base_url=self.cfg.url, timeout=t, headers=headers, verify=verify)
 
     def connect(self) -> None:
         if self.client is None:
