@@ -1,9 +1,11 @@
 """LeRobotDataset v3.0 on disk, written and read with pyarrow + PyAV (the ``[lerobot]`` extra).
 
-The official ``lerobot`` package (0.6.1 on PyPI) needs torchvision, whose PyPI build does not load
-beside the CPU torch 2.13.0 this project pins, and pulls datasets/huggingface-hub; so this module
-writes and reads the published v3.0 layout itself (LeRobot's ``CODEBASE_VERSION = "v3.0"``; the
-Hugging Face blog "LeRobotDataset:v3.0"), one chunk and one file per stream, which LeRobot reads::
+The official ``lerobot`` package cannot join this install: its newest release for Python 3.11
+(0.4.4; 0.5+ need a newer Python) requires ``torch<2.11`` (this project pins the CPU torch 2.13.0),
+torchvision, torchcodec, datasets, diffusers, wandb and rerun-sdk (read from its wheel's metadata).
+So this module writes and reads the published v3.0 layout itself (LeRobot's
+``CODEBASE_VERSION = "v3.0"``; the Hugging Face blog "LeRobotDataset:v3.0"), one chunk and one
+file per stream, which LeRobot reads::
 
     meta/info.json                      codebase_version, fps, features, path templates, totals
     meta/stats.json                     per-feature min/max/mean/std/count (over all frames)
