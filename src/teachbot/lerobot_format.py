@@ -5,7 +5,8 @@ The official ``lerobot`` package cannot join this install: its newest release fo
 torchvision, torchcodec, datasets, diffusers, wandb and rerun-sdk (read from its wheel's metadata).
 So this module writes and reads the published v3.0 layout itself (LeRobot's
 ``CODEBASE_VERSION = "v3.0"``; the Hugging Face blog "LeRobotDataset:v3.0"), one chunk and one
-file per stream, which LeRobot reads::
+file per stream (checked here by this module's own reader; not against LeRobot's, which cannot be
+installed beside this project)::
 
     meta/info.json                      codebase_version, fps, features, path templates, totals
     meta/stats.json                     per-feature min/max/mean/std/count (over all frames)

@@ -22,6 +22,7 @@ What a report says about n seeds, and why:
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -213,6 +214,8 @@ def welch(a: np.ndarray, b: np.ndarray) -> Welch:
             " (equal)" if ma == mb else f" ({ma:.4g} vs {mb:.4g})"
         )
         return Welch(nan, nan, nan, ma, mb, len(a), len(b), note)
-    r = stats.ttest_ind(a, b, equal_var=False)
+    with warnings.catch_warnings():  # "precision loss" for nearly equal values: the t is still defined
+        warnings.simplefilter("ignore", RuntimeWarning)
+        r = stats.ttest_ind(a, b, equal_var=False)
     df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
     return Welch(float(r.statistic), float(r.pvalue), float(df), ma, mb, len(a), len(b))
