@@ -115,6 +115,7 @@ class ArmServer:
             + ("stops", "requests", "motion_faults"),
             0,
         )
+        self.stats["max_excursion"] = 0.0  # rad: how far a *measured* position went past a limit
         self.moving = False
         self.error: str | None = None
         self.gripper = 1.0
@@ -176,7 +177,11 @@ class ArmServer:
         self.state = self.backend.read()
         self.stats["ticks"] += 1
         self._ticks_done += 1
-        if self._outside(self.state.positions, self.state_tol):
+        q = np.asarray(self.state.positions, float)
+        exc = float(np.max(np.maximum(q - self.high, self.low - q), initial=0.0))
+        if exc > self.stats["max_excursion"]:
+            self.stats["max_excursion"] = exc  # measured: overshoot of the plant, noise
+        if exc > self.state_tol or not np.isfinite(q).all():
             self.stats["state_excursions"] += 1
         self._check_current()
         if self.faults.stuck or not self.moving:

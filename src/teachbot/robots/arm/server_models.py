@@ -147,11 +147,8 @@ async def _reply(send: Any, status: int, detail: str) -> None:
     import json
 
     data = json.dumps({"detail": detail}).encode()
-    await send(
-        {
-            "type": "http.response.start",
-            "status": status,
-            "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(data)).encode())],
-        }
-    )
+    headers = [(b"content-type", b"application/json"), (b"content-length", str(len(data)).encode())]
+    if status == 413:  # the body was not read: the connection cannot carry another request
+        headers.append((b"connection", b"close"))  # (a reused one was reset: found by the fuzz)
+    await send({"type": "http.response.start", "status": status, "headers": headers})
     await send({"type": "http.response.body", "body": data})
