@@ -236,7 +236,7 @@ class Trainer:
         en = {**(env_kwargs or {}), **en}
         # an agent may ask for its own trainer defaults (e.g. the paper's batch size, no random warm-up);
         # the user's values win
-        agent_cls = get("agent", agent).factory
+        agent_cls: Any = get("agent", agent).factory  # an Agent subclass: trainer_defaults is declared
         tr = {**agent_cls.trainer_defaults, **tr}
         self.cfg: TrainConfig = override(TrainConfig(), tr)
         self.env_name, self.agent_name = env, agent
