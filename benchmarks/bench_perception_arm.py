@@ -2,9 +2,10 @@
 
 Pre-registered (issue 12, written before the runs):
 
-* Perception: ``teach``'s default (the shipped pre-trained keypoint base + a linear layer trained
-  by TCN, E = 16, unnormalised) trained once, TCN seed 0, on the default demo set (15 sim demos x
-  100 frames, make-demos seed 0); goal image = that set's ``goal.png`` (goal (0.17, 0, 0.17) m).
+* Perception: ``teach``'s default, chosen on the ``poses`` score before these runs: the shipped
+  pre-trained base's pose layer (``base=arm, head=pose``, 9 values, unnormalised; bench_perception
+  approach ``kp_pose``), checked on the default demo set (15 sim demos x 100 frames, make-demos
+  seed 0); goal image = that set's ``goal.png`` (goal (0.17, 0, 0.17) m).
 * Learners: DDPG+HER for 3,000 env steps and PETS for 1,500 env steps on ``arm-reach-image``
   (random starts, 50-step episodes, the first 250 steps random), settings of
   :mod:`teachbot.experiments.perception_arm` (DDPG: batch 128, 1 gradient step per env step,

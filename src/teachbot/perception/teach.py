@@ -256,7 +256,10 @@ def default_embedding() -> Any:
     """The perception default of ``teach`` (issue 12's measured winner; docs/perception.md)."""
     from teachbot.perception.model import EmbeddingConfig
 
-    return EmbeddingConfig(base="arm", head="linear", embedding_dim=16, normalize=False)
+    # the pre-trained pose layer of the shipped base (head=pose): poses score 0.90 against 0.50 for
+    # the seed's TCN from scratch; the TCN-trained linear layer on the same base is
+    # EmbeddingConfig(base="arm", head="linear", embedding_dim=16, normalize=False)
+    return EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False)
 
 
 def write_report(out: Path, s: dict[str, Any]) -> Path:
