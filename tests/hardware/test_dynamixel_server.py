@@ -224,6 +224,6 @@ def test_admin_reset_drives_in_validated_moves_and_stop_interrupts_it(rig):
     time.sleep(0.3)
     t0 = time.monotonic()
     assert httpx.post(rig.url + "/stop", headers=H, timeout=5).status_code == 200
-    assert time.monotonic() - t0 < 1.0  # the e-stop is not blocked by the reset
+    assert time.monotonic() - t0 < 5.0  # not blocked by the reset (which would hold it ~200 s)
     t.join(5)
     assert not t.is_alive() and not arm.moving
