@@ -174,6 +174,19 @@ def _occupancy_axes(ax: Any, room: str, boxes: list[list[float]] | None = None) 
     ax.set_yticks([])
 
 
+def _legend(fig: Any) -> None:
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], color="tab:green", marker="o", ms=3, label="success"),
+        Line2D([], [], color="tab:red", marker="o", ms=3, label="failure"),
+        Line2D([], [], color="tab:blue", marker="s", ls="", label="start"),
+        Line2D([], [], color="tab:orange", marker="x", ls="", mew=2, label="marker"),
+        Line2D([], [], color="0.25", marker="s", ls="", label="occupied (walls, furniture, obstacles)"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=5, fontsize=8, frameon=False)
+
+
 def _path(ax: Any, xy: list[list[float]], ok: bool, marker: list[float]) -> None:
     p = np.asarray(xy)
     ax.plot(p[:, 0], p[:, 1], "-o", ms=2.5, lw=1.2, color="tab:green" if ok else "tab:red")
@@ -199,6 +212,7 @@ def trajectory_figures(
             _occupancy_axes(ax, room)
             _path(ax, tr["xy"], bool(tr["success"]), tr["marker"])
             ax.set_title(f"{cond}: episode {int(k) + 1}", fontsize=8)
+    _legend(fig)
     savefig(fig, out_dir / "plots" / "fig6_training_trajectories.png")
     lines += [
         "Training episodes (three early, three late), as in the paper's Fig. 6:",
@@ -221,6 +235,7 @@ def trajectory_figures(
                 ax.set_title(
                     f"{cond}: {name.removeprefix('test_success').strip('_') or 'test'} {i + 1}", fontsize=8
                 )
+    _legend(fig)
     savefig(fig, out_dir / "plots" / "fig7_test_trajectories.png")
     lines += [
         "Greedy test runs after training (new starts; obstacles / moved marker where named), as in Fig. 7:",
