@@ -193,7 +193,8 @@ def write_sweep_report(out: str | Path) -> Path:
         "",
         "## Configurations, best first",
         "",
-        f"{metric}: mean [95 % bootstrap interval over seeds] (n).",
+        f"{metric}: mean [95 % bootstrap interval] over the n trials of each configuration (its seeds; a"
+        " sampled configuration drawn twice counts twice).",
         "",
         "| rank | " + " | ".join(keys) + f" | {metric} |",
         "|---|" + "---|" * (len(keys) + 1),
