@@ -61,8 +61,15 @@ def rig(real_seed: int = 0):
     return bus, arm
 
 
+def task_settings(run: str, env_name: str) -> dict:
+    """The run's task settings (goal mode, action scale, ...) for ``env_name``, as ``teachbot deploy``."""
+    from teachbot.commands.deploy import run_config, task_kwargs
+
+    return task_kwargs(env_name, run_config(run).get("env_kwargs", {}))
+
+
 def deploy(run: str, episodes: int, seed: int) -> dict:
-    from teachbot.commands.deploy import axis_summary, error_table, load_policy, run_config, wilson
+    from teachbot.commands.deploy import axis_summary, error_table, load_policy, wilson
     from teachbot.registry import make_env
     from teachbot.robots.arm.dynamixel.server import real_arm_app
     from teachbot.robots.arm.fake_server import ServerThread
@@ -70,7 +77,9 @@ def deploy(run: str, episodes: int, seed: int) -> dict:
     bus, arm = rig()
     t0, c0 = time.monotonic(), time.process_time()
     with ServerThread(real_arm_app(arm, None, None)) as srv:
-        env = make_env("arm-reach-rest", url=srv.url, move_timeout=60.0, **run_config(run))
+        env = make_env(
+            "arm-reach-rest", url=srv.url, move_timeout=60.0, **task_settings(run, "arm-reach-rest")
+        )
         try:
             from teachbot.commands.deploy import run_episodes
 
@@ -108,10 +117,10 @@ def compare_sim(run: str, episodes: int, seed: int, dep: dict) -> dict:
     """The same policy on the same goals in ``arm-reach-real`` (no HTTP, no bus); Fisher exact test."""
     from scipy.stats import fisher_exact
 
-    from teachbot.commands.deploy import load_policy, run_config, run_episodes, wilson
+    from teachbot.commands.deploy import load_policy, run_episodes, wilson
     from teachbot.registry import make_env
 
-    env = make_env("arm-reach-real", **run_config(run))
+    env = make_env("arm-reach-real", **task_settings(run, "arm-reach-real"))
     try:
         s = run_episodes(env, load_policy(run, env), episodes, seed, None, label="arm-reach-real")
     finally:
