@@ -365,6 +365,30 @@ def run(
         h.close()
 
 
+def merge(files: list[Path]) -> dict[str, Any]:
+    """One record of several runs (e.g. parallel processes with different seeds), with totals."""
+    runs = []
+    for f in files:
+        d = json.loads(f.read_text())
+        for b in ("point", "arm"):
+            if b in d:
+                runs.append({"backend": b, "partial": bool(d.get("partial")), **d[b]})
+    tot: dict[str, Any] = {"runs": len(runs)}
+    for k in ("requests", "sequences", "n_failures", "tick_violations", "state_excursions", "cpu_s"):
+        tot[k] = round(sum(r[k] for r in runs), 1)
+    for b in ("point", "arm"):
+        tot[f"requests_{b}"] = sum(r["requests"] for r in runs if r["backend"] == b)
+    by_kind: dict[str, int] = {}
+    for r in runs:
+        for k, v in r["by_kind"].items():
+            by_kind[k] = by_kind.get(k, 0) + v
+    tot["by_kind"] = by_kind
+    exc = [r["server_stats"]["max_excursion"] for r in runs if "max_excursion" in r["server_stats"]]
+    tot["max_excursion_rad"] = max(exc) if exc else None  # runs before the stat existed: not recorded
+    tot["max_rss_growth_after_warmup_mb"] = max((r["rss_growth_after_warmup_mb"] for r in runs), default=0.0)
+    return {"total": tot, "runs": runs}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--smoke", action="store_true", help="a few hundred requests; results not saved")
@@ -373,7 +397,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seq-len", type=int, default=20)
     p.add_argument("--seed", type=int, default=16)
     p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--merge", type=Path, nargs="+", help="merge these result files into --out and exit")
     a = p.parse_args(argv)
+    if a.merge:
+        m = merge(a.merge)
+        (a.out or RESULTS).write_text(json.dumps(m, indent=2) + "\n")
+        print(json.dumps(m["total"], indent=1))
+        return 0
     backends = a.backend or ["point", "arm"]
     total = 300 if a.smoke else a.requests
     out = a.out or (Path(tempfile.gettempdir()) / "fuzz_arm_server_smoke.json" if a.smoke else RESULTS)
