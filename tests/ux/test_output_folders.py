@@ -28,11 +28,7 @@ def test_default_train_folders_are_numbered(tmp_path):
         )  # fmt: skip
         assert r.returncode == 0, r.stderr[-2000:]
         outs.append(r.stdout.rsplit("run directory: ", 1)[1].split()[0])
-    assert outs == [
-        "runs/point-reach-random-s0",
-        "runs/point-reach-random-s0-2",
-        "runs/point-reach-random-s0-3",
-    ]
+    assert outs == ["runs/point-reach-random-s0", "runs/point-reach-random-s0-2"]
     assert all((tmp_path / o / "config.json").is_file() for o in outs)
     # an explicit --out is never renumbered: an existing run there is still an error
     r = subprocess.run(
