@@ -186,8 +186,9 @@ def test_attention_sees_only_the_sensors_a_q_net_reads():
     x = torch.rand(20, 46, generator=torch.Generator().manual_seed(1))
     att = attention(q, x.numpy())
     assert att["sonar"] == 0.0 and att["laser"] == 0.0 and att["camera"] > 0
-    a = q.all(x)[..., 0].argmax(-1)
-    h = torch.tanh(torch.einsum("bi,bih->bh", x, q.w1[a]) + q.b1[a])
-    g = torch.einsum("bh,bih->bi", (1 - h * h) * q.w2[a, :, 0], q.w1[a])
+    with torch.no_grad():
+        a = q.all(x)[..., 0].argmax(-1)
+        h = torch.tanh(torch.einsum("bi,bih->bh", x, q.w1[a]) + q.b1[a])
+        g = torch.einsum("bh,bih->bi", (1 - h * h) * q.w2[a, :, 0], q.w1[a])
     expect = float(g[:, GROUPS["camera"]].abs().mean()) * 100.0
     assert abs(att["camera_per_sensor"] - expect) < 1e-4 * max(1.0, expect)
