@@ -164,6 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", default="runs/bench_perception_arm")
     p.add_argument("--smoke", action="store_true")
+    p.add_argument(
+        "--summarize-only",
+        action="store_true",
+        help="run nothing: summarize finished seeds, report unfinished ones",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -182,9 +187,12 @@ def main(argv: list[str] | None = None) -> int:
     if not args.model:
         args.model, args.goal_image = perception_model(out)
     goal = args.goal_image or str(Path(args.model).parent / "goal.png")
+    # interleaved (ddpg 0, pets 0, ddpg 1, ...): a run cut short still has both learners' first seeds
     jobs = [
-        (lr, s) for lr in learners for s in seeds if args.smoke or not (out / f"{lr}_s{s}.json").is_file()
+        (lr, s) for s in seeds for lr in learners if args.smoke or not (out / f"{lr}_s{s}.json").is_file()
     ]
+    if args.summarize_only:
+        jobs = []
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as ex:
         futs = [ex.submit(one_run, lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts)
                 for lr, s in jobs]  # fmt: skip
@@ -207,7 +215,19 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for lr in learners
     }
+    unfinished = {}  # runs cut short (time): their evaluations so far, from the run's eval.csv
+    for lr in learners:
+        for s in seeds:
+            f = out / f"{lr}_s{s}" / "eval.csv"
+            if not (out / f"{lr}_s{s}.json").is_file() and f.is_file():
+                import csv
+
+                rows = list(csv.DictReader(f.open()))
+                unfinished[f"{lr}_s{s}"] = [
+                    {k: r.get(k) for k in ("step", "success_rate", "final_distance_mean")} for r in rows
+                ]
     res = {
+        "unfinished": unfinished,
         "preregistered": "see the module docstring (seeds 0-4, 10 eval episodes, median + [min, max], Mann-Whitney)",
         "model": args.model,
         "goal_image": goal,

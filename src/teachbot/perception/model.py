@@ -68,6 +68,12 @@ class EmbeddingConfig:
             "must be > 0",
         )
         check(
+            self.base != "arm" or self.image_size == 64,
+            "image_size",
+            self.image_size,
+            "the pre-trained arm base was trained on 64x64 images: use image_size=64",
+        )
+        check(
             self.head == "conv" or self.base == "arm",
             "head",
             self.head,
