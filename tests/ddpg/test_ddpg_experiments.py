@@ -1,4 +1,4 @@
-"""her-reach / sim2real experiment plumbing: options, the reach helper, Table 4.2 report layout."""
+"""her-reach / sim2real experiment plumbing: options, the reach_all helper, Table 4.2 report layout."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from teachbot.experiments.base import SeedResult
 from teachbot.experiments.her_reach import HerReach
-from teachbot.experiments.sim2real import CONDITIONS, Sim2Real, reach
+from teachbot.experiments.sim2real import CONDITIONS, Sim2Real, reach_all
 from teachbot.registry import make_env
 
 
@@ -21,13 +21,14 @@ def test_unknown_options_fail_clearly():
 
 def test_reach_with_ik_policy_lands_on_goal():
     """The analytic-IK baseline reaches an Eq. 4.1 goal on the sim arm to well under the 4 cm
-    success radius (the arm helper measured ~0.2 cm); a wrong goal hand-off in reach() would not."""
+    success radius (the arm helper measured ~0.2 cm); a wrong goal hand-off in reach_all() (goal i to
+    episode i, through the rollout loop's per-episode options) would not."""
     from teachbot.robots.arm.ik_policy import IKPolicy
 
     env = make_env("arm-reach")
-    goal = np.array([0.15, 0.08, 0.16])
-    achieved = reach(env, IKPolicy(), goal, seed=1)
-    assert np.linalg.norm(achieved - goal) < 0.01
+    goals = np.array([[0.15, 0.08, 0.16], [0.1, -0.12, 0.2]])
+    achieved = reach_all(env, IKPolicy(), goals, seed=1)
+    assert achieved.shape == (2, 3) and np.all(np.linalg.norm(achieved - goals, axis=1) < 0.01)
     env.close()
 
 
