@@ -30,6 +30,21 @@ pytestmark = [
 ]
 
 
+def _killpg(pgid: int) -> None:
+    """SIGKILL the process group the test's ``ray start`` leads (start_new_session=True)."""
+    try:
+        os.killpg(pgid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _clean_env() -> dict[str, str]:
+    """This process's environment without the RAY_*/TUNE_* variables an earlier in-process Ray or
+    Tune run left behind (RAY_AUTH_MODE, RAY_CLIENT_MODE, ...): the cluster and the driver start
+    as a user's shell would start them."""
+    return {k: v for k, v in os.environ.items() if not k.startswith(("RAY_", "TUNE_"))}
+
+
 def _free_ports(n: int) -> list[int]:
     socks = [socket.socket() for _ in range(n)]
     for s in socks:
@@ -40,16 +55,17 @@ def _free_ports(n: int) -> list[int]:
     return ports
 
 
-def _wait_for_port(port: int, proc: subprocess.Popen, timeout: float) -> None:
+def _wait_for_head(log: Path, proc: subprocess.Popen, timeout: float) -> None:
+    """Until ``ray start`` says the runtime started: the GCS is up *and* the head's raylet has
+    registered (a driver that connects before that finds no node to attach to)."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if proc.poll() is not None:
-            raise RuntimeError(f"ray start exited with {proc.returncode}")
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
+            raise RuntimeError(f"ray start exited with {proc.returncode}: {log.read_text()[-2000:]}")
+        if "Ray runtime started" in log.read_text():
+            return
         time.sleep(0.5)
-    raise TimeoutError(f"no GCS on 127.0.0.1:{port} after {timeout} s")
+    raise TimeoutError(f"ray start --head not up after {timeout} s: {log.read_text()[-2000:]}")
 
 
 @pytest.fixture
@@ -58,8 +74,7 @@ def loopback_cluster():
     gcs, nm, om, agent, metrics, renv, agrpc, client, dash = _free_ports(9)
     # a short temp dir: Ray's unix socket paths must stay under ~107 characters
     tmp = tempfile.mkdtemp(prefix="tbray", dir="/tmp")
-    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
-    env.pop("RAY_ADDRESS", None)
+    env = dict(_clean_env(), RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0")
     cmd = [str(ray_bin), "start", "--head", "--block", "--node-ip-address=127.0.0.1"]
     cmd += [f"--port={gcs}", f"--node-manager-port={nm}", f"--object-manager-port={om}"]
     cmd += [f"--dashboard-agent-listen-port={agent}", f"--metrics-export-port={metrics}"]
@@ -69,7 +84,19 @@ def loopback_cluster():
     log = open(Path(tmp) / "head.log", "w")  # noqa: SIM115 (closed in the teardown)
     head = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        _wait_for_port(gcs, head, timeout=120)
+        try:
+            _wait_for_head(Path(tmp) / "head.log", head, timeout=180)
+        except RuntimeError as exc:
+            # Ray gives the raylet a hard-coded 30 s to register (ray/_private/node.py); on a machine
+            # loaded far beyond its cores that can pass: one more start, on the same ports
+            if "timed out during startup" not in str(exc):
+                raise
+            _killpg(head.pid)  # what the failed start left (its own process group)
+            log.truncate(0)
+            head = subprocess.Popen(
+                cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+            )
+            _wait_for_head(Path(tmp) / "head.log", head, timeout=180)
         yield f"127.0.0.1:{gcs}", head, tmp
     finally:
         tree = descendants(head.pid)
@@ -84,6 +111,7 @@ def loopback_cluster():
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+        _killpg(head.pid)
         log.close()
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -95,7 +123,7 @@ def test_experiment_through_loopback_cluster(loopback_cluster, tmp_path):
     out = tmp_path / "exp"
     cmd = [sys.executable, "-m", "teachbot.cli", "experiment", "trivial", "--seeds", "4", "--quick"]
     cmd += ["--address", address, "--out", str(out)]
-    env = {k: v for k, v in os.environ.items() if k not in ("RAY_ADDRESS", "RAY_AUTH_MODE")}
+    env = _clean_env()
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=400, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     assert sorted(p.parent.name for p in out.glob("seeds/*/result.json")) == ["0", "1", "2", "3"]
