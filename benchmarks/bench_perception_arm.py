@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -193,20 +194,29 @@ def main(argv: list[str] | None = None) -> int:
     ]
     if args.summarize_only:
         jobs = []
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as ex:
-        futs = [ex.submit(one_run, lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts)
-                for lr, s in jobs]  # fmt: skip
-        for f in futs:
-            r = f.result()
-            print(
-                r["learner"],
-                r["seed"],
-                "success",
-                r["final_success_rate"],
-                "dist",
-                r["final_distance_m"],
-                flush=True,
-            )
+
+    def report(r: dict[str, Any]) -> None:
+        print(
+            r["learner"],
+            r["seed"],
+            "success",
+            r["final_success_rate"],
+            "dist",
+            r["final_distance_m"],
+            flush=True,
+        )
+
+    if args.workers <= 1:  # in this process (the smoke run: no pool)
+        for lr, s in jobs:
+            report(one_run(lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts))
+    else:
+        # spawn, not fork: a worker forked after this process rendered (osmesa) or ran torch can hang
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx) as ex:
+            futs = [ex.submit(one_run, lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts)
+                    for lr, s in jobs]  # fmt: skip
+            for f in futs:
+                report(f.result())
     runs = {
         lr: [
             json.loads((out / f"{lr}_s{s}.json").read_text())
