@@ -60,7 +60,11 @@ def sample_pose_joints(n: int, rng: np.random.Generator, goal: np.ndarray, near:
     n_near = max(1, n // 5)
     n_front = (n - n_near) // 2
     n_joint = n - n_near - n_front
-    qs: list[np.ndarray] = [ik(sample_goal("front", rng))[0] for _ in range(n_front)]
+    qs: list[np.ndarray] = []
+    while len(qs) < n_front:  # ik's pitch grid can miss a goal at the edge of reach: draw again
+        q, ok = ik(sample_goal("front", rng), n_pitch=361)
+        if ok:
+            qs.append(q)
     joints: list[np.ndarray] = []
     while len(joints) < n_joint:
         q = rng.uniform(JOINT_LOW, JOINT_HIGH, (4 * n_joint, 4))
