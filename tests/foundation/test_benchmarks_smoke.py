@@ -24,12 +24,16 @@ CASES = {
     "bench_perception.py": (["--out", "{out}"], "perception_smoke.json"),
     "bench_perception_arm.py": (["--out", "{out}"], "perception_arm_smoke.json"),
     "bench_pets_planner.py": (["--out", "{out}/pets.json", "--no-mbrl"], "pets.json"),
+    "bench_vec_seeds.py": (["--out", "{out}/vec.json"], "vec.json"),
 }
+# bench_gpu.py needs CUDA to produce figures; without it the script must say so and exit 0
+# (test_gpu_benchmark_without_cuda below); bench_nav_env.py prints instead of writing JSON.
+NOT_JSON = {"bench_nav_env.py", "bench_gpu.py"}
 
 
 def test_every_benchmark_script_is_covered():
     scripts = {p.name for p in (ROOT / "benchmarks").glob("bench_*.py")}
-    assert scripts - set(CASES) <= {"bench_nav_env.py"}, "a new benchmark needs a smoke case here"
+    assert scripts - set(CASES) <= NOT_JSON, "a new benchmark needs a smoke case here"
 
 
 @pytest.mark.parametrize("script", sorted(CASES))
@@ -60,3 +64,25 @@ def test_nav_env_benchmark_smoke():
         timeout=300,
     )
     assert r.returncode == 0 and "steps" in r.stdout.lower(), r.stdout + r.stderr[-2000:]
+
+
+def test_gpu_benchmark_without_cuda(tmp_path):
+    import torch
+
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "bench_gpu.py"),
+            "--smoke",
+            "--out",
+            str(tmp_path / "g.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    if torch.cuda.is_available():
+        assert json.loads((tmp_path / "g.json").read_text()), "empty GPU benchmark result"
+    else:  # the clean skip: one line saying why, and no result file
+        assert "no CUDA device" in r.stdout and not (tmp_path / "g.json").exists()
