@@ -152,10 +152,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         raise UsageError(f"--seeds {args.seeds} / --workers {args.workers}: must be >= 1")
     seeds = args.seeds if args.seeds is not None else getattr(exp.factory, "default_seeds", 4)
     out = args.out or default_out(f"runs/experiments/{args.name}")
-    from teachbot.rundir import check_experiment_out
-
-    check_experiment_out(out, force=args.force)  # an earlier run's seeds would mix into the report
-    path = run_experiment(
+    path = run_experiment(  # checks the options, then ``out`` (an earlier run's seeds), then runs
         args.name,
         seeds,
         args.workers,
@@ -163,6 +160,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         quick=args.quick,
         address=args.address,
         options=split_overrides(args.set or []),
+        force=args.force,
     )
     print(f"report: {path}")
     return 0

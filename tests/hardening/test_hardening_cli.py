@@ -59,6 +59,8 @@ CASES = {
     "experiment seeds 0": (["experiment", "trivial", "--seeds", "0"], ["--seeds 0"]),
     "experiment workers 0": (["experiment", "trivial", "--workers", "0"], ["--workers 0"]),
     "experiment unknown": (["experiment", "trivail"], ["trivail"]),
+    "experiment misspelt option": (["experiment", "trivial", "--set", "bogus=1"], ["bogus"]),
+    "ebnn misspelt option": (["experiment", "ebnn-static", "--set", "max_episode=3"], ["max_episode"]),
     "report not a run": (["report", "."], ["neither a run"]),
     "resume with flags": (["train", "--resume", "{run}", "--env", "arena"], ["--env"]),
 }
@@ -92,3 +94,12 @@ def test_the_installed_command_prints_one_line_too(user):
     )
     assert p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
     assert "walk.json" in p.stderr
+
+
+def test_every_experiment_refuses_an_option_it_does_not_read():
+    """A misspelt ``--set`` must never be silently ignored, whichever experiment it goes to."""
+    from teachbot import registry
+
+    for name in registry.names("experiment"):
+        with pytest.raises(ValueError, match="bogus_option"):
+            registry.get("experiment", name).factory(bogus_option=1)

@@ -55,6 +55,17 @@ X_LABELS: dict[str, str] = {
 }
 
 
+def check_options(who: str, options: dict[str, Any], known: dict[str, str]) -> None:
+    """Refuse option names the experiment does not read (a misspelt ``--set`` must not be ignored)."""
+    from teachbot.config import ConfigError
+
+    prefixes = tuple(k for k in known if k.endswith("."))
+    bad = sorted(k for k in options if k not in known and not (prefixes and k.startswith(prefixes)))
+    if bad:
+        names = ", ".join(k + "<field>" if k.endswith(".") else k for k in sorted(known)) or "(none)"
+        raise ConfigError(f"{who}: unknown experiment option(s) {bad}; known: {names}")
+
+
 def x_label_of(exp: Experiment) -> str:
     return exp.x_label or X_LABELS.get(type(exp).__module__.rsplit(".", 1)[-1], "step")
 
@@ -70,8 +81,14 @@ class Experiment:
     #: what the curves' x axis counts (plot label); None = :data:`X_LABELS` by module, else "step"
     x_label: ClassVar[str | None] = None
     default_seeds: ClassVar[int] = 4
+    #: the options this experiment reads (``--set NAME=VALUE``), name -> one doc line; None = the
+    #: subclass validates its own options in ``__init__``. Names ending in ``.`` are prefixes
+    #: (``"agent."`` accepts ``agent.lr`` etc., checked later against the agent's config).
+    option_docs: ClassVar[dict[str, str] | None] = None
 
     def __init__(self, **options: Any):
+        if self.option_docs is not None:
+            check_options(type(self).__name__, options, self.option_docs)
         self.options = options
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:

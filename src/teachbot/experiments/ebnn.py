@@ -274,6 +274,14 @@ class _NavExperiment(Experiment):
     models_room: ClassVar[str] = "A"
     #: marker places of the tasks the models' data came from (None: all places of the room)
     models_places: ClassVar[tuple[int, ...] | None] = None
+    option_docs: ClassVar[dict[str, str] | None] = {
+        "max_episodes": "training episodes per condition (default 40; 8 with --quick)",
+        "streak": "consecutive successes that count as learned (default 5)",
+        "test_episodes": "evaluation episodes per test (default 50; 10 with --quick)",
+        "model_examples": "transitions used to train the action models (default 3000; 600 with --quick)",
+        "store": "folder of action models to reuse across runs (default: OUT/seed-N/store)",
+        "agent.": "an EBNNConfig / QLambdaConfig field, e.g. agent.lr=0.1",
+    }
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         import torch

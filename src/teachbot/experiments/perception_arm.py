@@ -13,7 +13,7 @@ Options (``--set``): ``model`` and ``goal_image`` (required; from ``teachbot per
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -94,6 +94,15 @@ class PerceptionArm(Experiment):
     conditions = ("pets", "ddpg")
     lower_is_better = ("final_distance_m",)
     default_seeds = 2
+    option_docs: ClassVar[dict[str, str] | None] = {
+        "model": "perception model file (model.pt / .safetensors), required",
+        "goal_image": "goal image (png/jpg), required",
+        "steps": "env steps per learner (default 1500; 200 with --quick)",
+        "start_mode": "arm start poses: random | home (default random)",
+        "eval_every": "env steps between evaluations (default steps // 6)",
+        "eval_episodes": "evaluation episodes (default 5; 3 with --quick)",
+        "learning_starts": "random env steps before learning (default 250; 100 with --quick)",
+    }
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         o = self.options

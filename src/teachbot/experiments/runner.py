@@ -164,13 +164,19 @@ def run_experiment(
     options: dict[str, Any] | None = None,
     first_seed: int = 0,
     progress: bool = True,
+    force: bool = False,
 ) -> Path:
     from tqdm import tqdm
 
-    get("experiment", name)  # unknown name: fail before starting Ray
+    from teachbot.rundir import check_experiment_out
+
+    options = options or {}
+    # an unknown name or a misspelt/out-of-range option: fail here, once, before Ray starts
+    get("experiment", name).factory(**options)
+    # an earlier run's seeds in ``out`` would mix into the report (``force`` removes only them)
+    check_experiment_out(out, force=force)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    options = options or {}
     atomic_write_json(
         out / "experiment.json",
         {

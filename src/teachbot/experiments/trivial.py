@@ -7,6 +7,7 @@ real comparison: the greedy controller (step straight at the goal) should succee
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from teachbot.rollout import FunctionPolicy, rollout
 )
 class Trivial(Experiment):
     conditions = ("random", "greedy")
+    option_docs: ClassVar[dict[str, str] | None] = {}  # reads no options
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         episodes = 10 if quick else 50
