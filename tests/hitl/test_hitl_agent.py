@@ -109,3 +109,22 @@ def test_pretraining_beats_scratch_in_the_static_arena():
     # needs real avoidance.
     assert np.mean(pre_min) > 25.0 and np.mean(pre_min) > np.mean(scr_min) + 10.0
     assert sum(pre_hits) < sum(scr_hits)
+
+
+def test_device_field_is_checked_and_cuda_without_a_gpu_is_refused(monkeypatch):
+    """``device`` like every torch agent (issue 17): a malformed spec names the field; "cuda" on a
+    machine without one is an error, never a silent CPU fallback; cpu is the default (latency-bound)."""
+    import pytest
+
+    from teachbot.config import ConfigError
+
+    assert HitlConfig().device == "cpu"
+    with pytest.raises(ConfigError, match="device"):
+        HitlConfig(device="gpu0")
+    env = make_arena()
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ValueError, match="cuda"):
+        build_agent("hitl", env.observation_space, env.action_space, {"device": "cuda", "pretrain": "false"})
+    ag = build_agent("hitl", env.observation_space, env.action_space, {"device": "auto", "pretrain": "false"})
+    assert all(p.device.type == "cpu" for p in ag.net.parameters())
+    assert all(t.device.type == "cpu" for t in ag.state_dict()["net"].values())

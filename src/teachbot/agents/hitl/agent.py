@@ -37,6 +37,7 @@ from teachbot.agents.hitl.core import (
 )
 from teachbot.buffers import Batch, LatestSampler, ReplayRequest
 from teachbot.config import check, field
+from teachbot.devices import DeviceError, check_device_spec, resolve_device, to_cpu
 from teachbot.registry import register
 
 
@@ -56,6 +57,9 @@ class HitlConfig:
     momentum: float = field(0.9, "online SGD momentum (decay factor of past gradients)")
     weight_decay: float = field(1e-4, "online SGD weight decay")
     epsilon: float = field(0.0, "probability of a random action (the paper: 0, always the winner)")
+    # default cpu, not auto: a 12-30-4 net updated on a batch of 1 per robot step is latency-bound,
+    # and a GPU round trip per step is slower than the CPU (seed 004 ran it on a laptop)
+    device: str = field("cpu", "where the online network lives: cpu (default), auto, cuda, cuda:N")
 
     def __post_init__(self) -> None:
         check(self.walk_steps > 0, "walk_steps", self.walk_steps, "must be > 0")
@@ -68,6 +72,10 @@ class HitlConfig:
         check(self.weight_decay >= 0, "weight_decay", self.weight_decay, "must be >= 0")
         check(0 <= self.epsilon <= 1, "epsilon", self.epsilon, "must be in [0, 1]")
         check(self.pretrain_batch > 0, "pretrain_batch", self.pretrain_batch, "must be > 0")
+        try:
+            check_device_spec(self.device)
+        except DeviceError as e:
+            check(False, "device", self.device, str(e).split(": ", 1)[1])
         if self.rule:
             try:
                 expression_rule(self.rule)
@@ -152,6 +160,8 @@ class HitlAgent(Agent):
         else:
             self.net = HitlNet(self.n_in, config.hidden, 4, 1.0, gen)
         self.net.k = config.output_k
+        self.device = resolve_device(config.device)  # pre-training (Algorithm 1) stays on the CPU
+        self.net.to(self.device)
         self.opt = torch.optim.SGD(
             self.net.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
         )
@@ -160,8 +170,8 @@ class HitlAgent(Agent):
     def outputs(self, obs: np.ndarray) -> np.ndarray:
         """The four output activations for one observation."""
         with torch.no_grad():
-            x = torch.as_tensor(np.asarray(obs, np.float32) / self.config.scale_cm)
-            return self.net(x).numpy()
+            x = torch.as_tensor(np.asarray(obs, np.float32) / self.config.scale_cm, device=self.device)
+            return self.net(x).cpu().numpy()
 
     def act(self, obs: Any, explore: bool) -> np.ndarray:
         out = self.outputs(obs)
@@ -171,10 +181,12 @@ class HitlAgent(Agent):
 
     def learn(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> dict[str, float]:
         """Algorithm 3 lines 7-15 on a batch (B, 4 x history): U, teaching signal, one SGD step."""
-        x = torch.as_tensor(np.asarray(obs, np.float32))
-        nx = torch.as_tensor(np.asarray(next_obs, np.float32))
+        x = torch.as_tensor(np.asarray(obs, np.float32), device=self.device)
+        nx = torch.as_tensor(np.asarray(next_obs, np.float32), device=self.device)
         a = np.asarray(action)
-        winner = torch.as_tensor(a.argmax(-1) if self.continuous else a.reshape(-1)).long()
+        winner = torch.as_tensor(
+            a.argmax(-1) if self.continuous else a.reshape(-1), device=self.device
+        ).long()
         u = distance_gain(x[:, :4].double(), nx[:, :4].double()).float()
         target = teaching_signal(winner, u)
         loss = mse_step(self.net, self.opt, x / self.config.scale_cm, target)
@@ -188,15 +200,15 @@ class HitlAgent(Agent):
         return LatestSampler(once=False)
 
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "net": dict(self.net.state_dict()),
-            "opt": self.opt.state_dict(),
+        return {  # CPU copies: a checkpoint written on a GPU loads on a CPU-only machine
+            "net": to_cpu(dict(self.net.state_dict())),
+            "opt": to_cpu(self.opt.state_dict()),
             "rng": self.rng.bit_generator.state,
             "k": self.net.k,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.net.load_state_dict(state["net"])
-        self.opt.load_state_dict(state["opt"])
+        self.net.load_state_dict(state["net"])  # copies onto the net's device
+        self.opt.load_state_dict(state["opt"])  # torch moves optimizer state to the params' device
         self.rng.bit_generator.state = state["rng"]
         self.net.k = float(state["k"])
