@@ -55,6 +55,8 @@ class SimArm(RobotDriver):
     """
 
     n_joints = 4
+    #: render sizes kept open at once (each Renderer holds an offscreen GL context)
+    MAX_RENDERERS = 4
 
     def __init__(
         self,
@@ -80,7 +82,7 @@ class SimArm(RobotDriver):
         self._tool = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "tool")
         self._noise_rng = np.random.default_rng(noise_seed)
         self._pending: deque[np.ndarray] = deque()
-        self._renderers: dict[tuple[int, int], Any] = {}
+        self._renderers: dict[tuple[int, int], Any] = {}  # (h, w) -> Renderer, least recent first
         self.connected = False
         self.dynamics = NOMINAL
         self.set_dynamics(dynamics or NOMINAL)
@@ -141,7 +143,7 @@ class SimArm(RobotDriver):
     def close(self) -> None:
         self.connected = False
         for r in self._renderers.values():
-            r.close()
+            _close_renderer(r)
         self._renderers.clear()
 
     def reset(
@@ -202,19 +204,33 @@ class SimArm(RobotDriver):
     def render(self, width: int = 128, height: int = 128, camera: str | int = "workspace") -> np.ndarray:
         """An RGB frame (height, width, 3) uint8 from ``camera`` ("workspace", "top" or -1 free)."""
         key = (int(height), int(width))
-        r = self._renderers.get(key)
+        if key[0] < 1 or key[1] < 1:
+            raise ValueError(f"render size {width}x{height}: width and height must be >= 1")
+        r = self._renderers.pop(key, None)
         if r is None:
             r = mujoco.Renderer(self.model, height=key[0], width=key[1])
-            self._renderers[key] = r
+            while len(self._renderers) >= self.MAX_RENDERERS:  # each holds a GL context: bound them
+                _close_renderer(self._renderers.pop(next(iter(self._renderers))))  # least recently used
+        self._renderers[key] = r  # (re)inserted last: dict order is the recency order
         r.update_scene(self.data, camera=camera)
         return np.asarray(r.render(), dtype=np.uint8)
 
     def __del__(self) -> None:
         for r in getattr(self, "_renderers", {}).values():
             try:
-                r.close()
+                _close_renderer(r)
             except Exception:  # noqa: BLE001 - interpreter shutdown
                 pass
+
+
+def _close_renderer(r: Any) -> None:
+    """Close a mujoco Renderer in its own GL context. ``Renderer.close`` frees the MjrContext's GL
+    objects in whatever context is current; with several renderers that is another one's, whose
+    textures and buffers it then deletes (measured: later frames of the others came out garbled)."""
+    ctx = getattr(r, "_gl_context", None)
+    if ctx is not None:
+        ctx.make_current()
+    r.close()
 
 
 def real_arm(real_seed: int = 0, appearance_randomization: bool = False) -> SimArm:
