@@ -97,6 +97,10 @@ def init_ray(address: str | None, num_cpus: int) -> None:
     import ray
 
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    # Ray renices its workers by +15 (raylet's worker_niceness): on a busy machine the seeds then
+    # starve behind everything else. Workers keep the driver's priority (``nice -n 5 teachbot …``
+    # still lowers them); a user's own RAY_worker_niceness wins.
+    os.environ.setdefault("RAY_worker_niceness", "0")
     common: dict[str, Any] = dict(
         log_to_driver=False, runtime_env={"env_vars": _worker_env()}, logging_level=logging.ERROR
     )
