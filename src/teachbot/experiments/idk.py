@@ -16,25 +16,42 @@ the experimental setup for corresponding epochs"): for each seed every condition
 of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and the same initial weights.
 
 Conditions (agent fields in :data:`SCHEDULES`): ``idk`` - the paper's rule (strict argmax over the
-8 outputs; the agent's defaults); ``idk-margin`` - this project's departure, IDK also wins when the
+8 outputs, Keras' zero IDK bias; the agent's defaults); ``idk-bias1`` - the same with the IDK
+output's bias starting at 1 (the default until session 3); ``idk-margin`` - this project's departure, IDK also wins when the
 best other action beats it by less than 0.5; ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
 control of Fig. 3c-e) and ``egreedy-0.5`` (0.5, -0.01: Fig. 3b); ``*-noclip`` - the same without the
 target clipping stabilisation (``target_clip=False``), to measure its effect; ``*-store`` - the
 revelation drawn once when a step is stored instead of at each replay (``reveal_at="store"``).
 
-**Pre-registration** (written and committed before the runs it describes; docs/idk.md has the
-results). Seeds 0-19 (``--seeds 20``), 20 per condition; lr 0.3 and every other setting the agent's
-defaults; step limit 10 N (100 / 200). Test: Welch's two-sided t-test over the 20 per-seed values,
-alpha 0.05; intervals: 95 % percentile bootstrap of the mean over seeds.
+**Pre-registration, issue 14 session 3** (written and committed before these runs; docs/idk.md has
+the results; the first one, commit 04b4640, had the same seeds, metrics and test). Seeds 0-19
+(``--seeds 20``) for every condition, the same starts and initial weights for every method of a
+seed; lr 0.3 and every other setting the agent's defaults, which now include the paper's Keras zero
+bias for the IDK output (``idk_bias`` 0; the old 1.0 is ``idk-bias1``); step limit 10 N (100 / 200).
+Metric: ``success_rate`` = the fraction of all epochs of a run that end at the goal (the reading of
+"successful 91 % of the time" the text supports: §VI reads it off Fig. 3e, which plots all 100
+epochs, and names no window); ``success_last20`` (a plateau reading) is reported beside it, not
+tested. Test: Welch's two-sided t-test over the 20 per-seed values, alpha 0.05 for each hypothesis
+(no multiplicity correction; all tests are listed); intervals: 95 % percentile bootstrap of the mean
+over seeds. Run one experiment at a time with ``--workers 1``, in this order:
 
-* ``idk-undecidable`` (conditions idk, idk-margin, egreedy-1.0, egreedy-0.5, idk-noclip,
-  idk-margin-noclip, egreedy-1.0-noclip, idk-store, idk-margin-store). H1: mean ``success_rate`` of ``idk`` >= 0.91 (the
-  paper's figure) and > ``egreedy-1.0`` (p < 0.05). H1m: the same for ``idk-margin``. Baselines
-  are reported the same way.
-* ``idk-grid20`` (idk, idk-margin, egreedy-1.0). H2: ``steps_mean`` of ``idk`` < ``egreedy-1.0``
-  (p < 0.05), Fig. 3c-d's "much more prominent" advantage. H2m: the same for ``idk-margin``.
-* Divergence (every run): ``diverged`` (max |Q| > 1e3 or non-finite in any epoch) is 0 in every
-  run with target clipping at lr 0.3; its effect: each ``X`` vs ``X-noclip``.
+1. ``idk-undecidable`` (idk, idk-margin, egreedy-1.0, egreedy-0.5, idk-bias1). H1: mean
+   ``success_rate`` of ``idk`` >= 0.91 and > ``egreedy-1.0`` (p < 0.05). H1m: the same for
+   ``idk-margin``; H1b: the same for ``idk-bias1``. Seeds 0-16 of ``idk-bias1`` and the controls
+   repeat session 2's runs (same code path, seeded): they are not new evidence.
+2. ``idk-grid20`` (idk, idk-margin, egreedy-1.0). H2: ``steps_mean`` of ``idk`` < ``egreedy-1.0``
+   (p < 0.05), Fig. 3c-d's "much more prominent" advantage; H2m: the same for ``idk-margin``.
+3. ``idk-grid10`` (idk, idk-margin, egreedy-1.0, egreedy-0.5). H3: ``steps_mean`` of ``idk`` <
+   ``egreedy-0.5`` (Fig. 3b) and < ``egreedy-1.0``; H3m: the same for ``idk-margin``.
+4. Sensitivity to the step limit the paper does not give: ``idk-undecidable --set max_steps=200
+   --set conditions=idk,idk-margin,egreedy-1.0`` with H1 / H1m as above; run last, with as many of
+   seeds 0-19 as the CPU budget leaves (reported with its n).
+
+* Divergence (every run): ``diverged`` (max |Q| > 1e3 or non-finite in any epoch) is 0 with target
+  clipping at lr 0.3.
+* Diagnostics (not tested): steps per epoch of IDK, of epsilon-random actions and of no-ops (a move
+  into a joint stop or a failed grasp), the fraction of all sim images in which IDK is the strict
+  argmax, the epoch of the first success and the success-rate ceiling it implies.
 
 ``--set conditions=idk,egreedy-1.0`` runs a subset; ``--set epochs=N``, ``--set max_steps=N`` and
 agent fields (``--set gamma=0.9``, ``--set revelation=0.5`` ...) override the defaults.
@@ -51,6 +68,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from teachbot.agents.idk_dqn.agent import IdkDQN, IdkDQNConfig
+from teachbot.agents.idk_dqn.network import IDK as IDK_OUT
 from teachbot.buffers import Batch
 from teachbot.config import override
 from teachbot.envs.grasp_grid import GraspGridEnv, edge_starts
@@ -68,6 +86,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "egreedy-1.0-noclip": {**_EG1, "target_clip": False},
     "idk-store": {"mode": "idk", "reveal_at": "store"},
     "idk-margin-store": {"mode": "idk", "idk_margin": 0.5, "reveal_at": "store"},
+    "idk-bias1": {"mode": "idk", "idk_bias": 1.0},  # the default before session 3 of issue 14
 }
 #: every pair an experiment tests (those whose two conditions it runs)
 COMPARISONS: tuple[tuple[str, str], ...] = (
@@ -81,6 +100,8 @@ COMPARISONS: tuple[tuple[str, str], ...] = (
     ("egreedy-1.0", "egreedy-1.0-noclip"),
     ("idk", "idk-store"),
     ("idk-margin", "idk-margin-store"),
+    ("idk", "idk-bias1"),
+    ("idk-bias1", "egreedy-1.0"),
 )
 _AGENT_FIELDS = {f.name for f in dataclasses.fields(IdkDQNConfig)}
 #: plot colours: the paper's blue (IDK) and red (epsilon-greedy); green / gold are its count lines
@@ -94,8 +115,9 @@ COLOURS = {
     "egreedy-1.0-noclip": "tab:brown",
     "idk-store": "tab:gray",
     "idk-margin-store": "tab:olive",
+    "idk-bias1": "tab:green",
 }
-MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5")  # the Fig. 3-style curves
+MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")  # the Fig. 3-style curves
 DIVERGED_Q = 1e3  # |Q| above this (true values lie in [-1/(1-gamma), 1]) or non-finite: diverged
 
 
@@ -124,15 +146,20 @@ def run_condition(
             "q_abs_max",
             "optimal",
             "dark_steps",
+            "noop_steps",
+            "idk_states",
+            "q_spread",
         )
     }
     for ep, start in enumerate(starts):
         obs, info = env.reset(options={"start": start})
         out["optimal"][ep] = env.optimal_steps()
-        done, t, losses, dark = False, 0, [], 0
+        done, t, losses, dark, noop = False, 0, [], 0, 0
         while not done:
             a = agent.act(obs, explore=True)
+            before = info["object"]
             nobs, r, term, trunc, info = env.step(a)
+            noop += int(info["object"] == before and not term)  # a move into a stop, or a failed grasp
             logs = agent.update(
                 Batch(
                     obs[None],
@@ -147,7 +174,12 @@ def run_condition(
             dark += int(not info["visible"])
             obs, done, t = nobs, term or trunc, t + 1
         with np.errstate(all="ignore"):
-            qmax = float(np.abs(agent.q.forward(probe)).max())
+            qp = agent.q.forward(probe)
+            qmax = float(np.abs(qp).max())
+            # diagnostics of the IDK rule: in what fraction of all images IDK is the strict argmax,
+            # and how far apart the 8 values are (a collapse to one floor makes IDK win by noise)
+            out["idk_states"][ep] = float((qp[:, IDK_OUT] > qp[:, :IDK_OUT].max(1)).mean())
+            out["q_spread"][ep] = float(np.median(qp.max(1) - qp.min(1)))
         ep_log = agent.on_episode_end()
         out["steps"][ep], out["success"][ep] = t, info["is_success"]
         out["idk"][ep], out["eps_random"][ep], out["epsilon"][ep] = (
@@ -156,7 +188,7 @@ def run_condition(
             ep_log["epsilon"],
         )
         out["loss"][ep] = float(np.mean(losses)) if losses else np.nan
-        out["q_abs_max"][ep], out["dark_steps"][ep] = qmax, dark
+        out["q_abs_max"][ep], out["dark_steps"][ep], out["noop_steps"][ep] = qmax, dark, noop
     return out, agent
 
 
@@ -224,6 +256,9 @@ class _IdkExperiment(Experiment):
                 "steps_last100": float(r["steps"][-last:].mean()),
                 "steps_over_optimal": float((r["steps"][-last:] / r["optimal"][-last:]).mean()),
                 "idk_per_epoch": float(r["idk"].mean()),
+                "noop_per_epoch": float(r["noop_steps"].mean()),
+                "idk_state_frac": float(r["idk_states"].mean()),
+                "q_spread": float(r["q_spread"].mean()),
                 "eps_random_per_epoch": float(r["eps_random"].mean()),
                 "diverged": float(diverged),
                 "q_abs_max": float(np.nanmax(q)) if np.isfinite(q).any() else float("inf"),
@@ -231,7 +266,17 @@ class _IdkExperiment(Experiment):
             res.extra[cond] = {
                 k: v.tolist()
                 for k, v in r.items()
-                if k in ("idk", "eps_random", "epsilon", "loss", "q_abs_max", "dark_steps")
+                if k
+                in (
+                    "idk",
+                    "eps_random",
+                    "epsilon",
+                    "loss",
+                    "q_abs_max",
+                    "dark_steps",
+                    "noop_steps",
+                    "idk_states",
+                )
             }
             if cond == "idk" and not quick:
                 from teachbot.embedded.export import export_agent
@@ -270,15 +315,16 @@ def idk_report(exp: _IdkExperiment, results: list[SeedResult], out_dir: Path) ->
         " steps / epoch = the mean of Fig. 3's curve.",
         "",
         "| condition | success rate | steps / epoch | success, last 20 | IDK steps / epoch "
-        "| epsilon-random / epoch | diverged runs | max abs Q |",
-        "|---|---|---|---|---|---|---|---|",
+        "| epsilon-random / epoch | no-op steps / epoch | images where IDK wins | diverged runs | max abs Q |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in conds:
         v = vals[c]
         lines.append(
             f"| {c} | {interval(v['success_rate']).fmt()} | {interval(v['steps_mean']).fmt()} "
             f"| {interval(v['success_last20']).fmt()} | {v['idk_per_epoch'].mean():.3g} "
-            f"| {v['eps_random_per_epoch'].mean():.3g} | {int(v['diverged'].sum())} / {len(v['diverged'])} "
+            f"| {v['eps_random_per_epoch'].mean():.3g} | {v['noop_per_epoch'].mean():.3g} "
+            f"| {v['idk_state_frac'].mean():.3g} | {int(v['diverged'].sum())} / {len(v['diverged'])} "
             f"| {np.max(v['q_abs_max']):.3g} |"
         )
     lines += [
@@ -304,15 +350,19 @@ def idk_report(exp: _IdkExperiment, results: list[SeedResult], out_dir: Path) ->
         first[c] = np.array([np.argmax(y > 0) + 1 if y.any() else np.inf for y in ys])
     lines += [
         "",
-        "Epoch of the first success (a diagnostic, not pre-registered): median over seeds, and how many"
-        " seeds never reached the goal.",
+        "Epoch of the first success: median over seeds, how many seeds never reached the goal, and the"
+        " ceiling it puts on the success rate (every attempt before it failed; the mean over seeds of"
+        " 1 - (first - 1) / epochs, 0 for a run that never succeeded).",
         "",
-        "| condition | median first-success epoch | seeds that never succeeded |",
-        "|---|---|---|",
+        "| condition | median first-success epoch | seeds that never succeeded | success-rate ceiling |",
+        "|---|---|---|---|",
     ]
     for c in conds:
+        n_ep = len(results[0].curves[c]["success"].y)
+        ceil = np.where(np.isinf(first[c]), 0.0, 1.0 - (np.minimum(first[c], n_ep + 1) - 1) / n_ep)
         lines.append(
-            f"| {c} | {np.median(first[c]):.4g} | {int(np.isinf(first[c]).sum())} / {len(first[c])} |"
+            f"| {c} | {np.median(first[c]):.4g} | {int(np.isinf(first[c]).sum())} / {len(first[c])} "
+            f"| {interval(ceil).fmt()} |"
         )
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     for c in conds:
@@ -383,14 +433,4 @@ class IdkGrid20(_IdkExperiment):
 )
 class IdkUndecidable(_IdkExperiment):
     grid, epochs, undecidable = 10, 100, True
-    conditions = (
-        "idk",
-        "idk-margin",
-        "egreedy-1.0",
-        "egreedy-0.5",
-        "idk-noclip",
-        "idk-margin-noclip",
-        "egreedy-1.0-noclip",
-        "idk-store",
-        "idk-margin-store",
-    )
+    conditions = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")

@@ -1,29 +1,24 @@
 """The "I don't know" Q-learner of seed 003 §V and its epsilon-greedy control (§VI).
 
-**IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs. When the IDK output wins,
-execute an action drawn uniformly from the 7 others (the "random action"). The **revelation
-factor** rho then decides, once and at storage time, what the stored transition names: with
-probability rho the revealed action ("as if it had been chosen by the model while in that state"),
-otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s. Exactly:
-``stored = executed if u < rho else IDK`` with ``u ~ U[0, 1)`` from the agent's generator. There is
-no other exploration (no epsilon).
+**IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs (strict argmax, a tie goes to
+the action). When the IDK output wins, execute an action drawn uniformly from the 7 others (the
+"random action"). The **revelation factor** rho decides what an IDK step trains: with probability
+rho the executed action ("revealed as if it had been chosen by the model while in that state"),
+otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s. The draw
+is made each time the step is replayed ("at a later stage during training", ``reveal_at="replay"``)
+or once when it is stored (``"store"``). There is no other exploration (no epsilon).
 
-Departures from the paper, each a config field whose paper value is one setting away:
+Departures from the paper and open choices, each a config field whose paper value is one setting away:
 
-* *When the revelation happens*: the paper says "at a later stage during training" without saying
-  when; we draw it when the transition is stored, so the replay holds what it claims (tested).
-* ``idk_bias`` (default 1, paper: Keras' zero bias): the IDK output starts above every achievable
-  return (+1), so an untrained network says "I don't know" - the paper's "if there is no prior
-  information about a state then a random action has more apparent value than any particular action".
-* ``idk_margin`` (default 0.5, paper: 0 = strict argmax): IDK also wins when the best other action
-  beats it by less than the margin. Why: with the paper's -1 per step and lr 0.3, all 8 values of a
-  network that has not yet found the goal collapse within a few epochs to the same floor
-  -1/(1-gamma); the strict argmax then follows noise-level differences into loops (pushing against a
-  joint stop, zooming out at zoom 0) and never explores again. Tuning run (seeds 100-103, not the
-  experiments' 0-9; grid 10, 200 epochs): strict argmax with revelation 0.97 collapsed in 2 of 4
-  seeds (0 % success in all 200 attempts) with ``idk_bias`` 0 and with 1; margin 0.5 (revelation 0.9,
-  bias 1) learned in 4 of 4 (94.5 % of all attempts, 9.5 steps over the last 100). The experiments
-  keep the strict argmax as the ``idk-argmax`` condition, so the paper's rule is measured too.
+* ``idk_bias`` (default 0 = Keras' zero bias; the paper: "the weights are randomly initialized" and
+  nothing else): an initial bias of the IDK output. Until issue 14's third session the default was 1
+  (IDK starts above every return); that is not in the text, so it is now the ``idk-bias1`` condition.
+* ``idk_margin`` (default 0 = the paper's strict argmax): IDK also wins when the best other action
+  beats it by less than the margin (this project's departure, the ``idk-margin`` condition). Why it
+  exists: with the paper's -1 per step and lr 0.3, all 8 values of a network that has not yet found
+  the goal fall together to the floor -1/(1-gamma); the strict argmax then follows noise-level
+  differences into loops (pushing against a joint stop) and IDK wins only by noise (docs/idk.md).
+* ``target_clip`` (default on) and ``td_clip`` (default off): stabilisations the paper does not have.
 
 **Epsilon-greedy mode** (``egreedy-dqn``, Mnih et al., the paper's control): with probability
 epsilon a uniform action among the 7 real ones, otherwise the greedy one among those 7; the same
@@ -75,7 +70,9 @@ class IdkDQNConfig:
     loss: Literal["keras", "action"] = field(
         "keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)"
     )
-    idk_bias: float = field(1.0, "initial bias of the IDK output: > max return, so an untrained net says IDK")
+    idk_bias: float = field(
+        0.0, "initial bias of the IDK output (paper: Keras' zero bias; 1: starts above every return)"
+    )
     revelation: float = field(0.9, "rho: P(an IDK step is replayed as its revealed action); else as IDK")
     idk_margin: float = field(
         0.0, "IDK also wins when the best other action beats it by less than this (paper: 0 = argmax)"
