@@ -115,7 +115,7 @@ def test_action_scaling_and_safety_filter():
     env.reset(seed=0)
     env.step(np.array([1.0, -0.5, 0.0, 0.25], np.float32))
     np.testing.assert_allclose(sent[-1], HOME + [0.1, -0.05, 0.0, 0.025], atol=1e-6)
-    q = base._state.positions.copy()  # the reading the next command is computed from
+    q = base.robot_state.positions.copy()  # the reading the next command is computed from
     env.step(np.array([1e9, -1e9, 1e9, -1e9]))  # huge: clipped to the action box, i.e. +-0.1 rad
     np.testing.assert_allclose(sent[-1], q + [0.1, -0.1, 0.1, -0.1], atol=1e-12)
     start = np.array([JOINT_HIGH[0] - 0.03, 0.0, 0.0, 0.0])
@@ -188,3 +188,25 @@ def test_ik_baseline_solves_sphere_goals_within_an_episode(name, min_success):
         succ.append(info["is_success"]), dist.append(info["distance"])
     assert np.mean(succ) >= min_success, (succ, dist)
     assert np.median(dist) < 0.01  # where it arrives, it is within ~mm (gravity sag, noise)
+
+
+def test_arm_reach_rest_refuses_bad_driver_fields_before_starting_its_server(monkeypatch):
+    """A misspelt or bad driver field names itself, and no fake server thread was started for it."""
+    from teachbot.config import ConfigError
+    from teachbot.robots.arm import fake_server
+
+    started: list[object] = []
+    real_enter = fake_server.ServerThread.__enter__
+    monkeypatch.setattr(
+        fake_server.ServerThread, "__enter__", lambda self: (started.append(self), real_enter(self))[1]
+    )
+    with pytest.raises(ConfigError, match=r"unknown driver field\(s\) \['timeot'\].*read_retries"):
+        make_env("arm-reach-rest", timeot=1.0)
+    with pytest.raises(ConfigError, match="read_retries=99"):
+        make_env("arm-reach-rest", read_retries=99)
+    assert started == []
+    env = make_env("arm-reach-rest", timeout=3.0)  # a good field still builds (and starts the fake)
+    try:
+        assert len(started) == 1 and env.unwrapped.rest.cfg.timeout == 3.0
+    finally:
+        env.close()

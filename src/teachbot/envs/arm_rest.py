@@ -116,6 +116,23 @@ class ArmRestEnv(ArmReachEnv):
                 self._server = None
 
 
+def check_driver_fields(url: str | None, token: str | None, driver: dict[str, Any]) -> None:
+    """Build the driver's :class:`RestArmConfig` once (no connection): unknown or bad fields raise
+    :class:`~teachbot.config.ConfigError` naming them."""
+    import dataclasses
+
+    from teachbot.config import ConfigError
+    from teachbot.robots.arm.rest_config import RestArmConfig
+
+    fields = {f.name for f in dataclasses.fields(RestArmConfig)}
+    bad = sorted(set(driver) - fields - {"endpoints", "n_joints"})  # the last two: RestArm's own
+    if bad:
+        known = ", ".join(sorted(fields - {"url", "token"}))
+        raise ConfigError(f"arm-reach-rest: unknown driver field(s) {bad}; known: {known}")
+    cfg = {k: v for k, v in driver.items() if k in fields}
+    RestArmConfig(url=url or "http://127.0.0.1:8765", token=token, **cfg)  # raises on a bad value
+
+
 @register(
     "env",
     "arm-reach-rest",
@@ -148,6 +165,8 @@ def make_arm_reach_rest(
         raise ValueError(f"arm-reach-rest: give url={url!r} or robot={robot!r}, not both")
     if robot in ("fake", "fake-real"):
         real, robot = real or robot == "fake-real", None
+    if robot is None:  # the REST driver built below: refuse bad driver fields before a server starts
+        check_driver_fields(url, token, driver)
     if robot is None and url is None:
         from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
 
