@@ -149,5 +149,58 @@ def test_config_show_lists_every_agent_field(capsys):
     assert "known:" in capsys.readouterr().err
 
 
+def inline_commands() -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """(examples, mentions) among the inline ```teachbot …``` spans of README.md and docs/*.md.
+
+    Usage lines with placeholders (``RUN``, ``SPEC``, ``KEY=v1,v2 / …``, ``A|B``) are not commands; a
+    bare sub-command name in prose (``teachbot train``, ``teachbot deploy``) is a mention when it has
+    no options and no arguments or does not parse on its own. Everything else must parse and resolve like a code-block example."""
+    examples, mentions = [], []
+    for f in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for i, line in enumerate(f.read_text().splitlines(), 1):
+            for m in re.finditer(r"`(teachbot [^`]*)`", line):
+                cmd, where = m.group(1), f"{f.name}:{i}"
+                rest = cmd.split(" ", 1)[1]
+                if any(t in cmd for t in ("…", "\\|", " / ")) or re.search(r"(^|[\s:/])[A-Z][A-Z_]+\b", rest):
+                    continue  # a usage line
+                argv = _argv(cmd)
+                bare = len(argv) <= 2 and not any(a.startswith("-") for a in argv)
+                name_only = len(argv) == 1 and argv != ["list"]  # `teachbot train` in a sentence
+                (mentions if bare and (name_only or not _parses(argv)) else examples).append((where, cmd))
+    return examples, mentions
+
+
+def _parses(argv: list[str]) -> bool:
+    import contextlib
+    import io
+
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            build_parser().parse_args(argv)
+    except SystemExit:
+        return False
+    return True
+
+
+INLINE, MENTIONS = inline_commands()
+
+
+def test_inline_doc_examples_parse_and_resolve(capsys):
+    """Inline examples in prose: parsed and resolved like code blocks; ``--help`` ones run for real."""
+    assert len(INLINE) >= 20 and len(MENTIONS) <= 12, (len(INLINE), MENTIONS)
+    for where, cmd in INLINE:
+        argv = _argv(cmd)
+        if argv[-1] == "--help":
+            with pytest.raises(SystemExit) as exc:
+                main(argv)
+            assert exc.value.code == 0 and "usage: teachbot" in capsys.readouterr().out, where
+            continue
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:
+            pytest.fail(f"{where}: `{cmd}` does not parse (exit {exc.code})")
+        check_semantics(args)
+
+
 def test_cheap_doc_commands_run(capsys):
     assert main(["list"]) == 0 and "experiments:" in capsys.readouterr().out
