@@ -181,8 +181,12 @@ def make_demos(
     progress: bool = True,
     randomize: Randomization | None = None,
     randomize_seed: int | None = None,
+    stop: Any = None,
 ) -> dict[str, Any]:
     """Write ``n`` demos ``demo_000<suffix>`` ... into ``out``; returns what ``demos.json`` holds.
+
+    ``stop``: a callable checked after each video (e.g. a first Ctrl-C's flag); when it returns true
+    the goal image and ``demos.json`` are written for the finished videos, ``info["interrupted"]``.
 
     ``randomize``: a new :class:`Randomization` draw per video from ``randomize_seed`` (default
     ``seed``; its own stream, so the starts are those of the clean set of the same seed). The goal
@@ -229,6 +233,9 @@ def make_demos(
         info["videos"].append(name)
         info["starts"].append(start.tolist())
         info["final_error_m"].append(float(np.linalg.norm(robot.read().sensors["tool"] - g)))
+        if stop is not None and i + 1 < n and stop():
+            info["interrupted"] = True
+            break
     write_image(d / "goal.png", goal_img)
     atomic_write_json(d / "goal.json", {"goal_xyz": g.tolist(), "goal_joints": gq.tolist()})
     info["goal_image"] = str(d / "goal.png")
