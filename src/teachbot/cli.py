@@ -292,8 +292,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"teachbot {args.command}: error: {missing_message(e.name)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("\ninterrupted: last checkpoint saved", file=sys.stderr)
+    except KeyboardInterrupt:  # only train checkpoints as it goes; other commands say what they kept
+        saved = "last checkpoint saved" if args.command == "train" else "stopped before it finished"
+        print(f"\ninterrupted: {saved}", file=sys.stderr)
         return 130
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -88,24 +89,72 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 @_usage
 def cmd_make_demos(args: argparse.Namespace) -> int:
+    """The first Ctrl-C/SIGTERM finishes the present video, then writes the goal image and
+    ``demos.json`` for the finished ones (exit 130); a second Ctrl-C stops at once and says which
+    videos are complete (an incomplete last one is removed; no ``demos.json`` is written then)."""
+    import time
+
     from teachbot.cli import UsageError
+    from teachbot.interrupt import StopOnSignal
     from teachbot.perception.demos import Randomization, make_demos
 
     if args.n < 1 or args.frames < 3:  # one clear line, not make_demos' ValueError traceback
         raise UsageError(f"--n {args.n} / --frames {args.frames}: need n >= 1 and frames >= 3")
-    info = make_demos(
-        args.out,
-        n=args.n,
-        frames=args.frames,
-        size=args.size,
-        seed=args.seed,
-        suffix=args.format,
-        progress=not args.no_progress,
-        randomize=Randomization() if args.randomize else None,
-        randomize_seed=args.randomize_seed,
-    )
+    out, t0 = Path(args.out), time.time()
+    stop = StopOnSignal()
+    try:
+        with stop:
+            info = make_demos(
+                args.out,
+                n=args.n,
+                frames=args.frames,
+                size=args.size,
+                seed=args.seed,
+                suffix=args.format,
+                progress=not args.no_progress,
+                randomize=Randomization() if args.randomize else None,
+                randomize_seed=args.randomize_seed,
+                stop=stop.should_stop,
+            )
+    except KeyboardInterrupt:  # the second Ctrl-C, inside a video
+        done = _complete_demos(out, args.format, args.frames, t0)
+        names = f"{done[0]} .. {done[-1]}" if done else "no videos"
+        print(
+            f"\ninterrupted: {len(done)} of {args.n} demos complete in {out} ({names}); "
+            "no demos.json or goal image written for them (run make-demos again to finish)",
+            file=sys.stderr,
+        )
+        return 130
+    if info.get("interrupted"):
+        v = info["videos"]
+        print(
+            f"\ninterrupted ({stop.signal}) after {len(v)} of {args.n} demos: wrote {v[0]} .. {v[-1]}, "
+            f"goal.png, goal.json and demos.json (for those {len(v)}) to {out}",
+            file=sys.stderr,
+        )
+        return 130
     print(f"wrote {len(info['videos'])} demos to {args.out} (goal image {info['goal_image']})")
     return 0
+
+
+def _complete_demos(out: Path, suffix: str, frames: int, since: float) -> list[str]:
+    """Demo videos written since ``since`` that hold all ``frames`` frames; an incomplete one (the
+    video being written when the second Ctrl-C came) is removed, as nothing else refers to it."""
+    import cv2
+
+    done = []
+    for p in sorted(out.glob(f"demo_*{suffix}")):
+        if p.stat().st_mtime < since:
+            continue
+        cap = cv2.VideoCapture(str(p))
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+        cap.release()
+        if n == frames:
+            done.append(p.name)
+        else:
+            p.unlink()
+            print(f"removed the incomplete {p} ({n} of {frames} frames)", file=sys.stderr)
+    return done
 
 
 @_usage
@@ -131,14 +180,59 @@ def cmd_score(args: argparse.Namespace) -> int:
 
 
 def cmd_pretrain(args: argparse.Namespace) -> int:
+    """Writes ``--out`` atomically at the end (the shipped weights are never left half-trained);
+    the first Ctrl-C or SIGTERM stops at once (exit 130) and says what is on disk: ``--out``
+    unchanged, and whether the pose cache was completed (kept, re-used next time) or not (removed)."""
+    import os
+    import signal
+    import threading
+
     from teachbot.config import override
     from teachbot.perception.pretrain import PretrainConfig, pretrain
 
     cfg = override(PretrainConfig(), _split_sets(args.set, PretrainConfig)[0])
-    m = pretrain(cfg, args.out, progress=not args.no_progress, cache=args.cache)
+    out = Path(args.out)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    cache = Path(args.cache) if args.cache else None
+    cache_before = cache.stat().st_mtime_ns if cache is not None and cache.is_file() else None
+
+    def _term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt  # SIGTERM stops like Ctrl-C, through the same clean-up
+
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _term) if main else None
+    try:
+        m = pretrain(cfg, tmp, progress=not args.no_progress, cache=args.cache)
+        os.replace(tmp, out)
+    except KeyboardInterrupt:
+        tmp.unlink(missing_ok=True)
+        print(f"\ninterrupted: no weights written ({out} is unchanged)", file=sys.stderr)
+        if cache is not None:
+            print(_cache_truth(cache, cache_before), file=sys.stderr)
+        return 130
+    finally:
+        tmp.unlink(missing_ok=True)
+        if main:
+            signal.signal(signal.SIGTERM, old)
     print(json.dumps(m, indent=2))
     print(f"wrote {args.out}")
     return 0
+
+
+def _cache_truth(cache: Path, before: int | None) -> str:
+    """What an interrupted pre-training left in its pose cache (removed when it is incomplete)."""
+    from teachbot.perception.score import PoseSet
+
+    if not cache.is_file():
+        return f"pose cache {cache}: not written (the poses were not all rendered)"
+    if cache.stat().st_mtime_ns == before:
+        return f"pose cache {cache}: unchanged"
+    try:
+        n = len(PoseSet.load(cache).tool)
+    except Exception:  # a truncated zip: np.load / the arrays' CRC fail
+        cache.unlink()
+        return f"pose cache {cache}: was being written, incomplete: removed"
+    return f"pose cache {cache}: complete ({n} poses), re-used by the next run"
 
 
 def add_parser(subparsers: Any) -> None:
