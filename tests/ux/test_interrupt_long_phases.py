@@ -141,3 +141,18 @@ def test_pretrain_first_signal_stops_and_writes_no_weights(tmp_path, sig, phase)
     else:
         assert f"pose cache {cache}: complete ({poses} poses)" in err and cache.is_file()
     assert "last checkpoint saved" not in err
+
+
+def test_perception_train_interrupt_says_no_model_was_written(tmp_path, monkeypatch, capsys):
+    """``perception train`` writes its model last (atomically): a Ctrl-C before that leaves none."""
+    from teachbot.cli import main
+    from teachbot.perception import pipeline
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "train_from_videos", interrupted)
+    model = tmp_path / "m.pt"
+    assert main(["perception", "train", "--videos", str(tmp_path), "--out", str(model)]) == 130
+    err = capsys.readouterr().err
+    assert f"no model written ({model} is unchanged)" in err and not model.exists()

@@ -13,9 +13,13 @@ then train the arm on images (the env loads the model and the goal image)::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import signal
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -65,9 +69,27 @@ def cmd_train(args: argparse.Namespace) -> int:
     tcn = override(TCNConfig(), t_ov)
     model = Path(args.out)
     run = Path(args.run) if args.run else model.parent
-    m = train_from_videos(
-        args.videos, run, emb, tcn, holdout=args.holdout, model_path=model, progress=not args.no_progress
-    )
+    before = model.stat().st_mtime_ns if model.is_file() else None
+    try:
+        with _sigterm_as_interrupt():
+            m = train_from_videos(
+                args.videos,
+                run,
+                emb,
+                tcn,
+                holdout=args.holdout,
+                model_path=model,
+                progress=not args.no_progress,
+            )
+    except KeyboardInterrupt:  # the first Ctrl-C/SIGTERM stops at once; the model is written last, atomically
+        now = model.stat().st_mtime_ns if model.is_file() else None
+        what = (
+            f"model written to {model}, report not"
+            if now != before
+            else f"no model written ({model} is unchanged)"
+        )
+        print(f"\ninterrupted: {what}", file=sys.stderr)
+        return 130
     print(
         json.dumps(
             {
@@ -184,8 +206,6 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     the first Ctrl-C or SIGTERM stops at once (exit 130) and says what is on disk: ``--out``
     unchanged, and whether the pose cache was completed (kept, re-used next time) or not (removed)."""
     import os
-    import signal
-    import threading
 
     from teachbot.config import override
     from teachbot.perception.pretrain import PretrainConfig, pretrain
@@ -196,14 +216,10 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     cache = Path(args.cache) if args.cache else None
     cache_before = cache.stat().st_mtime_ns if cache is not None and cache.is_file() else None
 
-    def _term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt  # SIGTERM stops like Ctrl-C, through the same clean-up
-
-    main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _term) if main else None
     try:
-        m = pretrain(cfg, tmp, progress=not args.no_progress, cache=args.cache)
-        os.replace(tmp, out)
+        with _sigterm_as_interrupt():
+            m = pretrain(cfg, tmp, progress=not args.no_progress, cache=args.cache)
+            os.replace(tmp, out)
     except KeyboardInterrupt:
         tmp.unlink(missing_ok=True)
         print(f"\ninterrupted: no weights written ({out} is unchanged)", file=sys.stderr)
@@ -212,11 +228,25 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
         return 130
     finally:
         tmp.unlink(missing_ok=True)
-        if main:
-            signal.signal(signal.SIGTERM, old)
     print(json.dumps(m, indent=2))
     print(f"wrote {args.out}")
     return 0
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM stops like a first Ctrl-C (KeyboardInterrupt), through the same clean-up and message."""
+
+    def _term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _term) if main else None
+    try:
+        yield
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, old)
 
 
 def _cache_truth(cache: Path, before: int | None) -> str:
