@@ -11,7 +11,10 @@ store, ``--set store=DIR``), then learns Q twice from the same episode seeds: ``
 models) and ``qlambda`` (plain Q-learning, no models). Criterion: the robot has *learned* after the
 first run of ``streak`` (5) consecutive successful training episodes (ε-greedy, as trained);
 ``episodes_to_learn`` counts the episodes before that run, and is ``max_episodes`` when it never
-happened (censored). Training stops once learned; the greedy policy is then tested on new starts.
+happened (censored). Training then goes on to ``max_episodes`` (the paper's experiments had 25-40
+episodes each, §IV; ``stop_at_criterion=true``: stop there, the first round of issue 13) and the
+greedy policy is tested on new starts: ``<test>`` is the final controller, ``<test>_at_criterion``
+the controller as it was when the criterion was met.
 
 Pre-registration (issue 13; committed before any of these runs, on the simulator of commit
 b7dbbf0: swept-path avoidance, pan +-90 deg). Seeds 0-19 (20), all defaults above (max_episodes
@@ -27,6 +30,33 @@ the runner's bootstrap 95 % intervals of the means in the report.
   ``ebnn`` with models from the earlier tasks (places 0-3) < ``qlambda``, p < 0.05.
 * H4 ``ebnn-transfer`` (descriptive, no claim): room-A models in room B: ``episodes_to_learn``
   and test success of ``ebnn`` vs ``qlambda`` vs ``ebnn-own`` (room-B models).
+
+Only 9 (static) and 7 (lifelong) of those 20 seeds finished in the first round (see docs/ebnn.md).
+
+Pre-registration, second round (issue 13, 2026-12-15; committed before these runs). Code of this
+commit; all defaults (max_episodes 40, streak 5, test_episodes 50, model_examples 3000,
+``stop_at_criterion`` false: every condition trains all 40 episodes); seeds 0-19 (20); ``--workers
+1``, ``--set store=runs/ebnn-store`` (the action models are deterministic per seed: those of the 9
+static / 7 lifelong seeds of the first round are reused, the controllers are new). Run once each,
+in this order: ebnn-static, ebnn-lifelong, ebnn-attention, ebnn-transfer. Welch's two-sided t-test
+per metric between conditions over the 20 seeds, alpha 0.05; bootstrap 95 % intervals of the means.
+Seeds 0-4 were used in this round's diagnosis (5-seed probes, docs/ebnn.md), and the first round
+already saw seeds 0, 1, 2, 7, 8, 9, 14, 15, 16 (static) and 0, 1, 7, 8, 9, 14, 15 (lifelong), whose
+``episodes_to_learn`` are the same in both protocols: for those metrics this is a second look.
+
+* H1 ``ebnn-static``: mean ``test_success_obstacles`` (the final controller, after 40 episodes) of
+  ``ebnn`` >= 0.90, and ``ebnn`` > ``qlambda`` with p < 0.05. (The 5-seed diagnosis gave 0.60 vs
+  0.81 for this metric: a miss is expected; it is registered as the issue's claim.)
+* H1b ``ebnn-static``: the same two claims for ``test_success_obstacles_at_criterion`` (the first
+  round's protocol, now at n = 20).
+* H2 ``ebnn-static``: ``episodes_to_learn`` of ``ebnn`` < ``qlambda``, p < 0.05.
+* H3 ``ebnn-lifelong``: ``episodes_to_learn`` on the new task (marker place 4), ``ebnn`` (models
+  from places 0-3) < ``qlambda``, p < 0.05.
+* H4 ``ebnn-transfer`` (descriptive): ``episodes_to_learn``, ``test_success``,
+  ``test_success_obstacles`` of ``ebnn`` (room-A models) vs ``qlambda`` vs ``ebnn-own`` (room-B
+  models), with the runner's Welch tests; no claim.
+* Attention (descriptive): ``ebnn-attention`` on the final ebnn-static controllers: per-sensor
+  sonar/camera ratio of |dQ/ds| near an obstacle and invariance, ``ebnn`` vs ``qlambda``.
 """
 
 from __future__ import annotations
@@ -79,9 +109,17 @@ def _models(
 
 
 def learn(
-    agent: Any, env_kwargs: dict[str, Any], seed: int, max_episodes: int, streak: int, keep: tuple[int, ...]
+    agent: Any,
+    env_kwargs: dict[str, Any],
+    seed: int,
+    max_episodes: int,
+    streak: int,
+    keep: tuple[int, ...],
+    stop: bool = True,
 ) -> dict[str, Any]:
-    """Train ``agent`` episode by episode until ``streak`` consecutive successes or ``max_episodes``."""
+    """Train ``agent`` episode by episode for ``max_episodes``, or (``stop``) until the first run of
+    ``streak`` consecutive successes. ``learned_at`` is the number of episodes before that run
+    (None when it never came), the same whether training stopped there or went on."""
     from teachbot.envs.nav.marker import NavMarkerEnv
 
     env = NavMarkerEnv(**env_kwargs)
@@ -89,6 +127,7 @@ def learn(
     lengths: list[int] = []
     traj: dict[str, Any] = {}
     learned_at = None
+    at_criterion = None
     for ep in range(max_episodes):
         o, info = env.reset(seed=episode_seed(seed, ep))
         poses = [info["pose"][:2].tolist()]
@@ -111,9 +150,12 @@ def learn(
         succ.append(float(info["is_success"]))
         lengths.append(len(A))
         traj[str(ep)] = {"xy": poses, "success": succ[-1], "marker": env.batch.marker[0, :2].tolist()}
-        if len(succ) >= streak and all(succ[-streak:]):
+        if learned_at is None and len(succ) >= streak and all(succ[-streak:]):
             learned_at = ep + 1 - streak
-            break
+            # the controller as it was when the criterion was met (tested beside the final one)
+            at_criterion = {k: v.detach().clone() for k, v in agent.q.state_dict().items()}
+            if stop:
+                break
     n = len(succ)
     keep_eps = sorted({k if k >= 0 else n + k for k in keep if -n <= k < n})
     return {
@@ -121,6 +163,9 @@ def learn(
         "lengths": lengths,
         "learned_at": learned_at,
         "trajectories": {str(k): traj[str(k)] for k in keep_eps},
+        # Q weights at the criterion (None: never learned, or it was met at the last episode);
+        # not JSON: the caller stores it beside the run
+        "q_at_criterion": at_criterion,
     }
 
 
@@ -281,6 +326,9 @@ class _NavExperiment(Experiment):
         "model_examples": "transitions used to train the action models (default 3000; 600 with --quick)",
         "store": "folder of action models to reuse across runs (default: OUT/seed-N/store)",
         "agent.": "an EBNNConfig / QLambdaConfig field, e.g. agent.lr=0.1",
+        "stop_at_criterion": "stop training at the learning criterion (default false: train all "
+        "max_episodes, as the paper's 25-40-episode experiments; the controller at the criterion "
+        "is tested too, as <test>_at_criterion)",
     }
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
@@ -295,6 +343,7 @@ class _NavExperiment(Experiment):
         streak = int(o.get("streak", 5))
         n_test = int(o.get("test_episodes", 10 if quick else 50))
         n_ex = int(o.get("model_examples", 600 if quick else 3000))
+        stop = str(o.get("stop_at_criterion", False)).lower() in ("1", "true", "yes")
         agent_ov = {k[6:]: v for k, v in o.items() if k.startswith("agent.")}
         store = Path(o["store"]) if o.get("store") else out_dir / "store"
         models, meta = _models(store, self.models_room, seed, n_ex, self.models_places)
@@ -330,6 +379,7 @@ class _NavExperiment(Experiment):
                     streak,
                     n_ex,
                     sorted(agent_ov.items()),
+                    {"stop": stop},
                 ],
                 sort_keys=True,
             )
@@ -338,9 +388,21 @@ class _NavExperiment(Experiment):
                 saved = load_torch(ck)
                 agent.load_state_dict(saved["agent"])
                 run = json.loads(saved["run"])
+                q_crit = saved.get("q_at_criterion")
             else:
-                run = learn(agent, self.train_task, seed, max_eps, streak, keep=(0, 1, 2, -3, -2, -1))
-                atomic_save_torch(ck, {"agent": agent.state_dict(), "run": json.dumps(run), "key": key})
+                run = learn(
+                    agent, self.train_task, seed, max_eps, streak, keep=(0, 1, 2, -3, -2, -1), stop=stop
+                )
+                q_crit = run.pop("q_at_criterion")
+                atomic_save_torch(
+                    ck,
+                    {
+                        "agent": agent.state_dict(),
+                        "run": json.dumps(run),
+                        "key": key,
+                        "q_at_criterion": q_crit,
+                    },
+                )
             learned = run["learned_at"] is not None
             n_learn = run["learned_at"] if learned else max_eps
             scal = {
@@ -354,6 +416,19 @@ class _NavExperiment(Experiment):
                 t = greedy_test(agent, n_test, seed, **kw)
                 scal[name] = t["success_rate"]
                 tests[name] = {k: v for k, v in t.items() if k != "success_rate"}
+            if self.tests and q_crit is not None and not stop:
+                # the same tests on the controller as it was at the criterion (issue 13's earlier
+                # protocol); without a snapshot (never learned) it is the final controller
+                final = {k: v.clone() for k, v in agent.q.state_dict().items()}
+                agent.q.load_state_dict(q_crit)
+                for name, kw in self.tests.items():
+                    scal[f"{name}_at_criterion"] = greedy_test(agent, n_test, seed, plot=0, **kw)[
+                        "success_rate"
+                    ]
+                agent.q.load_state_dict(final)
+            elif self.tests:
+                for name in self.tests:
+                    scal[f"{name}_at_criterion"] = scal[name]
             res.scalars[cond] = scal
             x = list(range(1, max_eps + 1))
             res.curves[cond] = {

@@ -36,6 +36,7 @@ class NavMarkerEnv(gym.Env):
         max_episode_steps: int = 25,
         marker_index: int = 0,
         marker_choices: tuple[int, ...] | None = None,
+        start_bearing: float | None = None,
     ):
         self.batch = NavBatch(
             1,
@@ -45,6 +46,7 @@ class NavMarkerEnv(gym.Env):
             max_steps=max_episode_steps,
             marker_index=marker_index,
             marker_choices=marker_choices,
+            start_bearing=start_bearing,
         )
         self.observation_space = spaces.Box(0.0, 1.0, (OBS_DIM,), np.float32)
         self.action_space = spaces.Discrete(N_ACTIONS)

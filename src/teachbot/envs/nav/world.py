@@ -39,6 +39,7 @@ produces exactly the same percepts as a single env reset with the same seed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,6 +166,7 @@ class NavBatch:
         params: NavParams | None = None,
         marker_index: int = 0,
         marker_choices: tuple[int, ...] | None = None,
+        start_bearing: float | None = None,
     ):
         if room not in ROOMS:
             raise ValueError(f"room={room!r}: known rooms {sorted(ROOMS)}")
@@ -184,6 +186,13 @@ class NavBatch:
             )
         self.n, self.room, self.marker_mode, self.n_obstacles = n, ROOMS[room], marker, obstacles
         self.max_steps, self.p = max_steps, params or NavParams()
+        if start_bearing is not None:  # the marker's bearing at the start is uniform in +-start_bearing
+            if not 0.0 <= start_bearing < self.p.camera_fov / 2:
+                raise ValueError(
+                    f"start_bearing={start_bearing}: must be in [0, {self.p.camera_fov / 2}) (the marker "
+                    "must be in view at the start)"
+                )
+            self.p = dataclasses.replace(self.p, start_bearing=float(start_bearing))
         self.static_segs = room_segments(self.room)
         self.rngs = [np.random.default_rng(i) for i in range(n)]
         self.pose = np.zeros((n, 3))
