@@ -44,10 +44,13 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return ov
 
 
-def default_out(base: str) -> str:
+def default_out(base: str, force: bool = False) -> str:
     """A default output folder that never collides with an earlier one: ``base``, else ``base-2``,
     ``base-3``, … (the first that does not exist; SB3/TensorBoard number their runs the same way).
-    An explicit ``--out`` is never renumbered: there an existing run is an error."""
+    An explicit ``--out`` is never renumbered: there an existing run is an error. ``force``
+    (``--force`` without ``--out``): ``base`` itself, the earlier run there is to be replaced."""
+    if force:
+        return base
     p, i = Path(base), 1
     while p.exists():
         i += 1
@@ -97,7 +100,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             args.agent = args.agent or run_sec.get("agent")
         if not args.env or not args.agent:
             raise UsageError("train needs --env and --agent (or --resume DIR)")
-        out = args.out or default_out(f"runs/{args.env}-{args.agent}-s{args.seed or 0}")
+        out = args.out or default_out(f"runs/{args.env}-{args.agent}-s{args.seed or 0}", args.force)
         from teachbot.config import override
         from teachbot.registry import get
         from teachbot.rundir import prepare_new_run
@@ -151,7 +154,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.seeds is not None and args.seeds < 1 or args.workers < 1:
         raise UsageError(f"--seeds {args.seeds} / --workers {args.workers}: must be >= 1")
     seeds = args.seeds if args.seeds is not None else getattr(exp.factory, "default_seeds", 4)
-    out = args.out or default_out(f"runs/experiments/{args.name}")
+    out = args.out or default_out(f"runs/experiments/{args.name}", args.force)
     path = run_experiment(  # checks the options, then ``out`` (an earlier run's seeds), then runs
         args.name,
         seeds,

@@ -9,6 +9,7 @@ nothing else.
     <run>/buffer.npz          replay buffer (see teachbot.buffers for the format)
     <run>/plots/*.png         learning curves
     <run>/report.md           short report
+    <run>/videos/*.mp4, *.png evaluation videos + filmstrips (eval --video, eval_videos; in the marker)
     <run>/run.json            the marker: {"format": 1, "files": [what teachbot wrote]}
 
 A folder is a run only if it carries ``run.json`` (written by teachbot when it creates the run).
@@ -51,7 +52,8 @@ LAYOUT = (
     "plots/eval_*.png",
     "tb/events.out.tfevents.*",
 )
-SUBDIRS = ("checkpoints", "plots", "tb")
+# sub-folders whose files --force may remove (those of LAYOUT or listed in the marker)
+SUBDIRS = ("checkpoints", "plots", "tb", "videos")
 CONFIG_KEYS = ("env", "agent", "env_kwargs", "agent_overrides", "trainer")
 
 

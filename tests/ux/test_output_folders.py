@@ -66,3 +66,35 @@ def test_documented_output_folders_do_not_collide():
     assert not shared, f"folders written by different commands in the docs: {shared}"
     twice = {k: v for k, v in trains.items() if len(v) > 1}
     assert not twice, f"two train examples on one page write the same --out: {twice}"
+
+
+def test_force_without_out_replaces_the_default_folder(tmp_path, monkeypatch, capsys):
+    """``--force`` with no ``--out`` means "replace the run in the default folder", not a new
+    numbered one (it made ``runs/experiments/trivial-2`` before)."""
+    from teachbot.cli import default_out, main
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["experiment", "trivial", "--seeds", "1", "--workers", "1", "--quick"]
+    assert main(argv) == 0
+    assert main([*argv, "--force"]) == 0
+    assert main(argv) == 0  # without --force the next default is still numbered
+    runs = sorted(p.name for p in (tmp_path / "runs" / "experiments").iterdir())
+    assert runs == ["trivial", "trivial-2"], runs
+    assert (tmp_path / "runs/experiments/trivial/seeds").is_dir()
+    (tmp_path / "runs/x").mkdir()
+    assert default_out("runs/x", force=True) == "runs/x" and default_out("runs/x") == "runs/x-2"
+
+
+def test_force_removes_recorded_videos_and_keeps_user_files(tmp_path):
+    """``videos/`` is a run sub-folder: what eval/the trainer recorded there goes with --force."""
+    from teachbot.rundir import RunDir, prepare_new_run
+
+    run = RunDir(tmp_path / "r")
+    run.write_config({"env": "point-reach"})
+    (run.path / "videos").mkdir()
+    for name in ("step10_ep0.mp4", "step10_ep0_filmstrip.png", "mine.mp4"):
+        (run.path / "videos" / name).write_bytes(b"x")
+    run.record("videos/step10_ep0.mp4", "videos/step10_ep0_filmstrip.png")  # as video.py/evaluate.py do
+    prepare_new_run(run.path, force=True)
+    assert sorted(p.name for p in (run.path / "videos").iterdir()) == ["mine.mp4"]
+    assert not (run.path / "config.json").exists()
