@@ -54,3 +54,41 @@ def test_ebnn_learns_the_static_marker():
         # (it had not yet met the 5-in-a-row criterion at 20 episodes); not recalibrated on the
         # overloaded machine (load 50): reported in docs/ebnn.md instead of loosening the threshold
         pytest.xfail(f"training success {run['success'][-5:]} after 20 episodes (issue 13)")
+
+
+class _CountingSteerer:
+    """A stand-in learner for :func:`learn`: random actions for its first ``n_random`` episodes,
+    then it steers by the camera's population code (the brightest camera value's bearing); its
+    one "weight" counts the episodes it was given, so the criterion snapshot can be checked."""
+
+    def __init__(self, n_random: int):
+        self.q = torch.nn.Linear(1, 1, bias=False)
+        torch.nn.init.zeros_(self.q.weight)
+        self.n_random, self.rng = n_random, np.random.default_rng(0)
+
+    def act(self, obs, explore):
+        from teachbot.envs.nav.world import TURN_DEG
+
+        if self.q.weight.item() < self.n_random:
+            return int(self.rng.integers(7))
+        bearing = np.linspace(-90, 90, 12)[int(np.argmax(obs[34:]))]
+        return int(np.argmin(np.abs(TURN_DEG - 0.8 * bearing)))
+
+    def add_episode(self, *episode):
+        with torch.no_grad():
+            self.q.weight += 1.0
+
+
+def test_learn_goes_on_after_the_criterion_with_the_same_learning_episode():
+    kw = dict(env_kwargs={"room": "A", "marker": "fixed"}, seed=3, max_episodes=14, streak=3, keep=())
+    stopped = learn(_CountingSteerer(4), stop=True, **kw)
+    full = learn(_CountingSteerer(4), stop=False, **kw)
+    n = stopped["learned_at"]
+    # seed 3: the 4 random episodes fail, the camera steerer then succeeds every time (measured)
+    assert n == full["learned_at"] == 4
+    assert full["success"] == [0.0] * 4 + [1.0] * 10
+    assert len(stopped["success"]) == n + 3 and len(full["success"]) == 14
+    assert full["success"][: n + 3] == stopped["success"]  # same episodes up to the criterion
+    # the snapshot is the controller after the n + 3 episodes that met the criterion
+    for r in (stopped, full):
+        assert r["q_at_criterion"]["weight"].item() == n + 3
