@@ -43,20 +43,35 @@ from teachbot.io import atomic_write_json
 SEEDS = (0, 1, 2, 3, 4)
 STEPS = {"ddpg": 3000, "pets": 1500}
 EVAL_EVERY = {"ddpg": 1000, "pets": 500}
+REWARD = "squared"
+DDPG_EXTRA: dict[str, Any] = {}
+PETS_EXTRA: dict[str, Any] = {}
 
 
 def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int, eval_every: int,
-            eval_episodes: int, starts: int) -> dict[str, Any]:  # fmt: skip
+            eval_episodes: int, starts: int, reward: str = "squared",
+            extra: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
     import torch
 
     from teachbot.experiments.perception_arm import _col, train_one
 
     torch.set_num_threads(1)
     c0, t0 = time.process_time(), time.perf_counter()
-    env_kwargs = {"model": model, "goal_image": goal, "start_mode": "random"}
+    env_kwargs = {"model": model, "goal_image": goal, "start_mode": "random", "reward": reward}
     r = train_one(
-        learner, Path(out) / f"{learner}_s{seed}", seed, env_kwargs, steps, eval_every, eval_episodes, starts
+        learner,
+        Path(out) / f"{learner}_s{seed}",
+        seed,
+        env_kwargs,
+        steps,
+        eval_every,
+        eval_episodes,
+        starts,
+        extra or None,
     )
+    if extra:
+        r["env"].close()
+        r["eval_env"].close()
     eps, evs = r["episodes"], r["evals"]
     res = {
         "learner": learner,
@@ -69,12 +84,21 @@ def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int
         "eval_success_rate": _col(evs, "success_rate"),
         "final_success_rate": _col(evs, "success_rate")[-1],
         "final_distance_m": _col(evs, "final_distance_mean")[-1],
+        "eval_latent_return": _col(evs, "return_mean"),
+        "reward": reward,
+        "overrides": dict(extra or {}),
         "cpu_seconds": time.process_time() - c0,
         "wall_seconds": time.perf_counter() - t0,
         "loadavg": list(os.getloadavg()),
     }
     atomic_write_json(Path(out) / f"{learner}_s{seed}.json", res)
     return res
+
+
+def _selected(r: dict[str, Any]) -> float:
+    """True success at the evaluation whose noise-free *latent* return was highest."""
+    ret = np.asarray(r["eval_latent_return"], float)
+    return float(np.asarray(r["eval_success_rate"], float)[int(np.nanargmax(ret))])
 
 
 def summarize(runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
@@ -95,6 +119,12 @@ def summarize(runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
             "cpu_seconds_mean": float(np.mean([r["cpu_seconds"] for r in rs])) if rs else float("nan"),
             "target_median_success>=0.8": bool(len(s) == len(SEEDS) and np.median(s) >= 0.8),
         }
+        # secondary: the evaluation with the highest *latent* return (model selection without any
+        # true-state information), its true success; runs without the latent column are skipped
+        sel = [_selected(r) for r in rs if r.get("eval_latent_return")]
+        if sel:
+            out[learner]["selected_by_latent_return_success"] = sel
+            out[learner]["selected_by_latent_return_median"] = float(np.median(sel))
     a, b = runs.get("ddpg", []), runs.get("pets", [])
     if len(a) >= 2 and len(b) >= 2:
         sa, sb = [r["final_success_rate"] for r in a], [r["final_success_rate"] for r in b]
@@ -166,11 +196,31 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="runs/bench_perception_arm")
     p.add_argument("--smoke", action="store_true")
     p.add_argument(
+        "--reward",
+        choices=("squared", "distance"),
+        default=REWARD,
+        help="latent reward: squared -||.||^2 (seed 000) or distance -||.|| (pre-registered default)",
+    )
+    p.add_argument(
+        "--ddpg-set", action="append", default=[], metavar="KEY=VALUE", help="DDPG/trainer override"
+    )
+    p.add_argument(
+        "--pets-set", action="append", default=[], metavar="KEY=VALUE", help="PETS/trainer override"
+    )
+    p.add_argument("--tag", default="", help="results go to benchmarks/results/perception_arm[_TAG].json")
+    p.add_argument(
         "--summarize-only",
         action="store_true",
         help="run nothing: summarize finished seeds, report unfinished ones",
     )
     args = p.parse_args(argv)
+    sets = {"ddpg": {**DDPG_EXTRA}, "pets": {**PETS_EXTRA}}
+    for lr, kvs in (("ddpg", args.ddpg_set), ("pets", args.pets_set)):
+        for kv in kvs:
+            k, sep, v = kv.partition("=")
+            if not sep:
+                p.error(f"--{lr}-set {kv!r}: expected KEY=VALUE")
+            sets[lr][k] = v
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     load0 = list(os.getloadavg())
@@ -208,13 +258,14 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.workers <= 1:  # in this process (the smoke run: no pool)
         for lr, s in jobs:
-            report(one_run(lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts))
+            report(one_run(lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts, args.reward,
+                           sets.get(lr)))  # fmt: skip
     else:
         # spawn, not fork: a worker forked after this process rendered (osmesa) or ran torch can hang
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=args.workers, mp_context=ctx) as ex:
-            futs = [ex.submit(one_run, lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts)
-                    for lr, s in jobs]  # fmt: skip
+            futs = [ex.submit(one_run, lr, s, args.model, goal, str(out), steps[lr], every[lr], n_eval, starts,
+                              args.reward, sets.get(lr)) for lr, s in jobs]  # fmt: skip
             for f in futs:
                 report(f.result())
     runs = {
@@ -242,13 +293,19 @@ def main(argv: list[str] | None = None) -> int:
         "model": args.model,
         "goal_image": goal,
         "steps": steps,
+        "reward": args.reward,
+        "overrides": sets,
         "summary": summarize(runs),
         "runs": runs,
         "loadavg_start": load0,
         "loadavg_end": list(os.getloadavg()),
     }
     figure(runs, out / "fig11.png")
-    name = "perception_arm_smoke.json" if args.smoke else "perception_arm.json"
+    name = (
+        "perception_arm_smoke.json"
+        if args.smoke
+        else f"perception_arm{'_' + args.tag if args.tag else ''}.json"
+    )
     # a smoke run goes beside its run directory, never over the committed results
     atomic_write_json((out if args.smoke else Path(__file__).parent / "results") / name, res)
     print(json.dumps(res["summary"], indent=2))

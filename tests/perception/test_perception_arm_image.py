@@ -76,6 +76,19 @@ def test_latent_reward_is_zero_at_the_goal_pose_and_matches_compute_reward(demos
     env.close()
 
 
+def test_distance_reward_is_the_unsquared_latent_distance():
+    with pytest.warns(UserWarning, match="untrained"):
+        env = make_env("arm-reach-image", reward="distance")
+    a, d = np.zeros((2, 32)), np.full((2, 32), 0.5)  # ||a - d|| = 0.5 * sqrt(32), by hand
+    assert env.unwrapped.compute_reward(a, d, None) == pytest.approx([-0.5 * 32**0.5] * 2)
+    obs, _ = env.reset(seed=0)
+    obs, r, _, _, info = env.step(np.zeros(4, np.float32))
+    assert r == pytest.approx(-info["latent_distance"])  # info keeps the (unsquared) latent distance
+    env.close()
+    with pytest.raises(ValueError, match="reward='cubed'"), pytest.warns(UserWarning, match="untrained"):
+        make_env("arm-reach-image", reward="cubed")
+
+
 def test_goal_without_known_position_reports_nan(demos, tmp_path):
     out, _ = demos
     img = read_image(out / "goal.png", 32)

@@ -10,7 +10,10 @@ goal-distance cost and DDPG+HER work unchanged):
 * ``desired_goal`` = y_e(x_goal), the embedding of the goal image.
 
 ``compute_reward(achieved, desired)`` = -||achieved - desired||^2, vectorised (HER relabels with
-it). ``info["distance"]`` is the *true* tool-to-goal distance [m] when the goal's tool position is
+it); ``reward="distance"`` gives -||achieved - desired|| instead (our departure, issue 12: the
+squared reward is flat at the goal, so a critic cannot tell 1 cm from 4 cm there; the unsquared
+distance keeps a constant slope down to the goal). Either way the reward comes only from images.
+``info["distance"]`` is the *true* tool-to-goal distance [m] when the goal's tool position is
 known (``goal_xyz``, or ``goal.json`` next to the goal image as written by ``make-demos``), and
 ``info["is_success"]`` is that distance <= ``distance_threshold``; both NaN otherwise. Reward and
 the agent never see the true position: it is for reporting only.
@@ -65,9 +68,13 @@ class ArmImageTask(Task):
         distance_threshold: float = 0.04,
         start_mode: str = "random",
         bound: float = 1.0,
+        reward: str = "squared",
     ):
         if start_mode not in ("random", "home"):
             raise ValueError(f"start_mode={start_mode!r}: must be 'random' or 'home'")
+        if reward not in ("squared", "distance"):
+            raise ValueError(f"reward={reward!r}: must be 'squared' or 'distance'")
+        self.reward_kind = reward
         self.latent, self.frame_fn, self.goal_frame_fn = latent, frame_fn, goal_frame_fn
         self.goal_xyz = goal_xyz
         self.action_scale, self.distance_threshold, self.start_mode = (
@@ -125,14 +132,15 @@ class ArmImageTask(Task):
         }
 
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info: Any = None) -> np.ndarray:
-        """r = -||y_e(x) - y_e(x_goal)||^2 (seed 000 §2.4), vectorised over leading dims."""
+        """r = -||y_e(x) - y_e(x_goal)||^2 (seed 000 §2.4; ``reward="distance"``: -||.||), vectorised."""
         d = np.asarray(achieved, np.float64) - np.asarray(desired, np.float64)
-        return -np.sum(d * d, axis=-1).astype(np.float32)
+        sq = np.sum(d * d, axis=-1)
+        return -(np.sqrt(sq) if self.reward_kind == "distance" else sq).astype(np.float32)
 
     def reward(self, state: RobotState, obs: Any) -> tuple[float, bool, dict[str, Any]]:
         r = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
         info: dict[str, Any] = {
-            "latent_distance": float(np.sqrt(-r)),
+            "latent_distance": -r if self.reward_kind == "distance" else float(np.sqrt(-r)),
             "distance": float("nan"),
             "is_success": float("nan"),
         }
@@ -174,6 +182,7 @@ def make_arm_reach_image(
     effort_limit: float | None = EFFORT_LIMIT,
     torch_threads: int = 1,
     robot: str | dict[str, Any] | RobotDriver | None = None,
+    reward: str = "squared",
 ) -> ArmImageEnv:
     """``model``: a ``teachbot perception train`` model file; ``goal_image``: the goal (png/jpg, or a
     video whose last frame is the goal); ``goal_xyz``: the goal's true tool position for reporting
@@ -181,7 +190,8 @@ def make_arm_reach_image(
     rendered). ``camera``: read frames from this camera instead of the sim renderer: a spec string
     for :func:`teachbot.robots.camera.open_camera`, or a ``BufferlessCamera`` (e.g. a fake).
     ``torch_threads``: torch CPU threads for the encoder (0: leave torch's setting): one thread avoids
-    oversubscribing a shared CPU for this one-image forward pass."""
+    oversubscribing a shared CPU for this one-image forward pass. ``reward``: ``squared`` (seed 000,
+    -||.||^2) or ``distance`` (-||.||, see the module docstring)."""
     import torch
 
     from teachbot.perception.demos import ArmCamera, goal_configuration
@@ -232,7 +242,7 @@ def make_arm_reach_image(
     latent = LatentGoal(net, None)
     bound = 1.0 if net.cfg.normalize else 1e3
     task = ArmImageTask(
-        latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound
+        latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound, reward
     )
     env = ArmImageEnv(robot, task, arm_safety(action_scale, effort_limit), max_episode_steps)
     env.camera = cam  # type: ignore[attr-defined]

@@ -7,7 +7,10 @@ Fig. 11), and the *true* tool-to-goal error reached in noise-free evaluations (t
 see it).
 
 Options (``--set``): ``model`` and ``goal_image`` (required; from ``teachbot perception train`` /
-``make-demos``), ``steps`` (env steps per agent), ``eval_every``, ``eval_episodes``, ``start_mode``.
+``make-demos``), ``steps`` (env steps per agent), ``eval_every``, ``eval_episodes``, ``start_mode``,
+``reward`` (``distance``: r = -||y - y_goal||, the default since issue 12's diagnosis, see
+docs/perception.md; ``squared``: seed 000's -||.||^2). The reward comes only from the images; the
+true tool position is used for the evaluation numbers only, never by a learner or for selection.
 """
 
 from __future__ import annotations
@@ -36,6 +39,10 @@ PETS_CPU = {
 }
 #: DDPG: rewards are in [-4, 0] per step (not Fetch's {-1, 0}), so no target clipping to [-1/(1-gamma), 0].
 DDPG_CPU = {"clip_target": "false", "hidden": "(128,128)", "threads": 1}
+
+
+#: The latent reward of the perception-arm runs (issue 12: the squared reward is flat at the goal).
+REWARD = "distance"
 
 
 def agent_overrides(agent: str) -> dict[str, Any]:
@@ -99,6 +106,7 @@ class PerceptionArm(Experiment):
         "goal_image": "goal image (png/jpg), required",
         "steps": "env steps per learner (default 1500; 200 with --quick)",
         "start_mode": "arm start poses: random | home (default random)",
+        "reward": "latent reward: distance -||.|| (default, issue 12) | squared -||.||^2 (seed 000)",
         "eval_every": "env steps between evaluations (default steps // 6)",
         "eval_episodes": "evaluation episodes (default 5; 3 with --quick)",
         "learning_starts": "random env steps before learning (default 250; 100 with --quick)",
@@ -113,6 +121,7 @@ class PerceptionArm(Experiment):
             "model": str(o["model"]),
             "goal_image": str(o["goal_image"]),
             "start_mode": str(o.get("start_mode", "random")),
+            "reward": str(o.get("reward", REWARD)),
         }
         res = SeedResult()
         for agent in self.conditions:

@@ -139,9 +139,7 @@ def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Pa
         ax[0].plot(
             x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), color="tab:blue", label=f"mean of {k}"
         )
-    ax[0].set(
-        xlabel="env steps", ylabel="episode return (sum of -||y - y_goal||^2)", title="reward (Fig. 11)"
-    )
+    ax[0].set(xlabel="env steps", ylabel="episode return (sum of latent reward)", title="reward (Fig. 11)")
     vs = _col(evs, "step")
     ax[1].plot(
         vs, np.asarray(_col(evs, "final_distance_mean")) * 100, "o-", color="tab:orange", label="eval mean"
@@ -172,7 +170,7 @@ def teach(
     progress: bool = True,
 ) -> dict[str, Any]:
     """The whole pipeline; returns (and writes to ``out/report.json``) the summary."""
-    from teachbot.experiments.perception_arm import train_one
+    from teachbot.experiments.perception_arm import REWARD, train_one
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
 
@@ -197,7 +195,14 @@ def teach(
         goal_xyz = json.loads(beside.read_text()).get("goal_xyz")
     m = train_from_videos(videos, out / "perception", emb, tcn, holdout=holdout, progress=progress)
     c1 = time.process_time()
-    env_kwargs = {"model": m["model"], "goal_image": str(out / "goal.png"), "start_mode": "random"}
+    # the reward comes from the images only (goal.json is for the report's true error, never the learner);
+    # --learner-set env.reward=squared gives seed 000's -||.||^2
+    env_kwargs = {
+        "model": m["model"],
+        "goal_image": str(out / "goal.png"),
+        "start_mode": "random",
+        "reward": REWARD,
+    }
     ev = eval_every or max(steps // 6, 50)
     starts = min(250, steps // 4)
     r = train_one(
