@@ -73,3 +73,18 @@ def test_schedules_are_the_papers():
     c = IdkDQNConfig()
     assert c.eps_every == 10 and c.lr == 0.3 and c.batch_size == 30 and c.replay_size == 1000
     assert c.idk_margin == 0.0 and c.hidden == 40
+
+
+def test_diagnostics_count_idk_states_and_no_ops():
+    """Revelation 1 never trains the IDK output as IDK, and a bias of 100 puts it far above every
+    return the other outputs can learn ([-20, 1]): IDK must be the strict argmax in every sim image
+    and chosen at every step. A no-op (a move into a stop or a failed grasp) is one of the steps."""
+    starts = edge_starts(10, 3, seed=5)
+    cfg = IdkDQNConfig(revelation=1.0, idk_bias=100.0)
+    r, _ = run_condition(10, True, starts, cfg, seed=5)
+    np.testing.assert_array_equal(r["idk_states"], 1.0)
+    np.testing.assert_array_equal(r["idk"], r["steps"])
+    assert np.all((r["noop_steps"] >= 0) & (r["noop_steps"] <= r["steps"]))
+    # the undecidable grid has 10 x 10 cells x 2 zooms + black = 201 distinct images; a random walk
+    # from an edge for 100 steps pushes into a stop (or grasps off-centre) in some of its steps
+    assert r["noop_steps"].sum() > 0

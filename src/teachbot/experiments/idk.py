@@ -115,7 +115,7 @@ COLOURS = {
     "egreedy-1.0-noclip": "tab:brown",
     "idk-store": "tab:gray",
     "idk-margin-store": "tab:olive",
-    "idk-bias1": "tab:green",
+    "idk-bias1": "darkviolet",  # not green: green is the IDK-step count line
 }
 MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")  # the Fig. 3-style curves
 DIVERGED_Q = 1e3  # |Q| above this (true values lie in [-1/(1-gamma), 1]) or non-finite: diverged
