@@ -110,7 +110,7 @@ class ArmServer:
         self.faults = Faults()
         self.rng = np.random.default_rng(0)
         self.recent: collections.OrderedDict[str, None] = collections.OrderedDict()
-        self.stats = dict.fromkeys(
+        self.stats: dict[str, float] = dict.fromkeys(  # counts (int) and max_excursion (rad)
             ("moves", "duplicates", "violations", "refused", "ticks", "tick_violations", "state_excursions")
             + ("stops", "requests", "motion_faults"),
             0,

@@ -16,9 +16,15 @@ import logging
 import threading
 import time
 from dataclasses import asdict
-from typing import Any
+from typing import Any, cast
 
-from teachbot.robots.arm.server_models import Guards, short_errors
+from teachbot.robots.arm.server_models import (
+    FaultsRequest,
+    GripperRequest,
+    Guards,
+    MoveRequest,
+    short_errors,
+)
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
@@ -35,6 +41,8 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
 
     app = FastAPI(title="teachbot fake arm", version="2")
     M = arm.models
+    # this arm's request models (subclasses of server_models' *Request, bounded by its Limits): the
+    # handlers' annotations are these run-time classes, so their bodies cast to the static base
     MoveBody, GripperBody, FaultsBody, ResetBody = M["move"], M["gripper"], M["faults"], M["reset"]
 
     @app.exception_handler(RequestValidationError)
@@ -107,14 +115,14 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
         return arm.status()
 
     @app.post("/move")
-    def move(body: MoveBody) -> Any:  # type: ignore[valid-type]
-        b = body.model_dump()
+    def move(body: MoveBody) -> Any:  # type: ignore[valid-type]  # this arm's class, made at run time
+        b = cast(MoveRequest, body).model_dump()
         return reply(arm.move(b["id"], b["joints"], b["mode"], b["speed"], b["ticks"]))
 
     @app.post("/gripper")
     def gripper(body: GripperBody) -> Any:  # type: ignore[valid-type]
         with arm.lock:
-            arm.gripper = 0.0 if body.action == "close" else 1.0
+            arm.gripper = 0.0 if cast(GripperRequest, body).action == "close" else 1.0
             return {"gripper": arm.gripper}
 
     @app.post("/stop")
@@ -128,7 +136,7 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
     @app.post("/admin/faults")
     def set_faults(body: FaultsBody) -> Any:  # type: ignore[valid-type]
         try:
-            return asdict(arm.set_faults(**body.model_dump()))
+            return asdict(arm.set_faults(**cast(FaultsRequest, body).model_dump()))
         except ValueError as e:
             return JSONResponse({"detail": str(e)}, status_code=422)
 

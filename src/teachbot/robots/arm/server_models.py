@@ -13,7 +13,7 @@ size limit on bodies and ids, and ASGI guards a browser cannot get past:
   to the server under its own name).
 """
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypedDict
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationError
 
@@ -35,28 +35,74 @@ class Limits(BaseModel):
     max_overcurrent: float = 1000.0  # A
 
 
-def request_models(lim: Limits) -> dict[str, type[BaseModel]]:
-    """The request-body models for an arm with ``lim.n`` joints."""
+class MoveRequest(BaseModel):
+    """The fields of a move body (the static type of every arm's ``MoveBody``, which narrows them)."""
+
+    model_config = STRICT
+    id: CommandId
+    joints: list[FiniteFloat]
+    mode: Literal["absolute", "relative"] = "absolute"
+    speed: float | None = None
+    ticks: int | None = None
+
+
+class GripperRequest(BaseModel):
+    model_config = STRICT
+    id: CommandId | None = None
+    action: Literal["open", "close"]
+
+
+class FaultsRequest(BaseModel):
+    model_config = STRICT
+    latency_s: float = 0.0
+    drop_rate: float = 0.0
+    lose_rate: float = 0.0
+    error_rate: float = 0.0
+    malformed_rate: float = 0.0
+    stuck: bool = False
+    overcurrent: float = 0.0
+    paths: list[PathName] = []
+    seed: int = 0
+
+
+class ResetRequest(BaseModel):
+    model_config = STRICT
+    positions: list[FiniteFloat] | None = None
+    seed: int | None = None
+
+
+class RequestModels(TypedDict):
+    """The request-body models of one arm: subclasses of the ``*Request`` classes, bounded by its
+    :class:`Limits` (joint count, speed, ticks, fault sizes)."""
+
+    move: type[MoveRequest]
+    gripper: type[GripperRequest]
+    faults: type[FaultsRequest]
+    reset: type[ResetRequest]
+
+
+def request_models(lim: Limits) -> RequestModels:
+    """The request-body models for an arm with ``lim.n`` joints (every bounded field re-declared)."""
     n = lim.n
     Joints = Annotated[list[FiniteFloat], Field(min_length=n, max_length=n)]
 
-    class MoveBody(BaseModel):
+    class MoveBody(MoveRequest):
         model_config = STRICT
         id: CommandId
-        joints: Joints
+        joints: Joints  # list[FiniteFloat] narrowed to n joints
         mode: Literal["absolute", "relative"] = "absolute"
         # >= min_speed, not just > 0: a denormal speed times dt underflows to 0 (found by the fuzz)
         speed: Annotated[float, Field(ge=lim.min_speed, le=lim.max_speed, allow_inf_nan=False)] | None = None
         ticks: Annotated[int, Field(ge=1, le=lim.max_move_ticks)] | None = None
 
-    class GripperBody(BaseModel):
+    class GripperBody(GripperRequest):
         model_config = STRICT
         id: CommandId | None = None
         action: Literal["open", "close"]
 
     Rate = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 
-    class FaultsBody(BaseModel):
+    class FaultsBody(FaultsRequest):
         model_config = STRICT
         latency_s: Annotated[float, Field(ge=0.0, le=lim.max_latency_s, allow_inf_nan=False)] = 0.0
         drop_rate: Rate = 0.0
@@ -68,7 +114,7 @@ def request_models(lim: Limits) -> dict[str, type[BaseModel]]:
         paths: Annotated[list[PathName], Field(max_length=16)] = []
         seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
 
-    class ResetBody(BaseModel):
+    class ResetBody(ResetRequest):
         model_config = STRICT
         positions: Joints | None = None
         seed: Annotated[int, Field(ge=0, le=2**63 - 1)] | None = None
