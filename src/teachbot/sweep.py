@@ -181,7 +181,7 @@ def write_sweep_report(out: str | Path) -> Path:
         cfg = tuple((k, t["config"].get(k)) for k in keys)
         groups.setdefault(json.dumps(cfg), []).append(np.nan if t[metric] is None else t[metric])
     ranked = sorted(
-        ((json.loads(c), interval(v)) for c, v in groups.items()),
+        ((json.loads(c), interval(np.asarray(v, float))) for c, v in groups.items()),
         key=lambda cv: -np.nan_to_num(cv[1].estimate, nan=-np.inf) * (1 if d["mode"] == "max" else -1),
     )
     lines = [

@@ -171,8 +171,8 @@ class VecTrainer:
                 for k in range(lo, hi):
                     batch = self.samplers[k].sample(self.buffers[k], cfg.batch_size, self.rngs[k])
                     ts.append(self.agents[k].batch_tensors(batch))
-                stacked = [torch.stack([t[j] for t in ts]) for j in range(5)]
-                out = self.core.update(*stacked, lo, hi).tolist()
+                x, act, rew, x2, done = (torch.stack([t[j] for t in ts]) for j in range(5))
+                out = self.core.update(x, act, rew, x2, done, lo, hi).tolist()
                 soft = []
                 for k in range(lo, hi):
                     ag = self.agents[k]
@@ -195,7 +195,7 @@ class VecTrainer:
             while running.any():
                 act = self._scale(self._policy(obs))
                 obs, r, term, trunc, info = self.eval_venv.step(act)
-                for k in np.flatnonzero(running):
+                for k in np.flatnonzero(running).tolist():
                     rets[k, ep] += float(r[k])
                     lens[k, ep] += 1
                     if term[k] or trunc[k]:
@@ -251,14 +251,14 @@ class VecTrainer:
                     acts = np.zeros((n, *sp.shape), sp.dtype)
                     learned = running & (self.step >= cfg.learning_starts)
                     u = self._policy(obs) if learned.any() else None
-                    for k in np.flatnonzero(running):
+                    for k in np.flatnonzero(running).tolist():
                         if learned[k]:
                             acts[k] = self.agents[k].finish_action(u[k], explore=True)  # type: ignore[index]
                         else:
                             acts[k] = self.rngs[k].uniform(sp.low, sp.high).astype(sp.dtype)
                     nobs, r, term, trunc, info = self.venv.step(acts)
                     stepped = running.copy()
-                    for k in np.flatnonzero(stepped):
+                    for k in np.flatnonzero(stepped).tolist():
                         self.step[k] += 1
                         ep_ret[k] += float(r[k])
                         ep_len[k] += 1
@@ -274,7 +274,7 @@ class VecTrainer:
                     obs = nobs
                     if cfg.update_schedule == "step":
                         self._update_round(stepped & (self.step % cfg.train_every == 0), logs)
-                for k in np.flatnonzero(active):
+                for k in np.flatnonzero(active).tolist():
                     if not ended[k]:
                         self.buffers[k].end_episode()
                     self.episode[k] += 1
@@ -306,7 +306,7 @@ class VecTrainer:
         last_eval: list[dict[str, Any]],
     ) -> None:
         cfg = self.cfg
-        for k in np.flatnonzero(active):
+        for k in np.flatnonzero(active).tolist():
             row = {
                 "step": int(self.step[k]),
                 "episode": int(self.episode[k]),
@@ -334,7 +334,7 @@ class VecTrainer:
                 self.runs[k].csv("eval").append(row)
                 while self.next_eval[k] <= self.step[k]:
                     self.next_eval[k] += cfg.eval_every or cfg.steps
-        for k in np.flatnonzero(active & ((self.step >= self.next_ckpt) | (self.step >= cfg.steps))):
+        for k in np.flatnonzero(active & ((self.step >= self.next_ckpt) | (self.step >= cfg.steps))).tolist():
             self.save_checkpoint(k)
             while self.next_ckpt[k] <= self.step[k]:
                 self.next_ckpt[k] += cfg.checkpoint_every

@@ -146,7 +146,8 @@ def cluster_info() -> dict[str, Any]:
         }
         for n in ray.nodes()
     ]
-    gcs = ray._private.worker.global_worker.gcs_client
+    worker: Any = ray._private.worker.global_worker  # private API: gcs_client is set at connect time
+    gcs = worker.gcs_client
     meta = usage_lib.get_cluster_metadata(gcs)
     return {
         "gcs_address": ray.get_runtime_context().gcs_address,
