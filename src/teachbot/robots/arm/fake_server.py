@@ -343,7 +343,8 @@ class ArmServer:
         except ValidationError as e:
             raise ValueError(f"bad faults: {short_errors(e)}") from None
         with self.lock:
-            self.faults = Faults(**{**m.model_dump(), "paths": tuple(m.paths)})
+            d = m.model_dump()
+            self.faults = Faults(**{**d, "paths": tuple(d["paths"])})
             self.rng = np.random.default_rng(self.faults.seed)
             return self.faults
 

@@ -18,8 +18,9 @@ import time
 from dataclasses import asdict
 from typing import Any, cast
 
+from pydantic import BaseModel
+
 from teachbot.robots.arm.server_models import (
-    FaultsRequest,
     GripperRequest,
     Guards,
     MoveRequest,
@@ -136,7 +137,7 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
     @app.post("/admin/faults")
     def set_faults(body: FaultsBody) -> Any:  # type: ignore[valid-type]
         try:
-            return asdict(arm.set_faults(**cast(FaultsRequest, body).model_dump()))
+            return asdict(arm.set_faults(**cast(BaseModel, body).model_dump()))
         except ValueError as e:
             return JSONResponse({"detail": str(e)}, status_code=422)
 

@@ -52,19 +52,6 @@ class GripperRequest(BaseModel):
     action: Literal["open", "close"]
 
 
-class FaultsRequest(BaseModel):
-    model_config = STRICT
-    latency_s: float = 0.0
-    drop_rate: float = 0.0
-    lose_rate: float = 0.0
-    error_rate: float = 0.0
-    malformed_rate: float = 0.0
-    stuck: bool = False
-    overcurrent: float = 0.0
-    paths: list[PathName] = []
-    seed: int = 0
-
-
 class ResetRequest(BaseModel):
     model_config = STRICT
     positions: list[FiniteFloat] | None = None
@@ -77,7 +64,7 @@ class RequestModels(TypedDict):
 
     move: type[MoveRequest]
     gripper: type[GripperRequest]
-    faults: type[FaultsRequest]
+    faults: type[BaseModel]  # the fields of fake_server.Faults, bounded; read through model_dump()
     reset: type[ResetRequest]
 
 
@@ -102,7 +89,7 @@ def request_models(lim: Limits) -> RequestModels:
 
     Rate = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 
-    class FaultsBody(FaultsRequest):
+    class FaultsBody(BaseModel):
         model_config = STRICT
         latency_s: Annotated[float, Field(ge=0.0, le=lim.max_latency_s, allow_inf_nan=False)] = 0.0
         drop_rate: Rate = 0.0
