@@ -80,21 +80,14 @@ class TimedTrainer(Trainer):
             self.eval_cpu += time.process_time() - c0
 
 
-def run_teachbot(
-    env: str, seed: int, steps: int, eval_every: int, grad: int, eval_eps: int, upd: int, out: Path
-) -> dict[str, Any]:
-    ov = {
+def teachbot_overrides(seed: int, steps: int, **extra: Any) -> dict[str, Any]:
+    """Table 4.1 (:data:`HP`) as teachbot trainer/agent overrides, shared by the curves and the race."""
+    return {
         "steps": steps,
         "seed": seed,
         "batch_size": HP["batch_size"],
         "her_strategy": HP["her_strategy"],
         "her_k": HP["her_k"],
-        "update_schedule": "episode",
-        "train_every": 1,
-        "gradient_steps": grad,
-        "learning_starts": HP["learning_starts"],
-        "eval_every": eval_every,
-        "eval_episodes": eval_eps,
         "checkpoint_every": 10**9,
         "save_buffer": False,
         "progress": False,
@@ -105,7 +98,50 @@ def run_teachbot(
         "agent.tau": HP["tau"],
         "agent.noise_eps": HP["noise"],
         "agent.threads": 1,
+        **extra,
     }
+
+
+def sb3_ddpg(env_name: str, seed: int, learning_starts: int, **extra: Any) -> Any:
+    """SB3 DDPG + HerReplayBuffer with :data:`HP` on a VecNormalize'd ``env_name`` (obs clipped at 5)."""
+    from stable_baselines3 import DDPG, HerReplayBuffer
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    venv = VecNormalize(
+        DummyVecEnv([lambda: make_env(env_name)]), norm_obs=True, norm_reward=False, clip_obs=5.0
+    )
+    return DDPG(
+        "MultiInputPolicy",
+        venv,
+        learning_rate=HP["lr"],
+        buffer_size=1_000_000,
+        learning_starts=learning_starts,
+        batch_size=HP["batch_size"],
+        tau=HP["tau"],
+        gamma=HP["gamma"],
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": HP["her_k"], "goal_selection_strategy": HP["her_strategy"]},
+        policy_kwargs={"net_arch": list(HP["hidden"])},
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        **extra,
+    )
+
+
+def run_teachbot(
+    env: str, seed: int, steps: int, eval_every: int, grad: int, eval_eps: int, upd: int, out: Path
+) -> dict[str, Any]:
+    ov = teachbot_overrides(
+        seed,
+        steps,
+        update_schedule="episode",
+        train_every=1,
+        gradient_steps=grad,
+        learning_starts=HP["learning_starts"],
+        eval_every=eval_every,
+        eval_episodes=eval_eps,
+    )
     t = TimedTrainer(env, "ddpg", out, ov)
     t0, c0 = time.perf_counter(), time.process_time()
     t.train()
@@ -134,35 +170,20 @@ def run_teachbot(
 def run_sb3(
     env_name: str, seed: int, steps: int, eval_every: int, grad: int, eval_eps: int, upd: int
 ) -> dict[str, Any]:
-    from stable_baselines3 import DDPG, HerReplayBuffer
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    venv = VecNormalize(
-        DummyVecEnv([lambda: make_env(env_name)]), norm_obs=True, norm_reward=False, clip_obs=5.0
-    )
     eval_env = make_env(env_name)
-    n_act = venv.action_space.shape[0]
-    model = DDPG(
-        "MultiInputPolicy",
-        venv,
-        learning_rate=HP["lr"],
-        buffer_size=1_000_000,
-        learning_starts=HP["learning_starts"],
-        batch_size=HP["batch_size"],
-        tau=HP["tau"],
-        gamma=HP["gamma"],
+    n_act = eval_env.action_space.shape[0]
+    model = sb3_ddpg(
+        env_name,
+        seed,
+        HP["learning_starts"],
         train_freq=(1, "episode"),
         gradient_steps=grad,
         action_noise=NormalActionNoise(np.zeros(n_act), HP["noise"] * np.ones(n_act)),
-        replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs={"n_sampled_goal": HP["her_k"], "goal_selection_strategy": HP["her_strategy"]},
-        policy_kwargs={"net_arch": list(HP["hidden"])},
-        seed=seed,
-        device="cpu",
-        verbose=0,
     )
+    venv = model.get_env()
     xs: list[int] = []
     ys: list[float] = []
     clock = {"eval": 0.0, "eval_cpu": 0.0}
@@ -216,27 +237,9 @@ def race(env_name: str, seed: int, episodes: int, steps: int, rounds: int, tmp: 
     """Update-only race on filled buffers (see the module docstring)."""
     ep_len = 50
     n_fill = episodes * ep_len
-    ov = {
-        "steps": n_fill,
-        "seed": seed,
-        "batch_size": HP["batch_size"],
-        "her_strategy": HP["her_strategy"],
-        "her_k": HP["her_k"],
-        "learning_starts": n_fill,
-        "eval_every": 10**9,
-        "eval_episodes": 1,
-        "checkpoint_every": 10**9,
-        "save_buffer": False,
-        "progress": False,
-        "agent.hidden": str(HP["hidden"]),
-        "agent.actor_lr": HP["lr"],
-        "agent.critic_lr": HP["lr"],
-        "agent.gamma": HP["gamma"],
-        "agent.tau": HP["tau"],
-        "agent.noise_eps": HP["noise"],
-        "agent.threads": 1,
-        "agent.device": "cpu",
-    }
+    ov = teachbot_overrides(
+        seed, n_fill, learning_starts=n_fill, eval_every=10**9, eval_episodes=1, **{"agent.device": "cpu"}
+    )
     t = Trainer(env_name, "ddpg", tmp / f"race-{env_name}-{seed}", ov)
     t.train()
     impls: dict[str, Any] = {
@@ -245,31 +248,7 @@ def race(env_name: str, seed: int, episodes: int, steps: int, rounds: int, tmp: 
         ]
     }
     try:
-        from stable_baselines3 import DDPG, HerReplayBuffer
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-        venv = VecNormalize(
-            DummyVecEnv([lambda: make_env(env_name)]), norm_obs=True, norm_reward=False, clip_obs=5.0
-        )
-        model = DDPG(
-            "MultiInputPolicy",
-            venv,
-            learning_rate=HP["lr"],
-            buffer_size=1_000_000,
-            learning_starts=n_fill + 1,
-            batch_size=HP["batch_size"],
-            tau=HP["tau"],
-            gamma=HP["gamma"],
-            replay_buffer_class=HerReplayBuffer,
-            replay_buffer_kwargs={
-                "n_sampled_goal": HP["her_k"],
-                "goal_selection_strategy": HP["her_strategy"],
-            },
-            policy_kwargs={"net_arch": list(HP["hidden"])},
-            seed=seed,
-            device="cpu",
-            verbose=0,
-        )
+        model = sb3_ddpg(env_name, seed, n_fill + 1)
         model.learn(total_timesteps=n_fill)
         impls["sb3"] = lambda: model.train(gradient_steps=steps, batch_size=HP["batch_size"])
     except ImportError:
