@@ -34,11 +34,18 @@ def test_realtime_is_the_agents_defaults_and_paper_is_pets_reacher():
 
 
 @pytest.mark.parametrize(
-    "name,file", [("realtime", "arm-reach-pets.toml"), ("paper", "arm-reach-pets-paper.toml")]
+    "name,file", [("arm", "arm-reach-pets.toml"), ("paper", "arm-reach-pets-paper.toml")]
 )
 def test_configs_agree_with_the_presets(name, file):
     agent = tomllib.loads((CONFIGS / file).read_text())["agent"]
-    assert {k: agent[k] for k in PLANNER_KEYS} == PRESETS[name]
+    assert {k: agent[k] for k in PRESETS[name]} == PRESETS[name]
+
+
+def test_arm_preset_is_the_realtime_planner_with_the_tuned_model():
+    arm = PRESETS["arm"]
+    assert {k: arm[k] for k in PLANNER_KEYS} == REALTIME
+    assert (arm["state_frame"], arm["hidden"], arm["layers"]) == ("arm_yaw", 128, 3)
+    assert config("arm").state_frame == "arm_yaw"
 
 
 def test_unknown_preset_is_a_clear_error():

@@ -10,9 +10,9 @@ recorded at the iterations of seed 000's Fig. 9 (1, 5, 8, 50), each a condition 
 * scalars ``final_error_cm``, ``overshoot_cm`` (past the goal along the start->goal line) and
   ``settling_steps`` (first step after which the tool stays within 2 cm; 51 = never settled).
 
-Options (``--set key=value``): ``iterations`` (e.g. ``1,5,8,50``), ``preset`` (``realtime`` or
-``paper``: the planner of :mod:`teachbot.agents.pets.presets`), ``max_episode_steps`` (50),
-``band`` (0.02 m).
+Options (``--set key=value``): ``iterations`` (e.g. ``1,5,8,50``), ``preset`` (``realtime``,
+``paper`` or ``arm``: :mod:`teachbot.agents.pets.presets`), ``agent.<field>`` (a PETSConfig
+override on top of the preset), ``max_episode_steps`` (50), ``band`` (0.02 m).
 """
 
 from __future__ import annotations
@@ -42,6 +42,8 @@ class PetsStepResponse(Experiment):
         self.preset = str(o.pop("preset", "realtime"))
         self.T = int(o.pop("max_episode_steps", 50))
         self.band = float(o.pop("band", 0.02))
+        # ``agent.<field>=value``: PETSConfig overrides on top of the preset (e.g. agent.hidden=64)
+        self.agent_overrides = {k[6:]: o.pop(k) for k in [k for k in o if k.startswith("agent.")]}
         if o:
             raise ValueError(f"pets-step-response: unknown option(s) {sorted(o)}")
         from teachbot.agents.pets.presets import PRESETS
@@ -68,7 +70,7 @@ class PetsStepResponse(Experiment):
         iters = self.iterations  # quick mode shrinks the planner, the model and T, not the iterations
         T = 20 if quick else self.T
         env = make_env("arm-reach", goal_mode="fixed", max_episode_steps=T)
-        ov = dict(PRESETS[self.preset])
+        ov = {**PRESETS[self.preset], **self.agent_overrides}
         if quick:
             ov.update(
                 hidden=32, layers=2, population=30, elites=5, horizon=5, iterations=2, max_train_steps=100

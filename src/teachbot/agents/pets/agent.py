@@ -32,8 +32,10 @@ import numpy as np
 import torch
 
 from teachbot.agents.base import Agent
+from teachbot.agents.pets import frames
 from teachbot.agents.pets.cem import CEM, PlanResult, RandomShooting
 from teachbot.agents.pets.ensemble import FoldedModel, ProbabilisticEnsemble, fit_ensemble
+from teachbot.agents.pets.frames import Frame
 from teachbot.agents.pets.propagation import CostFn, ParticleEvaluator, goal_distance_cost
 from teachbot.config import check, field
 from teachbot.devices import DeviceError, check_device_spec, resolve_device
@@ -69,6 +71,9 @@ class PETSConfig:
     warm_start: bool = field(True, "initialise CEM with the previous plan shifted by one step")
     threads: int = field(0, "torch threads (0: leave torch's setting)")
     device: str = field("auto", "where model and planner run: auto (CUDA when present), cpu, cuda, cuda:N")
+    state_frame: Frame = field(
+        "raw", "model state: raw [obs, achieved_goal] or arm_yaw (arm in the joint-1 frame, q1 not an input)"
+    )
 
     def __post_init__(self) -> None:
         try:
@@ -107,6 +112,7 @@ class PETSConfig:
         check(self.max_train_steps >= 0, "max_train_steps", self.max_train_steps, "must be >= 0")
         check(self.action_cost >= 0, "action_cost", self.action_cost, "must be >= 0")
         check(self.threads >= 0, "threads", self.threads, "must be >= 0")
+        check(self.state_frame in frames.FRAMES, "state_frame", self.state_frame, f"one of {frames.FRAMES}")
 
 
 def _is_goal_space(space: gym.Space) -> bool:
@@ -141,7 +147,10 @@ class PETSAgent(Agent):
             sp = observation_space.spaces  # type: ignore[attr-defined]
             self.goal_dim = int(np.prod(sp["achieved_goal"].shape))
             self.state_dim = int(np.prod(sp["observation"].shape)) + self.goal_dim
+            frames.check_frame(config.state_frame, self.state_dim - self.goal_dim, self.goal_dim)
         elif isinstance(observation_space, gym.spaces.Box):
+            if config.state_frame != "raw":
+                raise ValueError(f"state_frame={config.state_frame!r} needs a goal-dict observation space")
             self.goal_dim = 0
             self.state_dim = int(np.prod(observation_space.shape))
         else:
@@ -189,7 +198,7 @@ class PETSAgent(Agent):
         if self.goal_conditioned:
             o, g = np.asarray(obs["observation"]), np.asarray(obs["achieved_goal"])
             lead = o.shape[:-1] if o.ndim > 1 else ()
-            return np.concatenate([o.reshape(*lead, -1), g.reshape(*lead, -1)], -1).astype(np.float32)
+            return frames.encode(self.config.state_frame, o.reshape(*lead, -1), g.reshape(*lead, -1))
         return np.asarray(obs, np.float32)
 
     def _cost(self, obs: Any) -> CostFn | None:
@@ -197,10 +206,30 @@ class PETSAgent(Agent):
             return self._cost_fn
         if self.goal_conditioned:
             goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1)).to(self.device)
+            if self.config.state_frame != "raw":
+                return self._frame_cost(goal)
             return goal_distance_cost(
                 goal, slice(self.state_dim - self.goal_dim, self.state_dim), self.config.action_cost
             )
         return None
+
+    def _frame_cost(self, goal: torch.Tensor) -> CostFn:
+        """The default goal-distance cost on a non-raw frame: decode the tool position first."""
+        frame, G, w = self.config.state_frame, self.goal_dim, self.config.action_cost
+
+        def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+            c = torch.linalg.vector_norm(frames.decode_goal(frame, states, G) - goal, dim=-1)
+            return c + w * (actions**2).sum(-1) if w else c
+
+        return cost
+
+    def _fold(self) -> FoldedModel:
+        """The planning snapshot; inputs the frame drops get zero first-layer weights."""
+        f = self.model.folded()
+        drop = list(frames.dropped_inputs(self.config.state_frame))
+        if drop:
+            f.weights[0][:, drop, :] = 0.0
+        return f
 
     # -- acting ------------------------------------------------------------------------------------
     def _random_action(self) -> np.ndarray:
@@ -218,7 +247,7 @@ class PETSAgent(Agent):
     def evaluator(self, obs: Any) -> ParticleEvaluator:
         """The cost of action sequences from ``obs`` under the current model (for planners and tests)."""
         if self._folded is None:
-            self._folded = self.model.folded()
+            self._folded = self._fold()
         c = self.config
         cost = self._cost(obs)
         return ParticleEvaluator(
@@ -268,6 +297,7 @@ class PETSAgent(Agent):
         a = np.asarray(b.action, np.float32).reshape(n, -1)
         x = np.concatenate([s, a], -1)
         y = s2 - s
+        x[:, list(frames.dropped_inputs(self.config.state_frame))] = 0.0  # constant: not an input
         if self.predicts_reward:
             y = np.concatenate([y, np.asarray(b.reward, np.float32)[:, None]], -1)
         return torch.as_tensor(x).to(self.device), torch.as_tensor(y).to(self.device)
@@ -286,7 +316,7 @@ class PETSAgent(Agent):
             patience=c.patience,
             max_steps=c.max_train_steps or None,
         )
-        self._folded = self.model.folded()
+        self._folded = self._fold()
         self.trained = True
         return stats
 
@@ -328,4 +358,4 @@ class PETSAgent(Agent):
         self.episodes_seen = int(state["episodes_seen"])
         p = state["prev_plan"]
         self.prev_plan = p.clone().to(self.device) if p.numel() else None
-        self._folded = self.model.folded()
+        self._folded = self._fold()
