@@ -15,15 +15,12 @@ without answering (a dead link), ``delay_s`` answers late. Every request receive
 
 from __future__ import annotations
 
-import os
 import re
-import select
-import threading
 import time
-import tty
 
 import numpy as np
 
+from teachbot.robots._pty import PtyServer
 from teachbot.robots.base import RobotError, RobotState
 from teachbot.robots.rover.serial import (
     MAX_LINE,
@@ -45,10 +42,13 @@ def _int(text: str) -> int:
     return int(text)
 
 
-class FakeRover:
+class FakeRover(PtyServer):
     """Serves one SimRover over a pty. Use as a context manager or call start()/close()."""
 
+    thread_name = "fake-rover"
+
     def __init__(self, sim: SimRover | None = None, realtime: bool = False):
+        super().__init__()
         self.sim = sim or SimRover()
         self.sim.connect()
         self.realtime = realtime  # sleep for a drive's duration, like the real robot
@@ -62,58 +62,15 @@ class FakeRover:
         self._last_line = b""  # the last executed request and its reply (for retries)
         self._last_reply = b""
         self._last_seq = 0  # 0: nothing since start-up (any SEQ is accepted)
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.master = self.slave = -1
-        self.port = ""
 
     def garble(self, n: int = 1) -> None:
         self._garble += n
 
-    # -- lifecycle ---------------------------------------------------------------------------------
-    def start(self) -> str:
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)  # no echo, no line discipline: a byte pipe like a UART
-        self.port = os.ttyname(self.slave)
-        self._thread = threading.Thread(target=self._serve, name="fake-rover", daemon=True)
-        self._thread.start()
-        return self.port
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        for fd in (self.master, self.slave):
-            if fd >= 0:
-                os.close(fd)
-        self.master = self.slave = -1
-
-    def __enter__(self) -> FakeRover:
-        self.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def serve_forever(self) -> None:
-        """Block until interrupted (the CLI)."""
-        try:
-            while self._thread is not None and self._thread.is_alive():
-                self._thread.join(0.5)
-        finally:
-            self.close()
-
-    # -- the protocol ------------------------------------------------------------------------------
+    # -- the protocol (start/close/serve_forever and the pty: teachbot.robots._pty) -----------------
     def _serve(self) -> None:
         buf = b""
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.master], [], [], 0.05)
-            if not r:
-                continue
-            try:
-                buf += os.read(self.master, 4096)
-            except OSError:
-                return
+        for chunk in self._chunks():
+            buf += chunk
             while b"\n" in buf:
                 line, _, buf = buf.partition(b"\n")
                 reply = self.handle(line)
@@ -125,9 +82,7 @@ class FakeRover:
                     self._garble -= 1
                     i = reply.index(b" ") + 1
                     reply = reply[:i] + bytes([reply[i] ^ 0x01]) + reply[i + 1 :]
-                try:
-                    os.write(self.master, reply)
-                except OSError:
+                if not self._send(reply):
                     return
 
     def handle(self, line: bytes) -> bytes | None:

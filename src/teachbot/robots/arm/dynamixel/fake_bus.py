@@ -33,14 +33,12 @@ flipped "on the wire", so the servo sees a CRC error), ``overload(id)`` (Hardwar
 from __future__ import annotations
 
 import collections
-import os
-import select
 import threading
-import tty
 from typing import Any
 
 import numpy as np
 
+from teachbot.robots._pty import PtyServer
 from teachbot.robots.arm.dynamixel import protocol as P
 from teachbot.robots.arm.dynamixel.calibration import Calibration
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
@@ -133,7 +131,7 @@ class FakeServo:
         return 0
 
 
-class FakeDynamixelBus:
+class FakeDynamixelBus(PtyServer):
     """Servos ``ids`` on one pty; see the module docstring. Use as a context manager or start()/close()."""
 
     def __init__(
@@ -145,6 +143,7 @@ class FakeDynamixelBus:
         high: np.ndarray = JOINT_HIGH,
         home: np.ndarray | None = None,
     ):
+        super().__init__()
         self.ids = tuple(ids)
         self.mounting = mounting or Calibration(ids=self.ids)
         self.servos = {i: FakeServo(i) for i in self.ids}
@@ -160,10 +159,6 @@ class FakeDynamixelBus:
         self._corrupt_out: list[int | None] = []
         self._corrupt_in = 0
         self.lock = threading.RLock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.master = self.slave = -1
-        self.port = ""
         if sim is not None:
             sim.connect()
             sim.reset(home)
@@ -326,25 +321,13 @@ class FakeDynamixelBus:
         if touched and self._touches_goal(addr, length):
             self._step()
 
-    # -- transport ---------------------------------------------------------------------------
-    def start(self) -> str:
-        self.master, self.slave = os.openpty()
-        tty.setraw(self.slave)
-        self.port = os.ttyname(self.slave)
-        self._thread = threading.Thread(target=self._serve, name="fake-dxl-bus", daemon=True)
-        self._thread.start()
-        return self.port
+    # -- transport (the pty: teachbot.robots._pty) ----------------------------------------------
+    thread_name = "fake-dxl-bus"
 
     def _serve(self) -> None:
         reader = P.PacketReader()
-        while not self._stop.is_set():
-            r, _, _ = select.select([self.master], [], [], 0.05)
-            if not r:
-                continue
-            try:
-                data = bytearray(os.read(self.master, 4096))
-            except OSError:
-                return
+        for chunk in self._chunks():
+            data = bytearray(chunk)
             with self.lock:
                 if self._corrupt_in and len(data) > 8:
                     self._corrupt_in -= 1
@@ -356,23 +339,5 @@ class FakeDynamixelBus:
                             self._corrupt_out.pop(0)
                             reply = reply[:-1] + bytes([reply[-1] ^ 0xFF])
                         self.replies += 1
-                    try:
-                        os.write(self.master, reply)
-                    except OSError:
+                    if not self._send(reply):
                         return
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        for fd in (self.master, self.slave):
-            if fd >= 0:
-                os.close(fd)
-        self.master = self.slave = -1
-
-    def __enter__(self) -> FakeDynamixelBus:
-        self.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
