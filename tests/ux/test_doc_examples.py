@@ -152,7 +152,7 @@ def test_config_show_lists_every_agent_field(capsys):
 def inline_commands() -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
     """(examples, mentions) among the inline ```teachbot …``` spans of README.md and docs/*.md.
 
-    Usage lines with placeholders (``RUN``, ``SPEC``, ``KEY=v1,v2 / …``, ``A|B``) are not commands; a
+    Usage lines with placeholders (``RUN``, ``SPEC``, ``--seed S``, ``KEY=v1,v2 / …``, ``A|B``) are not commands; a
     bare sub-command name in prose (``teachbot train``, ``teachbot deploy``) is a mention when it has
     no options and no arguments or does not parse on its own. Everything else must parse and resolve like a code-block example."""
     examples, mentions = [], []
@@ -161,7 +161,7 @@ def inline_commands() -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
             for m in re.finditer(r"`(teachbot [^`]*)`", line):
                 cmd, where = m.group(1), f"{f.name}:{i}"
                 rest = cmd.split(" ", 1)[1]
-                if any(t in cmd for t in ("…", "\\|", " / ")) or re.search(r"(^|[\s:/])[A-Z][A-Z_]+\b", rest):
+                if any(t in cmd for t in ("…", "\\|", " / ")) or re.search(r"(^|[\s:/])[A-Z][A-Z_]*\b", rest):
                     continue  # a usage line
                 argv = _argv(cmd)
                 bare = len(argv) <= 2 and not any(a.startswith("-") for a in argv)
