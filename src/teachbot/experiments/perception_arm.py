@@ -38,7 +38,9 @@ PETS_CPU = {
     "threads": 1,
 }
 #: DDPG: rewards are in [-4, 0] per step (not Fetch's {-1, 0}), so no target clipping to [-1/(1-gamma), 0].
-DDPG_CPU = {"clip_target": "false", "hidden": "(128,128)", "threads": 1}
+#: action_l2 0.1 (Fetch's 1.0 is sized for rewards of -1 per step; near the goal the latent reward is
+#: ~0.2 per step, and holding the arm against gravity needs a steady small action: issue 12 diagnosis)
+DDPG_CPU = {"clip_target": "false", "hidden": "(128,128)", "threads": 1, "action_l2": 0.1}
 
 
 #: The latent reward of the perception-arm runs (issue 12: the squared reward is flat at the goal).

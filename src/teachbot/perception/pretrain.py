@@ -42,11 +42,13 @@ POSE_SCALE = 10.0  # targets in decimetres: O(1) for the MSE
 
 @dataclass(frozen=True)
 class PretrainConfig:
-    poses: int = field(4000, "randomized poses rendered for training")
+    # issue 12, round 2: 8,000 poses x 3,000 steps (was 4,000 x 1,000): near-goal pair ordering
+    # 0.62 -> 0.73, near-goal rho 0.32 -> 0.61, poses rho 0.902 kept (docs/perception.md)
+    poses: int = field(8000, "randomized poses rendered for training")
     size: int = field(64, "image size")
     channels: int = field(32, "conv channels")
     keypoints: int = field(64, "size of the pose bottleneck (what head=linear sees)")
-    steps: int = field(1000, "Adam steps")
+    steps: int = field(3000, "Adam steps")
     batch_size: int = field(64, "images per step")
     lr: float = field(3e-3, "Adam learning rate (cosine decay to 0)")
     jitter: float = field(0.2, "colour jitter on top of the rendered randomization")
