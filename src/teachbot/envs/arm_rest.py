@@ -169,9 +169,10 @@ def make_arm_reach_rest(
         check_driver_fields(url, token, driver)
     if robot is None and url is None:
         from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
+        from teachbot.robots.arm.limits import ARM_TABLE
 
         backend, low, high, dt = sim_arm_backend(real, real_seed)
-        fake = FakeArm(backend, low, high, dt=dt, home=HOME)
+        fake = FakeArm(backend, low, high, dt=dt, home=HOME, workspace=ARM_TABLE)
         srv = ServerThread(create_app(fake, token)).__enter__()
         server, url = (fake, srv), srv.url
     try:

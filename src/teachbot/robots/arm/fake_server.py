@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from teachbot.robots.arm.limits import ARM_TABLE, TableWorkspace
 from teachbot.robots.arm.server_http import (  # noqa: F401 - re-exported: the API callers know
     LOOPBACK,
     ServerThread,
@@ -93,6 +94,7 @@ class ArmServer:
         home: np.ndarray | None = None,
         limits: Limits | None = None,
         state_tol: float = 0.06,
+        workspace: TableWorkspace | None = None,
     ):
         self.backend, self.dt = backend, float(dt)
         self.low, self.high = np.asarray(low, float), np.asarray(high, float)
@@ -101,6 +103,7 @@ class ArmServer:
             raise ValueError(f"joint limits low {self.low} / high {self.high} do not form a box")
         self.max_ticks, self.settle_tol, self.realtime = max_ticks, settle_tol, realtime
         self.trip_current, self.state_tol = trip_current, state_tol
+        self.workspace = workspace  # None: joint limits only (e.g. the point backend)
         self.limits = limits or Limits(n=self.n)
         if self.limits.n != self.n:
             raise ValueError(f"limits.n={self.limits.n} but the arm has {self.n} joints")
@@ -295,6 +298,15 @@ class ArmServer:
                 self.stats["refused"] += 1
                 where = "target" if off else f"path waypoint {bad[0]}"
                 return 422, {"detail": f"{where} {_show(target)} outside joint limits"}
+            ws = self.workspace
+            low = None if ws is None else ws.first_violation(self._cmd, path)
+            if ws is not None and low is not None:  # inside the joint limits, but into the table
+                self.stats["violations"] += 1
+                self.stats["refused"] += 1
+                return 422, {
+                    "detail": f"path to {_show(target)} goes into the table: waypoint {low[0]} at "
+                    f"{low[1]:.3f} m < {ws.min_z:.3f} m"
+                }
             self._remember(m.id)
             self.stats["moves"] += 1
             self._target, self._speed, self._ticks_left = target, m.speed, m.ticks
@@ -328,6 +340,8 @@ class ArmServer:
         p = np.zeros(self.n) if m.positions is None else np.asarray(m.positions, float)
         if self._outside(p):
             raise ValueError(f"bad reset: positions {_show(p)} outside joint limits")
+        if self.workspace is not None and float(self.workspace.height(p)) < self.workspace.min_z:
+            raise ValueError(f"bad reset: positions {_show(p)} put the arm into the table")
         with self.lock:
             rng = None if m.seed is None else np.random.default_rng(m.seed)
             state = self.backend.reset(p, rng=rng) if rng is not None else self.backend.reset(p)
@@ -391,4 +405,5 @@ def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> Fake
 
     backend, low, high, dt = sim_arm_backend(real)
     kw.setdefault("home", HOME)
+    kw.setdefault("workspace", ARM_TABLE)
     return FakeArm(backend, low, high, dt=dt, realtime=realtime, **kw)

@@ -36,6 +36,7 @@ import numpy as np
 
 from teachbot.registry import register
 from teachbot.robots.arm.kinematics import fk
+from teachbot.robots.arm.limits import ARM_TABLE, TableWorkspace
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.robots.arm.rest_config import MAX_REPLY, RestArmConfig, RestArmEndpoints, _finite
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
@@ -355,10 +356,28 @@ class FKRestArm(RestArm):
     """
 
     jump_reset = False
+    #: the arm's table: a target whose joint-space path would go into it is shortened to the last
+    #: clear point before it is sent (the server refuses such a move; a policy's step must not fail)
+    workspace: TableWorkspace | None = ARM_TABLE
+
+    def command(self, target: np.ndarray, **kwargs: Any) -> None:
+        t = np.asarray(target, dtype=np.float64)
+        if self.workspace is not None and t.shape == (self.n_joints,) and np.isfinite(t).all():
+            start = self._sent if self._sent is not None else self.read().positions
+            t = self.workspace.limit(start, t)
+        super().command(t, **kwargs)
+        self._sent = t
+
+    _sent: np.ndarray | None = None  # the last target sent (the server plans its path from it)
+
+    def stop(self) -> None:
+        self._sent = None  # halted somewhere on the way: plan the next command from the measured pose
+        super().stop()
 
     def reset(
         self, positions: np.ndarray | None = None, rng: np.random.Generator | None = None
     ) -> RobotState:
+        self._sent = None  # the next command plans from the measured pose
         if not self.jump_reset:
             return super().reset(positions, rng)
         if self.client is None:

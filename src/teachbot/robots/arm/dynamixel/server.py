@@ -31,6 +31,7 @@ import numpy as np
 from teachbot.robots.arm.dynamixel.calibration import Calibration
 from teachbot.robots.arm.dynamixel.driver import DynamixelArm
 from teachbot.robots.arm.fake_server import FakeArm
+from teachbot.robots.arm.limits import ARM_TABLE
 from teachbot.robots.base import RobotDriver, RobotError, RobotState
 
 log = logging.getLogger(__name__)
@@ -128,6 +129,7 @@ class DynamixelServerArm(FakeArm):
         q = guarded.arm.read().positions
         low, high = cal.low_array, cal.high_array
         kw.setdefault("trip_current", cal.trip_current_a)
+        kw.setdefault("workspace", ARM_TABLE)  # the arm stands on its table: never command into it
         super().__init__(guarded, low, high, dt=dt, realtime=realtime, home=np.clip(q, low, high), **kw)
         self.poll_s = float(poll_s)
         self._poller = threading.Thread(target=self._poll, name="dxl-idle-poll", daemon=True)
