@@ -203,6 +203,7 @@ class Harness:
 
     def __init__(self, backend: str = "point"):
         from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
+        from teachbot.robots.arm.limits import ARM_TABLE
         from teachbot.robots.arm.server_models import Limits
 
         if backend == "point":
@@ -216,7 +217,9 @@ class Harness:
             robot, low, high, dt = sim_arm_backend(real=True)
             home = HOME
         lim = Limits(n=len(low), max_latency_s=0.005)  # injected latency kept short so the fuzz runs
-        self.arm = FakeArm(robot, low, high, dt=dt, home=home, limits=lim)
+        # the arm gets its table like every arm server (make_fake_arm, arm-reach-rest, serve-dynamixel)
+        ws = None if backend == "point" else ARM_TABLE
+        self.arm = FakeArm(robot, low, high, dt=dt, home=home, limits=lim, workspace=ws)
         self.low, self.high, self.backend = low, high, backend
         self.srv = ServerThread(create_app(self.arm)).__enter__()
         # generous: a 640x480 software render under a load of 30 can take seconds; a hang cannot
