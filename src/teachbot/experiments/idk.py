@@ -47,6 +47,9 @@ over seeds. Run one experiment at a time with ``--workers 1``, in this order:
    --set conditions=idk,idk-margin,egreedy-1.0`` with H1 / H1m as above; run last, with as many of
    seeds 0-19 as the CPU budget leaves (reported with its n).
 
+Amendment (docs/idk.md, before the runs it covers): rows 2-4 were cut to seeds 0-9 for the CPU
+budget (grid 20 costs ~70 CPU-s per seed); grid 10 was later completed to seeds 0-19 (a second look).
+
 * Divergence (every run): ``diverged`` (max |Q| > 1e3 or non-finite in any epoch) is 0 with target
   clipping at lr 0.3.
 * Diagnostics (not tested): steps per epoch of IDK, of epsilon-random actions and of no-ops (a move
