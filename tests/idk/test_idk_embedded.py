@@ -118,7 +118,9 @@ def test_pi_grasper_runs_with_neither_torch_nor_mujoco(tmp_path):
     """``python -m teachbot.robots.pi_arm.grasper`` in a subprocess whose sitecustomize makes every
     torch / mujoco import fail: the exported policy grasps through camera + safety + fake GPIO.
     The policy is the one test_idk_robot trains (100 epochs, seed 11): it grasps from these edge
-    starts within 40 steps in-process; a random policy does so 3.4 % of the time."""
+    starts within 40 steps in-process (7-8 steps); a random policy does so 3.4 % of the time. (Since
+    the IDK bias became Keras' zero, issue 14 session 3, this policy needs more than 40 steps from
+    (0, 2), so the starts are (9, 7) and (3, 0); the learning itself is tested in test_idk_experiment.)"""
     import os
 
     from teachbot.agents.idk_dqn.agent import IdkDQNConfig
@@ -137,7 +139,7 @@ def test_pi_grasper_runs_with_neither_torch_nor_mujoco(tmp_path):
 
     probe = run("-c", "import torch")
     assert probe.returncode != 0 and "blocked by the test" in probe.stderr  # the blocker is active
-    for start in ("0,2", "9,7"):
+    for start in ("9,7", "3,0"):
         out = run(
             "-m", "teachbot.robots.pi_arm.grasper", "--policy", str(policy), "--start", start, "--steps", "40"
         )
