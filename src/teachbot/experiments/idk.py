@@ -39,6 +39,7 @@ over seeds. Run one experiment at a time with ``--workers 1``, in this order:
    ``success_rate`` of ``idk`` >= 0.91 and > ``egreedy-1.0`` (p < 0.05). H1m: the same for
    ``idk-margin``; H1b: the same for ``idk-bias1``. Seeds 0-16 of ``idk-bias1`` and the controls
    repeat session 2's runs (same code path, seeded): they are not new evidence.
+   (Found after the runs: not bit-identical to session 2's; docs/idk.md.)
 2. ``idk-grid20`` (idk, idk-margin, egreedy-1.0). H2: ``steps_mean`` of ``idk`` < ``egreedy-1.0``
    (p < 0.05), Fig. 3c-d's "much more prominent" advantage; H2m: the same for ``idk-margin``.
 3. ``idk-grid10`` (idk, idk-margin, egreedy-1.0, egreedy-0.5). H3: ``steps_mean`` of ``idk`` <
