@@ -6,6 +6,7 @@ reproducible; the long run draws fresh cases from its seed."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import sys
 from pathlib import Path
@@ -224,3 +225,17 @@ def test_server_fuzz_no_5xx_no_limit_violation_stop_always_answers(backend, sequ
     # memory bounded: after the warm-up (renderers, pools) growth stays small (a renderer per
     # fuzzed camera size grew it by > 100 MB in 100 requests before the fix)
     assert r["rss_growth_after_warmup_mb"] < 60, r
+
+
+def test_server_memory_alone_stays_flat_smoke(tmp_path):
+    """benchmarks/mem_arm_server.py --smoke: the server by itself (no hypothesis in the process),
+    300 random requests after a warm-up of 100; its long run is benchmarks/results/mem_arm_server.json."""
+    path = Path(__file__).parents[2] / "benchmarks" / "mem_arm_server.py"
+    spec = importlib.util.spec_from_file_location("mem_arm_server", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    out = tmp_path / "mem.json"
+    assert mod.main(["--smoke", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["server_5xx"] == 0 and sum(r["by_status"].values()) == 400
+    assert r["rss_growth_after_warmup_mb"] < 20, r["samples"]  # measured: +0.3 MB
