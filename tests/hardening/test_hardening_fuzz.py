@@ -217,9 +217,10 @@ def test_server_fuzz_no_5xx_no_limit_violation_stop_always_answers(backend, sequ
     assert r["tick_violations"] == 0  # no commanded waypoint outside the joint limits, at any tick
     if backend == "point":  # a first-order plant: it never passes a commanded position
         assert r["state_excursions"] == 0 and r["server_stats"]["max_excursion"] == 0.0
-    else:  # MuJoCo arm: a full-range jump without a speed limit overshoots into the model's 0.05 rad
-        # stop margin and its soft contact (0.087 rad measured on joint 2, gravity-assisted): bounded
-        assert r["server_stats"]["max_excursion"] < 0.1
+    else:  # MuJoCo arm: moves into the table are refused (TableWorkspace); what is left is sag and
+        # overshoot into the model's 0.05 rad stop margin (max 0.056 rad over 50,222 fuzzed requests;
+        # before the table check, contact pushed joints up to 0.112 rad past a limit)
+        assert r["state_excursions"] == 0 and r["server_stats"]["max_excursion"] < 0.06
     assert r["sequences"] == sequences and r["requests"] >= sequences
     assert r["server_stats"]["moves"] > 0 and r["server_stats"]["refused"] > 0  # both paths reached
     # memory bounded: after the warm-up (renderers, pools) growth stays small (a renderer per
