@@ -169,3 +169,16 @@ def test_marker_places_are_validated_and_used():
     assert places == {tuple(m.room.markers[k][:2]) for k in (0, 1)}
     with pytest.raises(ValueError, match="marker_index=9"):
         NavBatch(1, marker_index=9)
+
+
+def test_start_bearing_option_widens_the_starts_and_is_validated():
+    default = NavBatch(300)
+    default.reset(seeds=list(range(300)))
+    wide = NavBatch(300, start_bearing=80.0)
+    wide.reset(seeds=list(range(300)))
+    b0, b1 = (np.rad2deg(np.abs(x.bearing()[0])) for x in (default, wide))
+    # uniform heading offsets: within +-30 deg by default (NavParams), up to +-80 deg with the option
+    assert b0.max() <= 30.0 + 1e-9 and b1.max() <= 80.0 + 1e-9 and b1.max() > 60.0
+    assert wide.visible().all()  # the marker is in view at every start
+    with pytest.raises(ValueError, match="start_bearing=95"):
+        NavBatch(1, start_bearing=95.0)

@@ -43,17 +43,17 @@ def test_ebnn_learns_the_static_marker():
     models = default_models("A", 1500, seed=0)
     env = NavMarkerEnv()
     ag = EBNNAgent(env.observation_space, env.action_space, EBNNConfig(), seed=0, models=models)
-    run = learn(ag, {"room": "A", "marker": "fixed"}, seed=0, max_episodes=20, streak=5, keep=())
+    run = learn(ag, {"room": "A", "marker": "fixed"}, seed=0, max_episodes=20, streak=5, keep=(), stop=False)
     res = greedy_test(ag, 40, seed=0, room="A", marker="fixed")
-    # a random policy reaches the marker in ~8 % of episodes here (benchmarked in docs/ebnn.md);
-    # after <= 20 episodes the greedy EBNN controller must do far better
+    # a random policy reaches the marker in 13 % of episodes here (400 starts, issue-13 simulator);
+    # after 20 episodes the greedy EBNN controller must do far better (measured, seeds 0-4 of this
+    # set-up: 0.725, 0.90, 0.575, 0.775, 0.975; seed 0 is the one tested)
     assert res["success_rate"] >= 0.6, (res["success_rate"], run["success"])
-    if np.mean(run["success"][-5:]) < 0.6:
-        # measured after the issue-13 simulator change (swept-path avoidance, pan +-90 deg): the
-        # greedy test above passes, but this seed's last 5 exploring episodes were 2/5 successes
-        # (it had not yet met the 5-in-a-row criterion at 20 episodes); not recalibrated on the
-        # overloaded machine (load 50): reported in docs/ebnn.md instead of loosening the threshold
-        pytest.xfail(f"training success {run['success'][-5:]} after 20 episodes (issue 13)")
+    # and so must the exploring learner over its last 10 episodes: measured 0.6 (seed 0) and 0.5-0.9
+    # on seeds 0-4 (issue 13, round 2; ε-greedy episodes of ~8 actions contain a random action
+    # about half the time, so this stays below the greedy rate). 4 of 10 is below every measured
+    # value; a random policy (13 %) gets 4 or more of 10 with probability 0.03
+    assert np.mean(run["success"][-10:]) >= 0.4, run["success"]
 
 
 class _CountingSteerer:
