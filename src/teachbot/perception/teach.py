@@ -244,6 +244,8 @@ def teach(
         "eval_step": _col(evs, "step"),
         "eval_final_distance_m": _col(evs, "final_distance_mean"),
         "eval_success_rate": _col(evs, "success_rate"),
+        "eval_latent_return": _col(evs, "return_mean"),
+        "selected_by_latent_return": _selected_eval(evs),
         "final_success_rate": _col(evs, "success_rate")[-1] if evs else float("nan"),
         "final_distance_m": _col(evs, "final_distance_mean")[-1] if evs else float("nan"),
         "filmstrip": film,
@@ -267,6 +269,24 @@ def default_embedding() -> Any:
     return EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False)
 
 
+def _selected_eval(evs: list[dict[str, str]]) -> dict[str, float] | None:
+    """The evaluation with the highest mean *latent* return (a choice that needs no true state)."""
+    from teachbot.experiments.perception_arm import _col
+
+    ret = np.asarray(_col(evs, "return_mean"), float)
+    if not len(ret) or np.all(np.isnan(ret)):
+        return None
+    i = int(np.nanargmax(ret))
+    return {
+        k: _col(evs, c)[i]
+        for k, c in (
+            ("step", "step"),
+            ("success_rate", "success_rate"),
+            ("final_distance_m", "final_distance_mean"),
+        )
+    }
+
+
 def write_report(out: Path, s: dict[str, Any]) -> Path:
     d = s["eval_final_distance_m"]
     known = s["goal_xyz"] is not None
@@ -286,6 +306,14 @@ def write_report(out: Path, s: dict[str, Any]) -> Path:
             f"{d[-1] * 100:.1f} cm."
             if known and d
             else "the goal's true position is unknown (no goal.json beside the goal image): no true error."
+        ),
+        "",
+        (
+            f"Evaluation with the highest latent return (chosen without the true position): step "
+            f"{sel['step']:.0f}, {sel['success_rate'] * 100:.0f} % within 4 cm, mean final error "
+            f"{sel['final_distance_m'] * 100:.1f} cm."
+            if known and (sel := s.get("selected_by_latent_return"))
+            else ""
         ),
         "",
         "![curves](curves.png)",
