@@ -122,6 +122,7 @@ class PetsStepResponse(Experiment):
             ax.set_xlabel("step (50 ms)")
             ax.set_ylabel("tool-to-goal distance [cm]")
         axes.flat[0].legend(fontsize=7)
+        fig.tight_layout()  # the upper row's x labels and the lower row's titles overlapped
         savefig(fig, out_dir / "step_response.png")
         lines = [
             "## Step response (seed 000 Fig. 9 layout)",
