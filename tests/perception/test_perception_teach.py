@@ -74,6 +74,18 @@ def test_goal_photo_of_another_aspect_is_centre_cropped(tmp_path):
         read_goal_image(write_image(tmp_path / "t.png", np.zeros((8, 8, 3), np.uint8)), 32)
 
 
+def test_16_bit_and_float_goal_images_are_scaled_to_8_bits(tmp_path):
+    """A 16-bit PNG scales by 65535; a float TIFF (values in [0, 1]) by 255 — np.iinfo of a float
+    dtype raised a traceback before."""
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "g16.png"), np.full((64, 64, 3), 65535 // 2, np.uint16))
+    assert abs(int(read_goal_image(tmp_path / "g16.png", 32).mean()) - 127) <= 1
+    cv2.imwrite(str(tmp_path / "gf.tiff"), np.full((64, 64, 3), 0.25, np.float32))
+    g = read_goal_image(tmp_path / "gf.tiff", 32)
+    assert g.dtype == np.uint8 and abs(float(g.mean()) - 64) <= 1
+
+
 @pytest.mark.slow
 def test_tiny_teach_writes_the_report(tmp_path, capsys):
     from teachbot.perception.demos import make_demos

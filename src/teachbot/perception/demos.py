@@ -24,7 +24,8 @@ import numpy as np
 from teachbot.config import check, field
 from teachbot.io import atomic_write_json
 
-CAMERA = {"lookat": (0.08, 0.0, 0.12), "distance": 0.75, "azimuth": -60.0, "elevation": -30.0}
+CAMERA_LOOKAT = (0.08, 0.0, 0.12)
+CAMERA: dict[str, Any] = {"lookat": CAMERA_LOOKAT, "distance": 0.75, "azimuth": -60.0, "elevation": -30.0}
 
 
 @dataclass(frozen=True)

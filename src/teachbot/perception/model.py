@@ -237,14 +237,14 @@ class EmbeddingNet(nn.Module):
             assert isinstance(trunk, ArmKeypointNet)
             for prm in trunk.parameters():
                 prm.requires_grad_(False)
-            self.base = trunk
+            self.base: nn.Module = trunk
             self.fc = nn.Linear(trunk.n_keypoints, cfg.embedding_dim)
             nn.init.zeros_(self.fc.bias)
             if cfg.head == "pose":  # the pre-trained pose layer is the embedding: nothing to train
                 self.fc.requires_grad_(False)
             return
         if cfg.base == "small":
-            self.base: nn.Module = SmallBase(cfg.channels)
+            self.base = SmallBase(cfg.channels)
         else:
             self.base = trunk if trunk is not None else load_trunk(cfg.base_weights)  # type: ignore[arg-type]
         cin = int(self.base.out_channels)  # type: ignore[arg-type]

@@ -21,6 +21,7 @@ A constant embedding has no Spearman correlation (it is undefined); the score is
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -62,8 +63,8 @@ def sample_pose_joints(n: int, rng: np.random.Generator, goal: np.ndarray, near:
     n_joint = n - n_near - n_front
     qs: list[np.ndarray] = []
     while len(qs) < n_front:  # ik's pitch grid can miss a goal at the edge of reach: draw again
-        q, ok = ik(sample_goal("front", rng), n_pitch=361)
-        if ok:
+        q, found = ik(sample_goal("front", rng), n_pitch=361)
+        if found:
             qs.append(q)
     joints: list[np.ndarray] = []
     while len(joints) < n_joint:
@@ -232,7 +233,7 @@ def evaluate_model(
             poses = render_poses(n_poses, size, pose_seed, goal, randomize, progress)
             if cache is not None:
                 poses.save(cache)
-        res["poses"] = {k: pose_score(lambda f, m=m: embed(m, f), poses) for k, m in nets.items()}
+        res["poses"] = {k: pose_score(functools.partial(embed, m), poses) for k, m in nets.items()}
         res["poses_settings"] = {"n": n_poses, "seed": pose_seed, "randomized": randomize is not None}
     if videos is not None:
         from teachbot.perception.video import read_folder

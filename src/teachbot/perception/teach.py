@@ -68,8 +68,11 @@ def read_goal_image(path: str | Path, size: int) -> np.ndarray:
             raise VideoError(f"goal image {str(p)!r} cannot be read by OpenCV (not an image, or corrupt)")
         if raw.ndim == 3 and raw.shape[2] not in (1, 3, 4):
             raise VideoError(f"goal image {str(p)!r} has {raw.shape[2]} channels; need grey, RGB or RGBA")
-        if raw.dtype != np.uint8:  # 16-bit PNG/TIFF: scale to 8 bits
-            raw = (raw.astype(np.float64) * 255.0 / max(float(np.iinfo(raw.dtype).max), 1.0)).astype(np.uint8)
+        if np.issubdtype(raw.dtype, np.integer) and raw.dtype != np.uint8:  # 16-bit PNG/TIFF: to 8 bits
+            top = max(float(np.iinfo(raw.dtype.name).max), 1.0)
+            raw = (raw.astype(np.float64) * 255.0 / top).astype(np.uint8)
+        elif raw.dtype != np.uint8:  # a float image (32-bit TIFF, EXR): values in [0, 1]
+            raw = (np.clip(np.nan_to_num(raw.astype(np.float64)), 0.0, 1.0) * 255.0).round().astype(np.uint8)
         if raw.ndim == 2 or raw.shape[2] == 1:
             img = cv2.cvtColor(raw.reshape(raw.shape[:2]), cv2.COLOR_GRAY2RGB)
         elif raw.shape[2] == 4:

@@ -40,6 +40,7 @@ produces exactly the same percepts as a single env reset with the same seed.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -258,13 +259,14 @@ class NavBatch:
         return front & (dist < self.p.success_radius) & (np.abs(b) < np.deg2rad(self.p.success_bearing))
 
     # -- reset -------------------------------------------------------------------------------
-    def reset(self, seeds: list[int | None] | None = None, mask: np.ndarray | None = None) -> np.ndarray:
+    def reset(self, seeds: Sequence[int | None] | None = None, mask: np.ndarray | None = None) -> np.ndarray:
         """Reset robots where ``mask`` (all by default); ``seeds[i]`` reseeds robot i's generator."""
         idx = np.arange(self.n) if mask is None else np.flatnonzero(mask)
-        for i in idx:  # resets are rare and use rejection sampling: a loop over the reset robots
-            if seeds is not None and seeds[i] is not None:
-                self.rngs[i] = np.random.default_rng(seeds[i])
-            self._reset_one(int(i), self.rngs[i])
+        for i in map(int, idx):  # resets are rare and use rejection sampling: a loop over them
+            s = None if seeds is None else seeds[i]
+            if s is not None:
+                self.rngs[i] = np.random.default_rng(s)
+            self._reset_one(i, self.rngs[i])
         return self.observe()
 
     def _reset_one(self, i: int, rng: np.random.Generator) -> None:
