@@ -51,6 +51,14 @@ def test_pose_head_needs_nine_dims_and_arm_base():
         EmbeddingConfig(base="small", head="linear")
 
 
+def test_a_size_the_keypoint_net_cannot_take_is_refused_by_name():
+    """size=32 used to fail inside the training loop with a matrix-shape error."""
+    from teachbot.config import ConfigError
+
+    with pytest.raises(ConfigError, match="size"):
+        PretrainConfig(size=32)
+
+
 def test_device_resolution():
     assert resolve_device("cpu").type == "cpu"
     assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")

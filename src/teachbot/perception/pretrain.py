@@ -35,6 +35,7 @@ import torch
 from torch import nn
 
 from teachbot.config import check, field
+from teachbot.devices import resolve_device  # the one device rule (TEACHBOT_DEVICE pins "auto")
 
 WEIGHTS = Path(__file__).parent / "weights" / "arm_keypoints.safetensors"
 POSE_SCALE = 10.0  # targets in decimetres: O(1) for the MSE
@@ -58,18 +59,9 @@ class PretrainConfig:
 
     def __post_init__(self) -> None:
         check(self.poses >= 10, "poses", self.poses, "must be >= 10")
+        # the keypoint net's dense bottleneck is sized for 64 x 64 frames (stride 16 -> 4 x 4 x C)
+        check(self.size == 64, "size", self.size, "must be 64 (the shipped keypoint net's input size)")
         check(self.steps > 0 and self.batch_size > 0, "steps", (self.steps, self.batch_size), "must be > 0")
-
-
-def resolve_device(device: str) -> torch.device:
-    """``auto``: CUDA when present, else CPU; ``cuda`` without a GPU is an error naming the value."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device not in ("cpu", "cuda"):
-        raise ValueError(f"device={device!r}: must be auto, cpu or cuda")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("device='cuda' but torch sees no CUDA GPU (use device=auto or cpu)")
-    return torch.device(device)
 
 
 class ArmKeypointNet(nn.Module):

@@ -160,7 +160,7 @@ def train_tcn(
     if not params:  # e.g. head=pose: the pre-trained embedding is used as it is
         model.eval()
         return {**hist, "train_seconds": 0.0, "train_cpu_seconds": 0.0, "config": asdict(cfg)}
-    from teachbot.perception.pretrain import resolve_device
+    from teachbot.devices import resolve_device
 
     dev = resolve_device(cfg.device)
     model.to(dev)
