@@ -80,9 +80,11 @@ def test_complete_demos_removes_only_the_truncated_video(tmp_path, capsys):
     frames = np.zeros((12, 16, 16, 3), np.uint8)
     write_video(tmp_path / "demo_000.mp4", frames)
     write_video(tmp_path / "demo_001.mp4", frames[:5])  # the one being written when stopped
-    assert _complete_demos(tmp_path, ".mp4", 12, t0) == ["demo_000.mp4"]
+    write_video(tmp_path / "demo_mine.mp4", frames[:3])  # the user's, not a name this run writes
+    assert _complete_demos(tmp_path, ".mp4", 12, t0, 3) == ["demo_000.mp4"]
+    assert (tmp_path / "demo_mine.mp4").exists()
     assert not (tmp_path / "demo_001.mp4").exists() and "5 of 12 frames" in capsys.readouterr().err
-    assert _complete_demos(tmp_path, ".mp4", 12, time.time() + 10) == []  # older files: not this run's
+    assert _complete_demos(tmp_path, ".mp4", 12, time.time() + 10, 3) == []  # older files: not this run's
     assert (tmp_path / "demo_000.mp4").exists()
 
 

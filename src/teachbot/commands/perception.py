@@ -139,7 +139,7 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
                 stop=stop.should_stop,
             )
     except KeyboardInterrupt:  # the second Ctrl-C, inside a video
-        done = _complete_demos(out, args.format, args.frames, t0)
+        done = _complete_demos(out, args.format, args.frames, t0, args.n)
         names = f"{done[0]} .. {done[-1]}" if done else "no videos"
         print(
             f"\ninterrupted: {len(done)} of {args.n} demos complete in {out} ({names}); "
@@ -159,14 +159,15 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
     return 0
 
 
-def _complete_demos(out: Path, suffix: str, frames: int, since: float) -> list[str]:
-    """Demo videos written since ``since`` that hold all ``frames`` frames; an incomplete one (the
-    video being written when the second Ctrl-C came) is removed, as nothing else refers to it."""
+def _complete_demos(out: Path, suffix: str, frames: int, since: float, n: int) -> list[str]:
+    """Demo videos this run wrote (make_demos' names ``demo_000<suffix>`` .. for ``n`` demos, written
+    since ``since``) that hold all ``frames`` frames; an incomplete one (the video being written when
+    the second Ctrl-C came) is removed, as nothing else refers to it. No other file is touched."""
     import cv2
 
     done = []
-    for p in sorted(out.glob(f"demo_*{suffix}")):
-        if p.stat().st_mtime < since:
+    for p in (out / f"demo_{i:03d}{suffix}" for i in range(n)):
+        if not p.is_file() or p.stat().st_mtime < since:
             continue
         cap = cv2.VideoCapture(str(p))
         n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
