@@ -106,16 +106,6 @@ EXPERIMENT_OPTION_DOCS: dict[str, dict[str, str]] = {
         "max_episode_steps": "steps per episode",
         "eval_episodes": "evaluation episodes after each epoch (the fixed goal always uses 4)",
     },
-    "HitlExperiment": {
-        "steps": "robot steps of each run (episode length)",
-        "agent.": "any HitlConfig field, e.g. agent.lr=0.1 (teachbot config show hitl)",
-    },
-    "_IdkExperiment": {
-        "epochs": "training epochs per condition (at most 20 with --quick)",
-        "max_steps": "steps per episode (default: the env's 10 x grid)",
-        "conditions": "comma-separated subset of the conditions, e.g. idk,egreedy-1.0",
-        "<idk-dqn-field>": "any idk-dqn agent field, without a prefix: gamma=0.9 (config show idk-dqn)",
-    },
     "PetsStepResponse": {
         "iterations": "comma-separated PETS iterations to record, e.g. 1,5,8,50 (the conditions)",
         "preset": "planner preset of teachbot.agents.pets.presets: realtime | paper",

@@ -24,7 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from teachbot.config import ConfigError, override
+from teachbot.config import override
 from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.experiments.hitl_report import hitl_report, moving_average
 from teachbot.registry import register
@@ -104,15 +104,16 @@ class HitlExperiment(Experiment):
     agent_defaults: ClassVar[dict[str, Any]] = {}
     default_seeds = 20
     lower_is_better = ("collisions", "mean_loss")
+    option_docs: ClassVar[dict[str, str] | None] = {
+        "steps": "robot steps of each run (episode length)",
+        "agent.": "any HitlConfig field, e.g. agent.lr=0.1 (teachbot config show hitl)",
+    }
 
     def __init__(self, **options: Any):
         super().__init__(**options)
         from teachbot.agents.hitl.agent import HitlConfig
 
         ag = {**self.agent_defaults, **{k[6:]: v for k, v in options.items() if k.startswith("agent.")}}
-        bad = [k for k in options if not k.startswith("agent.") and k != "steps"]
-        if bad:
-            raise ConfigError(f"unknown experiment option(s) {bad}; known: steps, agent.<HitlConfig field>")
         self.agent_cfg = override(HitlConfig(), ag, prefix="agent.")
         self.n_steps = int(options.get("steps", self.steps))
 
