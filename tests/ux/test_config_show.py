@@ -89,7 +89,7 @@ def test_experiment_defaults_read_from_source(capsys):
     assert "70" in _table(capsys, "hitl-e")["steps"]  # HitlE.steps = 70 (HitlExperiment.steps = 50)
     assert "50" in _table(capsys, "hitl-a")["steps"]
     pvd = _table(capsys, "pets-vs-ddpg")
-    assert "'realtime'" in pvd["preset"] and "20000" in pvd["ddpg_steps"]  # from _OPTIONS
+    assert "'arm'" in pvd["preset"] and "20000" in pvd["ddpg_steps"]  # from _OPTIONS
     assert "'1,5,8,50'" in _table(capsys, "pets-step-response")["iterations"]  # o.pop(..., default)
     assert "500" in _table(capsys, "idk-grid10")["epochs"]
 
