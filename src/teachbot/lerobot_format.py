@@ -1,14 +1,15 @@
 """LeRobotDataset v3.0 on disk, written and read with pyarrow + PyAV (the ``[lerobot]`` extra).
 
-The official ``lerobot`` package cannot join this install: its newest release for Python 3.11
-(0.4.4; 0.5+ need a newer Python) requires ``torch<2.11`` (this project pins the CPU torch 2.13.0),
-torchvision, torchcodec, datasets, diffusers, wandb and rerun-sdk (read from its wheel's metadata).
-So this module writes and reads the published v3.0 layout itself (LeRobot's
-``CODEBASE_VERSION = "v3.0"``; the Hugging Face blog "LeRobotDataset:v3.0"), one chunk and one
-file per stream (checked here by this module's own reader; not against LeRobot's, which cannot be
-installed beside this project)::
+The official ``lerobot`` package does not join this install: its releases for Python 3.11 (up to
+0.4.4) require ``torch<2.11`` (this project pins the CPU torch 2.13.0); 0.5+ need Python 3.12 and
+bring torchvision, torchcodec and Hugging Face ``datasets``. So this module writes and reads the
+published v3.0 layout itself (LeRobot's ``CODEBASE_VERSION = "v3.0"``), one chunk and one file per
+stream. ``scripts/lerobot_interop.sh`` checks it against the official loader in a side venv
+(``lerobot`` 0.7.1, Python 3.12): what this module writes loads in ``lerobot``'s
+``LeRobotDataset``, and ``tests/fixtures/lerobot_official`` (written by ``lerobot``'s own
+``LeRobotDataset.create``) is read here in CI::
 
-    meta/info.json                      codebase_version, fps, features, path templates, totals
+    meta/info.json                      codebase_version, fps (an integer), features, path templates, totals
     meta/stats.json                     per-feature min/max/mean/std/count (over all frames)
     meta/tasks.parquet                  task text (pandas index) -> task_index
     meta/episodes/chunk-000/file-000.parquet   per episode: length, tasks, row and video ranges
@@ -19,14 +20,16 @@ installed beside this project)::
 
 Episodes are given as dicts: ``state`` (T, n), ``action`` (T, m), optionally ``reward`` (T,),
 ``done`` (T,) and ``frames`` (T, H, W, 3) uint8 for the camera ``observation.images.<camera>``.
-:func:`from_teachbot_dataset` converts what ``teachbot record``/``deploy`` wrote;
-:func:`transitions` turns episodes into (obs, action, reward, next_obs, terminated) arrays for
-pre-filling a replay buffer (PETS/DDPG).
+:func:`from_teachbot_dataset` converts what ``teachbot record``/``deploy`` wrote (and is what their
+``--format lerobot`` runs at the end); :func:`transitions` turns episodes into
+(obs, action, reward, next_obs, terminated) arrays for pre-filling a replay buffer (PETS/DDPG).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +46,27 @@ EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 
 class LeRobotFormatError(ValueError):
     """A folder is not a readable LeRobotDataset v3.0; the message names the file."""
+
+
+def check_fps(fps: float, what: str = "fps") -> int:
+    """LeRobot's ``info.json`` fps is an integer (its timestamps are ``frame_index / fps``)."""
+    f = float(fps)
+    if not np.isfinite(f) or f <= 0 or abs(f - round(f)) > 1e-9:
+        raise LeRobotFormatError(f"{what} {fps!r}: a LeRobotDataset needs a positive integer fps")
+    return int(round(f))
+
+
+def check_target(root: str | Path) -> Path:
+    """Refuse, before anything is recorded, a LeRobot output folder that exists and is not empty
+    (a dataset is never written over, nor into a folder of other files)."""
+    root = Path(root)
+    if (root / "meta" / "info.json").exists():
+        raise LeRobotFormatError(f"{root} already holds a LeRobot dataset (meta/info.json)")
+    if root.exists() and (not root.is_dir() or any(root.iterdir())):
+        raise LeRobotFormatError(
+            f"{root} exists and is not an empty folder: pick a new LeRobot output folder"
+        )
+    return root
 
 
 def _vec_feature(arr: np.ndarray, names: list[str] | None) -> dict[str, Any]:
@@ -70,15 +94,42 @@ def write_lerobot_dataset(
     state_names: list[str] | None = None,
     action_names: list[str] | None = None,
 ) -> Path:
-    """Write ``episodes`` as a LeRobotDataset v3.0 under ``root`` (which must not hold one)."""
+    """Write ``episodes`` as a LeRobotDataset v3.0 at ``root`` (new, or an empty folder).
+
+    It is written into a hidden sibling folder that is renamed to ``root`` at the end, so a failure
+    leaves no half dataset (and removes only that sibling, which this call made)."""
+    require("pyarrow", "LeRobot datasets")
+    root = check_target(root)
+    fps_i = check_fps(fps)
+    if not episodes:
+        raise LeRobotFormatError(f"{root}: no episodes to write")
+    tmp = root.with_name(f".{root.name}.tmp-{os.getpid()}")
+    if tmp.exists():
+        raise LeRobotFormatError(f"{tmp} exists (left by an earlier run of this process id?): remove it")
+    try:
+        _write(tmp, episodes, fps_i, task, robot_type, camera, state_names, action_names)
+        if root.is_dir():
+            root.rmdir()  # empty (check_target)
+        os.replace(tmp, root)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    return root
+
+
+def _write(
+    root: Path,
+    episodes: list[dict[str, Any]],
+    fps: int,
+    task: str,
+    robot_type: str,
+    camera: str,
+    state_names: list[str] | None,
+    action_names: list[str] | None,
+) -> None:
     pa = require("pyarrow", "LeRobot datasets")
     pq = require("pyarrow.parquet", "LeRobot datasets")
     pd = require("pandas", "LeRobot datasets (meta/tasks.parquet)")
-    root = Path(root)
-    if (root / "meta" / "info.json").exists():
-        raise LeRobotFormatError(f"{root} already holds a LeRobot dataset (meta/info.json)")
-    if not episodes:
-        raise LeRobotFormatError(f"{root}: no episodes to write")
     key = f"observation.images.{camera}"
     has_video = all(e.get("frames") is not None for e in episodes)
     cols: dict[str, list[Any]] = {k: [] for k in ("observation.state", "action", "timestamp", "frame_index")}
@@ -91,55 +142,61 @@ def write_lerobot_dataset(
         from teachbot.video import Mp4Writer
 
         writer = Mp4Writer(root / VIDEO_PATH.format(video_key=key, chunk_index=0, file_index=0), fps)
-    for e_i, ep in enumerate(episodes):
-        s = np.asarray(ep["state"], np.float32).reshape(len(ep["state"]), -1)
-        a = np.asarray(ep["action"], np.float32).reshape(len(ep["action"]), -1)
-        t = len(s)
-        if len(a) != t:
-            raise LeRobotFormatError(f"episode {e_i}: {t} states but {len(a)} actions")
-        r = np.asarray(ep.get("reward", np.zeros(t)), np.float32)
-        d = np.asarray(ep.get("done", np.arange(t) == t - 1), bool)
-        cols["observation.state"] += s.tolist()
-        cols["action"] += a.tolist()
-        cols["timestamp"] += (np.arange(t) / fps).astype(np.float32).tolist()
-        cols["frame_index"] += list(range(t))
-        cols["episode_index"] += [e_i] * t
-        cols["index"] += list(range(index, index + t))
-        cols["task_index"] += [0] * t
-        cols["next.reward"] += r.tolist()
-        cols["next.done"] += d.tolist()
-        row: dict[str, Any] = {
-            "episode_index": e_i,
-            "tasks": [task],
-            "length": t,
-            "data/chunk_index": 0,
-            "data/file_index": 0,
-            "dataset_from_index": index,
-            "dataset_to_index": index + t,
-            "meta/episodes/chunk_index": 0,
-            "meta/episodes/file_index": 0,
-        }
+    try:
+        for e_i, ep in enumerate(episodes):
+            s = np.asarray(ep["state"], np.float32).reshape(len(ep["state"]), -1)
+            a = np.asarray(ep["action"], np.float32).reshape(len(ep["action"]), -1)
+            t = len(s)
+            if len(a) != t:
+                raise LeRobotFormatError(f"episode {e_i}: {t} states but {len(a)} actions")
+            r = np.asarray(ep.get("reward", np.zeros(t)), np.float32)
+            d = np.asarray(ep.get("done", np.arange(t) == t - 1), bool)
+            cols["observation.state"] += s.tolist()
+            cols["action"] += a.tolist()
+            cols["timestamp"] += (np.arange(t) / fps).astype(np.float32).tolist()
+            cols["frame_index"] += list(range(t))
+            cols["episode_index"] += [e_i] * t
+            cols["index"] += list(range(index, index + t))
+            cols["task_index"] += [0] * t
+            cols["next.reward"] += r.tolist()
+            cols["next.done"] += d.tolist()
+            row: dict[str, Any] = {
+                "episode_index": e_i,
+                "tasks": [task],
+                "length": t,
+                "data/chunk_index": 0,
+                "data/file_index": 0,
+                "dataset_from_index": index,
+                "dataset_to_index": index + t,
+                "meta/episodes/chunk_index": 0,
+                "meta/episodes/file_index": 0,
+            }
+            if writer is not None:
+                frames = np.asarray(ep["frames"])
+                if len(frames) != t:
+                    raise LeRobotFormatError(f"episode {e_i}: {t} states but {len(frames)} frames")
+                for f in frames:
+                    writer.write(f)
+                row.update(
+                    {
+                        f"videos/{key}/chunk_index": 0,
+                        f"videos/{key}/file_index": 0,
+                        f"videos/{key}/from_timestamp": video_t,
+                        f"videos/{key}/to_timestamp": video_t + t / fps,
+                    }
+                )
+                video_t += t / fps
+            ep_rows.append(row)
+            index += t
+    except BaseException:
         if writer is not None:
-            frames = np.asarray(ep["frames"])
-            if len(frames) != t:
-                raise LeRobotFormatError(f"episode {e_i}: {t} states but {len(frames)} frames")
-            for f in frames:
-                writer.write(f)
-            row.update(
-                {
-                    f"videos/{key}/chunk_index": 0,
-                    f"videos/{key}/file_index": 0,
-                    f"videos/{key}/from_timestamp": video_t,
-                    f"videos/{key}/to_timestamp": video_t + t / fps,
-                }
-            )
-            video_t += t / fps
-        ep_rows.append(row)
-        index += t
+            writer.abort()
+        raise
     shape = None
     if writer is not None:
         writer.close()
-        shape = list(np.asarray(episodes[0]["frames"]).shape[1:])
+        h, w, c = np.asarray(episodes[0]["frames"]).shape[1:]
+        shape = [h + h % 2, w + w % 2, c]  # the mp4's size: yuv420p pads odd sizes by one row/column
     s_all, a_all = np.asarray(cols["observation.state"]), np.asarray(cols["action"])
     features: dict[str, Any] = {
         "observation.state": _vec_feature(s_all, state_names),
@@ -198,7 +255,6 @@ def write_lerobot_dataset(
         "features": features,
     }
     atomic_write_json(root / "meta" / "info.json", info)
-    return root
 
 
 def read_lerobot_dataset(root: str | Path, video: bool = True) -> list[dict[str, Any]]:
@@ -247,33 +303,81 @@ def read_lerobot_dataset(root: str | Path, video: bool = True) -> list[dict[str,
     return out
 
 
-def from_teachbot_dataset(src: str | Path, out: str | Path, task: str = "", camera: str = "camera") -> Path:
-    """Convert a ``teachbot record``/``deploy`` dataset: state = joint positions, action = the next
-    step's positions (the commanded motion, as LeRobot's teleoperation datasets store it), frames
-    from the episode's PNGs (steps without a frame are dropped from an episode with video)."""
+def _deploy_arrays(ep: Any) -> dict[str, Any] | None:
+    """A ``deploy`` episode: step 0 is the reset (no action), step k the state after action k-1.
+    LeRobot frame t = (state t, the action taken from it, the reward it earned); the final state,
+    from which no action was taken, is not a frame. Frames of a camera are not logged by deploy."""
+    from teachbot.datasets import read_steps
+
+    rows = [r for r in read_steps(ep.path) if r.get("positions") is not None]
+    if len(rows) < 2 or any(r.get("action") is None for r in rows[1:]):
+        return None
+    return {
+        "state": np.asarray([r["positions"] for r in rows[:-1]], np.float32),
+        "action": np.asarray([r["action"] for r in rows[1:]], np.float32),
+        "reward": np.asarray([r.get("reward") or 0.0 for r in rows[1:]], np.float32),
+        "done": np.arange(len(rows) - 1) == len(rows) - 2,
+    }
+
+
+def _record_arrays(ep: Any) -> dict[str, Any] | None:
+    """A ``record`` episode: state = joint positions, action = the commanded target (``--drive ik``)
+    or else the next step's positions (the motion a teleoperator commanded, as LeRobot's
+    teleoperation datasets store it; the last repeats), frames from the episode's PNGs (steps
+    without a frame are dropped from an episode with video)."""
+    pos = ep.states.get("positions")
+    if pos is None or len(pos) < 2:
+        return None
+    target = ep.states.get("target")
+    action = target if target is not None and len(target) == len(pos) else np.vstack([pos[1:], pos[-1:]])
+    item: dict[str, Any] = {"state": pos, "action": action}
+    if ep.frame_files:
+        frames = ep.frames()
+        idx = ep.states.get("frame")
+        if idx is not None and len(idx) == len(pos):
+            keep = np.isfinite(np.asarray(idx, float))
+            item = {k: np.asarray(v)[keep] for k, v in item.items()}
+            item["frames"] = frames[np.asarray(idx, float)[keep].astype(int)]
+        elif len(frames) == len(pos):
+            item["frames"] = frames
+    return item
+
+
+def teachbot_episodes(src: str | Path, only: list[str] | None = None) -> tuple[list[dict[str, Any]], float]:
+    """(episodes as :func:`write_lerobot_dataset` takes them, fps) of a ``record``/``deploy`` dataset;
+    ``only``: those episode folder names. An episode with fewer than two steps is left out."""
     from teachbot.datasets import load_dataset
 
-    eps, fps = [], 10.0
+    eps, fps = [], None
     for ep in load_dataset(src):
-        pos = ep.states.get("positions")
-        if pos is None or len(pos) < 2:
+        if only is not None and ep.path.name not in only:
             continue
-        fps = float(ep.meta.get("fps", fps))
-        action = ep.states.get("action", np.vstack([pos[1:], pos[-1:]]))
-        item: dict[str, Any] = {"state": pos, "action": action}
-        if ep.frame_files:
-            frames = ep.frames()
-            idx = ep.states.get("frame")
-            if idx is not None and len(idx) == len(pos):
-                keep = np.isfinite(np.asarray(idx, float))
-                item = {k: np.asarray(v)[keep] for k, v in item.items()}
-                item["frames"] = frames[np.asarray(idx, float)[keep].astype(int)]
-            elif len(frames) == len(pos):
-                item["frames"] = frames
+        is_deploy = (ep.path / "steps.jsonl").is_file() and "action" in (
+            json.loads((ep.path / "steps.jsonl").open(encoding="utf-8").readline() or "{}")
+        )
+        item = _deploy_arrays(ep) if is_deploy else _record_arrays(ep)
+        if item is None:
+            continue
+        fps = fps or float(ep.meta.get("fps", 10.0))
         eps.append(item)
+    return eps, fps or 10.0
+
+
+def from_teachbot_dataset(
+    src: str | Path,
+    out: str | Path,
+    task: str = "",
+    camera: str = "camera",
+    only: list[str] | None = None,
+    robot_type: str = "",
+    fps: float | None = None,
+) -> Path:
+    """Convert a ``teachbot record``/``deploy`` dataset (``only``: those episode folders) into a
+    new LeRobotDataset v3.0 at ``out``; ``fps``: instead of the one in the episodes' meta.json."""
+    eps, ep_fps = teachbot_episodes(src, only)
     if not eps:
-        raise LeRobotFormatError(f"{src}: no episode with joint positions to convert")
-    return write_lerobot_dataset(out, eps, fps, task=task, camera=camera)
+        raise LeRobotFormatError(f"{src}: no episode with two or more joint-position steps to convert")
+    return write_lerobot_dataset(out, eps, fps or ep_fps, task=task, robot_type=robot_type, camera=camera)
 
 
 def transitions(episodes: list[dict[str, Any]]) -> dict[str, np.ndarray]:

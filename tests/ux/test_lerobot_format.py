@@ -81,3 +81,30 @@ def test_record_dataset_to_lerobot(tmp_path):
     np.testing.assert_allclose(back[1]["action"][:-1], back[1]["state"][1:], atol=1e-6)
     np.testing.assert_allclose(back[0][KEY].mean(axis=(1, 2, 3)), 20 * np.arange(4), atol=4)
     assert main(["dataset", "show-lerobot", str(tmp_path / "lr")]) == 0
+
+
+def test_odd_frames_non_integer_fps_and_folders_that_are_not_new(tmp_path):
+    eps = _episodes()
+    for e in eps:
+        e["frames"] = e["frames"][:, :23, :31]  # odd: the mp4 pads one row and one column
+    root = write_lerobot_dataset(tmp_path / "odd", eps, fps=10)
+    info = json.loads((root / "meta/info.json").read_text())
+    back = read_lerobot_dataset(root)
+    assert info["features"][KEY]["shape"] == [24, 32, 3] == list(back[0][KEY].shape[1:])
+    with pytest.raises(LeRobotFormatError, match=r"fps 12\.5: a LeRobotDataset needs a positive integer fps"):
+        write_lerobot_dataset(tmp_path / "f", eps, fps=12.5)
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "notes.txt").write_text("mine")
+    with pytest.raises(LeRobotFormatError, match="is not an empty folder"):
+        write_lerobot_dataset(tmp_path / "full", eps, fps=10)
+    assert [p.name for p in (tmp_path / "full").iterdir()] == ["notes.txt"]
+    (tmp_path / "empty").mkdir()
+    assert read_lerobot_dataset(write_lerobot_dataset(tmp_path / "empty", eps, fps=10), video=False)
+
+
+def test_a_failed_write_leaves_no_folder(tmp_path):
+    eps = _episodes()
+    eps[1]["frames"] = eps[1]["frames"][:3]  # 7 states but 3 frames: refused mid-write
+    with pytest.raises(LeRobotFormatError, match="episode 1: 7 states but 3 frames"):
+        write_lerobot_dataset(tmp_path / "ds", eps, fps=10)
+    assert list(tmp_path.iterdir()) == []  # neither the dataset nor its hidden temporary sibling

@@ -17,6 +17,9 @@ as they happen); ``deploy.json`` (rewritten after each episode) and ``report.md`
 success rate, the Table 4.2-style error table and, with ``--compare-sim``, the same policy's
 success in simulation on the same goals. A robot error, timeout or Ctrl-C ends the deployment:
 the env sends a stop, the episode is closed with its status and reason, and the summary is written.
+``--format lerobot`` also writes each robot dataset (``OUT/robot``, ``OUT/robot-ik``) as a
+LeRobotDataset v3.0 in its ``lerobot`` folder (``--lerobot-out``: the robot's) at the end: frame t
+= (joint positions, the policy's action from them, its reward); fps = the env's ``render_fps``.
 """
 
 from __future__ import annotations
@@ -29,8 +32,16 @@ from typing import Any
 
 import numpy as np
 
+from teachbot.commands.record import add_format_args, lerobot_target, write_lerobot
 from teachbot.commands.robot import robot_errors
 from teachbot.datasets import DatasetWriter
+from teachbot.deploy_stats import (
+    _rate,
+    axis_summary,
+    error_table,
+    fisher_p,
+    wilson,  # noqa: F401  (imported from here by users and tests)
+)
 from teachbot.io import atomic_write_json, atomic_write_text
 from teachbot.rollout import Callback, EpisodeEnd, Step, rollout
 
@@ -127,6 +138,8 @@ class DeployLog(Callback):
         ep_seed = episode_seed(self.seed, episode, stream=1)
         self.res = {"episode": episode, "seed": ep_seed, "status": "ok", "reason": ""}
         self.log = self.writer.episode({"episode": episode, "seed": ep_seed}) if self.writer else None
+        if self.log:
+            self.res["folder"] = self.log.path.name
 
     def on_episode_start(self, episode: int, obs: Any, info: dict[str, Any]) -> None:
         self._open(episode)
@@ -232,57 +245,6 @@ def run_episodes(
     return log.summary()
 
 
-def error_table(rows: list[dict[str, Any]], ik_rows: list[dict[str, Any]] | None, n: int) -> str:
-    """Table 4.2 of seed 001: goal, achieved and per-axis error (goal - achieved) [m]."""
-    f = lambda v: " ".join(f"{x:.4f}" for x in v)  # noqa: E731
-    head = "| goal point | learned policy achieved goal | learned policy goal error |"
-    sep = "|---|---|---|"
-    if ik_rows:
-        head += " inverse kinematics achieved goal | inverse kinematics goal error |"
-        sep += "---|---|"
-    lines = [head, sep]
-    for i, r in enumerate(rows[:n]):
-        line = f"| {f(r['goal'])} | {f(r['achieved'])} | {f(r['error'])} |"
-        if ik_rows and i < len(ik_rows):
-            line += f" {f(ik_rows[i]['achieved'])} | {f(ik_rows[i]['error'])} |"
-        lines.append(line)
-    return "\n".join(lines)
-
-
-def axis_summary(name: str, s: dict[str, Any]) -> str:
-    """Mean |goal - achieved| per axis over all finished episodes [cm]."""
-    err = np.abs([r["error"] for r in s["episodes"] if "error" in r])
-    if err.size == 0:
-        return f"- {name}: no finished episode"
-    m = 100 * err.mean(axis=0)
-    axes = ", ".join(f"{ax} {v:.2f} cm" for ax, v in zip("xyz" if len(m) <= 3 else range(len(m)), m))
-    return f"- {name}: mean |error| over {len(err)} episodes: {axes}"
-
-
-def fisher_p(a: dict[str, Any], b: dict[str, Any]) -> float:
-    """Two-sided Fisher exact test of equal success rates."""
-    from scipy.stats import fisher_exact
-
-    ka, kb = round(a["success_rate"] * a["n"]), round(b["success_rate"] * b["n"])
-    return float(fisher_exact([[ka, a["n"] - ka], [kb, b["n"] - kb]])[1])
-
-
-def _rate(s: dict[str, Any]) -> str:
-    n, p = s["n"], s["success_rate"]
-    lo, hi = wilson(p * n, n)
-    return f"{p:.3f} [{lo:.3f}, {hi:.3f}] (n = {n})"
-
-
-def wilson(k: float, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate k/n."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    c = (p + z * z / (2 * n)) / (1 + z * z / n)
-    h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return float(c - h), float(c + h)
-
-
 def _env_params(env_name: str) -> set[str]:
     import inspect
 
@@ -321,7 +283,15 @@ def cmd_deploy(args: argparse.Namespace) -> int:
     if "robot" not in params:
         raise UsageError(f"env {env_name!r} takes no robot= (it is not robot-backed)")
     out = Path(args.out or f"runs/deploy-{time.strftime('%Y%m%d-%H%M%S')}")
+    want_ik = args.ik_baseline and args.run != "ik"
+    if args.format == "lerobot" and want_ik and args.lerobot_out:
+        raise UsageError(f"--lerobot-out {args.lerobot_out!r}: with --ik-baseline there are two datasets")
+    targets = {
+        d: lerobot_target(args.format, out / d, args.lerobot_out if d == "robot" else None, 1, "fps")
+        for d in (("robot", "robot-ik") if want_ik else ("robot",))
+    }
     env = make_env(env_name, robot=args.robot, **kw)
+    fps = env.metadata.get("render_fps", 20)
     policy = load_policy(args.run, env)
     t0 = time.monotonic()
     try:
@@ -329,7 +299,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             env, policy, args.episodes, args.seed, out / "robot", label=f"{args.run} on {args.robot}"
         )
         ik = None
-        if args.ik_baseline and args.run != "ik":
+        if want_ik:
             from teachbot.robots.arm.ik_policy import IKPolicy
 
             ik = run_episodes(
@@ -382,6 +352,13 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         lines += ["", axis_summary("policy", res)] + ([axis_summary("analytic IK", ik)] if ik else [])
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
+    for d, target in targets.items():
+        if target is not None:
+            eps = (res if d == "robot" else ik or {}).get("episodes", [])
+            folders = [out / d / r["folder"] for r in eps if "folder" in r]
+            write_lerobot(
+                out / d, folders, target, fps, args.task, "openmanipulator-x" if is_arm else env_name
+            )
     return 0
 
 
@@ -420,4 +397,5 @@ def add_parser(sub: Any) -> None:
         "--ik-baseline", action="store_true", help="also run the analytic IK controller on the robot"
     )
     s.add_argument("--table-rows", type=int, default=3, help="rows of the Table 4.2-style error table")
+    add_format_args(s, "OUT/robot/lerobot")
     s.set_defaults(func=cmd_deploy)

@@ -16,6 +16,15 @@ teach pendant); ``--drive ik`` instead drives it to random reachable goals with 
 (scripted demonstrations, e.g. on the fake server). ``--wait`` asks for Enter before each episode.
 A robot or camera failure (or Ctrl-C) stops the arm, closes the episode with its status and
 reason (everything recorded so far stays on disk) and exits with code 1.
+
+``--format lerobot`` also writes this run's episodes as a LeRobotDataset v3.0 (``--lerobot-out``,
+default ``OUT/lerobot``; :mod:`teachbot.lerobot_format`, the ``[lerobot]`` extra) when the run
+ends, loadable by LeRobot's ``LeRobotDataset``; the episode folders above stay (they are the
+crash-safe log). The LeRobot folder must be new or empty and ``--hz`` an integer (LeRobot's fps),
+both checked before anything is recorded. After a failure, ``teachbot dataset to-lerobot OUT DIR``
+converts what was recorded::
+
+    teachbot record --robot http://127.0.0.1:8765 --camera 0 --out runs/demos --format lerobot --task "reach"
 """
 
 from __future__ import annotations
@@ -155,12 +164,62 @@ def open_robot(spec: str, env: str | None, token: str | None) -> tuple[Any, Any,
     return robot, e, family
 
 
+def lerobot_target(fmt: str, out: str | Path, lerobot_out: str | None, fps: float, flag: str) -> Path | None:
+    """``--format lerobot``: the LeRobot output folder, checked before a run (new or empty folder,
+    integer fps, pyarrow and PyAV installed); ``None`` for ``--format teachbot``."""
+    from teachbot.cli import UsageError
+
+    if fmt == "teachbot":
+        if lerobot_out is not None:
+            raise UsageError(f"--lerobot-out {lerobot_out!r} needs --format lerobot")
+        return None
+    from teachbot.extras import require
+    from teachbot.lerobot_format import LeRobotFormatError, check_fps, check_target
+
+    require("pyarrow", "--format lerobot")
+    require("av", "--format lerobot (H.264 videos)")
+    target = Path(lerobot_out) if lerobot_out is not None else Path(out) / "lerobot"
+    try:
+        check_fps(fps, flag)
+        return check_target(target)
+    except LeRobotFormatError as e:
+        raise UsageError(str(e)) from None
+
+
+def write_lerobot(
+    src: str | Path, folders: list[Path], target: Path, fps: float, task: str, robot: str
+) -> Path:
+    """This run's episode folders of ``src`` as a new LeRobotDataset v3.0 at ``target``."""
+    from teachbot.cli import UsageError
+    from teachbot.lerobot_format import LeRobotFormatError, from_teachbot_dataset
+
+    only = [f.name for f in folders]
+    try:
+        out = from_teachbot_dataset(src, target, task=task, only=only, robot_type=robot, fps=fps)
+    except LeRobotFormatError as e:
+        raise UsageError(f"{e} (the episodes stay in {src})") from None
+    print(f"wrote LeRobotDataset v3.0 ({len(only)} episode(s)): {out}")
+    return out
+
+
+def add_format_args(s: Any, default_out: str) -> None:
+    s.add_argument(
+        "--format",
+        choices=("teachbot", "lerobot"),
+        default="teachbot",
+        help="'lerobot': also write the run's episodes as a LeRobotDataset v3.0 ([lerobot] extra)",
+    )
+    s.add_argument("--lerobot-out", help=f"LeRobot dataset folder, new or empty (default {default_out})")
+    s.add_argument("--task", default="", help="task text of the LeRobot dataset (meta/tasks.parquet)")
+
+
 @robot_errors
 def cmd_record(args: argparse.Namespace) -> int:
     from teachbot.cli import UsageError
 
     if args.steps is None and args.duration is None:
         args.steps = 200
+    lerobot = lerobot_target(args.format, args.out, args.lerobot_out, args.hz, "--hz")
     cam = open_source(args.camera)
     arm, env, family = open_robot(args.robot, args.env, args.token)
     if args.drive == "ik" and family != "arm":
@@ -190,6 +249,9 @@ def cmd_record(args: argparse.Namespace) -> int:
         if env is not None:
             env.close()
     print(f"recorded {len(folders)} episode(s) into {args.out} (videos in {Path(args.out) / 'videos'})")
+    if lerobot is not None:
+        robot_type = "openmanipulator-x" if family == "arm" else str(args.env)
+        write_lerobot(args.out, folders, lerobot, args.hz, args.task, robot_type)
     return 0
 
 
@@ -220,4 +282,5 @@ def add_parser(sub: Any) -> None:
     )
     s.add_argument("--wait", action="store_true", help="press Enter before each episode")
     s.add_argument("--seed", type=int, default=0)
+    add_format_args(s, "OUT/lerobot")
     s.set_defaults(func=cmd_record)
