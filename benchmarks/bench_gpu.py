@@ -8,7 +8,12 @@ float32 matmul on the same GPU (TF32 off, so the peak and the workloads use the 
   particles, CEM 400/40 x 5, H 25; ``--preset`` picks another of bench_pets_planner's presets);
 * one DDPG+HER update at Table 4.1's settings (3 x 256 nets, batch 256; the fused update);
 * one training step of the perception embedding network (seed 000's TCN model, 64^2 images, batch
-  ``--perception-batch``; forward + backward + Adam).
+  ``--perception-batch``; forward + backward + Adam);
+* the small agents whose default device is the CPU (latency-bound nets), timed on the GPU *and*
+  on the CPU (``cpu_ms_per_call``, their default path) so the JSON shows whether ``device=cuda``
+  pays: one ``idk-dqn`` SGD step (seed 003's 100-40-40-8 net, batch 30, from a full 1,000-transition
+  replay; the CPU runs it in numpy) and one ``ebnn`` episode replay (2 sweeps x 60 Adam steps with
+  Tangent-Prop slopes over 20 memorised 50-step episodes, random action models).
 
 Times are medians of ``--reps`` calls after warm-up, each bracketed by ``torch.cuda.synchronize``.
 Without a CUDA device the script prints why and exits 0 (CI runs it that way; ``--smoke`` too).
@@ -46,6 +51,18 @@ def cuda_time(fn: Callable[[], Any], reps: int, warmup: int = 2) -> float:
         t0 = time.perf_counter()
         fn()
         torch.cuda.synchronize()
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out)
+
+
+def cpu_time(fn: Callable[[], Any], reps: int, warmup: int = 2) -> float:
+    """Median wall seconds per call of ``fn`` on the CPU (torch threads as the caller left them)."""
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
         out.append(time.perf_counter() - t0)
     return statistics.median(out)
 
@@ -106,6 +123,44 @@ def perception_step(batch: int, image_size: int) -> tuple[Callable[[], Any], str
     return step, "cuda"
 
 
+def idk_sgd_step(device: str, replay: int = 1000) -> tuple[Callable[[], Any], str]:
+    from teachbot.agents.idk_dqn.agent import IdkDQN, IdkDQNConfig
+    from teachbot.envs.grasp_grid import GraspGridEnv
+
+    env = GraspGridEnv(10)
+    ag = IdkDQN(env.observation_space, env.action_space, IdkDQNConfig(device=device), seed=0)
+    rng = np.random.default_rng(0)
+    ag.r_obs[:] = rng.random(ag.r_obs.shape) < 0.3
+    ag.r_next[:] = rng.random(ag.r_next.shape) < 0.3
+    ag.r_act[:], ag.r_rew[:] = rng.integers(0, 8, replay), -1.0
+    ag.r_size = replay
+    return ag.train_step, str(ag.device)
+
+
+def ebnn_replay(device: str, episodes: int = 20, steps: int = 50) -> tuple[Callable[[], Any], str]:
+    from teachbot.agents.ebnn.agent import EBNNAgent, EBNNConfig
+    from teachbot.agents.ebnn.models import ActionModels
+    from teachbot.agents.ebnn.nets import PerActionMLP
+    from teachbot.envs.nav.marker import NavMarkerEnv
+
+    env = NavMarkerEnv()
+    D, A = int(env.observation_space.shape[0]), int(env.action_space.n)  # type: ignore[index, attr-defined]
+    models = ActionModels(PerActionMLP(A, D, 15, D + 1, torch.Generator().manual_seed(0)), 0.1)
+    for prm in models.net.parameters():
+        prm.requires_grad_(False)
+    ag = EBNNAgent(
+        env.observation_space, env.action_space, EBNNConfig(device=device, fit_steps=0), 0, models=models
+    )
+    rng = np.random.default_rng(0)
+    for _ in range(episodes):  # memorise (fit_steps=0: no fitting yet), then time a full replay
+        r = np.zeros(steps, np.float32)
+        r[-1] = 100.0
+        obs = rng.random((steps, D), dtype=np.float32)
+        ag.add_episode(obs, rng.integers(0, A, steps), r, rng.random((steps, D), dtype=np.float32), True)
+    ag.config = EBNNConfig(device=device)  # the default 2 sweeps x 60 steps
+    return ag.replay, str(ag.device)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--smoke", action="store_true")
@@ -130,6 +185,13 @@ def main(argv: list[str] | None = None) -> int:
         f"pets_plan_{'tiny' if a.smoke else a.preset}": pets_planning(preset, reps),
         "ddpg_update": ddpg_update((32, 32) if a.smoke else (256, 256, 256), 64 if a.smoke else 256),
         "perception_train_step": perception_step(8 if a.smoke else a.perception_batch, 64),
+        "idk_dqn_sgd_step": idk_sgd_step("cuda"),
+        "ebnn_replay": ebnn_replay("cuda", 3 if a.smoke else 20, 10 if a.smoke else 50),
+    }
+    # the CPU default of the latency-bound agents, timed beside their GPU figure
+    cpu_cases = {
+        "idk_dqn_sgd_step": idk_sgd_step("cpu"),
+        "ebnn_replay": ebnn_replay("cpu", 3 if a.smoke else 20, 10 if a.smoke else 50),
     }
     res: dict[str, Any] = {
         "gpu": torch.cuda.get_device_name(0),
@@ -152,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
             "frac_of_peak": flops / sec / 1e9 / peak,
         }
         c = res["cases"][name]
+        if name in cpu_cases:
+            c["cpu_ms_per_call"] = 1e3 * cpu_time(cpu_cases[name][0], reps)
+            c["cpu_over_gpu"] = c["cpu_ms_per_call"] / c["ms_per_call"]
         print(
             f"{name}: {c['ms_per_call']:.2f} ms, {c['gflop_per_call']:.2f} GFLOP, "
             f"{c['gflops']:.0f} GFLOP/s = {100 * c['frac_of_peak']:.1f} % of the {peak:.0f} GFLOP/s peak"

@@ -8,10 +8,16 @@ models and fits the slopes of Eq. (3) by Tangent-Prop, each weighted by LOB* (§
 
 Exploration: ε-greedy with random tie-breaking (Q starts at exactly 0, so the first episode is a
 random walk); the paper does not say how Xavier explored.
+
+``device`` (default ``cpu``; ``auto`` | ``cuda`` | ``cuda:N``, issue 17): where the Q nets, the
+memorised episodes and a copy of the action models live. Initial weights are drawn on the CPU (a
+seed gives the same initial nets everywhere) and action models are trained on the CPU, then copied
+over; checkpoints hold CPU copies, so a GPU run's checkpoint loads on a CPU-only machine.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -24,6 +30,7 @@ from teachbot.agents.ebnn import core
 from teachbot.agents.ebnn.models import ActionModels, ModelStore, train_action_models
 from teachbot.agents.ebnn.nets import PerActionMLP
 from teachbot.config import check, field
+from teachbot.devices import DeviceError, check_device_spec, resolve_device, to_cpu
 from teachbot.registry import register
 
 _MODEL_CACHE: dict[tuple[Any, ...], ActionModels] = {}
@@ -47,6 +54,8 @@ class QLambdaConfig:
     models_room: str = field("A", "room of the exploration data when models are trained here")
     models_examples: int = field(3000, "exploration examples for the action models (paper: 800-3,000)")
     models_seed: int = field(0, "seed of the exploration data and model initialisation")
+    # default cpu, not auto: 46-8-1 nets (one per action) are latency-bound; a GPU gains nothing
+    device: str = field("cpu", "where the Q nets live: cpu (default), auto (CUDA when present), cuda, cuda:N")
 
     def __post_init__(self) -> None:
         check(0 <= self.gamma <= 1, "gamma", self.gamma, "must be in [0, 1]")
@@ -65,6 +74,10 @@ class QLambdaConfig:
             "must be >= 0",
         )
         check(self.models_examples >= 100, "models_examples", self.models_examples, "must be >= 100")
+        try:
+            check_device_spec(self.device)
+        except DeviceError as e:
+            check(False, "device", self.device, str(e).split(": ", 1)[1])
 
 
 @dataclass(frozen=True)
@@ -121,20 +134,28 @@ class QLambdaAgent(Agent):
         # nets of 8 hidden units gain nothing from intra-op threads, and on a shared 2-core machine
         # two threads made these small ops ~15x slower (measured): run them on one thread
         torch.set_num_threads(1)
-        self.gen = torch.Generator().manual_seed(seed)
+        self.device = resolve_device(config.device)
+        self.gen = torch.Generator().manual_seed(seed)  # initial weights: drawn on the CPU everywhere
         self.q = PerActionMLP(self.n_actions, self.obs_dim, config.hidden, 1, self.gen, zero_output=True)
+        self.q.to(self.device)
         self.opt = torch.optim.Adam(self.q.parameters(), lr=config.lr)
         self.rng = np.random.default_rng(seed)
         self.episodes: list[dict[str, torch.Tensor]] = []
         self._seen_buffer_episodes = 0
-        self._models = models
+        self._models = None if models is None else self._on_device(models)
+
+    def _on_device(self, m: ActionModels) -> ActionModels:
+        """``m`` itself on the CPU; a copy on another device (a cached or caller's models stay put)."""
+        if next(m.net.parameters()).device == self.device:
+            return m
+        return ActionModels(copy.deepcopy(m.net).to(self.device), m.val_rmse, dict(m.meta))
 
     # -- acting ------------------------------------------------------------------------------
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """(B, A) Q values for a batch of percepts (B, D), env units."""
         with torch.no_grad():
-            x = torch.as_tensor(np.asarray(obs, np.float32).reshape(-1, self.obs_dim))
-            return (self.q.all(x)[..., 0] * core.Q_SCALE).numpy()
+            x = torch.as_tensor(np.asarray(obs, np.float32).reshape(-1, self.obs_dim)).to(self.device)
+            return (self.q.all(x)[..., 0] * core.Q_SCALE).cpu().numpy()
 
     def act(self, obs: Any, explore: bool) -> np.ndarray:
         if explore and self.rng.random() < self.config.epsilon:
@@ -154,9 +175,11 @@ class QLambdaAgent(Agent):
                 from pathlib import Path
 
                 p = Path(c.models_path)
-                self._models = ModelStore(p.parent).load(p.stem)
+                self._models = self._on_device(ModelStore(p.parent).load(p.stem))
             else:
-                self._models = default_models(c.models_room, c.models_examples, c.models_seed)
+                self._models = self._on_device(
+                    default_models(c.models_room, c.models_examples, c.models_seed)
+                )
         return self._models
 
     # -- learning ----------------------------------------------------------------------------
@@ -182,6 +205,7 @@ class QLambdaAgent(Agent):
             "reward": torch.as_tensor(np.asarray(reward, np.float32).reshape(-1)),
             "terminated": torch.tensor(bool(terminated)),
         }
+        ep = {k: v.to(self.device) for k, v in ep.items()}
         m = self.models
         if m is not None:  # explain the episode once: the models are frozen, so this is cached
             jac, gr = core.model_jacobians(m.net, ep["obs"], ep["action"])
@@ -192,8 +216,9 @@ class QLambdaAgent(Agent):
 
     def _padded(self) -> dict[str, torch.Tensor]:
         E, T = len(self.episodes), max(len(e["action"]) for e in self.episodes)
-        length = torch.tensor([len(e["action"]) for e in self.episodes])
-        mask = torch.arange(T)[None, :] < length[:, None]
+        dev = self.device
+        length = torch.tensor([len(e["action"]) for e in self.episodes], device=dev)
+        mask = torch.arange(T, device=dev)[None, :] < length[:, None]
         out: dict[str, torch.Tensor] = {
             "length": length,
             "mask": mask,
@@ -203,7 +228,7 @@ class QLambdaAgent(Agent):
             if k not in self.episodes[0]:
                 continue
             first = self.episodes[0][k]
-            buf = torch.zeros((E, T, *first.shape[1:]), dtype=first.dtype)
+            buf = torch.zeros((E, T, *first.shape[1:]), dtype=first.dtype, device=dev)
             for i, e in enumerate(self.episodes):  # padding only (one copy per episode)
                 buf[i, : len(e["action"])] = e[k]
             out[k] = buf
@@ -261,25 +286,26 @@ class QLambdaAgent(Agent):
 
     # -- persistence -------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
+        # CPU copies: a checkpoint written on a GPU loads on a CPU-only machine
         state: dict[str, Any] = {
-            "q": {k: v.clone() for k, v in self.q.state_dict().items()},
-            "opt": self.opt.state_dict(),
+            "q": {k: v.detach().cpu().clone() for k, v in self.q.state_dict().items()},
+            "opt": to_cpu(self.opt.state_dict()),
             "rng": self.rng.bit_generator.state,
-            "episodes": [{k: v.clone() for k, v in e.items()} for e in self.episodes],
+            "episodes": [{k: v.cpu().clone() for k, v in e.items()} for e in self.episodes],
             "seen": self._seen_buffer_episodes,
         }
         if self._models is not None:
             state["models"] = {
-                "weights": {k: v.clone() for k, v in self._models.net.state_dict().items()},
+                "weights": {k: v.detach().cpu().clone() for k, v in self._models.net.state_dict().items()},
                 "val_rmse": self._models.val_rmse,
             }
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.q.load_state_dict(state["q"])
-        self.opt.load_state_dict(state["opt"])
+        self.q.load_state_dict(state["q"])  # copies onto the nets' device
+        self.opt.load_state_dict(state["opt"])  # torch moves the optimiser state to the params' device
         self.rng.bit_generator.state = state["rng"]
-        self.episodes = [dict(e) for e in state["episodes"]]
+        self.episodes = [{k: v.to(self.device) for k, v in e.items()} for e in state["episodes"]]
         self._seen_buffer_episodes = int(state["seen"])
         if "models" in state and self.uses_models:
             w = state["models"]["weights"]
@@ -288,7 +314,7 @@ class QLambdaAgent(Agent):
             net.load_state_dict(w)
             for prm in net.parameters():
                 prm.requires_grad_(False)
-            self._models = ActionModels(net, float(state["models"]["val_rmse"]))
+            self._models = ActionModels(net.to(self.device), float(state["models"]["val_rmse"]))
 
 
 @register(

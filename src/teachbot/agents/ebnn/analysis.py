@@ -41,11 +41,11 @@ def steer_policy(batch: NavBatch, gain: float = 0.8) -> np.ndarray:
 def attention(q: Any, obs: np.ndarray) -> dict[str, float]:
     """Mean over states of |∂Q(s, a*)/∂s| (env units) per group: ``<group>`` summed over the group's
     sensors, ``<group>_per_sensor`` averaged over them. ``q`` is a ``PerActionMLP`` of Q / 100."""
-    x = torch.as_tensor(np.asarray(obs, np.float32))
+    x = torch.as_tensor(np.asarray(obs, np.float32)).to(q.w1.device)
     with torch.no_grad():
         a = q.all(x)[..., 0].argmax(-1)
         _, g = q.taken_with_input_grad(x, a)
-    g = g.abs().numpy() * 100.0
+    g = g.abs().cpu().numpy() * 100.0
     out: dict[str, float] = {}
     for name, sl in GROUPS.items():
         out[name] = float(g[:, sl].sum(1).mean())

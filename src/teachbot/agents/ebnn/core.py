@@ -38,8 +38,9 @@ def lambda_targets(
     final reward, so its last target bootstraps, r_T + γ max_a Q(s_{T+1}, a).
     """
     E, T = reward.shape
-    tgt = torch.zeros(E, T, dtype=reward.dtype)
-    nxt = torch.zeros(E, dtype=reward.dtype)  # Q_tgt(s_{t+1}, a_{t+1}) of the step after t
+    tgt = torch.zeros(E, T, dtype=reward.dtype, device=reward.device)
+    # Q_tgt(s_{t+1}, a_{t+1}) of the step after t
+    nxt = torch.zeros(E, dtype=reward.dtype, device=reward.device)
     for t in range(T - 1, -1, -1):
         last = length - 1 == t
         boot = torch.where(terminated, torch.zeros_like(nxt), gamma * q_next_max[:, t])
@@ -66,7 +67,7 @@ def lob_weights(
     comes from the model at (s_T, a_T), is discounted by that model's error too.
     """
     E, T = delta.shape
-    steps = torch.arange(T)[None, :]
+    steps = torch.arange(T, device=delta.device)[None, :]
     f = 1.0 - torch.clamp(delta / delta_max, 0.0, 1.0)
     last = length if include_final else length - 1
     f = torch.where((steps < last[:, None]) & mask, f, torch.ones_like(f))
@@ -89,7 +90,7 @@ def model_jacobians(
 
     with torch.no_grad():
         J = vmap(jacrev(f))(s, a)  # (B, D + 1, D)
-    return J[:, :D] + torch.eye(D)[None], J[:, D] * Q_SCALE
+    return J[:, :D] + torch.eye(D, device=s.device)[None], J[:, D] * Q_SCALE
 
 
 def q_input_grads(q: PerActionMLP, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
@@ -129,8 +130,8 @@ def ebnn_slopes(
     with torch.no_grad():
         a_star = q.all(flat)[..., 0].argmax(-1)
         gq = q.taken_with_input_grad(flat, a_star)[1].reshape(E, T, D) * Q_SCALE
-    g = torch.zeros(E, T, D)
-    nxt = torch.zeros(E, D)
+    g = torch.zeros(E, T, D, device=next_obs.device)
+    nxt = torch.zeros(E, D, device=next_obs.device)
     for t in range(T - 1, -1, -1):
         last = (length - 1 == t)[:, None]
         mid = gamma * torch.einsum("ei,eij->ej", (1 - lam) * gq[:, t] + lam * nxt, jac_m[:, t])

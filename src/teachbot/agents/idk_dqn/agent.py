@@ -51,9 +51,10 @@ import numpy as np
 import torch
 
 from teachbot.agents.base import Agent, refuse_her
-from teachbot.agents.idk_dqn.network import IDK, N_ACTIONS, NumpyQ
+from teachbot.agents.idk_dqn.network import IDK, N_ACTIONS, NumpyQ, TorchQ
 from teachbot.buffers import Batch, LatestSampler, ReplayRequest
 from teachbot.config import check, field
+from teachbot.devices import DeviceError, check_device_spec, resolve_device
 from teachbot.registry import register
 
 
@@ -90,6 +91,11 @@ class IdkDQNConfig:
     eps_decay: float = field(0.05, "egreedy: epsilon decrement every eps_every epochs")
     eps_every: int = field(10, "egreedy: epochs (episodes) between decrements")
     eps_min: float = field(0.0, "egreedy: lower bound of epsilon")
+    # default cpu, not auto: a 100-40-40-8 net stepped on a batch of 30 per action is latency-bound
+    # (numpy; a GPU round trip per step is slower), and the paper ran it on a Raspberry Pi
+    device: str = field(
+        "cpu", "where the Q-network trains: cpu (numpy, default), auto (CUDA when present), cuda, cuda:N"
+    )
 
     def __post_init__(self) -> None:
         check(self.hidden > 0, "hidden", self.hidden, "must be > 0")
@@ -109,6 +115,10 @@ class IdkDQNConfig:
         check(self.reveal_at in ("replay", "store"), "reveal_at", self.reveal_at, "must be replay|store")
         check(self.eps_decay >= 0, "eps_decay", self.eps_decay, "must be >= 0")
         check(self.eps_every > 0, "eps_every", self.eps_every, "must be > 0")
+        try:
+            check_device_spec(self.device)
+        except DeviceError as e:
+            check(False, "device", self.device, str(e).split(": ", 1)[1])
 
 
 class IdkDQN(Agent):
@@ -126,9 +136,13 @@ class IdkDQN(Agent):
             raise ValueError(f"idk-dqn needs a flat Box image observation, got {observation_space}")
         self.cfg = config
         self.n_in = int(observation_space.shape[0])
-        self.q = NumpyQ(self.n_in, config.hidden, N_ACTIONS, rng=np.random.default_rng([int(seed), 30]))
+        q = NumpyQ(self.n_in, config.hidden, N_ACTIONS, rng=np.random.default_rng([int(seed), 30]))
         if config.mode == "idk":
-            self.q.b[2][IDK] = config.idk_bias
+            q.b[2][IDK] = config.idk_bias
+        # the CPU trains the numpy network (the paper's path); CUDA the same network in torch,
+        # initialised from the same draw (network.TorchQ)
+        self.device = resolve_device(config.device)
+        self.q: NumpyQ | TorchQ = q if self.device.type == "cpu" else TorchQ(q, self.device)
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 3]))
         self.n_greedy = N_ACTIONS if config.mode == "idk" else IDK
         cap = config.replay_size

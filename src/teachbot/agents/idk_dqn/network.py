@@ -217,3 +217,86 @@ class NumpyQ:
         net = QNet(self.W[0].shape[0], self.W[0].shape[1], self.W[2].shape[1])
         net.load_state_dict(self.torch_state())
         return net
+
+
+class TorchQ:
+    """:class:`NumpyQ`'s interface on a torch device: a :class:`QNet` stepped by :func:`sgd_step`.
+
+    What the agent trains when its ``device`` resolves to CUDA (``device="cuda"``, or ``"auto"`` on
+    a GPU machine). Built from a :class:`NumpyQ` (the same Glorot draw, so a seed gives the same
+    initial network on every device); batches arrive as numpy arrays and go to the device once per
+    step; plain SGD (no momentum) has no state, so the weights are the whole checkpoint.
+    ``W`` / ``b`` are CPU numpy *copies* in NumpyQ's (in, out) layout (for export and inspection).
+    """
+
+    def __init__(self, source: NumpyQ, device: torch.device):
+        self.device = device
+        n_in, hidden, n_act = source.W[0].shape[0], source.W[0].shape[1], source.W[2].shape[1]
+        self.net = QNet(n_in, hidden, n_act)
+        self.net.load_state_dict(source.torch_state())
+        self.net.to(device)
+        self.opt = torch.optim.SGD(self.net.parameters(), lr=1.0)  # lr is set per step
+
+    @property
+    def W(self) -> list[np.ndarray]:
+        return [layer.weight.detach().cpu().numpy().T.copy() for layer in self._layers()]
+
+    @property
+    def b(self) -> list[np.ndarray]:
+        return [layer.bias.detach().cpu().numpy().copy() for layer in self._layers()]
+
+    def _layers(self) -> tuple[nn.Linear, nn.Linear, nn.Linear]:
+        return (self.net.l1, self.net.l2, self.net.l3)
+
+    def _t(self, a: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(a), dtype=dtype).to(self.device)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.net(self._t(x)).cpu().numpy()
+
+    def sgd_step(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        next_obs: np.ndarray,
+        terminated: np.ndarray,
+        gamma: float,
+        n_greedy: int,
+        lr: float,
+        kind: LossKind = "keras",
+        td_clip: float = 0.0,
+        y_range: tuple[float, float] | None = None,
+    ) -> float:
+        """:meth:`NumpyQ.sgd_step`'s step, by autograd on the device (float rounding may differ)."""
+        for g in self.opt.param_groups:
+            g["lr"] = lr
+        return sgd_step(
+            self.net,
+            self.opt,
+            self._t(obs),
+            self._t(action, torch.long),
+            self._t(reward),
+            self._t(next_obs),
+            self._t(terminated),
+            gamma,
+            n_greedy,
+            kind,
+            td_clip,
+            y_range,
+        )
+
+    def torch_state(self) -> dict[str, torch.Tensor]:
+        """CPU copies (nn.Linear layout): a checkpoint written on a GPU loads on a CPU-only machine."""
+        return {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()}
+
+    def load_torch_state(self, state: dict[str, torch.Tensor]) -> None:
+        for k, layer in zip(("l1", "l2", "l3"), self._layers()):
+            w = state[f"{k}.weight"]
+            if tuple(w.shape) != tuple(layer.weight.shape):
+                raise ValueError(
+                    f"layer {k[1]}: checkpoint weight {tuple(w.shape[::-1])} != network "
+                    f"{tuple(layer.weight.shape[::-1])}"
+                )
+        self.net.load_state_dict(state)  # copies onto the net's device

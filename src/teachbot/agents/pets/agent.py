@@ -38,7 +38,7 @@ from teachbot.agents.pets.ensemble import FoldedModel, ProbabilisticEnsemble, fi
 from teachbot.agents.pets.frames import Frame
 from teachbot.agents.pets.propagation import CostFn, ParticleEvaluator, goal_distance_cost
 from teachbot.config import check, field
-from teachbot.devices import DeviceError, check_device_spec, resolve_device
+from teachbot.devices import DeviceError, check_device_spec, resolve_device, to_cpu
 from teachbot.registry import register
 
 
@@ -330,13 +330,14 @@ class PETSAgent(Agent):
     # -- persistence -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         return {
-            "model": dict(self.model.state_dict()),
-            "optim": self.optim.state_dict(),
+            # CPU copies: a checkpoint written on a GPU loads on a CPU-only machine
+            "model": to_cpu(dict(self.model.state_dict())),
+            "optim": to_cpu(self.optim.state_dict()),
             "gen": self.gen.get_state(),
             "rng": self.rng.bit_generator.state,
             "trained": self.trained,
             "episodes_seen": self.episodes_seen,
-            "prev_plan": self.prev_plan.clone() if self.prev_plan is not None else torch.empty(0),
+            "prev_plan": self.prev_plan.cpu().clone() if self.prev_plan is not None else torch.empty(0),
             "config": dataclasses.asdict(self.config),
             "dims": [self.state_dim, self.action_dim, int(self.predicts_reward)],
         }
