@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 #: the pass criteria (pre-registered in docs/real_robots.md before the first run)
+PREREG = "52cd1d1: the criteria in docs/real_robots.md (LeRobotDataset v3.0), committed before the first run"
 MAX_FRAME_MAE = 4.0  # mean |decoded - written| per frame, in 0..255 grey levels (H.264/AV1 are lossy)
 KEY = "observation.images.camera"
 OFFICIAL_FPS, OFFICIAL_LENGTHS, OFFICIAL_TASKS = 10, (4, 6), ("pick the cube", "place the cube")
@@ -148,6 +149,11 @@ def read_official(work: Path, root: Path | None) -> None:
             ok_shape and max(mae) <= MAX_FRAME_MAE,
             f"{frames.shape}, MAE {max(mae):.2f}",
         )
+        if ok_shape:  # negative control: each frame against the next frame's formula must miss
+            shifted = [float(np.abs(f.astype(float) - w[KEY]).mean()) for f, w in zip(frames[:-1], want[1:])]
+            ck.add(
+                f"ep{e_i} negative control: shifted frames miss", min(shifted) > MAX_FRAME_MAE, min(shifted)
+            )
     tr = transitions(eps)
     n = sum(OFFICIAL_LENGTHS) - len(OFFICIAL_LENGTHS)
     ck.add(
@@ -176,31 +182,70 @@ def _load(name: str, root: Path, **kw: Any) -> Any:
 def check_official(work: Path) -> None:
     import lerobot
     import torch
+    from lerobot.utils.import_utils import get_safe_default_video_backend
 
     exp = dict(np.load(work / "expected.npz"))
     ck = Checks()
+    default = get_safe_default_video_backend()  # torchcodec where it finds FFmpeg's libraries, else pyav
+    backends = [default] + [b for b in ("pyav",) if b != default]
+    roots = {"record": work / "record" / "lerobot", "deploy": work / "deploy" / "robot" / "lerobot"}
+    worst = max(_check_datasets(roots, exp, ck, b) for b in backends)
+    # negative control: episode 1 pointed at episode 0's part of the video must fail the frame check
+    mutant, ck_m = _mutant(roots["record"], work / "mutant"), Checks()
+    _check_datasets({"record": mutant}, exp, ck_m, default)
+    caught = [c for c in ck_m.items if "every frame" in c["name"] and not c["ok"]]
+    ck.add(
+        "negative control: a wrong video segment is caught",
+        bool(caught),
+        caught[0]["detail"] if caught else "",
+    )
+    official = work / "official"
+    try:
+        write_official(official)
+        ck.add("official writer: LeRobotDataset.create", True, official)
+    except Exception as e:  # noqa: BLE001 - the failure is the result
+        ck.add("official writer: LeRobotDataset.create", False, f"{type(e).__name__}: {e}")
+    res = {"lerobot": lerobot.__version__, "torch": torch.__version__, "video_backends": backends}
+    res.update(checks=ck.items, worst_frame_mae=worst)
+    _save(work, "check_official", res)
+
+
+def _mutant(src: Path, dst: Path) -> Path:
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    shutil.copytree(src, dst)
+    f = dst / "meta" / "episodes" / "chunk-000" / "file-000.parquet"
+    rows = pq.read_table(f).to_pylist()
+    for k in ("from_timestamp", "to_timestamp"):
+        rows[1][f"videos/{KEY}/{k}"] = rows[0][f"videos/{KEY}/{k}"]
+    pq.write_table(pa.Table.from_pylist(rows), f)
+    return dst
+
+
+def _check_datasets(roots: dict[str, Path], exp: dict[str, np.ndarray], ck: Checks, backend: str) -> float:
+    """record's and deploy's datasets through LeRobotDataset, videos decoded by ``backend``;
+    returns the worst frame MAE."""
     worst = 0.0
-    backend = None
-    for name, root in (
-        ("record", work / "record" / "lerobot"),
-        ("deploy", work / "deploy" / "robot" / "lerobot"),
-    ):
+    for name, root in roots.items():
+        tag = f"{name} [{backend}]"
         try:
-            ds = _load(name, root)
+            ds = _load(name, root, video_backend=backend)
         except Exception as e:  # noqa: BLE001 - the failure is the result
-            ck.add(f"{name}: LeRobotDataset loads", False, f"{type(e).__name__}: {e}")
+            ck.add(f"{tag}: LeRobotDataset loads", False, f"{type(e).__name__}: {e}")
             continue
-        backend = backend or getattr(ds, "_video_backend", None)
         n_eps = sum(1 for k in exp if k.startswith(f"{name}/") and k.endswith("/state"))
         lengths = [len(exp[f"{name}/{i}/state"]) for i in range(n_eps)]
-        ck.add(f"{name}: LeRobotDataset loads", True, f"{ds.num_episodes} episodes, {ds.num_frames} frames")
-        ck.add(f"{name}: counts", (ds.num_episodes, ds.num_frames) == (n_eps, sum(lengths)), lengths)
-        ck.add(f"{name}: fps", ds.fps == int(exp[f"{name}/fps"]), ds.fps)
+        ck.add(f"{tag}: LeRobotDataset loads", True, f"{ds.num_episodes} episodes, {ds.num_frames} frames")
+        ck.add(f"{tag}: counts", (ds.num_episodes, ds.num_frames) == (n_eps, sum(lengths)), lengths)
+        ck.add(f"{tag}: fps", ds.fps == int(exp[f"{name}/fps"]), ds.fps)
         want_keys = {"observation.state", "action", "next.reward", "next.done"}
         has_video = f"{name}/0/frames" in exp
         if has_video:
             want_keys.add(KEY)
-        ck.add(f"{name}: features", want_keys <= set(ds.features), sorted(ds.features))
+        ck.add(f"{tag}: features", want_keys <= set(ds.features), sorted(ds.features))
         bad: list[str] = []
         i = 0
         for e_i, t_len in enumerate(lengths):
@@ -233,26 +278,15 @@ def check_official(work: Path) -> None:
                     if mae > MAX_FRAME_MAE:
                         bad.append(f"ds[{i}] frame MAE {mae:.1f}")
                 i += 1
-        ck.add(f"{name}: every frame's values", not bad, bad[:5] or f"{i} frames")
+        ck.add(f"{tag}: every frame's values", not bad, bad[:5] or f"{i} frames")
         if has_video:
             dt = 1 / ds.fps  # a policy's query: the previous and the current state and image
-            q = _load(name, root, delta_timestamps={"observation.state": [-dt, 0.0], KEY: [-dt, 0.0]})
-            item = q[3]
+            dts = {"observation.state": [-dt, 0.0], KEY: [-dt, 0.0]}
+            item = _load(name, root, video_backend=backend, delta_timestamps=dts)[3]
             prev_ok = np.allclose(item["observation.state"][0].numpy(), exp[f"{name}/0/state"][2], atol=1e-6)
-            ck.add(
-                f"{name}: delta_timestamps query",
-                prev_ok and tuple(item[KEY].shape[:2]) == (2, 3),
-                item[KEY].shape,
-            )
-    official = work / "official"
-    try:
-        write_official(official)
-        ck.add("official writer: LeRobotDataset.create", True, official)
-    except Exception as e:  # noqa: BLE001
-        ck.add("official writer: LeRobotDataset.create", False, f"{type(e).__name__}: {e}")
-    res = {"lerobot": lerobot.__version__, "torch": torch.__version__, "video_backend": backend}
-    res.update(checks=ck.items, worst_frame_mae=worst)
-    _save(work, "check_official", res)
+            shape_ok = tuple(item[KEY].shape[:2]) == (2, 3)
+            ck.add(f"{tag}: delta_timestamps query", prev_ok and shape_ok, tuple(item[KEY].shape))
+    return worst
 
 
 def write_official(root: Path) -> None:
@@ -276,6 +310,18 @@ def write_official(root: Path) -> None:
     ds.finalize()
 
 
+def _git_head() -> str:
+    import subprocess
+
+    r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False)
+    mine = ["src/teachbot/lerobot_format.py", "src/teachbot/datasets.py", "scripts"]
+    mine += [f"src/teachbot/commands/{c}.py" for c in ("record", "deploy", "dataset")]
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--", *mine], capture_output=True, text=True
+    ).stdout
+    return r.stdout.strip() + (f" (+ uncommitted: {dirty.split()[1::2]})" if dirty.strip() else "")
+
+
 def report(work: Path, out: Path) -> None:
     phases = {
         p: json.loads((work / f"{p}.json").read_text()) for p in ("make", "check_official", "read_official")
@@ -284,6 +330,8 @@ def report(work: Path, out: Path) -> None:
     res = {
         "what": "teachbot's LeRobotDataset v3.0 vs the official lerobot package, both directions",
         "criteria": f"every check ok; decoded video frames within mean |error| <= {MAX_FRAME_MAE} grey levels",
+        "preregistered": PREREG,
+        "code_commit": _git_head(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
         "passed": all(c["ok"] for c in checks)
         and phases["make"]["rc_record"] == phases["make"]["rc_deploy"] == 0,

@@ -22,6 +22,11 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import lerobot" 2>/de
   nice -n 5 "$VENV/bin/python" -m pip install -q "lerobot[dataset]==0.7.1" torch==2.9.1 torchvision==0.24.1 \
     "torchcodec==0.9.*"
 fi
+# lerobot decodes with torchcodec where it finds FFmpeg's shared libraries (Debian: ffmpeg), else PyAV;
+# both are checked when torchcodec can load
+if ! ldconfig -p 2>/dev/null | grep -q libavcodec && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+  apt-get install -y -q ffmpeg >/dev/null 2>&1 || echo "note: no FFmpeg libraries: lerobot decodes with PyAV only" >&2
+fi
 export MUJOCO_GL=${MUJOCO_GL:-osmesa} PYOPENGL_PLATFORM=${PYOPENGL_PLATFORM:-osmesa}
 export HF_HUB_OFFLINE=1 OMP_NUM_THREADS=1 # local folders only; never the Hub
 echo "work folder: $WORK"

@@ -63,7 +63,7 @@ def test_round_trip_of_the_v3_layout(tmp_path):
         write_lerobot_dataset(root, eps, fps=10)
 
 
-def test_record_dataset_to_lerobot(tmp_path):
+def test_record_dataset_to_lerobot(tmp_path, capsys):
     from teachbot.cli import main
     from teachbot.datasets import DatasetWriter
 
@@ -81,6 +81,12 @@ def test_record_dataset_to_lerobot(tmp_path):
     np.testing.assert_allclose(back[1]["action"][:-1], back[1]["state"][1:], atol=1e-6)
     np.testing.assert_allclose(back[0][KEY].mean(axis=(1, 2, 3)), 20 * np.arange(4), atol=4)
     assert main(["dataset", "show-lerobot", str(tmp_path / "lr")]) == 0
+    # a second conversion into the same folder, or a folder that is no dataset: one line, exit 2
+    assert main(["dataset", "to-lerobot", str(tmp_path / "rec"), str(tmp_path / "lr")]) == 2
+    assert main(["dataset", "show-lerobot", str(tmp_path / "rec")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[-2].endswith("lr already holds a LeRobot dataset (meta/info.json)")
+    assert err[-1].endswith("rec: no meta/info.json (not a LeRobot dataset)")
 
 
 def test_odd_frames_non_integer_fps_and_folders_that_are_not_new(tmp_path):

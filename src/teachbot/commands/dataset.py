@@ -10,6 +10,22 @@ import argparse
 from typing import Any
 
 
+def _one_line(fn: Any) -> Any:
+    """A LeRobotFormatError (it names the file or value) as the CLI's one-line usage error."""
+
+    def wrapped(args: argparse.Namespace) -> int:
+        from teachbot.cli import UsageError
+        from teachbot.lerobot_format import LeRobotFormatError
+
+        try:
+            return int(fn(args))
+        except LeRobotFormatError as e:
+            raise UsageError(str(e)) from None
+
+    return wrapped
+
+
+@_one_line
 def cmd_to_lerobot(args: argparse.Namespace) -> int:
     from teachbot.lerobot_format import from_teachbot_dataset
 
@@ -18,6 +34,7 @@ def cmd_to_lerobot(args: argparse.Namespace) -> int:
     return 0
 
 
+@_one_line
 def cmd_show_lerobot(args: argparse.Namespace) -> int:
     from teachbot.lerobot_format import read_lerobot_dataset
 
