@@ -129,12 +129,17 @@ class ReplayBuffer:
         self._ep_slots = []
 
     def gather(self, idx: np.ndarray) -> Batch:
+        """The transitions in slots ``idx``, as fresh arrays (copies the caller may modify)."""
+
+        def take(v: np.ndarray) -> np.ndarray:
+            return np.take(v, idx, axis=0)  # what v[idx] gives, about twice as fast
+
         def pick(d: dict[str, np.ndarray]) -> Obs:
-            out = {k: v[idx] for k, v in d.items()}
+            out = {k: take(v) for k, v in d.items()}
             return out if self.dict_obs else out["_"]
 
         return Batch(
-            pick(self.obs), self.action[idx], self.reward[idx], pick(self.next_obs), self.terminated[idx]
+            pick(self.obs), take(self.action), take(self.reward), pick(self.next_obs), take(self.terminated)
         )
 
     def newest(self) -> int:

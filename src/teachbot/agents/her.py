@@ -60,7 +60,7 @@ class HERSampler:
         """(first surviving step j0, length so far L) of the episode of each slot in ``idx``."""
         cap = buffer.capacity
         ep, t = buffer.episode[idx], buffer.t[idx]
-        length = buffer.ep_len[idx].copy()
+        length = np.take(buffer.ep_len, idx)  # a copy
         running = length == 0
         if running.any():
             newest = (buffer.pos - 1) % cap
@@ -93,18 +93,16 @@ class HERSampler:
                 "HER needs a goal-conditioned env (dict observations with achieved/desired goals)"
             )
         idx = buffer.sample_indices(batch_size, rng)
-        batch = buffer.gather(idx)
+        batch = buffer.gather(idx)  # fresh arrays (gathered copies): relabelled in place below
         n = self.n_relabel(batch_size)
         if n == 0:
             return batch
         her = idx[:n]  # the indices are i.i.d. uniform, so relabelling the first n is unbiased
         src = self.relabel_steps(buffer, her, rng)
-        goals = buffer.next_obs["achieved_goal"][src]
-        obs, next_obs = dict(batch.obs), dict(batch.next_obs)  # type: ignore[call-overload]
-        obs["desired_goal"] = obs["desired_goal"].copy()
-        next_obs["desired_goal"] = next_obs["desired_goal"].copy()
+        goals = np.take(buffer.next_obs["achieved_goal"], src, axis=0)
+        obs, next_obs = batch.obs, batch.next_obs
+        assert isinstance(obs, dict) and isinstance(next_obs, dict)
         obs["desired_goal"][:n] = goals
         next_obs["desired_goal"][:n] = goals
-        reward = batch.reward.copy()
-        reward[:n] = np.asarray(self.compute_reward(next_obs["achieved_goal"][:n], goals, None), np.float32)
-        return Batch(obs, batch.action, reward, next_obs, batch.terminated)
+        batch.reward[:n] = self.compute_reward(next_obs["achieved_goal"][:n], goals, None)
+        return batch

@@ -42,7 +42,7 @@ from torch import nn
 
 from teachbot.agents.base import Agent
 from teachbot.agents.ddpg.fused import DDPGCore, StackedMLP
-from teachbot.agents.ddpg.normalizer import Normalizer
+from teachbot.agents.ddpg.normalizer import Normalizer, normalize_
 from teachbot.buffers import Batch
 from teachbot.config import check, field
 from teachbot.devices import DeviceError, check_device_spec, resolve_device
@@ -181,6 +181,7 @@ class DDPGAgent(Agent):
         nc = dict(clip=config.norm_clip, eps=config.norm_eps, clip_obs=config.clip_obs)
         self.o_norm = Normalizer(d_o, **nc)
         self.g_norm = Normalizer(d_g, **nc) if d_g else None
+        self._joint: tuple[np.ndarray, ...] | None = None  # see _joint_stats
         self.d_a = int(np.prod(action_space.shape))
         self.low, self.high = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
         self.center, self.half = (self.high + self.low) / 2, (self.high - self.low) / 2
@@ -250,11 +251,36 @@ class DDPGAgent(Agent):
     def preprocess(self, obs: Any) -> torch.Tensor:
         """Batched (B, ...) observations -> normalised network input (B, d_s), on the agent's device."""
         o, g = self._split(obs)
-        o = torch.as_tensor(np.asarray(o, np.float32)).reshape(len(o), -1)
-        x = self.o_norm(o)
-        if self.g_norm is not None:
-            x = torch.cat([x, self.g_norm(torch.as_tensor(np.asarray(g, np.float32)).reshape(len(g), -1))], 1)
-        return x.to(self.device, non_blocking=True)
+        o = np.asarray(o, np.float32).reshape(len(o), -1)
+        if self.g_norm is None:
+            x = self.o_norm.numpy(o)
+        else:  # one pass over [o, g] with both normalisers' statistics side by side
+            x = np.concatenate([o, np.asarray(g, np.float32).reshape(len(o), -1)], 1)
+            normalize_(x, *self._joint_stats(), self.o_norm.clip_obs, self.o_norm.clip)
+        return torch.from_numpy(x).to(self.device, non_blocking=True)
+
+    def _joint_stats(self) -> tuple[np.ndarray, np.ndarray]:
+        """float32 mean and std of ``[observation, desired_goal]`` (kept until a normaliser refreshes:
+        each refresh makes new arrays)."""
+        o, g = self.o_norm, self.g_norm
+        assert g is not None
+        c = self._joint
+        if (
+            c is None
+            or c[0] is not o._np_mean
+            or c[1] is not g._np_mean
+            or c[2] is not o._np_std
+            or c[3] is not g._np_std
+        ):
+            c = self._joint = (
+                o._np_mean,
+                g._np_mean,
+                o._np_std,
+                g._np_std,
+                np.concatenate([o._np_mean, g._np_mean]),
+                np.concatenate([o._np_std, g._np_std]),
+            )
+        return c[4], c[5]
 
     def update_normalizers(self, obs: Any, goals: np.ndarray | None = None) -> None:
         """Add observations (and goals: desired and achieved, as HER relabels with both) to the stats."""

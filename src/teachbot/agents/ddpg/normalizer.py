@@ -48,9 +48,8 @@ class Normalizer:
         return ((x - self.mean) / self.std).clamp(-self.clip, self.clip)
 
     def numpy(self, x: np.ndarray) -> np.ndarray:
-        """The same map in numpy (used by ``act`` on a single observation)."""
-        x = np.clip(x, -self.clip_obs, self.clip_obs)
-        return np.clip((x - self._np_mean) / self._np_std, -self.clip, self.clip)
+        """The same map in numpy (float32 in, float32 out: bit for bit what ``__call__`` gives)."""
+        return normalize_(np.array(x, np.float32), self._np_mean, self._np_std, self.clip_obs, self.clip)
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -64,3 +63,14 @@ class Normalizer:
         self.sumsq = state["sumsq"].numpy().astype(np.float64).copy()
         self.count = int(state["count"])
         self._refresh()
+
+
+def normalize_(x: np.ndarray, mean: np.ndarray, std: np.ndarray, clip_obs: float, clip: float) -> np.ndarray:
+    """``Normalizer``'s map on a float32 array, in place: ``clip((clip(x, +-clip_obs) - mean) / std,
+    +-clip)`` (ufuncs with ``out=``: np.clip's wrapper costs more than the arithmetic on a batch)."""
+    np.maximum(x, -clip_obs, out=x)
+    np.minimum(x, clip_obs, out=x)
+    np.subtract(x, mean, out=x)
+    np.divide(x, std, out=x)
+    np.maximum(x, -clip, out=x)
+    return np.minimum(x, clip, out=x)
