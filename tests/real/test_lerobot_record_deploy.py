@@ -113,3 +113,39 @@ def test_deploy_format_lerobot(tmp_path, arm_server):
         )
     tr = transitions(back)
     assert len(tr["obs"]) == sum(len(b["state"]) - 1 for b in back)
+
+
+def test_deploy_ik_baseline_writes_two_lerobot_datasets(tmp_path, arm_server, capsys):
+    from teachbot.train import Trainer
+
+    run = tmp_path / "run"
+    Trainer(
+        "arm-reach", "random", run, {"steps": 20, "eval_every": 0, "eval_episodes": 1, "progress": False}
+    ).train()
+    argv = [
+        "deploy",
+        str(run),
+        "--robot",
+        arm_server.url,
+        "--episodes",
+        "1",
+        "--ik-baseline",
+        "--format",
+        "lerobot",
+    ]
+    assert main(argv + ["--out", str(tmp_path / "d"), "--lerobot-out", str(tmp_path / "x")]) == 2
+    assert "--lerobot-out" in capsys.readouterr().err and not (tmp_path / "d").exists()
+    assert main(argv + ["--out", str(tmp_path / "d")]) == 0
+    policy = read_lerobot_dataset(tmp_path / "d/robot/lerobot")
+    ik = read_lerobot_dataset(tmp_path / "d/robot-ik/lerobot")
+    assert len(policy) == len(ik) == 1
+    # the same goal (same seeds), two controllers: the logged actions are each one's own
+    rows = read_steps(
+        tmp_path
+        / "d/robot-ik"
+        / json.loads((tmp_path / "d/robot-ik/deploy.json").read_text())["episodes"][0]["folder"]
+    )
+    np.testing.assert_allclose(ik[0]["action"], [r["action"] for r in rows[1:]], atol=1e-6)
+    assert not np.allclose(
+        policy[0]["action"][: len(ik[0]["action"])], ik[0]["action"][: len(policy[0]["action"])]
+    )

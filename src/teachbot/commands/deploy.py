@@ -285,7 +285,10 @@ def cmd_deploy(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/deploy-{time.strftime('%Y%m%d-%H%M%S')}")
     want_ik = args.ik_baseline and args.run != "ik"
     if args.format == "lerobot" and want_ik and args.lerobot_out:
-        raise UsageError(f"--lerobot-out {args.lerobot_out!r}: with --ik-baseline there are two datasets")
+        raise UsageError(
+            f"--lerobot-out {args.lerobot_out!r}: with --ik-baseline there are two datasets "
+            "(OUT/robot/lerobot, OUT/robot-ik/lerobot); leave --lerobot-out out"
+        )
     targets = {
         d: lerobot_target(args.format, out / d, args.lerobot_out if d == "robot" else None, 1, "fps")
         for d in (("robot", "robot-ik") if want_ik else ("robot",))
