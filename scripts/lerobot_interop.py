@@ -90,10 +90,10 @@ def make(work: Path) -> None:
     from teachbot.lerobot_format import teachbot_episodes
 
     work.mkdir(parents=True, exist_ok=True)
-    cam = work / "cam.avi"  # a camera whose frames differ: red ramps 16 per frame, 16 frames, odd size
+    cam = work / "cam.avi"  # a camera whose 16 frames differ in every channel (~13 levels per frame)
     w = cv2.VideoWriter(str(cam), cv2.VideoWriter.fourcc(*"MJPG"), 30.0, (33, 25))
     for i in range(16):
-        w.write(np.dstack([np.full((25, 33), v, np.uint8) for v in (60, 120, 16 * i)]))  # BGR
+        w.write(np.dstack([np.full((25, 33), v, np.uint8) for v in (8 * i + 60, 240 - 16 * i, 16 * i)]))
     w.release()
     rec = work / "record"
     argv = ["record", "--robot", "sim", "--camera", str(cam), "--out", str(rec), "--episodes", "2"]
