@@ -8,6 +8,11 @@ state, 4-d action):
   settings (in its own venv, via ``benchmarks/mbrl_planner_worker.py``),
 * a 2048x2048 float32 torch matmul (the peak the planner's FLOP/s is compared with),
 
+* the planner's own forward passes alone (issue 17: where the time goes): ``forward`` = the
+  folded ensemble's forward (``folded_forward``: bmm, bias, SiLU) on one horizon step's batch, and
+  ``bmm_only`` = the same batched matmuls with nothing else, the floor no planner built on torch's
+  bmm can beat; both as fractions of the same round's matmul peak,
+
 at each preset (``pets_reacher``: the PETS paper's reacher settings; ``realtime``: the 10 Hz arm
 preset) and each thread count. Ratios (speed-up, fraction of peak) are taken within a round, where
 the three were timed back to back, then the median over rounds is reported: the machine is shared,
@@ -153,6 +158,37 @@ class MbrlWorker:
         self.proc.wait(timeout=30)
 
 
+def forward_fractions(agent: PETSAgent, peak: float, passes: int) -> dict[str, float]:
+    """Fractions of ``peak`` reached by one horizon step's forward (``forward``) and by its bmm calls
+    alone (``bmm_only``), on the planner's batch: members x candidates x particles per member."""
+    from teachbot.agents.pets.ensemble import FORWARD_BLOCK, folded_forward
+
+    f = agent.evaluator(arm_obs()).model
+    c = agent.config
+    E = f.members
+    B = c.population * (c.particles // E)
+    x = torch.randn(E, B, f.weights[0].shape[1], generator=torch.Generator().manual_seed(0))
+    bufs = [torch.empty(E, min(FORWARD_BLOCK, B), w.shape[-1]) for w in f.weights]
+
+    def bmm_only() -> None:
+        for r0 in range(0, B, FORWARD_BLOCK):
+            rows = min(FORWARD_BLOCK, B - r0)
+            h = x[:, r0 : r0 + rows]
+            for w, buf in zip(f.weights, bufs):
+                torch.bmm(h, w, out=buf[:, :rows])
+                h = buf[:, :rows]
+
+    flops = f.flops_per_input() * E * B * passes
+    out = {}
+    for name, fn in (("forward", lambda: folded_forward(f, x)), ("bmm_only", bmm_only)):
+        fn()
+        t0 = CLOCK()
+        for _ in range(passes):
+            fn()
+        out[f"{name}_frac_peak"] = flops / (CLOCK() - t0) / 1e9 / peak
+    return out
+
+
 def flops_per_action(agent: PETSAgent) -> int:
     ev = agent.evaluator(arm_obs())
     c = agent.config
@@ -189,6 +225,8 @@ def run(
                                 raise RuntimeError(f"mbrl worker: {w.get('error')}")
                             row["mbrl_s"] = statistics.median(w["seconds_per_action"])
                     row["peak_gflops"] = max(row["peak_gflops"], matmul_peak(th))
+                    torch.set_num_threads(th)
+                    row.update(forward_fractions(agent, row["peak_gflops"], agent.config.horizon))
                     row["teachbot_gflops"] = flops / row["teachbot_s"] / 1e9
                     row["teachbot_frac_peak"] = row["teachbot_gflops"] / row["peak_gflops"]
                     if "mbrl_s" in row:
@@ -251,14 +289,18 @@ def main() -> int:
         tgt = {}
         for th, r in res["pets_reacher"]["threads"].items():
             m = r["median"]
+            sp = m.get("speedup_vs_mbrl", float("nan"))
             tgt[f"threads={th}"] = {
-                "frac_peak>=0.55": m["teachbot_frac_peak"] >= 0.55,
-                "speedup_vs_mbrl>=1.5": m.get("speedup_vs_mbrl", float("nan")) >= 1.5,
+                "issue4: frac_peak>=0.55": m["teachbot_frac_peak"] >= 0.55,
+                "issue4: speedup_vs_mbrl>=1.5": sp >= 1.5,
+                "issue17: frac_peak>=0.70": m["teachbot_frac_peak"] >= 0.70,
+                "issue17: speedup_vs_mbrl>=2": sp >= 2.0,
             }
         out["targets"] = tgt
     if "realtime" in res:
-        out.setdefault("targets", {})["realtime<=0.1s"] = {
-            th: r["median"]["teachbot_s"] <= 0.1 for th, r in res["realtime"]["threads"].items()
+        out.setdefault("targets", {})["realtime s/action (issue4 <= 0.1, issue17 <= 0.05)"] = {
+            th: {"<=0.1": r["median"]["teachbot_s"] <= 0.1, "<=0.05": r["median"]["teachbot_s"] <= 0.05}
+            for th, r in res["realtime"]["threads"].items()
         }
     path = (
         Path(a.out)

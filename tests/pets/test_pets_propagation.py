@@ -29,8 +29,8 @@ def _one(f: FoldedModel, e: int, x: torch.Tensor) -> tuple[torch.Tensor, torch.T
         h = h @ w[e] + b[e, 0]
         if i < len(f.weights) - 1:
             h = h * torch.sigmoid(h)
-    o = f.max_logvar.shape[0]
-    return h[:o], bound_logvar(h[o:], f.max_logvar, f.min_logvar) + f.logvar_shift
+    o = f.max_logvar.shape[0]  # columns past 2 o: the last layer's zero padding
+    return h[:o], bound_logvar(h[o : 2 * o], f.max_logvar, f.min_logvar) + f.logvar_shift
 
 
 def _cost(goal: torch.Tensor):

@@ -38,8 +38,11 @@ class FoldedModel(NamedTuple):
 
     weights[l]: (E', in_l, out_l), biases[l]: (E', 1, out_l). The first layer takes *raw* inputs
     (``W' = W / std_in``); the last layer emits raw ``mean`` in its first ``out`` columns and the
-    normalised log-variance in the rest, which :meth:`ProbabilisticEnsemble.bound_logvar` bounds
-    and ``logvar_shift`` (``2 log std_out``) converts to raw units.
+    normalised log-variance in the next ``out``, which :meth:`ProbabilisticEnsemble.bound_logvar`
+    bounds and ``logvar_shift`` (``2 log std_out``) converts to raw units. The last layer is
+    zero-padded to a multiple of :data:`OUT_PAD` columns, never read (planner speed: 2 x 11 = 22
+    columns cost ~1.3x the time of 24 in MKL's bmm on these CPUs; each column's dot products are
+    unchanged, so the outputs are bit-identical, as tests/pets/test_pets_planner_speed.py checks).
     """
 
     weights: list[Tensor]
@@ -53,8 +56,13 @@ class FoldedModel(NamedTuple):
         return int(self.weights[0].shape[0])
 
     def flops_per_input(self) -> int:
-        """Multiply-add FLOPs (2 per MAC) of one member on one input row."""
-        return int(sum(2 * w.shape[1] * w.shape[2] for w in self.weights))
+        """Multiply-add FLOPs (2 per MAC) of one member on one input row (padding not counted)."""
+        widths = [w.shape[2] for w in self.weights[:-1]] + [2 * self.max_logvar.shape[0]]
+        return int(sum(2 * w.shape[1] * n for w, n in zip(self.weights, widths)))
+
+
+#: the planning snapshot's last layer is zero-padded to a multiple of this many columns (FoldedModel)
+OUT_PAD = 8
 
 
 def _swish(x: Tensor) -> Tensor:
@@ -165,6 +173,10 @@ class ProbabilisticEnsemble(nn.Module):
         o = self.out_dim
         ws[-1][..., :o] *= self.out_std
         bs[-1][..., :o] = bs[-1][..., :o] * self.out_std + self.out_mean
+        pad = -(2 * o) % OUT_PAD  # zero columns (FoldedModel docstring)
+        if pad:
+            ws[-1] = F.pad(ws[-1], (0, pad))
+            bs[-1] = F.pad(bs[-1], (0, pad))
         return FoldedModel(
             [w.contiguous() for w in ws],
             [b.contiguous() for b in bs],
@@ -221,7 +233,7 @@ def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) ->
                 _swish(buf)
             h = buf
     o = model.max_logvar.shape[0]
-    mean, lv = out[..., :o], out[..., o:]
+    mean, lv = out[..., :o], out[..., o : 2 * o]  # columns past 2 o: the last layer's zero padding
     return mean, bound_logvar(lv, model.max_logvar, model.min_logvar) + model.logvar_shift
 
 

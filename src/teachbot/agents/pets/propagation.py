@@ -93,25 +93,34 @@ class ParticleEvaluator:
         M = N * K
         # actions of particle (e, n, k) = actions[n]: (H, E, N*K, A), one strided copy for the horizon
         acts = actions.permute(1, 0, 2)[:, None, :, None, :].expand(H, E, N, K, A).reshape(H, E, M, A)
-        s = s0.to(actions.dtype).expand(E, M, S).contiguous()
         total = torch.zeros(E, M, dtype=actions.dtype, device=actions.device)
         g = self.generator
+        ts1 = self.propagation == "ts1"
+        # TS-inf: the network input [s, a] lives in one buffer whose first S columns *are* the
+        # particles' states (updated in place), so no step concatenates or allocates an input
+        x = torch.empty(E, M, S + A, dtype=actions.dtype, device=actions.device)
+        s = x[..., :S]
+        s.copy_(s0.to(actions.dtype).expand(E, M, S))
         for t in range(H):
             a = acts[t]
-            if self.propagation == "ts1":  # a fresh member for every particle: permute, step, undo
+            if ts1:  # a fresh member for every particle: permute, step, undo
                 perm = torch.randperm(E * M, generator=g, device=actions.device)
-                x = torch.cat([s.reshape(E * M, S)[perm], a.reshape(E * M, A)[perm]], -1).view(E, M, S + A)
+                s = s.contiguous()
+                xin = torch.cat([s.reshape(E * M, S)[perm], a.reshape(E * M, A)[perm]], -1).view(E, M, S + A)
             else:
-                x = torch.cat([s, a], -1)
-            mean, lv = folded_forward(self.model, x)
-            out = mean + torch.exp(0.5 * lv) * torch.randn(
-                mean.shape, generator=g, dtype=mean.dtype, device=mean.device
-            )
-            if self.propagation == "ts1":
+                x[..., S:].copy_(a)
+                xin = x
+            mean, lv = folded_forward(self.model, xin)
+            # mean + exp(lv / 2) * z, in place in the noise buffer (same operations, same rounding)
+            out = torch.randn(mean.shape, generator=g, dtype=mean.dtype, device=mean.device)
+            out.mul_(lv.mul_(0.5).exp_()).add_(mean)
+            if ts1:
                 flat = torch.empty_like(out.view(E * M, -1))
                 flat[perm] = out.view(E * M, -1)
                 out = flat.view(E, M, -1)
-            s = s + out[..., :S]
+                s = s + out[..., :S]
+            else:
+                s.add_(out[..., :S])
             total += self._step_cost(s, out, a)
         total = torch.nan_to_num(total, nan=_NAN_COST, posinf=_NAN_COST)
         return total.view(E, N, K).mean(dim=(0, 2))
