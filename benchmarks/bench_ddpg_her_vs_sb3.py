@@ -58,6 +58,36 @@ HP = {
 }
 
 
+HOT_PATH = (
+    "src/teachbot/agents/ddpg",
+    "src/teachbot/agents/her.py",
+    "src/teachbot/buffers.py",
+    "src/teachbot/train.py",
+    "benchmarks/bench_ddpg_her_vs_sb3.py",
+)
+
+
+def git_commit() -> str | None:
+    """HEAD of the checkout the benchmark runs from ("+dirty" when a file of :data:`HOT_PATH` differs)."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", *HOT_PATH],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
+
+
 def steps_to(curve_x: list[int], curve_y: list[float], level: float = 0.95) -> int | None:
     for x, y in zip(curve_x, curve_y):
         if y >= level:
@@ -392,6 +422,7 @@ def main(argv: list[str] | None = None) -> int:
             "torch": torch.__version__,
             "torch_threads": torch.get_num_threads(),
             "python": platform.python_version(),
+            "git_commit": git_commit(),
             "note": f"{a.grad_ratio} gradient steps per env step for both (after each episode); "
             "train_grad_steps_per_s excludes evaluation time; *_cpu_* rates divide by process CPU "
             "time (robust to the shared machine's load); machine shared, see loadavg",
