@@ -12,3 +12,25 @@ import pytest  # noqa: E402
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+@pytest.fixture(autouse=True)
+def _every_saved_figure_is_readable(monkeypatch: pytest.MonkeyPatch):
+    """Every figure a test saves must have axis labels, legends for several series, distinct
+    colours per legend entry (issue 20: "every plot with labelled axes, distinct colours and
+    legends"); see :func:`teachbot.plots.figure_problems`. The test that drew it fails."""
+    import matplotlib.figure
+
+    from teachbot.plots import figure_problems
+
+    found: list[str] = []
+    original = matplotlib.figure.Figure.savefig
+
+    def checked(self, fname, *args, **kwargs):  # type: ignore[no-untyped-def]
+        what = fname if isinstance(fname, (str, os.PathLike)) else (self.get_suptitle() or "a figure")
+        found.extend(f"{what}: {p}" for p in figure_problems(self))
+        return original(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", checked)
+    yield
+    assert not found, "unreadable figure(s):\n" + "\n".join(found)

@@ -43,3 +43,41 @@ def mean_band(ax: plt.Axes, x: np.ndarray, ys: np.ndarray, label: str, color: st
 def mean_ci_band(ax: plt.Axes, x: np.ndarray, ys: np.ndarray, label: str, color: str | None = None) -> None:
     """Former name of :func:`mean_band` (the band is now a bootstrap interval, not Student t)."""
     mean_band(ax, x, ys, label, color)
+
+
+def figure_problems(fig: plt.Figure) -> list[str]:
+    """What a reader of ``fig`` would miss: axes with data but no axis label, several labelled
+    series without a legend, two legend entries in the same colour.
+
+    Image-only axes (filmstrips, goal images) and axes turned off are not charts and are skipped.
+    A twin axis may leave the shared axis's label to its sibling. ``tests/conftest.py`` runs this
+    on every figure the test suite saves, so a new plot cannot lose its labels unnoticed.
+    """
+    problems: list[str] = []
+    legends_on_fig = bool(fig.legends)
+    for i, ax in enumerate(fig.get_axes()):
+        if not ax.axison or not ax.get_visible():
+            continue
+        series = [*ax.lines, *ax.collections, *ax.patches, *ax.containers]
+        if not series or (ax.images and not ax.lines and not ax.collections):
+            continue
+        name = f"axes {i} ({ax.get_title() or 'untitled'})"
+        for axis, get in (("x", "get_xlabel"), ("y", "get_ylabel")):
+            shared = (ax.get_shared_x_axes() if axis == "x" else ax.get_shared_y_axes()).get_siblings(ax)
+            twins = [a for a in fig.get_axes() if a is not ax and a.bbox.bounds == ax.bbox.bounds]
+            if not any(getattr(a, get)() for a in [ax, *shared, *twins]):
+                problems.append(f"{name}: no {axis} label")
+        handles, labels = ax.get_legend_handles_labels()
+        if len(labels) >= 2 and ax.get_legend() is None and not legends_on_fig:
+            problems.append(f"{name}: {len(labels)} labelled series and no legend")
+        seen: dict[str, str] = {}
+        for h, lab in zip(handles, labels):
+            try:
+                c = h.get_color() if hasattr(h, "get_color") else h.get_facecolor()
+                key = matplotlib.colors.to_hex(c if isinstance(c, str) else np.asarray(c).reshape(-1, 4)[0])
+            except (ValueError, TypeError, IndexError):
+                continue
+            if key in seen and seen[key] != lab:
+                problems.append(f"{name}: {seen[key]!r} and {lab!r} share the colour {key}")
+            seen.setdefault(key, lab)
+    return problems

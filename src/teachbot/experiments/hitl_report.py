@@ -131,8 +131,11 @@ def _arena(ax: Any, width: float = 150.0, height: float = 150.0) -> None:
     ax.set_xlim(-5, width + 5)
     ax.set_ylim(-5, height + 5)
     ax.set_aspect("equal")
-    ax.set_xticks([])
-    ax.set_yticks([])
+    ax.set_xticks([0, width])
+    ax.set_yticks([0, height])
+    ax.set_xlabel("x [cm]", fontsize=7, labelpad=-6)
+    ax.set_ylabel("y [cm]", fontsize=7, labelpad=-10)
+    ax.tick_params(labelsize=6)
 
 
 def trajectory_figure(exp: Any, results: list[Any], path: Path) -> None:
@@ -147,6 +150,7 @@ def trajectory_figure(exp: Any, results: list[Any], path: Path) -> None:
     order = sorted(conds, key=lambda c: (c.split("/")[0], "pretrain" in c)) if cols == 2 else conds
     for ax, cond in zip(axes.flat, order):
         _arena(ax)
+        seed0 = results[0].extra.get("seed", "first")
         for i, r in enumerate(results):
             run = r.extra["runs"][cond]
             p = np.array(run["poses"])
@@ -158,18 +162,17 @@ def trajectory_figure(exp: Any, results: list[Any], path: Path) -> None:
                 lw=1.4 if first else 0.4,
                 alpha=1.0 if first else 0.3,
                 color="C0" if first else "C7",
+                label=f"seed {seed0}" if first else ("other seeds" if i == 1 else None),
             )
             if first:
-                ax.plot(p[0, 0], p[0, 1], "g+", ms=10, mew=2)
+                ax.plot(p[0, 0], p[0, 1], "g+", ms=10, mew=2, label="start")
                 hits = np.flatnonzero(np.array(run["hits"])) + 1
-                ax.plot(p[hits, 0], p[hits, 1], "rx", ms=5)
+                ax.plot(p[hits, 0], p[hits, 1], "rx", ms=5, label="collision")
                 if run["obstacle"]:
                     o = np.array(run["obstacle"])
-                    ax.plot(o[:, 0], o[:, 1], "k:", lw=1)
-        ax.set_title(
-            f"{cond}\n(seed {results[0].extra.get('seed', 'first')}: bold; others grey; x = collision)",
-            fontsize=7,
-        )
+                    ax.plot(o[:, 0], o[:, 1], "k:", lw=1, label="moving obstacle")
+        ax.set_title(cond, fontsize=8)
+        ax.legend(fontsize=5, loc="upper right", framealpha=0.6)
     for ax in list(axes.flat)[len(order) :]:
         ax.axis("off")
     savefig(fig, path)
