@@ -45,6 +45,38 @@ the reward, last session's seeds 0 and 2), never on new runs of the test seeds:
   --goal-image runs/i12/demos/goal.png --learners ddpg --out runs/i12b/final`` (model =
   ``build_model(default_embedding())`` saved; goal = ``make-demos --n 15 --frames 100`` seed 0).
 
+Third pre-registration (issue 12, round 3: PETS only; written and committed BEFORE the runs on the
+test seeds it describes; tuning used seeds 10 and 11 only):
+
+* Learner ``pets-head`` (:mod:`teachbot.agents.pets.latent_head`, settings
+  ``perception_arm.PETS_HEAD_CPU``): the same CPU planner as round 2's PETS (population 100, 5
+  particles TS-inf, horizon 15, 3 CEM iterations, 10 elites, ensemble 5 x 3 x 64, <= 2,000 model
+  steps per retraining), but the ensemble models the 8 joint values only (joint 1's angle not a
+  dynamics input, ``state_frame=arm_yaw``) and the per-step cost is ||head(q) - y(x_goal)||: a
+  tanh MLP 4 -> 64 -> 64 -> 9 from the 4 joint angles to the image embedding, refitted
+  (warm-started) after every episode with 100 Adam steps (lr 3e-3, batch 256) on every (joint
+  angles, embedding of the camera frame) pair seen so far. The goal and every regression target
+  come only from images; the joint angles are proprioception; no true tool position is used.
+* Perception, goal image, env and reward as the second pre-registration (round-2 shipped base,
+  ``kp_pose``; ``goal.png`` of ``make-demos`` seed 0, goal (0.17, 0, 0.17) m; random starts; 50-step
+  episodes; the first 250 steps random).
+* Budget 1,500 env steps; evaluations at 750 and 1,500 env steps (10 noise-free episodes, fixed
+  reset seeds; two evaluations instead of round 2's three: every evaluation step is a CEM plan, and
+  the three of the tuning runs cost half of a run's CPU). Seeds **0, 1, 2, 3, 4**, one run at a time.
+* Metrics (success = fraction of the 10 episodes ending <= 4 cm from the true goal): primary =
+  round 2's, the evaluation (of the two) with the highest latent return; co-reported with the
+  same target = success at the last (1,500-step) evaluation. Median over the 5 seeds with the
+  [min, max] interval (93.75 %); target median >= 0.8, each metric judged on its own. Descriptive:
+  Mann-Whitney U against round 2's PETS (``perception_arm.json``) on the same metric.
+* Tuning (seeds 10, 11; ``perception_arm_round3_tune*.json``; evaluations every 500): seed 10 with a
+  full-batch head (the only other difference) gave success 0.8 / 1.0 / 0.7 at 500 / 1,000 / 1,500
+  (latent-selected 1.0; 374 s CPU); the head batch was then cut to 256 for CPU; seed 11: 0.6 / 0.7
+  at 500 / 1,000 (stopped at ~1,050 steps for wall time, no 1,500-step evaluation; 272 s CPU).
+  No other setting was tried (no CPU left for a horizon or ensemble sweep).
+* Reproduce: ``python benchmarks/bench_perception_arm.py --model runs/i12c/model.pt --goal-image
+  runs/i12c/demos/goal.png --learners pets-head --out runs/i12c/final --tag round3`` (model =
+  ``build_model(default_embedding())`` saved; goal = ``make-demos`` seed 0).
+
     python benchmarks/bench_perception_arm.py --workers 2        # full: trains the perception model too
     python benchmarks/bench_perception_arm.py --smoke            # CI: untrained model, 60 steps, 1 seed
 
@@ -68,8 +100,9 @@ import numpy as np
 from teachbot.io import atomic_write_json
 
 SEEDS = (0, 1, 2, 3, 4)
-STEPS = {"ddpg": 3000, "pets": 1500}
-EVAL_EVERY = {"ddpg": 500, "pets": 500}  # second pre-registration (DDPG was 1,000)
+STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
+# second pre-registration: every 500 (DDPG was 1,000); third (pets-head): at 750 and 1,500
+EVAL_EVERY = {"ddpg": 500, "pets": 500, "pets-head": 750}
 REWARD = "distance"  # second pre-registration (the first: "squared")
 DDPG_EXTRA: dict[str, Any] = {}
 PETS_EXTRA: dict[str, Any] = {}
@@ -179,7 +212,7 @@ def figure(runs: dict[str, list[dict[str, Any]]], path: Path) -> None:
 
     from teachbot.plots import savefig
 
-    colours = {"ddpg": "tab:blue", "pets": "tab:orange"}
+    colours = {"ddpg": "tab:blue", "pets": "tab:orange", "pets-head": "tab:green"}
     fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
     for learner, rs in runs.items():
         c = colours.get(learner, "tab:gray")
@@ -248,6 +281,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--pets-set", action="append", default=[], metavar="KEY=VALUE", help="PETS/trainer override"
     )
+    p.add_argument(
+        "--pets-head-set", action="append", default=[], metavar="KEY=VALUE", help="pets-head/trainer override"
+    )
     p.add_argument("--tag", default="", help="results go to benchmarks/results/perception_arm[_TAG].json")
     p.add_argument(
         "--summarize-only",
@@ -255,8 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         help="run nothing: summarize finished seeds, report unfinished ones",
     )
     args = p.parse_args(argv)
-    sets = {"ddpg": {**DDPG_EXTRA}, "pets": {**PETS_EXTRA}}
-    for lr, kvs in (("ddpg", args.ddpg_set), ("pets", args.pets_set)):
+    sets: dict[str, dict[str, Any]] = {"ddpg": {**DDPG_EXTRA}, "pets": {**PETS_EXTRA}, "pets-head": {}}
+    for lr, kvs in (("ddpg", args.ddpg_set), ("pets", args.pets_set), ("pets-head", args.pets_head_set)):
         for kv in kvs:
             k, sep, v = kv.partition("=")
             if not sep:

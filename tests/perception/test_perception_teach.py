@@ -86,22 +86,29 @@ def test_16_bit_and_float_goal_images_are_scaled_to_8_bits(tmp_path):
     assert g.dtype == np.uint8 and abs(float(g.mean()) - 64) <= 1
 
 
+#: a planner small enough for a test (the learner's settings are perception_arm's otherwise)
+TINY_PETS = ["agent.population=10", "agent.elites=2", "agent.horizon=3", "agent.max_train_steps=20"]
+
+
 @pytest.mark.slow
-def test_tiny_teach_writes_the_report(tmp_path, capsys):
+@pytest.mark.parametrize("learner", ["ddpg", "pets-head"])
+def test_tiny_teach_writes_the_report(tmp_path, capsys, learner):
     from teachbot.perception.demos import make_demos
 
     make_demos(tmp_path / "demos", n=3, frames=36, size=32, seed=0, suffix=".avi", progress=False)
     out = tmp_path / "teach"
+    sets = [a for kv in TINY_PETS for a in ("--learner-set", kv)] if learner != "ddpg" else []
     rc = main(
         [
             "teach", "--videos", str(tmp_path / "demos"), "--goal", str(tmp_path / "demos" / "goal.png"),
             "--out", str(out), "--steps", "60", "--perception", "tcn", "--holdout", "1", "--eval-episodes", "1",
-            "--set", "steps=3", "--set", "image_size=32", "--no-progress",
+            "--set", "steps=3", "--set", "image_size=32", "--learner", learner, *sets, "--no-progress",
         ]
     )  # fmt: skip
     assert rc == 0, capsys.readouterr().err
     for f in ("report.md", "report.json", "curves.png", "filmstrip.png", "goal.png", "perception/model.pt"):
         assert (out / f).is_file(), f
     s = json.loads((out / "report.json").read_text())
+    assert s["learner"] == learner and (out / learner).is_dir()
     assert s["goal_xyz"] == pytest.approx([0.17, 0.0, 0.17]) and len(s["eval_step"]) >= 1
     assert 0.0 <= s["final_success_rate"] <= 1.0 and np.isfinite(s["final_distance_m"])

@@ -64,9 +64,17 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument(
         "--goal", required=True, help="goal image (png/jpg/..., any size: centre-cropped, resized)"
     )
-    s.add_argument("--learner", choices=("ddpg", "pets"), default="ddpg", help="DDPG+HER or PETS")
+    s.add_argument(
+        "--learner",
+        choices=("ddpg", "pets", "pets-head"),
+        default="ddpg",
+        help="DDPG+HER, PETS on the latent state, or pets-head (PETS in the joint state, cost through a "
+        "learned joints -> embedding head)",
+    )
     s.add_argument("--out", default="runs/teach", help="run directory")
-    s.add_argument("--steps", type=int, help="learner env steps (default: ddpg 3000, pets 1500)")
+    s.add_argument(
+        "--steps", type=int, help="learner env steps (default: ddpg 3000, pets and pets-head 1500)"
+    )
     s.add_argument("--seed", type=int, default=0)
     s.add_argument(
         "--perception",

@@ -157,6 +157,10 @@ def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Pa
     savefig(fig, path)
 
 
+#: ``pets-head``: PETS planning in the joint state with a learned joints -> embedding head (issue 12, round 3)
+LEARNERS = ("ddpg", "pets", "pets-head")
+
+
 def teach(
     videos: str | Path,
     goal: str | Path,
@@ -177,8 +181,8 @@ def teach(
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
 
-    if learner not in ("ddpg", "pets"):
-        raise ValueError(f"learner={learner!r}: must be ddpg or pets")
+    if learner not in LEARNERS:
+        raise ValueError(f"learner={learner!r}: must be one of {', '.join(LEARNERS)}")
     from teachbot.perception.model import EmbeddingConfig
 
     emb = emb or default_embedding()

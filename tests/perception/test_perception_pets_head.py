@@ -1,0 +1,122 @@
+"""``pets-head`` (issue 12, round 3): PETS in the joint state, cost through a learned joints -> latent head."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from teachbot.agents.base import build_agent
+from teachbot.agents.pets.latent_head import PETSHeadAgent, PETSHeadConfig
+from teachbot.buffers import ReplayBuffer
+
+SMALL = {
+    "hidden": 16,
+    "layers": 2,
+    "population": 20,
+    "elites": 4,
+    "horizon": 4,
+    "max_epochs": 3,
+    "threads": 1,
+}
+
+
+def spaces(obs_dim=8, goal_dim=9):
+    box = lambda n: gym.spaces.Box(-10.0, 10.0, (n,), np.float32)  # noqa: E731
+    obs = gym.spaces.Dict(
+        {"observation": box(obs_dim), "achieved_goal": box(goal_dim), "desired_goal": box(goal_dim)}
+    )
+    return obs, gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+
+def latent_of(q: np.ndarray) -> np.ndarray:
+    """A smooth, nonlinear stand-in for the embedding of the camera frame of joint angles q."""
+    return np.stack([np.cos(q[..., 0]) * q[..., 1], np.sin(q[..., 0]), q[..., 2] ** 2, q[..., 3], *q[..., :4].T]
+                    + [q[..., 1] - q[..., 2]], -1).astype(np.float32)  # fmt: skip
+
+
+def filled_buffer(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    obs_space, act_space = spaces()
+    buf = ReplayBuffer(1000, obs_space, act_space)
+    for i in range(n):
+        q = rng.uniform(-1, 1, 4)
+        a = rng.uniform(-1, 1, 4)
+        q2 = q + 0.1 * a
+        o = {"observation": np.r_[q, np.zeros(4)].astype(np.float32), "achieved_goal": latent_of(q),
+             "desired_goal": latent_of(np.zeros(4))}  # fmt: skip
+        o2 = {**o, "observation": np.r_[q2, a].astype(np.float32), "achieved_goal": latent_of(q2)}
+        buf.add(o, a.astype(np.float32), 0.0, o2, False, (i + 1) % 50 == 0)
+    return buf
+
+
+def test_the_model_state_is_the_observation_only_and_q1_is_not_a_dynamics_input():
+    obs_space, act_space = spaces()
+    ag = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, state_frame="arm_yaw", head_inputs=4))
+    assert ag.state_dim == 8 and ag.head_in == 4
+    x, y = ag.dataset(filled_buffer(60))
+    assert x.shape == (60, 8 + 4) and y.shape == (60, 8)
+    assert torch.all(x[:, 0] == 0) and torch.any(x[:, 1] != 0)  # q1 zeroed (arm_yaw), q2 kept
+    ag.train_model(x, y)
+    assert torch.all(ag._folded.weights[0][:, 0, :] == 0)
+
+
+def test_the_head_learns_the_latent_from_the_joints_and_the_cost_is_its_distance_to_the_goal():
+    obs_space, act_space = spaces()
+    ag = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_steps=200))
+    buf = filled_buffer()
+    x, y = ag.head_pairs(buf)
+    assert x.shape == (800, 4) and y.shape == (800, 9)
+    before = float((((ag.head(x) - y) / y.std(0)) ** 2).mean().detach())
+    for _ in range(5):
+        mse = ag.fit_head(x, y)["head_mse"]
+    assert before > 0.5 and mse < 0.05, (before, mse)  # standardised MSE: 1.0 is predicting the mean
+    # held-out joint angles: the head generalises inside the range it saw
+    q = torch.as_tensor(np.random.default_rng(5).uniform(-0.9, 0.9, (200, 4)), dtype=torch.float32)
+    with torch.no_grad():
+        err = ((ag.head(q) - torch.as_tensor(latent_of(q.numpy()))) / y.std(0)) ** 2
+    assert float(err.mean()) < 0.1
+    goal = latent_of(np.zeros(4))
+    cost = ag._cost({"observation": np.zeros(8, np.float32), "desired_goal": goal})
+    states = torch.as_tensor(np.c_[q.numpy(), np.zeros((200, 4))], dtype=torch.float32)
+    with torch.no_grad():  # as the planner calls it
+        c = cost(states, torch.zeros(200, 4))
+        want = torch.linalg.vector_norm(ag.head(q) - torch.as_tensor(goal), dim=-1)
+    torch.testing.assert_close(c, want)
+    # the cost orders poses by their distance to the goal pose in the latent the head learned
+    true = np.linalg.norm(latent_of(q.numpy()) - goal, axis=-1)
+    from scipy.stats import spearmanr
+
+    assert spearmanr(c.numpy(), true).statistic > 0.95
+
+
+def test_episode_end_refits_model_and_head_and_the_state_round_trips():
+    obs_space, act_space = spaces()
+    cfg = {**SMALL, "head_inputs": 4, "head_steps": 20}
+    ag = build_agent("pets-head", obs_space, act_space, cfg, seed=3)
+    stats = ag.on_episode_end(filled_buffer(100))
+    assert "head_mse" in stats and ag.trained and ag.head_fitted
+    fresh = build_agent("pets-head", obs_space, act_space, cfg, seed=99)
+    fresh.load_state_dict(ag.state_dict())
+    obs = {"observation": np.full(8, 0.3, np.float32), "achieved_goal": latent_of(np.full(4, 0.3)),
+           "desired_goal": latent_of(np.zeros(4))}  # fmt: skip
+    np.testing.assert_array_equal(ag.act(obs, explore=False), fresh.act(obs, explore=False))
+
+
+@pytest.mark.parametrize(
+    ("obs_dim", "cfg", "why"),
+    [
+        (6, {"state_frame": "arm_yaw"}, "8-d observation"),
+        (8, {"head_inputs": 9}, "head_inputs=9"),
+    ],
+)
+def test_bad_settings_are_named(obs_dim, cfg, why):
+    obs_space, act_space = spaces(obs_dim)
+    with pytest.raises(ValueError, match=why):
+        PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**cfg))
+
+
+def test_a_box_observation_is_refused_by_name():
+    with pytest.raises(TypeError, match="dict observation"):
+        PETSHeadAgent(gym.spaces.Box(-1, 1, (4,)), spaces()[1])
