@@ -53,7 +53,8 @@ REWARD = "distance"
 
 
 def agent_overrides(agent: str) -> dict[str, Any]:
-    src = {"pets": PETS_CPU, "pets-head": PETS_HEAD_CPU}.get(agent, DDPG_CPU)
+    presets: dict[str, dict[str, Any]] = {"pets": PETS_CPU, "pets-head": PETS_HEAD_CPU}
+    src = presets.get(agent, DDPG_CPU)
     return {f"agent.{k}": v for k, v in src.items()}
 
 

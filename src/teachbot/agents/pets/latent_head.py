@@ -64,6 +64,11 @@ class PETSHeadConfig(PETSConfig):
 class GoalHead(nn.Module):
     """MLP from (standardised) observation entries to the goal space; the standardisation is kept."""
 
+    x_mean: torch.Tensor
+    x_std: torch.Tensor
+    y_mean: torch.Tensor
+    y_std: torch.Tensor
+
     def __init__(self, n_in: int, n_out: int, hidden: int, layers: int, generator: torch.Generator):
         super().__init__()
         dims = [n_in] + [hidden] * layers
