@@ -73,7 +73,8 @@ def figure_problems(fig: plt.Figure) -> list[str]:
         seen: dict[str, str] = {}
         for h, lab in zip(handles, labels):
             try:
-                c = h.get_color() if hasattr(h, "get_color") else h.get_facecolor()
+                get = getattr(h, "get_color", None) or getattr(h, "get_facecolor")
+                c = get()
                 key = matplotlib.colors.to_hex(c if isinstance(c, str) else np.asarray(c).reshape(-1, 4)[0])
             except (ValueError, TypeError, IndexError):
                 continue
