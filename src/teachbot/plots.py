@@ -73,8 +73,8 @@ def figure_problems(fig: plt.Figure) -> list[str]:
         seen: dict[str, str] = {}
         for h, lab in zip(handles, labels):
             try:
-                get = getattr(h, "get_color", None) or getattr(h, "get_facecolor")
-                c = get()
+                get = getattr(h, "get_color", None) or getattr(h, "get_facecolor", None)
+                c = get() if get else None
                 key = matplotlib.colors.to_hex(c if isinstance(c, str) else np.asarray(c).reshape(-1, 4)[0])
             except (ValueError, TypeError, IndexError):
                 continue
