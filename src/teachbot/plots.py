@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -73,8 +74,10 @@ def figure_problems(fig: plt.Figure) -> list[str]:
         seen: dict[str, str] = {}
         for h, lab in zip(handles, labels):
             try:
-                get = getattr(h, "get_color", None) or getattr(h, "get_facecolor", None)
-                c = get() if get else None
+                colour_of: Any = getattr(h, "get_color", None) or getattr(h, "get_facecolor", None)
+                if colour_of is None:
+                    continue
+                c = colour_of()
                 key = matplotlib.colors.to_hex(c if isinstance(c, str) else np.asarray(c).reshape(-1, 4)[0])
             except (ValueError, TypeError, IndexError):
                 continue
