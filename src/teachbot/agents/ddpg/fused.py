@@ -10,7 +10,10 @@ through autograd, which lets the update:
   only, the actor's from the second half through the *pre-update* critic (as autograd with
   ``backward(inputs=...)`` did);
 * write every activation and gradient into buffers allocated once per batch size (no allocation,
-  hence no page faults from glibc's mmap'd large blocks, on the hot path);
+  hence no page faults from glibc's mmap'd large blocks, on the hot path), and record the whole
+  step once per seed range and batch size as a tape of torch calls bound to those buffers and to
+  precomputed views (``_Tape``), so a step is just the calls;
+* compute products with a small output side (< ``SMALL`` columns) transposed, small side as rows;
 * take Adam steps with torch's fused kernel and soft-update all targets with one ``_foreach_lerp_``.
 
 Bit-identity across S: each seed's numbers do not depend on how many seeds share the call. Batched
