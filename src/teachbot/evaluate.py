@@ -109,6 +109,6 @@ def evaluate_run(
     )
     if "final_distances" in res:
         ax[0, 1].hist(np.asarray(res["final_distances"]) * 100, bins=min(20, episodes))
-        ax[0, 1].set(xlabel="final distance to goal [cm]", title="final error")
+        ax[0, 1].set(xlabel="final distance to goal [cm]", ylabel="episodes", title="final error")
     savefig(fig, outputs[1])
     return res
