@@ -1,11 +1,11 @@
 """Doc lines for ``teachbot config show`` where the code itself has none.
 
-Agents and the trainer carry a doc per field (:func:`teachbot.config.field`) and experiments that
-declare ``option_docs`` carry theirs, so nothing here is needed for them. Env factories are plain
-functions whose docstrings name only some parameters, and some experiments still check their
-options by hand in ``__init__``; their doc lines live here, next to the command that prints them.
-``tests/ux/test_config_show.py`` fails when a registered env kwarg or an option an experiment reads
-has no doc line, so a new parameter cannot be added undocumented.
+Agents and the trainer carry a doc per field (:func:`teachbot.config.field`) and every experiment
+declares ``option_docs`` (:class:`teachbot.experiments.base.Experiment`), so nothing here is needed
+for them. Env factories are plain functions whose docstrings name only some parameters; their doc
+lines live here, next to the command that prints them. ``tests/ux/test_config_show.py`` fails when
+a registered env kwarg or an option an experiment reads has no doc line, so a new parameter cannot
+be added undocumented.
 """
 
 from __future__ import annotations
@@ -93,40 +93,4 @@ REST_DRIVER_DOCS: dict[str, str] = {
     "connect_timeout": "TCP connect timeout of one call [s]",
     "read_retries": "retries of a failed read call (0..20), with backoff_s doubling pauses",
     "stop_timeout": "timeout of a stop call [s]",
-}
-
-#: experiment class name -> option -> doc line, for experiments that do not declare option_docs
-#: (they refuse unknown names in their own ``__init__``); taken from their module docstrings
-EXPERIMENT_OPTION_DOCS: dict[str, dict[str, str]] = {
-    "HerReach": {
-        "epochs": "training epochs (each followed by noise-free evaluation episodes)",
-        "episodes": "training episodes per epoch (the sphere task gets sphere_factor x as many)",
-        "sphere_factor": "how many times more episodes per epoch the sphere task gets",
-        "n_batches": "gradient steps after every episode",
-        "max_episode_steps": "steps per episode",
-        "eval_episodes": "evaluation episodes after each epoch (the fixed goal always uses 4)",
-    },
-    "PetsStepResponse": {
-        "iterations": "comma-separated PETS iterations to record, e.g. 1,5,8,50 (the conditions)",
-        "preset": "planner preset of teachbot.agents.pets.presets: realtime | paper",
-        "max_episode_steps": "steps per episode",
-        "band": "settling band round the goal [m]",
-    },
-    "PetsVsDdpg": {
-        "preset": "PETS planner preset (teachbot.agents.pets.presets): realtime | paper",
-        "pets_steps": "PETS env-step budget",
-        "pets_eval_every": "PETS episodes between evaluations",
-        "ddpg_steps": "DDPG+HER env-step budget",
-        "ddpg_eval_every": "DDPG episodes between evaluations",
-        "n_batches": "DDPG gradient steps after each episode",
-        "eval_episodes": "evaluation goals (the same for both agents)",
-        "threshold": "success radius [m] for both agents (distance_threshold)",
-        "max_episode_steps": "steps per episode",
-    },
-    "Sim2Real": {
-        "steps": "training env steps per policy",
-        "n_batches": "gradient steps per episode",
-        "goals": "random Eq. 4.1 goals tried on the real and sim arm (>= 3)",
-        "real_seed": "which perturbed 'real' arm (arm-reach-real's real_seed)",
-    },
 }

@@ -12,7 +12,7 @@ from teachbot.registry import make_env
 
 
 def test_unknown_options_fail_clearly():
-    with pytest.raises(ValueError, match="unknown option"):
+    with pytest.raises(ValueError, match="unknown experiment option.*epoch"):
         HerReach(epoch="3")
     with pytest.raises(ValueError, match="at least 3"):
         Sim2Real(goals="2")

@@ -65,7 +65,7 @@ def test_every_experiment_option_shown_with_doc_and_accepted(capsys, name):
     cls = entries("experiment")[name].factory
     table = _table(capsys, name) if declared_option_docs(cls) else {}
     docs = declared_option_docs(cls)
-    assert docs is not None, f"{name}: no option_docs and no entry in config_docs.EXPERIMENT_OPTION_DOCS"
+    assert docs is not None, f"{name}: declares no option_docs"
     rows = rows_for(name)[1]
     for field, _typ, _default, doc in rows:
         assert doc.strip(), f"experiment {name}: option {field!r} is read in its source but has no doc"

@@ -12,8 +12,7 @@ Agents and the trainer are frozen dataclasses with a doc per field (:func:`teach
 Env kwargs are the env factory's parameters (type and default from its signature; the doc is the
 line of :mod:`teachbot.config_docs` for that env and kwarg, else the sentence of the
 factory's docstring that names it, else the table's line for that kwarg name). An experiment's
-options are the names it declares (``option_docs``, or for those that still check their options by
-hand, :data:`~teachbot.config_docs.EXPERIMENT_OPTION_DOCS`); types and defaults are read
+options are the names it declares (``option_docs``); types and defaults are read
 from its source (``options.get("name", default)`` calls, a module-level defaults dict).
 """
 
@@ -30,7 +29,6 @@ from typing import Any, cast
 from teachbot.config_docs import (
     ENV_KWARG_DOCS,
     ENV_SPECIFIC_DOCS,
-    EXPERIMENT_OPTION_DOCS,
     REST_DRIVER_DOCS,
 )
 
@@ -202,14 +200,9 @@ def _py_type(v: Any) -> str:
 
 
 def declared_option_docs(cls: type) -> dict[str, str] | None:
-    """name -> doc of the options ``cls`` accepts: its ``option_docs``, else this module's table."""
+    """name -> doc of the options ``cls`` accepts (its ``option_docs``; None if it declares none)."""
     docs = getattr(cls, "option_docs", None)
-    if docs is not None:
-        return dict(docs)
-    for klass in cls.__mro__:
-        if klass.__name__ in EXPERIMENT_OPTION_DOCS:
-            return dict(EXPERIMENT_OPTION_DOCS[klass.__name__])
-    return None
+    return None if docs is None else dict(docs)
 
 
 def experiment_rows(cls: type) -> list[Row]:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -79,6 +79,14 @@ class HerReach(Experiment):
     conditions = CONDITIONS
     comparisons = (("fixed", "front"), ("front", "sphere"))
     default_seeds = 3
+    option_docs: ClassVar[dict[str, str] | None] = {
+        "epochs": "training epochs (each followed by noise-free evaluation episodes)",
+        "episodes": "training episodes per epoch (the sphere task gets sphere_factor x as many)",
+        "sphere_factor": "how many times more episodes per epoch the sphere task gets",
+        "n_batches": "gradient steps after every episode",
+        "max_episode_steps": "steps per episode",
+        "eval_episodes": "evaluation episodes after each epoch (the fixed goal always uses 4)",
+    }
 
     def __init__(self, **options: Any):
         super().__init__(**options)
@@ -89,16 +97,6 @@ class HerReach(Experiment):
         self.n_batches = int(o.get("n_batches", 25))
         self.T = int(o.get("max_episode_steps", 50))
         self.eval_episodes = int(o.get("eval_episodes", 20))
-        unknown = set(o) - {
-            "epochs",
-            "episodes",
-            "sphere_factor",
-            "n_batches",
-            "max_episode_steps",
-            "eval_episodes",
-        }
-        if unknown:
-            raise ValueError(f"her-reach: unknown option(s) {sorted(unknown)}")
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         epochs, episodes, nb = (3, 4, 10) if quick else (self.epochs, self.episodes, self.n_batches)

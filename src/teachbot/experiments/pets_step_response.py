@@ -18,7 +18,7 @@ override on top of the preset), ``max_episode_steps`` (50), ``band`` (0.02 m).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -34,6 +34,13 @@ from teachbot.registry import register
 class PetsStepResponse(Experiment):
     lower_is_better = ("final_error_cm", "overshoot_cm", "settling_steps")
     default_seeds = 3
+    option_docs: ClassVar[dict[str, str] | None] = {
+        "iterations": "comma-separated PETS iterations to record, e.g. 1,5,8,50 (the conditions)",
+        "preset": "planner preset of teachbot.agents.pets.presets (realtime | paper | arm ...)",
+        "max_episode_steps": "steps per episode",
+        "band": "settling band round the goal [m]",
+        "agent.": "any PETSConfig field on top of the preset, e.g. agent.hidden=64 (teachbot config show pets)",
+    }
 
     def __init__(self, **options: Any):
         super().__init__(**options)
@@ -44,8 +51,6 @@ class PetsStepResponse(Experiment):
         self.band = float(o.pop("band", 0.02))
         # ``agent.<field>=value``: PETSConfig overrides on top of the preset (e.g. agent.hidden=64)
         self.agent_overrides = {k[6:]: o.pop(k) for k in [k for k in o if k.startswith("agent.")]}
-        if o:
-            raise ValueError(f"pets-step-response: unknown option(s) {sorted(o)}")
         from teachbot.agents.pets.presets import PRESETS
 
         if self.preset not in PRESETS:

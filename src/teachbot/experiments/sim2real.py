@@ -24,7 +24,7 @@ episode), ``goals`` (>= 3), ``real_seed`` (which "real" arm).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -55,6 +55,12 @@ class Sim2Real(Experiment):
     comparisons = (("plain", "dynrand"), ("plain", "ik"), ("dynrand", "ik"))
     lower_is_better = ("real_error_cm", "sim_error_cm", "gap_cm")
     default_seeds = 3
+    option_docs: ClassVar[dict[str, str] | None] = {
+        "steps": "training env steps per policy",
+        "n_batches": "gradient steps per episode",
+        "goals": "random Eq. 4.1 goals tried on the real and sim arm (>= 3)",
+        "real_seed": "which perturbed 'real' arm (arm-reach-real's real_seed)",
+    }
 
     def __init__(self, **options: Any):
         super().__init__(**options)
@@ -66,9 +72,6 @@ class Sim2Real(Experiment):
         self.T = 50
         if self.n_goals < 3:
             raise ValueError(f"sim2real: goals={self.n_goals}: Table 4.2 needs at least 3")
-        unknown = set(o) - {"steps", "n_batches", "goals", "real_seed"}
-        if unknown:
-            raise ValueError(f"sim2real: unknown option(s) {sorted(unknown)}")
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         from teachbot.envs.arm.reach import sample_goal
