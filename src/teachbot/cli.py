@@ -153,6 +153,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     exp = get("experiment", args.name)
     if args.seeds is not None and args.seeds < 1 or args.workers < 1:
         raise UsageError(f"--seeds {args.seeds} / --workers {args.workers}: must be >= 1")
+    if args.first_seed < 0:
+        raise UsageError(f"--first-seed {args.first_seed}: must be >= 0")
     seeds = args.seeds if args.seeds is not None else getattr(exp.factory, "default_seeds", 4)
     out = args.out or default_out(f"runs/experiments/{args.name}", args.force)
     path = run_experiment(  # checks the options, then ``out`` (an earlier run's seeds), then runs
@@ -164,6 +166,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         address=args.address,
         options=split_overrides(args.set or []),
         force=args.force,
+        first_seed=args.first_seed,
     )
     print(f"report: {path}")
     return 0
@@ -241,6 +244,13 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("experiment", help="run a registered experiment over seeds on Ray; write one report")
     s.add_argument("name")
     s.add_argument("--seeds", type=int, help="number of seeds (default: the experiment's)")
+    s.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="run seeds S..S+N-1 (fresh seeds for a replication)",
+    )
     s.add_argument("--workers", type=int, default=2, help="parallel Ray workers (1: run in-process)")
     s.add_argument("--address", help="address of an existing Ray cluster (default: start a local one)")
     s.add_argument("--out", help="output directory (default runs/experiments/<name>)")
