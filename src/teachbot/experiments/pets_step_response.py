@@ -105,6 +105,7 @@ class PetsStepResponse(Experiment):
                     "settled": m["settled"],
                 }
         res.extra["log"] = log
+        res.extra["seed"] = seed
         res.extra["preset"] = {self.preset: ov}
         res.extra["episode_steps"] = T
         return res
@@ -121,7 +122,7 @@ class PetsStepResponse(Experiment):
         for ax, c in zip(axes.flat, conds):
             for i, r in enumerate(results):
                 cv = r.curves[c]["distance_cm"]
-                ax.plot(cv.x, cv.y, lw=1, label=f"seed {i}")
+                ax.plot(cv.x, cv.y, lw=1, label=f"seed {r.extra.get('seed', i)}")
             ax.axhline(2.0, ls="--", c="k", lw=0.8)
             ax.set_title(f"iteration {c[4:]}")
             ax.set_xlabel("step (50 ms)")
