@@ -45,7 +45,9 @@ def latent_and_reward_figure(
         ax[0].plot(p[:, 0], p[:, 1], color="0.8", lw=0.6, zorder=1)
         sc = ax[0].scatter(p[:, 0], p[:, 1], c=np.linspace(0, 1, len(y)), cmap="viridis", s=8, zorder=2)
     if sc is not None:
-        fig.colorbar(sc, ax=ax[0], label="time (fraction of the video)")
+        cb = fig.colorbar(sc, ax=ax[0], label="time (fraction of the video)")
+        # the colour axis's own name (plots.figure_problems asks every axes for one)
+        cb.ax.set_xlabel("t / T", fontsize=7)
     ax[0].set(title=f"{title}: latent space (PCA)", xlabel="PC 1", ylabel="PC 2")
     for y, n in zip(ys, names):
         r = latent_reward(y, y[-1])

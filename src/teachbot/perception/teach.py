@@ -3,11 +3,12 @@
 One command runs the whole system of seed 000: (1) check the inputs (every video readable and
 long enough for the time-contrastive margins; the goal image readable, large enough, not too
 elongated), (2) perception training on the videos (:func:`teachbot.perception.pipeline.train_from_videos`),
-(3) the learner (DDPG+HER or PETS) on ``arm-reach-image`` with the latent reward
-r = -||y(x) - y(x_goal)||^2, (4) one report: the reward over training time (Fig. 11), the true
-final tool error of the evaluations over env steps (when the goal's true position is known:
-``goal.json`` beside the goal image, as ``make-demos`` writes), the goal image, and an evaluation
-filmstrip of the arm.
+(3) the learner (DDPG+HER, PETS, or ``pets-head``: PETS in the joint state with a learned joints ->
+embedding head) on ``arm-reach-image`` with the latent reward r = -||y(x) - y(x_goal)|| (since
+round 2; seed 000's squared one with ``env.reward=squared``), (4) one report: the reward over
+training time (Fig. 11), the true final tool error of the evaluations over env steps (when the
+goal's true position is known: ``goal.json`` beside the goal image, as ``make-demos`` writes), the
+goal image, and an evaluation filmstrip of the arm.
 
 Real cameras: videos and the goal photo may have any size and aspect: every frame is centre-
 cropped to a square and resized to the model's input (:func:`teachbot.perception.video.resize_frame`).
@@ -139,9 +140,7 @@ def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Pa
     ax[0].plot(x, y, color="tab:blue", alpha=0.35, label="training episode")
     k = min(5, len(y))
     if k:
-        ax[0].plot(
-            x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), color="tab:blue", label=f"mean of {k}"
-        )
+        ax[0].plot(x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), color="navy", label=f"mean of {k}")
     ax[0].set(xlabel="env steps", ylabel="episode return (sum of latent reward)", title="reward (Fig. 11)")
     vs = _col(evs, "step")
     ax[1].plot(
