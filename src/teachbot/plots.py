@@ -59,10 +59,14 @@ def figure_problems(fig: plt.Figure) -> list[str]:
     for i, ax in enumerate(fig.get_axes()):
         if not ax.axison or not ax.get_visible():
             continue
+        name = f"axes {i} ({ax.get_title() or 'untitled'})"
+        if getattr(ax, "_colorbar", None) is not None:  # a colour bar needs one label: what the colour is
+            if not (ax.get_ylabel() or ax.get_xlabel()):
+                problems.append(f"{name}: colour bar without a label")
+            continue
         series = [*ax.lines, *ax.collections, *ax.patches, *ax.containers]
         if not series or (ax.images and not ax.lines and not ax.collections):
             continue
-        name = f"axes {i} ({ax.get_title() or 'untitled'})"
         for axis, get in (("x", "get_xlabel"), ("y", "get_ylabel")):
             shared = (ax.get_shared_x_axes() if axis == "x" else ax.get_shared_y_axes()).get_siblings(ax)
             twins = [a for a in fig.get_axes() if a is not ax and a.bbox.bounds == ax.bbox.bounds]

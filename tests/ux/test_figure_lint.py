@@ -45,3 +45,13 @@ def test_an_axis_turned_off_is_not_a_chart() -> None:
     ax.axis("off")
     assert figure_problems(fig) == []
     plt.close(fig)
+
+
+def test_a_colour_bar_needs_only_its_own_label() -> None:
+    fig, ax = plt.subplots()
+    m = ax.imshow(np.arange(16.0).reshape(4, 4))
+    cb = fig.colorbar(m, ax=ax)
+    assert any("colour bar without a label" in p for p in figure_problems(fig))
+    cb.set_label("latent distance")
+    assert figure_problems(fig) == []
+    plt.close(fig)
