@@ -305,8 +305,14 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"teachbot {args.command}: error: {missing_message(e.name)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # only train checkpoints as it goes; other commands say what they kept
-        saved = "last checkpoint saved" if args.command == "train" else "stopped before it finished"
+    except KeyboardInterrupt as e:  # only train checkpoints as it goes; other commands say what they kept
+        ck = getattr(e, "checkpoint", None)  # teachbot.train.TrainingInterrupted: the file it wrote
+        if ck is not None:
+            saved = f"last checkpoint saved: {ck}"
+        elif args.command == "train":
+            saved = "stopped at once: no checkpoint written now (one written earlier, if any, is kept)"
+        else:
+            saved = "stopped before it finished"
         print(f"\ninterrupted: {saved}", file=sys.stderr)
         return 130
 

@@ -37,6 +37,18 @@ from teachbot.rollout import Callback, EpisodeEnd, Step, episode_seed, rollout
 from teachbot.rundir import RunDir, check_resumable
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """A first Ctrl-C stopped training cleanly; ``checkpoint`` is the file it wrote (None if none).
+
+    A plain KeyboardInterrupt from ``train`` means it stopped at once (a second Ctrl-C, or one
+    before the trainer's handler was installed): no checkpoint was written at that point.
+    """
+
+    def __init__(self, checkpoint: Path | None):
+        super().__init__(str(checkpoint) if checkpoint else "")
+        self.checkpoint = checkpoint
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     steps: int = field(20_000, "total environment steps")
@@ -411,7 +423,8 @@ class Trainer:
 
         write_run_report(self.run.path)
         if self._interrupted:
-            raise KeyboardInterrupt
+            ck = self.run.checkpoint_path
+            raise TrainingInterrupted(ck if ck.is_file() else None)
         return loop.last_eval
 
     def _on_sigterm(self, *_: Any) -> None:

@@ -77,12 +77,15 @@ def test_ctrl_c_saves_a_checkpoint_at_the_step_reached(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    while not (run / "episodes.csv").exists():
+    # wait until training runs (a logged episode): a Ctrl-C before the trainer's handler is
+    # installed stops at once, and the CLI then says no checkpoint was written (tested below)
+    csv_path = run / "episodes.csv"
+    while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
+        assert p.poll() is None, p.communicate()[1]
         time.sleep(0.05)
-    time.sleep(1.0)
     os.kill(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
-    assert p.returncode == 130 and "checkpoint saved" in err
+    assert p.returncode == 130 and "last checkpoint saved: " in err, err
     with (run / "episodes.csv").open() as f:
         rows = list(csv.DictReader(f))
     ck = load_torch(run / "checkpoints" / "last.pt")["trainer"]
@@ -91,3 +94,22 @@ def test_ctrl_c_saves_a_checkpoint_at_the_step_reached(tmp_path):
     # the signal lands mid-episode (then the cut episode is logged, marked) or between episodes
     last = rows[-1]
     assert last.get("interrupted") == "1" or int(last["length"]) == 20, last
+
+
+def test_ctrl_c_before_training_runs_does_not_claim_a_checkpoint(tmp_path, monkeypatch, capsys):
+    """A Ctrl-C that lands before the trainer's handler (e.g. while TensorBoard imports) stops at
+    once; the CLI must not say a checkpoint was saved when none was (issue 20)."""
+    from teachbot import train as train_mod
+    from teachbot.cli import main
+
+    def interrupted_at_once(self):  # type: ignore[no-untyped-def]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_mod.Trainer, "train", interrupted_at_once)
+    code = main(
+        ["train", "--env", "point-reach", "--agent", "random", "--steps", "50", "--out", str(tmp_path / "r")]
+    )
+    err = capsys.readouterr().err
+    assert code == 130
+    assert "checkpoint saved" not in err and "no checkpoint written now" in err
+    assert not (tmp_path / "r" / "checkpoints" / "last.pt").exists()
