@@ -113,22 +113,41 @@ def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int
             extra: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
     import torch
 
+    import teachbot.train as train_mod
     from teachbot.experiments.perception_arm import _col, train_one
 
     torch.set_num_threads(1)
     c0, t0 = time.process_time(), time.perf_counter()
     env_kwargs = {"model": model, "goal_image": goal, "start_mode": "random", "reward": reward}
-    r = train_one(
-        learner,
-        Path(out) / f"{learner}_s{seed}",
-        seed,
-        env_kwargs,
-        steps,
-        eval_every,
-        eval_episodes,
-        starts,
-        extra or None,
-    )
+    # per-episode evaluation figures (round 4): the trainer's evaluate() is wrapped for this run
+    # only (eval.csv keeps means); each evaluation's final true distances, latent returns, successes
+    per_episode: list[dict[str, Any]] = []
+    evaluate = train_mod.evaluate
+
+    def recording_evaluate(*a: Any, **k: Any) -> dict[str, Any]:
+        res = evaluate(*a, **k)
+        per_episode.append({
+            "final_distance_m": [float(v) for v in res.get("final_distances", [])],
+            "latent_return": [float(v) for v in res["returns"]],
+            "success": [float(v) for v in res["successes"]],
+        })  # fmt: skip
+        return res
+
+    train_mod.evaluate = recording_evaluate  # type: ignore[assignment]
+    try:
+        r = train_one(
+            learner,
+            Path(out) / f"{learner}_s{seed}",
+            seed,
+            env_kwargs,
+            steps,
+            eval_every,
+            eval_episodes,
+            starts,
+            extra or None,
+        )
+    finally:
+        train_mod.evaluate = evaluate  # type: ignore[assignment]
     if extra:
         r["env"].close()
         r["eval_env"].close()
@@ -145,6 +164,7 @@ def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int
         "final_success_rate": _col(evs, "success_rate")[-1],
         "final_distance_m": _col(evs, "final_distance_mean")[-1],
         "eval_latent_return": _col(evs, "return_mean"),
+        "eval_per_episode": per_episode,
         "reward": reward,
         "overrides": dict(extra or {}),
         "cpu_seconds": time.process_time() - c0,

@@ -120,3 +120,131 @@ def test_bad_settings_are_named(obs_dim, cfg, why):
 def test_a_box_observation_is_refused_by_name():
     with pytest.raises(TypeError, match="dict observation"):
         PETSHeadAgent(gym.spaces.Box(-1, 1, (4,)), spaces()[1])
+
+
+# -- round 4: head ensemble with a disagreement penalty, terminal cost --------------------------------
+
+
+def _goal_obs():
+    return {"observation": np.zeros(8, np.float32), "desired_goal": latent_of(np.zeros(4))}
+
+
+def test_the_ensembles_disagreement_is_larger_off_data_than_on_data():
+    obs_space, act_space = spaces()
+    ag = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=5))
+    x, y = ag.head_pairs(filled_buffer())  # joint angles in [-1, 1] (+ 0.1 steps)
+    for _ in range(5):
+        stats = ag.fit_head(x, y)
+    assert stats["head_spread"] > 0
+    rng = np.random.default_rng(7)
+    on = torch.as_tensor(rng.uniform(-0.8, 0.8, (300, 4)), dtype=torch.float32)
+    off = torch.as_tensor(
+        rng.uniform(2.5, 3.5, (300, 4)) * rng.choice([-1, 1], (300, 4)), dtype=torch.float32
+    )
+    with torch.no_grad():
+        d_on, d_off = ag.head_disagreement(on), ag.head_disagreement(off)
+        # and each head fits where there is data: the spread there is small against the latent's scale
+        err_on = float(torch.linalg.vector_norm(ag.head_outputs(on).mean(0) - torch.as_tensor(latent_of(on.numpy())), dim=-1).mean())  # fmt: skip
+    assert float(d_off.median()) > 3 * float(d_on.median()), (float(d_on.median()), float(d_off.median()))
+    assert float(d_on.mean()) < 0.5 and err_on < 0.5, (float(d_on.mean()), err_on)
+    # the penalised cost prefers the known region: beta raises the cost off data more than on it
+    pen = PETSHeadAgent(
+        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=5, head_beta=1.0)
+    )
+    for a, b in zip(pen.heads, ag.heads, strict=True):
+        a.load_state_dict(b.state_dict())
+    z = torch.zeros(300, 4)
+    with torch.no_grad():
+        c0 = ag._cost(_goal_obs())
+        c1 = pen._cost(_goal_obs())
+        s_on, s_off = (torch.cat([q, torch.zeros(300, 4)], -1) for q in (on, off))
+        torch.testing.assert_close(c1(s_on, z) - c0(s_on, z), d_on)
+        torch.testing.assert_close(c1(s_off, z) - c0(s_off, z), d_off)
+
+
+def test_one_head_and_beta_zero_reproduce_the_round_3_cost_exactly():
+    obs_space, act_space = spaces()
+    buf = filled_buffer()
+    one = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4), seed=2)
+    explicit = PETSHeadAgent(
+        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=1, head_beta=0.0,
+                                             terminal_weight=0.0), seed=2)  # fmt: skip
+    five = PETSHeadAgent(
+        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=5), seed=2
+    )
+    for ag in (one, explicit, five):
+        ag.fit_head(*ag.head_pairs(buf))
+    q = torch.as_tensor(np.random.default_rng(1).uniform(-1, 1, (50, 4)), dtype=torch.float32)
+    states, acts = torch.cat([q, torch.zeros(50, 4)], -1), torch.zeros(50, 4)
+    goal = torch.as_tensor(latent_of(np.zeros(4)))
+    with torch.no_grad():
+        round3 = torch.linalg.vector_norm(one.head(q) - goal, dim=-1)  # round 3's formula
+        assert torch.equal(one._cost(_goal_obs())(states, acts), round3)
+        assert torch.equal(explicit._cost(_goal_obs())(states, acts), round3)
+        # head 1 of an ensemble is the single head (same init, same minibatches): the ensemble adds heads
+        assert torch.equal(five.head(q), one.head(q))
+        out = five.head_outputs(q)
+        assert not torch.equal(out[1], out[0])  # the others differ (init, bootstrap)
+        want = torch.linalg.vector_norm(out - goal, dim=-1).mean(0)  # beta = 0: the mean distance
+        torch.testing.assert_close(five._cost(_goal_obs())(states, acts), want)
+    assert torch.equal(one.head_disagreement(q), torch.zeros(50))
+
+
+def test_the_terminal_weight_scales_the_last_horizon_step_only():
+    obs_space, act_space = spaces()
+    base = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4), seed=4)
+    term = PETSHeadAgent(
+        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, terminal_weight=2.0), seed=4
+    )
+    term.head.load_state_dict(base.head.state_dict())
+    s, a = torch.rand(10, 8), torch.zeros(10, 4)
+    c0, c1 = base._cost(_goal_obs()), term._cost(_goal_obs())
+    H = SMALL["horizon"]
+    with torch.no_grad():
+        for t in range(2 * H):  # two evaluations of H steps each
+            want = c0(s, a) * (3.0 if t % H == H - 1 else 1.0)
+            torch.testing.assert_close(c1(s, a), want)
+    # the planner's total with the terminal cost = the plain total + 2 x the last step's cost
+    buf = filled_buffer(100)
+    for ag in (base, term):
+        ag.on_episode_end(buf)
+    term.load_state_dict({**base.state_dict(), "config": term.state_dict()["config"]})
+    obs = {**_goal_obs(), "observation": np.full(8, 0.2, np.float32)}
+    acts = torch.zeros(3, H, 4).uniform_(-1, 1, generator=torch.Generator().manual_seed(0))
+    s0 = torch.as_tensor(obs["observation"])
+    state = base.gen.get_state()
+    plain = base.evaluator(obs)(s0, acts)
+    term.gen.set_state(state)
+    with_t = term.evaluator(obs)(s0, acts)
+    assert torch.all(with_t > plain)
+
+
+def test_the_ensemble_state_round_trips():
+    obs_space, act_space = spaces()
+    cfg = {**SMALL, "head_inputs": 4, "head_steps": 20, "head_ensemble": 3, "head_beta": 0.5}
+    ag = build_agent("pets-head", obs_space, act_space, cfg, seed=3)
+    stats = ag.on_episode_end(filled_buffer(100))
+    assert stats["head_spread"] > 0
+    fresh = build_agent("pets-head", obs_space, act_space, cfg, seed=99)
+    fresh.load_state_dict(ag.state_dict())
+    obs = {**_goal_obs(), "observation": np.full(8, 0.3, np.float32)}
+    np.testing.assert_array_equal(ag.act(obs, explore=False), fresh.act(obs, explore=False))
+    single = build_agent("pets-head", obs_space, act_space, {**cfg, "head_ensemble": 1, "head_beta": 0.0})
+    with pytest.raises(ValueError, match="head_ensemble=1: the state holds 3 head"):
+        single.load_state_dict(ag.state_dict())
+
+
+@pytest.mark.parametrize(
+    ("cfg", "why"),
+    [
+        ({"head_ensemble": 0}, "head_ensemble=0: must be >= 1"),
+        ({"head_beta": 1.0}, r"head_beta=1.0: needs head_ensemble >= 2 \(got 1\)"),
+        ({"head_ensemble": 3, "head_beta": -0.5}, "head_beta=-0.5: must be a finite number >= 0"),
+        ({"head_ensemble": 3, "head_beta": float("nan")}, "head_beta=nan: must be a finite"),
+        ({"terminal_weight": -1.0}, "terminal_weight=-1.0: must be a finite number >= 0"),
+    ],
+)
+def test_bad_round_4_settings_are_named_in_one_line(cfg, why):
+    with pytest.raises(ValueError, match=why) as e:
+        PETSHeadConfig(**cfg)
+    assert "\n" not in str(e.value)

@@ -14,6 +14,16 @@ So this agent splits the two:
 * the planner's per-step cost is ``||head(predicted observation) - desired_goal||`` (+
   ``action_cost ||a||^2``).
 
+Round 4 options (issue 12; defaults keep round 3's agent exactly):
+
+* ``head_ensemble`` K >= 2 heads (different seeded inits; heads 2..K each fit on their own
+  bootstrap resample of the pairs at every refit): the distance term is the mean over the heads,
+  ``mean_k ||h_k(q) - g||``, and ``head_beta`` beta adds ``beta * spread(q)``, where
+  ``spread(q) = sqrt(mean_k ||h_k(q) - mean_j h_j(q)||^2)`` is the heads' disagreement in latent
+  units (large where no data constrains them: keeps the planner where the head knows);
+* ``terminal_weight`` w: the last horizon step's cost counts ``1 + w`` times (a terminal cost
+  against attractors the horizon does not see past).
+
 The reward still comes only from the images (the head is fitted to image embeddings; the goal is
 the goal image's embedding); no true tool position is used. ``state_frame="arm_yaw"`` here means
 the arm's joint 1 angle (observation entry 0) is not an input of the dynamics networks (joint 1 is
@@ -52,13 +62,24 @@ class PETSHeadConfig(PETSConfig):
     head_lr: float = field(3e-3, "Adam learning rate of the head")
     head_steps: int = field(100, "head gradient steps per refit (after every training episode; warm-started)")
     head_batch: int = field(256, "head minibatch size (all pairs when fewer)")
+    head_ensemble: int = field(1, "heads K (>= 2: cost uses their mean distance; heads 2..K bootstrapped)")
+    head_beta: float = field(
+        0.0, "weight of the heads' disagreement (latent units) in the cost; needs K >= 2"
+    )
+    terminal_weight: float = field(0.0, "extra weight of the last horizon step's cost (1 + w in all)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("head_hidden", "head_layers", "head_steps", "head_batch"):
+        for name in ("head_hidden", "head_layers", "head_steps", "head_batch", "head_ensemble"):
             check(getattr(self, name) >= 1, name, getattr(self, name), "must be >= 1")
         check(self.head_inputs >= 0, "head_inputs", self.head_inputs, "must be >= 0")
         check(self.head_lr > 0, "head_lr", self.head_lr, "must be > 0")
+        check(bool(np.isfinite(self.head_beta)) and self.head_beta >= 0, "head_beta", self.head_beta,
+              "must be a finite number >= 0")  # fmt: skip
+        check(self.head_beta == 0 or self.head_ensemble >= 2, "head_beta", self.head_beta,
+              f"needs head_ensemble >= 2 (got {self.head_ensemble}): one head has no disagreement")  # fmt: skip
+        check(bool(np.isfinite(self.terminal_weight)) and self.terminal_weight >= 0, "terminal_weight",
+              self.terminal_weight, "must be a finite number >= 0")  # fmt: skip
 
 
 class GoalHead(nn.Module):
@@ -134,7 +155,30 @@ class PETSHeadAgent(PETSAgent):
             self.head_in, goal_dim, config.head_hidden, config.head_layers, self.head_gen
         ).to(self.device)
         self.head_optim = torch.optim.Adam(self.head.parameters(), lr=config.head_lr, foreach=True)
+        # heads 2..K (round 4): their own generator (inits, bootstraps, minibatches), so head 1 and its
+        # training are exactly the K = 1 agent's
+        self.extra_gen = torch.Generator().manual_seed(seed + 15_485)
+        self.extra_heads = nn.ModuleList(
+            GoalHead(self.head_in, goal_dim, config.head_hidden, config.head_layers, self.extra_gen)
+            for _ in range(config.head_ensemble - 1)
+        ).to(self.device)
+        self.extra_optims = [
+            torch.optim.Adam(h.parameters(), lr=config.head_lr, foreach=True) for h in self.extra_heads
+        ]
         self.head_fitted = False
+
+    @property
+    def heads(self) -> list[GoalHead]:
+        return [self.head, *self.extra_heads]  # type: ignore[list-item]
+
+    def head_outputs(self, q: torch.Tensor) -> torch.Tensor:
+        """(K, ..., goal) predictions of every head for head inputs ``q`` (..., head_in)."""
+        return torch.stack([h(q) for h in self.heads])
+
+    def head_disagreement(self, q: torch.Tensor) -> torch.Tensor:
+        """sqrt(mean_k ||h_k(q) - mean_j h_j(q)||^2): the heads' spread in latent units (0 for K = 1)."""
+        out = self.head_outputs(q)
+        return ((out - out.mean(0)) ** 2).sum(-1).mean(0).sqrt()
 
     # -- model state and cost --------------------------------------------------------------------
     def state_of(self, obs: Any) -> np.ndarray:
@@ -146,12 +190,48 @@ class PETSHeadAgent(PETSAgent):
             return self._cost_fn
         goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1)).to(self.device)
         head, k, w = self.head, self.head_in, self.config.action_cost
+        K, beta, wt, H = (
+            self.config.head_ensemble,
+            self.config.head_beta,
+            self.config.terminal_weight,
+            self.config.horizon,
+        )
 
         def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
             c = torch.linalg.vector_norm(head(states[..., :k]) - goal, dim=-1)
             return c + w * (actions**2).sum(-1) if w else c
 
-        return cost
+        if K == 1 and wt == 0:
+            return cost  # round 3's cost, unchanged
+
+        calls = [0]  # the evaluator calls the cost once per horizon step, t = 0..H-1, in order
+        if K > 1:  # all heads in one batched pass: weights stacked (K, in, out); one standardisation
+            lins = [[m for m in h.net if isinstance(m, nn.Linear)] for h in self.heads]
+            Ws = [torch.stack([hl[i].weight.T for hl in lins]).detach() for i in range(len(lins[0]))]
+            bs = [torch.stack([hl[i].bias for hl in lins])[:, None].detach() for i in range(len(lins[0]))]
+            xm, xs, ym, ys = head.x_mean, head.x_std, head.y_mean, head.y_std
+
+        def ensemble_cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+            q = states[..., :k]
+            if K == 1:
+                c = torch.linalg.vector_norm(head(q) - goal, dim=-1)
+            else:
+                z = ((q - xm) / xs).reshape(1, -1, k).expand(K, -1, k)
+                for i, (W, b) in enumerate(zip(Ws, bs, strict=True)):
+                    z = torch.baddbmm(b, z, W)
+                    if i < len(Ws) - 1:
+                        z = torch.tanh(z)
+                out = (z * ys + ym).reshape(K, *q.shape[:-1], -1)
+                c = torch.linalg.vector_norm(out - goal, dim=-1).mean(0)
+                if beta:
+                    c = c + beta * ((out - out.mean(0)) ** 2).sum(-1).mean(0).sqrt()
+            if wt:
+                calls[0] += 1
+                if calls[0] % H == 0:  # the last step of this evaluation's horizon
+                    c = c * (1.0 + wt)
+            return c + w * (actions**2).sum(-1) if w else c
+
+        return ensemble_cost
 
     # -- learning ----------------------------------------------------------------------------------
     def head_pairs(self, buffer: Any) -> tuple[torch.Tensor, torch.Tensor]:
@@ -186,10 +266,24 @@ class PETSHeadAgent(PETSAgent):
             self.head_optim.zero_grad()
             loss.backward()
             self.head_optim.step()
+        for e, opt in zip(self.extra_heads, self.extra_optims, strict=True):
+            for name in ("x_mean", "x_std", "y_mean", "y_std"):  # the same standardisation
+                getattr(e, name).copy_(getattr(h, name))
+            boot = torch.randint(0, n, (n,), generator=self.extra_gen).to(self.device)  # its bootstrap
+            for _ in range(c.head_steps):
+                sub = boot[torch.randint(0, n, (c.head_batch,), generator=self.extra_gen).to(self.device)] \
+                    if n > c.head_batch else boot  # fmt: skip
+                loss = (((e(x[sub]) - y[sub]) / e.y_std) ** 2).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
         self.head_fitted = True
         with torch.no_grad():
             mse = float((((h(x) - y) / h.y_std) ** 2).mean())
-        return {"head_mse": mse, "head_cpu_s": time.process_time() - t0}
+            out = {"head_mse": mse}
+            if self.extra_heads:
+                out["head_spread"] = float(self.head_disagreement(x).mean())
+        return {**out, "head_cpu_s": time.process_time() - t0}
 
     def on_episode_end(self, buffer: Any) -> dict[str, float]:
         stats = super().on_episode_end(buffer)
@@ -207,6 +301,10 @@ class PETSHeadAgent(PETSAgent):
             head_gen=self.head_gen.get_state(),
             head_fitted=self.head_fitted,
         )
+        if self.extra_heads:
+            s["extra_heads"] = [dict(e.state_dict()) for e in self.extra_heads]
+            s["extra_optims"] = [o.state_dict() for o in self.extra_optims]
+            s["extra_gen"] = self.extra_gen.get_state()
         return s
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -215,3 +313,14 @@ class PETSHeadAgent(PETSAgent):
         self.head_optim.load_state_dict(state["head_optim"])
         self.head_gen.set_state(state["head_gen"])
         self.head_fitted = bool(state["head_fitted"])
+        extra = state.get("extra_heads", [])
+        if len(extra) != len(self.extra_heads):
+            raise ValueError(
+                f"head_ensemble={self.config.head_ensemble}: the state holds {len(extra) + 1} head(s)"
+            )
+        for e, o, se, so in zip(self.extra_heads, self.extra_optims, extra, state.get("extra_optims", []),
+                                strict=True):  # fmt: skip
+            e.load_state_dict(se)
+            o.load_state_dict(so)
+        if extra:
+            self.extra_gen.set_state(state["extra_gen"])
