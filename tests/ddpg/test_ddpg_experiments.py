@@ -43,3 +43,36 @@ def test_table_4_2_layout():
     md = Sim2Real().report_extra([r], None)  # type: ignore[arg-type]
     assert "| 0.1000 0.0000 0.2000 | 0.0900 -0.0100 0.1900 | 0.0100 0.0100 0.0100 |" in md
     assert "| ik | real | 0.10 | 0.10 | 0.10 | 0.17 |" in md  # 0.1 cm per axis, sqrt(3) * 0.1 cm
+
+
+def test_sim2real_trains_with_its_threshold_and_reports_convergence(tmp_path, monkeypatch):
+    """``train_threshold`` reaches both trainings (plain and dynrand) as the env's sparse-reward
+    radius, a bad one is named, and each seed records its training-time evaluation distances."""
+    import teachbot.experiments.sim2real as s2r
+
+    with pytest.raises(ValueError, match="train_threshold=0.0"):
+        Sim2Real(train_threshold="0")
+    seen: list[dict] = []
+
+    from teachbot.robots.arm.ik_policy import IKPolicy
+
+    class _T:
+        agent = IKPolicy()  # stands in for the trained agent: reach_all only needs act()/reset()
+
+    def fake_train(out, seed, mode, epochs, episodes, nb, T, n_eval, extra=None):
+        seen.append(dict(extra or {}))
+        out.mkdir(parents=True)
+        rows = "step,success_rate,return_mean,final_distance_mean\n" + "".join(
+            f"{100 * (i + 1)},0.5,-10,{0.1 / (i + 1)}\n" for i in range(8)
+        )
+        (out / "eval.csv").write_text(rows)
+        return _T()
+
+    monkeypatch.setattr(s2r, "train_arm", fake_train)
+    res = Sim2Real(train_threshold="0.015", goals="3").run_seed(0, tmp_path, quick=True)
+    assert [e["env.distance_threshold"] for e in seen] == [0.015, 0.015]
+    assert "env.dynamics_randomization" not in seen[0] and seen[1]["env.dynamics_randomization"] is True
+    fe = res.extra["training_evaluations"]["plain"]
+    assert fe["final_sim_eval_distance_cm"] == pytest.approx(100 * 0.1 / 8)
+    assert fe["last_quarter_sim_eval_distance_cm"] == pytest.approx(100 * np.mean([0.1 / 7, 0.1 / 8]))
+    assert 0.0 <= res.scalars["ik"]["real_success_2cm"] <= 1.0

@@ -18,7 +18,10 @@ what a camera sees; these policies observe joint angles and the goal, never pixe
 change their behaviour and is not a condition here (it matters for image-based policies).
 
 Options (``--set``): ``steps`` (training env steps per policy), ``n_batches`` (gradient steps per
-episode), ``goals`` (>= 3), ``real_seed`` (which "real" arm).
+episode), ``goals`` (>= 3), ``real_seed`` (which "real" arm), ``train_threshold`` (the sparse
+reward's success radius during training, metres; default 0.02: HER's reward only asks for what the
+threshold says, so a policy trained with the env's 4 cm radius stops improving at a few cm, short
+of Table 4.2's 1-4 cm; evaluation always measures the true final distance).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from teachbot.experiments.base import Experiment, SeedResult
-from teachbot.experiments.her_reach import train_arm
+from teachbot.experiments.her_reach import eval_rows, train_arm
 from teachbot.registry import make_env, register
 from teachbot.rollout import rollout
 
@@ -60,6 +63,7 @@ class Sim2Real(Experiment):
         "n_batches": "gradient steps per episode",
         "goals": "random Eq. 4.1 goals tried on the real and sim arm (>= 3)",
         "real_seed": "which perturbed 'real' arm (arm-reach-real's real_seed)",
+        "train_threshold": "sparse-reward success radius while training [m] (evaluation uses true distances)",
     }
 
     def __init__(self, **options: Any):
@@ -69,7 +73,12 @@ class Sim2Real(Experiment):
         self.n_batches = int(o.get("n_batches", 25))
         self.n_goals = int(o.get("goals", 10))
         self.real_seed = int(o.get("real_seed", 0))
+        self.train_threshold = float(o.get("train_threshold", 0.02))
         self.T = 50
+        if not (0.0 < self.train_threshold < 0.5):
+            raise ValueError(
+                f"sim2real: train_threshold={self.train_threshold!r}: a radius in metres in (0, 0.5)"
+            )
         if self.n_goals < 3:
             raise ValueError(f"sim2real: goals={self.n_goals}: Table 4.2 needs at least 3")
 
@@ -81,9 +90,19 @@ class Sim2Real(Experiment):
         episodes = 10
         epochs = max(1, steps // (episodes * self.T))
         policies: dict[str, Any] = {}
-        for cond, extra in (("plain", {}), ("dynrand", {"env.dynamics_randomization": True})):
+        thr = {"env.distance_threshold": self.train_threshold}
+        final_eval: dict[str, dict[str, float]] = {}
+        for cond, extra in (("plain", thr), ("dynrand", {**thr, "env.dynamics_randomization": True})):
             t = train_arm(out_dir / cond, seed, "sphere", epochs, episodes, nb, self.T, 10, extra=extra)
             policies[cond] = t.agent  # rollout calls act(obs, explore=False) and reset() per episode
+            rows = eval_rows(out_dir / cond)
+            # the training-time evaluations (10 noise-free sim episodes per epoch): is it converged?
+            last = rows[-max(1, len(rows) // 4) :]
+            final_eval[cond] = {
+                "final_sim_eval_distance_cm": 100 * float(rows[-1]["final_distance_mean"]),
+                "last_quarter_sim_eval_distance_cm": 100
+                * float(np.mean([float(r["final_distance_mean"]) for r in last])),
+            }
         ik = IKPolicy()
         policies["ik"] = ik
         rng = np.random.default_rng(np.random.SeedSequence([seed, 4242]))
@@ -103,6 +122,7 @@ class Sim2Real(Experiment):
             res.scalars[cond] = {
                 "real_error_cm": 100 * float(errs["real"].mean()),
                 "real_success": float((errs["real"] < 0.04).mean()),
+                "real_success_2cm": float((errs["real"] < 0.02).mean()),
                 "sim_error_cm": 100 * float(errs["sim"].mean()),
                 "sim_success": float((errs["sim"] < 0.04).mean()),
                 "gap_cm": 100 * float(errs["real"].mean() - errs["sim"].mean()),
@@ -111,6 +131,8 @@ class Sim2Real(Experiment):
             env.close()
         res.extra = {
             "table": table,
+            "training_evaluations": final_eval,
+            "train_threshold_m": self.train_threshold,
             "train_steps": epochs * episodes * self.T,
             "gradient_steps_per_episode": nb,
         }
@@ -163,7 +185,8 @@ class Sim2Real(Experiment):
         lines += [
             "",
             f"Each policy trained for {ex.get('train_steps')} env steps on the sim arm "
-            f"({ex.get('gradient_steps_per_episode')} gradient steps per 50-step episode). Thesis Table 4.2 "
+            f"({ex.get('gradient_steps_per_episode')} gradient steps per 50-step episode; sparse reward "
+            f"radius {100 * float(ex.get('train_threshold_m', 0.04)):.0f} cm while training). Thesis Table 4.2 "
             "(real OpenMANIPULATOR-X, 3 goals): learned policy errors 1.0-4.3 cm, IK 0.2-0.6 cm.",
             "",
             "Domain randomization (rendered colours/lighting) is not a condition: these policies never "
