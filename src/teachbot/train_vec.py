@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +69,7 @@ class VecTrainer:
         seeds: list[int],
         overrides: dict[str, Any] | None = None,
         env_kwargs: dict[str, Any] | None = None,
+        seed_threads: int | None = None,
     ):
         if env not in VEC_ENVS or agent != "ddpg":
             raise ConfigError(
@@ -91,8 +94,23 @@ class VecTrainer:
         obs_sp, act_sp = self.probe.observation_space, self.probe.action_space
         self.act_space = act_sp
         self.agents: list[DDPGAgent] = [build_agent(agent, obs_sp, act_sp, ag, s) for s in seeds]  # type: ignore[misc]
-        if self.agents[0].config.threads != 1:
-            print("note: agent.threads != 1: seeds may not be bit-identical to single runs")
+        threads = self.agents[0].config.threads
+        if seed_threads is None:  # agent.threads = T: T seed groups on T threads, kernels 1-threaded
+            seed_threads = max(1, threads)
+        if seed_threads < 1:
+            raise ConfigError(f"seed_threads={seed_threads}: must be >= 1")
+        self.seed_threads = min(int(seed_threads), self.S)
+        if self.seed_threads > 1 or threads == 1:
+            torch.set_num_threads(1)
+        else:
+            print("note: agent.threads != 1 within one thread: seeds may not be bit-identical to single runs")
+        # each worker sets its own OpenMP thread count: a fresh thread starts at the machine's core
+        # count, and MKL/oneDNN then split small products' sums differently (found by the tests)
+        self._pool = (
+            ThreadPoolExecutor(self.seed_threads, initializer=torch.set_num_threads, initargs=(1,))
+            if self.seed_threads > 1
+            else None
+        )
         self.core = stack_agents(self.agents)
         self.buffers = [ReplayBuffer(base.buffer_size, obs_sp, act_sp) for _ in seeds]
         self.rngs = [np.random.default_rng(np.random.SeedSequence([s, 7])) for s in seeds]
@@ -162,10 +180,32 @@ class VecTrainer:
         return self.core.act(x)[:, 0].cpu().numpy().astype(np.float64)
 
     def _update_round(self, due: np.ndarray, logs: list[dict[str, list[float]]]) -> None:
-        """``gradient_steps`` stacked gradient steps for the seeds in ``due`` (as Trainer._update_round)."""
+        """``gradient_steps`` stacked gradient steps for the seeds in ``due`` (as Trainer._update_round).
+
+        With ``seed_threads`` T > 1 the due seeds are cut into T groups of about equal size, each
+        stepped by its own thread: seeds share no state (rows of the stacked tensors, buffers, RNGs,
+        normalisers), torch releases the GIL inside its kernels and every kernel runs 1-threaded, so
+        each seed's numbers are those of training it alone while both cores work."""
         cfg = self.cfg
         due = due & (self.step >= cfg.learning_starts) & np.array([len(b) > 0 for b in self.buffers])
-        for lo, hi in runs_of(due):
+        idx = np.flatnonzero(due)
+        if len(idx) == 0:
+            return
+        if self._pool is None:
+            self._grad_steps(runs_of(due), logs)
+            return
+        groups = []
+        for part in np.array_split(idx, min(self.seed_threads, len(idx))):
+            mask = np.zeros(self.S, bool)
+            mask[part] = True
+            groups.append(runs_of(mask))
+        for f in [self._pool.submit(self._grad_steps, g, logs) for g in groups]:
+            f.result()  # re-raises a worker's exception here
+
+    def _grad_steps(self, runs: list[tuple[int, int]], logs: list[dict[str, list[float]]]) -> None:
+        """``gradient_steps`` steps of the seeds in ``runs`` (contiguous ``(lo, hi)`` ranges)."""
+        cfg = self.cfg
+        for lo, hi in runs:
             for _ in range(cfg.gradient_steps):
                 ts = []
                 for k in range(lo, hi):
@@ -181,8 +221,8 @@ class VecTrainer:
                     for name, v in zip(("critic_loss", "actor_loss", "q_mean"), out[k - lo]):
                         logs[k].setdefault(name, []).append(float(v))
                     self.updates[k] += 1
-                for a, b in runs_of(np.array([False] * lo + soft + [False] * (self.S - hi))):
-                    self.core.soft_update(a, b)
+                for a, b in runs_of(np.array(soft)):
+                    self.core.soft_update(lo + a, lo + b)
 
     def evaluate(self, due: np.ndarray) -> list[dict[str, Any] | None]:
         """``eval_episodes`` noise-free episodes per due seed (teachbot.train.evaluate, batched)."""
@@ -289,6 +329,8 @@ class VecTrainer:
             bar.close()
             self.venv.close()
             self.eval_venv.close()
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)
         from teachbot.report import write_run_report
 
         for run in self.runs:
@@ -338,6 +380,46 @@ class VecTrainer:
             self.save_checkpoint(k)
             while self.next_ckpt[k] <= self.step[k]:
                 self.next_ckpt[k] += cfg.checkpoint_every
+
+
+@dataclasses.dataclass
+class SeedRun:
+    """One trained seed of :func:`train_seeds`."""
+
+    seed: int
+    agent: DDPGAgent  # acts through the shared stacked core: act / state_dict work per seed
+    checkpoint: Path  # <out>/s<seed>/checkpoints/last.pt (loads with DDPGAgent.load_state_dict)
+    run_dir: Path  # <out>/s<seed>: config.json, episodes.csv, eval.csv, report.md
+    last_eval: dict[str, Any]  # the final evaluation (success_rate, return_mean, ...)
+
+
+def train_seeds(
+    out: str | Path,
+    seeds: Sequence[int],
+    overrides: Mapping[str, Any] | None = None,
+    env: str = "arm-reach",
+    seed_threads: int | None = None,
+) -> list[SeedRun]:
+    """Train DDPG(+HER) seeds ``seeds`` on ``env`` in one process; each seed is bit-identical to
+    ``Trainer(env, "ddpg", out / f"s{seed}", {**overrides, "seed": seed}).train()``.
+
+    ``overrides`` are the flat keys a single run takes (trainer keys, ``agent.*``, ``env.*``, e.g.
+    ``{"steps": 20000, "her_strategy": "future", "env.goal_mode": "sphere",
+    "env.dynamics_randomization": True}``), without ``seed``. ``seed_threads`` (default
+    ``agent.threads``, itself 1 by default) threads step the seeds in groups, each kernel 1-threaded.
+    """
+    ov = dict(overrides or {})
+    if "seed" in ov or "trainer.seed" in ov:
+        raise ConfigError(
+            f"train_seeds: seed={ov.get('seed', ov.get('trainer.seed'))!r} in overrides; pass seeds="
+        )
+    seeds = [int(s) for s in seeds]
+    t = VecTrainer(env, "ddpg", out, seeds, ov, seed_threads=seed_threads)
+    res = t.train()
+    return [
+        SeedRun(s, t.agents[k], t.runs[k].checkpoint_path, t.runs[k].path, res[k])
+        for k, s in enumerate(seeds)
+    ]
 
 
 def cmd_train_seeds(args: Any, overrides: dict[str, Any]) -> int:

@@ -24,6 +24,7 @@ BLAS switches to a gemv path that depends on S) is done as a multiply + row sum 
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -107,17 +108,22 @@ class StackedMLP:
 
 
 class Workspace:
-    """Named buffers, allocated on first use and reused (keyed by name, shape and dtype)."""
+    """Named buffers, allocated on first use and reused (keyed by name, shape and dtype); safe to
+    call from several threads (seed groups record their tapes concurrently, see ``_Tape``)."""
 
     def __init__(self, device: torch.device, dtype: torch.dtype = torch.float32):
         self.device, self.dtype, self.bufs = device, dtype, {}  # type: ignore[var-annotated]
+        self._lock = threading.Lock()
 
     def __call__(self, name: str, *shape: int, dtype: torch.dtype | None = None) -> torch.Tensor:
         dtype = dtype or self.dtype
         key = (name, shape, dtype)
         buf = self.bufs.get(key)
         if buf is None:
-            buf = self.bufs[key] = torch.empty(shape, dtype=dtype, device=self.device)
+            with self._lock:
+                buf = self.bufs.get(key)
+                if buf is None:
+                    buf = self.bufs[key] = torch.empty(shape, dtype=dtype, device=self.device)
         return buf
 
 
@@ -313,16 +319,18 @@ class _Tape:
     calls on fixed tensors (every view, transpose and buffer made here, none on the hot path).
 
     ``grad_ops`` fill the gradient buffers and ``losses``; ``step_ops`` are the Adam steps. Buffers
-    are the leading ``hi - lo`` seeds of ones sized for all seeds, shared by the tapes of one B."""
+    are rows ``lo:hi`` of ones sized for all seeds, shared by the tapes of one B: tapes of disjoint
+    seed ranges touch disjoint memory (parameters, gradients, Adam moments and buffers alike), so
+    they may run at the same time in different threads (``DDPGCore.update`` of seed groups)."""
 
     def __init__(self, core: DDPGCore, lo: int, hi: int, B: int):
-        S, ws = hi - lo, core.ws
+        ws = core.ws
         d_a = core.d_a
         d_s = core.actor.W(0).shape[2]
         d_c = d_s + d_a
 
         def buf(name: str, *shape: int) -> torch.Tensor:
-            return ws(f"{B}.{name}", core.S, *shape)[:S]
+            return ws(f"{B}.{name}", core.S, *shape)[lo:hi]
 
         def bufs(tag: str) -> Buf:  # for record_*: their shapes start with the seed count
             return lambda name, s, *shape: buf(f"{tag}.{name}", *shape)
