@@ -179,7 +179,8 @@ def profile_round(seeds: int, threads: int, hidden: str, reps: int = 8) -> dict[
     n = hi - lo
     per = {k: v / reps / n for k, v in per.items()}  # seconds per seed and gradient step
     wall_step, soft, sample = wall_step / reps / n, soft / reps / n, sample / reps / n
-    per["python (step wall - calls)"] = max(0.0, wall_step - sum(per.values()))
+    calls = sum(per.values())  # timed one by one: includes the timer's own cost (a few us a call)
+    per["python (step wall - calls)"] = max(0.0, wall_step - calls)
     per["soft update"] = soft
     per["HER sample + batch_tensors + stack"] = sample
 
@@ -204,6 +205,9 @@ def profile_round(seeds: int, threads: int, hidden: str, reps: int = 8) -> dict[
         "group_size": n,
         "per_seed_step_s_by_kind": per,
         "per_seed_step_s_total": sum(per.values()),
+        "per_seed_update_wall_s (core.update alone)": wall_step,
+        "per_seed_update_calls_s (sum of its calls, timed one by one)": calls,
+        "tape_calls": len(ops),
         "all_seeds_step_wall_s_groups_one_after_another": serial,
         "all_seeds_step_wall_s_groups_at_once": conc,
         "all_seeds_step_cpu_s_groups_at_once": conc_cpu,
@@ -383,10 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         rs = [r for r in rows if r["seed_threads"] == t]
         rate = matmul_rate_groups(hidden[0], B, a.seeds, t)
         pr = profiles[t]
-        summary: dict[str, Any] = {
-            "measured_bmm_macs_per_s": rate,
-            "matmul_macs_share_note": "all seeds' MACs",
-        }
+        summary: dict[str, Any] = {"measured_bmm_macs_per_s": rate}
         if rs:
             w1 = float(np.median([r["solo"]["wall"] for r in rs]))
             wn = float(np.median([r["vec"]["wall"] for r in rs]))
