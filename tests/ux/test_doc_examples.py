@@ -37,8 +37,8 @@ def doc_commands() -> list[tuple[str, str]]:
             s = line.strip()
             if buf:
                 buf += " " + s
-            elif s.startswith("teachbot "):
-                buf, start = s, i
+            elif s.startswith("teachbot ") or re.match(r"nice -n \d+ teachbot ", s):
+                buf, start = re.sub(r"^nice -n \d+ ", "", s), i  # `nice -n 5 teachbot …`: the command
             else:
                 continue
             if buf.endswith("\\"):
@@ -161,7 +161,7 @@ def inline_commands() -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
             for m in re.finditer(r"`(teachbot [^`]*)`", line):
                 cmd, where = m.group(1), f"{f.name}:{i}"
                 rest = cmd.split(" ", 1)[1]
-                if any(t in cmd for t in ("…", "\\|", " / ")) or re.search(r"(^|[\s:/])[A-Z][A-Z_]*\b", rest):
+                if any(t in cmd for t in ("…", "...", "\\|", " / ")) or re.search(r"(^|[\s:/])[A-Z][A-Z_]*\b", rest):
                     continue  # a usage line
                 argv = _argv(cmd)
                 bare = len(argv) <= 2 and not any(a.startswith("-") for a in argv)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import TextIO
 
 import numpy as np
@@ -34,6 +35,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
     )
     if args.robot:
         kw["robot"] = args.robot
+    if Path(args.out).exists():  # it may hold an annotator's labels: never overwrite them
+        raise ValueError(f"{args.out} exists (it may hold labels): name a new file with --out")
     env = make_arena(**kw)
     try:
         walk = random_walk(env, args.steps, args.seed)
@@ -160,7 +163,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     sub = p.add_subparsers(dest="annotate_command", required=True, metavar="ACTION")
     w = sub.add_parser("walk", help="random walk from the arena centre, readings saved for labelling")
-    w.add_argument("--out", required=True, help="annotation file to write (JSON)")
+    w.add_argument("--out", required=True, help="annotation file to write (JSON; an existing one is kept)")
     w.add_argument("--steps", type=int, default=100, help="random actions (default 100, §2.1)")
     w.add_argument("--seed", type=int, default=0)
     w.add_argument("--robot", help="robot: sim (default) or serial:/dev/ttyUSB0[@115200]")

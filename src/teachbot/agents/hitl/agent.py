@@ -36,7 +36,7 @@ from teachbot.agents.hitl.core import (
     teaching_signal,
 )
 from teachbot.buffers import Batch, LatestSampler, ReplayRequest
-from teachbot.config import check, field
+from teachbot.config import ConfigError, check, field
 from teachbot.devices import DeviceError, check_device_spec, resolve_device, to_cpu
 from teachbot.registry import register
 
@@ -87,6 +87,11 @@ def annotated_data(cfg: HitlConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(readings (N, 4), labels (N,)) from ``cfg.annotations`` or a sim random walk + the rule."""
     if cfg.annotations:
         ann = Annotations.load(cfg.annotations)
+        if not (ann.labels >= 0).any():  # a config error (one line), not pretrain's ValueError
+            raise ConfigError(
+                f"agent.annotations={cfg.annotations}: no labelled readings "
+                f"(label them: teachbot annotate label {cfg.annotations})"
+            )
         return ann.readings, ann.labels
     from teachbot.envs.arena import make_arena
 
