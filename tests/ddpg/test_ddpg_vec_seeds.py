@@ -134,8 +134,20 @@ def test_subset_updates_match_and_runs_of():
     assert runs_of(np.array([True, True, False, True])) == [(0, 2), (3, 4)]
 
 
+def test_seed_threads_default_to_agent_threads(tmp_path):
+    """``--seeds N --set agent.threads=2``: two seed groups, kernels 1-threaded (bit-identical)."""
+    try:
+        vt = VecTrainer("arm-reach", "ddpg", tmp_path, [0, 1, 2], {**OV, "agent.threads": 2})
+        assert vt.seed_threads == 2 and torch.get_num_threads() == 1
+        assert VecTrainer("arm-reach", "ddpg", tmp_path, [0], {**OV, "agent.threads": 2}).seed_threads == 1
+    finally:
+        torch.set_num_threads(1)
+
+
 def test_vec_seeds_reject_other_agents_and_envs(tmp_path):
     with pytest.raises(ConfigError, match="point-reach"):
         VecTrainer("point-reach", "ddpg", tmp_path, [0, 1], OV)
     with pytest.raises(ConfigError, match="distinct"):
         VecTrainer("arm-reach", "ddpg", tmp_path, [1, 1], OV)
+    with pytest.raises(ConfigError, match="seed_threads=0"):
+        VecTrainer("arm-reach", "ddpg", tmp_path, [0, 1], OV, seed_threads=0)
