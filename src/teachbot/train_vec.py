@@ -13,9 +13,11 @@ Each seed is bit-identical to training it alone with :class:`teachbot.train.Trai
 ``tests/ddpg/test_ddpg_vec_seeds.py``): the same per-seed sequence of env steps, normaliser updates,
 update rounds, evaluations and checkpoints, only interleaved with the other seeds'. Episodes run in
 lock-step; a seed whose episode ends early (a lockdown) waits for the others, and update rounds of
-the seeds that need one run together (seeds in contiguous groups). Bit-identity needs
-``agent.threads = 1`` (the default): multi-threaded kernels may split a seed's numbers differently.
-TensorBoard logs are not written (the CSVs are).
+the seeds that need one run together (seeds in contiguous groups). ``agent.threads = T`` (or
+``seed_threads``) cuts them into T groups stepped by T threads at once, every kernel 1-threaded, so
+seeds stay bit-identical while T cores work; a single thread with multi-threaded kernels
+(``seed_threads=1``, ``agent.threads > 1``) may split a seed's numbers differently. For experiments:
+:func:`train_seeds`. TensorBoard logs are not written (the CSVs are).
 """
 
 from __future__ import annotations
