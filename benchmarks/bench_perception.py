@@ -20,6 +20,19 @@ Approaches (``--approaches``, comma-separated; all by default):
   (``perception pretrain``), frozen, plus one linear layer (E = 16, unnormalised) trained by TCN;
 * ``kp_pose``: the pre-trained base's own 9-value arm-pose layer as the embedding (nothing trained).
 
+Round 3 (pre-registered in ``docs/prereg/issue12_perception_round3.md``; hyperparameters chosen on
+the tuning data named there, never on the held-out sets):
+
+* ``kp_pose_codec``: ``kp_pose`` on a base re-pre-trained with the codec augmentation
+  (``perception pretrain --set codec=0.5``, shipped as ``weights/arm_keypoints_codec.safetensors``);
+* ``kp_pose_ft``: the shipped base's pose layer fine-tuned by TCN with a pose-regression anchor on
+  2,000 pre-trainer renders (``head=pose_ft``);
+* ``kp_combo``: r = -(||pose - pose_g||^2 + lambda ||lin - lin_g||^2), lin = ``kp_linear``'s layer
+  (``head=pose_linear``); ``kp_combo_codec``: the same on the codec base.
+
+    python benchmarks/bench_perception.py --approaches kp_pose,kp_pose_codec,kp_pose_ft,kp_combo \
+        --results perception_score_round3.json     # round 3 -> results/perception_score_round3.json
+
     python benchmarks/bench_perception.py                  # all approaches -> results/perception.json
     python benchmarks/bench_perception.py --smoke          # CI: 3 short demos, 30 poses, 20 steps
 
@@ -45,13 +58,25 @@ from teachbot.perception.score import evaluate_model
 from teachbot.perception.tcn import TCNConfig
 
 KP = EmbeddingConfig(base="arm", head="linear", embedding_dim=16, normalize=False)
+CODEC_WEIGHTS = "codec"  # the shipped weights/arm_keypoints_codec.safetensors
+# round 3 hyperparameters, chosen on the tuning data only (docs/prereg/issue12_perception_round3.md)
+# (benchmarks/results/perception_score_round3_tuning.json: the largest tuning margin of each grid)
+FT_ALPHA, FT_ANCHOR = 0.02, 1.0
+COMBO_LAMBDA, COMBO_LAMBDA_CODEC = 0.3, 0.1
+COMBO = replace(KP, head="pose_linear", embedding_dim=25)
 APPROACHES: dict[str, tuple[EmbeddingConfig, str]] = {
     "tcn": (EmbeddingConfig(), "demos"),
     "tcn_e8_raw": (EmbeddingConfig(embedding_dim=8, normalize=False), "demos"),
     "tcn_rand": (EmbeddingConfig(), "demos_both"),
     "kp_linear": (KP, "demos"),
     "kp_pose": (replace(KP, head="pose", embedding_dim=9), "demos"),
+    "kp_pose_codec": (replace(KP, head="pose", embedding_dim=9, base_weights=CODEC_WEIGHTS), "demos"),
+    "kp_pose_ft": (replace(KP, head="pose_ft", embedding_dim=9), "demos"),
+    "kp_combo": (replace(COMBO, linear_weight=COMBO_LAMBDA), "demos"),
+    "kp_combo_codec": (replace(COMBO, linear_weight=COMBO_LAMBDA_CODEC, base_weights=CODEC_WEIGHTS), "demos"),
 }
+#: TCN settings that differ from TCNConfig's defaults, per approach
+TCN_SETTINGS: dict[str, dict[str, float]] = {"kp_pose_ft": {"alpha": FT_ALPHA, "anchor_weight": FT_ANCHOR}}
 
 
 def datasets(out: Path, smoke: bool) -> dict[str, Path]:
@@ -85,7 +110,10 @@ def run_approach(
 ) -> dict[str, Any]:
     emb, train_set = APPROACHES[name]
     model = out / name / "model.pt"
-    tcn = TCNConfig(steps=steps)
+    extra = dict(TCN_SETTINGS.get(name, {}))
+    if n_poses < 1000 and "anchor_weight" in extra:
+        extra["anchor_poses"] = 30  # smoke: a few anchor renders
+    tcn = TCNConfig(steps=steps, **extra)  # type: ignore[arg-type]
     if reuse and model.is_file():
         import json
 
@@ -101,7 +129,8 @@ def run_approach(
     )
     res = {
         "train_set": train_set,
-        "train_cpu_seconds": m["train_cpu_seconds"],
+        "train_cpu_seconds": m["train_cpu_seconds"] + m.get("anchor_render_cpu_seconds", 0.0),
+        "anchor_render_cpu_seconds": m.get("anchor_render_cpu_seconds", 0.0),
         "clean": clean,
         "randomized": rand,
     }
@@ -136,6 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--approaches", default=",".join(APPROACHES))
     p.add_argument("--steps", type=int, default=None, help="TCN steps (default: TCNConfig's)")
     p.add_argument("--reuse", action="store_true", help="score models already trained in --out")
+    p.add_argument("--results", default="perception.json", help="file name under benchmarks/results/")
+    p.add_argument("--note", default="", help="stored in the results (e.g. the pre-registration commit)")
     args = p.parse_args(argv)
     out = Path(args.out)
     load0, c0, t0 = os.getloadavg(), time.process_time(), time.perf_counter()
@@ -144,9 +175,10 @@ def main(argv: list[str] | None = None) -> int:
     n_poses = 30 if args.smoke else 1000
     names = args.approaches.split(",")
     if args.smoke:
-        names = [n for n in names if n in ("tcn", "kp_linear")]
+        names = [n for n in names if n in ("tcn", "kp_linear", "kp_pose_ft", "kp_combo")]
     res: dict[str, Any] = {
         "what": "poses / videos scores of each perception approach (CPU, 1 torch thread)",
+        "note": args.note,
         "tcn_steps": steps,
         "n_poses": n_poses,
         "approaches": {},
@@ -163,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         cpu_count=os.cpu_count(),
         python=sys.version.split()[0],
     )
-    name = "perception_smoke.json" if args.smoke else "perception.json"
+    name = "perception_smoke.json" if args.smoke else args.results
     # a smoke run goes beside its run directory, never over the committed results
     atomic_write_json((out if args.smoke else Path(__file__).parent / "results") / name, res)
     return 0

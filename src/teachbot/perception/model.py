@@ -8,8 +8,12 @@ Two bases:
   a 64x64 CPU model trained from scratch is enough for single-scene demos.
 * ``arm``: frozen spatial-softmax keypoints pre-trained by teachbot on its own randomized renders
   (:mod:`teachbot.perception.pretrain`, shipped ``weights/arm_keypoints.safetensors``); the head is
-  ``linear`` (an FC layer trained by TCN on the user's videos) or ``pose`` (the pre-trained 9-value
-  arm-pose layer itself: nothing is trained on the videos).
+  ``linear`` (an FC layer trained by TCN on the user's videos), ``pose`` (the pre-trained 9-value
+  arm-pose layer itself: nothing is trained on the videos), ``pose_ft`` (that pose layer
+  fine-tuned by TCN on the videos with a pose-regression anchor on rendered random poses; issue 12
+  round 3) or ``pose_linear`` (the combined reward: the pose layer's 9 values beside
+  sqrt(linear_weight) times a linear layer trained by TCN exactly as ``linear``, so
+  r = -(||pose - pose_g||^2 + lambda ||lin - lin_g||^2); embedding_dim = 9 + the linear size).
 * ``resnet18``: the seed's frozen pretrained base, with torchvision's ResNet-18 layout (conv1,
   bn1, layer1, layer2) cut after ``layer2`` (a middle layer, stride 8, 128 channels), loaded from a
   weights file the user points to (``.safetensors`` or a ``torch.save``'d state dict, read with
@@ -45,18 +49,24 @@ class EmbeddingConfig:
     base_weights: str | None = field(
         None,
         "resnet18: path of a .safetensors / .pt state dict (torchvision key names); "
-        "arm: a `perception pretrain` .safetensors (default: the shipped one)",
+        "arm: a `perception pretrain` .safetensors, or `codec` (the shipped codec-augmented base; "
+        "default: the shipped base)",
     )
-    head: Literal["conv", "linear", "pose"] = field(
+    head: Literal["conv", "linear", "pose", "pose_ft", "pose_linear"] = field(
         "conv",
         "conv: 2 conv + spatial softmax + FC (seed 000 Fig. 4); linear: FC on the arm base's "
-        "keypoints (trained by TCN); pose: the arm base's pre-trained 9-value pose layer (nothing trained)",
+        "keypoints (trained by TCN); pose: the arm base's pre-trained 9-value pose layer (nothing trained); "
+        "pose_ft: that pose layer fine-tuned by TCN with a pose anchor (tcn anchor_weight); "
+        "pose_linear: the pose layer beside sqrt(linear_weight) x a TCN-trained linear layer",
     )
     image_size: int = field(64, "input images are resized to image_size x image_size")
     embedding_dim: int = field(32, "E: size of the embedding y_e")
     channels: int = field(32, "channels of the small base and of the first added conv layer")
     keypoints: int = field(16, "channels of the second added conv layer = spatial-softmax keypoints")
     normalize: bool = field(True, "L2-normalise the embedding (as TCN does; bounds the reward to [-4, 0])")
+    linear_weight: float = field(
+        0.1, "head=pose_linear: lambda, the weight of the linear part's squared distance in the reward"
+    )
 
     def __post_init__(self) -> None:
         check(self.image_size >= 16, "image_size", self.image_size, "must be >= 16")
@@ -80,11 +90,24 @@ class EmbeddingConfig:
             "heads linear and pose need base=arm (they sit on its keypoints)",
         )
         check(
-            self.head != "pose" or self.embedding_dim == 9,
+            self.head not in ("pose", "pose_ft") or self.embedding_dim == 9,
             "embedding_dim",
             self.embedding_dim,
-            "head=pose gives the 9 pre-trained arm coordinates: set embedding_dim=9",
+            f"head={self.head} gives the 9 pre-trained arm coordinates: set embedding_dim=9",
         )
+        check(
+            self.head != "pose_linear" or self.embedding_dim > 9,
+            "embedding_dim",
+            self.embedding_dim,
+            "head=pose_linear: embedding_dim = 9 (pose) + the linear part's size, so it must be > 9",
+        )
+        check(
+            self.head != "pose_linear" or not self.normalize,
+            "normalize",
+            self.normalize,
+            "head=pose_linear adds squared distances of two parts: set normalize=false",
+        )
+        check(self.linear_weight >= 0, "linear_weight", self.linear_weight, "must be >= 0")
         check(
             self.base != "resnet18" or self.base_weights is not None,
             "base_weights",
@@ -230,18 +253,22 @@ class EmbeddingNet(nn.Module):
         self.cfg = cfg
         if cfg.base == "arm":
             # the pre-trained keypoint net is the frozen base (its conv layers and spatial softmax)
-            from teachbot.perception.pretrain import WEIGHTS, ArmKeypointNet, load_keypoint_net
+            from teachbot.perception.pretrain import ArmKeypointNet, arm_weights, load_keypoint_net
 
             if trunk is None:
-                trunk = load_keypoint_net(cfg.base_weights or WEIGHTS)
+                trunk = load_keypoint_net(arm_weights(cfg.base_weights))
             assert isinstance(trunk, ArmKeypointNet)
             for prm in trunk.parameters():
                 prm.requires_grad_(False)
             self.base: nn.Module = trunk
-            self.fc = nn.Linear(trunk.n_keypoints, cfg.embedding_dim)
+            lin = cfg.embedding_dim - 9 if cfg.head == "pose_linear" else cfg.embedding_dim
+            self.fc = nn.Linear(trunk.n_keypoints, lin)
             nn.init.zeros_(self.fc.bias)
-            if cfg.head == "pose":  # the pre-trained pose layer is the embedding: nothing to train
+            if cfg.head in ("pose", "pose_ft"):  # the pre-trained pose layer is the embedding
                 self.fc.requires_grad_(False)
+            if cfg.head == "pose_ft":  # ... and its MLP is fine-tuned (the conv layers stay frozen)
+                for prm in trunk.pose.parameters():
+                    prm.requires_grad_(True)
             return
         if cfg.base == "small":
             self.base = SmallBase(cfg.channels)
@@ -271,10 +298,23 @@ class EmbeddingNet(nn.Module):
     def trainable_parameters(self) -> list[nn.Parameter]:
         return [p for p in self.parameters() if p.requires_grad]
 
+    def tcn_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """What the time-contrastive loss sees: the embedding, except for ``pose_linear``, whose
+        linear part alone is trained (exactly as ``head=linear``; the pose part is fixed)."""
+        if self.cfg.head == "pose_linear":
+            return self.fc(self.base.keypoints(x))  # type: ignore[operator,no-any-return]
+        return self(x)  # type: ignore[no-any-return]
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if self.cfg.base == "arm":
             kp = self.base.keypoints(x)  # type: ignore[operator]
-            y = self.base.pose(kp) if self.cfg.head == "pose" else self.fc(kp)  # type: ignore[operator]
+            if self.cfg.head in ("pose", "pose_ft"):
+                y = self.base.pose(kp)  # type: ignore[operator]
+            elif self.cfg.head == "pose_linear":
+                w = float(self.cfg.linear_weight) ** 0.5
+                y = torch.cat([self.base.pose(kp), w * self.fc(kp)], dim=-1)  # type: ignore[operator]
+            else:
+                y = self.fc(kp)
         else:
             y = self.fc(self.spatial_softmax(self.head(self.base(x))))
         return nn.functional.normalize(y, dim=-1) if self.cfg.normalize else y

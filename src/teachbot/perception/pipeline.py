@@ -54,7 +54,16 @@ def train_from_videos(
     model = build_model(emb, seed=tcn.seed)
     rho_before = spearman_to_time(model, eval_v)
     latent_and_reward_figure(model, eval_v, eval_n, "before training", out / "plots" / "before.png")
-    hist = train_tcn(model, train_v, tcn, progress=progress)
+    anchor, anchor_cpu = None, 0.0
+    if emb.head == "pose_ft" and tcn.anchor_weight > 0:  # rendered random poses keep the pose metric
+        import time
+
+        from teachbot.perception.pretrain import PretrainConfig, render_dataset
+
+        c0 = time.process_time()
+        anchor = render_dataset(PretrainConfig(poses=tcn.anchor_poses), progress=progress)
+        anchor_cpu = time.process_time() - c0
+    hist = train_tcn(model, train_v, tcn, progress=progress, anchor=anchor)
     rho_after = spearman_to_time(model, eval_v)
     rho_train = spearman_to_time(model, train_v)
     latent_and_reward_figure(model, eval_v, eval_n, "after training", out / "plots" / "after.png")
@@ -76,6 +85,7 @@ def train_from_videos(
         "spearman_after_min": float(np.min(rho_after)),
         "train_seconds": hist["train_seconds"],
         "train_cpu_seconds": hist["train_cpu_seconds"],
+        "anchor_render_cpu_seconds": anchor_cpu,
         "final_loss": float(np.mean(hist["loss"][-20:])) if trained else float("nan"),
         # a collapsed embedding (every frame alike) keeps the hinge at alpha; its Spearman values
         # would rank float noise, so they must not be read as a result

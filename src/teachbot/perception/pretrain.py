@@ -38,6 +38,20 @@ from teachbot.config import check, field
 from teachbot.devices import resolve_device  # the one device rule (TEACHBOT_DEVICE pins "auto")
 
 WEIGHTS = Path(__file__).parent / "weights" / "arm_keypoints.safetensors"
+#: issue 12 round 3: the same recipe plus the codec augmentation (``--set codec=0.5``); select it
+#: with ``base_weights=codec`` (EmbeddingConfig)
+WEIGHTS_CODEC = Path(__file__).parent / "weights" / "arm_keypoints_codec.safetensors"
+SHIPPED_WEIGHTS = {"default": WEIGHTS, "codec": WEIGHTS_CODEC}
+
+
+def arm_weights(name: str | Path | None) -> Path:
+    """The keypoint weights file of ``base_weights``: None / ``default`` = the shipped base,
+    ``codec`` = the shipped codec-augmented base, anything else a path."""
+    if name is None:
+        return WEIGHTS
+    return SHIPPED_WEIGHTS.get(str(name), Path(name))
+
+
 POSE_SCALE = 10.0  # targets in decimetres: O(1) for the MSE
 
 
@@ -53,6 +67,11 @@ class PretrainConfig:
     batch_size: int = field(64, "images per step")
     lr: float = field(3e-3, "Adam learning rate (cosine decay to 0)")
     jitter: float = field(0.2, "colour jitter on top of the rendered randomization")
+    # issue 12, round 3: demos come as .mp4 files; the mp4v round trip alone moved the shipped
+    # base's held-out videos score from 0.969 / 0.928 (uncompressed) to 0.909 / 0.734
+    codec: float = field(
+        0.0, "probability that a training image is its mp4v round trip (as make-demos writes videos)"
+    )
     seed: int = field(0, "seed of poses, randomization, init and batches")
     threads: int = field(1, "torch CPU threads")
     device: str = field("auto", "auto | cpu | cuda")
@@ -62,6 +81,7 @@ class PretrainConfig:
         # the keypoint net's dense bottleneck is sized for 64 x 64 frames (stride 16 -> 4 x 4 x C)
         check(self.size == 64, "size", self.size, "must be 64 (the shipped keypoint net's input size)")
         check(self.steps > 0 and self.batch_size > 0, "steps", (self.steps, self.batch_size), "must be > 0")
+        check(0.0 <= self.codec <= 1.0, "codec", self.codec, "must be in [0, 1]")
 
 
 class ArmKeypointNet(nn.Module):
@@ -99,6 +119,25 @@ def pose_targets(joints: np.ndarray) -> np.ndarray:
     from teachbot.robots.arm.kinematics import fk_points
 
     return (fk_points(joints)[:, 1:].reshape(len(joints), 9) * POSE_SCALE).astype(np.float32)
+
+
+def codec_roundtrip(frames: np.ndarray, chunk: int = 100) -> np.ndarray:
+    """(N, S, S, 3) uint8 -> the same frames after writing them as mp4v videos of ``chunk`` frames
+    and reading them back (the compression artefacts of ``make-demos`` videos and phone clips)."""
+    import tempfile
+
+    from teachbot.perception.video import read_video, write_video
+
+    out = []
+    with tempfile.TemporaryDirectory(prefix="teachbot-codec-") as d:
+        for i in range(0, len(frames), chunk):
+            path = Path(d) / f"c{i}.mp4"
+            write_video(path, frames[i : i + chunk])
+            back = read_video(path, None)
+            if back.shape != frames[i : i + chunk].shape:
+                raise RuntimeError(f"mp4v round trip changed the frames' shape to {back.shape}")
+            out.append(back)
+    return np.concatenate(out)
 
 
 def render_dataset(
@@ -141,6 +180,10 @@ def pretrain(
     x_all, y_all = to_tensor(frames), torch.from_numpy(targets)
     xv, yv = x_all[:n_val].to(dev), y_all[:n_val].to(dev)
     xt, yt = x_all[n_val:], y_all[n_val:]
+    xc = xcv = None
+    if cfg.codec > 0:
+        xc_all = to_tensor(codec_roundtrip(frames))
+        xcv, xc = xc_all[:n_val].to(dev), xc_all[n_val:]
     torch.manual_seed(cfg.seed)
     net = ArmKeypointNet(cfg.channels, cfg.keypoints).to(dev)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
@@ -149,7 +192,11 @@ def pretrain(
     losses = []
     for step in tqdm(range(cfg.steps), disable=not progress, desc="pretraining keypoints", mininterval=1):
         idx = torch.randint(len(xt), (cfg.batch_size,), generator=gen)
-        x = augment(xt[idx], gen, cfg.jitter, 0.0).to(dev)
+        x = xt[idx]
+        if xc is not None:  # per image: the codec's round trip with probability cfg.codec
+            use = torch.rand(cfg.batch_size, generator=gen) < cfg.codec
+            x = torch.where(use[:, None, None, None], xc[idx], x)
+        x = augment(x, gen, cfg.jitter, 0.0).to(dev)
         loss = nn.functional.mse_loss(net(x), yt[idx].to(dev))
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -161,9 +208,11 @@ def pretrain(
     net.eval()
     with torch.no_grad():
         err = (net(xv) - yv).reshape(-1, 3, 3).norm(dim=-1) / POSE_SCALE  # [m] per point
+        err_c = None if xcv is None else (net(xcv) - yv).reshape(-1, 3, 3).norm(dim=-1) / POSE_SCALE
     metrics = {
         "val_error_m_joint3_joint4_tool": err.mean(0).tolist(),
         "val_tool_error_m_median": float(err[:, 2].median()),
+        "val_tool_error_m_median_codec": None if err_c is None else float(err_c[:, 2].median()),
         "final_train_mse": float(np.mean(losses[-50:])),
         "cpu_seconds": time.process_time() - c0,
         "wall_seconds": time.perf_counter() - t0,

@@ -50,6 +50,13 @@ class TCNConfig:
     )
     jitter: float = field(0.3, "colour jitter strength (brightness/contrast/saturation in 1 +- jitter)")
     rotation: float = field(10.0, "random rotation range in degrees (+-)")
+    anchor_weight: float = field(
+        10.0,
+        "head=pose_ft: weight w of the pose-regression anchor, w * MSE of the pose layer on rendered "
+        "random poses (keeps the metric structure while TCN orders the demos)",
+    )
+    anchor_poses: int = field(2000, "head=pose_ft: randomized renders of random poses for the anchor")
+    anchor_batch: int = field(64, "head=pose_ft: anchor images per step")
     seed: int = field(0, "seed of the model init, triplet sampling and augmentation")
     threads: int = field(1, "torch CPU threads")
     device: str = field("auto", "auto (CUDA if present) | cpu | cuda; the trained model returns on the CPU")
@@ -73,6 +80,13 @@ class TCNConfig:
         )
         check(0 <= self.multiscale <= 1, "multiscale", self.multiscale, "must be in [0, 1]")
         check(0 < self.margin_decay <= 1, "margin_decay", self.margin_decay, "must be in (0, 1]")
+        check(self.anchor_weight >= 0, "anchor_weight", self.anchor_weight, "must be >= 0")
+        check(
+            self.anchor_poses >= 10 and self.anchor_batch > 0,
+            "anchor_poses",
+            (self.anchor_poses, self.anchor_batch),
+            "need anchor_poses >= 10 and anchor_batch > 0",
+        )
 
     def schedule(self) -> MarginSchedule:
         return MarginSchedule(
@@ -137,8 +151,14 @@ def train_tcn(
     cfg: TCNConfig,
     progress: bool = False,
     callback: Callable[[int, dict[str, float]], None] | None = None,
+    anchor: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """Train ``model`` in place on ``videos`` ((T_i, H, W, 3) uint8 each, already at model size).
+
+    ``anchor``: (frames (N, S, S, 3) uint8, pose targets (N, 9)) of rendered random poses
+    (:func:`teachbot.perception.pretrain.render_dataset`); with it the loss adds
+    ``cfg.anchor_weight`` x the MSE of the base's pose layer on a batch of them (colour jitter, no
+    rotation: a rotated image would not show its target pose). Used by ``head=pose_ft``.
 
     Returns a history dict: per-step loss, fraction of active (violated) triplets, margins, and
     the wall-clock and process-CPU training times.
@@ -155,6 +175,13 @@ def train_tcn(
     sampler = TripletSampler([len(v) for v in videos], rng)
     sched = cfg.schedule()
     hist: dict[str, list[float]] = {"loss": [], "active": [], "pos_margin": [], "neg_margin": []}
+    if anchor is not None:
+        if len(anchor[0]) != len(anchor[1]) or anchor[0].shape[1:] != (size, size, 3):
+            raise ValueError(
+                f"anchor: frames {anchor[0].shape} and targets {np.shape(anchor[1])} do not match a "
+                f"({size}, {size}, 3) model"
+            )
+        hist["anchor_mse"] = []
     t0, c0 = time.perf_counter(), time.process_time()
     params = model.trainable_parameters()
     if not params:  # e.g. head=pose: the pre-trained embedding is used as it is
@@ -188,15 +215,21 @@ def train_tcn(
             ]
         )
         x = augment(to_tensor(frames), gen, cfg.jitter, cfg.rotation).to(dev)
-        y = model(x)
+        y = model.tcn_forward(x)
         ya, yp, yn = y.split(cfg.batch_size)
         with torch.no_grad():
             active = float(((ya - yp).pow(2).sum(-1) + cfg.alpha > (ya - yn).pow(2).sum(-1)).float().mean())
         loss = triplet_loss(ya, yp, yn, cfg.alpha)
+        row = {"loss": loss.item(), "active": active, "pos_margin": pm, "neg_margin": nm}
+        if anchor is not None:
+            j = torch.randint(len(anchor[0]), (cfg.anchor_batch,), generator=gen).numpy()
+            xa = augment(to_tensor(anchor[0][j]), gen, cfg.jitter, 0.0).to(dev)
+            mse = torch.nn.functional.mse_loss(model.base(xa), torch.as_tensor(anchor[1][j]).to(dev))
+            loss = loss + cfg.anchor_weight * mse
+            row["anchor_mse"] = mse.item()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        row = {"loss": loss.item(), "active": active, "pos_margin": pm, "neg_margin": nm}
         for k, val in row.items():
             hist[k].append(val)
         if progress and step % 20 == 0:
