@@ -308,12 +308,14 @@ def run_sequence(examples: list[tuple[str, str]], tmp_path: Path, monkeypatch, c
                 same = repr(sorted(vars(build_parser().parse_args(argv)).items()))
             except SystemExit:  # --help: runs below
                 same = repr(argv)
-            if same in done:  # the same example again (idk.md names one experiment twice)
+            if same in done and argv[0] == "experiment" and "--out" not in argv:
+                # the same experiment again (idk.md names idk-grid20 3x) into a numbered default
+                # output; anything else runs again (an explicit or fixed output collides there)
                 ran += 1
                 continue
             done.add(same)
             kind = _family(argv, SERVERS)
-            if kind is not None and not (kind == ("robot", "serve-dynamixel") and "--fake-bus" not in argv):
+            if kind is not None:
                 servers.start(kind, argv, where)
                 ran += 1
                 continue
@@ -326,8 +328,9 @@ def run_sequence(examples: list[tuple[str, str]], tmp_path: Path, monkeypatch, c
                 rc = int(e.code or 0)
             out, err = capsys.readouterr()
             took = time.monotonic() - t0
-            with capsys.disabled():
-                print(f"\n  {took:6.1f} s  {where}  teachbot {' '.join(argv)}", end="")
+            if os.environ.get("TEACHBOT_DOC_TIMES"):  # per-example wall times, for sizing the budget
+                with capsys.disabled():
+                    print(f"\n  {took:6.1f} s  {where}  teachbot {' '.join(argv)}", end="")
             if key in BROKEN:
                 assert rc != 0, f"{where}: `{cmd}` now works: remove it from BROKEN"
                 ran += 1
@@ -402,3 +405,19 @@ def test_found_by_running_the_docs(tmp_path, monkeypatch, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "agent.annotations=walk.json: no labelled readings" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("seq", "why"),
+    [
+        (["teachbot eval runs/nope --episodes 3"], "exit 2"),  # a run no example made
+        (["teachbot train --env point-reach --agent ddpg --stepz 5"], "exit 2"),  # a renamed flag
+        (["teachbot train --env point-reach --agent ddpg --steps 5 --set eval_everyy=1"], "exit 2"),
+        (["teachbot train --env point-reach --agent ddpg --steps 5 --out runs/a"] * 2, "exit 2"),  # collision
+    ],
+    ids=["missing-run", "renamed-flag", "unknown-key", "out-collision"],
+)
+def test_a_broken_sequence_fails(seq, why, tmp_path, monkeypatch, capsys):
+    """Negative controls: the runner fails on what a stale doc would hold."""
+    with pytest.raises(AssertionError, match=why):
+        run_sequence([(f"x.md:{i}", c) for i, c in enumerate(seq, 1)], tmp_path, monkeypatch, capsys)
