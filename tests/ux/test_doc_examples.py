@@ -3,9 +3,9 @@
 Each command line in a fenced code block of README.md and docs/*.md is parsed by the real CLI
 parser; ``train`` examples also resolve their config (trainer fields, ``agent.*`` against the
 agent's dataclass, ``env.*`` against the env factory, ``--config`` files), and ``experiment``
-examples build the experiment with their options, which rejects unknown ones. Running them all
-would take hours; the cheap ones (``list``, ``config show``) run for real. ``config show``
-lists every field of every agent config, with type, default and doc.
+examples build the experiment with their options, which rejects unknown ones; ``config show``
+lists every field of every agent config, with type, default and doc. ``test_doc_examples_run.py``
+runs every example (in doc order, smoke budget).
 """
 
 from __future__ import annotations
@@ -161,7 +161,9 @@ def inline_commands() -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
             for m in re.finditer(r"`(teachbot [^`]*)`", line):
                 cmd, where = m.group(1), f"{f.name}:{i}"
                 rest = cmd.split(" ", 1)[1]
-                if any(t in cmd for t in ("…", "...", "\\|", " / ")) or re.search(r"(^|[\s:/])[A-Z][A-Z_]*\b", rest):
+                if any(t in cmd for t in ("…", "...", "\\|", " / ")) or re.search(
+                    r"(^|[\s:/])[A-Z][A-Z_]*\b", rest
+                ):
                     continue  # a usage line
                 argv = _argv(cmd)
                 bare = len(argv) <= 2 and not any(a.startswith("-") for a in argv)
