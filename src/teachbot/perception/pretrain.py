@@ -18,7 +18,12 @@ embedding (``head=pose``). Reproduce the shipped weights (``weights/arm_keypoint
     teachbot perception pretrain --out src/teachbot/perception/weights/arm_keypoints.safetensors
 
 (seeded: the poses, their randomization, the init and the batches; the same torch build gives the
-same file). Loaded weights-only with ``safetensors``.
+same file). Loaded weights-only with ``safetensors``. The second shipped base (issue 12 round 3,
+``base_weights=codec``; the mp4v round trip of the renders as augmentation, the same OpenCV build
+gives the same frames)::
+
+    teachbot perception pretrain --set codec=0.5 \
+        --out src/teachbot/perception/weights/arm_keypoints_codec.safetensors
 """
 
 from __future__ import annotations
