@@ -4,7 +4,8 @@
 examples (fenced code blocks and inline prose examples, as that file extracts them) run in doc
 order in a fresh working directory holding only ``configs/`` (the repository root as a user has
 it), so a ``train`` followed by ``eval runs/…`` runs as a sequence, and a documented sequence
-whose outputs collide fails. Each command is the documented one with the budget rewritten by
+whose outputs collide fails (an explicit ``--out`` an earlier example filled; default folders are
+numbered by the CLI). Each command is the documented one with the budget rewritten by
 :data:`SMOKE` (one table, one rule per command family) and nothing else changed, so a renamed
 flag, field, config file or default output folder in the docs fails here.
 
