@@ -20,6 +20,8 @@ SMALL = {
     "max_epochs": 3,
     "threads": 1,
 }
+#: round 3's head settings, explicit (the defaults may change with round 4's pre-registered test)
+ROUND3 = {"head_ensemble": 1, "head_beta": 0.0, "terminal_weight": 0.0, "head_hidden": 64}
 
 
 def spaces(obs_dim=8, goal_dim=9):
@@ -64,7 +66,7 @@ def test_the_model_state_is_the_observation_only_and_q1_is_not_a_dynamics_input(
 
 def test_the_head_learns_the_latent_from_the_joints_and_the_cost_is_its_distance_to_the_goal():
     obs_space, act_space = spaces()
-    ag = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_steps=200))
+    ag = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, **ROUND3, head_inputs=4, head_steps=200))
     buf = filled_buffer()
     x, y = ag.head_pairs(buf)
     assert x.shape == (800, 4) and y.shape == (800, 9)
@@ -93,7 +95,7 @@ def test_the_head_learns_the_latent_from_the_joints_and_the_cost_is_its_distance
 
 def test_episode_end_refits_model_and_head_and_the_state_round_trips():
     obs_space, act_space = spaces()
-    cfg = {**SMALL, "head_inputs": 4, "head_steps": 20}
+    cfg = {**SMALL, **ROUND3, "head_inputs": 4, "head_steps": 20}
     ag = build_agent("pets-head", obs_space, act_space, cfg, seed=3)
     stats = ag.on_episode_end(filled_buffer(100))
     assert "head_mse" in stats and ag.trained and ag.head_fitted
@@ -131,7 +133,9 @@ def _goal_obs():
 
 def test_the_ensembles_disagreement_is_larger_off_data_than_on_data():
     obs_space, act_space = spaces()
-    ag = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=5))
+    ag = PETSHeadAgent(
+        obs_space, act_space, PETSHeadConfig(**SMALL, **{**ROUND3, "head_ensemble": 5}, head_inputs=4)
+    )
     x, y = ag.head_pairs(filled_buffer())  # joint angles in [-1, 1] (+ 0.1 steps)
     for _ in range(5):
         stats = ag.fit_head(x, y)
@@ -149,7 +153,9 @@ def test_the_ensembles_disagreement_is_larger_off_data_than_on_data():
     assert float(d_on.mean()) < 0.5 and err_on < 0.5, (float(d_on.mean()), err_on)
     # the penalised cost prefers the known region: beta raises the cost off data more than on it
     pen = PETSHeadAgent(
-        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=5, head_beta=1.0)
+        obs_space,
+        act_space,
+        PETSHeadConfig(**SMALL, **{**ROUND3, "head_ensemble": 5, "head_beta": 1.0}, head_inputs=4),
     )
     for a, b in zip(pen.heads, ag.heads, strict=True):
         a.load_state_dict(b.state_dict())
@@ -165,12 +171,12 @@ def test_the_ensembles_disagreement_is_larger_off_data_than_on_data():
 def test_one_head_and_beta_zero_reproduce_the_round_3_cost_exactly():
     obs_space, act_space = spaces()
     buf = filled_buffer()
-    one = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4), seed=2)
+    one = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, **ROUND3, head_inputs=4), seed=2)
     explicit = PETSHeadAgent(
         obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=1, head_beta=0.0,
                                              terminal_weight=0.0), seed=2)  # fmt: skip
     five = PETSHeadAgent(
-        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, head_ensemble=5), seed=2
+        obs_space, act_space, PETSHeadConfig(**SMALL, **{**ROUND3, "head_ensemble": 5}, head_inputs=4), seed=2
     )
     for ag in (one, explicit, five):
         ag.fit_head(*ag.head_pairs(buf))
@@ -180,7 +186,9 @@ def test_one_head_and_beta_zero_reproduce_the_round_3_cost_exactly():
     with torch.no_grad():
         round3 = torch.linalg.vector_norm(one.head(q) - goal, dim=-1)  # round 3's formula
         assert torch.equal(one._cost(_goal_obs())(states, acts), round3)
-        assert torch.equal(explicit._cost(_goal_obs())(states, acts), round3)
+        # K = 1, beta = 0 and no terminal weight, at the default head width: round 3's formula too
+        want1 = torch.linalg.vector_norm(explicit.head(q) - goal, dim=-1)
+        assert torch.equal(explicit._cost(_goal_obs())(states, acts), want1)
         # head 1 of an ensemble is the single head (same init, same minibatches): the ensemble adds heads
         assert torch.equal(five.head(q), one.head(q))
         out = five.head_outputs(q)
@@ -192,9 +200,12 @@ def test_one_head_and_beta_zero_reproduce_the_round_3_cost_exactly():
 
 def test_the_terminal_weight_scales_the_last_horizon_step_only():
     obs_space, act_space = spaces()
-    base = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4), seed=4)
+    base = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, **ROUND3, head_inputs=4), seed=4)
     term = PETSHeadAgent(
-        obs_space, act_space, PETSHeadConfig(**SMALL, head_inputs=4, terminal_weight=2.0), seed=4
+        obs_space,
+        act_space,
+        PETSHeadConfig(**SMALL, **{**ROUND3, "terminal_weight": 2.0}, head_inputs=4),
+        seed=4,
     )
     term.head.load_state_dict(base.head.state_dict())
     s, a = torch.rand(10, 8), torch.zeros(10, 4)
@@ -238,7 +249,7 @@ def test_the_ensemble_state_round_trips():
     ("cfg", "why"),
     [
         ({"head_ensemble": 0}, "head_ensemble=0: must be >= 1"),
-        ({"head_beta": 1.0}, r"head_beta=1.0: needs head_ensemble >= 2 \(got 1\)"),
+        ({"head_ensemble": 1, "head_beta": 1.0}, r"head_beta=1.0: needs head_ensemble >= 2 \(got 1\)"),
         ({"head_ensemble": 3, "head_beta": -0.5}, "head_beta=-0.5: must be a finite number >= 0"),
         ({"head_ensemble": 3, "head_beta": float("nan")}, "head_beta=nan: must be a finite"),
         ({"terminal_weight": -1.0}, "terminal_weight=-1.0: must be a finite number >= 0"),
