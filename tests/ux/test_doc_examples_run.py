@@ -61,16 +61,7 @@ NOT_RUN: dict[tuple[str, str], str] = {
 
 # Examples that are broken in a doc this test does not own: each must FAIL here (an entry that
 # starts to pass fails the test: remove it), and the doc's sequence goes on after it.
-BROKEN: dict[tuple[str, str], str] = {
-    (
-        "perception.md",
-        "teachbot perception score --model runs/perception/model.pt --videos runs/heldout   # 'poses' + 'videos' scores",
-    ): "no example makes runs/heldout (reported to the lead: hold demos out with make-demos --out runs/heldout)",
-    (
-        "perception.md",
-        "teachbot teach --videos runs/i12/demos --goal runs/i12/demos/goal.png --learner ddpg",
-    ): "a measured run: no example makes runs/i12/demos (reported to the lead)",
-}
+BROKEN: dict[tuple[str, str], str] = {}
 
 # The smoke budget, one rule per command family (the first tokens of the command):
 #   flags: value given to the flag (replaced where the example has it, else added; a number is
