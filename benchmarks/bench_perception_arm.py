@@ -77,6 +77,12 @@ test seeds it describes; tuning used seeds 10 and 11 only):
   runs/i12c/demos/goal.png --learners pets-head --out runs/i12c/final --tag round3`` (model =
   ``build_model(default_embedding())`` saved; goal = ``make-demos`` seed 0).
 
+Fourth pre-registration (issue 12, round 4, pets-head only): ``docs/prereg/issue12_pets_head_round4.md``
+(commit ``2356cbe``, before its test runs): pets-head with 3 heads 4 -> 32 -> 32 -> 9 and the cost
+mean head distance + 1.0 x the heads' spread (now pets-head's defaults), the round-3 protocol;
+results ``benchmarks/results/perception_arm_round4.json`` (per evaluation episode in
+``eval_per_episode``).
+
     python benchmarks/bench_perception_arm.py --workers 2        # full: trains the perception model too
     python benchmarks/bench_perception_arm.py --smoke            # CI: untrained model, 60 steps, 1 seed
 

@@ -14,7 +14,9 @@ So this agent splits the two:
 * the planner's per-step cost is ``||head(predicted observation) - desired_goal||`` (+
   ``action_cost ||a||^2``).
 
-Round 4 options (issue 12; defaults keep round 3's agent exactly):
+Round 4 options (issue 12; the defaults since round 4's pre-registered test,
+docs/prereg/issue12_pets_head_round4.md: K = 3 heads of 32 units, beta = 1; round 3's agent exactly:
+``head_ensemble=1 head_beta=0 head_hidden=64``):
 
 * ``head_ensemble`` K >= 2 heads (different seeded inits; heads 2..K each fit on their own
   bootstrap resample of the pairs at every refit): the distance term is the mean over the heads,
@@ -57,14 +59,16 @@ class PETSHeadConfig(PETSConfig):
     head_inputs: int = field(
         0, "leading observation entries the head reads (0: all; the arm: 4 joint angles)"
     )
-    head_hidden: int = field(64, "units per hidden layer of the head MLP (tanh)")
+    head_hidden: int = field(32, "units per hidden layer of each head MLP (tanh; round 3: 64)")
     head_layers: int = field(2, "hidden layers of the head MLP")
     head_lr: float = field(3e-3, "Adam learning rate of the head")
     head_steps: int = field(100, "head gradient steps per refit (after every training episode; warm-started)")
     head_batch: int = field(256, "head minibatch size (all pairs when fewer)")
-    head_ensemble: int = field(1, "heads K (>= 2: cost uses their mean distance; heads 2..K bootstrapped)")
+    head_ensemble: int = field(
+        3, "heads K (>= 2: cost uses their mean distance; heads 2..K bootstrapped; round 3: 1)"
+    )
     head_beta: float = field(
-        0.0, "weight of the heads' disagreement (latent units) in the cost; needs K >= 2"
+        1.0, "weight of the heads' disagreement (latent units) in the cost; needs K >= 2 (round 3: 0)"
     )
     terminal_weight: float = field(0.0, "extra weight of the last horizon step's cost (1 + w in all)")
 
