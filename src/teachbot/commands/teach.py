@@ -80,7 +80,7 @@ def add_parser(subparsers: Any) -> None:
         "--perception",
         choices=("keypoints", "tcn"),
         default="keypoints",
-        help="keypoints: shipped pre-trained keypoint base + TCN-trained layer (default); "
+        help="keypoints: shipped pre-trained keypoint base (codec-augmented): its pose layer + 0.1 x a TCN-trained layer (default); "
         "tcn: seed 000's small CNN trained from scratch on the videos",
     )
     s.add_argument("--holdout", type=int, default=2, help="videos held out for the perception check")

@@ -269,10 +269,16 @@ def default_embedding() -> Any:
     """The perception default of ``teach`` (issue 12's measured winner; docs/perception.md)."""
     from teachbot.perception.model import EmbeddingConfig
 
-    # the pre-trained pose layer of the shipped base (head=pose): poses score 0.90 against 0.50 for
-    # the seed's TCN from scratch; the TCN-trained linear layer on the same base is
-    # EmbeddingConfig(base="arm", head="linear", embedding_dim=16, normalize=False)
-    return EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False)
+    # Round 3 of the perception score (docs/perception.md; pre-registered, held-out test): the
+    # codec-augmented base (trained partly on mp4 round trips of its renders, as a user's videos are)
+    # with its pose layer beside 0.1 x a TCN-trained linear layer is the one embedding that met both
+    # targets (poses 0.916, held-out videos 0.971 / 0.921); round 5 measured the whole teach pipeline
+    # with it (pets-head: latent-selected median 1.0, at 1,500 steps 0.9, seeds 5-9). The previous
+    # default, the shipped base's pose layer alone, is
+    # EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False).
+    return EmbeddingConfig(
+        base="arm", base_weights="codec", head="pose_linear", embedding_dim=25, linear_weight=0.1, normalize=False
+    )
 
 
 def _selected_eval(evs: list[dict[str, str]]) -> dict[str, float] | None:
