@@ -277,7 +277,12 @@ def default_embedding() -> Any:
     # default, the shipped base's pose layer alone, is
     # EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False).
     return EmbeddingConfig(
-        base="arm", base_weights="codec", head="pose_linear", embedding_dim=25, linear_weight=0.1, normalize=False
+        base="arm",
+        base_weights="codec",
+        head="pose_linear",
+        embedding_dim=25,
+        linear_weight=0.1,
+        normalize=False,
     )
 
 
