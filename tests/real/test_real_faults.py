@@ -141,13 +141,15 @@ def test_malformed_replies_are_retried_then_fail_clearly(tmp_path, arm_server):
 
 
 def test_motion_that_never_ends_times_out_with_stop(tmp_path, arm_server):
-    env = _env(arm_server.url, move_timeout=0.5)
+    # 2 s, not less: under load (CI beside other work) an ordinary move took > 0.5 s and timed out at
+    # step 1 instead of at the stuck step FAULT_AT, so the test checked the machine, not the fault
+    env = _env(arm_server.url, move_timeout=2.0)
     t = time.monotonic()
-    with pytest.raises(RobotTimeout, match="did not finish within 0.50 s; stop sent"):
+    with pytest.raises(RobotTimeout, match="did not finish within 2.00 s; stop sent"):
         run_episodes(
             env, ScriptedPolicy(FAULT_AT, lambda: arm_server.faults(stuck=True)), 1, seed=0, out=tmp_path
         )
-    assert time.monotonic() - t < 2.5
+    assert time.monotonic() - t < 2.0 + 3.0  # the timeout itself + FAULT_AT ordinary moves, with slack
     assert arm_server.stats()["stops"] >= 1 and not arm_server.arm.moving
     env.close()
     _check_episode(tmp_path, "timeout", "did not finish", FAULT_AT + 1)
