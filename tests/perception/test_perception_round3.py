@@ -62,10 +62,9 @@ def test_new_heads_refuse_bad_settings_by_name():
         TCNConfig(anchor_weight=-1.0)
 
 
-def test_pose_linear_reward_is_pose_distance_plus_lambda_linear_distance(tiny_base):
-    base, _ = tiny_base
-    lam = 0.3
-    cfg = EmbeddingConfig(
+def _combo(base, lam):
+    """The combined reward's config on ``base``: 9 pose values + a 4-wide linear layer, weight ``lam``."""
+    return EmbeddingConfig(
         base="arm",
         base_weights=base,
         head="pose_linear",
@@ -73,6 +72,12 @@ def test_pose_linear_reward_is_pose_distance_plus_lambda_linear_distance(tiny_ba
         normalize=False,
         linear_weight=lam,
     )
+
+
+def test_pose_linear_reward_is_pose_distance_plus_lambda_linear_distance(tiny_base):
+    base, _ = tiny_base
+    lam = 0.3
+    cfg = _combo(base, lam)
     net = build_model(cfg, seed=0).eval()
     x = torch.rand(5, 3, 64, 64)
     with torch.no_grad():
@@ -89,14 +94,7 @@ def test_pose_linear_trains_the_same_linear_layer_as_head_linear(tiny_base, vide
     """The combined reward's linear part is kp_linear's layer: same seed, same triplets, same weights."""
     base, _ = tiny_base
     cfg_lin = EmbeddingConfig(base="arm", base_weights=base, head="linear", embedding_dim=4, normalize=False)
-    cfg_combo = EmbeddingConfig(
-        base="arm",
-        base_weights=base,
-        head="pose_linear",
-        embedding_dim=13,
-        normalize=False,
-        linear_weight=0.1,
-    )
+    cfg_combo = _combo(base, 0.1)
     tcn = TCNConfig(steps=5, batch_size=4)
     a, b = build_model(cfg_lin, seed=0), build_model(cfg_combo, seed=0)
     train_tcn(a, videos, tcn)
