@@ -76,3 +76,35 @@ def test_sim2real_trains_with_its_threshold_and_reports_convergence(tmp_path, mo
     assert fe["final_sim_eval_distance_cm"] == pytest.approx(100 * 0.1 / 8)
     assert fe["last_quarter_sim_eval_distance_cm"] == pytest.approx(100 * np.mean([0.1 / 7, 0.1 / 8]))
     assert 0.0 <= res.scalars["ik"]["real_success_2cm"] <= 1.0
+
+
+def test_sim2real_learned_option_trains_only_the_named_policies(tmp_path, monkeypatch):
+    """``learned=plain`` trains one policy (no dynamics randomization), reports plain and IK only,
+    tests only plain vs IK, and lays Table 4.2 out without a dynrand column; a bad name is refused."""
+    import teachbot.experiments.sim2real as s2r
+    from teachbot.robots.arm.ik_policy import IKPolicy
+
+    for bad in ("plane", "", "plain,plain", "ik"):
+        with pytest.raises(ValueError, match="learned="):
+            Sim2Real(learned=bad)
+    assert Sim2Real().conditions == CONDITIONS  # the default is unchanged
+    seen: list[dict] = []
+
+    class _T:
+        agent = IKPolicy()
+
+    def fake_train(out, seed, mode, epochs, episodes, nb, T, n_eval, extra=None):
+        seen.append(dict(extra or {}))
+        out.mkdir(parents=True)
+        (out / "eval.csv").write_text("step,success_rate,return_mean,final_distance_mean\n100,0.5,-10,0.05\n")
+        return _T()
+
+    monkeypatch.setattr(s2r, "train_arm", fake_train)
+    exp = Sim2Real(learned="plain", goals="3")
+    assert exp.conditions == ("plain", "ik") and exp.comparisons == (("plain", "ik"),)
+    res = exp.run_seed(0, tmp_path, quick=True)
+    assert len(seen) == 1 and "env.dynamics_randomization" not in seen[0]
+    assert set(res.scalars) == {"plain", "ik"} and not (tmp_path / "dynrand").exists()
+    md = exp.report_extra([res], tmp_path)
+    assert "learned + DR" not in md and "| plain | real |" in md and "| ik | sim |" in md
+    assert "| learned (plain) achieved | learned (plain) error | IK achieved | IK error |" in md

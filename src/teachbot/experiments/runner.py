@@ -34,11 +34,14 @@ def _run_one(name: str, options: dict[str, Any], seed: int, out_dir: str, quick:
     exp: Experiment = get("experiment", name).factory(**options)
     d = Path(out_dir) / "seeds" / str(seed)
     d.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = exp.run_seed(seed, d, quick)
     out = dataclasses.asdict(res)
     out["seed"] = seed
     out["seconds"] = time.perf_counter() - t0
+    # CPU of this process (all its threads) for the seed: with one torch thread per seed, what one
+    # unloaded core would need; wall time above grows with the machine's load, this does not
+    out["cpu_seconds"] = time.process_time() - c0
     atomic_write_json(d / "result.json", out)
     return out
 

@@ -21,7 +21,9 @@ Options (``--set``): ``steps`` (training env steps per policy), ``n_batches`` (g
 episode), ``goals`` (>= 3), ``real_seed`` (which "real" arm), ``train_threshold`` (the sparse
 reward's success radius during training, metres; default 0.02: HER's reward only asks for what the
 threshold says, so a policy trained with the env's 4 cm radius stops improving at a few cm, short
-of Table 4.2's 1-4 cm; evaluation always measures the true final distance).
+of Table 4.2's 1-4 cm; evaluation always measures the true final distance), ``learned`` (which
+learned policies to train, comma-separated from ``plain,dynrand``; default both: ``learned=plain``
+halves the CPU of a run that asks only how accurate the plain policy is).
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from teachbot.registry import make_env, register
 from teachbot.rollout import rollout
 
 CONDITIONS = ("plain", "dynrand", "ik")
+LEARNED = ("plain", "dynrand")
+_LABEL = {"plain": "learned (plain)", "dynrand": "learned + DR", "ik": "IK"}
 
 
 def reach_all(env: Any, policy: Any, goals: np.ndarray, seed: int) -> np.ndarray:
@@ -54,8 +58,12 @@ def reach_all(env: Any, policy: Any, goals: np.ndarray, seed: int) -> np.ndarray
     description="learned policy (with/without dynamics randomization) vs IK on the 'real' arm (Table 4.2)",
 )
 class Sim2Real(Experiment):
-    conditions = CONDITIONS
-    comparisons = (("plain", "dynrand"), ("plain", "ik"), ("dynrand", "ik"))
+    conditions: ClassVar[tuple[str, ...]] = CONDITIONS
+    comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (
+        ("plain", "dynrand"),
+        ("plain", "ik"),
+        ("dynrand", "ik"),
+    )
     lower_is_better = ("real_error_cm", "sim_error_cm", "gap_cm")
     default_seeds = 3
     option_docs: ClassVar[dict[str, str] | None] = {
@@ -64,6 +72,7 @@ class Sim2Real(Experiment):
         "goals": "random Eq. 4.1 goals tried on the real and sim arm (>= 3)",
         "real_seed": "which perturbed 'real' arm (arm-reach-real's real_seed)",
         "train_threshold": "sparse-reward success radius while training [m] (evaluation uses true distances)",
+        "learned": "learned policies to train, comma-separated from plain,dynrand (default both)",
     }
 
     def __init__(self, **options: Any):
@@ -81,6 +90,20 @@ class Sim2Real(Experiment):
             )
         if self.n_goals < 3:
             raise ValueError(f"sim2real: goals={self.n_goals}: Table 4.2 needs at least 3")
+        raw = o.get("learned", ",".join(LEARNED))
+        names = [x.strip() for x in (raw.split(",") if isinstance(raw, str) else list(raw))]
+        bad = [x for x in names if x not in LEARNED]
+        if bad or not names or len(set(names)) != len(names):
+            raise ValueError(
+                f"sim2real: learned={raw!r}: a comma-separated subset of {','.join(LEARNED)} "
+                "without repeats (at least one)"
+            )
+        self.learned = tuple(c for c in LEARNED if c in names)
+        # per instance: the runner's report reads these to know what to aggregate and test
+        self.conditions = (*self.learned, "ik")  # type: ignore[misc]
+        self.comparisons = tuple(  # type: ignore[misc]
+            (a, b) for a, b in type(self).comparisons or () if a in self.conditions and b in self.conditions
+        )
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         from teachbot.envs.arm.reach import sample_goal
@@ -92,7 +115,9 @@ class Sim2Real(Experiment):
         policies: dict[str, Any] = {}
         thr = {"env.distance_threshold": self.train_threshold}
         final_eval: dict[str, dict[str, float]] = {}
-        for cond, extra in (("plain", thr), ("dynrand", {**thr, "env.dynamics_randomization": True})):
+        extras = {"plain": thr, "dynrand": {**thr, "env.dynamics_randomization": True}}
+        for cond in self.learned:
+            extra = extras[cond]
             t = train_arm(out_dir / cond, seed, "sphere", epochs, episodes, nb, self.T, 10, extra=extra)
             policies[cond] = t.agent  # rollout calls act(obs, explore=False) and reset() per episode
             rows = eval_rows(out_dir / cond)
@@ -150,13 +175,14 @@ class Sim2Real(Experiment):
         lines = [
             "## Table 4.2 layout (seed 0, first three goals, on the 'real' arm; metres; error = goal - achieved)",
             "",
-            "| goal point | learned (plain) achieved | learned error | learned + DR achieved | learned + DR error "
-            "| IK achieved | IK error |",
-            "|---|---|---|---|---|---|---|",
+            "| goal point | "
+            + " | ".join(f"{_LABEL[c]} achieved | {_LABEL[c]} error" for c in self.conditions)
+            + " |",
+            "|---" * (1 + 2 * len(self.conditions)) + "|",
         ]
         for i in range(min(3, len(goals))):
             cells = [fmt(goals[i])]
-            for cond in ("plain", "dynrand", "ik"):
+            for cond in self.conditions:
                 a = np.array(tab[f"{cond}/real/achieved"][i])
                 cells += [fmt(a), fmt(goals[i] - a)]
             lines.append("| " + " | ".join(cells) + " |")
@@ -167,7 +193,7 @@ class Sim2Real(Experiment):
             "| condition | where | x | y | z | distance |",
             "|---|---|---|---|---|---|",
         ]
-        for cond in CONDITIONS:
+        for cond in self.conditions:
             for where in ("sim", "real"):
                 d = np.concatenate(
                     [

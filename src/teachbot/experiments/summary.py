@@ -156,7 +156,13 @@ def write_experiment_report(out: str | Path) -> Path:
         "",
         f"Seeds: {', '.join(str(r['seed']) for r in raw)} ({len(raw)} finished)"
         f"{' — quick mode (small budget)' if meta.get('quick') else ''}. "
-        f"Wall time per seed: {np.mean([r['seconds'] for r in raw]):.1f} s.",
+        f"Wall time per seed: {np.mean([r['seconds'] for r in raw]):.1f} s"
+        + (
+            f"; CPU time per seed: {np.mean([r['cpu_seconds'] for r in raw]):.1f} s, "
+            f"{sum(r['cpu_seconds'] for r in raw) / 60:.1f} CPU-minutes in all."
+            if all("cpu_seconds" in r for r in raw)
+            else "."
+        ),
         "",
     ]
     (out / "plots").mkdir(exist_ok=True)
