@@ -156,7 +156,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     if args.first_seed < 0:
         raise UsageError(f"--first-seed {args.first_seed}: must be >= 0")
     seeds = args.seeds if args.seeds is not None else getattr(exp.factory, "default_seeds", 4)
-    out = args.out or default_out(f"runs/experiments/{args.name}", args.force)
+    # --resume without --out continues the default folder itself, not a new numbered one
+    out = args.out or default_out(f"runs/experiments/{args.name}", args.force or args.resume)
     path = run_experiment(  # checks the options, then ``out`` (an earlier run's seeds), then runs
         args.name,
         seeds,
@@ -167,6 +168,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         options=split_overrides(args.set or []),
         force=args.force,
         first_seed=args.first_seed,
+        resume=args.resume,
     )
     print(f"report: {path}")
     return 0
@@ -256,6 +258,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", help="output directory (default runs/experiments/<name>)")
     s.add_argument("--quick", action="store_true", help="small budget (smoke test)")
     s.add_argument("--force", action="store_true", help="replace an earlier run of the experiment in --out")
+    s.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted run in --out: keep its finished seeds, run the rest (same options)",
+    )
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="experiment option")
     s.set_defaults(func=cmd_experiment)
 

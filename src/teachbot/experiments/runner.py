@@ -7,6 +7,11 @@ docs/foundation.md, "Experiments on a cluster"); the cluster's node table is sav
 ``cluster.json`` beside the report.
 Each seed's :class:`SeedResult` is saved as ``seeds/<seed>/result.json`` as soon as it finishes,
 so a crash loses at most the seeds still running, and ``teachbot report`` can re-aggregate.
+``resume=True`` (``teachbot experiment … --resume``) continues such a run in the same ``out``: the
+same experiment, options and quick flag (checked against ``experiment.json``), seeds whose
+``result.json`` is there are kept as they are, the others run (``--seeds`` may be larger than
+before, to add seeds); an unfinished seed's folder is moved to ``unfinished/<seed>-<time>`` first,
+never deleted.
 """
 
 from __future__ import annotations
@@ -162,6 +167,56 @@ def cluster_info() -> dict[str, Any]:
     }
 
 
+def _resume_state(
+    out: Path, name: str, quick: bool, options: dict[str, Any], first_seed: int, seeds: int
+) -> set[int]:
+    """Check that ``out`` holds this experiment's earlier run; the seeds (in this run's range) it
+    finished. Unfinished seed folders of the range are moved to ``out/unfinished/``."""
+    import json
+
+    from teachbot.rundir import RunDirError
+
+    meta_p = out / "experiment.json"
+    if not meta_p.is_file():
+        raise RunDirError(f"--resume {str(out)!r}: no experiment.json there (nothing to resume)")
+    try:
+        meta = json.loads(meta_p.read_text())
+    except ValueError as e:
+        raise RunDirError(f"--resume {str(out)!r}: experiment.json is not valid JSON: {e}") from None
+    want = {"name": name, "quick": quick, "options": options, "first_seed": first_seed}
+    # JSON round trip: what experiment.json holds is what the options look like once written
+    for k, v in json.loads(json.dumps(want)).items():
+        if meta.get(k) != v:
+            raise RunDirError(
+                f"--resume {str(out)!r}: {k} was {meta.get(k)!r} in that run, now {v!r}; resume with the "
+                "same experiment, options, --quick and --first-seed (or use another --out)"
+            )
+    if seeds < int(meta.get("seeds", 0)):
+        raise RunDirError(
+            f"--resume {str(out)!r}: --seeds {seeds} is fewer than the run's {meta.get('seeds')}; "
+            "resume with at least as many"
+        )
+    done: set[int] = set()
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    for s in range(first_seed, first_seed + seeds):
+        d = out / "seeds" / str(s)
+        if not d.exists():
+            continue
+        try:
+            r = json.loads((d / "result.json").read_text())
+            ok = isinstance(r, dict) and r.get("seed") == s and "scalars" in r
+        except (OSError, ValueError):
+            ok = False
+        if ok:
+            done.add(s)
+            continue
+        dest = out / "unfinished" / f"{s}-{stamp}"
+        dest.parent.mkdir(exist_ok=True)
+        os.rename(d, dest)  # kept for whoever wants to look; the seed runs again from scratch
+        logging.getLogger(__name__).warning("seed %d had not finished: its folder moved to %s", s, dest)
+    return done
+
+
 def run_experiment(
     name: str,
     seeds: int,
@@ -173,16 +228,23 @@ def run_experiment(
     first_seed: int = 0,
     progress: bool = True,
     force: bool = False,
+    resume: bool = False,
 ) -> Path:
     from tqdm import tqdm
 
-    from teachbot.rundir import check_experiment_out
+    from teachbot.rundir import RunDirError, check_experiment_out
 
     options = options or {}
     # an unknown name or a misspelt/out-of-range option: fail here, once, before Ray starts
     get("experiment", name).factory(**options)
-    # an earlier run's seeds in ``out`` would mix into the report (``force`` removes only them)
-    check_experiment_out(out, force=force)
+    if resume and force:
+        raise RunDirError("--resume keeps an earlier run's seeds and --force removes them: choose one")
+    done: set[int] = set()
+    if resume:
+        done = _resume_state(Path(out), name, quick, options, first_seed, seeds)
+    else:
+        # an earlier run's seeds in ``out`` would mix into the report (``force`` removes only them)
+        check_experiment_out(out, force=force)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(
@@ -196,10 +258,17 @@ def run_experiment(
             "first_seed": first_seed,
         },
     )
-    seed_list = list(range(first_seed, first_seed + seeds))
-    if workers <= 1 and address is None:
+    seed_list = [s for s in range(first_seed, first_seed + seeds) if s not in done]
+    total = len(seed_list) + len(done)
+    if done:
+        logging.getLogger(__name__).warning(
+            "resuming %s: %d of %d seeds already finished, %d to run", out, len(done), total, len(seed_list)
+        )
+    if not seed_list:
+        pass
+    elif workers <= 1 and address is None:
         it = (_run_one(name, options, s, str(out), quick) for s in seed_list)
-        for _ in tqdm(it, total=len(seed_list), disable=not progress, desc=name, unit="seed"):
+        for _ in tqdm(it, total=total, initial=len(done), disable=not progress, desc=name, unit="seed"):
             pass
     else:
         ray = require("ray", "seeds in parallel (--workers > 1) or on a cluster (--address)")
@@ -210,7 +279,7 @@ def run_experiment(
             atomic_write_json(out / "cluster.json", cluster_info())
             remote = ray.remote(num_cpus=1)(_run_one)
             pending = [remote.remote(name, options, s, str(out), quick) for s in seed_list]
-            with tqdm(total=len(pending), disable=not progress, desc=name, unit="seed") as bar:
+            with tqdm(total=total, initial=len(done), disable=not progress, desc=name, unit="seed") as bar:
                 while pending:
                     done, pending = ray.wait(pending, num_returns=1)
                     ray.get(done)  # re-raise a worker's error here, with its traceback
