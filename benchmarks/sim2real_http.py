@@ -64,6 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=12345, help="deploy's goal seed (the same for every run)")
     ap.add_argument("--smoke", action="store_true", help="2 episodes per seed")
+    ap.add_argument(
+        "--move-ticks",
+        type=int,
+        help="control periods per move (1 = the sim's 50 ms step; default: to completion, as a real arm)",
+    )
     a = ap.parse_args(argv)
     if a.out.exists():
         ap.error(f"--out {str(a.out)!r} exists: choose a new folder")
@@ -91,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
             t0, c0 = time.perf_counter(), os.times()
             r = subprocess.run(
                 [*cli, "deploy", str(run), "--robot", f"http://127.0.0.1:{port}", "--episodes", str(episodes)]
-                + ["--seed", str(a.seed), "--compare-sim", "--out", str(dest)],
+                + ["--seed", str(a.seed), "--compare-sim", "--out", str(dest)]
+                + (["--move-ticks", str(a.move_ticks)] if a.move_ticks else []),
                 capture_output=True,
                 text=True,
                 env=env,
@@ -128,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         "condition": a.condition,
         "episodes_per_seed": episodes,
         "goal_seed": a.seed,
+        "move_ticks": a.move_ticks,
         "per_seed": per_seed,
         "http_mean_cm": float(h.mean()),
         "http_t95": t95(h),
