@@ -108,3 +108,27 @@ def test_sim2real_learned_option_trains_only_the_named_policies(tmp_path, monkey
     md = exp.report_extra([res], tmp_path)
     assert "learned + DR" not in md and "| plain | real |" in md and "| ik | sim |" in md
     assert "| learned (plain) achieved | learned (plain) error | IK achieved | IK error |" in md
+
+
+def test_her_reach_quick_keeps_the_options_the_user_set(tmp_path, monkeypatch):
+    """``--quick`` shrinks only what ``--set`` did not name: epochs=2 stays 2 under --quick, the
+    unset episodes / n_batches / eval_episodes take the quick budget, and without --quick the
+    full defaults apply."""
+    import teachbot.experiments.her_reach as hr
+
+    calls: list[tuple] = []
+
+    def fake_train(out, seed, mode, epochs, episodes, nb, T, n_eval, env="arm-reach", extra=None):
+        calls.append((mode, epochs, episodes, nb, n_eval))
+        out.mkdir(parents=True)
+        rows = "step,success_rate,return_mean,final_distance_mean\n" + "".join(
+            f"{i},1.0,-5,0.01\n" for i in range(epochs)
+        )
+        (out / "eval.csv").write_text(rows)
+
+    monkeypatch.setattr(hr, "train_arm", fake_train)
+    HerReach(epochs="2").run_seed(0, tmp_path / "a", quick=True)
+    assert calls == [("fixed", 2, 4, 10, 4), ("front", 2, 4, 10, 5), ("sphere", 2, 8, 10, 5)]
+    calls.clear()
+    HerReach().run_seed(0, tmp_path / "b", quick=False)
+    assert calls == [("fixed", 20, 10, 25, 4), ("front", 20, 10, 25, 20), ("sphere", 20, 20, 25, 20)]

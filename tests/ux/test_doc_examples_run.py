@@ -105,8 +105,8 @@ SMOKE_AGENT_SETS = {
 SMOKE_EXPERIMENT_SETS = {"steps": "200", "goals": "3", "epochs": "1", "episodes": "2", "n_batches": "2"}
 SMOKE_EXPERIMENT_SETS |= {"pets_steps": "100", "ddpg_steps": "200", "max_steps": "50"}
 # Budget options added per experiment where --quick alone takes over ~10 s. her-reach's --quick
-# (3 epochs of 4-8 episodes) overrides its options, so it is not added there (an example's own
-# --quick stays); these options are smaller.
+# (3 epochs of 4-8 episodes) is larger than these options (which win over it), so --quick is not
+# added there (an example's own --quick stays).
 SMOKE_EXPERIMENT_ADD = {
     "her-reach": {
         "epochs": "1",

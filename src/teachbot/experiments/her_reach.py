@@ -99,13 +99,18 @@ class HerReach(Experiment):
         self.eval_episodes = int(o.get("eval_episodes", 20))
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
-        epochs, episodes, nb = (3, 4, 10) if quick else (self.epochs, self.episodes, self.n_batches)
+        # quick: a small budget for what the user did not set (--set options still win)
+        given = self.options
+
+        def q(key: str, small: int, full: int) -> int:
+            return small if quick and key not in given else full
+
+        epochs, episodes = q("epochs", 3, self.epochs), q("episodes", 4, self.episodes)
+        nb, n_eval_random = q("n_batches", 10, self.n_batches), q("eval_episodes", 5, self.eval_episodes)
         res = SeedResult()
         for cond in self.conditions:
             eps = episodes * (self.sphere_factor if cond == "sphere" else 1)
-            n_eval = (
-                4 if cond == "fixed" else (5 if quick else self.eval_episodes)
-            )  # fixed: all evals identical
+            n_eval = 4 if cond == "fixed" else n_eval_random  # fixed: all evals identical
             train_arm(out_dir / cond, seed, cond, epochs, eps, nb, self.T, n_eval)
             rows = eval_rows(out_dir / cond)
             epoch = [float(i + 1) for i in range(len(rows))]
