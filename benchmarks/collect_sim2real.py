@@ -22,6 +22,8 @@ from scipy import stats
 
 
 def t95(x: np.ndarray) -> list[float]:
+    if np.ptp(x) == 0:  # no spread (e.g. IK's sim success 1.0 on every seed): the value itself
+        return [float(x[0]), float(x[0])]
     lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
     return [float(lo), float(hi)]
 
@@ -69,7 +71,10 @@ def main(argv: list[str] | None = None) -> int:
             goals_stats[f"{c}/{where}"] = {
                 "n_goals": int(len(err)),
                 "quantiles_cm": dict(
-                    zip(("10", "25", "50", "75", "90", "95"), np.percentile(err, [10, 25, 50, 75, 90, 95]).tolist())
+                    zip(
+                        ("10", "25", "50", "75", "90", "95"),
+                        np.percentile(err, [10, 25, 50, 75, 90, 95]).tolist(),
+                    )
                 ),
                 "share_over_5cm": float((err > 5).mean()),
                 "share_of_mean_from_over_5cm": float(err[err > 5].sum() / err.sum()),

@@ -108,6 +108,7 @@ def test_sim2real_learned_option_trains_only_the_named_policies(tmp_path, monkey
     md = exp.report_extra([res], tmp_path)
     assert "learned + DR" not in md and "| plain | real |" in md and "| ik | sim |" in md
     assert "| learned (plain) achieved | learned (plain) error | IK achieved | IK error |" in md
+    assert "## Table 4.2 layout (seed 0, first three goals" in md  # the seed it shows is named
 
 
 def test_her_reach_quick_keeps_the_options_the_user_set(tmp_path, monkeypatch):

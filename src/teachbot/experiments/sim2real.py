@@ -155,6 +155,7 @@ class Sim2Real(Experiment):
         for env in envs.values():
             env.close()
         res.extra = {
+            "seed": seed,
             "table": table,
             "training_evaluations": final_eval,
             "train_threshold_m": self.train_threshold,
@@ -168,12 +169,14 @@ class Sim2Real(Experiment):
             return ""
         tab = results[0].extra["table"]
         goals = np.array(tab["goals"])
+        s0 = results[0].extra.get("seed")  # results written before it was recorded lack it
+        first = f"seed {s0}" if s0 is not None else "the first seed"
 
         def fmt(v: np.ndarray) -> str:
             return " ".join(f"{x:.4f}" for x in v)
 
         lines = [
-            "## Table 4.2 layout (seed 0, first three goals, on the 'real' arm; metres; error = goal - achieved)",
+            f"## Table 4.2 layout ({first}, first three goals, on the 'real' arm; metres; error = goal - achieved)",
             "",
             "| goal point | "
             + " | ".join(f"{_LABEL[c]} achieved | {_LABEL[c]} error" for c in self.conditions)
