@@ -33,7 +33,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("experiment", type=Path)
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--compare", type=Path, help="an earlier collected sim2real JSON (per_seed scalars)")
-    ap.add_argument("--http", type=Path, help="benchmarks/sim2real_http.py output to include")
+    ap.add_argument(
+        "--http",
+        type=Path,
+        action="append",
+        default=[],
+        help="benchmarks/sim2real_http.py output(s) to include",
+    )
     ap.add_argument("--note", action="append", default=[])
     a = ap.parse_args(argv)
     meta = json.loads((a.experiment / "experiment.json").read_text())
@@ -108,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             "welch_p": float(w.pvalue),
             "note": "different seeds: descriptive, not a paired test",
         }
-    if a.http:
-        out["http"] = json.loads(a.http.read_text())
+    if a.http:  # by file name: the pre-registered deploy and any diagnostic ones
+        out["http"] = {h.stem: json.loads(h.read_text()) for h in a.http}
     a.json.parent.mkdir(parents=True, exist_ok=True)
     a.json.write_text(json.dumps(out, indent=1))
     for k in ("plain/real_error_cm", "plain/sim_error_cm", "plain/real_success_2cm", "ik/real_error_cm"):

@@ -78,7 +78,9 @@ class Sim2Real(Experiment):
     def __init__(self, **options: Any):
         super().__init__(**options)
         o = options
-        self.steps = int(o.get("steps", 20_000))
+        # 40,000: where the plain policy met Table 4.2's <= 2 cm over 10 seeds (issue 18 round 2;
+        # 20,000 gave 2.56 cm)
+        self.steps = int(o.get("steps", 40_000))
         self.n_batches = int(o.get("n_batches", 25))
         self.n_goals = int(o.get("goals", 10))
         self.real_seed = int(o.get("real_seed", 0))
