@@ -1,0 +1,120 @@
+"""Collect a ``her-reach`` experiment folder into one results JSON (issue 18 item 3, Figs 4.6-4.8).
+
+Per task (fixed / front / sphere): success rate and average reward per epoch, mean over the
+finished seeds with a 95 % percentile-bootstrap band (``teachbot.stats.band``, as the runner's
+plots); the pre-registered checks of ``docs/prereg/issue18_her_reach_thesis.md`` (H1: fixed-goal
+mean success >= 0.9 at every epoch 11-30; H2: front mean success at epoch 30 >= 0.9); the runner's
+scalars and Welch comparisons (``summary.json``); CPU and wall time per seed.
+
+    python benchmarks/collect_her_reach.py runs/i18/her_reach_thesis \
+        --json benchmarks/results/her_reach_thesis.json [--snapshot benchmarks/results/her_reach_thesis]
+
+``--snapshot DIR`` also copies what ``teachbot experiment … --resume`` needs to continue the run
+elsewhere (experiment.json, seeds/N/result.json) plus report.md, summary.json and plots/ into DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from teachbot.stats import band
+
+TASKS = ("fixed", "front", "sphere")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("experiment", type=Path)
+    ap.add_argument("--json", type=Path, required=True)
+    ap.add_argument("--snapshot", type=Path)
+    ap.add_argument("--note", action="append", default=[])
+    a = ap.parse_args(argv)
+    meta = json.loads((a.experiment / "experiment.json").read_text())
+    res = sorted(
+        (json.loads(p.read_text()) for p in (a.experiment / "seeds").glob("*/result.json")),
+        key=lambda r: r["seed"],
+    )
+    if not res:
+        ap.error(f"{a.experiment}: no finished seeds")
+    curves: dict[str, dict[str, dict[str, list[float]]]] = {}
+    for t in TASKS:
+        curves[t] = {}
+        for m in ("success_rate", "average_reward"):
+            ys = np.array([r["curves"][t][m]["y"] for r in res])
+            mean, lo, hi = band(ys)
+            curves[t][m] = {
+                "epoch": res[0]["curves"][t][m]["x"],
+                "mean": mean.tolist(),
+                "low": lo.tolist(),
+                "high": hi.tolist(),
+                "per_seed": ys.tolist(),
+            }
+    fixed = np.array(curves["fixed"]["success_rate"]["mean"])
+    front = np.array(curves["front"]["success_rate"]["mean"])
+    checks = {
+        "H1_fixed_mean_success_ge_0.9_every_epoch_11_to_30": bool(np.all(fixed[10:] >= 0.9)),
+        "H1_min_mean_success_epochs_11_30": float(fixed[10:].min()),
+        "H1_epochs_below_0.9": [i + 1 for i in range(10, len(fixed)) if fixed[i] < 0.9],
+        "H2_front_mean_success_epoch_30_ge_0.9": bool(front[-1] >= 0.9),
+        "H2_front_mean_success_epoch_30": float(front[-1]),
+        "H2_front_band_epoch_30": [
+            curves["front"]["success_rate"]["low"][-1],
+            curves["front"]["success_rate"]["high"][-1],
+        ],
+    }
+    summary = (
+        json.loads((a.experiment / "summary.json").read_text())
+        if (a.experiment / "summary.json").is_file()
+        else None
+    )
+    cpu = [r.get("cpu_seconds") for r in res]
+    out = {
+        "issue": 18,
+        "item": 3,
+        "experiment": meta,
+        "seeds_finished": [r["seed"] for r in res],
+        "n_seeds": len(res),
+        "curves": curves,
+        "checks": checks,
+        "scalars_per_seed": {str(r["seed"]): r["scalars"] for r in res},
+        "runner_summary": summary,
+        "cpu_s_per_seed": {str(r["seed"]): r.get("cpu_seconds") for r in res},
+        "wall_s_per_seed": {str(r["seed"]): r.get("seconds") for r in res},
+        "cpu_minutes_total": float(sum(cpu)) / 60 if all(c is not None for c in cpu) else None,
+        "notes": a.note,
+    }
+    a.json.parent.mkdir(parents=True, exist_ok=True)
+    a.json.write_text(json.dumps(out, indent=1))
+    if a.snapshot:
+        d = a.snapshot
+        (d / "plots").mkdir(parents=True, exist_ok=True)
+        for n in ("experiment.json", "report.md", "summary.json"):
+            if (a.experiment / n).is_file():
+                shutil.copy2(a.experiment / n, d / n)
+        for r in res:
+            s = d / "seeds" / str(r["seed"])
+            s.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(a.experiment / "seeds" / str(r["seed"]) / "result.json", s / "result.json")
+        for p in (a.experiment / "plots").glob("*.png"):
+            shutil.copy2(p, d / "plots" / p.name)
+    print(json.dumps({k: out[k] for k in ("seeds_finished", "checks", "cpu_minutes_total")}, indent=1))
+    for t in TASKS:
+        c = curves[t]["success_rate"]
+        print(
+            t,
+            " ".join(
+                f"{e:.0f}:{m:.2f}"
+                for e, m in zip(c["epoch"], c["mean"])
+                if int(e) in (1, 5, 10, 11, 15, 20, 25, 30)
+            ),
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
