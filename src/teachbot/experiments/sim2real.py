@@ -92,7 +92,7 @@ class Sim2Real(Experiment):
             )
         if self.n_goals < 3:
             raise ValueError(f"sim2real: goals={self.n_goals}: Table 4.2 needs at least 3")
-        raw = o.get("learned", ",".join(LEARNED))
+        raw = o.get("learned", "plain,dynrand")  # a literal: `teachbot config show` reads it from here
         names = [x.strip() for x in (raw.split(",") if isinstance(raw, str) else list(raw))]
         bad = [x for x in names if x not in LEARNED]
         if bad or not names or len(set(names)) != len(names):
