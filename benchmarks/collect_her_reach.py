@@ -27,12 +27,53 @@ from teachbot.stats import band
 TASKS = ("fixed", "front", "sphere")
 
 
+def plot(curves: dict, n: int, path: Path) -> None:
+    """Two rows (average reward, success rate) x three tasks, mean with the 95 % bootstrap band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    for j, t in enumerate(TASKS):
+        for i, (m, label) in enumerate(
+            (("average_reward", "average reward"), ("success_rate", "success rate"))
+        ):
+            c, ax = curves[t][m], axes[i, j]
+            x = np.asarray(c["epoch"])
+            ax.plot(x, c["mean"], color="C0", lw=2, label=f"mean of {n} seeds")
+            ax.fill_between(x, c["low"], c["high"], color="C0", alpha=0.25, label="95 % bootstrap band")
+            ax.set_ylim((-1.05, 0.05) if m == "average_reward" else (-0.02, 1.02))
+            ax.grid(alpha=0.3)
+            if j == 0:
+                ax.set_ylabel(label)
+            if i == 0:
+                ax.set_title(
+                    {
+                        "fixed": "fixed goal (Fig. 4.6)",
+                        "front": "front goals (Fig. 4.7)",
+                        "sphere": "sphere goals (Fig. 4.8)",
+                    }[t]
+                )
+            else:
+                ax.set_xlabel("epoch")
+    axes[1, 0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(f"her-reach at the thesis budget (30 epochs; 30 episodes/epoch, sphere 60), {n} seeds")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiment", type=Path)
     ap.add_argument("--json", type=Path, required=True)
     ap.add_argument("--snapshot", type=Path)
     ap.add_argument("--note", action="append", default=[])
+    ap.add_argument(
+        "--plot", type=Path, help="PNG: success and average reward vs epoch per task (Figs 4.6-4.8)"
+    )
     a = ap.parse_args(argv)
     meta = json.loads((a.experiment / "experiment.json").read_text())
     res = sorted(
@@ -102,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
             shutil.copy2(a.experiment / "seeds" / str(r["seed"]) / "result.json", s / "result.json")
         for p in (a.experiment / "plots").glob("*.png"):
             shutil.copy2(p, d / "plots" / p.name)
+    if a.plot:
+        plot(curves, len(res), a.plot)
     print(json.dumps({k: out[k] for k in ("seeds_finished", "checks", "cpu_minutes_total")}, indent=1))
     for t in TASKS:
         c = curves[t]["success_rate"]
