@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from teachbot.experiments.summary import load_seed_results
 from teachbot.stats import band
 
 TASKS = ("fixed", "front", "sphere")
@@ -75,13 +76,10 @@ def main(argv: list[str] | None = None) -> int:
         "--plot", type=Path, help="PNG: success and average reward vs epoch per task (Figs 4.6-4.8)"
     )
     a = ap.parse_args(argv)
-    meta = json.loads((a.experiment / "experiment.json").read_text())
-    res = sorted(
-        (json.loads(p.read_text()) for p in (a.experiment / "seeds").glob("*/result.json")),
-        key=lambda r: r["seed"],
-    )
-    if not res:
-        ap.error(f"{a.experiment}: no finished seeds")
+    try:
+        meta, res = load_seed_results(a.experiment)
+    except FileNotFoundError as e:
+        ap.error(str(e))
     curves: dict[str, dict[str, dict[str, list[float]]]] = {}
     for t in TASKS:
         curves[t] = {}

@@ -20,12 +20,14 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from teachbot.experiments.summary import load_seed_results
+from teachbot.stats import mean_ci
+
 
 def t95(x: np.ndarray) -> list[float]:
-    if np.ptp(x) == 0:  # no spread (e.g. IK's sim success 1.0 on every seed): the value itself
-        return [float(x[0]), float(x[0])]
-    lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
-    return [float(lo), float(hi)]
+    """Student-t 95 % interval of the mean (``teachbot.stats.mean_ci``; no spread: the value)."""
+    m, h = mean_ci(np.asarray(x, float))
+    return [float(m - h), float(m + h)]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,13 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--note", action="append", default=[])
     a = ap.parse_args(argv)
-    meta = json.loads((a.experiment / "experiment.json").read_text())
-    res = sorted(
-        (json.loads(p.read_text()) for p in (a.experiment / "seeds").glob("*/result.json")),
-        key=lambda r: r["seed"],
-    )
-    if not res:
-        ap.error(f"{a.experiment}: no finished seeds")
+    try:
+        meta, res = load_seed_results(a.experiment)
+    except FileNotFoundError as e:
+        ap.error(str(e))
     conds = list(res[0]["scalars"])
     per_seed = {
         str(r["seed"]): {

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from teachbot.stats import mean_ci
+
 METRICS = ("real_error_cm", "gap_cm", "sim_error_cm", "real_success", "real_success_2cm")
 
 
@@ -49,11 +51,8 @@ def main(argv: list[str] | None = None) -> int:
         w = stats.ttest_ind(x, y, equal_var=False)
         d = x - y
         pt = stats.ttest_rel(x, y)
-        ci = (
-            stats.t.interval(0.95, len(d) - 1, loc=d.mean(), scale=stats.sem(d))
-            if np.ptp(d) > 0
-            else (d[0], d[0])
-        )
+        m_d, h_d = mean_ci(d)  # Student-t 95 % interval; no spread: the value itself
+        ci = (m_d - h_d, m_d + h_d)
         out["metrics"][m] = {
             "a_mean": float(x.mean()),
             "b_mean": float(y.mean()),

@@ -26,7 +26,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
+
+from teachbot.stats import mean_ci
 
 
 def free_port() -> int:
@@ -49,10 +50,9 @@ def wait_port(port: int, proc: subprocess.Popen, timeout: float = 60.0) -> None:
 
 
 def t95(x: np.ndarray) -> list[float]:
-    if len(x) < 2:
-        return [float("nan"), float("nan")]
-    lo, hi = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
-    return [float(lo), float(hi)]
+    """Student-t 95 % interval of the mean (``teachbot.stats.mean_ci``; NaN for fewer than 2)."""
+    m, h = mean_ci(np.asarray(x, float))
+    return [float(m - h), float(m + h)]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -134,7 +134,9 @@ def _scalar_tables(exp: Experiment, results: list[SeedResult], conds: list[str],
     return lines
 
 
-def write_experiment_report(out: str | Path) -> Path:
+def load_seed_results(out: str | Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """An experiment folder's ``experiment.json`` and its finished seeds' ``result.json`` dicts,
+    in seed order; FileNotFoundError when no seed has finished."""
     out = Path(out)
     meta = json.loads((out / "experiment.json").read_text())
     raw = [
@@ -143,6 +145,12 @@ def write_experiment_report(out: str | Path) -> Path:
     ]
     if not raw:
         raise FileNotFoundError(f"{out}: no finished seeds (seeds/*/result.json)")
+    return meta, raw
+
+
+def write_experiment_report(out: str | Path) -> Path:
+    out = Path(out)
+    meta, raw = load_seed_results(out)
     exp: Experiment = get("experiment", meta["name"]).factory(**meta.get("options", {}))
     results = [result_from_dict(r) for r in raw]
     conds = list(exp.conditions) or sorted(
