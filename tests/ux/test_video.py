@@ -78,11 +78,12 @@ def test_trainer_and_eval_videos_are_linked_and_logged(tmp_path):
 
 def test_eval_video_on_an_env_that_cannot_render_fails_clearly(tmp_path):
     run = tmp_path / "p"
-    r = _cli("train", "--env", "point-reach", "--agent", "random", "--steps", "30", "--out", str(run),
+    # nav-marker (Thrun 1994's 46-d percepts) has no renderer; point-reach and arena have one now
+    r = _cli("train", "--env", "nav-marker", "--agent", "random", "--steps", "30", "--out", str(run),
              "--set", "progress=false")  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     r = _cli("eval", str(run), "--episodes", "2", "--video", "1")
-    assert r.returncode == 2 and "point-reach" in r.stderr and "cannot render" in r.stderr
+    assert r.returncode == 2 and "nav-marker" in r.stderr and "cannot render" in r.stderr
     assert not list(run.glob("eval_*.json"))  # refused before evaluating: nothing half-written
 
 

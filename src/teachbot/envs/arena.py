@@ -47,6 +47,7 @@ PATTERNS = np.array([[1.0, 1.0], [-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])
 #: continuous control: activation thresholds and the PWM of stop / low / moderate / fast
 LEVEL_EDGES = (0.1, 0.2, 0.55)
 LEVEL_PWM = (0.0, 100.0, 200.0, 300.0)
+START_MARKS = ("bottom-left", "bottom-centre", "bottom-right", "centre")
 
 
 def start_pose(name: str, width: float, height: float) -> np.ndarray:
@@ -163,7 +164,37 @@ class ArenaTask(Task):
 
 
 class ArenaEnv(RobotTaskEnv):
-    """RobotTaskEnv whose reward needs the previous frame (kept by the task when history == 1)."""
+    """RobotTaskEnv whose reward needs the previous frame (kept by the task when history == 1).
+
+    ``render_mode="rgb_array"``: :meth:`render` draws the arena from above
+    (:func:`teachbot.envs.topdown.draw_arena`): the rover, the beams as its sensors read them, the
+    path since the reset, the obstacle, collisions."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # one action = step_s = 0.25 s
+
+    def __init__(
+        self,
+        robot: RobotDriver,
+        task: ArenaTask,
+        safety: SafetyLayer,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (320, 320),
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+        super().__init__(robot, task, safety, max_episode_steps)
+        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self._path: list[np.ndarray] = []
+        self._last: dict[str, Any] = {}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        obs, info = super().reset(seed=seed, options=options)
+        self._path, self._last = [], {}
+        self._remember()
+        return obs, info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         task: ArenaTask = self.task  # type: ignore[assignment]
@@ -172,7 +203,47 @@ class ArenaEnv(RobotTaskEnv):
         if task.history == 1:  # no t-1 frame in the observation: compute U from the kept one
             r = float(distance_gain(prev, task.frames[0]))
             info["U"] = r
+        self._last = {"U": r, "collision": info["collision"], "collisions": info["collisions"]}
+        self._remember()
         return obs, r, term, trunc, info
+
+    def _remember(self) -> None:
+        if self.render_mode is None or self._state is None:
+            return
+        pose = self._state.sensors.get("pose")
+        if pose is not None:
+            self._path.append(np.asarray(pose, float).copy())
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        if self._state is None:
+            raise RuntimeError("render() before reset()")
+        from teachbot.envs.topdown import draw_arena
+
+        task: ArenaTask = self.task  # type: ignore[assignment]
+        s = self._state.sensors
+        body = getattr(self.robot, "body", None)
+        last = self._last
+        caption = f"step {self._t}"
+        if last:
+            caption += f"  U {last['U']:+.1f} cm  hits {last['collisions']}"
+        if task.faulty_sensor is not None:
+            caption += f"  faulty {task.faulty_sensor}"
+        return draw_arena(
+            task.width,
+            task.height,
+            task.frames[0],
+            pose=s.get("pose"),
+            path=self._path,
+            obstacle=s.get("obstacle"),
+            collision=bool(last.get("collision", False)),
+            starts=[start_pose(n, task.width, task.height) for n in START_MARKS],
+            caption=caption,
+            size=self.render_size,  # type: ignore[arg-type]
+            radius_cm=getattr(body, "radius_cm", 6.5),
+            sensor_offset_cm=getattr(body, "sensor_offset_cm", (4.35, 4.35, 4.9, 4.9)),
+        )
 
 
 @register(
@@ -196,9 +267,12 @@ def make_arena(
     sensor_noise: bool = True,
     motion_noise: float = 0.03,
     robot: str | dict[str, Any] | RobotDriver | None = None,
+    render_mode: str | None = None,
+    render_size: tuple[int, int] = (320, 320),
 ) -> ArenaEnv:
     """The arena env; ``robot``: a rover spec (:mod:`teachbot.robots.spec`): "sim" (default),
-    "serial:/dev/ttyUSB0[@115200]", a registered robot name, a dict config or a driver."""
+    "serial:/dev/ttyUSB0[@115200]", a registered robot name, a dict config or a driver.
+    ``render_mode="rgb_array"``: top-down frames of ``render_size`` (height, width) pixels."""
     world = {
         "width_cm": width_cm,
         "height_cm": height_cm,
@@ -221,4 +295,4 @@ def make_arena(
     limits = SafetyLimits(
         low=np.full(2, -max_pwm), high=np.full(2, max_pwm), max_delta=np.full(2, 2 * max_pwm)
     )
-    return ArenaEnv(driver, task, SafetyLayer(limits), max_episode_steps)
+    return ArenaEnv(driver, task, SafetyLayer(limits), max_episode_steps, render_mode, render_size)

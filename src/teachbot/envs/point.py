@@ -77,6 +77,60 @@ class PointReachTask(Task):
 
 
 class PointReachEnv(RobotTaskEnv):
+    """``render_mode="rgb_array"``: :meth:`render` draws the table from above
+    (:func:`teachbot.envs.topdown.draw_point`): the goal, its success radius, the point's path."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        robot: RobotDriver,
+        task: PointReachTask,
+        safety: SafetyLayer,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (320, 320),
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+        super().__init__(robot, task, safety, max_episode_steps)
+        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self._path: list[np.ndarray] = []
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        obs, info = super().reset(seed=seed, options=options)
+        self._path = [np.asarray(obs["achieved_goal"], float)] if self.render_mode else []
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, r, term, trunc, info = super().step(action)
+        if self.render_mode:
+            self._path.append(np.asarray(obs["achieved_goal"], float))
+        return obs, r, term, trunc, info
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        if self._state is None:
+            raise RuntimeError("render() before reset()")
+        from teachbot.envs.topdown import draw_point
+
+        task: PointReachTask = self.task  # type: ignore[assignment]
+        q = np.asarray(self._state.positions, float)
+        d = float(goal_distance(q, task.goal))
+        return draw_point(
+            q,
+            task.goal,
+            task.distance_threshold,
+            BOUND,
+            path=self._path,
+            caption=f"step {self._t}   distance {d:.3f}"
+            + ("   success" if d <= task.distance_threshold else ""),
+            size=self.render_size,  # type: ignore[arg-type]
+        )
+
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any = None
     ) -> np.ndarray:
@@ -93,9 +147,12 @@ def make_point_reach(
     fixed_goal: bool = False,
     effort_limit: float = 50.0,
     robot: str | dict[str, Any] | RobotDriver | None = None,
+    render_mode: str | None = None,
+    render_size: tuple[int, int] = (320, 320),
 ) -> PointReachEnv:
     """``robot``: a point-robot spec (:mod:`teachbot.robots.spec`; default "sim" = ``sim-point``)
-    or a driver with 2 positions."""
+    or a driver with 2 positions. ``render_mode="rgb_array"``: top-down frames of ``render_size``
+    (height, width) pixels."""
     robot = make_robot(robot, "point")
     limits = SafetyLimits(
         low=np.full(2, -BOUND),
@@ -104,4 +161,4 @@ def make_point_reach(
         effort_limit=np.full(2, effort_limit),
     )
     task = PointReachTask(action_scale, distance_threshold, fixed_goal)
-    return PointReachEnv(robot, task, SafetyLayer(limits), max_episode_steps)
+    return PointReachEnv(robot, task, SafetyLayer(limits), max_episode_steps, render_mode, render_size)
