@@ -1,7 +1,7 @@
 """Top-down RGB frames of the planar envs (``arena``, ``point-reach``), drawn with OpenCV.
 
-What ``render_mode="rgb_array"`` gives those envs, so ``teachbot eval --video``, the trainer's
-``video_every`` and ``teachbot deploy --video`` work on them as on the MuJoCo arm:
+What ``render_mode="rgb_array"`` gives those envs, so ``teachbot eval --video`` and the trainer's
+``eval_videos`` work on them as on the MuJoCo arm:
 
 * :func:`draw_arena` — the panel arena seen from above: walls, the start marks, the rover (its
   collision disc and heading), its four ultrasonic beams drawn to the length each sensor *read*
