@@ -66,6 +66,26 @@ def plot(curves: dict, n: int, path: Path) -> None:
     plt.close(fig)
 
 
+TABLE_EPOCHS = (1, 2, 3, 5, 10, 15, 20, 30)
+
+
+def markdown_table(curves: dict, epochs: tuple[int, ...]) -> str:
+    """Success rate per task at ``epochs``: mean [95 % bootstrap band] (the docs' table)."""
+    lines = [
+        "| task | " + " | ".join(f"epoch {e}" for e in epochs) + " |",
+        "|---|" + "---|" * len(epochs),
+    ]
+    for t in TASKS:
+        c = curves[t]["success_rate"]
+        at = {int(e): i for i, e in enumerate(c["epoch"])}
+        cells = [
+            f"{c['mean'][at[e]]:.2f} [{c['low'][at[e]]:.2f}, {c['high'][at[e]]:.2f}]" if e in at else "–"
+            for e in epochs
+        ]
+        lines.append(f"| {t} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("experiment", type=Path)
@@ -144,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.plot:
         plot(curves, len(res), a.plot)
     print(json.dumps({k: out[k] for k in ("seeds_finished", "checks", "cpu_minutes_total")}, indent=1))
+    print(markdown_table(curves, TABLE_EPOCHS))
     for t in TASKS:
         c = curves[t]["success_rate"]
         print(
