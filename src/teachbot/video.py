@@ -131,8 +131,10 @@ def write_filmstrip(
     n: int = 8,
     title: str = "",
     fps: float = 20.0,
+    step_s: float | None = None,
 ) -> Path:
-    """``n`` evenly spaced frames side by side in one PNG, each labelled with its time."""
+    """``n`` evenly spaced frames side by side in one PNG, each labelled with its time: frame i at
+    ``i * step_s`` (the robot's time per step, when the env's metadata gives it) else ``i / fps``."""
     import matplotlib.pyplot as plt
 
     from teachbot.plots import savefig
@@ -142,7 +144,7 @@ def write_filmstrip(
     fig, axes = plt.subplots(1, len(idx), figsize=(1.6 * len(idx), 1.9), squeeze=False)
     for ax, i in zip(axes[0], idx, strict=True):
         ax.imshow(arr[i])
-        ax.set_title(f"t = {i / fps:.2f} s", fontsize=7)
+        ax.set_title(f"t = {i * step_s if step_s else i / fps:.2f} s", fontsize=7)
         ax.axis("off")
     if title:
         fig.suptitle(title, fontsize=8)
@@ -196,6 +198,15 @@ def make_render_env(env_name: str, env_kwargs: dict[str, Any]) -> Any:
     if getattr(env, "render_mode", None) != "rgb_array":
         env.close()
         raise VideoError(f"env {env_name!r} cannot render frames (render_mode not rgb_array)")
+    try:  # one frame now, so a renderer that needs a missing library (pygame, GL) fails before any work
+        env.reset(seed=0)
+        frame = np.asarray(env.render())
+    except Exception as exc:
+        env.close()
+        raise VideoError(f"env {env_name!r} cannot render frames: {type(exc).__name__}: {exc}") from exc
+    if frame.ndim != 3 or frame.shape[-1] != 3:
+        env.close()
+        raise VideoError(f"env {env_name!r} render() gave shape {frame.shape}, not (H, W, 3) RGB")
     return env
 
 
@@ -218,6 +229,7 @@ def record_episodes(
     out = Path(out_dir)
     env = make_render_env(env_name, env_kwargs)
     fps = float(fps or env.metadata.get("render_fps", 20))
+    step_s = env.metadata.get("step_s")  # robot time per step, if the video plays faster than that
     rec = FrameRecorder(env)
     try:
         rollout(env, policy, n_episodes=episodes, seed=seed, stream=stream, explore=False, callbacks=[rec])
@@ -231,7 +243,11 @@ def record_episodes(
         except MissingExtraError:
             mp4 = None
         strip = write_filmstrip(
-            out / f"{prefix}_ep{i}_filmstrip.png", frames, title=f"{prefix} episode {i}", fps=fps
+            out / f"{prefix}_ep{i}_filmstrip.png",
+            frames,
+            title=f"{prefix} episode {i}",
+            fps=fps,
+            step_s=step_s,
         )
         made.append({"mp4": mp4, "filmstrip": strip, "frames": frames, "return": rec.returns[i], "fps": fps})
     return made

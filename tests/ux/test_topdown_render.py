@@ -1,6 +1,6 @@
-"""Top-down frames of ``arena`` and ``point-reach`` (render_mode="rgb_array"): geometry checked at
+"""Top-down frames of ``arena``, ``point-reach`` and ``nav-marker`` (render_mode="rgb_array"): geometry checked at
 known pixels, the env's frame = the drawing of what its sensors read, bad arguments refused, and
-``eval --video``'s recorder writing a filmstrip for both envs."""
+``eval --video``'s recorder writing a filmstrip for each env."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from teachbot.envs.arena import make_arena
+from teachbot.envs.nav.marker import make_nav_marker
 from teachbot.envs.point import make_point_reach
-from teachbot.envs.topdown import BEAM, BG, GOAL, HIT, ROBOT, Canvas, draw_arena, draw_point
+from teachbot.envs.topdown import BEAM, BG, GOAL, HIT, ROBOT, Canvas, draw_arena, draw_nav, draw_point
 from teachbot.robots.rover.fake import FakeRover
 from teachbot.robots.rover.sim import SimRover
 
@@ -138,7 +139,40 @@ def test_point_env_render_modes():
     assert colour_at(env.render(), c, *obs["achieved_goal"]) in (ROBOT, GOAL)
 
 
-@pytest.mark.parametrize("name", ["arena", "point-reach"])
+def test_nav_frame_is_the_room_and_the_decoded_sonar_percept():
+    env = make_nav_marker(obstacles=1, render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.render()
+    obs, _ = env.reset(seed=2)
+    for _ in range(3):
+        obs, *_ = env.step(3)
+    b, p = env.batch, env.batch.p
+    frame = env.render()
+    assert frame.shape == (300, 360, 3) and len(env._path) == 4
+    # the sonars drawn are the percept decoded back to metres (s = log(d/min) / log(max/min))
+    sonar = p.sonar_min * (p.sonar_max / p.sonar_min) ** obs[:24].astype(float)
+    from teachbot.envs.nav.geometry import raycast
+
+    true = raycast(b.pose[:, :2], b.pose[:, 2:3] + b.sonar_rel[None], b.segments(), p.sonar_max)[0]
+    assert np.median(np.abs(sonar / true - 1)) < 0.1  # decoding is right: within the sonar noise
+    kw = dict(path=env._path, marker_seen=bool(b.visible()[0]), size=(300, 360))
+    args = (b.room.width, b.room.depth, b.room.furniture, b.obstacles[0], b.marker[0], b.pose[0])
+    cap = f"step 3  marker {'in view' if kw['marker_seen'] else 'lost'}"
+    np.testing.assert_array_equal(
+        frame, draw_nav(*args, sonar, p.success_radius, p.radius, caption=cap, **kw)
+    )
+    c = Canvas(0, b.room.width, 0, b.room.depth, (300, 360))
+    x, y, th = b.pose[0]
+    behind = (x - 0.15 * math.cos(th), y - 0.15 * math.sin(th))
+    assert colour_at(frame, c, *behind) == ROBOT
+    mx, my = b.marker[0][:2]
+    inward = (mx + 0.01 * b.marker[0][2], my + 0.01 * b.marker[0][3])  # the marker's bar on its wall
+    assert colour_at(frame, c, *inward) == GOAL
+    with pytest.raises(ValueError, match="render_mode='human'"):
+        make_nav_marker(render_mode="human")
+
+
+@pytest.mark.parametrize("name", ["arena", "point-reach", "nav-marker"])
 def test_record_episodes_writes_a_filmstrip(name, tmp_path):
     from teachbot.video import record_episodes
 
@@ -149,10 +183,31 @@ def test_record_episodes_writes_a_filmstrip(name, tmp_path):
         def act(self, obs, explore=False):
             return self.space.sample()
 
-    env = make_arena() if name == "arena" else make_point_reach()
+    env = {"arena": make_arena, "point-reach": make_point_reach, "nav-marker": make_nav_marker}[name]()
     space = env.action_space
     space.seed(0)
     env.close()
     made = record_episodes(name, {"max_episode_steps": 6}, Policy(space), 1, 0, tmp_path, "ep")
     assert len(made) == 1
     assert (tmp_path / "ep_ep0_filmstrip.png").stat().st_size > 1000
+
+
+def test_filmstrip_clock_uses_the_robots_step_time(tmp_path, monkeypatch):
+    # nav-marker videos play 2 actions a second, but an action is 3 s of robot time: the
+    # filmstrip labels frame i with i * step_s when the env's metadata gives step_s
+    import matplotlib.axes
+
+    from teachbot.video import write_filmstrip
+
+    titles: list[str] = []
+    orig = matplotlib.axes.Axes.set_title
+    monkeypatch.setattr(
+        matplotlib.axes.Axes, "set_title", lambda self, t, *a, **k: titles.append(t) or orig(self, t, *a, **k)
+    )
+    frames = np.zeros((5, 40, 40, 3), np.uint8)
+    write_filmstrip(tmp_path / "a.png", frames, n=5, fps=2, step_s=3.0)
+    assert titles == ["t = 0.00 s", "t = 3.00 s", "t = 6.00 s", "t = 9.00 s", "t = 12.00 s"]
+    titles.clear()
+    write_filmstrip(tmp_path / "b.png", frames, n=5, fps=2)
+    assert titles == ["t = 0.00 s", "t = 0.50 s", "t = 1.00 s", "t = 1.50 s", "t = 2.00 s"]
+    assert make_nav_marker().metadata["step_s"] == 3.0

@@ -76,14 +76,55 @@ def test_trainer_and_eval_videos_are_linked_and_logged(tmp_path):
     assert f"videos/{saved['videos'][0].rsplit('/', 1)[1]}" in report and "## Saved evaluations" in report
 
 
-def test_eval_video_on_an_env_that_cannot_render_fails_clearly(tmp_path):
+@pytest.fixture
+def test_envs():
+    """Two envs registered for one test (and removed after it): one without a ``render_mode``
+    argument, one whose renderer fails (as a gymnasium env without pygame does)."""
+    import gymnasium
+
+    from teachbot import registry
+    from teachbot.envs.point import make_point_reach
+
+    def no_render(max_episode_steps: int = 20):
+        return make_point_reach(max_episode_steps=max_episode_steps)
+
+    class Broken:
+        def __init__(self, env):
+            self.env, self.render_mode = env, "rgb_array"
+
+        def __getattr__(self, name):
+            return getattr(self.env, name)
+
+        def render(self):
+            raise RuntimeError("no display library")
+
+    def broken_render(max_episode_steps: int = 20, render_mode=None):
+        env = make_point_reach(max_episode_steps=max_episode_steps)
+        return Broken(env) if render_mode else env
+
+    names = {"test-no-render": no_render, "test-broken-render": broken_render}
+    for n, f in names.items():
+        registry.register("env", n)(f)
+    yield names
+    for n in names:
+        registry._REGISTRY["env"].pop(n, None)
+        gymnasium.envs.registry.pop(registry.gym_id_for(n), None)
+
+
+@pytest.mark.parametrize(
+    "env,why",
+    [("test-no-render", "no render_mode argument"), ("test-broken-render", "RuntimeError: no display")],
+)
+def test_eval_video_on_an_env_that_cannot_render_fails_clearly(env, why, test_envs, tmp_path, capsys):
+    from teachbot.cli import main
+
     run = tmp_path / "p"
-    # nav-marker (Thrun 1994's 46-d percepts) has no renderer; point-reach and arena have one now
-    r = _cli("train", "--env", "nav-marker", "--agent", "random", "--steps", "30", "--out", str(run),
-             "--set", "progress=false")  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
-    r = _cli("eval", str(run), "--episodes", "2", "--video", "1")
-    assert r.returncode == 2 and "nav-marker" in r.stderr and "cannot render" in r.stderr
+    assert main(["train", "--env", env, "--agent", "random", "--steps", "30", "--out", str(run),
+                 "--set", "progress=false"]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert main(["eval", str(run), "--episodes", "2", "--video", "1"]) == 2
+    err = capsys.readouterr().err
+    assert env in err and "cannot render" in err and why in err
     assert not list(run.glob("eval_*.json"))  # refused before evaluating: nothing half-written
 
 

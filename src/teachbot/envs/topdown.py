@@ -10,6 +10,9 @@ What ``render_mode="rgb_array"`` gives those envs, so ``teachbot eval --video`` 
   U(a), collisions). A robot that does not report its pose (a real rover over serial) gets a
   sensor-only view: the beams around a robot fixed at the centre.
 * :func:`draw_point` — the [-1, 1]^2 table: the goal and its success radius, the point and its path.
+* :func:`draw_nav` — ``nav-marker``'s room (seed 002): walls, furniture, the obstacle boxes, the
+  marker on its wall and the success radius, the robot with its 24 sonar readings (decoded from
+  the percept it was given) and its path.
 
 World coordinates have y up; images have row 0 at the top. ``Canvas`` maps between them.
 """
@@ -80,6 +83,13 @@ class Canvas:
         import cv2
 
         cv2.circle(self.img, self.px(c[0], c[1]), self.length(r), color, -1 if filled else width, cv2.LINE_AA)
+
+    def box(self, b: Any, color: tuple[int, int, int]) -> None:
+        """A filled axis-aligned box (x0, y0, x1, y1)."""
+        import cv2
+
+        (c0, r0), (c1, r1) = self.px(b[0], b[3]), self.px(b[2], b[1])
+        cv2.rectangle(self.img, (c0, r0), (c1, r1), color, -1)
 
     def text(self, s: str, row: int = 0) -> None:
         import cv2
@@ -172,6 +182,51 @@ def draw_point(
     q = np.asarray(position, float)
     inside = float(np.linalg.norm(q - g)) <= threshold
     c.disc(q, 0.03 * bound, GOAL if inside else ROBOT)
+    if caption:
+        c.text(caption)
+    return c.img
+
+
+def draw_nav(
+    width: float,
+    depth: float,
+    furniture: Sequence[Any],
+    obstacles: np.ndarray,
+    marker: np.ndarray,
+    pose: np.ndarray,
+    sonar_m: np.ndarray,
+    success_radius: float,
+    radius: float = 0.3,
+    path: Sequence[np.ndarray] = (),
+    marker_seen: bool = True,
+    caption: str = "",
+    size: tuple[int, int] = (300, 360),
+) -> np.ndarray:
+    """One top-down frame of the navigation room; ``sonar_m`` (24,) the sonar distances [m] every
+    15 deg counter-clockwise from the heading; ``obstacles`` (k, 4) boxes (parked ones, outside the
+    room, are not drawn); ``marker`` (x, y, nx, ny) on its wall with the inward normal."""
+    c = Canvas(0.0, width, 0.0, depth, size)
+    for b in furniture:
+        c.box(b, (170, 170, 160))
+    for b in np.asarray(obstacles, float).reshape(-1, 4):
+        if np.isfinite(b).all() and b[2] > 0 and b[3] > 0:
+            c.box(b, (120, 120, 120))
+    c.polyline(np.array([(0, 0), (width, 0), (width, depth), (0, depth), (0, 0)], float), WALL, 3)
+    mx, my, nx, ny = (float(v) for v in marker)
+    c.disc((mx, my), success_radius, GOAL, filled=False, width=1)
+    pts = np.asarray([q[:2] for q in path if _finite(q)], float).reshape(-1, 2)
+    c.polyline(pts, PATH, 2)
+    x, y, th = (float(v) for v in pose)
+    d = np.clip(np.nan_to_num(np.asarray(sonar_m, float).reshape(-1), nan=0.0), 0.0, 100.0)
+    for k, dk in enumerate(d):
+        phi = th + 2 * math.pi * k / len(d)
+        c.line((x, y), (x + dk * math.cos(phi), y + dk * math.sin(phi)), (245, 205, 140), 1)
+    if marker_seen:
+        c.line((x, y), (mx, my), (150, 215, 160), 1)
+    tx, ty = -ny, nx  # along the wall
+    c.line((mx - 0.25 * tx, my - 0.25 * ty), (mx + 0.25 * tx, my + 0.25 * ty), GOAL, 5)
+    c.disc((x, y), radius, ROBOT)
+    c.line((x, y), (x + radius * math.cos(th), y + radius * math.sin(th)), (255, 255, 255), 2)
     if caption:
         c.text(caption)
     return c.img

@@ -26,7 +26,8 @@ from teachbot.safety import validate_action
 class NavMarkerEnv(gym.Env):
     """One robot; see the module docstring. ``batch`` exposes the underlying world (pose, map)."""
 
-    metadata = {"render_modes": []}
+    # one action is "3 s" of robot time (step_s: the filmstrips' clock); videos play it at 2 actions a second
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2, "step_s": 3.0}
 
     def __init__(
         self,
@@ -37,7 +38,15 @@ class NavMarkerEnv(gym.Env):
         marker_index: int = 0,
         marker_choices: tuple[int, ...] | None = None,
         start_bearing: float | None = None,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (300, 360),
     ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self._path: list[np.ndarray] = []
+        self._obs: np.ndarray | None = None
+        self._last: dict[str, Any] = {}
         self.batch = NavBatch(
             1,
             room=room,
@@ -60,6 +69,8 @@ class NavMarkerEnv(gym.Env):
         sub = int(self.np_random.integers(0, 2**63))
         obs = self.batch.reset(seeds=[sub])
         self._needs_reset = False
+        self._obs, self._last = obs[0], {}
+        self._path = [self.batch.pose[0].copy()] if self.render_mode else []
         return obs[0], {"pose": self.batch.pose[0].copy()}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -69,6 +80,14 @@ class NavMarkerEnv(gym.Env):
         obs, r, term, trunc, info = self.batch.step(a.reshape(1))
         done = bool(term[0] or trunc[0])
         self._needs_reset = done
+        self._obs = obs[0]
+        self._last = {
+            "reward": float(r[0]),
+            "success": bool(info["is_success"][0]),
+            "lost": bool(info["lost"][0]),
+        }
+        if self.render_mode:
+            self._path.append(self.batch.pose[0].copy())
         return (
             obs[0],
             float(r[0]),
@@ -80,6 +99,40 @@ class NavMarkerEnv(gym.Env):
                 "avoided": bool(info["avoided"][0]),
                 "pose": self.batch.pose[0].copy(),
             },
+        )
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """``render_mode="rgb_array"``: the room from above (:func:`teachbot.envs.topdown.draw_nav`),
+        the sonars drawn at the distances of the percept the learner was given."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._obs is None:
+            raise RuntimeError("render() before reset()")
+        from teachbot.envs.nav.world import N_SONAR
+        from teachbot.envs.topdown import draw_nav
+
+        b, p = self.batch, self.batch.p
+        sonar = p.sonar_min * (p.sonar_max / p.sonar_min) ** np.asarray(self._obs[:N_SONAR], float)
+        seen = bool(b.visible()[0])
+        caption = f"step {int(b.t[0])}  marker {'in view' if seen else 'lost'}"
+        if self._last.get("success"):
+            caption += "  reached (+100)"
+        elif self._last.get("lost"):
+            caption += "  (-100)"
+        return draw_nav(
+            b.room.width,
+            b.room.depth,
+            b.room.furniture,
+            b.obstacles[0],
+            b.marker[0],
+            b.pose[0],
+            sonar,
+            p.success_radius,
+            p.radius,
+            path=self._path,
+            marker_seen=seen,
+            caption=caption,
+            size=self.render_size,  # type: ignore[arg-type]
         )
 
 
@@ -95,11 +148,16 @@ def make_nav_marker(
     obstacles: int = 0,
     max_episode_steps: int = 25,
     marker_index: int = 0,
+    render_mode: str | None = None,
+    render_size: tuple[int, int] = (300, 360),
 ) -> NavMarkerEnv:
+    """``render_mode="rgb_array"``: top-down frames of ``render_size`` (height, width) pixels."""
     return NavMarkerEnv(
         room=room,
         marker=marker,
         obstacles=obstacles,
         max_episode_steps=max_episode_steps,
         marker_index=marker_index,
+        render_mode=render_mode,
+        render_size=render_size,
     )
