@@ -128,8 +128,14 @@ def test_point_env_render_modes():
     assert plain.render() is None and plain._path == []
     with pytest.raises(ValueError, match="render_mode='human'"):
         make_point_reach(render_mode="human")
+    # refused before the robot is opened: the bad argument is named, not the missing port
     with pytest.raises(ValueError, match="render_mode='human'"):
-        make_arena(render_mode="human")
+        make_arena(render_mode="human", robot="serial:/dev/teachbot-no-such-port")
+    for bad in ((10, 320), (320,), "big", (np.nan, 3)):
+        with pytest.raises(ValueError, match="render_size"):
+            make_point_reach(render_mode="rgb_array", render_size=bad)
+        with pytest.raises(ValueError, match="render_size"):
+            make_nav_marker(render_mode="rgb_array", render_size=bad)
     env = make_point_reach(render_mode="rgb_array")
     obs, _ = env.reset(seed=0)
     for _ in range(4):

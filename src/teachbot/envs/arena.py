@@ -32,6 +32,7 @@ import numpy as np
 from gymnasium import spaces
 
 from teachbot.envs.base import RobotTaskEnv, Task
+from teachbot.envs.topdown import check_render_args
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
 from teachbot.robots.rover.sim import SimRover
@@ -181,10 +182,9 @@ class ArenaEnv(RobotTaskEnv):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (320, 320),
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+        size = check_render_args(render_mode, render_size)
         super().__init__(robot, task, safety, max_episode_steps)
-        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self.render_mode, self.render_size = render_mode, size
         self._path: list[np.ndarray] = []
         self._last: dict[str, Any] = {}
 
@@ -273,6 +273,7 @@ def make_arena(
     """The arena env; ``robot``: a rover spec (:mod:`teachbot.robots.spec`): "sim" (default),
     "serial:/dev/ttyUSB0[@115200]", a registered robot name, a dict config or a driver.
     ``render_mode="rgb_array"``: top-down frames of ``render_size`` (height, width) pixels."""
+    check_render_args(render_mode, render_size)  # before a robot is opened
     world = {
         "width_cm": width_cm,
         "height_cm": height_cm,

@@ -13,6 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from teachbot.envs.base import RobotTaskEnv, Task
+from teachbot.envs.topdown import check_render_args
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
 from teachbot.robots.spec import make_robot
@@ -91,10 +92,9 @@ class PointReachEnv(RobotTaskEnv):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (320, 320),
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+        size = check_render_args(render_mode, render_size)
         super().__init__(robot, task, safety, max_episode_steps)
-        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        self.render_mode, self.render_size = render_mode, size
         self._path: list[np.ndarray] = []
 
     def reset(
@@ -153,6 +153,7 @@ def make_point_reach(
     """``robot``: a point-robot spec (:mod:`teachbot.robots.spec`; default "sim" = ``sim-point``)
     or a driver with 2 positions. ``render_mode="rgb_array"``: top-down frames of ``render_size``
     (height, width) pixels."""
+    check_render_args(render_mode, render_size)  # before a robot is opened
     robot = make_robot(robot, "point")
     limits = SafetyLimits(
         low=np.full(2, -BOUND),

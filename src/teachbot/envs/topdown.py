@@ -38,6 +38,20 @@ TEXT = (20, 20, 20)
 SENSOR_ANGLES = (0.0, math.pi, -math.pi / 2, math.pi / 2)
 
 
+def check_render_args(render_mode: str | None, render_size: Any) -> tuple[int, int]:
+    """The (height, width) of a top-down env's frames, or a ValueError naming the bad argument
+    (called by the env factories before they open a robot)."""
+    if render_mode not in (None, "rgb_array"):
+        raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
+    try:
+        h, w = (int(v) for v in render_size)
+    except (TypeError, ValueError):
+        raise ValueError(f"render_size={render_size!r}: must be (height, width) in pixels") from None
+    if not (32 <= h <= 4096 and 32 <= w <= 4096):
+        raise ValueError(f"render_size={tuple(render_size)}: height and width must be in [32, 4096] pixels")
+    return h, w
+
+
 class Canvas:
     """An (h, w, 3) uint8 RGB image showing the world box ``[x0, x1] x [y0, y1]`` with a margin."""
 

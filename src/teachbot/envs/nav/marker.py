@@ -41,9 +41,9 @@ class NavMarkerEnv(gym.Env):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (300, 360),
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode={render_mode!r}: only 'rgb_array' is supported")
-        self.render_mode, self.render_size = render_mode, tuple(render_size)
+        from teachbot.envs.topdown import check_render_args
+
+        self.render_mode, self.render_size = render_mode, check_render_args(render_mode, render_size)
         self._path: list[np.ndarray] = []
         self._obs: np.ndarray | None = None
         self._last: dict[str, Any] = {}
