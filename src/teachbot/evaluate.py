@@ -68,7 +68,7 @@ def evaluate_run(
     if video > 0:  # fail before evaluating if this env cannot render
         from teachbot.video import make_render_env
 
-        make_render_env(env_name, kwargs).close()
+        make_render_env(env_name, kwargs, probe=True).close()
     e = make_env(env_name, **kwargs)
     agent = load_agent(run_dir, e.observation_space, e.action_space)
     bar = EpisodeBar(episodes, f"eval {env_name}", disable=not progress)

@@ -187,8 +187,11 @@ class FrameRecorder(Callback):
         self.returns.append(float(ep.ret))
 
 
-def make_render_env(env_name: str, env_kwargs: dict[str, Any]) -> Any:
-    """``env_name`` built to render RGB frames, or a :class:`VideoError` saying it cannot."""
+def make_render_env(env_name: str, env_kwargs: dict[str, Any], probe: bool = False) -> Any:
+    """``env_name`` built to render RGB frames, or a :class:`VideoError` saying it cannot.
+
+    ``probe``: also reset it and render one frame, so a renderer that needs a missing library
+    (pygame, GL) fails now, before an evaluation (``teachbot eval --video`` checks this way)."""
     from teachbot.registry import make_env
 
     try:
@@ -198,7 +201,9 @@ def make_render_env(env_name: str, env_kwargs: dict[str, Any]) -> Any:
     if getattr(env, "render_mode", None) != "rgb_array":
         env.close()
         raise VideoError(f"env {env_name!r} cannot render frames (render_mode not rgb_array)")
-    try:  # one frame now, so a renderer that needs a missing library (pygame, GL) fails before any work
+    if not probe:
+        return env
+    try:
         env.reset(seed=0)
         frame = np.asarray(env.render())
     except Exception as exc:

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from teachbot.envs.base import RobotTaskEnv, Task
-from teachbot.envs.topdown import check_render_args
+from teachbot.envs.base import Task
+from teachbot.envs.topdown import TopDownEnv, check_render_args, draw_arena
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
 from teachbot.robots.rover.sim import SimRover
@@ -164,7 +164,7 @@ class ArenaTask(Task):
         return u, False, info
 
 
-class ArenaEnv(RobotTaskEnv):
+class ArenaEnv(TopDownEnv):
     """RobotTaskEnv whose reward needs the previous frame (kept by the task when history == 1).
 
     ``render_mode="rgb_array"``: :meth:`render` draws the arena from above
@@ -172,29 +172,13 @@ class ArenaEnv(RobotTaskEnv):
     path since the reset, the obstacle, collisions."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # one action = step_s = 0.25 s
-
-    def __init__(
-        self,
-        robot: RobotDriver,
-        task: ArenaTask,
-        safety: SafetyLayer,
-        max_episode_steps: int,
-        render_mode: str | None = None,
-        render_size: tuple[int, int] = (320, 320),
-    ):
-        size = check_render_args(render_mode, render_size)
-        super().__init__(robot, task, safety, max_episode_steps)
-        self.render_mode, self.render_size = render_mode, size
-        self._path: list[np.ndarray] = []
-        self._last: dict[str, Any] = {}
+    _last: dict[str, Any]  # U, collision, collisions of the last step (the caption); set by reset
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        obs, info = super().reset(seed=seed, options=options)
-        self._path, self._last = [], {}
-        self._remember()
-        return obs, info
+        self._last = {}
+        return super().reset(seed=seed, options=options)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         task: ArenaTask = self.task  # type: ignore[assignment]
@@ -204,23 +188,13 @@ class ArenaEnv(RobotTaskEnv):
             r = float(distance_gain(prev, task.frames[0]))
             info["U"] = r
         self._last = {"U": r, "collision": info["collision"], "collisions": info["collisions"]}
-        self._remember()
         return obs, r, term, trunc, info
 
-    def _remember(self) -> None:
-        if self.render_mode is None or self._state is None:
-            return
-        pose = self._state.sensors.get("pose")
-        if pose is not None:
-            self._path.append(np.asarray(pose, float).copy())
+    def _trail_point(self) -> np.ndarray | None:
+        return self._state.sensors.get("pose") if self._state is not None else None
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
-        if self.render_mode != "rgb_array":
-            return None
-        if self._state is None:
-            raise RuntimeError("render() before reset()")
-        from teachbot.envs.topdown import draw_arena
-
+    def _draw(self) -> np.ndarray:
+        assert self._state is not None
         task: ArenaTask = self.task  # type: ignore[assignment]
         s = self._state.sensors
         body = getattr(self.robot, "body", None)

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from teachbot.envs.base import RobotTaskEnv, Task
-from teachbot.envs.topdown import check_render_args
+from teachbot.envs.base import Task
+from teachbot.envs.topdown import TopDownEnv, check_render_args, draw_point
 from teachbot.registry import register
 from teachbot.robots.base import RobotDriver, RobotState
 from teachbot.robots.spec import make_robot
@@ -77,46 +77,17 @@ class PointReachTask(Task):
         )
 
 
-class PointReachEnv(RobotTaskEnv):
+class PointReachEnv(TopDownEnv):
     """``render_mode="rgb_array"``: :meth:`render` draws the table from above
     (:func:`teachbot.envs.topdown.draw_point`): the goal, its success radius, the point's path."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(
-        self,
-        robot: RobotDriver,
-        task: PointReachTask,
-        safety: SafetyLayer,
-        max_episode_steps: int,
-        render_mode: str | None = None,
-        render_size: tuple[int, int] = (320, 320),
-    ):
-        size = check_render_args(render_mode, render_size)
-        super().__init__(robot, task, safety, max_episode_steps)
-        self.render_mode, self.render_size = render_mode, size
-        self._path: list[np.ndarray] = []
+    def _trail_point(self) -> np.ndarray | None:
+        return self._state.positions if self._state is not None else None
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        obs, info = super().reset(seed=seed, options=options)
-        self._path = [np.asarray(obs["achieved_goal"], float)] if self.render_mode else []
-        return obs, info
-
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        obs, r, term, trunc, info = super().step(action)
-        if self.render_mode:
-            self._path.append(np.asarray(obs["achieved_goal"], float))
-        return obs, r, term, trunc, info
-
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
-        if self.render_mode != "rgb_array":
-            return None
-        if self._state is None:
-            raise RuntimeError("render() before reset()")
-        from teachbot.envs.topdown import draw_point
-
+    def _draw(self) -> np.ndarray:
+        assert self._state is not None
         task: PointReachTask = self.task  # type: ignore[assignment]
         q = np.asarray(self._state.positions, float)
         d = float(goal_distance(q, task.goal))

@@ -25,6 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from teachbot.envs.base import RobotTaskEnv, Task
+from teachbot.robots.base import RobotDriver
+from teachbot.safety import SafetyLayer
+
 BG = (250, 250, 247)
 WALL = (60, 60, 60)
 GRID = (225, 225, 220)
@@ -50,6 +54,59 @@ def check_render_args(render_mode: str | None, render_size: Any) -> tuple[int, i
     if not (32 <= h <= 4096 and 32 <= w <= 4096):
         raise ValueError(f"render_size={tuple(render_size)}: height and width must be in [32, 4096] pixels")
     return h, w
+
+
+class TopDownEnv(RobotTaskEnv):
+    """A :class:`RobotTaskEnv` drawn from above: checks ``render_mode`` / ``render_size``, keeps the
+    path since the reset (one :meth:`_trail_point` per reset and step, only when rendering) and
+    calls :meth:`_draw` from :meth:`render`. Subclasses give ``_trail_point`` and ``_draw``."""
+
+    def __init__(
+        self,
+        robot: RobotDriver,
+        task: Task,
+        safety: SafetyLayer,
+        max_episode_steps: int,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (320, 320),
+    ):
+        size = check_render_args(render_mode, render_size)
+        super().__init__(robot, task, safety, max_episode_steps)
+        self.render_mode, self.render_size = render_mode, size
+        self._path: list[np.ndarray] = []
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        out = super().reset(seed=seed, options=options)
+        self._path = []
+        self._remember()
+        return out
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        out = super().step(action)
+        self._remember()
+        return out
+
+    def _remember(self) -> None:
+        if self.render_mode is not None and self._state is not None:
+            point = self._trail_point()
+            if point is not None:
+                self._path.append(np.asarray(point, float).copy())
+
+    def _trail_point(self) -> np.ndarray | None:
+        """Where the robot is now, for the path (None: this robot does not know)."""
+        raise NotImplementedError
+
+    def _draw(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        if self.render_mode != "rgb_array":
+            return None
+        if self._state is None:
+            raise RuntimeError("render() before reset()")
+        return self._draw()
 
 
 class Canvas:
