@@ -28,7 +28,7 @@ the reward, last session's seeds 0 and 2), never on new runs of the test seeds:
   defaults (8,000 randomized poses, 3,000 Adam steps; poses rho 0.902, near-goal pairs 0.729
   against 0.622 before); embedding still ``base=arm, head=pose``; the same demos and goal image.
 * Reward r = -||y(x) - y(x_goal)|| (``arm-reach-image`` ``reward=distance``) instead of -||.||^2.
-* DDPG: ``action_l2`` = 0.1 (was 1.0; ``perception_arm.DDPG_CPU``); evaluations every 500 env
+* DDPG: ``action_l2`` = 0.1 (was 1.0; ``pipelines.perception_run.DDPG_CPU``); evaluations every 500 env
   steps (was 1,000); everything else unchanged (batch 128, 1 gradient step per env step, HER future,
   (128, 128) networks). PETS: unchanged (CPU preset, horizon 15, 1,500 env steps, evaluations
   every 500); its cost is the Euclidean latent distance, unaffected by the reward change.
@@ -49,7 +49,7 @@ Third pre-registration (issue 12, round 3: PETS only; written and committed BEFO
 test seeds it describes; tuning used seeds 10 and 11 only):
 
 * Learner ``pets-head`` (:mod:`teachbot.agents.pets.latent_head`, settings
-  ``perception_arm.PETS_HEAD_CPU``): the same CPU planner as round 2's PETS (population 100, 5
+  ``pipelines.perception_run.PETS_HEAD_CPU``): the same CPU planner as round 2's PETS (population 100, 5
   particles TS-inf, horizon 15, 3 CEM iterations, 10 elites, ensemble 5 x 3 x 64, <= 2,000 model
   steps per retraining), but the ensemble models the 8 joint values only (joint 1's angle not a
   dynamics input, ``state_frame=arm_yaw``) and the per-step cost is ||head(q) - y(x_goal)||: a
@@ -120,7 +120,7 @@ def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int
     import torch
 
     import teachbot.train as train_mod
-    from teachbot.experiments.perception_arm import _col, train_one
+    from teachbot.pipelines.perception_run import column, train_one
 
     torch.set_num_threads(1)
     c0, t0 = time.process_time(), time.perf_counter()
@@ -162,14 +162,14 @@ def one_run(learner: str, seed: int, model: str, goal: str, out: str, steps: int
         "learner": learner,
         "seed": seed,
         "steps": steps,
-        "episode_step": _col(eps, "step"),
-        "episode_return": _col(eps, "return"),
-        "eval_step": _col(evs, "step"),
-        "eval_final_distance_m": _col(evs, "final_distance_mean"),
-        "eval_success_rate": _col(evs, "success_rate"),
-        "final_success_rate": _col(evs, "success_rate")[-1],
-        "final_distance_m": _col(evs, "final_distance_mean")[-1],
-        "eval_latent_return": _col(evs, "return_mean"),
+        "episode_step": column(eps, "step"),
+        "episode_return": column(eps, "return"),
+        "eval_step": column(evs, "step"),
+        "eval_final_distance_m": column(evs, "final_distance_mean"),
+        "eval_success_rate": column(evs, "success_rate"),
+        "final_success_rate": column(evs, "success_rate")[-1],
+        "final_distance_m": column(evs, "final_distance_mean")[-1],
+        "eval_latent_return": column(evs, "return_mean"),
         "eval_per_episode": per_episode,
         "reward": reward,
         "overrides": dict(extra or {}),
@@ -274,7 +274,7 @@ def perception_model(out: Path) -> tuple[str, str]:
     from teachbot.perception.demos import make_demos
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
-    from teachbot.perception.teach import default_embedding
+    from teachbot.pipelines.teach import default_embedding
 
     demos = out / "demos"
     if not (demos / "demos.json").is_file():

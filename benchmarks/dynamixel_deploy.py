@@ -63,7 +63,8 @@ def rig(real_seed: int = 0):
 
 def task_settings(run: str, env_name: str) -> dict:
     """The run's task settings (goal mode, action scale, ...) for ``env_name``, as ``teachbot deploy``."""
-    from teachbot.commands.deploy import run_config, task_kwargs
+    from teachbot.commands.deploy import run_config
+    from teachbot.envs.spec import task_kwargs
 
     return task_kwargs(env_name, run_config(run).get("env_kwargs", {}))
 
@@ -72,7 +73,7 @@ def deploy(run: str, episodes: int, seed: int) -> dict:
     from teachbot.commands.deploy import axis_summary, error_table, load_policy, wilson
     from teachbot.registry import make_env
     from teachbot.robots.arm.dynamixel.server import real_arm_app
-    from teachbot.robots.arm.fake_server import ServerThread
+    from teachbot.robots.arm.server.app import ServerThread
 
     bus, arm = rig()
     t0, c0 = time.monotonic(), time.process_time()

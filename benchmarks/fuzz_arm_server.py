@@ -41,7 +41,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import seed as hseed
 from hypothesis import strategies as st
 
-from teachbot.robots.arm.server_models import MAX_BODY
+from teachbot.robots.arm.server.models import MAX_BODY
 
 RESULTS = Path(__file__).parent / "results" / "fuzz_arm_server.json"
 SKIP = {"/camera.mjpg"}  # an endless stream: its query parameters are validated like /camera.jpg's
@@ -202,9 +202,10 @@ class Harness:
     """A server on loopback and the checks after each request and each sequence."""
 
     def __init__(self, backend: str = "point"):
-        from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
         from teachbot.robots.arm.limits import ARM_TABLE
-        from teachbot.robots.arm.server_models import Limits
+        from teachbot.robots.arm.server.app import ServerThread, create_app
+        from teachbot.robots.arm.server.fake import FakeArm
+        from teachbot.robots.arm.server.models import Limits
 
         if backend == "point":
             from teachbot.robots.point import SimPointRobot

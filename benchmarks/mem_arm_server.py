@@ -71,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         a.requests, a.warmup, a.every = 300, 100, 100
     out = a.out or (Path(tempfile.gettempdir()) / "mem_arm_server_smoke.json" if a.smoke else RESULTS)
 
-    from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app, make_fake_arm
+    from teachbot.robots.arm.server.app import ServerThread, create_app
+    from teachbot.robots.arm.server.fake import FakeArm, make_fake_arm
     from teachbot.robots.point import SimPointRobot
 
     if a.backend == "point":

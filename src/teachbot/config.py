@@ -35,7 +35,7 @@ def check(ok: bool, name: str, value: Any, why: str) -> None:
         raise ConfigError(f"{name}={value!r}: {why}")
 
 
-def _coerce(name: str, text: Any, tp: Any) -> Any:
+def coerce(name: str, text: Any, tp: Any) -> Any:
     """Convert a ``--set`` string (or a value from a config file) to the field's type."""
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
@@ -48,7 +48,7 @@ def _coerce(name: str, text: Any, tp: Any) -> Any:
             if a is type(None):
                 continue
             try:
-                return _coerce(name, text, a)
+                return coerce(name, text, a)
             except ConfigError as e:
                 errors.append(str(e))
         raise ConfigError(f"{name}={text!r}: not any of {args}")
@@ -63,7 +63,7 @@ def _coerce(name: str, text: Any, tp: Any) -> Any:
         else:
             items = list(text)
         inner = args[0] if args else str
-        vals = [_coerce(name, s.strip() if isinstance(s, str) else s, inner) for s in items]
+        vals = [coerce(name, s.strip() if isinstance(s, str) else s, inner) for s in items]
         return tuple(vals) if origin is tuple else vals
     try:
         if tp is bool:
@@ -104,7 +104,7 @@ def override(cfg: T, values: dict[str, Any], *, prefix: str = "") -> T:
             close = [n for n in names if n.startswith(key[:3])]
             hint = f" (did you mean {', '.join(sorted(close))}?)" if close else ""
             raise ConfigError(f"unknown config key {prefix}{key!r}{hint}; known: {', '.join(sorted(names))}")
-        changes[key] = _coerce(prefix + key, raw, hints[key])
+        changes[key] = coerce(prefix + key, raw, hints[key])
     try:
         return dataclasses.replace(cfg, **changes)  # type: ignore[type-var]
     except ConfigError as e:

@@ -43,7 +43,8 @@ def fisher_p(a: dict[str, Any], b: dict[str, Any]) -> float:
     return float(fisher_exact([[ka, a["n"] - ka], [kb, b["n"] - kb]])[1])
 
 
-def _rate(s: dict[str, Any]) -> str:
+def rate_summary(s: dict[str, Any]) -> str:
+    """``s``'s success rate with its Wilson 95 % interval and ``n``, for a report line."""
     n, p = s["n"], s["success_rate"]
     lo, hi = wilson(p * n, n)
     return f"{p:.3f} [{lo:.3f}, {hi:.3f}] (n = {n})"

@@ -60,7 +60,7 @@ def evaluate_run(
     env_name = env or cfg["env"]
     kwargs = dict(cfg["env_kwargs"]) if env is None else {}
     if robot is not None:
-        from teachbot.commands.deploy import deploy_env, task_kwargs
+        from teachbot.envs.spec import deploy_env, task_kwargs
 
         env_name = deploy_env(cfg["env"], robot, env)
         kwargs = {**task_kwargs(env_name, kwargs), "robot": robot}

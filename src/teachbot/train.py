@@ -30,7 +30,7 @@ import numpy as np
 
 from teachbot.agents.base import Agent, build_agent  # noqa: F401 - Agent: re-exported for type hints
 from teachbot.buffers import ReplayBuffer, ReplayRequest, Sampler
-from teachbot.config import ConfigError, _coerce, check, field, override
+from teachbot.config import ConfigError, check, coerce, field, override
 from teachbot.io import atomic_save_torch, load_torch
 from teachbot.registry import get, has, make_env
 from teachbot.rollout import Callback, EpisodeEnd, Step, episode_seed, rollout
@@ -110,7 +110,7 @@ def coerce_env_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
                 f"unknown config key 'env.{k}' for env {env_name!r}; known: "
                 f"{', '.join(p for p in sig.parameters if p not in ('robot',))}"
             )
-        out[k] = _coerce(f"env.{k}", v, hints[k]) if (k in hints and isinstance(v, str)) else v
+        out[k] = coerce(f"env.{k}", v, hints[k]) if (k in hints and isinstance(v, str)) else v
     return out
 
 

@@ -422,37 +422,3 @@ def train_seeds(
         SeedRun(s, t.agents[k], t.runs[k].checkpoint_path, t.runs[k].path, res[k])
         for k, s in enumerate(seeds)
     ]
-
-
-def cmd_train_seeds(args: Any, overrides: dict[str, Any]) -> int:
-    """``teachbot train ... --seeds N``: seeds ``--seed .. --seed + N - 1`` in one process."""
-    import json
-    import shutil
-
-    from teachbot.cli import UsageError
-
-    if args.seeds < 1:
-        raise UsageError(f"--seeds {args.seeds}: must be >= 1")
-    if args.resume:
-        raise UsageError("--seeds with --resume: resume one seed's folder instead (--resume OUT/s<seed>)")
-    if args.config:
-        from teachbot.config import load_file
-
-        run_sec = load_file(args.config).get("run", {})
-        args.env = args.env or run_sec.get("env")
-        args.agent = args.agent or run_sec.get("agent")
-    if not args.env or not args.agent:
-        raise UsageError("train needs --env and --agent")
-    base = int(overrides.pop("seed", 0) or 0)
-    seeds = list(range(base, base + args.seeds))
-    out = Path(args.out or f"runs/{args.env}-{args.agent}-seeds{seeds[0]}-{seeds[-1]}")
-    for s in seeds:
-        d = out / f"s{s}"
-        if (d / "checkpoints" / "last.pt").exists() and not args.force:
-            raise UsageError(f"{d} already holds a run; use another --out or --force")
-        if args.force and (d / "config.json").is_file():
-            shutil.rmtree(d)  # only ever a teachbot run directory (it has config.json)
-    res = VecTrainer(args.env, args.agent, out, seeds, overrides).train()
-    print(json.dumps({f"s{s}": r for s, r in zip(seeds, res)}, indent=2))
-    print(f"run directories: {out}/s{{{','.join(map(str, seeds))}}}")
-    return 0

@@ -1,5 +1,7 @@
-"""Architecture rules, checked on the source: the robot layer never imports the task layer, no
-import cycles, and ``import teachbot`` / ``teachbot --help`` stay light (issue 15)."""
+"""Architecture rules, checked on the source: one ordered list of layers that every package and
+top-level module belongs to, imports that only point down (imports inside functions counted), no
+import cycles at all (lazy ones too), no import of another module's private name, and
+``import teachbot`` / ``teachbot --help`` stay light."""
 
 from __future__ import annotations
 
@@ -11,19 +13,62 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src"
-PKG = SRC / "teachbot"
 HEAVY = ("mujoco", "torch", "httpx", "OpenGL")
 
+#: The layers, lowest first. A module may import modules of its own layer or of a lower one, never
+#: of a higher one. A module belongs to the layer of the longest prefix below that names it
+#: (``teachbot.envs.arm.image`` is an image env, every other ``teachbot.envs.*`` a task env).
+#: ``rollout`` (the one episode loop, over any env and policy; it imports no other teachbot module)
+#: is in the core: agents (PETS' step response, HITL annotation), ``video`` and ``interrupt`` use it.
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    (
+        "core",
+        (
+            "teachbot",
+            *(
+                f"teachbot.{m}"
+                for m in "errors config config_docs registry io rundir safety buffers stats plots interrupt "
+                "extras devices deploy_stats video report datasets lerobot_format embedded rollout".split()
+            ),
+        ),
+    ),
+    ("robots", ("teachbot.robots",)),
+    ("task envs", ("teachbot.envs",)),
+    ("perception", ("teachbot.perception",)),
+    ("image envs", ("teachbot.envs.arm.image",)),
+    ("agents", ("teachbot.agents",)),
+    ("training", ("teachbot.train", "teachbot.train_vec", "teachbot.evaluate")),
+    ("pipelines", ("teachbot.pipelines",)),
+    ("experiments", ("teachbot.experiments",)),
+    ("sweep", ("teachbot.sweep",)),
+    ("commands", ("teachbot.commands",)),
+    ("cli", ("teachbot.cli",)),
+]
 
-def _module_name(path: Path) -> str:
-    rel = path.relative_to(SRC).with_suffix("")
-    parts = list(rel.parts)
+
+def _module_name(src: Path, path: Path) -> str:
+    parts = list(path.relative_to(src).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts = parts[:-1]
     return ".".join(parts)
 
 
-MODULES = {_module_name(p): p for p in sorted(PKG.rglob("*.py"))}
+def find_modules(src: Path) -> dict[str, Path]:
+    return {_module_name(src, p): p for p in sorted((src / "teachbot").rglob("*.py"))}
+
+
+MODULES = find_modules(SRC)
+
+
+def layer_of(mod: str) -> int | None:
+    """Index in LAYERS of ``mod``'s layer (longest matching prefix), None if no layer names it."""
+    best, best_len = None, -1
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for pre in prefixes:
+            hit = mod == pre or (pre != "teachbot" and mod.startswith(pre + "."))
+            if hit and len(pre) > best_len:
+                best, best_len = i, len(pre)
+    return best
 
 
 def _is_type_checking(node: ast.If) -> bool:
@@ -33,66 +78,103 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
-def _resolve(mod: str, node: ast.ImportFrom) -> str:
+def _resolve(mod: str, is_pkg: bool, node: ast.ImportFrom) -> str:
     if node.level == 0:
         return node.module or ""
     base = mod.split(".")
-    is_pkg = MODULES[mod].name == "__init__.py"
     base = base if is_pkg else base[:-1]
     base = base[: len(base) - (node.level - 1)]
     return ".".join(base + ([node.module] if node.module else []))
 
 
-def imports(mod: str, top_level_only: bool) -> set[str]:
-    """teachbot modules that ``mod`` imports (module level only, or anywhere incl. functions)."""
-    tree = ast.parse(MODULES[mod].read_text(encoding="utf-8"))
-    out: set[str] = set()
+def _import_nodes(tree: ast.Module, top_level_only: bool) -> list[ast.AST]:
+    """Import statements (and ``importlib.import_module("teachbot...")`` calls) of a module: at
+    module level only (in ``if``/``try``/``with`` blocks and class bodies too), or anywhere,
+    functions included. ``if TYPE_CHECKING:`` blocks are never executed: skipped."""
+    out: list[ast.AST] = []
 
-    def visit(body: list[ast.stmt]) -> None:
-        for node in body:
-            if isinstance(node, ast.Import):
-                out.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                target = _resolve(mod, node)
-                out.add(target)
-                out.update(f"{target}.{a.name}" for a in node.names)  # `from pkg import submodule`
-            elif isinstance(node, ast.If) and _is_type_checking(node):
-                continue  # annotations only: never executed
-            elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)) and top_level_only:
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            for sub in node.orelse:
+                visit(sub)
+            return
+        if top_level_only and isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            return
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            out.append(node)
+        elif isinstance(node, ast.Call) and not top_level_only:
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+            if name == "import_module" and node.args and isinstance(node.args[0], ast.Constant):
+                out.append(node)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    return out
+
+
+def imports(mod: str, top_level_only: bool, modules: dict[str, Path] = MODULES) -> dict[str, int]:
+    """teachbot modules that ``mod`` imports -> the line of the (first) import."""
+    path = modules[mod]
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out: dict[str, int] = {}
+    for node in _import_nodes(tree, top_level_only):
+        names: list[str] = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            target = _resolve(mod, path.name == "__init__.py", node)
+            names = [target, *(f"{target}.{a.name}" for a in node.names)]  # `from pkg import submodule`
+        elif isinstance(node, ast.Call):
+            names = [str(node.args[0].value)]  # type: ignore[attr-defined]
+        for n in names:
+            if n in modules and n != mod:
+                out.setdefault(n, node.lineno)  # type: ignore[attr-defined]
+    return out
+
+
+def graph(top_level_only: bool, modules: dict[str, Path] = MODULES) -> dict[str, dict[str, int]]:
+    return {m: imports(m, top_level_only, modules) for m in modules}
+
+
+def unlayered(modules: dict[str, Path] = MODULES) -> list[str]:
+    return sorted(m for m in modules if layer_of(m) is None)
+
+
+def upward_imports(g: dict[str, dict[str, int]]) -> list[str]:
+    """Every import of a higher layer's module, as ``a (layer) -> b (layer), line N``."""
+    bad = []
+    for m, targets in g.items():
+        lm = layer_of(m)
+        for t, line in targets.items():
+            lt = layer_of(t)
+            if lm is not None and lt is not None and lt > lm:
+                bad.append(f"{m} ({LAYERS[lm][0]}) -> {t} ({LAYERS[lt][0]}), line {line}")
+    return sorted(bad)
+
+
+def private_imports(modules: dict[str, Path] = MODULES) -> list[str]:
+    """``from teachbot.x import _name`` where ``_name`` is not a module: another module's private name
+    (dunders such as ``__version__`` are public)."""
+    bad = []
+    for mod, path in modules.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in _import_nodes(tree, top_level_only=False):
+            if not isinstance(node, ast.ImportFrom):
                 continue
-            elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                visit(node.body)
-            elif isinstance(node, ast.ClassDef):
-                visit(node.body)
-            elif isinstance(node, (ast.If, ast.Try, ast.With, ast.For, ast.While)):
-                for field in ("body", "orelse", "finalbody", "handlers"):
-                    for sub in getattr(node, field, []) or []:
-                        visit(sub.body if isinstance(sub, ast.ExceptHandler) else [sub])
-
-    visit(tree.body)
-    return {m for m in out if m in MODULES and m != mod}
+            target = _resolve(mod, path.name == "__init__.py", node)
+            if not (target == "teachbot" or target.startswith("teachbot.")):
+                continue
+            for a in node.names:
+                private = a.name.startswith("_") and not (a.name.startswith("__") and a.name.endswith("__"))
+                if private and f"{target}.{a.name}" not in modules:
+                    bad.append(f"{mod} imports {target}.{a.name} (line {node.lineno})")
+    return sorted(bad)
 
 
-def test_the_import_scanner_sees_module_level_and_lazy_imports() -> None:
-    # known facts of the tree: train imports rollout at module level, and the report only lazily
-    assert "teachbot.rollout" in imports("teachbot.train", top_level_only=True)
-    assert "teachbot.report" not in imports("teachbot.train", top_level_only=True)
-    assert "teachbot.report" in imports("teachbot.train", top_level_only=False)
-
-
-def test_no_module_in_robots_imports_envs() -> None:
-    bad = {
-        m: sorted(t for t in imports(m, top_level_only=False) if t.startswith("teachbot.envs"))
-        for m in MODULES
-        if m.startswith("teachbot.robots")
-    }
-    bad = {m: t for m, t in bad.items() if t}
-    assert bad == {}, f"the robot layer imports the task layer: {bad}"
-
-
-def _cycles(top_level_only: bool) -> list[list[str]]:
+def cycles(g: dict[str, dict[str, int]]) -> list[list[str]]:
     """Strongly connected components with more than one module (Tarjan)."""
-    graph = {m: imports(m, top_level_only) for m in MODULES}
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -104,7 +186,7 @@ def _cycles(top_level_only: bool) -> list[list[str]]:
         index[v] = low[v] = len(index)
         stack.append(v)
         on.add(v)
-        for w in graph[v]:
+        for w in g[v]:
             if w not in index:
                 strong(w)
                 low[v] = min(low[v], low[w])
@@ -121,28 +203,73 @@ def _cycles(top_level_only: bool) -> list[list[str]]:
             if len(comp) > 1:
                 out.append(sorted(comp))
 
-    for v in graph:
+    for v in g:
         if v not in index:
             strong(v)
     return out
 
 
-def test_no_import_cycles_at_module_level() -> None:
-    assert _cycles(top_level_only=True) == []
+def _edges_within(g: dict[str, dict[str, int]], comp: list[str]) -> list[str]:
+    return [f"{a} -> {b} (line {line})" for a in comp for b, line in g[a].items() if b in comp]
 
 
-def test_no_import_cycles_between_the_layers_even_lazily() -> None:
-    """Counting imports inside functions too, no two of robots / envs / agents / experiments /
-    commands import each other both ways (e.g. the old agents/hitl/report <-> experiments/hitl)."""
-    layer = lambda m: ".".join(m.split(".")[:2])  # noqa: E731 - teachbot.<layer>
-    pairs = set()
-    for m in MODULES:
-        for t in imports(m, top_level_only=False):
-            if layer(m) != layer(t):
-                pairs.add((layer(m), layer(t)))
-    both = sorted({tuple(sorted(p)) for p in pairs if (p[1], p[0]) in pairs})
-    layers = {f"teachbot.{x}" for x in ("robots", "envs", "agents", "experiments", "commands")}
-    assert [p for p in both if set(p) <= layers] == []
+def test_the_import_scanner_sees_module_level_and_lazy_imports() -> None:
+    # known facts of the tree: train imports rollout at module level, and the report only lazily
+    assert "teachbot.rollout" in imports("teachbot.train", top_level_only=True)
+    assert "teachbot.report" not in imports("teachbot.train", top_level_only=True)
+    assert "teachbot.report" in imports("teachbot.train", top_level_only=False)
+    # the CLI finds its commands by name (importlib.import_module with an f-string: not counted)
+    assert "teachbot.commands" in imports("teachbot.cli", top_level_only=False)
+
+
+def test_every_package_and_module_is_in_one_layer() -> None:
+    assert unlayered() == [], "modules no layer of LAYERS names (add them to the right layer)"
+    stale = [p for _, prefixes in LAYERS for p in prefixes if p not in MODULES]
+    assert stale == [], f"LAYERS names modules that do not exist: {stale}"
+
+
+def test_imports_only_point_down_the_layers_even_inside_functions() -> None:
+    assert upward_imports(graph(top_level_only=False)) == []
+
+
+def test_nothing_imports_the_cli() -> None:
+    g = graph(top_level_only=False)
+    assert [m for m, targets in g.items() if "teachbot.cli" in targets] == []
+
+
+def test_no_import_cycles_even_lazily() -> None:
+    g = graph(top_level_only=False)
+    found = cycles(g)
+    assert found == [], "\n".join(line for comp in found for line in _edges_within(g, comp))
+
+
+def test_no_module_imports_another_modules_private_name() -> None:
+    assert private_imports() == []
+
+
+def test_the_checks_catch_planted_violations(tmp_path: Path) -> None:
+    """Each rule fails on a tree that breaks it (a lazy upward import, a lazy cycle, a private
+    name, a module in no layer) and passes on the same tree without the breakage."""
+    files = {
+        "teachbot/__init__.py": "",
+        "teachbot/config.py": "from teachbot.registry import get\n",
+        "teachbot/registry.py": "def get():\n    from teachbot.config import _secret\n",  # cycle + private
+        "teachbot/robots/__init__.py": "",
+        "teachbot/robots/arm.py": "def f():\n    import teachbot.envs.reach\n",  # upward, lazily
+        "teachbot/envs/__init__.py": "",
+        "teachbot/envs/reach.py": "import teachbot.config\n",
+        "teachbot/extra_thing.py": "",  # in no layer
+    }
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    mods = find_modules(tmp_path)
+    g = graph(False, mods)
+    assert upward_imports(g) == ["teachbot.robots.arm (robots) -> teachbot.envs.reach (task envs), line 2"]
+    assert cycles(g) == [["teachbot.config", "teachbot.registry"]]
+    assert cycles(graph(True, mods)) == []  # the cycle is a lazy one: only the full scan sees it
+    assert private_imports(mods) == ["teachbot.registry imports teachbot.config._secret (line 2)"]
+    assert unlayered(mods) == ["teachbot.extra_thing"]
 
 
 def _loaded(code: str) -> list[str]:

@@ -193,12 +193,12 @@ def test_ik_baseline_solves_sphere_goals_within_an_episode(name, min_success):
 def test_arm_reach_rest_refuses_bad_driver_fields_before_starting_its_server(monkeypatch):
     """A misspelt or bad driver field names itself, and no fake server thread was started for it."""
     from teachbot.config import ConfigError
-    from teachbot.robots.arm import fake_server
+    from teachbot.robots.arm.server import app as server_app
 
     started: list[object] = []
-    real_enter = fake_server.ServerThread.__enter__
+    real_enter = server_app.ServerThread.__enter__
     monkeypatch.setattr(
-        fake_server.ServerThread, "__enter__", lambda self: (started.append(self), real_enter(self))[1]
+        server_app.ServerThread, "__enter__", lambda self: (started.append(self), real_enter(self))[1]
     )
     with pytest.raises(ConfigError, match=r"unknown driver field\(s\) \['timeot'\].*read_retries"):
         make_env("arm-reach-rest", timeot=1.0)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from hardening_util import Served
 
-from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
+from teachbot.robots.arm.server.app import ServerThread, create_app
+from teachbot.robots.arm.server.fake import FakeArm
 from teachbot.robots.point import SimPointRobot
 
 

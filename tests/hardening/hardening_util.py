@@ -6,7 +6,8 @@ import time
 
 import httpx
 
-from teachbot.robots.arm.fake_server import FakeArm, ServerThread
+from teachbot.robots.arm.server.app import ServerThread
+from teachbot.robots.arm.server.fake import FakeArm
 
 
 class Served:

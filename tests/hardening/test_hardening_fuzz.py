@@ -17,7 +17,7 @@ from gymnasium import spaces
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from teachbot.config import ConfigError, _coerce, override, split_overrides
+from teachbot.config import ConfigError, coerce, override, split_overrides
 from teachbot.safety import (
     EmergencyStop,
     InvalidActionError,
@@ -138,7 +138,7 @@ def test_trainer_overrides_never_raise_anything_but_config_error():
 @given(st.text(max_size=20), st.sampled_from([int, float, bool, str, tuple[float, ...], int | None]))
 def test_coerce_gives_the_type_or_a_config_error(text, tp):
     try:
-        v = _coerce("k", text, tp)
+        v = coerce("k", text, tp)
     except ConfigError:
         return
     if tp in (int, float, bool, str):

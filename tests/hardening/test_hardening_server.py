@@ -13,8 +13,9 @@ import pytest
 from hardening_util import wait_idle
 
 from teachbot.config import ConfigError
-from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
 from teachbot.robots.arm.rest import RestArm
+from teachbot.robots.arm.server.app import ServerThread, create_app
+from teachbot.robots.arm.server.fake import FakeArm
 from teachbot.robots.base import RobotError, RobotTimeout
 from teachbot.robots.point import SimPointRobot
 

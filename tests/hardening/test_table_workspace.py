@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 from hardening_util import Served, wait_idle
 
-from teachbot.robots.arm.fake_server import ServerThread, create_app, make_fake_arm
 from teachbot.robots.arm.kinematics import fk_points
 from teachbot.robots.arm.limits import ARM_TABLE, TableWorkspace
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.robots.arm.rest import FKRestArm
+from teachbot.robots.arm.server.app import ServerThread, create_app
+from teachbot.robots.arm.server.fake import make_fake_arm
 
 INTO_TABLE = [0.0, 1.5, 1.4, -1.7]  # inside every joint limit; forearm 7 cm under the table
 # both ends clear (22 cm and 4 cm up), the straight joint-space path between them is not (-5 cm)

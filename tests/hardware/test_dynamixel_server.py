@@ -19,9 +19,9 @@ from teachbot.robots.arm.dynamixel import protocol as P  # noqa: E402
 from teachbot.robots.arm.dynamixel.calibration import load_calibration  # noqa: E402
 from teachbot.robots.arm.dynamixel.fake_bus import FakeDynamixelBus  # noqa: E402
 from teachbot.robots.arm.dynamixel.server import ClientWatchdog, build, real_arm_app  # noqa: E402
-from teachbot.robots.arm.fake_server import ServerThread  # noqa: E402
 from teachbot.robots.arm.model import HOME, JOINT_HIGH, JOINT_LOW  # noqa: E402
 from teachbot.robots.arm.rest import RestArm  # noqa: E402
+from teachbot.robots.arm.server.app import ServerThread  # noqa: E402
 from teachbot.robots.base import RobotError  # noqa: E402
 
 CAL = load_calibration()

@@ -5,14 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teachbot.perception.score import (
-    NEAR,
-    PoseSet,
-    evaluate_model,
-    pair_order_fraction,
-    render_poses,
-    score_embeddings,
-)
+from teachbot.perception.poses import NEAR, PoseSet, render_poses
+from teachbot.perception.score import evaluate_model, pair_order_fraction, score_embeddings
 
 
 @pytest.fixture(scope="module")

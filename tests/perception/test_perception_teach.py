@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from teachbot.cli import main
-from teachbot.perception.teach import min_frames_for, read_goal_image
 from teachbot.perception.video import VideoError, moving_square_video, write_image, write_video
+from teachbot.pipelines.teach import min_frames_for, read_goal_image
 
 
 def run(capsys, *argv: str) -> tuple[int, str]:

@@ -6,7 +6,8 @@ import httpx
 import numpy as np
 import pytest
 
-from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
+from teachbot.robots.arm.server.app import ServerThread, create_app
+from teachbot.robots.arm.server.fake import FakeArm
 from teachbot.robots.point import SimPointRobot
 
 
@@ -35,7 +36,7 @@ def point_server():
 @pytest.fixture
 def arm_server():
     """The fake server over the MuJoCo arm with the perturbed "real" dynamics (arm-reach-real's)."""
-    from teachbot.robots.arm.fake_server import make_fake_arm
+    from teachbot.robots.arm.server.fake import make_fake_arm
 
     arm = make_fake_arm(real=True)
     with ServerThread(create_app(arm)) as srv:

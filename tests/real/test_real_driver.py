@@ -9,8 +9,9 @@ import httpx
 import numpy as np
 import pytest
 
-from teachbot.robots.arm.fake_server import FakeArm, ServerThread, check_bind, create_app
 from teachbot.robots.arm.rest import RestArm, RestArmEndpoints
+from teachbot.robots.arm.server.app import ServerThread, check_bind, create_app
+from teachbot.robots.arm.server.fake import FakeArm
 from teachbot.robots.base import RobotError, RobotTimeout
 from teachbot.robots.point import SimPointRobot
 

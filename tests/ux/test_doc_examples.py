@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from teachbot.cli import _overrides, build_parser, main
+from teachbot.cli import build_parser, main
+from teachbot.commands.common import overrides
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -69,7 +70,7 @@ def check_semantics(args: argparse.Namespace) -> None:
             env, agent = env or run.get("env"), agent or run.get("agent")
             args.config = str(ROOT / args.config)
         assert env and agent, "train example without --env/--agent"
-        tr, ag, en = split_sections(_overrides(args))
+        tr, ag, en = split_sections(overrides(args))
         cls = get("agent", agent).factory
         override(TrainConfig(), {**cls.trainer_defaults, **tr})
         override(cls.config_cls(), ag, prefix="agent.")

@@ -71,7 +71,8 @@ def test_documented_output_folders_do_not_collide():
 def test_force_without_out_replaces_the_default_folder(tmp_path, monkeypatch, capsys):
     """``--force`` with no ``--out`` means "replace the run in the default folder", not a new
     numbered one (it made ``runs/experiments/trivial-2`` before)."""
-    from teachbot.cli import default_out, main
+    from teachbot.cli import main
+    from teachbot.commands.common import default_out
 
     monkeypatch.chdir(tmp_path)
     argv = ["experiment", "trivial", "--seeds", "1", "--workers", "1", "--quick"]

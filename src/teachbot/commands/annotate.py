@@ -144,7 +144,7 @@ def _usage_errors(func: Callable[[argparse.Namespace], int]) -> Callable[[argpar
     """Bad files / rules are user errors: message and exit code 2, no traceback."""
 
     def run(args: argparse.Namespace) -> int:
-        from teachbot.cli import UsageError
+        from teachbot.errors import UsageError
 
         try:
             return func(args)

@@ -14,7 +14,7 @@ def _one_line(fn: Any) -> Any:
     """A LeRobotFormatError (it names the file or value) as the CLI's one-line usage error."""
 
     def wrapped(args: argparse.Namespace) -> int:
-        from teachbot.cli import UsageError
+        from teachbot.errors import UsageError
         from teachbot.lerobot_format import LeRobotFormatError
 
         try:

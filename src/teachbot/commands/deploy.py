@@ -36,12 +36,13 @@ from teachbot.commands.record import add_format_args, lerobot_target, write_lero
 from teachbot.commands.robot import robot_errors
 from teachbot.datasets import DatasetWriter
 from teachbot.deploy_stats import (
-    _rate,
     axis_summary,
     error_table,
     fisher_p,
+    rate_summary,
     wilson,  # noqa: F401  (imported from here by users and tests)
 )
+from teachbot.envs.spec import deploy_env, task_kwargs
 from teachbot.io import atomic_write_json, atomic_write_text
 from teachbot.rollout import Callback, EpisodeEnd, Step, rollout
 
@@ -61,50 +62,6 @@ def run_config(spec: str) -> dict[str, Any]:
     if spec == "ik":
         return {}
     return json.loads((Path(spec) / "config.json").read_text())
-
-
-#: keys that pick the robot, not the task: never carried from the training env to the robot
-ROBOT_KEYS = ("robot", "url", "token", "real", "real_seed", "jump_reset", "move_ticks")
-#: an arm reacher run deployed on a REST arm uses the REST env (watchdog, stop on every failure)
-REST_VARIANT = {"arm-reach": "arm-reach-rest", "arm-reach-real": "arm-reach-rest"}
-
-
-def _is_rest_spec(robot: str) -> bool:
-    return robot in ("fake", "fake-real") or robot.startswith(("rest:", "http://", "https://"))
-
-
-def deploy_env(run_env: str | None, robot: str, env: str | None = None) -> str:
-    """The env a deployment runs: ``--env``, else the run's env (``arm-reach-rest`` for ``ik``),
-    switched to its REST variant when the robot is a REST arm."""
-    name = env or run_env or "arm-reach-rest"
-    return REST_VARIANT.get(name, name) if _is_rest_spec(robot) else name
-
-
-#: the arm reacher's task settings (its other kwargs configure the sim arm: not carried to a robot)
-ARM_TASK_KEYS = (
-    "goal_mode",
-    "max_episode_steps",
-    "action_scale",
-    "distance_threshold",
-    "fixed_goal",
-    "start",
-)
-
-
-def task_kwargs(env_name: str, kwargs: dict[str, Any]) -> dict[str, Any]:
-    """The training env's kwargs that ``env_name``'s factory names as parameters (the task
-    settings), without the robot-selection keys; for the arm reachers, ``ARM_TASK_KEYS`` only."""
-    if env_name.startswith("arm-reach"):
-        return {k: v for k, v in kwargs.items() if k in ARM_TASK_KEYS}
-    import inspect
-
-    from teachbot.registry import get, has
-
-    if not has("env", env_name):
-        return {}
-    params = inspect.signature(get("env", env_name).factory).parameters
-    named = {n for n, p in params.items() if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
-    return {k: v for k, v in kwargs.items() if k in named and k not in ROBOT_KEYS}
 
 
 def _status_of(e: BaseException) -> str:
@@ -257,7 +214,7 @@ def _env_params(env_name: str) -> set[str]:
 def cmd_deploy(args: argparse.Namespace) -> int:
     import os
 
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
     from teachbot.registry import make_env
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -320,12 +277,12 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         "",
         f"{res['n']} episodes, seed {args.seed}, {time.monotonic() - t0:.1f} s, load {os.getloadavg()}",
         "",
-        f"env `{env_name}`; robot: success {_rate(res)}, mean final distance "
+        f"env `{env_name}`; robot: success {rate_summary(res)}, mean final distance "
         f"{100 * res['final_distance_mean']:.2f} cm",
     ]
     if ik:
         lines.append(
-            f"- analytic IK on the robot: success {_rate(ik)}, mean final distance "
+            f"- analytic IK on the robot: success {rate_summary(ik)}, mean final distance "
             f"{100 * ik['final_distance_mean']:.2f} cm"
         )
     if args.compare_sim:
@@ -336,7 +293,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             s = run_episodes(sim, load_policy(args.run, sim), args.episodes, args.seed, None, label=name)
             sim.close()
             lines.append(
-                f"- same policy, same goals, in simulation `{name}` (no HTTP): success {_rate(s)}, "
+                f"- same policy, same goals, in simulation `{name}` (no HTTP): success {rate_summary(s)}, "
                 f"mean final distance {100 * s['final_distance_mean']:.2f} cm; robot vs this: "
                 f"Fisher exact p = {fisher_p(res, s):.3f}"
             )

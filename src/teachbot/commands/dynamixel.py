@@ -31,10 +31,10 @@ def _ids(text: str) -> tuple[int, ...]:
 def cmd_serve_dynamixel(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
     from teachbot.robots.arm.dynamixel.calibration import CalibrationError, load_calibration
     from teachbot.robots.arm.dynamixel.server import ClientWatchdog, build, real_arm_app
-    from teachbot.robots.arm.fake_server import bind_socket, check_bind
+    from teachbot.robots.arm.server.app import bind_socket, check_bind
     from teachbot.robots.base import RobotError
 
     try:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 
-def _split_sets(pairs: list[str] | None, *classes: type) -> list[dict[str, str]]:
+def split_sets(pairs: list[str] | None, *classes: type) -> list[dict[str, str]]:
     """Route ``--set key=value`` to the config class that has the field; unknown keys are an error."""
     from teachbot.config import ConfigError, split_overrides
 
@@ -44,7 +44,7 @@ def _usage(fn: Any) -> Any:
     """Turn a VideoError (missing/unreadable file, named in the message) into the CLI's exit code 2."""
 
     def wrapped(args: argparse.Namespace) -> int:
-        from teachbot.cli import UsageError
+        from teachbot.errors import UsageError
         from teachbot.perception.video import VideoError
 
         try:
@@ -62,7 +62,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
 
-    e_ov, t_ov = _split_sets(args.set, EmbeddingConfig, TCNConfig)
+    e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
     if args.base_weights:
         e_ov.update(base="resnet18", base_weights=args.base_weights)
     emb = override(EmbeddingConfig(), e_ov)
@@ -116,7 +116,7 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
     videos are complete (an incomplete last one is removed; no ``demos.json`` is written then)."""
     import time
 
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
     from teachbot.interrupt import StopOnSignal
     from teachbot.perception.demos import Randomization, make_demos
 
@@ -211,7 +211,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     from teachbot.config import override
     from teachbot.perception.pretrain import PretrainConfig, pretrain
 
-    cfg = override(PretrainConfig(), _split_sets(args.set, PretrainConfig)[0])
+    cfg = override(PretrainConfig(), split_sets(args.set, PretrainConfig)[0])
     out = Path(args.out)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     cache = Path(args.cache) if args.cache else None
@@ -252,7 +252,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 def _cache_truth(cache: Path, before: int | None) -> str:
     """What an interrupted pre-training left in its pose cache (removed when it is incomplete)."""
-    from teachbot.perception.score import PoseSet
+    from teachbot.perception.poses import PoseSet
 
     if not cache.is_file():
         return f"pose cache {cache}: not written (the poses were not all rendered)"

@@ -50,7 +50,7 @@ def open_source(spec: str) -> Any:
     if Path(spec).is_file():
         return VideoFileCamera(spec, loop=True)
     if "://" not in spec:
-        from teachbot.cli import UsageError
+        from teachbot.errors import UsageError
 
         raise UsageError(
             f"--camera {spec!r}: not a device index, an existing video file, a stream URL or 'none'"
@@ -167,7 +167,7 @@ def open_robot(spec: str, env: str | None, token: str | None) -> tuple[Any, Any,
 def lerobot_target(fmt: str, out: str | Path, lerobot_out: str | None, fps: float, flag: str) -> Path | None:
     """``--format lerobot``: the LeRobot output folder, checked before a run (new or empty folder,
     integer fps, pyarrow and PyAV installed); ``None`` for ``--format teachbot``."""
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
 
     if fmt == "teachbot":
         if lerobot_out is not None:
@@ -190,7 +190,7 @@ def write_lerobot(
     src: str | Path, folders: list[Path], target: Path, fps: float, task: str, robot: str
 ) -> Path:
     """This run's episode folders of ``src`` as a new LeRobotDataset v3.0 at ``target``."""
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
     from teachbot.lerobot_format import LeRobotFormatError, from_teachbot_dataset
 
     only = [f.name for f in folders]
@@ -215,7 +215,7 @@ def add_format_args(s: Any, default_out: str) -> None:
 
 @robot_errors
 def cmd_record(args: argparse.Namespace) -> int:
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
 
     if args.steps is None and args.duration is None:
         args.steps = 200

@@ -6,7 +6,7 @@
     teachbot robot state http://127.0.0.1:8765 [--token T]
 
 ``serve-fake`` serves the MuJoCo arm (``--real``: the perturbed dynamics of ``arm-reach-real``)
-with the API of :mod:`teachbot.robots.arm.fake_server`. It binds 127.0.0.1 unless told otherwise
+with the API of :mod:`teachbot.robots.arm.server.fake`. It binds 127.0.0.1 unless told otherwise
 and refuses any other address without ``--token``; requests from a browser page (an ``Origin``
 header) are refused unless ``--allow-origin`` names that origin. Faults given here are active from the start;
 ``POST /admin/faults`` changes them at run time. ``--port 0`` picks a free port; the first line
@@ -40,8 +40,9 @@ def robot_errors(fn: Any) -> Any:
 def cmd_serve_fake(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from teachbot.cli import UsageError
-    from teachbot.robots.arm.fake_server import bind_socket, check_bind, create_app, make_fake_arm
+    from teachbot.errors import UsageError
+    from teachbot.robots.arm.server.app import bind_socket, check_bind, create_app
+    from teachbot.robots.arm.server.fake import make_fake_arm
 
     try:
         check_bind(args.host, args.token)

@@ -58,7 +58,7 @@ def cmd_serve_firmware(args: argparse.Namespace) -> int:
     import tty
     from pathlib import Path
 
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
 
     fw = Path(__file__).resolve().parents[3] / "firmware" / "rover"
     gxx = shutil.which("g++")
@@ -96,7 +96,7 @@ def cmd_serve_firmware(args: argparse.Namespace) -> int:
 
 
 def cmd_ping(args: argparse.Namespace) -> int:
-    from teachbot.cli import UsageError
+    from teachbot.errors import UsageError
     from teachbot.robots.base import RobotError
     from teachbot.robots.rover.serial import SerialRover
 

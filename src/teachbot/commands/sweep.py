@@ -11,8 +11,9 @@ from typing import Any
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from teachbot.cli import UsageError, default_out
+    from teachbot.commands.common import default_out
     from teachbot.config import split_overrides
+    from teachbot.errors import UsageError
     from teachbot.sweep import SweepError, run_sweep
 
     if not args.param:

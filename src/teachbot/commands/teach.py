@@ -18,15 +18,15 @@ from typing import Any
 
 
 def cmd_teach(args: argparse.Namespace) -> int:
-    from teachbot.cli import UsageError
-    from teachbot.commands.perception import _split_sets
+    from teachbot.commands.perception import split_sets
     from teachbot.config import override
+    from teachbot.errors import UsageError
     from teachbot.perception.model import EmbeddingConfig
     from teachbot.perception.tcn import TCNConfig
-    from teachbot.perception.teach import default_embedding, teach
     from teachbot.perception.video import VideoError
+    from teachbot.pipelines.teach import default_embedding, teach
 
-    e_ov, t_ov = _split_sets(args.set, EmbeddingConfig, TCNConfig)
+    e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
     emb = override(default_embedding() if args.perception == "keypoints" else EmbeddingConfig(), e_ov)
     tcn = override(TCNConfig(), t_ov)
     extra = {}

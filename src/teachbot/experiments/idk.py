@@ -108,20 +108,6 @@ COMPARISONS: tuple[tuple[str, str], ...] = (
     ("idk-bias1", "egreedy-1.0"),
 )
 _AGENT_FIELDS = {f.name for f in dataclasses.fields(IdkDQNConfig)}
-#: plot colours: the paper's blue (IDK) and red (epsilon-greedy); green / gold are its count lines
-COLOURS = {
-    "idk": "tab:blue",
-    "idk-margin": "tab:cyan",
-    "egreedy-1.0": "tab:red",
-    "egreedy-0.5": "tab:orange",
-    "idk-noclip": "tab:purple",
-    "idk-margin-noclip": "tab:pink",
-    "egreedy-1.0-noclip": "tab:brown",
-    "idk-store": "tab:gray",
-    "idk-margin-store": "tab:olive",
-    "idk-bias1": "darkviolet",  # not green: green is the IDK-step count line
-}
-MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")  # the Fig. 3-style curves
 DIVERGED_Q = 1e3  # |Q| above this (true values lie in [-1/(1-gamma), 1]) or non-finite: diverged
 
 
@@ -204,7 +190,7 @@ def probe_images(grid: int) -> np.ndarray:
     return np.asarray(imgs + [np.zeros(grid * grid, np.float32)], np.float32)
 
 
-class _IdkExperiment(Experiment):
+class IdkExperiment(Experiment):
     grid: ClassVar[int] = 10
     epochs: ClassVar[int] = 500
     undecidable: ClassVar[bool] = False
@@ -301,7 +287,7 @@ class _IdkExperiment(Experiment):
     "idk-grid10",
     description="seed 003 Fig. 3a-b: IDK vs epsilon-greedy, 10x10 grid, 500 epochs",
 )
-class IdkGrid10(_IdkExperiment):
+class IdkGrid10(IdkExperiment):
     grid, epochs, undecidable = 10, 500, False
 
 
@@ -310,7 +296,7 @@ class IdkGrid10(_IdkExperiment):
     "idk-grid20",
     description="seed 003 Fig. 3c-d: IDK vs epsilon-greedy, 20x20 grid, 500 epochs",
 )
-class IdkGrid20(_IdkExperiment):
+class IdkGrid20(IdkExperiment):
     grid, epochs, undecidable = 20, 500, False
     conditions = ("idk", "idk-margin", "egreedy-1.0")
 
@@ -320,6 +306,6 @@ class IdkGrid20(_IdkExperiment):
     "idk-undecidable",
     description="seed 003 Fig. 3e: undecidable grid 10 (object may leave the image by 5), 100 epochs",
 )
-class IdkUndecidable(_IdkExperiment):
+class IdkUndecidable(IdkExperiment):
     grid, epochs, undecidable = 10, 100, True
     conditions = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")

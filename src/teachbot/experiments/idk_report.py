@@ -3,15 +3,25 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from teachbot.experiments.base import SeedResult
-from teachbot.experiments.idk import COLOURS, MAIN
+from teachbot.experiments.base import Experiment, SeedResult
 
-if TYPE_CHECKING:
-    from teachbot.experiments.idk import _IdkExperiment
+#: plot colours: the paper's blue (IDK) and red (epsilon-greedy); green / gold are its count lines
+COLOURS = {
+    "idk": "tab:blue",
+    "idk-margin": "tab:cyan",
+    "egreedy-1.0": "tab:red",
+    "egreedy-0.5": "tab:orange",
+    "idk-noclip": "tab:purple",
+    "idk-margin-noclip": "tab:pink",
+    "egreedy-1.0-noclip": "tab:brown",
+    "idk-store": "tab:gray",
+    "idk-margin-store": "tab:olive",
+    "idk-bias1": "darkviolet",  # not green: green is the IDK-step count line
+}
+MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")  # the Fig. 3-style curves
 
 
 def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
@@ -21,7 +31,7 @@ def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
     return np.apply_along_axis(lambda v: np.convolve(v, ker, mode="valid"), -1, y)
 
 
-def idk_report(exp: _IdkExperiment, results: list[SeedResult], out_dir: Path) -> str:
+def idk_report(exp: Experiment, results: list[SeedResult], out_dir: Path) -> str:
     import matplotlib.pyplot as plt
 
     from teachbot.plots import mean_band, savefig

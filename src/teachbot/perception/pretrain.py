@@ -149,10 +149,10 @@ def render_dataset(
     cfg: PretrainConfig, progress: bool = True, cache: str | Path | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(frames (N, S, S, 3) uint8, targets (N, 9)): randomized renders of random poses (the pose
-    groups of :func:`teachbot.perception.score.render_poses`, seed 1000 + cfg.seed, disjoint from the
+    groups of :func:`teachbot.perception.poses.render_poses`, seed 1000 + cfg.seed, disjoint from the
     score's seed 12). ``cache``: an .npz to read them from / write them to."""
     from teachbot.perception.demos import Randomization
-    from teachbot.perception.score import PoseSet, render_poses
+    from teachbot.perception.poses import PoseSet, render_poses
 
     if cache is not None and Path(cache).is_file():
         ps = PoseSet.load(cache)

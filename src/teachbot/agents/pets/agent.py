@@ -115,7 +115,7 @@ class PETSConfig:
         check(self.state_frame in frames.FRAMES, "state_frame", self.state_frame, f"one of {frames.FRAMES}")
 
 
-def _is_goal_space(space: gym.Space) -> bool:
+def is_goal_space(space: gym.Space) -> bool:
     return isinstance(space, gym.spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(
         space.spaces
     )
@@ -142,7 +142,7 @@ class PETSAgent(Agent):
             raise TypeError(f"pets needs a continuous Box action space, got {action_space}")
         if config.threads:
             torch.set_num_threads(config.threads)
-        self.goal_conditioned = _is_goal_space(observation_space)
+        self.goal_conditioned = is_goal_space(observation_space)
         if self.goal_conditioned:
             sp = observation_space.spaces  # type: ignore[attr-defined]
             self.goal_dim = int(np.prod(sp["achieved_goal"].shape))

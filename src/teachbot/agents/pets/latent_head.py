@@ -46,7 +46,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from teachbot.agents.pets.agent import PETSAgent, PETSConfig, _is_goal_space
+from teachbot.agents.pets.agent import PETSAgent, PETSConfig, is_goal_space
 from teachbot.agents.pets.propagation import CostFn
 from teachbot.config import check, field
 from teachbot.registry import register
@@ -134,7 +134,7 @@ class PETSHeadAgent(PETSAgent):
         seed: int = 0,
     ):
         config = config or PETSHeadConfig()
-        if not _is_goal_space(observation_space):
+        if not is_goal_space(observation_space):
             raise TypeError(f"pets-head needs a Fetch-style dict observation space, got {observation_space}")
         sp = observation_space.spaces  # type: ignore[attr-defined]
         obs_dim = int(np.prod(sp["observation"].shape))

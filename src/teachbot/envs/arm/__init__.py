@@ -1,1 +1,3 @@
-"""Reach tasks on the OpenMANIPULATOR-X (seed 001): arm-reach, arm-reach-real, the batched ArmReachVec."""
+"""The OpenMANIPULATOR-X's envs (seed 001): arm-reach and arm-reach-real (``reach``), the batched
+ArmReachVec (``vec``), arm-reach-rest on a REST arm (``rest``) and arm-reach-image, whose state is
+a camera frame's embedding (``image``; it sits above the perception layer)."""

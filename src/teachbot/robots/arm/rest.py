@@ -17,7 +17,7 @@ acquire the observation. This driver does that with the failure handling a real 
   never ends sends a stop and raises RobotTimeout.
 * ``stop`` uses its own client and short timeout (it is idempotent, so it may be repeated) and
   never raises: it returns whether the arm acknowledged. ``last_ok`` is the monotonic time of the
-  last successful call, for the watchdog of :mod:`teachbot.envs.arm_rest`.
+  last successful call, for the watchdog of :mod:`teachbot.envs.arm.rest`.
 
 Endpoints and JSON field names are a :class:`RestArmEndpoints` dataclass so a user can point the
 driver at their own arm's API (``RestArmEndpoints.from_dict`` reads a JSON/TOML table).
@@ -38,7 +38,7 @@ from teachbot.registry import register
 from teachbot.robots.arm.kinematics import fk
 from teachbot.robots.arm.limits import ARM_TABLE, TableWorkspace
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
-from teachbot.robots.arm.rest_config import MAX_REPLY, RestArmConfig, RestArmEndpoints, _finite
+from teachbot.robots.arm.rest_config import MAX_REPLY, RestArmConfig, RestArmEndpoints, is_finite_number
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
 
 
@@ -216,7 +216,7 @@ class RestArm(RobotDriver):
         j = np.asarray(joints, dtype=np.float64)
         if j.shape != (self.n_joints,) or not np.isfinite(j).all():
             raise RobotError(f"rest-arm: refusing move {j} (expected {self.n_joints} finite values)")
-        if speed is not None and not (_finite(speed) and speed > 0):
+        if speed is not None and not (is_finite_number(speed) and speed > 0):
             raise RobotError(f"rest-arm: refusing move with speed {speed!r} (must be a finite number > 0)")
         ep, cid = self.ep, uuid.uuid4().hex
         body: dict[str, Any] = {

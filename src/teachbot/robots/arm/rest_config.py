@@ -64,8 +64,13 @@ class RestArmConfig:
     def __post_init__(self) -> None:
         for name in ("connect_timeout", "timeout", "move_timeout", "poll_s", "stop_timeout"):
             v = getattr(self, name)
-            check(_finite(v) and v > 0, name, v, "must be a finite number > 0")
-        check(_finite(self.backoff_s) and self.backoff_s >= 0, "backoff_s", self.backoff_s, "must be >= 0")
+            check(is_finite_number(v) and v > 0, name, v, "must be a finite number > 0")
+        check(
+            is_finite_number(self.backoff_s) and self.backoff_s >= 0,
+            "backoff_s",
+            self.backoff_s,
+            "must be >= 0",
+        )
         r = self.read_retries
         check(
             isinstance(r, int) and not isinstance(r, bool) and 0 <= r <= 20,
@@ -74,7 +79,12 @@ class RestArmConfig:
             "must be 0..20",
         )
         sp = self.speed
-        check(sp is None or (_finite(sp) and sp > 0), "speed", sp, "must be None or a finite number > 0")
+        check(
+            sp is None or (is_finite_number(sp) and sp > 0),
+            "speed",
+            sp,
+            "must be None or a finite number > 0",
+        )
         check(
             isinstance(self.url, str) and self.url.startswith(("http://", "https://")),
             "url",
@@ -83,7 +93,8 @@ class RestArmConfig:
         )
 
 
-def _finite(v: Any) -> bool:
+def is_finite_number(v: Any) -> bool:
+    """A real number (not a bool, not a string) that is finite."""
     return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
 
 

@@ -1,8 +1,9 @@
-"""The real arm behind the fake server's REST API: ``teachbot robot serve-dynamixel``.
+"""The real arm behind the arm server's REST API: ``teachbot robot serve-dynamixel``.
 
 The HTTP side, move validation, joint limits (target and path), move-id de-duplication, current
-lockdown, e-stop and token are the fake server's own (:class:`~teachbot.robots.arm.fake_server.FakeArm`
-+ ``create_app``): only the backend differs. This module adds what a real bus needs:
+lockdown, e-stop and token are the arm server's own, shared with the fake
+(:class:`~teachbot.robots.arm.server.state.ArmServer` + :func:`~teachbot.robots.arm.server.app.create_app`):
+only the backend differs. This module adds what a real bus needs:
 
 * :class:`GuardedArm` wraps the :class:`~teachbot.robots.arm.dynamixel.driver.DynamixelArm`: a fault
   (a servo that stops answering, a corrupt packet that a retry does not cure, a hardware error such
@@ -30,8 +31,8 @@ import numpy as np
 
 from teachbot.robots.arm.dynamixel.calibration import Calibration
 from teachbot.robots.arm.dynamixel.driver import DynamixelArm
-from teachbot.robots.arm.fake_server import FakeArm
 from teachbot.robots.arm.limits import ARM_TABLE
+from teachbot.robots.arm.server.state import ArmServer
 from teachbot.robots.base import RobotDriver, RobotError, RobotState
 
 log = logging.getLogger(__name__)
@@ -111,8 +112,8 @@ class GuardedArm(RobotDriver):
         self.fault = None
 
 
-class DynamixelServerArm(FakeArm):
-    """The fake server's state machine over a :class:`GuardedArm` (see the module docstring)."""
+class DynamixelServerArm(ArmServer):
+    """The arm server's state machine over a :class:`GuardedArm` (see the module docstring)."""
 
     backend: GuardedArm
 
@@ -281,7 +282,7 @@ class RealArmGuard:
 
 
 def real_arm_app(arm: DynamixelServerArm, token: str | None, watchdog: ClientWatchdog | None) -> Any:
-    from teachbot.robots.arm.fake_server import create_app
+    from teachbot.robots.arm.server.app import create_app
 
     return RealArmGuard(create_app(arm, token), watchdog)
 

@@ -132,23 +132,23 @@ def filmstrip(
 def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
-    from teachbot.experiments.perception_arm import _col
+    from teachbot.pipelines.perception_run import column
     from teachbot.plots import savefig
 
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
-    x, y = np.asarray(_col(eps, "step")), np.asarray(_col(eps, "return"))
+    x, y = np.asarray(column(eps, "step")), np.asarray(column(eps, "return"))
     ax[0].plot(x, y, color="tab:blue", alpha=0.35, label="training episode")
     k = min(5, len(y))
     if k:
         ax[0].plot(x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), color="navy", label=f"mean of {k}")
     ax[0].set(xlabel="env steps", ylabel="episode return (sum of latent reward)", title="reward (Fig. 11)")
-    vs = _col(evs, "step")
+    vs = column(evs, "step")
     ax[1].plot(
-        vs, np.asarray(_col(evs, "final_distance_mean")) * 100, "o-", color="tab:orange", label="eval mean"
+        vs, np.asarray(column(evs, "final_distance_mean")) * 100, "o-", color="tab:orange", label="eval mean"
     )
     ax[1].axhline(4, ls="--", color="0.5", lw=0.8, label="4 cm")
     ax[1].set(xlabel="env steps", ylabel="true final tool-goal error [cm]", title="true error (evaluation)")
-    ax[2].plot(vs, _col(evs, "success_rate"), "s-", color="tab:green", label="within 4 cm")
+    ax[2].plot(vs, column(evs, "success_rate"), "s-", color="tab:green", label="within 4 cm")
     ax[2].set(xlabel="env steps", ylabel="fraction of eval episodes", ylim=(-0.05, 1.05), title="success")
     for a in ax:
         a.legend(fontsize=7)
@@ -176,9 +176,9 @@ def teach(
     progress: bool = True,
 ) -> dict[str, Any]:
     """The whole pipeline; returns (and writes to ``out/report.json``) the summary."""
-    from teachbot.experiments.perception_arm import REWARD, train_one
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
+    from teachbot.pipelines.perception_run import REWARD, train_one
 
     if learner not in LEARNERS:
         raise ValueError(f"learner={learner!r}: must be one of {', '.join(LEARNERS)}")
@@ -226,7 +226,7 @@ def teach(
     film = filmstrip(r["eval_env"], r["agent"], out / "filmstrip.png", seed=10_000 + seed)
     r["env"].close()
     r["eval_env"].close()
-    from teachbot.experiments.perception_arm import _col
+    from teachbot.pipelines.perception_run import column
 
     evs = r["evals"]
     curves_figure(r["episodes"], evs, out / "curves.png", f"teach: {learner}, seed {seed}, {steps} env steps")
@@ -247,13 +247,13 @@ def teach(
                 "eval_videos",
             )
         },
-        "eval_step": _col(evs, "step"),
-        "eval_final_distance_m": _col(evs, "final_distance_mean"),
-        "eval_success_rate": _col(evs, "success_rate"),
-        "eval_latent_return": _col(evs, "return_mean"),
+        "eval_step": column(evs, "step"),
+        "eval_final_distance_m": column(evs, "final_distance_mean"),
+        "eval_success_rate": column(evs, "success_rate"),
+        "eval_latent_return": column(evs, "return_mean"),
         "selected_by_latent_return": _selected_eval(evs),
-        "final_success_rate": _col(evs, "success_rate")[-1] if evs else float("nan"),
-        "final_distance_m": _col(evs, "final_distance_mean")[-1] if evs else float("nan"),
+        "final_success_rate": column(evs, "success_rate")[-1] if evs else float("nan"),
+        "final_distance_m": column(evs, "final_distance_mean")[-1] if evs else float("nan"),
         "filmstrip": film,
         "cpu_seconds": {"perception": c1 - c0, "learner": c2 - c1, "total": time.process_time() - c0},
         "wall_seconds": time.perf_counter() - t0,
@@ -288,14 +288,14 @@ def default_embedding() -> Any:
 
 def _selected_eval(evs: list[dict[str, str]]) -> dict[str, float] | None:
     """The evaluation with the highest mean *latent* return (a choice that needs no true state)."""
-    from teachbot.experiments.perception_arm import _col
+    from teachbot.pipelines.perception_run import column
 
-    ret = np.asarray(_col(evs, "return_mean"), float)
+    ret = np.asarray(column(evs, "return_mean"), float)
     if not len(ret) or np.all(np.isnan(ret)):
         return None
     i = int(np.nanargmax(ret))
     return {
-        k: _col(evs, c)[i]
+        k: column(evs, c)[i]
         for k, c in (
             ("step", "step"),
             ("success_rate", "success_rate"),

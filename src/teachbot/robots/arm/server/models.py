@@ -1,4 +1,4 @@
-"""Request models and HTTP guards of the arm server (:mod:`teachbot.robots.arm.fake_server`).
+"""Request models and HTTP guards of the arm server (:mod:`teachbot.robots.arm.server.state`).
 
 Every request is validated *before* it takes effect: strict pydantic models (no string-to-number
 coercion, no booleans as numbers, finite floats only, signed and ranged fields, no unknown keys), a
@@ -64,7 +64,7 @@ class RequestModels(TypedDict):
 
     move: type[MoveRequest]
     gripper: type[GripperRequest]
-    faults: type[BaseModel]  # the fields of fake_server.Faults, bounded; read through model_dump()
+    faults: type[BaseModel]  # the fields of server.state.Faults, bounded; read through model_dump()
     reset: type[ResetRequest]
 
 

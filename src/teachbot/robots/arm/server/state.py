@@ -1,7 +1,10 @@
-"""A fake REST arm (FastAPI + uvicorn) backed by a simulated arm, with fault injection.
+"""The arm server's state machine (:class:`ArmServer`), shared by the fake and the Dynamixel server.
 
-It speaks the API that :class:`teachbot.robots.arm.rest.RestArm` expects by default, so the whole
-real-robot path (driver, env, record, deploy) runs over real HTTP on loopback with no hardware:
+Served over HTTP by :func:`teachbot.robots.arm.server.app.create_app`, it speaks the API that
+:class:`teachbot.robots.arm.rest.RestArm` expects by default. Its backend is any
+:class:`~teachbot.robots.base.RobotDriver`: the simulated arm (:mod:`teachbot.robots.arm.server.fake`,
+so the whole real-robot path runs over real HTTP on loopback with no hardware) or a real servo bus
+(:mod:`teachbot.robots.arm.dynamixel.server`):
 
     GET  /state     {"positions", "velocities", "currents", "gripper", "moving", "error", "t"}
     GET  /status    {"moving", "error", "last_id", "recent_ids" (last 16), + the /state fields}
@@ -17,7 +20,7 @@ pass; ``ticks`` runs exactly that many control periods (the sim env's timing, on
 Move ids are de-duplicated (the last 256 are remembered); a duplicate is acknowledged, not run.
 
 Every request is validated before it takes effect (strict pydantic models of
-:mod:`~teachbot.robots.arm.server_models`: finite, signed, ranged fields, bounded ids and bodies);
+:mod:`~teachbot.robots.arm.server.models`: finite, signed, ranged fields, bounded ids and bodies);
 a refused request changes nothing and its move id is not recorded. ``speed`` must be in
 [``min_speed``, ``max_speed``]; the server checks the commanded *path* (every waypoint of the interpolated
 motion), not only the target, and counts, independently of any client, every target or path
@@ -42,15 +45,8 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from teachbot.robots.arm.limits import ARM_TABLE, TableWorkspace
-from teachbot.robots.arm.server_http import (  # noqa: F401 - re-exported: the API callers know
-    LOOPBACK,
-    ServerThread,
-    bind_socket,
-    check_bind,
-    create_app,
-)
-from teachbot.robots.arm.server_models import Limits, request_models, short_errors
+from teachbot.robots.arm.limits import TableWorkspace
+from teachbot.robots.arm.server.models import Limits, request_models, short_errors
 from teachbot.robots.base import RobotDriver
 
 log = logging.getLogger(__name__)
@@ -131,7 +127,7 @@ class ArmServer:
         start = np.zeros(self.n) if home is None else np.asarray(home, float)
         self.state = self.backend.reset(start)
         self._target = self._cmd = self._clip(self.state.positions)
-        self.worker = threading.Thread(target=self._run, name="fake-arm-motion", daemon=True)
+        self.worker = threading.Thread(target=self._run, name="arm-server-motion", daemon=True)
         self.worker.start()
 
     def _clip(self, q: np.ndarray) -> np.ndarray:
@@ -158,7 +154,7 @@ class ArmServer:
 
     def _motion_fault(self, e: BaseException) -> None:
         """A tick raised: log it, latch an error (moves refused until /recover) and stop safely."""
-        log.exception("fake arm: motion tick failed; stopping")
+        log.exception("arm server: motion tick failed; stopping")
         self.stats["motion_faults"] += 1
         self.error = f"motion fault: {type(e).__name__}: {str(e)[:120]}"
         self._halt()
@@ -215,7 +211,7 @@ class ArmServer:
             self.backend.stop()
             self.state = self.backend.read()
         except Exception:  # noqa: BLE001
-            log.exception("fake arm: backend stop/read failed")
+            log.exception("arm server: backend stop/read failed")
             ok = False
         self._target = self._cmd = self._clip(self.state.positions)
         return ok
@@ -390,20 +386,6 @@ class ArmServer:
             self.wake.notify_all()
 
 
-FakeArm = ArmServer  # the name every caller knows
-
-
 def _show(q: np.ndarray) -> list[float]:
     """Joint values for a message (4 significant digits; np.round overflows on 1e308)."""
     return [float(f"{x:.4g}") for x in np.asarray(q, float)]
-
-
-def make_fake_arm(real: bool = False, realtime: bool = False, **kw: Any) -> FakeArm:
-    """A FakeArm over the MuJoCo arm driver (``real``: the perturbed "real" dynamics of arm-reach-real)."""
-    from teachbot.robots.arm.model import HOME
-    from teachbot.robots.arm.rest import sim_arm_backend
-
-    backend, low, high, dt = sim_arm_backend(real)
-    kw.setdefault("home", HOME)
-    kw.setdefault("workspace", ARM_TABLE)
-    return FakeArm(backend, low, high, dt=dt, realtime=realtime, **kw)

@@ -16,7 +16,7 @@ during an episode (a hung network, or a stuck caller). ``place_objects`` (a call
 ``robot``: an arm spec (:mod:`teachbot.robots.spec`): ``"rest:http://HOST:PORT"`` (or the bare
 URL, or ``url=``), a dict config (``{"type": "rest", "url": ..., "timeout": 2}``), a REST driver,
 or ``"fake"`` / ``"fake-real"``. ``robot=None`` / ``"fake"`` with no ``url`` (the default) starts an in-process fake arm server (MuJoCo arm, see
-:mod:`teachbot.robots.arm.fake_server`) on a free loopback port, so the env builds with default
+:mod:`teachbot.robots.arm.server.fake`) on a free loopback port, so the env builds with default
 kwargs; ``real=True`` (or ``robot="fake-real"``) gives that server the perturbed dynamics of ``arm-reach-real``.
 ``jump_reset`` (default: only for that in-process server) resets by jumping to the start angles
 (reproducible seeded episodes) instead of driving there. ``move_ticks=1`` asks the fake server for exactly one 50 ms control period per step (the sim
@@ -168,8 +168,9 @@ def make_arm_reach_rest(
     if robot is None:  # the REST driver built below: refuse bad driver fields before a server starts
         check_driver_fields(url, token, driver)
     if robot is None and url is None:
-        from teachbot.robots.arm.fake_server import FakeArm, ServerThread, create_app
         from teachbot.robots.arm.limits import ARM_TABLE
+        from teachbot.robots.arm.server.app import ServerThread, create_app
+        from teachbot.robots.arm.server.fake import FakeArm
 
         backend, low, high, dt = sim_arm_backend(real, real_seed)
         fake = FakeArm(backend, low, high, dt=dt, home=HOME, workspace=ARM_TABLE)

@@ -1,9 +1,9 @@
 """HTTP side of the arm server: the FastAPI app, injected network faults, loopback serving.
 
-``create_app(arm, token)`` serves an :class:`~teachbot.robots.arm.fake_server.ArmServer` (the
+``create_app(arm, token)`` serves an :class:`~teachbot.robots.arm.server.state.ArmServer` (the
 fake's sim backend or a real servo driver behind the same class). Every body is validated by the
 arm's request models before it takes effect; the guards of
-:mod:`teachbot.robots.arm.server_models` (body size, Origin, content type, Host) wrap the app.
+:mod:`teachbot.robots.arm.server.models` (body size, Origin, content type, Host) wrap the app.
 """
 
 # No `from __future__ import annotations`: FastAPI must see the real Request class in the
@@ -20,7 +20,7 @@ from typing import Any, cast
 
 from pydantic import BaseModel
 
-from teachbot.robots.arm.server_models import (
+from teachbot.robots.arm.server.models import (
     GripperRequest,
     Guards,
     MoveRequest,
@@ -34,7 +34,7 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
     """The FastAPI app over ``arm``; every call needs ``Authorization: Bearer <token>`` if a token is set.
 
     Bodies are validated by ``arm.models`` before anything happens (422 names the field); see
-    :mod:`teachbot.robots.arm.server_models` for the size / Origin / content-type / Host guards.
+    :mod:`teachbot.robots.arm.server.models` for the size / Origin / content-type / Host guards.
     """
     from fastapi import FastAPI, Query, Request
     from fastapi.exceptions import RequestValidationError
@@ -42,7 +42,7 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
 
     app = FastAPI(title="teachbot fake arm", version="2")
     M = arm.models
-    # this arm's request models (subclasses of server_models' *Request, bounded by its Limits): the
+    # this arm's request models (subclasses of server.models' *Request, bounded by its Limits): the
     # handlers' annotations are these run-time classes, so their bodies cast to the static base
     MoveBody, GripperBody, FaultsBody, ResetBody = M["move"], M["gripper"], M["faults"], M["reset"]
 

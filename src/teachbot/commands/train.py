@@ -1,0 +1,103 @@
+"""``teachbot train``: train an agent on an env into a run directory (``--resume`` continues one;
+``--seeds N`` trains N seeds in one process, :mod:`teachbot.train_vec`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from teachbot.commands.common import default_out, overrides, run_pair_from_config
+from teachbot.errors import UsageError
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from teachbot.train import Trainer
+
+    if getattr(args, "seeds", None) is not None:  # N seeds in one process
+        return cmd_train_seeds(args, overrides(args))
+
+    if args.resume:
+        ignored = [
+            f"--{k}" for k in ("env", "agent", "seed", "out", "set", "config", "force") if getattr(args, k)
+        ]
+        if ignored:  # they would be silently ignored: the run continues as its config.json says
+            raise UsageError(
+                f"--resume {args.resume} continues the run as configured: {', '.join(ignored)} "
+                "cannot change it (only --steps can)"
+            )
+        trainer = Trainer.resume(args.resume, steps=args.steps)
+        print(f"resuming {args.resume} at step {trainer.step} (buffer {len(trainer.buffer)} transitions)")
+    else:
+        run_pair_from_config(args)
+        if not args.env or not args.agent:
+            raise UsageError("train needs --env and --agent (or --resume DIR)")
+        out = args.out or default_out(f"runs/{args.env}-{args.agent}-s{args.seed or 0}", args.force)
+        from teachbot.config import override
+        from teachbot.registry import get
+        from teachbot.rundir import prepare_new_run
+        from teachbot.train import TrainConfig, split_sections
+
+        run_overrides = overrides(args)
+        get("agent", args.agent)  # bad names and trainer values fail before --force removes anything
+        override(TrainConfig(), split_sections(run_overrides)[0])
+        prepare_new_run(out, force=args.force)  # only teachbot runs; --force removes only what it wrote
+        trainer = Trainer(args.env, args.agent, out, run_overrides)
+    res = trainer.train()
+    print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
+    print(f"run directory: {trainer.run.path}  (report: {trainer.run.path / 'report.md'})")
+    return 0
+
+
+def cmd_train_seeds(args: Any, run_overrides: dict[str, Any]) -> int:
+    """``teachbot train ... --seeds N``: seeds ``--seed .. --seed + N - 1`` in one process."""
+    import shutil
+
+    from teachbot.train_vec import VecTrainer
+
+    if args.seeds < 1:
+        raise UsageError(f"--seeds {args.seeds}: must be >= 1")
+    if args.resume:
+        raise UsageError("--seeds with --resume: resume one seed's folder instead (--resume OUT/s<seed>)")
+    run_pair_from_config(args)
+    if not args.env or not args.agent:
+        raise UsageError("train needs --env and --agent")
+    base = int(run_overrides.pop("seed", 0) or 0)
+    seeds = list(range(base, base + args.seeds))
+    out = Path(args.out or f"runs/{args.env}-{args.agent}-seeds{seeds[0]}-{seeds[-1]}")
+    for s in seeds:
+        d = out / f"s{s}"
+        if (d / "checkpoints" / "last.pt").exists() and not args.force:
+            raise UsageError(f"{d} already holds a run; use another --out or --force")
+        if args.force and (d / "config.json").is_file():
+            shutil.rmtree(d)  # only ever a teachbot run directory (it has config.json)
+    res = VecTrainer(args.env, args.agent, out, seeds, run_overrides).train()
+    print(json.dumps({f"s{s}": r for s, r in zip(seeds, res)}, indent=2))
+    print(f"run directories: {out}/s{{{','.join(map(str, seeds))}}}")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    s = sub.add_parser(
+        "train",
+        help="train an agent on an env into a run directory",
+        description="Train AGENT on ENV. Config keys: trainer fields (steps, batch_size, ...), "
+        "agent.<field>, env.<kwarg> (list them: teachbot config show trainer|AGENT|ENV). "
+        "Example: --set agent.actor_lr=3e-4 --set env.goal_mode=sphere",
+    )
+    s.add_argument("--env", help="teachbot env name (see `teachbot list`) or any gymnasium id")
+    s.add_argument("--agent", help="agent name (see `teachbot list`)")
+    s.add_argument("--steps", type=int, help="total env steps")
+    s.add_argument("--seed", type=int, help="seed of every random source")
+    s.add_argument("--out", help="run directory (default runs/<env>-<agent>-s<seed>)")
+    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable)")
+    s.add_argument(
+        "--config", help="TOML or JSON file: [run] env/agent names, [trainer], [agent], [env] tables"
+    )
+    s.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    s.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
+    s.add_argument(
+        "--seeds", type=int, metavar="N", help="train seeds SEED..SEED+N-1 in one process (ddpg, arm-reach)"
+    )
+    s.set_defaults(func=cmd_train)

@@ -1,0 +1,102 @@
+"""Rendered arm poses with their true tool positions: the data of the ``poses`` score
+(:mod:`teachbot.perception.score`) and of the keypoint net's pre-training
+(:mod:`teachbot.perception.pretrain`). Three groups (``front``, ``joints``, ``near``): see the
+score's module docstring."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+NEAR = 0.05  # [m] radius of the "near the goal" pairs score
+
+
+@dataclass(frozen=True)
+class PoseSet:
+    """Rendered poses: frames (N, S, S, 3) uint8, tool (N, 3) [m], joints (N, 4), group (N,) str."""
+
+    frames: np.ndarray
+    tool: np.ndarray
+    joints: np.ndarray
+    group: np.ndarray
+    goal_frame: np.ndarray
+    goal_xyz: np.ndarray
+
+    def save(self, path: Any) -> None:
+        np.savez_compressed(path, **{k: getattr(self, k) for k in self.__dataclass_fields__})
+
+    @classmethod
+    def load(cls, path: Any) -> PoseSet:
+        with np.load(path, allow_pickle=False) as z:
+            return cls(**{k: z[k] for k in cls.__dataclass_fields__})
+
+
+def sample_pose_joints(n: int, rng: np.random.Generator, goal: np.ndarray, near: float = NEAR) -> tuple:
+    """(joints (n, 4), group (n,)): 40 % ``front``, 40 % ``joints``, 20 % ``near`` (see :mod:`teachbot.perception.score`)."""
+    from teachbot.envs.arm.reach import sample_goal
+    from teachbot.robots.arm.kinematics import fk_points, ik
+    from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
+
+    n_near = max(1, n // 5)
+    n_front = (n - n_near) // 2
+    n_joint = n - n_near - n_front
+    qs: list[np.ndarray] = []
+    while len(qs) < n_front:  # ik's pitch grid can miss a goal at the edge of reach: draw again
+        q, found = ik(sample_goal("front", rng), n_pitch=361)
+        if found:
+            qs.append(q)
+    joints: list[np.ndarray] = []
+    while len(joints) < n_joint:
+        q = rng.uniform(JOINT_LOW, JOINT_HIGH, (4 * n_joint, 4))
+        pts = fk_points(q)  # (.., 4 points, 3): joints 2-4 and the tool
+        ok = (pts[..., 2] > 0.03).all(axis=-1)
+        joints.extend(q[ok][: n_joint - len(joints)])
+    near_q: list[np.ndarray] = []
+    while len(near_q) < n_near:
+        d = rng.normal(size=3)
+        p = goal + d / np.linalg.norm(d) * near * rng.uniform() ** (1 / 3)
+        q, ok = ik(p)
+        if ok:
+            near_q.append(q)
+    group = np.array(["front"] * n_front + ["joints"] * n_joint + ["near"] * n_near)
+    return np.stack(qs + joints + near_q), group
+
+
+def render_poses(
+    n: int = 1000,
+    size: int = 64,
+    seed: int = 0,
+    goal: Any = None,
+    randomize: Any = None,
+    progress: bool = True,
+) -> PoseSet:
+    """Render ``n`` poses (seeded) and the goal pose with the perception camera.
+
+    ``randomize``: a :class:`teachbot.perception.demos.Randomization` (or None: the clean camera);
+    one random appearance per pose, the goal image rendered clean (the user's goal photo is one)."""
+    from tqdm import tqdm
+
+    from teachbot.envs.arm.reach import FIXED_GOAL
+    from teachbot.perception.demos import ArmCamera, goal_configuration
+    from teachbot.robots.arm.sim import SimArm
+
+    g = np.asarray(FIXED_GOAL if goal is None else goal, float)
+    rng = np.random.default_rng(seed)
+    q, group = sample_pose_joints(n, rng, g)
+    robot = SimArm()
+    robot.connect()
+    cam = ArmCamera(robot, size)
+    robot.reset(goal_configuration(g))
+    goal_frame = cam()
+    frames, tool = [], []
+    rrng = np.random.default_rng([seed, 1])
+    for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
+        if randomize is not None:
+            cam.randomize(randomize, rrng)
+        robot.reset(qi)
+        frames.append(cam())
+        tool.append(robot.read().sensors["tool"])
+    robot.close()
+    return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, g)

@@ -1,0 +1,1 @@
+"""Pipelines that chain several steps end to end (e.g. teach: videos -> reward -> trained policy)."""
