@@ -101,7 +101,7 @@ def test_tiny_teach_writes_the_report(tmp_path, capsys, learner):
     rc = main(
         [
             "teach", "--videos", str(tmp_path / "demos"), "--goal", str(tmp_path / "demos" / "goal.png"),
-            "--out", str(out), "--steps", "60", "--perception", "tcn", "--holdout", "1", "--eval-episodes", "1",
+            "--out", str(out), "--steps", "60", "--embedding", "tcn", "--holdout", "1", "--eval-episodes", "1",
             "--set", "steps=3", "--set", "image_size=32", "--learner", learner, *sets, "--no-progress",
         ]
     )  # fmt: skip

@@ -122,6 +122,7 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
 
     if args.n < 1 or args.frames < 3:  # one clear line, not make_demos' ValueError traceback
         raise UsageError(f"--n {args.n} / --frames {args.frames}: need n >= 1 and frames >= 3")
+    goals = demo_goals(args.goal, args.goals, args.seed)
     out, t0 = Path(args.out), time.time()
     stop = StopOnSignal()
     try:
@@ -133,6 +134,7 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
                 size=args.size,
                 seed=args.seed,
                 suffix=args.format,
+                goal=goals,
                 progress=not args.no_progress,
                 randomize=Randomization() if args.randomize else None,
                 randomize_seed=args.randomize_seed,
@@ -155,8 +157,35 @@ def cmd_make_demos(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
-    print(f"wrote {len(info['videos'])} demos to {args.out} (goal image {info['goal_image']})")
+    where = ", ".join(f"({', '.join(f'{c:.3f}' for c in g)})" for g in info["goals_xyz"])
+    print(
+        f"wrote {len(info['videos'])} demos to {args.out} ending at goal {where} m; goal image"
+        f"{'s' if len(info['goal_images']) > 1 else ''} {', '.join(info['goal_images'])}"
+    )
     return 0
+
+
+def demo_goals(specs: list[str] | None, count: int | None, seed: int) -> Any:
+    """The goals of ``make-demos``: each ``--goal`` (X,Y,Z | random | fixed; the k-th random one
+    drawn from seed + k), or ``--goals K`` random goals; None (the fixed goal) when neither."""
+    from teachbot.errors import UsageError
+    from teachbot.perception.demos import parse_goal
+
+    if specs and count:
+        raise UsageError("give either --goal (once per goal) or --goals K, not both")
+    if count is not None and count < 1:
+        raise UsageError(f"--goals {count}: need >= 1")
+    specs = list(specs or []) or (["random"] * count if count else [])
+    if not specs:
+        return None
+    out, k = [], 0
+    for spec in specs:
+        try:
+            out.append(parse_goal(spec, seed=seed + k))
+        except ValueError as e:
+            raise UsageError(f"--goal {spec}: {e}") from None
+        k += spec == "random"
+    return out
 
 
 def _complete_demos(out: Path, suffix: str, frames: int, since: float, n: int) -> list[str]:
@@ -268,7 +297,7 @@ def _cache_truth(cache: Path, before: int | None) -> str:
 
 def add_parser(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "perception", help="self-supervised perception from video demos (seed 000 §2.4)"
+        "perception", help="self-supervised perception from video demos (Teaching Real Robots §2.4)"
     )
     sub = p.add_subparsers(dest="perception_command", required=True)
 
@@ -288,17 +317,21 @@ def add_parser(subparsers: Any) -> None:
         metavar="KEY=VALUE",
         help="embedding/training setting, e.g. steps=1500, embedding_dim=16, image_size=48",
     )
-    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_train)
 
     s = sub.add_parser(
         "pretrain",
         help="pre-train the keypoint base on randomized renders of random arm poses (the shipped weights)",
     )
-    s.add_argument("--out", default="src/teachbot/perception/weights/arm_keypoints.safetensors")
+    s.add_argument(
+        "--out",
+        default="src/teachbot/perception/weights/arm_keypoints.safetensors",
+        help="weights file to write (.safetensors)",
+    )
     s.add_argument("--cache", help="an .npz to keep the rendered poses in (re-used when it matches)")
     s.add_argument("--set", action="append", metavar="KEY=VALUE", help="e.g. steps=3000, poses=4000")
-    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_pretrain)
 
     s = sub.add_parser("make-demos", help="render scripted reaching demos of the sim arm to video files")
@@ -306,15 +339,24 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument("--n", type=int, default=10, help="number of demos")
     s.add_argument("--frames", type=int, default=100, help="frames per demo")
     s.add_argument("--size", type=int, default=64, help="rendered image size (square)")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--format", choices=(".mp4", ".avi"), default=".mp4")
+    s.add_argument("--seed", type=int, default=0, help="seed of the start poses (and of random goals)")
+    s.add_argument(
+        "--goal",
+        action="append",
+        metavar="X,Y,Z|random|fixed",
+        help="where the demos end: a tool position in metres in the arm's base frame (e.g. 0.15,0.05,0.2), "
+        "'random' (a reachable goal in front of the arm that the camera sees, from --seed) or 'fixed' "
+        "(0.17,0,0.17, the default); repeat for several goals (videos take them in turn)",
+    )
+    s.add_argument("--goals", type=int, metavar="K", help="K random goals (from --seed); videos take them in turn")
+    s.add_argument("--format", choices=(".mp4", ".avi"), default=".mp4", help="video container of the demos")
     s.add_argument(
         "--randomize",
         action="store_true",
         help="domain randomization per video: colours, light, camera jitter (3 cm, 3 deg), 3 distractors",
     )
     s.add_argument("--randomize-seed", type=int, help="seed of the randomization (default: --seed)")
-    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_make_demos)
 
     s = sub.add_parser(
@@ -322,7 +364,7 @@ def add_parser(subparsers: Any) -> None:
         help="how good the latent reward is: 'poses' (rho with the true distance over random arm poses) "
         "and 'videos' (rho with the frame index), trained vs untrained",
     )
-    s.add_argument("--model", required=True)
+    s.add_argument("--model", required=True, help="perception model file (model.pt)")
     s.add_argument("--videos", help="folder of held-out demos for the 'videos' score (optional)")
     s.add_argument("--poses", type=int, default=1000, help="random arm poses for the 'poses' score (0: skip)")
     s.add_argument("--pose-seed", type=int, default=12, help="seed of the poses (and of their randomization)")

@@ -59,18 +59,26 @@ def open_source(spec: str) -> Any:
 
 
 class IKDriver:
-    """Scripted demonstrations: walk the joints towards ik(goal) by at most ``step`` rad per tick."""
+    """Scripted demonstrations: walk the joints towards ik(goal) by at most ``step`` rad per tick.
 
-    def __init__(self, rng: np.random.Generator, step: float = 0.05):
+    With no ``goal`` it picks a new random reachable goal whenever it arrives. With a ``goal``
+    (3,) [m] every episode is one demonstration of reaching it: :meth:`preposition` first moves the
+    arm (not recorded) to a random start pose, then the recorded ticks walk to the goal and hold it."""
+
+    def __init__(self, rng: np.random.Generator, step: float = 0.05, goal: Any = None):
         from teachbot.envs.arm.reach import sample_goal
 
         self.rng, self.step, self.sample_goal = rng, step, sample_goal
+        self.fixed = None if goal is None else np.asarray(goal, dtype=np.float64)
         self.q_goal: np.ndarray | None = None
-        self.goal = np.zeros(3)
+        self.goal = np.zeros(3) if self.fixed is None else self.fixed.copy()
 
     def new_goal(self, q: np.ndarray) -> None:
         from teachbot.robots.arm.kinematics import ik
 
+        if self.fixed is not None:
+            self.q_goal = ik(self.fixed, q_ref=q)[0]
+            return
         for _ in range(20):
             self.goal = self.sample_goal("front", self.rng)
             q_goal, ok = ik(self.goal, q_ref=q)
@@ -79,10 +87,23 @@ class IKDriver:
                 return
 
     def target(self, q: np.ndarray) -> np.ndarray:
-        if self.q_goal is None or np.max(np.abs(self.q_goal - q)) < 0.01:
+        if self.q_goal is None or (self.fixed is None and np.max(np.abs(self.q_goal - q)) < 0.01):
             self.new_goal(q)
         assert self.q_goal is not None
         return q + np.clip(self.q_goal - q, -self.step, self.step)
+
+    def preposition(self, arm: Any, safety: Any, period: float, max_ticks: int = 400) -> None:
+        """Before an episode (``goal`` given): move to a random start pose in front of the arm."""
+        from teachbot.robots.arm.kinematics import ik
+
+        start = ik(self.sample_goal("front", self.rng))[0]
+        for _ in range(max_ticks):
+            q = arm.read().positions
+            if np.max(np.abs(start - q)) < 0.01:
+                break
+            arm.command(safety.filter(q + np.clip(start - q, -self.step, self.step), q))
+            time.sleep(period)
+        self.q_goal = None
 
 
 def record(
@@ -99,6 +120,7 @@ def record(
     seed: int = 0,
     meta: dict[str, Any] | None = None,
     sensors: bool = False,
+    goal: Any = None,
 ) -> list[Path]:
     """Record ``episodes`` episodes of ``steps`` ticks (or ``duration`` s) each; returns their folders.
 
@@ -108,7 +130,7 @@ def record(
     from teachbot.safety import SafetyLayer, SafetyLimits
 
     ds = DatasetWriter(out, {"hz": hz, **(meta or {})}, fps=hz, save_frames=cam is not None)
-    driver = IKDriver(np.random.default_rng(seed)) if drive == "ik" else None
+    driver = IKDriver(np.random.default_rng(seed), goal=goal) if drive == "ik" else None
     safety = None
     if driver is not None:  # scripted motion goes through the safety layer like any command
         from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
@@ -119,7 +141,9 @@ def record(
     for ep in range(episodes):
         if wait:
             input(f"episode {ep}: get ready, then press Enter (Ctrl-C ends) ")
-        log = ds.episode({"episode": ep, "drive": drive})
+        if driver is not None and driver.fixed is not None and safety is not None:
+            driver.preposition(arm, safety, period)
+        log = ds.episode({"episode": ep, "drive": drive, **({"goal_xyz": driver.goal.tolist()} if driver and driver.fixed is not None else {})})
         folders.append(log.path)
         with log:
             try:
@@ -219,6 +243,16 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     if args.steps is None and args.duration is None:
         args.steps = 200
+    goal = None
+    if args.goal is not None:
+        from teachbot.perception.demos import parse_goal
+
+        if args.drive != "ik":
+            raise UsageError("--goal names where --drive ik takes the arm; add --drive ik")
+        try:
+            goal = parse_goal(args.goal, seed=args.seed)
+        except ValueError as e:
+            raise UsageError(f"--goal {args.goal}: {e}") from None
     lerobot = lerobot_target(args.format, args.out, args.lerobot_out, args.hz, "--hz")
     cam = open_source(args.camera)
     arm, env, family = open_robot(args.robot, args.env, args.token)
@@ -242,6 +276,7 @@ def cmd_record(args: argparse.Namespace) -> int:
                 args.seed,
                 {"robot": args.robot, "camera": args.camera, "env": args.env},
                 sensors=family != "arm",
+                goal=goal,
             )
     finally:
         if cam is not None:
@@ -272,7 +307,7 @@ def add_parser(sub: Any) -> None:
     s.add_argument("--token", help="bearer token of the arm API")
     s.add_argument("--camera", required=True, help="device index, video file, stream URL, or 'none'")
     s.add_argument("--out", required=True, help="dataset folder (episodes are appended)")
-    s.add_argument("--episodes", type=int, default=1)
+    s.add_argument("--episodes", type=int, default=1, help="episodes to record")
     s.add_argument("--steps", type=int, help="ticks per episode (default 200 unless --duration)")
     s.add_argument("--duration", type=float, help="seconds per episode")
     s.add_argument("--hz", type=float, default=10.0, help="recording rate")
@@ -280,7 +315,13 @@ def add_parser(sub: Any) -> None:
     s.add_argument(
         "--drive", choices=("none", "ik"), default="none", help="'ik': scripted motion to random goals"
     )
+    s.add_argument(
+        "--goal",
+        metavar="X,Y,Z|random",
+        help="with --drive ik: every episode starts at a random pose and reaches this goal (metres, arm base "
+        "frame; 'random': one reachable goal the camera sees, from --seed)",
+    )
     s.add_argument("--wait", action="store_true", help="press Enter before each episode")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0, help="seed of the --drive ik goals")
     add_format_args(s, "OUT/lerobot")
     s.set_defaults(func=cmd_record)

@@ -1,9 +1,10 @@
-"""``teachbot teach``: videos + one goal image -> perception training -> the arm learns (seed 000).
+"""``teachbot teach``: videos + one goal image -> perception training -> the arm learns (Teaching Real
+Robots §2.3-2.5).
 
     teachbot perception make-demos --out runs/demos --n 15          # or your own folder of videos
     teachbot teach --videos runs/demos --goal runs/demos/goal.png --learner ddpg --out runs/teach
 
-writes ``runs/teach/report.md`` (reward curve as seed 000 Fig. 11, true final error over env steps,
+writes ``runs/teach/report.md`` (reward curve as the paper's Fig. 11, true final error over env steps,
 goal image, evaluation filmstrip), ``report.json`` and the perception and learner run directories.
 Phone/USB videos and a goal photo of any size or aspect work: frames are centre-cropped to a square
 and resized. A bad input (empty folder, unreadable or too-short video, unusable goal image) exits
@@ -27,7 +28,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     from teachbot.pipelines.teach import default_embedding, teach
 
     e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
-    emb = override(default_embedding() if args.perception == "keypoints" else EmbeddingConfig(), e_ov)
+    emb = override(default_embedding() if args.embedding == "keypoints" else EmbeddingConfig(), e_ov)
     tcn = override(TCNConfig(), t_ov)
     extra = {}
     for kv in args.learner_set or []:
@@ -47,6 +48,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
             eval_episodes=args.eval_episodes,
             learner_overrides=extra,
             progress=not args.no_progress,
+            perception=args.perception,
         )
     except VideoError as e:
         raise UsageError(str(e)) from None
@@ -57,34 +59,51 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
 
 def add_parser(subparsers: Any) -> None:
+    from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS
+
     s = subparsers.add_parser(
-        "teach", help="videos + a goal image -> perception training -> the arm learns (one report)"
+        "teach",
+        help="videos + a goal image -> perception training -> the arm learns (one report)",
+        description="Teach the simulated arm the pose shown in a goal image: train the perception on "
+        "demonstration videos (or reuse a trained one with --perception), then learn with a reward "
+        "that comes from the images only. Example: teachbot perception make-demos --out runs/demos "
+        "--goal random --seed 3 && teachbot teach --videos runs/demos --goal runs/demos/goal.png",
     )
-    s.add_argument("--videos", required=True, help="folder of demonstration videos (any format OpenCV reads)")
+    s.add_argument("--videos", help="folder of demonstration videos (any format OpenCV reads); not needed with --perception")
     s.add_argument(
         "--goal", required=True, help="goal image (png/jpg/..., any size: centre-cropped, resized)"
     )
     s.add_argument(
+        "--perception",
+        metavar="MODEL|RUN",
+        help="a trained perception model (model.pt, a `perception train` folder or an earlier `teach` run): "
+        "skip perception training and learn the new goal image with it",
+    )
+    s.add_argument(
         "--learner",
         choices=("ddpg", "pets", "pets-head"),
-        default="ddpg",
-        help="DDPG+HER, PETS on the latent state, or pets-head (PETS in the joint state, cost through a "
-        "learned joints -> embedding head)",
+        default=DEFAULT_LEARNER,
+        help=f"default {DEFAULT_LEARNER}. pets-head: PETS in the joint state, cost through a learned "
+        "joints -> embedding head; pets: PETS on the latent state; ddpg: DDPG + HER",
     )
-    s.add_argument("--out", default="runs/teach", help="run directory")
+    s.add_argument("--out", default="runs/teach", help="run directory (default runs/teach)")
     s.add_argument(
-        "--steps", type=int, help="learner env steps (default: ddpg 3000, pets and pets-head 1500)"
+        "--steps",
+        type=int,
+        help="learner env steps (default: "
+        + ", ".join(f"{k} {v}" for k, v in DEFAULT_STEPS.items())
+        + ")",
     )
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0, help="seed of perception training and learner (default 0)")
     s.add_argument(
-        "--perception",
+        "--embedding",
         choices=("keypoints", "tcn"),
         default="keypoints",
-        help="keypoints: shipped pre-trained keypoint base (codec-augmented): its pose layer + 0.1 x a TCN-trained layer (default); "
-        "tcn: seed 000's small CNN trained from scratch on the videos",
+        help="keypoints (default): the shipped pre-trained arm base, fine-tuned by time-contrastive "
+        "training on the videos; tcn: the paper's small CNN trained from scratch on the videos",
     )
-    s.add_argument("--holdout", type=int, default=2, help="videos held out for the perception check")
-    s.add_argument("--eval-episodes", type=int, default=10)
+    s.add_argument("--holdout", type=int, default=2, help="videos held out for the perception check (default 2)")
+    s.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation (default 10)")
     s.add_argument(
         "--set",
         action="append",
@@ -95,7 +114,7 @@ def add_parser(subparsers: Any) -> None:
         "--learner-set",
         action="append",
         metavar="KEY=VALUE",
-        help="learner/trainer override, e.g. agent.horizon=25 or learning_starts=100",
+        help="learner/trainer override, e.g. agent.horizon=20 or eval_every=250",
     )
-    s.add_argument("--no-progress", action="store_true")
+    s.add_argument("--no-progress", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_teach)

@@ -127,6 +127,77 @@ class ArmCamera:
         return np.asarray(r.render(), dtype=np.uint8)
 
 
+#: vertical field of view of the perception camera [deg] (MuJoCo's default for a free camera)
+CAMERA_FOVY = 45.0
+#: a goal is visible when its tool point projects inside this fraction of the image's half-width
+VIEW_MARGIN = 0.92
+
+
+def project(points: np.ndarray, view: dict[str, Any] | None = None, fovy: float = CAMERA_FOVY) -> np.ndarray:
+    """World points (..., 3) [m] -> image coordinates (..., 2) of the perception camera ``view``
+    (default :data:`CAMERA`): x to the right, y down, -1..1 across the image (pinhole model of
+    MuJoCo's free camera: it looks at ``lookat`` from ``distance`` along azimuth/elevation).
+    Points behind the camera get NaN."""
+    v = CAMERA if view is None else view
+    az, el = np.radians(float(v["azimuth"])), np.radians(float(v["elevation"]))
+    fwd = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    pos = np.asarray(v["lookat"], float) - float(v["distance"]) * fwd
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    rel = np.asarray(points, float) - pos
+    depth = rel @ fwd
+    f = 1.0 / np.tan(np.radians(fovy) / 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.stack([f * (rel @ right) / depth, -f * (rel @ up) / depth], axis=-1)
+    return np.where((depth > 0)[..., None], uv, np.nan)
+
+
+def goal_in_view(goal: np.ndarray, view: dict[str, Any] | None = None, margin: float = VIEW_MARGIN) -> bool:
+    """True if the tool at ``goal`` (and the arm's joints in its goal configuration) lie inside the
+    camera image (within ``margin`` of the border): only then can a goal image show the goal."""
+    from teachbot.robots.arm.kinematics import fk_points
+
+    pts = fk_points(goal_configuration(np.asarray(goal, float))[None])[0]
+    uv = project(pts, view)
+    return bool(np.isfinite(uv).all() and (np.abs(uv) <= margin).all())
+
+
+def parse_goal(spec: str | None, seed: int = 0) -> np.ndarray:
+    """A goal from the command line: ``X,Y,Z`` in metres (arm base frame), ``random`` (a reachable
+    goal in front of the arm, drawn from ``seed``, that the camera sees) or ``fixed`` / None (the
+    arm's fixed goal). An unreachable or unseen goal raises ``ValueError`` naming it."""
+    from teachbot.envs.arm.reach import FIXED_GOAL, check_goal, sample_goal
+    from teachbot.robots.arm.kinematics import WorkspaceError
+
+    if spec is None or spec == "fixed":
+        return np.asarray(FIXED_GOAL, float)
+    if spec == "random":
+        rng = np.random.default_rng(seed)
+        for _ in range(1000):
+            g = sample_goal("front", rng)
+            if goal_in_view(g):
+                return g
+        raise ValueError(f"no goal seen by the camera in 1000 draws (seed {seed})")  # pragma: no cover
+    parts = spec.split(",")
+    try:
+        xyz = [float(p) for p in parts]
+    except ValueError:
+        raise ValueError(f"goal {spec!r}: expected X,Y,Z in metres (e.g. 0.15,0.05,0.2), 'random' or 'fixed'") from None
+    if len(xyz) != 3:
+        raise ValueError(f"goal {spec!r}: expected 3 coordinates X,Y,Z in metres, got {len(xyz)}")
+    try:
+        g = check_goal(xyz)
+    except WorkspaceError as e:
+        raise ValueError(str(e)) from None
+    if not goal_in_view(g):
+        raise ValueError(
+            f"goal {spec!r}: the arm at that goal is outside the perception camera's image (camera "
+            f"looks at {CAMERA['lookat']} from {CAMERA['distance']} m); choose a goal the camera sees"
+        )
+    return g
+
+
 def min_jerk(n: int) -> np.ndarray:
     """s(tau) for tau = 0, 1/(n-1), ..., 1: 0 -> 1 with zero velocity and acceleration at both ends."""
     tau = np.linspace(0.0, 1.0, n)
@@ -186,12 +257,17 @@ def make_demos(
 ) -> dict[str, Any]:
     """Write ``n`` demos ``demo_000<suffix>`` ... into ``out``; returns what ``demos.json`` holds.
 
+    ``goal``: one goal (3,) [m], several (K, 3), or None (the arm's fixed goal). With K goals the
+    videos take them in turn (video i ends at goal i mod K) and each goal gets its image and true
+    position as ``goal_00k.png`` / ``goal_00k.json``; ``goal.png`` / ``goal.json`` are the first
+    goal's either way.
+
     ``stop``: a callable checked after each video (e.g. a first Ctrl-C's flag); when it returns true
     the goal image and ``demos.json`` are written for the finished videos, ``info["interrupted"]``.
 
     ``randomize``: a new :class:`Randomization` draw per video from ``randomize_seed`` (default
     ``seed``; its own stream, so the starts are those of the clean set of the same seed). The goal
-    image is rendered with the clean camera either way."""
+    images are rendered with the clean camera either way."""
     from tqdm import tqdm
 
     from teachbot.envs.arm.reach import FIXED_GOAL
@@ -200,46 +276,56 @@ def make_demos(
 
     if n < 1 or frames < 3:
         raise ValueError(f"n={n}, frames={frames}: need n >= 1 and frames >= 3")
+    goals = np.asarray(FIXED_GOAL if goal is None else goal, float).reshape(-1, 3)
+    gqs = [goal_configuration(g) for g in goals]  # raises ValueError naming an unreachable goal
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
-    g = np.asarray(FIXED_GOAL if goal is None else goal, float)
-    gq = goal_configuration(g)
     robot = SimArm()
     robot.connect()
     cam = ArmCamera(robot, size)
     rng = np.random.default_rng(seed)
     info: dict[str, Any] = {
-        "goal_xyz": g.tolist(),
-        "goal_joints": gq.tolist(),
+        "goal_xyz": goals[0].tolist(),
+        "goal_joints": gqs[0].tolist(),
+        "goals_xyz": goals.tolist(),
         "frames": frames,
         "size": size,
         "seed": seed,
         "videos": [],
+        "video_goal": [],
         "starts": [],
         "final_error_m": [],
         "randomize": asdict(randomize) if randomize is not None else None,
         "randomize_seed": (seed if randomize_seed is None else randomize_seed) if randomize else None,
         "views": [],
     }
-    robot.reset(gq)
-    goal_img = cam()  # the goal image: rendered before any randomization (clean scene and camera)
+    goal_imgs = []
+    for gq in gqs:  # the goal images: rendered before any randomization (clean scene and camera)
+        robot.reset(gq)
+        goal_imgs.append(cam())
     rrng = np.random.default_rng([seed if randomize_seed is None else randomize_seed, 7])
     for i in tqdm(range(n), disable=not progress, desc="rendering demos", unit="video"):
+        k = i % len(goals)
         start = random_start(rng)
         if randomize is not None:
             info["views"].append(cam.randomize(randomize, rrng))
-        video = render_demo(robot, cam, start, gq, frames)
+        video = render_demo(robot, cam, start, gqs[k], frames)
         name = f"demo_{i:03d}{suffix}"
         write_video(d / name, video)
         info["videos"].append(name)
+        info["video_goal"].append(k)
         info["starts"].append(start.tolist())
-        info["final_error_m"].append(float(np.linalg.norm(robot.read().sensors["tool"] - g)))
+        info["final_error_m"].append(float(np.linalg.norm(robot.read().sensors["tool"] - goals[k])))
         if stop is not None and i + 1 < n and stop():
             info["interrupted"] = True
             break
-    write_image(d / "goal.png", goal_img)
-    atomic_write_json(d / "goal.json", {"goal_xyz": g.tolist(), "goal_joints": gq.tolist()})
+    names = ["goal"] if len(goals) == 1 else ["goal"] + [f"goal_{k:03d}" for k in range(len(goals))]
+    for name in names:
+        k = 0 if name == "goal" else int(name[5:])
+        write_image(d / f"{name}.png", goal_imgs[k])
+        atomic_write_json(d / f"{name}.json", {"goal_xyz": goals[k].tolist(), "goal_joints": gqs[k].tolist()})
     info["goal_image"] = str(d / "goal.png")
+    info["goal_images"] = [str(d / f"{nm}.png") for nm in names[1:]] or [info["goal_image"]]
     atomic_write_json(d / "demos.json", info)
     robot.close()
     return info

@@ -10,8 +10,7 @@ Two bases:
   (:mod:`teachbot.perception.pretrain`, shipped ``weights/arm_keypoints.safetensors``); the head is
   ``linear`` (an FC layer trained by TCN on the user's videos), ``pose`` (the pre-trained 9-value
   arm-pose layer itself: nothing is trained on the videos), ``pose_ft`` (that pose layer
-  fine-tuned by TCN on the videos with a pose-regression anchor on rendered random poses; issue 12
-  round 3) or ``pose_linear`` (the combined reward: the pose layer's 9 values beside
+  fine-tuned by TCN on the videos with a pose-regression anchor on rendered random poses) or ``pose_linear`` (the combined reward: the pose layer's 9 values beside
   sqrt(linear_weight) times a linear layer trained by TCN exactly as ``linear``, so
   r = -(||pose - pose_g||^2 + lambda ||lin - lin_g||^2); embedding_dim = 9 + the linear size).
 * ``resnet18``: the seed's frozen pretrained base, with torchvision's ResNet-18 layout (conv1,
@@ -67,6 +66,11 @@ class EmbeddingConfig:
     linear_weight: float = field(
         0.1, "head=pose_linear: lambda, the weight of the linear part's squared distance in the reward"
     )
+    joint_weight: float = field(
+        1.0,
+        "pose heads: weight of the joint 3 and joint 4 points in the pose part's squared distance "
+        "(the tool point's weight is 1; 0: the tool point alone)",
+    )
 
     def __post_init__(self) -> None:
         check(self.image_size >= 16, "image_size", self.image_size, "must be >= 16")
@@ -108,6 +112,7 @@ class EmbeddingConfig:
             "head=pose_linear adds squared distances of two parts: set normalize=false",
         )
         check(self.linear_weight >= 0, "linear_weight", self.linear_weight, "must be >= 0")
+        check(self.joint_weight >= 0, "joint_weight", self.joint_weight, "must be >= 0")
         check(
             self.base != "resnet18" or self.base_weights is not None,
             "base_weights",
@@ -309,15 +314,25 @@ class EmbeddingNet(nn.Module):
         if self.cfg.base == "arm":
             kp = self.base.keypoints(x)  # type: ignore[operator]
             if self.cfg.head in ("pose", "pose_ft"):
-                y = self.base.pose(kp)  # type: ignore[operator]
+                y = self._weighted_pose(kp)
             elif self.cfg.head == "pose_linear":
                 w = float(self.cfg.linear_weight) ** 0.5
-                y = torch.cat([self.base.pose(kp), w * self.fc(kp)], dim=-1)  # type: ignore[operator]
+                y = torch.cat([self._weighted_pose(kp), w * self.fc(kp)], dim=-1)  # type: ignore[operator]
             else:
                 y = self.fc(kp)
         else:
             y = self.fc(self.spatial_softmax(self.head(self.base(x))))
         return nn.functional.normalize(y, dim=-1) if self.cfg.normalize else y
+
+
+    def _weighted_pose(self, kp: torch.Tensor) -> torch.Tensor:
+        """The pose layer's 9 values (joint 3, joint 4, tool), the joints' scaled by sqrt(joint_weight)."""
+        pose = self.base.pose(kp)  # type: ignore[operator]
+        if self.cfg.joint_weight == 1.0:
+            return pose  # type: ignore[no-any-return]
+        scale = torch.ones(9, dtype=pose.dtype, device=pose.device)
+        scale[:6] = float(self.cfg.joint_weight) ** 0.5
+        return pose * scale  # type: ignore[no-any-return]
 
 
 def build_model(cfg: EmbeddingConfig, seed: int = 0) -> EmbeddingNet:

@@ -4,8 +4,8 @@ One command runs the whole system of seed 000: (1) check the inputs (every video
 long enough for the time-contrastive margins; the goal image readable, large enough, not too
 elongated), (2) perception training on the videos (:func:`teachbot.perception.pipeline.train_from_videos`),
 (3) the learner (DDPG+HER, PETS, or ``pets-head``: PETS in the joint state with a learned joints ->
-embedding head) on ``arm-reach-image`` with the latent reward r = -||y(x) - y(x_goal)|| (since
-round 2; seed 000's squared one with ``env.reward=squared``), (4) one report: the reward over
+embedding head) on ``arm-reach-image`` with the latent reward r = -||y(x) - y(x_goal)|| (the
+paper's squared one with ``env.reward=squared``), (4) one report: the reward over
 training time (Fig. 11), the true final tool error of the evaluations over env steps (when the
 goal's true position is known: ``goal.json`` beside the goal image, as ``make-demos`` writes), the
 goal image, and an evaluation filmstrip of the arm.
@@ -22,6 +22,7 @@ import os
 import shutil
 import time
 from pathlib import Path
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -156,15 +157,32 @@ def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Pa
     savefig(fig, path)
 
 
-#: ``pets-head``: PETS planning in the joint state with a learned joints -> embedding head (issue 12, round 3)
+#: ``pets-head``: PETS planning in the joint state with a learned joints -> embedding head
 LEARNERS = ("ddpg", "pets", "pets-head")
+#: what ``teach`` runs with no ``--learner``: the learner that meets the any-goal benchmark
+DEFAULT_LEARNER = "ddpg"
+#: learner env steps with no ``--steps``
+DEFAULT_STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
+
+
+def resolve_perception(path: str | Path) -> Path:
+    """The perception model of ``--perception``: a model file, or a folder holding one (a ``teach``
+    run: ``RUN/perception/model.pt``; a ``perception train`` run: ``RUN/model.pt``)."""
+    p = Path(path)
+    for cand in (p, p / "perception" / "model.pt", p / "model.pt"):
+        if cand.is_file():
+            return cand
+    raise VideoError(
+        f"perception {str(p)!r}: no model file there (give a model.pt, a `perception train` folder or a "
+        "`teach` run folder)"
+    )
 
 
 def teach(
-    videos: str | Path,
+    videos: str | Path | None,
     goal: str | Path,
     out: str | Path,
-    learner: str = "ddpg",
+    learner: str = DEFAULT_LEARNER,
     steps: int | None = None,
     seed: int = 0,
     emb: Any = None,
@@ -174,8 +192,13 @@ def teach(
     eval_episodes: int = 10,
     learner_overrides: dict[str, Any] | None = None,
     progress: bool = True,
+    perception: str | Path | None = None,
 ) -> dict[str, Any]:
-    """The whole pipeline; returns (and writes to ``out/report.json``) the summary."""
+    """The whole pipeline; returns (and writes to ``out/report.json``) the summary.
+
+    ``perception``: a trained perception model (file or run folder, :func:`resolve_perception`) to
+    use instead of training one on ``videos`` (then ``videos`` may be None): the paper's workflow of
+    training the perception once and giving a new goal image each time."""
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
     from teachbot.pipelines.perception_run import REWARD, train_one
@@ -186,11 +209,23 @@ def teach(
 
     emb = emb or default_embedding()
     tcn = tcn or TCNConfig()
-    steps = int(steps or (3000 if learner == "ddpg" else 1500))
+    steps = int(steps or DEFAULT_STEPS[learner])
     out = Path(out)
     c0, t0 = time.process_time(), time.perf_counter()
     assert isinstance(emb, EmbeddingConfig)
-    check_videos(videos, min_frames_for(tcn.pos_margin_final))
+    model_file = None
+    if perception is not None:
+        from teachbot.perception.model import load_model
+
+        model_file = resolve_perception(perception)
+        try:
+            emb = load_model(model_file).cfg
+        except Exception as e:  # a corrupt or foreign file: named, not a traceback
+            raise VideoError(f"perception model {str(model_file)!r} cannot be loaded: {e}") from None
+    elif videos is None:
+        raise VideoError("give --videos (to train the perception) or --perception (a trained one)")
+    else:
+        check_videos(videos, min_frames_for(tcn.pos_margin_final))
     goal_img = read_goal_image(goal, emb.image_size)
     out.mkdir(parents=True, exist_ok=True)
     write_image(out / "goal.png", goal_img)
@@ -199,7 +234,14 @@ def teach(
     if beside.is_file():  # the true goal position, for reporting only (make-demos writes it)
         shutil.copyfile(beside, out / "goal.json")
         goal_xyz = json.loads(beside.read_text()).get("goal_xyz")
-    m = train_from_videos(videos, out / "perception", emb, tcn, holdout=holdout, progress=progress)
+    if model_file is not None:
+        m = {"model": str(model_file), "embedding_config": asdict(emb), "reused": True}
+        if progress:
+            print(f"perception: using the trained model {model_file} (no perception training)", flush=True)
+    else:
+        if progress:
+            print(f"perception: training on the videos in {videos}", flush=True)
+        m = train_from_videos(videos, out / "perception", emb, tcn, holdout=holdout, progress=progress)
     c1 = time.process_time()
     # the reward comes from the images only (goal.json is for the report's true error, never the learner);
     # --learner-set env.reward=squared gives seed 000's -||.||^2
@@ -254,6 +296,8 @@ def teach(
         "selected_by_latent_return": _selected_eval(evs),
         "final_success_rate": column(evs, "success_rate")[-1] if evs else float("nan"),
         "final_distance_m": column(evs, "final_distance_mean")[-1] if evs else float("nan"),
+        "final_distance_worst_m": column(evs, "final_distance_max")[-1] if evs else float("nan"),
+        "eval_episodes": eval_episodes,
         "filmstrip": film,
         "cpu_seconds": {"perception": c1 - c0, "learner": c2 - c1, "total": time.process_time() - c0},
         "wall_seconds": time.perf_counter() - t0,
@@ -266,15 +310,15 @@ def teach(
 
 
 def default_embedding() -> Any:
-    """The perception default of ``teach`` (issue 12's measured winner; docs/perception.md)."""
+    """The perception default of ``teach`` (the registered winner of docs/reproduction/teaching-real-robots.md)."""
     from teachbot.perception.model import EmbeddingConfig
 
-    # Round 3 of the perception score (docs/perception.md; pre-registered, held-out test): the
+    # The registered perception test (docs/reproduction/teaching-real-robots.md, held-out data): the
     # codec-augmented base (trained partly on mp4 round trips of its renders, as a user's videos are)
     # with its pose layer beside 0.1 x a TCN-trained linear layer is the one embedding that met both
-    # targets (poses 0.916, held-out videos 0.971 / 0.921); round 5 measured the whole teach pipeline
-    # with it (pets-head: latent-selected median 1.0, at 1,500 steps 0.9, seeds 5-9). The previous
-    # default, the shipped base's pose layer alone, is
+    # targets (poses 0.916, held-out videos 0.971 / 0.921); the whole teach pipeline was measured
+    # with it (pets-head: latent-selected median 1.0, at 1,500 steps 0.9, seeds 5-9). The shipped
+    # base's pose layer alone is
     # EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False).
     return EmbeddingConfig(
         base="arm",
@@ -305,41 +349,57 @@ def _selected_eval(evs: list[dict[str, str]]) -> dict[str, float] | None:
 
 
 def write_report(out: Path, s: dict[str, Any]) -> Path:
+    """``report.md``: its first lines say the goal, the success and the final distance."""
     d = s["eval_final_distance_m"]
-    known = s["goal_xyz"] is not None
+    known = s["goal_xyz"] is not None and bool(d)
+    sel = s.get("selected_by_latent_return")
+    goal = (
+        f"tool at ({', '.join(f'{c:.3f}' for c in s['goal_xyz'])}) m in the arm's base frame"
+        if s["goal_xyz"] is not None
+        else "true position unknown (no goal.json beside the goal image)"
+    )
+    p = s["perception"]
+    if p.get("reused"):
+        perception = f"Perception: the trained model `{p['model']}` (no perception training in this run)."
+    else:
+        perception = (
+            f"Perception: trained on `{s['videos']}`; held-out Spearman(reward, frame index) mean "
+            f"{p['spearman_after_mean']:.3f}, min {p['spearman_after_min']:.3f} (`perception/report.md`)."
+        )
     lines = [
-        f"# teach: {s['learner']} on images (seed {s['seed']})",
+        f"# teach: {s['learner']} learned the goal image (seed {s['seed']})",
         "",
-        f"Videos `{s['videos']}`, goal image `{s['goal']}` (centre-cropped and resized: `goal.png`).",
-        "",
-        "![goal](goal.png)",
-        "",
-        f"Perception: held-out Spearman(reward, frame index) mean {s['perception']['spearman_after_mean']:.3f}, "
-        f"min {s['perception']['spearman_after_min']:.3f}; report `perception/report.md`.",
-        "",
-        f"Learner: {s['env_steps']} env steps. Final evaluation: "
-        + (
-            f"{s['final_success_rate'] * 100:.0f} % of episodes within 4 cm of the true goal, mean final error "
-            f"{d[-1] * 100:.1f} cm."
-            if known and d
-            else "the goal's true position is unknown (no goal.json beside the goal image): no true error."
-        ),
-        "",
+        f"- **Goal**: `{s['goal']}` — {goal}.",
         (
-            f"Evaluation with the highest latent return (chosen without the true position): step "
-            f"{sel['step']:.0f}, {sel['success_rate'] * 100:.0f} % within 4 cm, mean final error "
-            f"{sel['final_distance_m'] * 100:.1f} cm."
-            if known and (sel := s.get("selected_by_latent_return"))
+            f"- **Success**: {s['final_success_rate'] * 100:.0f} % of {s.get('eval_episodes', '')} evaluation "
+            f"episodes end within 4 cm of the goal (final evaluation, step {s['eval_step'][-1]:.0f})."
+            if known
+            else "- **Success**: not measurable without the goal's true position (the learner never needs it)."
+        ),
+        (
+            f"- **Final distance**: mean {d[-1] * 100:.1f} cm, worst {s.get('final_distance_worst_m', float('nan')) * 100:.1f} cm "
+            "(true tool-to-goal distance at the end of each evaluation episode)."
+            if known
+            else ""
+        ),
+        (
+            f"- Evaluation with the highest latent return (chosen without the true position): step "
+            f"{sel['step']:.0f}, {sel['success_rate'] * 100:.0f} % within 4 cm, mean {sel['final_distance_m'] * 100:.1f} cm."
+            if known and sel
             else ""
         ),
         "",
+        "![goal](goal.png) ![filmstrip](filmstrip.png)",
+        "",
         "![curves](curves.png)",
         "",
-        "![filmstrip](filmstrip.png)",
+        perception,
+        "",
+        f"Learner: {s['learner']}, {s['env_steps']} env steps; the reward comes from the images only.",
         "",
         f"CPU: perception {s['cpu_seconds']['perception']:.0f} s, learner {s['cpu_seconds']['learner']:.0f} s, "
         f"total {s['cpu_seconds']['total']:.0f} s (this process); wall {s['wall_seconds']:.0f} s at load average "
         f"{s['loadavg'][0]:.1f}.",
         "",
     ]
-    return atomic_write_text(out / "report.md", "\n".join(lines))
+    return atomic_write_text(out / "report.md", "\n".join(line for line in lines if line is not None))

@@ -1,0 +1,277 @@
+"""Teach any goal: `teach` with its defaults at goals spread over the arm's workspace.
+
+The claim: a few demonstration videos and a goal image teach the simulated OpenMANIPULATOR-X the
+goal shown, wherever it is in the reachable workspace that the camera sees (joint 1 from about
+-90 deg to +90 deg, low and high, near and far), with the default learner and no true position
+used by the learner or by the choice of the policy.
+
+Pre-registered design (written before the confirmation run; nothing below is tuned on it):
+
+* Goals (``--set any``): 8 goals, one per cell of 4 bins of the goal's azimuth about joint 1
+  (-90..-45, -45..0, 0..45, 45..90 deg) x 2 heights (tool below / above 0.17 m), each the first
+  draw of ``sample_goal('front', rng)`` (``rng = default_rng(GOAL_SEED)``, drawn in turn) that
+  falls in its cell, lies inside the camera image and is >= 6 cm from the fixed goal
+  (0.17, 0, 0.17). ``GOAL_SEED = 29_001`` (no earlier experiment used it).
+* Per goal: 15 demos (``make_demos(goal=g, n=15, frames=100, seed=2_000 + k)``), then ``teach``
+  with its defaults (learner, steps, perception) at seeds 31, 32, 33 (fresh), evaluations of 20
+  episodes (``--eval-episodes 20``).
+* Metric: success = the tool within 4 cm of the goal's true position at the end of an evaluation
+  episode, of the final evaluation (the policy at the end of training; chosen without the true
+  position). Per goal: the mean over the 3 seeds.
+* Targets: median over goals >= 0.8, every goal >= 0.6, mean final distance <= 3 cm; every later
+  evaluation >= 0.6 once one reached 0.8 (reported per run).
+* ``--set reuse`` (perception once, many goals): one perception model trained on 16 demos to 4
+  goals (``--set any``'s cells 0, 2, 5, 7), then ``teach --perception`` at 4 goals no demo reached
+  (one per azimuth bin, drawn as above from ``default_rng(29_002)``), seeds 31-33; the same targets.
+* ``--set demos``: success against the number of demos (3, 5, 10, 15) at ``any``'s goals, seed 31.
+
+CPU: each ``teach`` records its process CPU, wall time and load average in its report.json;
+``--workers 2`` runs two at a time. Results: ``benchmarks/results/teach_any_goal/<set>/``
+(per-run report.json files, summary.json, plots). Re-running skips runs whose report.json exists.
+
+    python benchmarks/bench_teach_goals.py --set any --workers 2
+    python benchmarks/bench_teach_goals.py --set any --smoke      # 1 goal, 1 seed, tiny budget
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results" / "teach_any_goal"
+GOAL_SEED, REUSE_SEED = 29_001, 29_002
+SEEDS = (31, 32, 33)
+AZIMUTH_BINS = ((-90, -45), (-45, 0), (0, 45), (45, 90))
+HEIGHT_SPLIT = 0.17  # [m]
+
+
+def cell_of(g: np.ndarray) -> tuple[int, int]:
+    az = float(np.degrees(np.arctan2(g[1], g[0])))
+    a = next((i for i, (lo, hi) in enumerate(AZIMUTH_BINS) if lo <= az < hi), len(AZIMUTH_BINS) - 1)
+    return a, int(g[2] >= HEIGHT_SPLIT)
+
+
+def spread_goals(seed: int, cells: list[tuple[int, int]]) -> list[np.ndarray]:
+    """One goal per cell, in order: the first draw of the seeded stream that falls in it."""
+    from teachbot.envs.arm.reach import FIXED_GOAL, sample_goal
+    from teachbot.perception.demos import goal_in_view
+
+    rng, out = np.random.default_rng(seed), []
+    for cell in cells:
+        for _ in range(100_000):
+            g = sample_goal("front", rng)
+            if cell_of(g) == cell and goal_in_view(g) and np.linalg.norm(g - FIXED_GOAL) >= 0.06:
+                out.append(g)
+                break
+        else:  # pragma: no cover - every cell is reachable and visible
+            raise RuntimeError(f"no goal found in cell {cell}")
+    return out
+
+
+def any_goals() -> list[np.ndarray]:
+    return spread_goals(GOAL_SEED, [(a, h) for a in range(4) for h in range(2)])
+
+
+def reuse_goals() -> list[np.ndarray]:
+    return spread_goals(REUSE_SEED, [(a, a % 2) for a in range(4)])
+
+
+def run_teach(job: dict[str, Any]) -> dict[str, Any]:
+    """One job in a worker process: demos (cached) then teach; returns its report summary."""
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    import torch
+
+    torch.set_num_threads(1)
+    from teachbot.perception.demos import make_demos
+    from teachbot.pipelines.teach import teach
+
+    out = Path(job["out"])
+    if (out / "report.json").is_file():
+        return json.loads((out / "report.json").read_text())
+    demos = Path(job["demos"]) if job.get("demos") else None
+    if demos is not None and not (demos / "demos.json").is_file():
+        make_demos(demos, n=job["n"], frames=100, seed=job["demo_seed"], goal=job["demo_goals"], progress=False)
+    if job.get("perception_from"):  # train the shared perception once (a teach run's perception)
+        pass
+    goal_img = job["goal_image"]
+    if goal_img is None:
+        goal_img = str(demos / "goal.png")
+    kw = dict(job.get("teach_kw", {}))
+    s = teach(demos if not job.get("perception") else None, goal_img, out, seed=job["seed"],
+              eval_episodes=job["eval_episodes"], progress=False, perception=job.get("perception"), **kw)
+    return s
+
+
+def goal_image_job(goal: np.ndarray, folder: Path) -> str:
+    """A goal image (and goal.json) of ``goal`` without demos: what a user photographs."""
+    from teachbot.io import atomic_write_json
+    from teachbot.perception.demos import ArmCamera, goal_configuration
+    from teachbot.perception.video import write_image
+    from teachbot.robots.arm.sim import SimArm
+
+    folder.mkdir(parents=True, exist_ok=True)
+    if not (folder / "goal.png").is_file():
+        robot = SimArm()
+        robot.connect()
+        q = goal_configuration(goal)
+        robot.reset(q)
+        write_image(folder / "goal.png", ArmCamera(robot, 64)())
+        robot.close()
+        atomic_write_json(folder / "goal.json", {"goal_xyz": goal.tolist(), "goal_joints": q.tolist()})
+    return str(folder / "goal.png")
+
+
+def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[int, ...]) -> dict[str, Any]:
+    per_goal = []
+    for k, g in enumerate(goals):
+        rs = [r for r in runs if r["_goal"] == k]
+        succ = [r["final_success_rate"] for r in rs]
+        dist = [r["final_distance_m"] for r in rs]
+        later_ok = []
+        for r in rs:  # once an evaluation reached 0.8, no later one below 0.6
+            s = r["eval_success_rate"]
+            first = next((i for i, x in enumerate(s) if x >= 0.8), None)
+            later_ok.append(first is None or min(s[first:]) >= 0.6)
+        per_goal.append(
+            {
+                "goal_xyz": np.round(g, 4).tolist(),
+                "azimuth_deg": float(np.degrees(np.arctan2(g[1], g[0]))),
+                "success_per_seed": succ,
+                "success": float(np.mean(succ)) if succ else float("nan"),
+                "final_distance_m_per_seed": dist,
+                "final_distance_m": float(np.mean(dist)) if dist else float("nan"),
+                "stable_after_0.8": all(later_ok),
+                "cpu_seconds": [r["cpu_seconds"]["total"] for r in rs],
+            }
+        )
+    succ = np.array([p["success"] for p in per_goal])
+    dist = np.array([p["final_distance_m"] for p in per_goal])
+    cpu = [c for p in per_goal for c in p["cpu_seconds"]]
+    return {
+        "goals": per_goal,
+        "seeds": list(seeds),
+        "median_success": float(np.median(succ)),
+        "min_success": float(np.min(succ)),
+        "mean_final_distance_m": float(np.mean(dist)),
+        "targets": {
+            "median_success>=0.8": bool(np.median(succ) >= 0.8),
+            "every_goal>=0.6": bool(np.min(succ) >= 0.6),
+            "mean_final_distance<=3cm": bool(np.mean(dist) <= 0.03),
+            "stable_after_0.8": all(p["stable_after_0.8"] for p in per_goal),
+        },
+        "cpu_seconds_per_teach": {"median": float(np.median(cpu)), "max": float(np.max(cpu))} if cpu else None,
+    }
+
+
+def plot(summary: dict[str, Any], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+
+    gs = summary["goals"]
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    x = np.arange(len(gs))
+    ax[0].bar(x, [g["success"] for g in gs], color="tab:green", label="mean over seeds")
+    for i, g in enumerate(gs):
+        ax[0].plot([i] * len(g["success_per_seed"]), g["success_per_seed"], "k.", label="seed" if i == 0 else None)
+    ax[0].axhline(0.8, ls="--", color="0.4", lw=0.8, label="0.8")
+    ax[0].set(xticks=x, xticklabels=[f"{g['azimuth_deg']:.0f}°\n{g['goal_xyz'][2]:.2f} m" for g in gs],
+              xlabel="goal (azimuth about joint 1, height)", ylabel="success within 4 cm", ylim=(0, 1.05))
+    ax[0].legend(fontsize=7)
+    xy = np.array([g["goal_xyz"] for g in gs])
+    sc = ax[1].scatter(xy[:, 1], xy[:, 0], c=[g["success"] for g in gs], cmap="RdYlGn", vmin=0, vmax=1, s=80)
+    ax[1].plot([0], [0], "ks", label="arm base")
+    ax[1].set(xlabel="y [m] (left +)", ylabel="x [m] (front)", title="goals seen from above", aspect="equal")
+    ax[1].invert_xaxis()
+    ax[1].legend(fontsize=7)
+    fig.colorbar(sc, ax=ax[1], label="success")
+    fig.suptitle(title, fontsize=9)
+    savefig(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--set", choices=("any", "reuse", "demos"), default="any")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", default=",".join(map(str, SEEDS)))
+    ap.add_argument("--goals", type=int, help="only the first N goals (a partial look, reported as such)")
+    ap.add_argument("--smoke", action="store_true", help="1 goal, 1 seed, tiny budget (CI's check that it runs)")
+    ap.add_argument("--out", default=str(RESULTS))
+    a = ap.parse_args(argv)
+    seeds = tuple(int(s) for s in a.seeds.split(","))
+    out = Path(a.out) / (a.set + ("-smoke" if a.smoke else ""))
+    goals = any_goals() if a.set in ("any", "demos") else reuse_goals()
+    if a.goals:
+        goals = goals[: a.goals]
+    teach_kw: dict[str, Any] = {}
+    eval_episodes = 20
+    if a.smoke:
+        goals, seeds, eval_episodes = goals[:1], seeds[:1], 2
+        teach_kw = {"steps": 60, "eval_every": 60, "tcn": None}
+    jobs = []
+    if a.set == "any":
+        for k, g in enumerate(goals):
+            for s in seeds:
+                jobs.append({"_goal": k, "out": str(out / f"goal{k}" / f"seed{s}"), "demos": str(out / f"goal{k}" / "demos"),
+                             "n": 3 if a.smoke else 15, "demo_seed": 2_000 + k, "demo_goals": g, "goal_image": None,
+                             "seed": s, "eval_episodes": eval_episodes, "teach_kw": teach_kw})
+    elif a.set == "demos":
+        for k, g in enumerate(goals):
+            for n in (3, 5, 10, 15):
+                jobs.append({"_goal": k, "_n": n, "out": str(out / f"goal{k}" / f"n{n}"), "demos": str(out / f"goal{k}" / f"demos{n}"),
+                             "n": n, "demo_seed": 2_000 + k, "demo_goals": g, "goal_image": None,
+                             "seed": seeds[0], "eval_episodes": eval_episodes, "teach_kw": {**teach_kw, "holdout": 1 if n <= 5 else 2}})
+    else:  # reuse: the perception of one teach run on demos to 4 goals, then 4 new goals
+        base = any_goals()
+        demo_goals = [base[i] for i in (0, 2, 5, 7)]
+        shared = out / "perception"
+        if not (shared / "perception" / "model.pt").is_file():
+            run_teach({"_goal": -1, "out": str(shared), "demos": str(out / "demos"), "n": 4 if a.smoke else 16,
+                       "demo_seed": 2_100, "demo_goals": np.stack(demo_goals), "goal_image": None, "seed": seeds[0],
+                       "eval_episodes": 2, "teach_kw": {**teach_kw, "steps": 60, "eval_every": 60}})
+        for k, g in enumerate(goals):
+            img = goal_image_job(g, out / f"goal{k}" / "goal")
+            for s in seeds:
+                jobs.append({"_goal": k, "out": str(out / f"goal{k}" / f"seed{s}"), "goal_image": img,
+                             "perception": str(shared), "seed": s, "eval_episodes": eval_episodes, "teach_kw": teach_kw})
+    t0, c0 = time.perf_counter(), time.process_time()
+    runs = []
+    with ProcessPoolExecutor(max_workers=a.workers) as pool:
+        for job, res in zip(jobs, pool.map(run_teach, jobs)):
+            res = {**res, "_goal": job["_goal"], "_n": job.get("_n")}
+            runs.append(res)
+            print(f"goal {job['_goal']} seed {job['seed']}{' n ' + str(job['_n']) if job.get('_n') else ''}: success "
+                  f"{res['final_success_rate']:.2f}, final distance {res['final_distance_m'] * 100:.1f} cm, "
+                  f"CPU {res['cpu_seconds']['total']:.0f} s", flush=True)
+    if a.set == "demos":
+        summary: dict[str, Any] = {"by_demos": {}}
+        for n in (3, 5, 10, 15):
+            summary["by_demos"][str(n)] = summarise([r for r in runs if r["_n"] == n], goals, seeds[:1])
+    else:
+        summary = summarise(runs, goals, seeds)
+    summary.update({"set": a.set, "smoke": a.smoke, "wall_seconds": time.perf_counter() - t0,
+                    "loadavg_end": list(os.getloadavg()), "partial_goals": a.goals})
+    from teachbot.io import atomic_write_json
+
+    atomic_write_json(out / "summary.json", summary)
+    if a.set != "demos":
+        plot(summary, out / "success_by_goal.png", f"teach at goals over the workspace ({a.set}); seeds {list(seeds)}")
+        print(json.dumps({k: summary[k] for k in ("median_success", "min_success", "mean_final_distance_m", "targets")}, indent=2))
+    print(f"wrote {out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
