@@ -41,6 +41,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("pipelines", ("teachbot.pipelines",)),
     ("experiments", ("teachbot.experiments",)),
     ("sweep", ("teachbot.sweep",)),
+    ("panel", ("teachbot.panel",)),  # the browser control panel (served by commands.panel)
     ("commands", ("teachbot.commands",)),
     ("cli", ("teachbot.cli",)),
 ]
