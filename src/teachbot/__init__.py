@@ -8,5 +8,5 @@ __all__ = ["entries", "make", "make_env", "register", "__version__"]
 # Register every teachbot env with gymnasium (``gymnasium.make("teachbot/ArmReach-v0")``) without
 # importing gymnasium, MuJoCo or torch here: a source scan finds the env names, and gymnasium gets
 # them when it is imported (at once if it already is). So ``import teachbot`` stays light, and a
-# numpy-only install (the Pi grasper, issue 19) imports it without MuJoCo or torch.
+# numpy-only install (the Pi grasper) imports it without MuJoCo or torch.
 install_gym_hook()

@@ -1,4 +1,4 @@
-"""Doc lines for ``teachbot config show`` where the code itself has none.
+"""Doc lines for ``teachbot config show`` where the code itself has none (env and robot kwargs).
 
 Agents and the trainer carry a doc per field (:func:`teachbot.config.field`) and every experiment
 declares ``option_docs`` (:class:`teachbot.experiments.base.Experiment`), so nothing here is needed
@@ -37,7 +37,7 @@ ENV_SPECIFIC_DOCS: dict[tuple[str, str], str] = {
     ("point-reach", "distance_threshold"): "success radius round the goal [table units]",
     ("point-reach", "fixed_goal"): "True: the goal is always (0.7, 0.5); False: uniform in [-0.9, 0.9]^2",
     ("point-reach", "effort_limit"): "|servo effort| that trips the safety lockdown",
-    ("arena", "start"): "start mark (seed 004 §4.2): bottom-left | bottom-centre | bottom-right | centre",
+    ("arena", "start"): "start mark (the paper's §4.2): bottom-left | bottom-centre | bottom-right | centre",
     ("arena", "history"): "reading frames in the observation (t, t-1, ...): 4 values each",
     ("arena", "continuous"): "Experiment G: the action is 4 activations in [0, 1] (direction and speed)",
     ("arena", "faulty_sensor"): "front | rear | right | left: add U(-150, 150) cm to it (Experiment E)",
@@ -54,7 +54,7 @@ ENV_SPECIFIC_DOCS: dict[tuple[str, str], str] = {
     ("nav-marker", "marker"): "fixed (place marker_index throughout) | moving (a random place each episode)",
     ("nav-marker", "obstacles"): "number of 0.8-1.1 m boxes put on the way at each reset",
     ("nav-marker", "marker_index"): "the room's marker place for marker=fixed",
-    ("grasp-grid", "grid"): "image side N (N x N cells; seed 003 uses 10 and 20)",
+    ("grasp-grid", "grid"): "image side N (N x N cells; the paper uses 10 and 20)",
     ("grasp-grid", "max_steps"): "steps per episode (None: 10 x grid)",
     ("grasp-grid", "zoom_levels"): "zoom levels z = 0 .. zoom_levels - 1 (a grasp needs the last)",
     ("grasp-grid", "undecidable"): "the object may leave the image by up to margin cells (Fig. 3e)",
@@ -85,6 +85,60 @@ ENV_SPECIFIC_DOCS: dict[tuple[str, str], str] = {
     ): "an arm spec ('rest:URL', 'fake', 'fake-real', a dict config) or a REST driver",
 }
 ENV_SPECIFIC_DOCS.update(
+    {
+        (
+            "arm-reach",
+            "dynamics_randomization",
+        ): "re-draw masses, damping, servo gain, friction, noise and a 0/1-step delay every episode (REAL_RANGES)",
+        (
+            "arm-reach",
+            "domain_randomization",
+        ): "re-draw the colours and light of rendered frames every episode",
+        (
+            "arm-reach",
+            "robot",
+        ): "an arm spec (sim, sim-real[:SEED], rest:URL, dynamixel:PORT, a registered robot name, a dict) or a driver",
+        (
+            "arm-reach-real",
+            "domain_randomization",
+        ): "re-draw the colours and light of rendered frames every episode",
+        (
+            "arm-reach-image",
+            "model",
+        ): "a perception model file (teachbot perception train); None: an untrained stand-in embedding",
+        ("arm-reach-image", "goal_image"): "the goal: a png/jpg, or a video whose last frame is the goal",
+        (
+            "arm-reach-image",
+            "goal_xyz",
+        ): "the goal's true tool position, for reporting only (None: goal.json beside the image)",
+        (
+            "arm-reach-image",
+            "camera",
+        ): "read frames from a camera (USB index, file or URL) instead of the sim renderer",
+        ("arm-reach-image", "torch_threads"): "torch CPU threads of the encoder (0: leave torch's setting)",
+        (
+            "arm-reach-image",
+            "reward",
+        ): "squared: -||y(x) - y(goal)||^2 (the paper); distance: -||y(x) - y(goal)||",
+        (
+            "arm-reach-image",
+            "robot",
+        ): "an arm spec (sim, rest:URL, a registered robot name, a dict) or a driver",
+        ("arm-reach-rest", "url"): "the arm's REST API (None: start a fake server in this process)",
+        (
+            "arena",
+            "robot",
+        ): "a rover spec: sim (default), serial:/dev/ttyUSB0[@115200], a registered robot name, a dict, or a driver",
+        ("arena", "render_size"): "(height, width) of the top-down frames [px]",
+        ("nav-marker", "render_size"): "(height, width) of the top-down frames [px]",
+        (
+            "point-reach",
+            "robot",
+        ): "a point-robot spec: sim (default), a registered robot name, a dict, or a driver with 2 positions",
+        ("point-reach", "render_size"): "(height, width) of the top-down frames [px]",
+    }
+)
+ENV_SPECIFIC_DOCS.update(
     {("grasp-grid-undecidable", k): v for (e, k), v in ENV_SPECIFIC_DOCS.items() if e == "grasp-grid"}
 )
 
@@ -93,4 +147,76 @@ REST_DRIVER_DOCS: dict[str, str] = {
     "connect_timeout": "TCP connect timeout of one call [s]",
     "read_retries": "retries of a failed read call (0..20), with backoff_s doubling pauses",
     "stop_timeout": "timeout of a stop call [s]",
+}
+
+#: (robot name, kwarg) -> doc line, for the robot drivers' keyword arguments
+ROBOT_KWARG_DOCS: dict[tuple[str, str], str] = {
+    ("dynamixel-arm", "port"): "serial device of the U2D2 / OpenCR",
+    ("dynamixel-arm", "baudrate"): "bus baud rate (the servos' setting)",
+    (
+        "dynamixel-arm",
+        "calibration",
+    ): "calibration JSON or object (None: the packaged openmanipulator_x.json)",
+    ("dynamixel-arm", "retries"): "re-reads of a packet lost or corrupt before it counts as a fault",
+    ("dynamixel-arm", "reset_speed"): "joint speed of a reset's drive to the start pose [rad/s]",
+    ("dynamixel-arm", "control_dt"): "control period [s]: one goal write per period",
+    (
+        "dynamixel-arm",
+        "pace",
+    ): "wait out each control period in wall-clock time (False: as fast as the bus answers)",
+    (
+        "dynamixel-arm",
+        "latency_timer_ms",
+    ): "the USB adapter's latency timer [ms]; the SDK waits 2 x this + 2 ms for a reply",
+    ("fk-rest-arm", "url"): "the arm's REST API",
+    ("rest-arm", "url"): "the arm's REST API",
+    ("rest-arm", "endpoints"): "paths and JSON field names of the arm's API (None: teachbot's own API)",
+    ("rest-arm", "n_joints"): "number of joints (None: read from the arm's state)",
+    (
+        "pi-arm",
+        "gpio",
+    ): "auto (RPi.GPIO, else gpiozero, else the recording fake), rpi, gpiozero, fake, or a backend",
+    ("pi-arm", "pins"): "BCM pin numbers of the hip stepper, the two servos and the gripper",
+    ("pi-arm", "start"): "start angles [deg] of hip, shoulder, elbow, gripper (None: 0, 45, 0, 0)",
+    ("pi-arm", "steps_per_degree"): "hip stepper steps per joint degree (1.8 deg steps through a 1:7 pulley)",
+    ("pi-arm", "pulse_s"): "length of each STEP pulse [s] (0: as fast as the GPIO library toggles)",
+    (
+        "serial-rover",
+        "port",
+    ): "serial device: /dev/ttyUSB0, /dev/rfcomm0, a pty of the fake; PORT@BAUD sets the baud rate",
+    ("serial-rover", "baudrate"): "serial baud rate",
+    ("serial-rover", "step_ms"): "duration of one drive command [ms] (1..2000; the rover stops after it)",
+    ("serial-rover", "timeout_s"): "seconds to wait for a reply before a retry",
+    ("serial-rover", "retries"): "re-sends of a request whose reply was lost or garbled",
+    (
+        "sim-arm",
+        "dynamics",
+    ): "a fixed perturbation of the nominal arm's masses, damping, gains and friction (None: nominal)",
+    ("sim-arm", "randomize"): "ranges to draw a new perturbation from at every reset (None: fixed dynamics)",
+    ("sim-arm", "n_substeps"): "10 ms physics steps per command (5: a 50 ms control period)",
+    ("sim-arm", "appearance_randomization"): "re-draw colours and lighting of rendered frames at every reset",
+    ("sim-arm", "spec"): "the arm model's geometry and physics settings (None: the OpenMANIPULATOR-X)",
+    ("sim-arm", "noise_seed"): "seed of the observation noise stream",
+    ("sim-point", "gain"): "fraction of the way to the target moved per step (0, 1]",
+    ("sim-point", "effort_gain"): "effort reported per unit of distance still to go",
+    ("sim-point", "dim"): "number of axes",
+    ("sim-real-arm", "real_seed"): "which perturbed arm: dynamics drawn once from REAL_RANGES with this seed",
+    (
+        "sim-real-arm",
+        "appearance_randomization",
+    ): "re-draw colours and lighting of rendered frames at every reset",
+    ("sim-rover", "width_cm"): "arena width [cm]",
+    ("sim-rover", "height_cm"): "arena height [cm]",
+    ("sim-rover", "panels_per_side"): "wall panels per side of the arena",
+    ("sim-rover", "step_s"): "duration of one drive command [s]",
+    ("sim-rover", "sensor_noise"): "noisy ultrasonic readings",
+    ("sim-rover", "motion_noise"): "track speeds x (1 + N(0, motion_noise)) per command (slip)",
+    ("sim-rover", "moving_obstacle"): "an obstacle robot driving back and forth (Experiment D)",
+    ("sim-rover", "obstacle_duty"): "the obstacle robot's speed as a fraction of full duty",
+    (
+        "sim-rover",
+        "obstacle_line",
+    ): "(y, x_from, x_to) [cm] of the obstacle robot's lane (None: 72 % up, 20-80 % across)",
+    ("sim-rover", "substeps"): "collision-checking substeps per drive command",
+    ("sim-rover", "body"): "the rover's size, track width and top speed (None: a Zumo-like body)",
 }

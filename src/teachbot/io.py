@@ -3,7 +3,7 @@ either the old file or the new one, never a torn one.
 
 The new file gets the mode an ordinary ``open()`` would give it (``0o666`` less the umask, or the
 old file's mode when it replaces one), not ``mkstemp``'s 0600. The temp file is removed on any
-exception; one left by a killed process (``.<name>.<pid>.*.tmp`` of a pid no longer alive, or an
+exception; one left by a killed process (``.<name>.<pid>.*.tmp`` of a pid that is not alive, or an
 older unnamed one) is removed by the next write of the same file."""
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
-"""docs/foundation.md's "Add a robot" and "Add an agent" walk-throughs, run as written.
+"""docs/reference/extending.md's "Add a robot", "Add an agent" and "Add a task" walk-throughs, run as written.
 
-The test executes the Python code blocks of those two sections in order (nothing is copied here):
-a toy robot and a toy agent are registered from this test module's namespace, then trained,
-evaluated and deployed by the stock ``teachbot`` commands, with no edit anywhere else.
+The test executes the Python code blocks of those sections in order (nothing is copied here): a
+toy robot and a toy agent are registered from this test module's namespace, then trained,
+evaluated and deployed by the stock ``teachbot`` commands, with no edit anywhere else; then a toy
+task on the toy robot is registered as an env and driven to its goal.
 """
 
 from __future__ import annotations
@@ -15,18 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
-DOC = Path(__file__).resolve().parents[2] / "docs" / "foundation.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "reference" / "extending.md"
 
 
 def walkthrough_blocks() -> list[str]:
     text = DOC.read_text()
-    start, end = text.index("## Add a robot"), text.index("## The run directory")
+    start, end = text.index("## Add a robot"), text.index("## Add an experiment")
     return re.findall(r"```python\n(.*?)```", text[start:end], flags=re.S)
 
 
 def test_the_docs_walkthrough_trains_evaluates_and_deploys_a_toy_robot_and_agent(tmp_path, monkeypatch):
     blocks = walkthrough_blocks()
-    assert len(blocks) == 3  # the robot, the agent, the commands
+    assert len(blocks) == 4  # the robot, the agent, the commands, the task
     monkeypatch.chdir(tmp_path)
     module = types.ModuleType("teachbot_walkthrough")  # the user's plugin module
     monkeypatch.setitem(sys.modules, module.__name__, module)
@@ -46,8 +47,12 @@ def test_the_docs_walkthrough_trains_evaluates_and_deploys_a_toy_robot_and_agent
     assert dep["n"] == 5 and dep["success_rate"] >= 0.9, dep
     assert all(e["status"] == "ok" and e["steps"] == 20 for e in dep["episodes"])
 
-    from teachbot.registry import make_env
+    from teachbot.registry import entries, make_env
     from teachbot.rollout import rollout
+
+    assert "toy-centre" in entries("env")  # the task block registered an env (its own assert ran)
+    centre = make_env("toy-centre", robot="toy-xy")
+    assert type(centre.unwrapped.robot).__name__ == "ToyXY"
 
     env = make_env("point-reach", robot="toy-xy")
     assert type(env.unwrapped.robot).__name__ == "ToyXY"

@@ -1,5 +1,6 @@
-"""Issue 20 (4): ``teachbot config show`` prints every field of every registered agent, env and
-experiment with its type, default and a doc line.
+"""``teachbot config show`` prints every field of every registered agent, env, experiment and
+robot, of the trainer and of every command with options, with its type, a readable default and a
+doc line.
 
 The expected field names come from the objects themselves (dataclass fields, factory signatures,
 the options an experiment declares or reads in its source), not from the printer, and an
@@ -11,11 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import re
 
 import pytest
 
 from teachbot.cli import main
-from teachbot.commands.config import declared_option_docs, read_options, rows_for
+from teachbot.commands.config import declared_option_docs, read_options, rows_for, shown_default
 from teachbot.registry import entries
 
 
@@ -41,7 +43,7 @@ def test_every_env_kwarg_shown_with_type_default_and_doc(capsys, name):
         row = table.get(p.name)
         assert row is not None, f"{name}.{p.name} missing from config show"
         if p.default is not p.empty:
-            assert repr(p.default) in row, (name, p.name, row)
+            assert shown_default("", p.default) in row, (name, p.name, row)
     for field, _typ, _default, doc in rows_for(name)[1]:
         assert doc.strip(), f"env {name}: kwarg {field!r} has no doc line"
 
@@ -103,3 +105,48 @@ def test_every_agent_field_has_a_doc(capsys):
         for f in dataclasses.fields(cls):
             assert f.name in table, f"{name}.{f.name}"
             assert f.metadata.get("doc"), f"agent {name}: field {f.name} has no doc line"
+
+
+def _all_names() -> list[str]:
+    from user_text import config_show_names
+
+    return config_show_names()
+
+
+@pytest.mark.parametrize("name", _all_names())
+def test_every_setting_of_everything_is_readable(capsys, name):
+    """Every row of every ``config show``: a doc line, no reST markup, no source expression as a
+    default, numbers as a person writes them (no 4.199999999999999)."""
+    kind, rows, _how = rows_for(name)
+    for field, typ, default, doc in rows:
+        shown = shown_default(typ, default)
+        assert doc.strip() and doc.strip() != "–", f"{name}: {field} has no doc line"
+        assert "``" not in doc and ":mod:" not in doc and ":func:" not in doc, (name, field, doc)
+        assert not doc.rstrip().endswith((";", ":", "(e.g.")), (name, field, doc)
+        assert not re.search(r"\d\.\d{7,}", shown), (name, field, shown)  # unrounded float
+        assert not re.search(r"\b(?:if quick else|max\(|min\(|//)\b", shown.replace("steps // 6", "")), (
+            name,
+            field,
+            shown,
+        )
+    assert main(["config", "show", *name.split()]) == 0
+    out = capsys.readouterr().out
+    assert " –" not in out.replace("- –", "")  # an empty doc cell
+
+
+def test_conditional_defaults_are_written_as_their_cases(capsys):
+    pa = _table(capsys, "perception-arm")
+    assert "1500 (200 with --quick)" in pa["steps"] and "'distance'" in pa["reward"]
+    assert "steps // 6, at least 50" in pa["eval_every"]
+    assert "40 (8 with --quick)" in _table(capsys, "ebnn-static")["max_episodes"]
+    assert " 4.2 " in _table(capsys, "arm-reach")["effort_limit"]
+
+
+def test_commands_with_options_are_shown(capsys):
+    teach = _table(capsys, "teach")
+    assert "--learner" in teach and "--goal" in teach
+    assert main(["config", "show", "robot", "serve-fake"]) == 0
+    out = capsys.readouterr().out
+    assert "--port" in out and "8765" in out
+    assert main(["config", "show", "robot"]) == 2  # a command with sub-commands names them
+    assert "robot serve-fake" in capsys.readouterr().err

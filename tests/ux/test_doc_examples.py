@@ -1,6 +1,7 @@
-"""Issue 20 (4): every ``teachbot …`` example in the docs and in ``--help`` parses and names real config.
+"""Every ``teachbot …`` example in the docs and in ``--help`` parses and names real config.
 
-Each command line in a fenced code block of README.md and docs/*.md is parsed by the real CLI
+Each command line in a fenced code block of README.md and every ``*.md`` under docs/ (recursively:
+a page moved into a folder is still read) is parsed by the real CLI
 parser; ``train`` examples also resolve their config (trainer fields, ``agent.*`` against the
 agent's dataclass, ``env.*`` against the env factory, ``--config`` files), and ``experiment``
 examples build the experiment with their options, which rejects unknown ones; ``config show``
@@ -24,10 +25,20 @@ from teachbot.commands.common import overrides
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def doc_files() -> list[Path]:
+    """README.md and every ``*.md`` under docs/, at any depth."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+
+
+def page(f: Path) -> str:
+    """A doc's name in ``where`` strings and in the lists of the tests: its path from the repo root."""
+    return str(f.relative_to(ROOT))
+
+
 def doc_commands() -> list[tuple[str, str]]:
     """(where, command) for every ``teachbot …`` line in fenced code blocks (continuations joined)."""
     out = []
-    for f in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+    for f in doc_files():
         in_code, buf, start = False, "", 0
         for i, line in enumerate(f.read_text().splitlines(), 1):
             if line.lstrip().startswith("```"):
@@ -45,7 +56,7 @@ def doc_commands() -> list[tuple[str, str]]:
             if buf.endswith("\\"):
                 buf = buf[:-1].rstrip()
                 continue
-            out.append((f"{f.name}:{start}", buf))
+            out.append((f"{page(f)}:{start}", buf))
             buf = ""
     return out
 
@@ -83,14 +94,21 @@ def check_semantics(args: argparse.Namespace) -> None:
     elif args.command == "config":
         from teachbot.commands.config import rows_for
 
-        rows_for(args.name)
+        rows_for(" ".join(args.name))
 
 
 CASES = doc_commands()
 
 
+#: the fewest ``teachbot`` examples (code blocks + inline) the docs may hold; a broken extractor, or
+#: pages moved where the glob does not look, find fewer. Raise it when examples are added.
+FLOOR = 180
+
+
 def test_docs_have_examples():
-    assert len(CASES) > 40  # README + docs hold ~70 command lines; a broken extractor finds few
+    assert len(CASES) + len(INLINE) >= FLOOR, (len(CASES), len(INLINE))
+    pages = {w.split(":")[0] for w, _ in CASES}
+    assert any("/" in p.removeprefix("docs/") for p in pages)  # pages in folders under docs/ are read
 
 
 @pytest.mark.parametrize(("where", "cmd"), CASES, ids=[w for w, _ in CASES])
@@ -111,10 +129,10 @@ def _help_examples() -> list[str]:
     for name, p in subs.choices.items():
         text = " ".join((p.description or "").split())
         for m in re.finditer(r"Example: (.+?)(?=\.\s|\.$|$)", text):
-            ex = m.group(1).strip()
-            out.append(
-                ex if ex.startswith("teachbot ") else f"teachbot {name} --env arm-reach --agent ddpg {ex}"
-            )
+            for ex in m.group(1).strip().split(" && "):  # a chained example is several commands
+                out.append(
+                    ex if ex.startswith("teachbot ") else f"teachbot {name} --env arm-reach --agent ddpg {ex}"
+                )
     return out
 
 
@@ -151,16 +169,16 @@ def test_config_show_lists_every_agent_field(capsys):
 
 
 def inline_commands() -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
-    """(examples, mentions) among the inline ```teachbot …``` spans of README.md and docs/*.md.
+    """(examples, mentions) among the inline ```teachbot …``` spans of README.md and docs/**/*.md.
 
     Usage lines with placeholders (``RUN``, ``SPEC``, ``--seed S``, ``KEY=v1,v2 / …``, ``A|B``) are not commands; a
     bare sub-command name in prose (``teachbot train``, ``teachbot deploy``) is a mention when it has
     no options and no arguments or does not parse on its own. Everything else must parse and resolve like a code-block example."""
     examples, mentions = [], []
-    for f in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+    for f in doc_files():
         for i, line in enumerate(f.read_text().splitlines(), 1):
             for m in re.finditer(r"`(teachbot [^`]*)`", line):
-                cmd, where = m.group(1), f"{f.name}:{i}"
+                cmd, where = m.group(1), f"{page(f)}:{i}"
                 rest = cmd.split(" ", 1)[1]
                 if any(t in cmd for t in ("…", "...", "\\|", " / ")) or re.search(
                     r"(^|[\s:/])[A-Z][A-Z_]*\b", rest
@@ -190,7 +208,7 @@ INLINE, MENTIONS = inline_commands()
 
 def test_inline_doc_examples_parse_and_resolve(capsys):
     """Inline examples in prose: parsed and resolved like code blocks; ``--help`` ones run for real."""
-    assert len(INLINE) >= 20 and len(MENTIONS) <= 12, (len(INLINE), MENTIONS)
+    assert len(INLINE) >= 20 and len(MENTIONS) <= 40, (len(INLINE), MENTIONS)
     for where, cmd in INLINE:
         argv = _argv(cmd)
         if argv[-1] == "--help":

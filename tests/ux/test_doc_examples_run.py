@@ -1,4 +1,4 @@
-"""Issue 20 (4): every ``teachbot …`` example of README.md, docs/*.md and ``--help`` is RUN.
+"""Every ``teachbot …`` example of README.md, docs/**/*.md and ``--help`` is RUN.
 
 ``test_doc_examples.py`` parses and resolves each example; this file executes them. Each doc's
 examples (fenced code blocks and inline prose examples, as that file extracts them) run in doc
@@ -31,32 +31,32 @@ import time
 from pathlib import Path
 
 import pytest
-from test_doc_examples import ROOT, _argv, _help_examples, doc_commands, inline_commands
+from test_doc_examples import ROOT, _argv, _help_examples, doc_commands, doc_files, inline_commands, page
 
 from teachbot.cli import build_parser, main
 
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = doc_files()
 
 # Examples that are not run, (file, command as written) -> why. Must match the docs exactly.
 NOT_RUN: dict[tuple[str, str], str] = {
     ("README.md", "teachbot robot serve-dynamixel --port /dev/ttyUSB0"): "a real U2D2 serial port "
-    "(the --fake-bus variant in real_robots.md runs)",
+    "(the --fake-bus variant in docs/hardware/openmanipulator-x.md runs)",
     (
-        "real_robots.md",
+        "docs/hardware/openmanipulator-x.md",
         "teachbot robot serve-dynamixel --port /dev/ttyUSB0 [--baud 1000000] [--ids 11,12,13,14] "
         "[--calibration my_arm.json] [--token T] [--http-port 8765] [--watchdog 1.0]",
     ): "a real U2D2 serial port",
-    ("real_robots.md", "teachbot robot serve-dynamixel --port /dev/ttyUSB0"): "a real U2D2 serial port",
-    ("real_robots.md", "teachbot rover ping /dev/ttyACM0"): "a real rover on a USB serial port",
-    ("real_robots.md", "teachbot train --env arena --agent hitl --set env.robot=serial:/dev/ttyACM0"): (
-        "a real rover on a USB serial port (the /dev/pts/N variant in hitl.md runs on the fake rover)"
+    ("docs/hardware/openmanipulator-x.md", "teachbot robot serve-dynamixel --port /dev/ttyUSB0"): (
+        "a real U2D2 serial port"
     ),
-    ("foundation.md", "teachbot experiment her-reach --seeds 20 --address $HEAD_IP:6379"): (
+    ("docs/hardware/rover.md", "teachbot rover ping /dev/ttyACM0"): "a real rover on a USB serial port",
+    (
+        "docs/hardware/rover.md",
+        "teachbot train --env arena --agent hitl --set env.robot=serial:/dev/ttyACM0",
+    ): ("a real rover on a USB serial port (the /dev/pts/N variant above it runs on the fake rover)"),
+    ("docs/reference/cli.md", "teachbot experiment her-reach --seeds 20 --address $HEAD_IP:6379"): (
         "a multi-node Ray cluster (tests/cluster runs --address on a loopback `ray start --head`)"
     ),
-    ("pets.md", "teachbot eval runs/pets800/sS"): "placeholder: sS is seed S of the usage line before it",
-    ("real_robots.md", "teachbot robot serve-dynamixel"): "a heading naming the command (the real arm needs "
-    "--port; the --fake-bus example below runs)",
 }
 
 # Examples that are broken in a doc this test does not own: each must FAIL here (an entry that
@@ -135,8 +135,8 @@ STDIN = {("annotate", "label"): "f\nb\nu\n\nq\n"}
 
 def doc_sequence(f: Path) -> list[tuple[str, str]]:
     """(file:line, command) of one doc, code-block and inline examples merged in line order."""
-    inline = [c for c in inline_commands()[0] if c[0].split(":")[0] == f.name]
-    block = [c for c in doc_commands() if c[0].split(":")[0] == f.name]
+    inline = [c for c in inline_commands()[0] if c[0].split(":")[0] == page(f)]
+    block = [c for c in doc_commands() if c[0].split(":")[0] == page(f)]
     return sorted(block + inline, key=lambda c: int(c[0].split(":")[1]))
 
 
@@ -335,11 +335,11 @@ def run_sequence(examples: list[tuple[str, str]], tmp_path: Path, monkeypatch, c
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("doc", DOCS, ids=[f.name for f in DOCS])
+@pytest.mark.parametrize("doc", DOCS, ids=[page(f) for f in DOCS])
 def test_doc_examples_run(doc, tmp_path, monkeypatch, capsys):
     seq = doc_sequence(doc)
     ran = run_sequence(seq, tmp_path, monkeypatch, capsys)
-    skipped = sum((doc.name, c) in NOT_RUN for _, c in seq)
+    skipped = sum((page(doc), c) in NOT_RUN for _, c in seq)
     assert ran + skipped == len(seq)
 
 

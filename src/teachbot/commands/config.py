@@ -1,19 +1,22 @@
-"""``teachbot config show NAME``: every config field of an agent, env, experiment or the trainer.
-
-Prints name, type, default and the field's doc line, so ``--set`` keys can be found without
-reading the source::
+"""``teachbot config show NAME``: every setting of an agent, env, experiment, robot, the trainer
+or a command, with its type, default and one doc line.
 
     teachbot config show ddpg            # agent fields: --set agent.<field>=...
     teachbot config show trainer         # trainer fields: --set <field>=...
     teachbot config show arm-reach       # env kwargs: --set env.<kwarg>=...
     teachbot config show her-reach       # experiment options: teachbot experiment her-reach --set <opt>=...
+    teachbot config show sim-arm         # a robot driver's keyword arguments
+    teachbot config show teach           # a command's options (also: config show robot serve-fake)
 
 Agents and the trainer are frozen dataclasses with a doc per field (:func:`teachbot.config.field`).
-Env kwargs are the env factory's parameters (type and default from its signature; the doc is the
-line of :mod:`teachbot.config_docs` for that env and kwarg, else the sentence of the
-factory's docstring that names it, else the table's line for that kwarg name). An experiment's
-options are the names it declares (``option_docs``); types and defaults are read
-from its source (``options.get("name", default)`` calls, a module-level defaults dict).
+Env and robot kwargs are the factory's parameters (type and default from its signature; the doc
+is the line of :mod:`teachbot.config_docs` for that name and kwarg, else the sentence of the
+factory's docstring that names it). An experiment's options are the names it declares
+(``option_docs``); types and defaults are read from its source (``options.get("name", default)``
+calls, a module-level defaults dict). A command's options are its argparse options.
+
+Defaults are printed as values a person writes: floats to 4 significant digits, a default that
+depends on ``--quick`` as its cases ("1500 (200 with --quick)"), a module constant as its value.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from teachbot.config_docs import (
     ENV_KWARG_DOCS,
     ENV_SPECIFIC_DOCS,
     REST_DRIVER_DOCS,
+    ROBOT_KWARG_DOCS,
 )
 
 Row = tuple[str, str, Any, str]
@@ -39,8 +43,72 @@ def _doc_sentence(doc: str, name: str) -> str:
     text = " ".join(doc.split())
     for sent in re.split(r"(?<=[.;])\s+", text):
         if re.search(rf"``{re.escape(name)}``|\b{re.escape(name)}\b:", sent):
-            return sent
+            return plain(sent, name)
     return ""
+
+
+def plain(text: str, name: str = "") -> str:
+    """A docstring sentence as a one-line doc: no reST markup, no leading ``name:``, no trailing ;."""
+    text = re.sub(r":(?:mod|func|class|meth|data|attr):`~?([^`]+)`", r"\1", text)
+    text = text.replace("``", "")
+    if name:
+        text = re.sub(rf"^{re.escape(name)}\s*[:=]\s*", "", text)
+    return text.strip().rstrip(";:,").strip()
+
+
+class Expr:
+    """A default written in the source as an expression (shown readably, never passed as a value)."""
+
+    def __init__(self, src: str, globs: dict[str, Any] | None = None):
+        self.src, self.globs = src, globs or {}
+
+    def __repr__(self) -> str:
+        return readable(self.src, self.globs)
+
+
+def readable(src: str, globs: dict[str, Any]) -> str:
+    """A default's source expression as a person writes it: ``200 if quick else 1500`` ->
+    ``1500 (200 with --quick)``, ``max(steps // 6, 50)`` -> ``steps // 6, at least 50``, a module
+    constant -> its value."""
+    try:
+        node = ast.parse(src, mode="eval").body
+    except SyntaxError:
+        return src
+
+    def r(n: ast.expr) -> str:
+        if isinstance(n, ast.IfExp) and "quick" in ast.unparse(n.test):
+            return f"{r(n.orelse)} ({r(n.body)} with --quick)"
+        if isinstance(n, ast.Constant):
+            return value_text(n.value)
+        if isinstance(n, ast.Name) and n.id in globs and isinstance(globs[n.id], (int, float, str, bool)):
+            return value_text(globs[n.id])
+        if (
+            isinstance(n, ast.Call)
+            and isinstance(n.func, ast.Name)
+            and n.func.id in ("max", "min")
+            and len(n.args) == 2
+        ):
+            bound = "at least" if n.func.id == "max" else "at most"
+            return f"{r(n.args[0])}, {bound} {r(n.args[1])}"
+        return ast.unparse(n)
+
+    return r(node)
+
+
+def value_text(v: Any) -> str:
+    """A default value as a person writes it (floats to 4 significant digits)."""
+    if isinstance(v, bool) or v is None:
+        return repr(v)
+    if isinstance(v, float):
+        return repr(float(f"{v:.4g}"))
+    if isinstance(v, (tuple, list)):
+        inner = ", ".join(value_text(x) for x in v)
+        return (
+            f"({inner}{',' if isinstance(v, tuple) and len(v) == 1 else ''})"
+            if isinstance(v, tuple)
+            else f"[{inner}]"
+        )
+    return repr(v)
 
 
 def _type_name(ann: Any) -> str:
@@ -66,10 +134,12 @@ def _rest_driver_rows() -> list[Row]:
     ]
 
 
-def env_rows(factory: Any, name: str = "") -> list[Row]:
-    """The env factory's keyword arguments; a ``**kwargs`` passed on to another env or a driver config
-    is expanded into that one's rows."""
-    doc = inspect.getdoc(factory) or ""
+def env_rows(factory: Any, name: str = "", robot: bool = False) -> list[Row]:
+    """The env (or robot) factory's keyword arguments; a ``**kwargs`` passed on to another env or a
+    driver config is expanded into that one's rows."""
+    factory_doc = inspect.getdoc(factory) or ""
+    init_doc = inspect.getdoc(getattr(factory, "__init__", None)) or "" if isinstance(factory, type) else ""
+    specific = ROBOT_KWARG_DOCS if robot else ENV_SPECIFIC_DOCS
     rows: list[Row] = []
     for p in inspect.signature(factory).parameters.values():
         if p.kind is p.VAR_POSITIONAL:
@@ -84,20 +154,26 @@ def env_rows(factory: Any, name: str = "") -> list[Row]:
                 seen = {r[0] for r in rows} | set(ENV_REFUSED_KWARGS.get(name, ()))
                 rows += [r for r in env_rows(get("env", target).factory, target) if r[0] not in seen]
             else:
-                rows.append((f"**{p.name}", "", "", "passed on to the underlying env factory"))
+                rows.append((f"**{p.name}", "", "", "passed on to the underlying factory"))
             continue
         default = "(required)" if p.default is p.empty else p.default
         text = (
-            ENV_SPECIFIC_DOCS.get((name, p.name))
-            or _doc_sentence(doc, p.name)
-            or ENV_KWARG_DOCS.get(p.name, "")
+            specific.get((name, p.name))
+            or _doc_sentence(factory_doc, p.name)
+            or _doc_sentence(init_doc, p.name)
+            or ("" if robot else ENV_KWARG_DOCS.get(p.name, ""))
         )
         rows.append((p.name, _type_name(p.annotation), default, text))
     return rows
 
 
-#: env -> what its ``**kwargs`` are passed to: another env's name, or "rest-driver" (RestArmConfig)
-ENV_PASSES_KWARGS_TO = {"arm-reach-real": "arm-reach", "arm-reach-rest": "rest-driver"}
+#: env or robot -> what its ``**kwargs`` are passed to: another env's name, or "rest-driver" (RestArmConfig)
+ENV_PASSES_KWARGS_TO = {
+    "arm-reach-real": "arm-reach",
+    "arm-reach-rest": "rest-driver",
+    "rest-arm": "rest-driver",
+    "fk-rest-arm": "rest-driver",
+}
 #: kwargs of the target env that the passing env refuses (not shown)
 ENV_REFUSED_KWARGS = {"arm-reach-real": ("dynamics_randomization",)}
 
@@ -163,12 +239,12 @@ def read_options(cls: type) -> dict[str, tuple[str, Any]]:
                     and isinstance(default_node.value, ast.Name)
                     and default_node.value.id == "self"
                 ):
-                    default = getattr(cls, default_node.attr, ast.unparse(default_node))
+                    default = getattr(cls, default_node.attr, Expr(ast.unparse(default_node), globs))
                 else:
                     try:
                         default = ast.literal_eval(default_node)
                     except ValueError:
-                        default = ast.unparse(default_node)
+                        default = Expr(ast.unparse(default_node), globs)
             typ = wrapper if wrapper in ("int", "float", "str", "bool") else ""
             _merge(found, key, typ, default)
     return found
@@ -227,6 +303,55 @@ def experiment_rows(cls: type) -> list[Row]:
     return rows
 
 
+def command_rows(parser: argparse.ArgumentParser) -> list[Row]:
+    """A command's arguments and options: name, type, default, help."""
+    rows: list[Row] = []
+    for a in parser._actions:
+        if a.dest == "help" or isinstance(a, argparse._SubParsersAction):
+            continue
+        name = max(a.option_strings, key=len) if a.option_strings else a.dest
+        if isinstance(a, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+            typ = "flag"
+        elif a.choices is not None:
+            typ = "choice"
+        elif isinstance(a, argparse._AppendAction):
+            typ = "list"
+        else:
+            typ = getattr(a.type, "__name__", "str") if a.type else "str"
+        default: Any = "(required)" if (a.required or not a.option_strings) else a.default
+        doc = " ".join((a.help or "").split())
+        if a.choices is not None and not all(str(c) in doc for c in a.choices):
+            doc = (doc + "; " if doc else "") + "one of " + ", ".join(str(c) for c in a.choices)
+        rows.append((name, typ, default, doc))
+    return rows
+
+
+def command_help(name: str) -> str:
+    """The one-line help a command has in its parent's list of sub-commands."""
+    from teachbot.commands import build_parser
+
+    p: Any = build_parser()
+    line = ""
+    for word in name.split():
+        subs = next((a for a in p._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if subs is None or word not in subs.choices:
+            return ""
+        line = next((c.help or "" for c in subs._choices_actions if c.dest == word), "")
+        p = subs.choices[word]
+    return " ".join(line.split())
+
+
+def command_parser(name: str) -> argparse.ArgumentParser | None:
+    """The parser of the command ``name`` ('teach', 'robot serve-fake'), or None."""
+    from teachbot.commands import build_parser
+
+    p: argparse.ArgumentParser | None = build_parser()
+    for word in name.split():
+        subs = next((a for a in p._actions if isinstance(a, argparse._SubParsersAction)), None) if p else None
+        p = subs.choices.get(word) if subs else None
+    return p
+
+
 def rows_for(name: str) -> tuple[str, list[Row], str]:
     """(kind, rows, how to set them) for ``name``; UnknownNameError if it is nothing registered."""
     from teachbot.config import describe
@@ -254,17 +379,33 @@ def rows_for(name: str) -> tuple[str, list[Row], str]:
             fac = e.factory
             rows = experiment_rows(fac) if isinstance(fac, type) else []
             return kind, rows, f"teachbot experiment {name} --set <option>=VALUE"
-        return kind, env_rows(e.factory), "robot kwargs (used by envs and commands that build this robot)"
+        how = f"a robot spec dict {{'type': '{name}', <kwarg>: VALUE}} (Python, or an [env.robot] table of a config file)"
+        return kind, env_rows(e.factory, name, robot=True), how
+    parser = command_parser(name) if name.strip() else None
+    if parser is not None:
+        if any(isinstance(a, argparse._SubParsersAction) for a in parser._actions):
+            subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+            raise UnknownNameError(
+                f"config show {name!r}: a command with sub-commands; one of: "
+                + ", ".join(f"{name} {s}" for s in subs.choices)
+            )
+        return "command", command_rows(parser), f"teachbot {name} --OPTION VALUE"
     known = ", ".join(["trainer"] + [n for k in ("agent", "env", "experiment", "robot") for n in entries(k)])
-    raise UnknownNameError(f"config show {name!r}: not an agent, env, experiment or robot; known: {known}")
+    raise UnknownNameError(
+        f"config show {name!r}: not an agent, env, experiment, robot or command; known: {known}, "
+        "or a command (teach, train, robot serve-fake, ...)"
+    )
+
+
+def shown_default(typ: str, d: Any) -> str:
+    """The default as ``config show`` prints it (and as the docs' tables write it)."""
+    if (isinstance(d, str) and d == "(required)") or (typ == "" and isinstance(d, str) and d == ""):
+        return str(d)  # a required argument; a prefix row (no default)
+    return value_text(d) if not isinstance(d, Expr) else repr(d)
 
 
 def format_rows(rows: list[Row]) -> str:
-    def shown(t: str, d: Any) -> str:
-        if d == "(required)" or (t == "" and d == ""):  # a required kwarg; a prefix row (no default)
-            return str(d)
-        return repr(d)
-
+    shown = shown_default
     cells = [(n, t, shown(t, d), doc) for n, t, d, doc in rows]
     w = [max([len(h)] + [len(str(c[i])) for c in cells]) for i, h in enumerate(("field", "type", "default"))]
     head = f"{'field':<{w[0]}}  {'type':<{w[1]}}  {'default':<{w[2]}}  doc"
@@ -276,9 +417,15 @@ def format_rows(rows: list[Row]) -> str:
 def cmd_config_show(args: argparse.Namespace) -> int:
     from teachbot.registry import Kind, entries
 
-    kind, rows, how = rows_for(args.name)
-    desc = "" if kind == "trainer" else entries(cast(Kind, kind))[args.name].description
-    print(f"{kind} {args.name}" + (f": {desc}" if desc else ""))
+    name = " ".join(args.name)
+    kind, rows, how = rows_for(name)
+    if kind == "trainer":
+        desc = "the training loop of teachbot train (collect, update, evaluate, checkpoint, log)"
+    elif kind == "command":
+        desc = command_help(name)
+    else:
+        desc = entries(cast(Kind, kind))[name].description
+    print(f"{kind} {name}" + (f": {desc}" if desc else ""))
     print(f"set with: {how}")
     print()
     print(format_rows(rows) if rows else "(no configurable fields)")
@@ -288,10 +435,19 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 def add_parser(sub: Any) -> None:
     p = sub.add_parser(
         "config",
-        help="show the config fields of an agent, env, experiment or the trainer",
+        help="show the settings of an agent, env, experiment, robot, the trainer or a command",
         description="Example: teachbot config show ddpg",
     )
     csub = p.add_subparsers(dest="config_command", required=True)
-    s = csub.add_parser("show", help="every field with type, default and doc line")
-    s.add_argument("name", help="agent, env, experiment or robot name (see `teachbot list`), or 'trainer'")
+    s = csub.add_parser(
+        "show",
+        help="every setting with its type, default and doc line",
+        description="Example: teachbot config show teach",
+    )
+    s.add_argument(
+        "name",
+        nargs="+",
+        help="an agent, env, experiment or robot name (see teachbot list), 'trainer', or a command "
+        "(teach, train, robot serve-fake, ...)",
+    )
     s.set_defaults(func=cmd_config_show)

@@ -223,7 +223,7 @@ class ArenaEnv(TopDownEnv):
 @register(
     "env",
     "arena",
-    description="tracked robot, 4 ultrasonic sensors, panel arena: collision avoidance (seed 004)",
+    description="tracked robot, 4 ultrasonic sensors, panel arena: collision avoidance (Oriyama et al. 2025)",
 )
 def make_arena(
     start: str = "bottom-left",

@@ -199,7 +199,7 @@ class GraspGridEnv(gym.Env):
 
 
 @register(
-    "env", "grasp-grid", description="seed 003 grid grasper: centre, zoom in, grasp; N x N image, 8 actions"
+    "env", "grasp-grid", description="the Pi grasper's grid world: centre, zoom in, grasp; N x N image, 8 actions"
 )
 def make_grasp_grid(
     grid: int = 10,
@@ -215,7 +215,7 @@ def make_grasp_grid(
 @register(
     "env",
     "grasp-grid-undecidable",
-    description="grasp-grid where the object may leave the image by 5 cells (seed 003 Fig. 3e)",
+    description="grasp-grid where the object may leave the image by 5 cells (Sreedhar Fig. 3e)",
 )
 def make_grasp_grid_undecidable(
     grid: int = 10,

@@ -12,51 +12,12 @@ models) and ``qlambda`` (plain Q-learning, no models). Criterion: the robot has 
 first run of ``streak`` (5) consecutive successful training episodes (ε-greedy, as trained);
 ``episodes_to_learn`` counts the episodes before that run, and is ``max_episodes`` when it never
 happened (censored). Training then goes on to ``max_episodes`` (the paper's experiments had 25-40
-episodes each, §IV; ``stop_at_criterion=true``: stop there, the first round of issue 13) and the
+episodes each, §IV; ``stop_at_criterion=true`` stops at the criterion instead) and the
 greedy policy is tested on new starts: ``<test>`` is the final controller, ``<test>_at_criterion``
 the controller as it was when the criterion was met.
 
-Pre-registration (issue 13; committed before any of these runs, on the simulator of commit
-b7dbbf0: swept-path avoidance, pan +-90 deg). Seeds 0-19 (20), all defaults above (max_episodes
-40, streak 5, test_episodes 50, model_examples 3000), ``--workers 2``. Seeds 0-3 were used while
-developing the simulator fix (30-episode probes), so they are not fresh data. Tests: Welch's
-two-sided t-test per metric between conditions over the 20 seeds (scipy.stats), alpha 0.05;
-the runner's bootstrap 95 % intervals of the means in the report.
-
-* H1 ``ebnn-static``: mean ``test_success_obstacles`` of ``ebnn`` >= 0.90, and ``ebnn`` >
-  ``qlambda`` with p < 0.05.
-* H2 ``ebnn-static``: ``episodes_to_learn`` of ``ebnn`` < ``qlambda``, p < 0.05.
-* H3 ``ebnn-lifelong``: on the new task (marker place 4 of room A), ``episodes_to_learn`` of
-  ``ebnn`` with models from the earlier tasks (places 0-3) < ``qlambda``, p < 0.05.
-* H4 ``ebnn-transfer`` (descriptive, no claim): room-A models in room B: ``episodes_to_learn``
-  and test success of ``ebnn`` vs ``qlambda`` vs ``ebnn-own`` (room-B models).
-
-Only 9 (static) and 7 (lifelong) of those 20 seeds finished in the first round (see docs/ebnn.md).
-
-Pre-registration, second round (issue 13, 2026-12-15; committed before these runs). Code of this
-commit; all defaults (max_episodes 40, streak 5, test_episodes 50, model_examples 3000,
-``stop_at_criterion`` false: every condition trains all 40 episodes); seeds 0-19 (20); ``--workers
-1``, ``--set store=runs/ebnn-store`` (the action models are deterministic per seed: those of the 9
-static / 7 lifelong seeds of the first round are reused, the controllers are new). Run once each,
-in this order: ebnn-static, ebnn-lifelong, ebnn-attention, ebnn-transfer. Welch's two-sided t-test
-per metric between conditions over the 20 seeds, alpha 0.05; bootstrap 95 % intervals of the means.
-Seeds 0-4 were used in this round's diagnosis (5-seed probes, docs/ebnn.md), and the first round
-already saw seeds 0, 1, 2, 7, 8, 9, 14, 15, 16 (static) and 0, 1, 7, 8, 9, 14, 15 (lifelong), whose
-``episodes_to_learn`` are the same in both protocols: for those metrics this is a second look.
-
-* H1 ``ebnn-static``: mean ``test_success_obstacles`` (the final controller, after 40 episodes) of
-  ``ebnn`` >= 0.90, and ``ebnn`` > ``qlambda`` with p < 0.05. (The 5-seed diagnosis gave 0.60 vs
-  0.81 for this metric: a miss is expected; it is registered as the issue's claim.)
-* H1b ``ebnn-static``: the same two claims for ``test_success_obstacles_at_criterion`` (the first
-  round's protocol, now at n = 20).
-* H2 ``ebnn-static``: ``episodes_to_learn`` of ``ebnn`` < ``qlambda``, p < 0.05.
-* H3 ``ebnn-lifelong``: ``episodes_to_learn`` on the new task (marker place 4), ``ebnn`` (models
-  from places 0-3) < ``qlambda``, p < 0.05.
-* H4 ``ebnn-transfer`` (descriptive): ``episodes_to_learn``, ``test_success``,
-  ``test_success_obstacles`` of ``ebnn`` (room-A models) vs ``qlambda`` vs ``ebnn-own`` (room-B
-  models), with the runner's Welch tests; no claim.
-* Attention (descriptive): ``ebnn-attention`` on the final ebnn-static controllers: per-sensor
-  sonar/camera ratio of |dQ/ds| near an obstacle and invariance, ``ebnn`` vs ``qlambda``.
+The hypotheses registered before the 20-seed runs (H1-H4 and the attention measurement), the
+protocol and the results, misses included: docs/reproduction/lifelong-learning-mobile-robot.md.
 """
 
 from __future__ import annotations
@@ -417,7 +378,7 @@ class _NavExperiment(Experiment):
                 scal[name] = t["success_rate"]
                 tests[name] = {k: v for k, v in t.items() if k != "success_rate"}
             if self.tests and q_crit is not None and not stop:
-                # the same tests on the controller as it was at the criterion (issue 13's earlier
+                # the same tests on the controller as it was at the criterion (the earlier
                 # protocol); without a snapshot (never learned) it is the final controller
                 final = {k: v.clone() for k, v in agent.q.state_dict().items()}
                 agent.q.load_state_dict(q_crit)
@@ -534,7 +495,7 @@ class EBNNLifelong(_NavExperiment):
 @register(
     "experiment",
     "ebnn-attention",
-    description="issue-13 diagnosis: what the ebnn-static controllers attend to (|dQ/ds| per sensor "
+    description="diagnosis: what the ebnn-static controllers attend to (|dQ/ds| per sensor "
     "group) and whether their action survives the obstacles' sonar/laser change",
 )
 class EBNNAttention(EBNNStatic):

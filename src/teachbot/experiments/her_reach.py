@@ -12,7 +12,7 @@ Training goes through the foundation Trainer (``update_schedule=episode``: ``n_b
 steps after every episode; HER ``future``, k = 4; Table 4.1 hyperparameters as the ``ddpg`` agent's
 defaults). Options (``--set key=value``): ``epochs``, ``episodes`` (per epoch; the sphere task gets
 ``sphere_factor`` x as many), ``n_batches``, ``max_episode_steps``, ``eval_episodes``.
-The default budget is smaller than the thesis's (see ``docs/ddpg_her.md`` for why and what it gives).
+The default budget is smaller than the thesis's (see ``docs/reproduction/deep-rl-robotic-manipulation.md`` for what the thesis's budget gives).
 """
 
 from __future__ import annotations

@@ -189,7 +189,7 @@ def _pair(name: str, env_kw: dict[str, Any]) -> dict[str, tuple[dict[str, Any], 
 @register(
     "experiment",
     "hitl-a",
-    description="seed 004 Exp. A: pre-trained 4-30-4 network alone (no RL) vs untrained and random",
+    description="Oriyama et al. Exp. A: pre-trained 4-30-4 network alone (no RL) vs untrained and random",
 )
 class HitlA(HitlExperiment):
     cases = {
@@ -204,7 +204,7 @@ class HitlA(HitlExperiment):
 
 
 @register(
-    "experiment", "hitl-b", description="seed 004 Exp. B: online RL without pre-training from three starts"
+    "experiment", "hitl-b", description="Oriyama et al. Exp. B: online RL without pre-training from three starts"
 )
 class HitlB(HitlExperiment):
     cases = {f"{k}/scratch": ({"start": v}, False, True, "agent") for k, v in START.items()}
@@ -213,7 +213,7 @@ class HitlB(HitlExperiment):
 @register(
     "experiment",
     "hitl-c",
-    description="seed 004 Exp. C / Table 2: RL with vs without pre-training from three starts",
+    description="Oriyama et al. Exp. C / Table 2: RL with vs without pre-training from three starts",
 )
 class HitlC(HitlExperiment):
     cases = {k: v for s, st in START.items() for k, v in _pair(s, {"start": st}).items()}
@@ -222,7 +222,7 @@ class HitlC(HitlExperiment):
 @register(
     "experiment",
     "hitl-d",
-    description="seed 004 Exp. D: moving obstacle robot (70 % duty), with vs without pre-training",
+    description="Oriyama et al. Exp. D: moving obstacle robot (70 % duty), with vs without pre-training",
 )
 class HitlD(HitlExperiment):
     cases = _pair("dynamic", {"moving_obstacle": True})
@@ -231,7 +231,7 @@ class HitlD(HitlExperiment):
 @register(
     "experiment",
     "hitl-e",
-    description="seed 004 Exp. E / Table 3: one faulty sensor (+U(-150,150)), 70 steps",
+    description="Oriyama et al. Exp. E / Table 3: one faulty sensor (+U(-150,150)), 70 steps",
 )
 class HitlE(HitlExperiment):
     steps = 70
@@ -240,14 +240,14 @@ class HitlE(HitlExperiment):
     }
 
 
-@register("experiment", "hitl-f", description="seed 004 Exp. F: one motor at half speed, 70 steps")
+@register("experiment", "hitl-f", description="Oriyama et al. Exp. F: one motor at half speed, 70 steps")
 class HitlF(HitlExperiment):
     steps = 70
     cases = {k: v for m in ("left", "right") for k, v in _pair(f"{m}-motor", {"faulty_motor": m}).items()}
 
 
 @register(
-    "experiment", "hitl-g", description="seed 004 Exp. G: continuous speed control, sigmoid(0.5 x) outputs"
+    "experiment", "hitl-g", description="Oriyama et al. Exp. G: continuous speed control, sigmoid(0.5 x) outputs"
 )
 class HitlG(HitlExperiment):
     cases = _pair("continuous", {"continuous": True})

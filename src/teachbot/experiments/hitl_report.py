@@ -245,7 +245,7 @@ def hitl_report(exp: Any, results: list[Any], out_dir: Path) -> str:
     acc = np.array([r.extra["pretrain_accuracy"] for r in results])
     labels = np.array([r.extra["label_counts"] for r in results]).sum(0)
     lines = [
-        "## Seed 004 figures",
+        "## The figures of the paper (Oriyama et al. 2025)",
         "",
         f"Pre-training: {len(results)} random walks of 100 actions, Algorithm-2 labels "
         f"(forward/backward/right/left: {labels.tolist()}); network agrees with its labels on "

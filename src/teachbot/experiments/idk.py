@@ -17,39 +17,15 @@ of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and the same initial w
 
 Conditions (agent fields in :data:`SCHEDULES`): ``idk`` - the paper's rule (strict argmax over the
 8 outputs, Keras' zero IDK bias; the agent's defaults); ``idk-bias1`` - the same with the IDK
-output's bias starting at 1 (the default until session 3); ``idk-margin`` - this project's departure, IDK also wins when the
+output's bias starting at 1 (above every return); ``idk-margin`` - this project's departure, IDK also wins when the
 best other action beats it by less than 0.5; ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
 control of Fig. 3c-e) and ``egreedy-0.5`` (0.5, -0.01: Fig. 3b); ``*-noclip`` - the same without the
 target clipping stabilisation (``target_clip=False``), to measure its effect; ``*-store`` - the
 revelation drawn once when a step is stored instead of at each replay (``reveal_at="store"``).
 
-**Pre-registration, issue 14 session 3** (written and committed before these runs; docs/idk.md has
-the results; the first one, commit 04b4640, had the same seeds, metrics and test). Seeds 0-19
-(``--seeds 20``) for every condition, the same starts and initial weights for every method of a
-seed; lr 0.3 and every other setting the agent's defaults, which now include the paper's Keras zero
-bias for the IDK output (``idk_bias`` 0; the old 1.0 is ``idk-bias1``); step limit 10 N (100 / 200).
-Metric: ``success_rate`` = the fraction of all epochs of a run that end at the goal (the reading of
-"successful 91 % of the time" the text supports: §VI reads it off Fig. 3e, which plots all 100
-epochs, and names no window); ``success_last20`` (a plateau reading) is reported beside it, not
-tested. Test: Welch's two-sided t-test over the 20 per-seed values, alpha 0.05 for each hypothesis
-(no multiplicity correction; all tests are listed); intervals: 95 % percentile bootstrap of the mean
-over seeds. Run one experiment at a time with ``--workers 1``, in this order:
-
-1. ``idk-undecidable`` (idk, idk-margin, egreedy-1.0, egreedy-0.5, idk-bias1). H1: mean
-   ``success_rate`` of ``idk`` >= 0.91 and > ``egreedy-1.0`` (p < 0.05). H1m: the same for
-   ``idk-margin``; H1b: the same for ``idk-bias1``. Seeds 0-16 of ``idk-bias1`` and the controls
-   repeat session 2's runs (same code path, seeded): they are not new evidence.
-   (Found after the runs: not bit-identical to session 2's; docs/idk.md.)
-2. ``idk-grid20`` (idk, idk-margin, egreedy-1.0). H2: ``steps_mean`` of ``idk`` < ``egreedy-1.0``
-   (p < 0.05), Fig. 3c-d's "much more prominent" advantage; H2m: the same for ``idk-margin``.
-3. ``idk-grid10`` (idk, idk-margin, egreedy-1.0, egreedy-0.5). H3: ``steps_mean`` of ``idk`` <
-   ``egreedy-0.5`` (Fig. 3b) and < ``egreedy-1.0``; H3m: the same for ``idk-margin``.
-4. Sensitivity to the step limit the paper does not give: ``idk-undecidable --set max_steps=200
-   --set conditions=idk,idk-margin,egreedy-1.0`` with H1 / H1m as above; run last, with as many of
-   seeds 0-19 as the CPU budget leaves (reported with its n).
-
-Amendment (docs/idk.md, before the runs it covers): rows 2-4 were cut to seeds 0-9 for the CPU
-budget (grid 20 costs ~70 CPU-s per seed); grid 10 was later completed to seeds 0-19 (a second look).
+The hypotheses registered before the 20-seed runs (H1, H1m, H1b, H2, H2m, H3, H3m, the step-limit
+sensitivity), the metric, the tests and the results, misses included:
+docs/reproduction/robotic-grasper-raspberry-pi.md. What every run reports:
 
 * Divergence (every run): ``diverged`` (max |Q| > 1e3 or non-finite in any epoch) is 0 with target
   clipping at lr 0.3.
@@ -90,7 +66,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "egreedy-1.0-noclip": {**_EG1, "target_clip": False},
     "idk-store": {"mode": "idk", "reveal_at": "store"},
     "idk-margin-store": {"mode": "idk", "idk_margin": 0.5, "reveal_at": "store"},
-    "idk-bias1": {"mode": "idk", "idk_bias": 1.0},  # the default before session 3 of issue 14
+    "idk-bias1": {"mode": "idk", "idk_bias": 1.0},  # the IDK output starts above every return
 }
 #: every pair an experiment tests (those whose two conditions it runs)
 COMPARISONS: tuple[tuple[str, str], ...] = (
@@ -285,7 +261,7 @@ class IdkExperiment(Experiment):
 @register(
     "experiment",
     "idk-grid10",
-    description="seed 003 Fig. 3a-b: IDK vs epsilon-greedy, 10x10 grid, 500 epochs",
+    description="Sreedhar Fig. 3a-b: IDK vs epsilon-greedy, 10x10 grid, 500 epochs",
 )
 class IdkGrid10(IdkExperiment):
     grid, epochs, undecidable = 10, 500, False
@@ -294,7 +270,7 @@ class IdkGrid10(IdkExperiment):
 @register(
     "experiment",
     "idk-grid20",
-    description="seed 003 Fig. 3c-d: IDK vs epsilon-greedy, 20x20 grid, 500 epochs",
+    description="Sreedhar Fig. 3c-d: IDK vs epsilon-greedy, 20x20 grid, 500 epochs",
 )
 class IdkGrid20(IdkExperiment):
     grid, epochs, undecidable = 20, 500, False
@@ -304,7 +280,7 @@ class IdkGrid20(IdkExperiment):
 @register(
     "experiment",
     "idk-undecidable",
-    description="seed 003 Fig. 3e: undecidable grid 10 (object may leave the image by 5), 100 epochs",
+    description="Sreedhar Fig. 3e: undecidable grid 10 (object may leave the image by 5), 100 epochs",
 )
 class IdkUndecidable(IdkExperiment):
     grid, epochs, undecidable = 10, 100, True

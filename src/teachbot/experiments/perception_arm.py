@@ -8,8 +8,8 @@ see it).
 
 Options (``--set``): ``model`` and ``goal_image`` (required; from ``teachbot perception train`` /
 ``make-demos``), ``steps`` (env steps per agent), ``eval_every``, ``eval_episodes``, ``start_mode``,
-``reward`` (``distance``: r = -||y - y_goal||, the default since issue 12's diagnosis, see
-docs/perception.md; ``squared``: seed 000's -||.||^2). The reward comes only from the images; the
+``reward`` (``distance``: r = -||y - y_goal||, the default since a diagnosis of DDPG's drift, see
+docs/reproduction/teaching-real-robots.md; ``squared``: seed 000's -||.||^2). The reward comes only from the images; the
 true tool position is used for the evaluation numbers only, never by a learner or for selection.
 """
 
@@ -37,7 +37,7 @@ class PerceptionArm(Experiment):
         "goal_image": "goal image (png/jpg), required",
         "steps": "env steps per learner (default 1500; 200 with --quick)",
         "start_mode": "arm start poses: random | home (default random)",
-        "reward": "latent reward: distance -||.|| (default, issue 12) | squared -||.||^2 (seed 000)",
+        "reward": "latent reward: distance -||.|| | squared -||.||^2 (the paper's)",
         "eval_every": "env steps between evaluations (default steps // 6)",
         "eval_episodes": "evaluation episodes (default 5; 3 with --quick)",
         "learning_starts": "random env steps before learning (default 250; 100 with --quick)",

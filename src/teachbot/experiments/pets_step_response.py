@@ -29,7 +29,7 @@ from teachbot.registry import register
 @register(
     "experiment",
     "pets-step-response",
-    description="PETS on the arm reaching a point: distance over an episode at iterations 1/5/8/50 (seed 000 Fig. 9)",
+    description="PETS on the arm reaching a point: distance over an episode at iterations 1/5/8/50 (Teaching Real Robots Fig. 9)",
 )
 class PetsStepResponse(Experiment):
     lower_is_better = ("final_error_cm", "overshoot_cm", "settling_steps")
@@ -131,7 +131,7 @@ class PetsStepResponse(Experiment):
         fig.tight_layout()  # the upper row's x labels and the lower row's titles overlapped
         savefig(fig, out_dir / "step_response.png")
         lines = [
-            "## Step response (seed 000 Fig. 9 layout)",
+            "## Step response (the layout of Teaching Real Robots, Fig. 9)",
             "",
             "![step response](step_response.png)",
             "",

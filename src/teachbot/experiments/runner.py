@@ -3,7 +3,7 @@
 Without ``address`` the runner always starts its own Ray instance (``address="local"``: it never
 joins a cluster it happens to find) whose services bind and advertise 127.0.0.1 only, with
 usage statistics off — see :func:`local_ray`. ``address`` joins an existing cluster (see
-docs/foundation.md, "Experiments on a cluster"); the cluster's node table is saved as
+docs/reference/cli.md, "Experiments on a cluster"); the cluster's node table is saved as
 ``cluster.json`` beside the report.
 Each seed's :class:`SeedResult` is saved as ``seeds/<seed>/result.json`` as soon as it finishes,
 so a crash loses at most the seeds still running, and ``teachbot report`` can re-aggregate.

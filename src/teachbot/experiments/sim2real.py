@@ -78,7 +78,7 @@ class Sim2Real(Experiment):
     def __init__(self, **options: Any):
         super().__init__(**options)
         o = options
-        # 40,000: where the plain policy met Table 4.2's <= 2 cm over 10 seeds (issue 18 round 2;
+        # 40,000: where the plain policy met Table 4.2's <= 2 cm over 10 seeds (registered test;
         # 20,000 gave 2.56 cm)
         self.steps = int(o.get("steps", 40_000))
         self.n_batches = int(o.get("n_batches", 25))

@@ -53,7 +53,7 @@ class EmbeddingConfig:
     )
     head: Literal["conv", "linear", "pose", "pose_ft", "pose_linear"] = field(
         "conv",
-        "conv: 2 conv + spatial softmax + FC (seed 000 Fig. 4); linear: FC on the arm base's "
+        "conv: 2 conv + spatial softmax + FC (Teaching Real Robots, Fig. 4); linear: FC on the arm base's "
         "keypoints (trained by TCN); pose: the arm base's pre-trained 9-value pose layer (nothing trained); "
         "pose_ft: that pose layer fine-tuned by TCN with a pose anchor (tcn anchor_weight); "
         "pose_linear: the pose layer beside sqrt(linear_weight) x a TCN-trained linear layer",

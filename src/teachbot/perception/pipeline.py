@@ -130,7 +130,7 @@ def write_report(out: Path, m: dict[str, Any]) -> Path:
         f"{m['loadavg'][0]:.2f}); final hinge loss {m['final_loss']:.4f}. Model: `{m['model']}`.",
         "",
         "Reward r(x_t) = -||y(x_t) - y(x_goal)||^2 with the goal = each video's last frame; it should rise "
-        "monotonically to 0 (seed 000 §2.4).",
+        "monotonically to 0 (Teaching Real Robots §2.4).",
         "",
         (
             "**WARNING: training collapsed (the loss stayed at alpha: every frame embeds alike); the Spearman "
@@ -139,11 +139,11 @@ def write_report(out: Path, m: dict[str, Any]) -> Path:
             else ""
         ),
         "",
-        "## Before training (seed 000 Fig. 5)",
+        "## Before training (Teaching Real Robots, Fig. 5)",
         "",
         "![before](plots/before.png)",
         "",
-        "## After training (seed 000 Fig. 6)",
+        "## After training (Teaching Real Robots, Fig. 6)",
         "",
         "![after](plots/after.png)",
         "",

@@ -1,6 +1,6 @@
 """How good is a learned reward for the learner? Scores of r(x) = -||y(x) - y(x_goal)||^2 (seed 000 §2.4).
 
-Two scores (issue 12):
+Two scores:
 
 ``poses``   The reward must fall monotonically with the *true* distance of the tool to the goal
             everywhere the arm can go, not only along the demos.

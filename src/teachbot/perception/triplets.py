@@ -15,7 +15,7 @@ Multi-scale triplets (a departure from the seed, off by default: ``TCNConfig.mul
 narrow margins alone only order frames locally; on arm demos the latent path then curls on the
 unit sphere and the distance to the last frame dips mid-video. Wide pairs keep the coarse order
 on the training videos, but did not generalise better to held-out demos in our measurements
-(docs/perception.md), so the seed's plain triplets stay the default.
+(docs/guides/perception.md), so the seed's plain triplets stay the default.
 
 Augmentation (torch ops, no torchvision): colour jitter (brightness, contrast, saturation, per
 image) and a random rotation (affine grid + bilinear sampling, border padding).

@@ -20,18 +20,18 @@ PETS_CPU = {
     "max_train_steps": 2000,
     "threads": 1,
 }
-#: ``pets-head`` (issue 12, round 3): the CPU planner above, the ensemble on the 8 joint values only
+#: ``pets-head``: the CPU planner above, the ensemble on the 8 joint values only
 #: (joint 1 not a dynamics input: ``state_frame=arm_yaw``) and the cost ||head(q) - y(x_goal)|| of a
 #: head from the 4 joint angles to the image embedding, refitted after every episode
 #: (:mod:`teachbot.agents.pets.latent_head`).
 PETS_HEAD_CPU = {**PETS_CPU, "state_frame": "arm_yaw", "head_inputs": 4}
 #: DDPG: rewards are in [-4, 0] per step (not Fetch's {-1, 0}), so no target clipping to [-1/(1-gamma), 0].
 #: action_l2 0.1 (Fetch's 1.0 is sized for rewards of -1 per step; near the goal the latent reward is
-#: ~0.2 per step, and holding the arm against gravity needs a steady small action: issue 12 diagnosis)
+#: ~0.2 per step, and holding the arm against gravity needs a steady small action)
 DDPG_CPU = {"clip_target": "false", "hidden": "(128,128)", "threads": 1, "action_l2": 0.1}
 
 
-#: The latent reward of the perception-arm runs (issue 12: the squared reward is flat at the goal).
+#: The latent reward of the perception-arm runs (the squared reward is flat at the goal).
 REWARD = "distance"
 
 

@@ -9,7 +9,7 @@ models and fits the slopes of Eq. (3) by Tangent-Prop, each weighted by LOB* (§
 Exploration: ε-greedy with random tie-breaking (Q starts at exactly 0, so the first episode is a
 random walk); the paper does not say how Xavier explored.
 
-``device`` (default ``cpu``; ``auto`` | ``cuda`` | ``cuda:N``, issue 17): where the Q nets, the
+``device`` (default ``cpu``; ``auto`` | ``cuda`` | ``cuda:N``): where the Q nets, the
 memorised episodes and a copy of the action models live. Initial weights are drawn on the CPU (a
 seed gives the same initial nets everywhere) and action models are trained on the CPU, then copied
 over; checkpoints hold CPU copies, so a GPU run's checkpoint loads on a CPU-only machine.

@@ -122,7 +122,7 @@ def pretrain_from_config(
 @register(
     "agent",
     "hitl",
-    description="human-in-the-loop transfer learning: pre-train 4-30-4, transfer, online U(a) (seed 004)",
+    description="human-in-the-loop transfer learning: pre-train 4-30-4, transfer, online U(a) (Oriyama et al. 2025)",
 )
 class HitlAgent(Agent):
     config_cls = HitlConfig

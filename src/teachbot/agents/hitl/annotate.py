@@ -8,7 +8,7 @@
   (also ``back``), e.g. ``"'backward' if front < 25 else 'forward'"``; evaluated on a whitelisted
   AST (no attribute access, no imports, only min/max/abs calls).
 * :class:`Annotations`: the dataset file (JSON, human readable) that ``teachbot annotate`` writes
-  after every label, so an interrupted session resumes where it stopped.
+  after every label, so an interrupted labelling run resumes where it stopped.
 """
 
 from __future__ import annotations

@@ -11,13 +11,14 @@ or once when it is stored (``"store"``). There is no other exploration (no epsil
 Departures from the paper and open choices, each a config field whose paper value is one setting away:
 
 * ``idk_bias`` (default 0 = Keras' zero bias; the paper: "the weights are randomly initialized" and
-  nothing else): an initial bias of the IDK output. Until issue 14's third session the default was 1
-  (IDK starts above every return); that is not in the text, so it is now the ``idk-bias1`` condition.
+  nothing else): an initial bias of the IDK output. 1 (IDK starts above every return) is the
+  ``idk-bias1`` condition of the experiments; it is not in the text.
 * ``idk_margin`` (default 0 = the paper's strict argmax): IDK also wins when the best other action
   beats it by less than the margin (this project's departure, the ``idk-margin`` condition). Why it
   exists: with the paper's -1 per step and lr 0.3, all 8 values of a network that has not yet found
   the goal fall together to the floor -1/(1-gamma); the strict argmax then follows noise-level
-  differences into loops (pushing against a joint stop) and IDK wins only by noise (docs/idk.md).
+  differences into loops (pushing against a joint stop) and IDK wins only by noise
+  (docs/reproduction/robotic-grasper-raspberry-pi.md).
 * ``target_clip`` (default on) and ``td_clip`` (default off): stabilisations the paper does not have.
 
 **Epsilon-greedy mode** (``egreedy-dqn``, Mnih et al., the paper's control): with probability
@@ -63,11 +64,11 @@ class IdkDQNConfig:
     mode: Literal["idk", "egreedy"] = field(
         "idk", "idk: 'I don't know' output + revelation; egreedy: control"
     )
-    hidden: int = field(40, "neurons in each of the two ReLU hidden layers (seed 003: 40)")
-    lr: float = field(0.3, "SGD learning rate (seed 003: 0.3)")
-    batch_size: int = field(30, "transitions per SGD step (seed 003: 30)")
-    replay_size: int = field(1000, "experience replay capacity (seed 003: 1000)")
-    gamma: float = field(0.95, "discount factor of eq. (1) (seed 003: > 0.9 matters)")
+    hidden: int = field(40, "neurons in each of the two ReLU hidden layers (paper: 40)")
+    lr: float = field(0.3, "SGD learning rate (paper: 0.3)")
+    batch_size: int = field(30, "transitions per SGD step (paper: 30)")
+    replay_size: int = field(1000, "experience replay capacity (paper: 1000)")
+    gamma: float = field(0.95, "discount factor of eq. (1) (paper: > 0.9 matters)")
     loss: Literal["keras", "action"] = field(
         "keras", "keras: MSE over the 8 outputs (paper's Keras); action: over Q(s,a)"
     )
@@ -335,7 +336,7 @@ class IdkDQN(Agent):
 
 
 @register(
-    "agent", "idk-dqn", description="seed 003 Q-network with an 'I don't know' output and revelation factor"
+    "agent", "idk-dqn", description="the Pi grasper's Q-network with an 'I don't know' output and revelation factor (Sreedhar)"
 )
 class IdkDQNAgent(IdkDQN):
     pass
@@ -349,7 +350,7 @@ class EgreedyDQNConfig(IdkDQNConfig):
 
 
 @register(
-    "agent", "egreedy-dqn", description="seed 003's control: the same Q-network, epsilon-greedy (Mnih et al.)"
+    "agent", "egreedy-dqn", description="the Pi grasper paper's control: the same Q-network, epsilon-greedy (Mnih et al.)"
 )
 class EgreedyDQNAgent(IdkDQN):
     config_cls: ClassVar[type] = EgreedyDQNConfig

@@ -92,7 +92,7 @@ def td_loss(
 
     ``td_clip`` c > 0: Mnih et al.'s error clipping (seed 003's reference [2]): each squared error
     becomes 2 * Huber_c(err), equal to err^2 for |err| <= c and linear beyond, so the gradient's TD
-    error is clipped to [-c, c]. A stabilisation the paper does not mention (see docs/idk.md).
+    error is clipped to [-c, c]. A stabilisation the paper does not mention (see docs/guides/idk.md).
     """
     q = qnet(obs)
     q_a = q.gather(1, action.long().view(-1, 1)).squeeze(1)

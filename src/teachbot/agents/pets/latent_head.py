@@ -1,8 +1,8 @@
 """``pets-head``: PETS that plans in the proprioceptive state, with a learned state -> goal-space head.
 
-Issue 12 (the arm from images): PETS on ``arm-reach-image`` must predict the 9-32 values of an
-image embedding from ~1,500 transitions, and its cost is the distance of that *predicted* latent to
-the goal image's. On the joint state alone PETS learns the arm well (``arm-reach``, docs/pets.md).
+The arm from images: PETS on ``arm-reach-image`` must predict the 9-32 values of an image
+embedding from ~1,500 transitions, and its cost is the distance of that *predicted* latent to the
+goal image's. On the joint state alone PETS learns the arm well (``arm-reach``, docs/guides/pets.md).
 So this agent splits the two:
 
 * the ensemble's state is the ``observation`` only (for the arm: 4 joint angles + 4 velocities,
@@ -14,9 +14,9 @@ So this agent splits the two:
 * the planner's per-step cost is ``||head(predicted observation) - desired_goal||`` (+
   ``action_cost ||a||^2``).
 
-Round 4 options (issue 12; the defaults since round 4's pre-registered test,
-docs/prereg/issue12_pets_head_round4.md: K = 3 heads of 32 units, beta = 1; round 3's agent exactly:
-``head_ensemble=1 head_beta=0 head_hidden=64``):
+Head-ensemble options (the defaults, K = 3 heads of 32 units and beta = 1, won a registered test:
+docs/reproduction/teaching-real-robots.md; a single head of 64 units is ``head_ensemble=1
+head_beta=0 head_hidden=64``):
 
 * ``head_ensemble`` K >= 2 heads (different seeded inits; heads 2..K each fit on their own
   bootstrap resample of the pairs at every refit): the distance term is the mean over the heads,
@@ -59,16 +59,16 @@ class PETSHeadConfig(PETSConfig):
     head_inputs: int = field(
         0, "leading observation entries the head reads (0: all; the arm: 4 joint angles)"
     )
-    head_hidden: int = field(32, "units per hidden layer of each head MLP (tanh; round 3: 64)")
+    head_hidden: int = field(32, "units per hidden layer of each head MLP (tanh)")
     head_layers: int = field(2, "hidden layers of the head MLP")
     head_lr: float = field(3e-3, "Adam learning rate of the head")
     head_steps: int = field(100, "head gradient steps per refit (after every training episode; warm-started)")
     head_batch: int = field(256, "head minibatch size (all pairs when fewer)")
     head_ensemble: int = field(
-        3, "heads K (>= 2: cost uses their mean distance; heads 2..K bootstrapped; round 3: 1)"
+        3, "heads K (>= 2: cost uses their mean distance; heads 2..K bootstrapped; 1: a single head)"
     )
     head_beta: float = field(
-        1.0, "weight of the heads' disagreement (latent units) in the cost; needs K >= 2 (round 3: 0)"
+        1.0, "weight of the heads' disagreement (latent units) in the cost; needs K >= 2 (0: off)"
     )
     terminal_weight: float = field(0.0, "extra weight of the last horizon step's cost (1 + w in all)")
 
@@ -159,7 +159,7 @@ class PETSHeadAgent(PETSAgent):
             self.head_in, goal_dim, config.head_hidden, config.head_layers, self.head_gen
         ).to(self.device)
         self.head_optim = torch.optim.Adam(self.head.parameters(), lr=config.head_lr, foreach=True)
-        # heads 2..K (round 4): their own generator (inits, bootstraps, minibatches), so head 1 and its
+        # heads 2..K: their own generator (inits, bootstraps, minibatches), so head 1 and its
         # training are exactly the K = 1 agent's
         self.extra_gen = torch.Generator().manual_seed(seed + 15_485)
         self.extra_heads = nn.ModuleList(
@@ -206,7 +206,7 @@ class PETSHeadAgent(PETSAgent):
             return c + w * (actions**2).sum(-1) if w else c
 
         if K == 1 and wt == 0:
-            return cost  # round 3's cost, unchanged
+            return cost  # the single-head cost, unchanged
 
         calls = [0]  # the evaluator calls the cost once per horizon step, t = 0..H-1, in order
         if K > 1:  # all heads in one batched pass: weights stacked (K, in, out); one standardisation

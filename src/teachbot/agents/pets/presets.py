@@ -2,10 +2,10 @@
 
 * ``realtime`` -- the 10 Hz preset, which *is* :class:`~teachbot.agents.pets.agent.PETSConfig`'s
   defaults (read from it, not copied): one particle per member, H = 10, CEM 100 / 10 x 3
-  (<= 100 ms per action on one unloaded core of the project's machines; see docs/pets.md);
+  (<= 100 ms per action on one unloaded core; see benchmarks/README.md);
 * ``paper`` -- PETS' reacher planner (Chua et al. 2018, App. A): 20 particles (TS-inf), H = 25,
   CEM 400 / 40 elites x 5 iterations;
-* ``arm`` -- the ``realtime`` planner with the model tuned for the arm reacher (issue 18): the
+* ``arm`` -- the ``realtime`` planner with the model tuned for the arm reacher: the
   joint-1 frame (``state_frame="arm_yaw"``, :mod:`teachbot.agents.pets.frames`) and a 3 x 128
   swish model (PETS: 4 x 200). On random sphere goals after 800 env steps (seed 100, 20 goals):
   success 0.95 with 4 x 200 and 0.95 with 3 x 128 (41 % of the CPU time) vs 0.70 for ``realtime``.

@@ -10,7 +10,7 @@ goal-distance cost and DDPG+HER work unchanged):
 * ``desired_goal`` = y_e(x_goal), the embedding of the goal image.
 
 ``compute_reward(achieved, desired)`` = -||achieved - desired||^2, vectorised (HER relabels with
-it); ``reward="distance"`` gives -||achieved - desired|| instead (our departure, issue 12: the
+it); ``reward="distance"`` gives -||achieved - desired|| instead (our departure: the
 squared reward is flat at the goal, so a critic cannot tell 1 cm from 4 cm there; the unsquared
 distance keeps a constant slope down to the goal). Either way the reward comes only from images.
 ``info["distance"]`` is the *true* tool-to-goal distance [m] when the goal's tool position is

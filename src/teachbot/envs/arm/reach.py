@@ -197,7 +197,7 @@ class ArmReachEnv(RobotTaskEnv):
 @register(
     "env",
     "arm-reach",
-    description="OpenMANIPULATOR-X (MuJoCo) reaching a 3-D goal, sparse reward (seed 001 §4.2)",
+    description="OpenMANIPULATOR-X (MuJoCo) reaching a 3-D goal, sparse reward (Remman 2019, §4.2)",
 )
 def make_arm_reach(
     goal_mode: str = "sphere",

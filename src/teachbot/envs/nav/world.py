@@ -20,7 +20,7 @@ action)"): the commanded turn is always executed (a round robot can turn on the 
 projected path is the swept disc of the robot (rays parallel to the heading across its width);
 when it is blocked within ``turn_dist`` the motion direction is changed by the smallest deflection
 (10 ... 90 deg, the commanded turn's side first) that frees it, and the robot decelerates with the
-clearance. Issue 13: the earlier routine probed 5 rays over +-20 deg from the centre, which missed
+clearance. A routine that probes 5 rays over +-20 deg from the centre would miss
 box corners beside the robot; the disc check then refused the move while the search undid the
 commanded turn, and the bearing-steering reference dead-locked in 83 % of the obstacle episodes.
 

@@ -37,7 +37,7 @@ from functools import lru_cache
 
 import numpy as np
 
-# --- published geometry (issue 3) -------------------------------------------------------------
+# --- published geometry -------------------------------------------------------------------
 J1_POS = (0.012, 0.0, 0.017 + 0.019)
 J2_OFFSET = (0.0, 0.0, 0.0595)
 J3_OFFSET = (0.024, 0.0, 0.128)

@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     Pi ``--camera 0 --gpio auto`` (no world model: runs until the gripper closes or ``--steps``).
 
     Needs numpy, OpenCV (for a camera) and gymnasium only: neither torch nor MuJoCo is imported
-    (docs/real_robots.md, "Pi grasper"). Prints one JSON line; exit 0 if grasped, 1 if not,
+    (docs/hardware/pi-grasper.md). Prints one JSON line; exit 0 if grasped, 1 if not,
     2 for bad input (a missing or broken policy file, a camera that does not open, no GPIO)."""
     import argparse
     import json

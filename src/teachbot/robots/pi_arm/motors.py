@@ -272,7 +272,7 @@ def arm_safety(
 @register(
     "robot",
     "pi-arm",
-    description="seed 003's 3-DOF arm: hip stepper, PWM shoulder/elbow, gripper (GPIO or fake)",
+    description="the Pi grasper's 3-DOF arm: hip stepper, PWM shoulder/elbow, gripper (GPIO or fake)",
 )
 class ArmMotors(RobotDriver):
     """[hip, shoulder, elbow, gripper] in degrees (gripper 0/1) over a GPIO backend."""
