@@ -65,6 +65,15 @@ def open_link(spec: str, token: str | None, messages: Any) -> tuple[Any, dict[st
     return ArmLink(url, token, messages), {"spec": spec, "url": url, "token": token}, closers
 
 
+def _size(text: str) -> tuple[int, int]:
+    from teachbot.errors import UsageError
+
+    w, _, h = text.lower().partition("x")
+    if not (w.isdigit() and h.isdigit() and 8 <= int(w) <= 640 and 8 <= int(h) <= 480):
+        raise UsageError(f"--camera-size {text!r}: WxH from 8x8 to 640x480, e.g. 320x240")
+    return int(w), int(h)
+
+
 @robot_errors
 def cmd_panel(args: argparse.Namespace) -> int:
     import uvicorn
@@ -85,6 +94,9 @@ def cmd_panel(args: argparse.Namespace) -> int:
             "can move the robot, and plain HTTP shows the key to the network",
             file=sys.stderr,
         )
+    _size(args.camera_size)
+    if not 0.5 <= args.fps <= 30:
+        raise UsageError(f"--fps {args.fps}: from 0.5 to 30")
     if not 1 <= args.hz <= 60:
         raise UsageError(f"--hz {args.hz}: from 1 to 60")
     for d in args.open or []:
@@ -97,7 +109,8 @@ def cmd_panel(args: argparse.Namespace) -> int:
         link.connect()
         if args.camera == "robot":
             if spec.get("url"):
-                camera = PanelCamera(HttpJpegSource(spec["url"], spec.get("token")), fps=args.fps)
+                w, h = _size(args.camera_size)
+                camera = PanelCamera(HttpJpegSource(spec["url"], spec.get("token"), w, h), fps=args.fps)
         elif args.camera != "none":
             from teachbot.commands.record import open_source
 
@@ -166,6 +179,9 @@ def add_parser(sub: Any) -> None:
         help="'robot' (the arm server's /camera.jpg, default), a device index, video file, stream URL, or 'none'",
     )
     s.add_argument("--fps", type=float, default=5.0, help="camera frames per second on the page")
+    s.add_argument(
+        "--camera-size", default="320x240", help="WxH of the arm server's camera frames (at most 640x480)"
+    )
     s.add_argument("--hz", type=float, default=10.0, help="recording rate of demonstrations")
-    s.add_argument("--log-level", default="warning")
+    s.add_argument("--log-level", default="warning", help="server log level (debug, info, warning, error)")
     s.set_defaults(func=cmd_panel)

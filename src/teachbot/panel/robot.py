@@ -81,7 +81,7 @@ class Link:
 
     kind = "robot"
     watch_hz = 10.0
-    deadman_s = 0.35
+    deadman_s = 0.5
 
     def __init__(self, messages: Messages | None = None):
         self.messages = messages or Messages()
@@ -97,6 +97,7 @@ class Link:
         self._threads: list[threading.Thread] = []
         self.on_stop: list[Callable[[str], None]] = []  # e.g. end a policy run
         self.cmd_lock = threading.Lock()  # held while a jog or move target is on its way
+        self._stop_lock = threading.Lock()
         self.last_cmd_t = 0.0
 
     # -- threads -------------------------------------------------------------------------------
@@ -179,7 +180,18 @@ class Link:
 
     # -- stop ------------------------------------------------------------------------------------
     def stop(self, who: str = "page") -> dict[str, Any]:
-        """The Stop button: end any jog, motion or policy run and halt the robot now."""
+        """The Stop button: end any jog, motion or policy run and halt the robot now. Stops that
+        arrive while one is on its way (the page sends one over its WebSocket and one as a POST)
+        wait for that one instead of queueing more requests at the robot."""
+        if not self._stop_lock.acquire(blocking=False):
+            with self._stop_lock:
+                return dict(self.last_stop)
+        try:
+            return self._stop(who)
+        finally:
+            self._stop_lock.release()
+
+    def _stop(self, who: str) -> dict[str, Any]:
         t0 = time.monotonic()
         with self.jog_lock:
             self.jog = None
@@ -260,6 +272,7 @@ class ArmLink(Link):
         cart_speed: float = 0.05,
     ):
         super().__init__(messages)
+        from teachbot.robots.arm.limits import ARM_TABLE
         from teachbot.robots.arm.model import HOME, JOINT_HIGH, JOINT_LOW
         from teachbot.robots.arm.rest import FKRestArm, RestArm
         from teachbot.safety import SafetyLayer, SafetyLimits
@@ -272,10 +285,11 @@ class ArmLink(Link):
         from teachbot.robots.arm.rest_config import RestArmConfig
 
         free = {"lease": False} if "lease" in {f.name for f in fields(RestArmConfig)} else {}
-        self.watcher = FKRestArm(url, token=token, timeout=1.0, read_retries=0, **free)
-        self.commander = FKRestArm(url, token=token, timeout=1.0)
+        self.watcher = FKRestArm(url, token=token, timeout=2.0, read_retries=1, **free)
+        self.commander = RestArm(url, token=token, timeout=2.0)
         self.stopper = RestArm(url, token=token, stop_timeout=0.5, **free)
         self.low, self.high, self.home = JOINT_LOW.copy(), JOINT_HIGH.copy(), HOME.copy()
+        self.table = ARM_TABLE  # a target whose straight path would go into the table is shortened
         self.safety = SafetyLayer(SafetyLimits(self.low, self.high, np.full(4, 0.2), np.full(4, 6.0)))
         self.jog_speed, self.cart_speed = float(jog_speed), float(cart_speed)
         self.lead_s = 0.25  # a jog target is this far ahead of the measured position
@@ -294,9 +308,11 @@ class ArmLink(Link):
 
     def command(self, target: np.ndarray, speed: float) -> None:
         """Send one target (taking the arm's control lease first if this panel does not hold it)."""
+        if not self.safety.within_limits(target):
+            raise RobotError(f"target {np.round(target, 3).tolist()} outside the joint limits (not sent)")
         if self.commander.client is None:
             self.commander.connect()
-        self.commander.command(target, wait=False, speed=speed)
+        self.commander.move(target, wait=False, speed=speed)
         self.last_cmd_t = time.monotonic()
 
     def let_go(self) -> None:
@@ -314,9 +330,7 @@ class ArmLink(Link):
         self.status["lockdown_seen"] = self.safety.lockdown
 
     def halt(self) -> bool:
-        self.stopper.stop()
-        if self.commander.client is not None:
-            self.commander.stop()  # forgets its planned start (the next target plans from the measured pose)
+        self.stopper.stop()  # its own connection: never behind a move or a read
         return bool(self.stopper.last_stop_ok)
 
     def check_axis(self, axis: str) -> None:
@@ -331,8 +345,8 @@ class ArmLink(Link):
         from teachbot.robots.arm.kinematics import fk, ik
 
         s = self.state
-        if s is None or time.monotonic() - s.timestamp > 0.5:
-            return "jog ended: no fresh reading of the arm"
+        if s is None or time.monotonic() - s.timestamp > 1.0:
+            return "jog ended: no fresh reading of the arm (older than 1 s)"
         q = np.asarray(s.positions, float)
         if jog.axis in CART_AXES:
             k = CART_AXES.index(jog.axis)
@@ -354,6 +368,9 @@ class ArmLink(Link):
             want = q.copy()
             want[j] += jog.sign * self.jog_speed * self.lead_s
             target = self.safety.filter(want, q)
+        target = self.table.limit(q, target)
+        if np.max(np.abs(target - q)) < 1e-3:
+            return "the table is in the way: jogging further that way is refused"
         with self.cmd_lock:
             if self.jog is not jog:  # released or stopped while this target was computed
                 return ""
@@ -369,8 +386,15 @@ class ArmLink(Link):
             raise RobotError("a jog is active; release it first")
         if self.safety.lockdown:
             raise RobotError(f"locked down ({self.safety.lockdown_reason})")
+        s = self.state
+        if s is None:
+            raise RobotError("no reading of the arm yet")
+        q = np.asarray(s.positions, float)
+        target = self.table.limit(q, poses[name])
+        if np.max(np.abs(target - poses[name])) > 1e-6:
+            raise RobotError(f"the straight way to {name} goes into the table: jog clear of it first")
         with self.cmd_lock:
-            self.command(poses[name], speed)
+            self.command(target, speed)
         self.messages.add("info", f"moving to {name} at {speed} rad/s")
 
     def clear_lockdown(self) -> None:

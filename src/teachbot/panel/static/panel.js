@@ -406,5 +406,6 @@ async function main() {
   buildDrive();
   connect();
   if (info.camera) camera();
+  refreshDatasets().catch(() => {});
 }
 main();

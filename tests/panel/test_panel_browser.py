@@ -1,0 +1,288 @@
+"""The panel in a real browser (headless Debian chromium, Playwright) against the fake arm server.
+
+One panel and one fake arm serve the whole module, so the tests run in this file's order: the
+fresh arm is reset near a joint limit first (no client holds its control lease yet), then the
+page jogs, stops a move, records, trains and annotates. Each step leaves a screenshot in the
+pytest temporary folder (``panel-shots``, printed at the end).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def open_page(browser: Any, panel: Any, shots: Path | None = None, name: str = "") -> Any:
+    page = browser.new_page(viewport={"width": 1280, "height": 860})
+    page.goto(panel.url)
+    page.wait_for_selector("#q0", timeout=15_000)
+    page.wait_for_function("() => document.getElementById('conn').textContent === 'connected'", timeout=10_000)
+    return page
+
+
+def q_page(page: Any, j: int) -> float:
+    return float(page.inner_text(f"#q{j}"))
+
+
+def messages(page: Any) -> str:
+    return page.inner_text("#msgs")
+
+
+def wait_message(page: Any, text: str, timeout: float = 5.0) -> str:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        m = messages(page)
+        if text in m:
+            return m
+        time.sleep(0.05)
+    raise AssertionError(f"no message with {text!r} on the page; it shows: {messages(page)!r}")
+
+
+def hold(page: Any, selector: str, seconds: float) -> None:
+    box = page.locator(selector).bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    time.sleep(seconds)
+    page.mouse.up()
+
+
+def stop_button(page: Any) -> tuple[float, float]:
+    box = page.locator("#stop").bounding_box()
+    return box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+
+
+def settle_time(fake_arm: Any, t0: float, limit: float = 2.0) -> float:
+    """Seconds from ``t0`` until the arm reports no motion and holds its position."""
+    t_end = t0 + limit
+    prev = np.asarray(fake_arm.state()["positions"])
+    while time.monotonic() < t_end:
+        s = fake_arm.state()
+        q = np.asarray(s["positions"])
+        if not s["moving"] and np.max(np.abs(q - prev)) < 1e-3:
+            return time.monotonic() - t0
+        prev = q
+        time.sleep(0.005)
+    raise AssertionError(f"the arm still moved {limit} s after t0")
+
+
+def test_page_shows_the_arm_camera_and_a_stop_that_says_software_stop(browser, panel, fake_arm, shots):
+    page = open_page(browser, panel)
+    q = fake_arm.state()["positions"]
+    assert [q_page(page, j) for j in range(4)] == pytest.approx(q, abs=2e-3)
+    page.wait_for_function("() => document.getElementById('camera').naturalWidth > 0", timeout=10_000)
+    assert page.is_visible("#stop")
+    assert "software stop" in page.inner_text("#top").lower()
+    assert "not a hardware emergency stop" in page.inner_text("#top")
+    assert "not a hardware emergency stop" in page.inner_text("#foot")
+    page.screenshot(path=str(shots / "01-watch.png"))
+    page.close()
+
+
+def test_jog_past_a_joint_limit_is_refused_with_a_message_and_nothing_crosses_it(browser, panel, fake_arm, shots):
+    fake_arm.reset([3.05, -1.05, 0.35, 0.70])  # base 0.09 rad below its upper limit (pi)
+    page = open_page(browser, panel)
+    before = fake_arm.stats()["violations"]
+    hold(page, "#jog-0-plus", 1.0)
+    text = wait_message(page, "upper limit")
+    assert "base (joint 0)" in text and "jog the other way" in text
+    page.screenshot(path=str(shots / "02-limit.png"))
+    q0 = fake_arm.state()["positions"][0]
+    assert 3.1 < q0 <= np.pi + 0.01  # measured: the servo may overshoot its target by a few mrad
+    assert fake_arm.stats()["violations"] == before  # the panel never sent a target past the limit
+    hold(page, "#jog-0-minus", 0.4)  # and the other way still works
+    time.sleep(0.3)
+    assert fake_arm.state()["positions"][0] < q0 - 0.05
+    page.close()
+
+
+def test_jog_moves_the_joint_on_the_page_and_release_stops_it(browser, panel, fake_arm, shots):
+    page = open_page(browser, panel)
+    q_before = q_page(page, 0)
+    box = page.locator("#jog-0-minus").bounding_box()
+    page.mouse.move(box["x"] + 10, box["y"] + 10)
+    page.mouse.down()
+    time.sleep(0.8)
+    q_held = q_page(page, 0)
+    assert q_held < q_before - 0.1, (q_before, q_held)  # the page shows the joint moving
+    page.screenshot(path=str(shots / "03-jog.png"))
+    t0 = time.monotonic()
+    page.mouse.up()
+    took = settle_time(fake_arm, t0)
+    assert took < 0.5, f"the arm moved on for {took:.3f} s after the jog button was released"
+    page.close()
+
+
+def test_stop_during_a_move_ends_the_motion_within_200_ms_of_the_click(browser, panel, fake_arm, shots):
+    page = open_page(browser, panel)
+    page.click("#pose-zero")  # home -> upright at 0.4 rad/s: about 2.6 s of motion
+    t_end = time.monotonic() + 3.0
+    while not fake_arm.state()["moving"]:
+        assert time.monotonic() < t_end, "the move did not start"
+        time.sleep(0.01)
+    time.sleep(0.5)
+    moving_q = np.asarray(fake_arm.state()["positions"])
+    x, y = stop_button(page)
+    t0 = time.monotonic()
+    page.mouse.click(x, y)  # a person's click: press and release at the button
+    took = settle_time(fake_arm, t0)
+    print(f"\nmotion ended {1000 * took:.0f} ms after the Stop click")
+    assert took < 0.2, f"motion ended {took * 1000:.0f} ms after the click"
+    q = np.asarray(fake_arm.state()["positions"])
+    time.sleep(0.3)
+    assert np.max(np.abs(np.asarray(fake_arm.state()["positions"]) - q)) < 2e-3  # and it stays ended
+    assert np.max(np.abs(q)) > 0.05 and np.max(np.abs(q - moving_q)) < 0.2  # stopped on the way
+    wait_message(page, "software stop")
+    page.screenshot(path=str(shots / "04-stopped.png"))
+    page.close()
+
+
+def _episodes(out: Path) -> list[str]:
+    return json.loads((out / "demos" / "dataset.json").read_text())["episodes"]
+
+
+def test_record_two_episodes_and_the_goal_image_as_teachbot_record_writes_them(browser, panel, panel_out, shots):
+    from teachbot.datasets import load_dataset
+
+    page = open_page(browser, panel)
+    page.click("#tabs button[data-tab=record]")
+    for k in range(2):
+        page.click("#rec-start")
+        page.wait_for_function("() => document.getElementById('rec-status').dataset.recording === '1'")
+        if k == 1:
+            hold(page, "#jog-1-plus", 0.6)  # moves while recording
+        else:
+            time.sleep(0.8)
+        page.screenshot(path=str(shots / f"05-recording-{k}.png")) if k == 1 else None
+        page.click("#rec-stop")
+        page.wait_for_function("() => document.getElementById('rec-status').dataset.recording === '0'", timeout=30_000)
+    page.click("#goal-capture")
+    page.wait_for_selector("#goal-img:not([hidden])", timeout=10_000)
+    page.screenshot(path=str(shots / "06-recorded.png"))
+    demos = panel_out / "demos"
+    assert _episodes(panel_out) == ["episode_0000", "episode_0001"]
+    for name in _episodes(panel_out):
+        meta = json.loads((demos / name / "meta.json").read_text())
+        assert meta["status"] == "ok" and meta["n_steps"] >= 4 and meta["n_frames"] >= 2, meta
+        assert (demos / "videos" / f"{name}.mp4").stat().st_size > 0
+    assert json.loads((demos / "dataset.json").read_text())["hz"] == 10.0
+    eps = load_dataset(demos)
+    assert len(eps) == 2 and eps[1].states["positions"].shape[1] == 4
+    q1 = eps[1].states["positions"][:, 1]
+    assert q1.max() - q1.min() > 0.05  # the jog is in the recording
+    assert (demos / "goal.png").stat().st_size > 0
+    page.close()
+
+
+def test_double_click_on_record_says_so_and_records_one_episode(browser, panel, panel_out, shots):
+    page = open_page(browser, panel)
+    page.click("#tabs button[data-tab=record]")
+    page.dblclick("#rec-start")
+    wait_message(page, "already recording")
+    page.screenshot(path=str(shots / "07-double-click.png"))
+    time.sleep(0.5)
+    page.click("#rec-stop")
+    page.wait_for_function("() => document.getElementById('rec-status').dataset.recording === '0'", timeout=30_000)
+    assert _episodes(panel_out) == ["episode_0000", "episode_0001", "episode_0002"]
+    meta = json.loads((panel_out / "demos" / "episode_0002" / "meta.json").read_text())
+    assert meta["status"] == "ok" and meta["n_steps"] >= 3
+    page.close()
+
+
+def test_two_tabs_one_controls_the_other_watches_and_can_stop(browser, panel, fake_arm, shots):
+    a = open_page(browser, panel)
+    a.click("#pose-home")  # tab a takes control with a move
+    b = open_page(browser, panel)
+    b.wait_for_function("() => document.getElementById('control-status').textContent.includes('another tab')")
+    hold(b, "#jog-0-plus", 0.3)
+    wait_message(b, "another browser tab controls the robot")
+    b.screenshot(path=str(shots / "08-second-tab.png"))
+    a.click("#pose-zero")
+    t_end = time.monotonic() + 3.0
+    while not fake_arm.state()["moving"]:
+        assert time.monotonic() < t_end
+        time.sleep(0.01)
+    x, y = stop_button(b)
+    t0 = time.monotonic()
+    b.mouse.click(x, y)  # the watching tab stops the robot too
+    assert settle_time(fake_arm, t0) < 0.2
+    b.click("#take-control")
+    a.wait_for_function("() => document.getElementById('control-status').textContent.includes('another tab')")
+    b.wait_for_function("() => document.getElementById('control-status').textContent.includes('this tab controls')")
+    a.close()
+    b.close()
+
+
+def test_closing_the_tab_mid_recording_closes_the_episode_and_keeps_it(browser, panel, panel_out, shots):
+    watcher = open_page(browser, panel)
+    rec = open_page(browser, panel)
+    rec.click("#take-control") if rec.is_visible("#take-control") else None
+    rec.click("#tabs button[data-tab=record]")
+    rec.click("#rec-start")
+    rec.wait_for_function("() => document.getElementById('rec-status').dataset.recording === '1'")
+    time.sleep(1.0)
+    rec.close()  # mid-recording
+    wait_message(watcher, "the tab controlling the recording was closed", timeout=30.0)
+    watcher.screenshot(path=str(shots / "09-tab-closed.png"))
+    name = _episodes(panel_out)[-1]
+    ep = panel_out / "demos" / name
+    meta = json.loads((ep / "meta.json").read_text())
+    assert meta["status"] == "interrupted" and "tab" in meta["reason"]
+    assert meta["n_steps"] >= 5 and len((ep / "steps.jsonl").read_text().splitlines()) == meta["n_steps"]
+    assert (panel_out / "demos" / "videos" / f"{name}.mp4").stat().st_size > 0
+    watcher.close()
+
+
+def test_train_from_the_page_shows_progress_the_reward_curve_and_the_report(browser, panel, panel_out, shots):
+    page = open_page(browser, panel)
+    page.click("#tabs button[data-tab=teach]")
+    page.select_option("#job-kind", "train")
+    page.fill("#job-env", "arm-reach")
+    page.fill("#job-agent", "ddpg")
+    page.fill("#job-steps", "200")
+    page.fill("#job-set", "learning_starts=50\neval_every=100\neval_episodes=1\nbatch_size=32")
+    page.click("#job-start")
+    page.wait_for_function("() => document.getElementById('job-status').dataset.status === 'running'", timeout=10_000)
+    stop_t0 = time.monotonic()
+    page.click("#stop")  # the stop answers while training is busy
+    wait_message(page, "acknowledged")
+    assert time.monotonic() - stop_t0 < 2.0
+    page.wait_for_function("() => document.getElementById('job-log').textContent.includes('step')", timeout=60_000)
+    page.wait_for_function("() => document.getElementById('job-status').dataset.status === 'done'", timeout=120_000)
+    page.wait_for_selector("#report h2, #report h3", timeout=10_000)
+    report = page.inner_text("#report")
+    assert "Run report" in report and "ddpg" in report
+    page.wait_for_function("() => Array.from(document.querySelectorAll('#report img')).some(i => i.naturalWidth > 0)")
+    assert float(page.get_attribute("#job-percent", "value") or 0) == 100
+    page.screenshot(path=str(shots / "10-trained.png"), full_page=True)
+    runs = list((panel_out / "runs").glob("train-*"))
+    assert len(runs) == 1 and (runs[0] / "report.md").is_file() and (runs[0] / "episodes.csv").is_file()
+    page.close()
+
+
+def test_annotate_three_rover_situations_into_the_annotate_file(browser, panel, panel_out, shots):
+    from teachbot.agents.hitl.annotate import Annotations
+
+    page = open_page(browser, panel)
+    page.click("#tabs button[data-tab=annotate]")
+    page.fill("#ann-new-name", "walk")
+    page.fill("#ann-steps", "12")
+    page.click("#ann-walk")
+    page.wait_for_function("() => document.getElementById('ann-index').textContent.includes('of 12')", timeout=30_000)
+    for action in ("forward", "left", "backward"):
+        page.click(f".ann-act[data-action={action}]")
+    page.wait_for_function("() => document.getElementById('ann-progress').dataset.done === '3'")
+    page.screenshot(path=str(shots / "11-annotate.png"))
+    ann = Annotations.load(panel_out / "annotations" / "walk.json")
+    assert ann.done == 3 and ann.labels[:3].tolist() == [0, 3, 1]  # forward, left, backward
+    assert ann.annotator and len(ann.readings) == 12
+    page.click("#ann-walk")  # the same name again: refused, the labels stay
+    wait_message(page, "exists")
+    assert Annotations.load(panel_out / "annotations" / "walk.json").done == 3
+    page.close()
