@@ -1,6 +1,6 @@
-"""The ``teachbot`` command: every module in ``teachbot.commands`` that defines
-``add_parser(subparsers)`` adds its subcommand (and sets ``func``); ``list``, ``train``, ``eval``,
-``experiment`` and ``report`` come first. Nothing imports this module (the top layer).
+"""The ``teachbot`` command: parses the command line (:func:`teachbot.commands.build_parser`), runs
+the subcommand's handler and turns bad input into one line and exit code 2. Nothing imports this
+module (the top layer).
 
 Bad input exits with code 2 and a message naming the bad value: unknown names, bad config values,
 typo'd keys, missing run directories, corrupt checkpoints.
@@ -8,31 +8,12 @@ typo'd keys, missing run directories, corrupt checkpoints.
 
 from __future__ import annotations
 
-import argparse
 import errno
-import importlib
-import pkgutil
 import sys
 
+from teachbot.commands import build_parser
+
 _DISK_ERRORS = (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT)
-#: the subcommands listed first in ``--help`` (the rest follow in alphabetical order)
-FIRST = ("listing", "train", "eval", "experiment", "report")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="teachbot", description="Teach robots tasks by learning: sim first, then real hardware."
-    )
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    import teachbot.commands as cmds
-
-    names = [info.name for info in pkgutil.iter_modules(cmds.__path__)]
-    for name in [*FIRST, *(n for n in names if n not in FIRST)]:
-        mod = importlib.import_module(f"teachbot.commands.{name}")
-        if hasattr(mod, "add_parser"):  # commands.common holds helpers only
-            mod.add_parser(sub)
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,9 +52,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"teachbot {args.command}: error: {missing_message(e.name)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:  # only train checkpoints as it goes; other commands say what they kept
-        ck = getattr(e, "checkpoint", None)  # teachbot.train.TrainingInterrupted: the file it wrote
-        if ck is not None:
-            saved = f"last checkpoint saved: {ck}"
+        checkpoint = getattr(e, "checkpoint", None)  # teachbot.train.TrainingInterrupted: the file it wrote
+        if checkpoint is not None:
+            saved = f"last checkpoint saved: {checkpoint}"
         elif args.command == "train":
             saved = "stopped at once: no checkpoint written now (one written earlier, if any, is kept)"
         else:

@@ -219,7 +219,8 @@ def test_the_import_scanner_sees_module_level_and_lazy_imports() -> None:
     assert "teachbot.rollout" in imports("teachbot.train", top_level_only=True)
     assert "teachbot.report" not in imports("teachbot.train", top_level_only=True)
     assert "teachbot.report" in imports("teachbot.train", top_level_only=False)
-    # the CLI finds its commands by name (importlib.import_module with an f-string: not counted)
+    # the parser finds the command modules by name (importlib.import_module with an f-string: not
+    # counted); the CLI imports the package
     assert "teachbot.commands" in imports("teachbot.cli", top_level_only=False)
 
 
@@ -301,7 +302,7 @@ def test_import_teachbot_loads_no_simulator_torch_or_http() -> None:
 
 def test_teachbot_help_loads_no_simulator_torch_or_http() -> None:
     code = (
-        "from teachbot.cli import build_parser\n"
+        "from teachbot.commands import build_parser\n"
         "try:\n    build_parser().parse_args(['--help'])\nexcept SystemExit:\n    pass"
     )
     assert _loaded(code) == []
