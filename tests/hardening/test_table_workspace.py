@@ -89,6 +89,7 @@ def test_rest_client_shortens_a_step_into_the_table_and_the_arm_stays_within_its
     (no HTTP error mid-episode); measured joints stay within the physical stops' margin."""
     s = arm_served
     s.post("/admin/reset", {"positions": [0.0, 0.0, 0.0, 0.0]})
+    s.release_lease()  # the driver below is the commander now
     with FKRestArm(s.url) as arm:
         for _ in range(3):
             arm.command(np.array(INTO_TABLE))

@@ -39,13 +39,22 @@ class Rig:
         self.wd = ClientWatchdog(self.arm, watchdog_s, watchdog_action) if watchdog_s else None
         self.srv = ServerThread(real_arm_app(self.arm, TOKEN, self.wd)).__enter__()
         self.url = self.srv.url
+        self._h: dict | None = None
+
+    def lease(self) -> dict:
+        """Headers of this test client as the arm's commander (taken at its first command)."""
+        if self._h is None:
+            r = httpx.post(self.url + "/lease", json={"client": "rig"}, headers=H, timeout=5)
+            r.raise_for_status()
+            self._h = {**H, "X-Lease": r.json()["lease"]}
+        return self._h
 
     def state(self) -> dict:
         return httpx.get(self.url + "/state", headers=H, timeout=5).json()
 
     def move(self, joints, **kw) -> httpx.Response:
         body = {"id": f"m{time.monotonic_ns()}", "joints": list(map(float, joints)), **kw}
-        return httpx.post(self.url + "/move", json=body, headers=H, timeout=5)
+        return httpx.post(self.url + "/move", json=body, headers=self.lease(), timeout=5)
 
     def wait_idle(self, t: float = 5.0) -> dict:
         end = time.monotonic() + t
@@ -105,9 +114,9 @@ def _fault_case(rig: Rig, inject, message: str) -> None:
 
 def test_silent_servo_safe_stop_and_recover(rig):
     _fault_case(rig, lambda: rig.bus.mute(12), "servo ID 12 did not answer")
-    assert httpx.post(rig.url + "/recover", headers=H, timeout=10).status_code == 409  # still silent
+    assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 409  # still silent
     rig.bus.mute(12, False)
-    assert httpx.post(rig.url + "/recover", headers=H, timeout=10).status_code == 200
+    assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 200
     assert rig.state()["error"] is None and rig.move(HOME).status_code == 200
 
 
@@ -116,7 +125,7 @@ def test_persistent_crc_errors_safe_stop(rig):
         rig, lambda: rig.bus.corrupt_replies(10_000, dxl_id=13), "servo ID 13 answered with a corrupt packet"
     )
     rig.bus._corrupt_out.clear()  # the cable is fixed
-    assert httpx.post(rig.url + "/recover", headers=H, timeout=10).status_code == 200
+    assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 200
 
 
 def test_overload_safe_stop_others_hold_reboot_on_recover(rig):
@@ -125,7 +134,7 @@ def test_overload_safe_stop_others_hold_reboot_on_recover(rig):
     for i in (11, 13, 14):  # the healthy servos hold their present position
         s = rig.bus.servos[i]
         assert s.get(P.GOAL_POSITION, signed=True) == s.get(P.PRESENT_POSITION, signed=True)
-    assert httpx.post(rig.url + "/recover", headers=H, timeout=10).status_code == 200
+    assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 200
     assert rig.bus.counts["REBOOT"] == 1 and rig.bus.servos[12].torque
 
 

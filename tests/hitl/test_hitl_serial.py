@@ -136,6 +136,7 @@ def test_whole_method_over_the_serial_port(fake, tmp_path):
     ann = Annotations.new(walk["readings"])
     ann.labels = label_all(ann.readings, rule_label)
     ann.save(tmp_path / "walk.json")
+    walk_env.close()  # one host on the port at a time
     t = Trainer(
         "arena",
         "hitl",
@@ -187,7 +188,9 @@ def test_sequence_window_wraps_and_hello_restarts_it():
 
 
 def test_two_hosts_on_one_robot_resync_and_never_double_drive(fake):
-    a, b = SerialRover(fake.port, timeout_s=1.0), SerialRover(fake.port, timeout_s=1.0)
+    # the protocol's own rules, below the driver's exclusive open (which refuses a second host)
+    a = SerialRover(fake.port, timeout_s=1.0, exclusive=False)
+    b = SerialRover(fake.port, timeout_s=1.0, exclusive=False)
     a.connect()
     for _ in range(5):
         a.command(np.array([100.0, 100.0]))

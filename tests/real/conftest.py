@@ -20,6 +20,12 @@ class Served:
         r = httpx.post(self.url + "/admin/faults", json=kw, headers=self.headers, timeout=5)
         r.raise_for_status()
 
+    def lease_headers(self, client: str = "test") -> dict:
+        """Headers of a client that holds the arm's control lease (commands need it)."""
+        r = httpx.post(self.url + "/lease", json={"client": client}, headers=self.headers, timeout=5)
+        r.raise_for_status()
+        return {**self.headers, "X-Lease": r.json()["lease"]}
+
     def stats(self) -> dict:
         return httpx.get(self.url + "/admin/stats", headers=self.headers, timeout=5).json()
 

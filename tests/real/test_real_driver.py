@@ -45,8 +45,9 @@ def test_speed_limits_per_tick_motion(point_server):
 
 def test_server_deduplicates_move_ids(point_server):
     body = {"id": uuid.uuid4().hex, "joints": [0.2, 0.2], "mode": "absolute"}
-    a = httpx.post(point_server.url + "/move", json=body).json()
-    b = httpx.post(point_server.url + "/move", json=body).json()
+    h = point_server.lease_headers()
+    a = httpx.post(point_server.url + "/move", json=body, headers=h).json()
+    b = httpx.post(point_server.url + "/move", json=body, headers=h).json()
     assert (a["duplicate"], b["duplicate"]) == (False, True)
     s = point_server.stats()
     assert s["moves"] == 1 and s["duplicates"] == 1

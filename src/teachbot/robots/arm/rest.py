@@ -15,6 +15,16 @@ acquire the observation. This driver does that with the failure handling a real 
   ``dedup_ids`` is set, is the same body (same id) sent once more. So no move runs twice.
 * ``wait_idle`` polls the motion status until idle, bounded by ``move_timeout``; a motion that
   never ends sends a stop and raises RobotTimeout.
+* **one commander at a time**: ``connect`` takes the server's control lease (``POST /lease``; see
+  :mod:`teachbot.robots.arm.server.app`) and sends its token (``X-Lease``) with every call, which
+  renews it; a lease that lapsed while the driver was idle is taken again transparently, and
+  ``close`` releases it. Another client holding it: RobotError naming the holder and when its
+  lease ends (or, with ``lease_wait_s``, wait up to that long for it). A server without a lease
+  API (404) is driven as before.
+* **each move's own outcome**: when the arm is idle again the driver reads *that* move's outcome
+  (``outcomes`` in the status): a move the server cut short (its tick cap), stopped, superseded or
+  ended in a fault raises :class:`MoveNotReached` with the target, where the arm ended and how far
+  off; ``last_move`` keeps the record (``reached``, ``error_rad``), also for moves that stalled.
 * ``stop`` uses its own client and short timeout (it is idempotent, so it may be repeated) and
   never raises: it returns whether the arm acknowledged. ``last_ok`` is the monotonic time of the
   last successful call, for the watchdog of :mod:`teachbot.envs.arm.rest`.
@@ -26,6 +36,8 @@ driver at their own arm's API (``RestArmEndpoints.from_dict`` reads a JSON/TOML 
 from __future__ import annotations
 
 import json
+import os
+import socket
 import threading
 import time
 import uuid
@@ -41,9 +53,21 @@ from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.robots.arm.rest_config import MAX_REPLY, RestArmConfig, RestArmEndpoints, is_finite_number
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
 
+#: this process's control leases by (url, token, client name): {"token", "users"} (see RestArm._acquire_lease)
+_SHARED_LEASES: dict[tuple[str, str | None, str], dict[str, Any]] = {}
+_SHARED_LOCK = threading.Lock()
+
 
 class BadReply(Exception):
     """A move's outcome is unknown (no or garbled reply)."""
+
+
+class MoveNotReached(RobotError):
+    """The arm is idle, but the move did not get to its target (cut short, stopped, superseded)."""
+
+
+class _LeaseLost(Exception):
+    """A command was refused because our control lease lapsed (nobody else may hold it)."""
 
 
 @register(
@@ -69,6 +93,9 @@ class RestArm(RobotDriver):
         self._idle_reply: dict[str, Any] | None = None
         self._idle_t = 0.0
         self.move_extra: dict[str, Any] = {}  # added to every command() body
+        self.lease_token: str | None = None
+        self._joined = False  # counted among this process's users of the shared lease
+        self.last_move: dict[str, Any] | None = None  # the server's outcome record of the last move
         self.calls = {
             "reads": 0,
             "read_retries": 0,
@@ -91,14 +118,109 @@ class RestArm(RobotDriver):
         if self.client is None:
             self.client = self._make_client(self.cfg.timeout)
             self._stop_client = self._make_client(self.cfg.stop_timeout)
+        if self.lease_token is None:
+            self._acquire_lease(self.cfg.lease_wait_s)
         st = self.read()
         self.n_joints = len(st.positions)
 
     def close(self) -> None:
+        self._release_lease()
         for c in (self.client, self._stop_client):
             if c is not None:
                 c.close()
         self.client = self._stop_client = None
+
+    # -- the control lease -----------------------------------------------------------------
+    @property
+    def client_name(self) -> str:
+        return self.cfg.client_name or f"rest-arm@{socket.gethostname()[:32]} pid {os.getpid()}"
+
+    def _acquire_lease(self, wait_s: float, stale: str | None = None) -> None:
+        """Take the server's control lease (see the module docstring); no-op on a server without one.
+
+        One program is one commander: drivers of this process to the same arm under the same
+        ``client_name`` (a training env and its evaluation env) share one lease. ``stale``: a token the server no longer accepts."""
+        if not self.cfg.lease or self.client is None:
+            return
+        key = (self.cfg.url, self.cfg.token, self.client_name)
+        with _SHARED_LOCK:
+            sh = _SHARED_LEASES.get(key)
+            if sh is not None and sh["token"] != stale:
+                self._join(sh)
+                return
+        method, path = self.ep.route("lease")
+        body = {"client": self.client_name, "ttl_s": float(self.cfg.lease_ttl_s)}
+        t_end = time.monotonic() + wait_s
+        while True:
+            try:
+                status, content = self._request(self.client, method, path, body)
+            except (httpx.TransportError, BadReply) as e:
+                raise RobotTimeout(
+                    f"rest-arm {self.cfg.url}: could not ask for the control lease: {type(e).__name__}: {e}"
+                ) from None
+            if status in (404, 405):
+                self.lease_token = None  # an arm API without leases: nothing to take
+                return
+            try:
+                data = json.loads(content)
+            except ValueError:
+                data = {}
+            if status == 200 and isinstance(data, dict) and isinstance(data.get("lease"), str):
+                with _SHARED_LOCK:
+                    sh = _SHARED_LEASES.setdefault(key, {"token": data["lease"], "users": 0})
+                    sh["token"] = data["lease"]
+                    self._join(sh)
+                return
+            detail = data.get("detail") if isinstance(data, dict) else None
+            left = t_end - time.monotonic()
+            if status == 409 and left > 0:
+                h = data.get("holder") if isinstance(data, dict) else None
+                exp = h.get("expires_in_s", 0.5) if isinstance(h, dict) else 0.5
+                time.sleep(min(max(float(exp) if is_finite_number(exp) else 0.5, 0.05), 0.5, left))
+                continue
+            waited = f" (waited {wait_s:.1f} s)" if wait_s > 0 else ""
+            text = detail or content[:200].decode("utf-8", errors="replace")
+            raise RobotError(f"rest-arm {self.cfg.url}: cannot take control{waited}: HTTP {status}: {text}")
+
+    def _join(self, sh: dict[str, Any]) -> None:
+        """Use the process's shared lease (called with _SHARED_LOCK held)."""
+        if not self._joined:
+            sh["users"] += 1
+            self._joined = True
+        self._set_lease(sh["token"])
+
+    def _set_lease(self, token: str | None) -> None:
+        self.lease_token = token
+        for c in (self.client, self._stop_client):
+            if c is None:
+                continue
+            if token is None:
+                c.headers.pop(self.ep.lease_header, None)
+            else:
+                c.headers[self.ep.lease_header] = token
+
+    def _release_lease(self) -> None:
+        """Give the lease back (best effort: a lease not released lapses after ``lease_ttl_s``)."""
+        if not self._joined:
+            return
+        key = (self.cfg.url, self.cfg.token, self.client_name)
+        with _SHARED_LOCK:
+            sh = _SHARED_LEASES.get(key)
+            last = sh is not None and sh["users"] <= 1
+            if sh is not None:
+                sh["users"] -= 1
+                if last:
+                    del _SHARED_LEASES[key]
+            self._joined = False
+        token = sh["token"] if sh is not None else None
+        self._set_lease(None)
+        if not last or token is None or self._stop_client is None:
+            return  # another driver of this process still commands the arm with it
+        method, path = self.ep.route("lease_release")
+        try:
+            self._request(self._stop_client, method, path, {}, {self.ep.lease_header: token})
+        except (httpx.HTTPError, BadReply):
+            pass
 
     # -- low-level calls -------------------------------------------------------------------
     def _call(
@@ -111,6 +233,9 @@ class RestArm(RobotDriver):
         method, path = self.ep.route(name)
         status, content = self._request(c, method, path, body)
         text = content[:400].decode("utf-8", errors="replace")
+        if status == 409 and self.lease_token is not None and c is self.client:
+            if _lease_reason(content) in ("expired", "missing"):
+                raise _LeaseLost(text)
         if 400 <= status < 500:
             raise RobotError(f"rest-arm {method} {path}: HTTP {status}: {text[:200]}")
         if status >= 500:
@@ -125,8 +250,22 @@ class RestArm(RobotDriver):
             self.last_ok = time.monotonic()
         return data
 
+    def _command_call(self, name: str, body: dict[str, Any]) -> dict[str, Any]:
+        """A command (refused by the server, so not executed, when our lease lapsed): take the
+        lease again once if nobody else holds it, then send the same body once more."""
+        try:
+            return self._call(name, body)
+        except _LeaseLost:
+            self._acquire_lease(0.0, stale=self.lease_token)  # RobotError naming another holder
+            return self._call(name, body)
+
     def _request(
-        self, c: httpx.Client, method: str, path: str, body: dict[str, Any] | None
+        self,
+        c: httpx.Client,
+        method: str,
+        path: str,
+        body: dict[str, Any] | None,
+        headers: dict[str, str] | None = None,
     ) -> tuple[int, bytes]:
         """One request under a deadline for the *whole* call (connect, headers and every body
         chunk), not per read: a server that trickles bytes cannot stretch it. Replies are capped."""
@@ -134,6 +273,8 @@ class RestArm(RobotDriver):
         t_end = time.monotonic() + limit
         t = httpx.Timeout(limit, connect=min(self.cfg.connect_timeout, limit))
         kw: dict[str, Any] = {"timeout": t} if body is None else {"timeout": t, "json": body}
+        if headers:
+            kw["headers"] = headers
         data = bytearray()
         with c.stream(method, path, **kw) as r:
             for chunk in r.iter_bytes():
@@ -190,6 +331,10 @@ class RestArm(RobotDriver):
             or vel.shape != pos.shape
         ):
             raise RobotError(f"rest-arm: state reply has positions {pos.shape}, velocities {vel.shape}")
+        vals = (("positions", pos), ("velocities", vel), ("currents", eff))
+        bad = [k for k, v in vals if v is not None and not np.isfinite(v).all()]
+        if bad:  # a NaN reading must never reach an observation
+            raise RobotError(f"rest-arm: state reply has non-finite {', '.join(bad)}: {str(d)[:200]}")
         sensors: dict[str, np.ndarray] = {}
         if ep.gripper_key in d and d[ep.gripper_key] is not None:
             sensors["gripper"] = np.atleast_1d(np.asarray(d[ep.gripper_key], dtype=np.float64))
@@ -239,7 +384,7 @@ class RestArm(RobotDriver):
             self.calls["moves"] += 1
             for attempt in range(2 if self.cfg.dedup_ids else 1):
                 try:
-                    self._call("move", body)
+                    self._command_call("move", body)
                     return
                 except (httpx.TransportError, BadReply) as e:
                     why = f"{type(e).__name__}: {e}"
@@ -273,6 +418,8 @@ class RestArm(RobotDriver):
             if seen and not st.get(ep.moving_key, False):
                 if self.cfg.state_in_status and ep.positions_key in st:
                     self._idle_reply, self._idle_t = st, time.monotonic()
+                if cid is not None:
+                    self._check_outcome(cid, st)
                 return st
             if time.monotonic() >= t_end:
                 self.stop()
@@ -281,6 +428,21 @@ class RestArm(RobotDriver):
                 )
             time.sleep(pause)
             pause = min(2 * pause, self.cfg.poll_s)
+
+    def _check_outcome(self, cid: str, st: dict[str, Any]) -> None:
+        """Did move ``cid`` itself reach its target? (A server without outcomes: not checked.)"""
+        outs = st.get(self.ep.outcomes_key)
+        rec = outs.get(cid) if isinstance(outs, dict) else None
+        if not isinstance(rec, dict):
+            return
+        self.last_move = rec
+        state = rec.get("state")
+        if state in ("cut_short", "stopped", "superseded", "fault"):
+            why = f": {rec['why']}" if rec.get("why") else ""
+            raise MoveNotReached(
+                f"rest-arm: move {cid[:8]} ended {state}{why}; target {rec.get('target')}, the arm is at "
+                f"{rec.get('final')} ({rec.get('error_rad')} rad off)"
+            )
 
     def command(self, target: np.ndarray, **kwargs: Any) -> None:
         """RobotDriver API: an absolute joint target, waiting until the motion is done (seed 000 §2.3)."""
@@ -292,7 +454,7 @@ class RestArm(RobotDriver):
     def gripper(self, close: bool) -> None:
         body = {self.ep.id_key: uuid.uuid4().hex, "action": "close" if close else "open"}
         try:
-            self._call("gripper", body)
+            self._command_call("gripper", body)
         except (httpx.TransportError, BadReply) as e:
             raise RobotError(f"rest-arm: gripper {'close' if close else 'open'} failed: {e}") from e
 
@@ -316,7 +478,7 @@ class RestArm(RobotDriver):
     def recover(self) -> RobotState:
         """Clear the arm's error state (e.g. after an overload) and check that it cleared."""
         try:
-            self._call("recover", {})
+            self._command_call("recover", {})
         except (httpx.TransportError, BadReply) as e:
             raise RobotError(f"rest-arm: recover failed: {e}") from e
         st = self.read()
@@ -388,6 +550,11 @@ class FKRestArm(RestArm):
         if rng is not None:
             body["seed"] = int(rng.integers(2**31))
         r = self.client.post("/admin/reset", json=body)
+        if r.status_code == 409 and self.lease_token is not None and _lease_reason(r.content):
+            self._acquire_lease(
+                0.0, stale=self.lease_token
+            )  # our lease lapsed between episodes: take it again once
+            r = self.client.post("/admin/reset", json=body)
         if r.status_code != 200:
             raise RobotError(f"fake arm: /admin/reset answered HTTP {r.status_code}: {r.text[:200]}")
         return self.read()
@@ -396,6 +563,16 @@ class FKRestArm(RestArm):
         s = super().read()
         s.sensors["tool"] = fk(s.positions)
         return s
+
+
+def _lease_reason(content: bytes) -> str | None:
+    """The ``reason`` of a lease refusal (409) from the arm server, if that is what it is."""
+    try:
+        d = json.loads(content)
+    except ValueError:
+        return None
+    r = d.get("reason") if isinstance(d, dict) else None
+    return r if isinstance(r, str) else None
 
 
 class Watchdog:

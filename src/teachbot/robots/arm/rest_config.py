@@ -21,6 +21,9 @@ class RestArmEndpoints:
     gripper: str = "POST /gripper"
     stop: str = "POST /stop"
     recover: str = "POST /recover"
+    lease: str = "POST /lease"  # the control lease (a server that answers 404 has none)
+    lease_release: str = "POST /lease/release"
+    lease_header: str = "X-Lease"
     positions_key: str = "positions"
     velocities_key: str = "velocities"  # missing in a reply -> zeros
     currents_key: str = "currents"  # missing -> efforts None (no current lockdown possible)
@@ -28,6 +31,7 @@ class RestArmEndpoints:
     moving_key: str = "moving"
     error_key: str = "error"
     recent_ids_key: str = "recent_ids"  # ids of moves the server accepted (for de-duplication)
+    outcomes_key: str = "outcomes"  # each recent move's own outcome by id (absent: not checked)
     id_key: str = "id"
     joints_key: str = "joints"
     mode_key: str = "mode"  # "absolute" | "relative"
@@ -60,6 +64,10 @@ class RestArmConfig:
     stop_timeout: float = 1.0
     dedup_ids: bool = True  # the server de-duplicates move ids (so a verified-lost move may be resent)
     state_in_status: bool = True  # a status reply with positions is the state when the move ended
+    lease: bool = True  # take the server's control lease at connect (one commander at a time)
+    lease_ttl_s: float = 10.0  # silence after which the server lets our lease lapse
+    lease_wait_s: float = 0.0  # wait this long for another client's lease to end (0: refuse at once)
+    client_name: str | None = None  # shown to other clients (default "rest-arm@HOST pid N")
 
     def __post_init__(self) -> None:
         for name in ("connect_timeout", "timeout", "move_timeout", "poll_s", "stop_timeout"):
@@ -70,6 +78,25 @@ class RestArmConfig:
             "backoff_s",
             self.backoff_s,
             "must be >= 0",
+        )
+        check(
+            is_finite_number(self.lease_ttl_s) and 0.5 <= self.lease_ttl_s <= 300,
+            "lease_ttl_s",
+            self.lease_ttl_s,
+            "must be in [0.5, 300] s",
+        )
+        check(
+            is_finite_number(self.lease_wait_s) and 0 <= self.lease_wait_s <= 3600,
+            "lease_wait_s",
+            self.lease_wait_s,
+            "must be in [0, 3600] s",
+        )
+        n = self.client_name
+        check(
+            n is None or (isinstance(n, str) and 1 <= len(n) <= 64 and n.isascii() and n.isprintable()),
+            "client_name",
+            n,
+            "must be 1-64 printable ASCII characters",
         )
         r = self.read_retries
         check(

@@ -1,6 +1,6 @@
 """``serial-rover``: an Arduino tracked robot (seed 004 §3) over a serial line (USB or Bluetooth SPP).
 
-The line protocol (ASCII, one request -> one reply; full text in docs/hitl.md)::
+The line protocol (ASCII, one request -> one reply; full text in docs/hardware/rover.md)::
 
     line  = body "*" CK "\\n"      CK: two upper-case hex digits, XOR of all bytes of body
     body  = CMD " " SEQ { " " ARG }
@@ -25,11 +25,16 @@ A request re-sent with the same SEQ and the same bytes (a retry) gets the cached
 executed again; the same SEQ with other bytes is refused (``E seq reused``); a SEQ *older* than the
 last one -- (last - SEQ) mod 65535 in 1..32767, a late duplicate or a replayed line -- is refused
 (``E seq stale``) and not executed. So no command acts twice. ``H`` (hello, no motion) is always
-executed and restarts the window at its SEQ (a new host session; after a reboot the robot accepts
+executed and restarts the window at its SEQ (a new host connection; after a reboot the robot accepts
 any SEQ until a hello). Requests longer than ``MAX_LINE`` bytes are bad lines. The robot stops its
 motors when a drive's time is up (at most 2 s). The firmware in ``firmware/rover/`` implements the
 same rules in portable C++ (tested against this driver over a pty). Version 1 (no stale check)
 robots are refused at hello.
+
+One commander at a time: the driver opens the port exclusively (an advisory lock that every
+teachbot process and pyserial program with ``exclusive=True`` honours), so a second host session
+on the same rover is refused at connect, naming the port, instead of fighting over the sequence
+window.
 
 Host side (this driver): each request waits ``timeout_s`` (plus the drive time) for the reply with
 its SEQ; lines with a bad checksum or that do not parse are skipped and counted, replies to other
@@ -43,6 +48,7 @@ request and what came back.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from typing import Any
 
@@ -56,6 +62,13 @@ PROTOCOL_VERSION = 2
 MAX_SEQ = 65535
 MAX_LINE = 96  # request bytes before the newline (the firmware's buffer); longer: a bad line
 SEQ_WINDOW = 32767  # SEQs up to this far behind the last one are stale
+MAX_RANGE_MM = 10_000  # an ultrasonic reading beyond 10 m is not a reading
+MAX_POSE_CM = 10_000.0  # a pose beyond 100 m of the origin is not in any arena
+
+
+#: serial ports this process has open (so its own second driver shares the port, not a new program)
+_HELD: dict[str, int] = {}
+_HELD_LOCK = threading.Lock()
 
 
 def seq_newer(seq: int, last: int) -> bool:
@@ -118,6 +131,15 @@ def parse_state(args: list[str]) -> RobotState:
         raise ProtocolError(f"non-numeric field in sensor reply {args}") from None
     if not np.isfinite(mm).all() or not np.isfinite(pwm).all() or not np.isfinite(extra).all():
         raise ProtocolError(f"non-finite value in sensor reply {args}")
+    # physically possible readings only: a garbled or buggy robot must not feed a policy nonsense
+    if np.any(mm < 0) or np.any(mm > MAX_RANGE_MM):
+        raise ProtocolError(f"range reading outside 0..{MAX_RANGE_MM} mm in sensor reply {args[:4]}")
+    if np.any(np.abs(pwm) > 400) or coll not in (0.0, 1.0):
+        raise ProtocolError(f"track PWM outside +-400 or collision flag not 0/1 in sensor reply {args[4:7]}")
+    if extra and (np.any(np.abs(np.asarray(extra)) > MAX_POSE_CM) or abs(extra[2]) > 8 * np.pi):
+        raise ProtocolError(
+            f"pose outside +-{MAX_POSE_CM:g} cm (or heading beyond 8 pi) in sensor reply {args[7:]}"
+        )
     sensors = {"ultrasonic": mm / 10.0, "collision": np.array([coll])}
     if extra:
         sensors["pose"] = np.array(extra[:3])
@@ -154,7 +176,13 @@ class SerialRover(RobotDriver):
     n_joints = 2
 
     def __init__(
-        self, port: str, baudrate: int = 115200, step_ms: int = 250, timeout_s: float = 0.5, retries: int = 2
+        self,
+        port: str,
+        baudrate: int = 115200,
+        step_ms: int = 250,
+        timeout_s: float = 0.5,
+        retries: int = 2,
+        exclusive: bool = True,
     ):
         if not 1 <= step_ms <= 2000:
             raise ValueError(f"step_ms={step_ms}: must be in [1, 2000]")
@@ -168,6 +196,7 @@ class SerialRover(RobotDriver):
                 ) from None
         self.port, self.baudrate, self.step_ms = port, int(baudrate), int(step_ms)
         self.timeout_s, self.retries = float(timeout_s), int(retries)
+        self.exclusive = bool(exclusive)  # False only to test the protocol's multi-host rules
         self.ser: Any = None
         self.seq = 0
         self.garbled = 0  # lines skipped for bad framing / checksum
@@ -182,10 +211,24 @@ class SerialRover(RobotDriver):
             return
         import serial  # pyserial
 
+        # exclusive: one commander at a time (an flock on the port; a second program is refused).
+        # Drivers of this process (a training env and its evaluation env) share the port.
+        with _HELD_LOCK:
+            mine = _HELD.get(self.port, 0) > 0
+        excl = self.exclusive and not mine
         try:
-            self.ser = serial.Serial(self.port, self.baudrate, timeout=0.05, write_timeout=1.0)
+            self.ser = serial.Serial(
+                self.port, self.baudrate, timeout=0.05, write_timeout=1.0, exclusive=excl
+            )
         except (serial.SerialException, OSError) as e:
+            if "exclusively lock" in str(e):
+                raise RobotError(
+                    f"serial-rover: {self.port} is in use by another program (another host session "
+                    "commands this rover); close it first: one commander at a time"
+                ) from None
             raise RobotError(f"serial-rover: cannot open {self.port}: {e}") from None
+        with _HELD_LOCK:
+            _HELD[self.port] = _HELD.get(self.port, 0) + 1
         self.ser.reset_input_buffer()
         self._buf = b""
         _, args = self.request("H")
@@ -194,7 +237,7 @@ class SerialRover(RobotDriver):
             raise RobotError(
                 f"serial-rover: {self.port} does not speak the rover protocol (hello reply {args})"
             )
-        if int(args[1]) != PROTOCOL_VERSION:
+        if args[1] != str(PROTOCOL_VERSION):
             self.close()
             raise RobotError(
                 f"serial-rover: {self.port} speaks protocol {args[1]}, we speak {PROTOCOL_VERSION}"
@@ -207,6 +250,8 @@ class SerialRover(RobotDriver):
                 self.ser.close()
             finally:
                 self.ser = None
+                with _HELD_LOCK:
+                    _HELD[self.port] = _HELD.get(self.port, 1) - 1
 
     def _readline(self, deadline: float) -> bytes | None:
         while b"\n" not in self._buf:

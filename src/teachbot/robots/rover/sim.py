@@ -193,6 +193,12 @@ class SimRover(RobotDriver):
         )
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise RobotError(f"sim-rover: bad start pose {pose}")
+        r = self.body.radius_cm
+        if not (r <= pose[0] <= self.width - r and r <= pose[1] <= self.height - r):
+            raise RobotError(
+                f"sim-rover: start pose ({pose[0]:.4g}, {pose[1]:.4g}) cm is outside the "
+                f"{self.width:g} x {self.height:g} cm arena"
+            )
         self.rng = np.random.default_rng(seed)
         self.pose = pose.copy()
         self.obstacle = np.array([self.obstacle_line[1], self.obstacle_line[0]])

@@ -14,8 +14,10 @@ only the backend differs. This module adds what a real bus needs:
   moves are refused with 409) and makes ``/recover`` reboot the faulted servo first; it starts by
   holding the arm where it is (never a jump to a home pose) after checking that pose is inside the
   calibrated limits;
-* :class:`ClientWatchdog`: when no authorised request arrived for ``timeout_s`` while the arm had
-  been commanded, it stops the arm (``hold``) or switches torque off (``torque-off``), once per silence;
+* :class:`ClientWatchdog`: when no request from the control lease's holder arrived for ``timeout_s``
+  while the arm had been commanded, it stops the arm (``hold``) or switches torque off
+  (``torque-off``), once per silence; other clients' reads (a dashboard polling ``/state``) do not
+  keep it quiet;
 * :func:`real_arm_app` refuses ``/admin/faults`` (fault injection is for the fake) and feeds the watchdog.
 """
 
@@ -32,7 +34,7 @@ import numpy as np
 from teachbot.robots.arm.dynamixel.calibration import Calibration
 from teachbot.robots.arm.dynamixel.driver import DynamixelArm
 from teachbot.robots.arm.limits import ARM_TABLE
-from teachbot.robots.arm.server.state import ArmServer
+from teachbot.robots.arm.server.state import LEASE_HEADER, ArmServer
 from teachbot.robots.base import RobotDriver, RobotError, RobotState
 
 log = logging.getLogger(__name__)
@@ -266,18 +268,25 @@ class RealArmGuard:
             return None
 
         wd = self.watchdog
+        lease = dict(scope.get("headers") or []).get(LEASE_HEADER.encode(), b"").decode("latin-1")
+        # only the commander's requests count as "alive" (a dashboard polling /state must not
+        # keep the watchdog quiet while the commander is gone)
+        holder = wd is not None and wd.arm.lease.holds(lease)
 
         async def noting(msg: Any) -> None:
-            if wd is not None and msg.get("type") == "http.response.start" and msg.get("status") != 401:
+            if holder and msg.get("type") == "http.response.start" and msg.get("status") != 401:
+                assert wd is not None
                 wd.seen(path)
             await send(msg)
 
-        if wd is not None:
+        if holder:
+            assert wd is not None
             wd.in_flight += 1
         try:
             return await self.app(scope, receive, noting)
         finally:
-            if wd is not None:
+            if holder:
+                assert wd is not None
                 wd.in_flight -= 1
 
 

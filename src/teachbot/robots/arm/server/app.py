@@ -4,6 +4,22 @@
 fake's sim backend or a real servo driver behind the same class). Every body is validated by the
 arm's request models before it takes effect; the guards of
 :mod:`teachbot.robots.arm.server.models` (body size, Origin, content type, Host) wrap the app.
+
+Control lease (one commander at a time; full rules in :mod:`teachbot.robots.arm.server.state`)::
+
+    POST /lease          {"client"?: str (1-64 chars), "ttl_s"?: 0.5..300}
+                         -> 200 {"lease": TOKEN, "client", "ttl_s", "expires_in_s"}
+                         -> 409 {"detail", "reason": "held", "holder": {"client", "age_s", "expires_in_s"}}
+                            + Retry-After: seconds until the holder's lease lapses unless renewed
+    POST /lease/renew    header X-Lease: TOKEN -> 200 {"expires_in_s", "client"} | 409 (not the holder)
+    POST /lease/release  header X-Lease: TOKEN -> 200 {"released": true} (a running motion stops) | 409
+    GET  /lease          -> {"held": bool, "client"?, "age_s"?, "expires_in_s"?} (never the token)
+    POST /stop           accepted from every authenticated client, with or without the lease
+
+``/move``, ``/gripper``, ``/recover`` and ``/admin/reset`` need ``X-Lease: TOKEN`` (else 409 with
+``reason`` "missing" or "expired" and the holder, if any); every request carrying the valid token
+renews the lease. With a server token, every call also needs ``Authorization: Bearer <token>``
+(401 first: the lease never replaces authentication).
 """
 
 # No `from __future__ import annotations`: FastAPI must see the real Request class in the
@@ -23,9 +39,11 @@ from pydantic import BaseModel
 from teachbot.robots.arm.server.models import (
     GripperRequest,
     Guards,
+    LeaseRequest,
     MoveRequest,
     short_errors,
 )
+from teachbot.robots.arm.server.state import COMMAND_PATHS, LEASE_HEADER
 
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
@@ -58,6 +76,13 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
             got = request.headers.get("authorization", "")
             if not hmac.compare_digest(got.encode(), f"Bearer {token}".encode()):
                 return JSONResponse({"detail": "missing or wrong token"}, status_code=401)
+        if path in COMMAND_PATHS:  # one commander at a time: the lease holder (checked and renewed)
+            refused = arm.lease.check(request.headers.get(LEASE_HEADER))
+            if refused is not None:
+                arm.stats["refused"] += 1
+                return lease_refusal(refused[1])
+        elif request.headers.get(LEASE_HEADER):
+            arm.lease.check(request.headers.get(LEASE_HEADER))  # the holder's reads renew it too
         f = arm.faults  # always a validated Faults
         if f.latency_s > 0 and not path.startswith("/admin"):
             await asyncio.sleep(f.latency_s)
@@ -75,7 +100,31 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
 
     def reply(code_body: tuple[int, dict[str, Any]]) -> Any:
         code, body = code_body
+        if code == 409 and "reason" in body:
+            return lease_refusal(body)
         return JSONResponse(body, status_code=code)
+
+    def lease_refusal(body: dict[str, Any]) -> Any:
+        h = body.get("holder") or {}
+        retry = max(1, int(-(-float(h.get("expires_in_s", 0.0)) // 1)))  # whole seconds, rounded up
+        return JSONResponse(body, status_code=409, headers={"Retry-After": str(retry)})
+
+    @app.post("/lease")
+    def lease(body: LeaseRequest | None = None) -> Any:
+        b = body or LeaseRequest()
+        return reply(arm.lease.acquire(b.client, b.ttl_s))
+
+    @app.get("/lease")
+    def lease_holder() -> Any:
+        return arm.lease.holder()
+
+    @app.post("/lease/renew")
+    def lease_renew(request: Request) -> Any:
+        return reply(arm.lease.renew(request.headers.get(LEASE_HEADER)))
+
+    @app.post("/lease/release")
+    def lease_release(request: Request) -> Any:
+        return reply(arm.release_lease(request.headers.get(LEASE_HEADER)))
 
     W = Query(160, ge=8, le=640)
     H = Query(120, ge=8, le=480)
@@ -143,7 +192,7 @@ def create_app(arm: Any, token: str | None = None, allowed_origins: tuple[str, .
 
     @app.get("/admin/stats")
     def stats() -> dict[str, Any]:
-        return dict(arm.stats, faults=asdict(arm.faults))
+        return dict(arm.stats, faults=asdict(arm.faults), lease=dict(arm.lease.stats))
 
     @app.post("/admin/reset")
     def reset(body: ResetBody | None = None) -> Any:  # type: ignore[valid-type]

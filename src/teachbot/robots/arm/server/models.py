@@ -46,6 +46,17 @@ class MoveRequest(BaseModel):
     ticks: int | None = None
 
 
+ClientName = Annotated[str, StringConstraints(min_length=1, max_length=64, pattern=r"^[ -~]+$")]
+
+
+class LeaseRequest(BaseModel):
+    """``POST /lease``: who asks (shown to other clients) and how long silence may last."""
+
+    model_config = STRICT
+    client: ClientName = "anonymous"
+    ttl_s: Annotated[float, Field(ge=0.5, le=300.0, allow_inf_nan=False)] = 10.0
+
+
 class GripperRequest(BaseModel):
     model_config = STRICT
     id: CommandId | None = None

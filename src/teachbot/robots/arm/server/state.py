@@ -13,6 +13,30 @@ so the whole real-robot path runs over real HTTP on loopback with no hardware) o
     POST /stop      {}            POST /recover {}         GET /health
     POST /admin/faults {...}      GET /admin/stats         POST /admin/reset {"positions"?, "seed"?}
     GET  /camera.jpg, /camera.mjpg?fps=5&w=160&h=120   renders of the sim arm (a camera stream URL)
+    POST /lease {"client"?, "ttl_s"?}   POST /lease/renew   POST /lease/release   GET /lease
+
+**One commander at a time (the control lease).** Reads (``/state``, ``/status``, ``/lease``,
+``/health``, the camera) are open to every authenticated client, and so is ``POST /stop``, lease or
+not. Everything that moves the arm or changes what it may do (``/move``, ``/gripper``, ``/recover``,
+``/admin/reset``) needs the lease: ``POST /lease`` with an optional ``{"client": "<name, 1-64
+chars>", "ttl_s": <0.5..300, default 10>}`` answers ``200 {"lease": "<token>", "client", "ttl_s",
+"expires_in_s"}``; the client sends the token as the ``X-Lease: <token>`` header on every later
+request. Each request that carries the valid token renews the lease (so does ``POST /lease/renew``,
+answering ``{"expires_in_s"}``); a lease whose holder sent nothing for ``ttl_s`` lapses (and a
+motion still running under it is stopped). ``POST /lease/release`` (with the header) gives it
+back at once (a running motion is stopped). While one client holds it, ``POST /lease`` and every
+command from another client answer ``409 {"detail": "<who holds it, since when, until when>",
+"reason": "held"|"missing"|"expired", "holder": {"client", "age_s", "expires_in_s"}}`` with a
+``Retry-After`` header (seconds until it lapses unless renewed); the client may wait and try again.
+``GET /lease`` shows ``{"held", "client", "age_s", "expires_in_s"}`` (never the token).
+
+**Each move's own outcome.** ``/status`` carries ``outcomes`` (the last 16 moves by id) and
+``last_move``: ``{"id", "state", "reached", "error_rad", "target", "final", "ticks"}`` where
+``state`` is ``running``, ``reached`` (settled within ``reach_tol`` of its target), ``ticks_done``
+(a ``ticks`` move ran its control periods; ``reached`` says whether it got there), ``cut_short``
+(the server's ``max_ticks`` cap ended it first), ``stalled`` (it stopped moving short of the
+target), ``stopped`` (``/stop``, a lapsed or released lease), ``superseded`` (the next move
+started first) or ``fault`` (an error latched). A client that sees idle checks its own move's state.
 
 A motion runs on a worker thread: each tick sends one waypoint to the backend driver (one control
 period of the sim), limited to ``speed * dt`` per tick, until the arm settles or ``max_ticks``
@@ -37,6 +61,7 @@ calls the rate faults hit; default all but admin). Rates use a seeded generator.
 
 import collections
 import logging
+import secrets
 import threading
 import time
 from dataclasses import dataclass
@@ -53,6 +78,128 @@ log = logging.getLogger(__name__)
 
 
 RENDER_SIZES = ((160, 120), (320, 240), (640, 480))  # (w, h); /camera.* sizes are capped at 640 x 480
+
+
+#: paths that need the control lease (everything else is a read, a stop or fault injection)
+COMMAND_PATHS = ("/move", "/gripper", "/recover", "/admin/reset")
+LEASE_HEADER = "x-lease"
+LEASE_TTL_S = 10.0
+
+
+class ControlLease:
+    """Who may command the arm: at most one holder, identified by a random token (thread-safe).
+
+    The holder's every request renews it (:meth:`check`); silence for ``ttl_s`` lets it lapse.
+    ``clock`` is injectable for tests."""
+
+    def __init__(self, clock: Any = time.monotonic):
+        self.clock = clock
+        self._lock = threading.Lock()
+        self.token: str | None = None
+        self.client = ""
+        self.ttl_s = LEASE_TTL_S
+        self.taken = self.last = 0.0
+        self.stats = {"granted": 0, "refused": 0, "lapsed": 0, "released": 0}
+
+    def _lapse_locked(self, now: float) -> bool:
+        if self.token is not None and now - self.last > self.ttl_s:
+            self.token = None
+            self.stats["lapsed"] += 1
+            return True
+        return False
+
+    def lapse(self) -> bool:
+        """Clear a lease whose holder went silent; True once, when it lapses now."""
+        with self._lock:
+            return self._lapse_locked(self.clock())
+
+    def holder(self) -> dict[str, Any]:
+        with self._lock:
+            now = self.clock()
+            self._lapse_locked(now)
+            if self.token is None:
+                return {"held": False}
+            return {
+                "held": True,
+                "client": self.client,
+                "age_s": round(now - self.taken, 3),
+                "expires_in_s": round(max(0.0, self.ttl_s - (now - self.last)), 3),
+            }
+
+    def _refusal(self, reason: str) -> tuple[int, dict[str, Any]]:
+        """409 naming the holder (called with the lock held)."""
+        now = self.clock()
+        self.stats["refused"] += 1
+        if self.token is None:
+            what = {
+                "missing": "this request needs the control lease: POST /lease first and send its token "
+                "as the X-Lease header",
+                "expired": "your control lease lapsed or was released and nobody holds it now: "
+                "POST /lease again",
+            }[reason]
+            return 409, {"detail": what, "reason": reason, "holder": None}
+        age, left = now - self.taken, max(0.0, self.ttl_s - (now - self.last))
+        h = {"client": self.client, "age_s": round(age, 3), "expires_in_s": round(left, 3)}
+        lead = {
+            "held": "the arm is commanded by another client",
+            "missing": "no lease given, and the arm is commanded by another client",
+            "expired": "your lease is not the current one: the arm is commanded by another client",
+        }[reason]
+        detail = (
+            f"{lead} ({self.client!r}, lease taken {age:.1f} s ago, expires in {left:.1f} s unless "
+            "renewed); wait for it to be released or to lapse, then POST /lease"
+        )
+        return 409, {"detail": detail, "reason": reason, "holder": h}
+
+    def acquire(self, client: str, ttl_s: float = LEASE_TTL_S) -> tuple[int, dict[str, Any]]:
+        with self._lock:
+            now = self.clock()
+            self._lapse_locked(now)
+            if self.token is not None:
+                return self._refusal("held")
+            self.token, self.client, self.ttl_s = secrets.token_urlsafe(18), client, float(ttl_s)
+            self.taken = self.last = now
+            self.stats["granted"] += 1
+            return 200, {
+                "lease": self.token,
+                "client": client,
+                "ttl_s": self.ttl_s,
+                "expires_in_s": self.ttl_s,
+            }
+
+    def _matches(self, token: str | None) -> bool:
+        return bool(token) and self.token is not None and secrets.compare_digest(str(token), self.token)
+
+    def check(self, token: str | None) -> tuple[int, dict[str, Any]] | None:
+        """None if ``token`` is the current lease (and renew it); else the 409 refusal."""
+        with self._lock:
+            now = self.clock()
+            self._lapse_locked(now)
+            if self._matches(token):
+                self.last = now
+                return None
+            return self._refusal("expired" if token else "missing")
+
+    def holds(self, token: str | None) -> bool:
+        """Is ``token`` the current, live lease? (No renewal.)"""
+        with self._lock:
+            self._lapse_locked(self.clock())
+            return self._matches(token)
+
+    def renew(self, token: str | None) -> tuple[int, dict[str, Any]]:
+        refused = self.check(token)
+        if refused is not None:
+            return refused
+        return 200, {"expires_in_s": self.ttl_s, "client": self.client}
+
+    def release(self, token: str | None) -> tuple[int, dict[str, Any]]:
+        with self._lock:
+            self._lapse_locked(self.clock())
+            if not self._matches(token):
+                return self._refusal("expired" if token else "missing")
+            self.token = None
+            self.stats["released"] += 1
+            return 200, {"released": True}
 
 
 @dataclass(frozen=True)
@@ -91,6 +238,7 @@ class ArmServer:
         limits: Limits | None = None,
         state_tol: float = 0.06,
         workspace: TableWorkspace | None = None,
+        reach_tol: float = 0.05,
     ):
         self.backend, self.dt = backend, float(dt)
         self.low, self.high = np.asarray(low, float), np.asarray(high, float)
@@ -99,6 +247,10 @@ class ArmServer:
             raise ValueError(f"joint limits low {self.low} / high {self.high} do not form a box")
         self.max_ticks, self.settle_tol, self.realtime = max_ticks, settle_tol, realtime
         self.trip_current, self.state_tol = trip_current, state_tol
+        self.reach_tol = float(reach_tol)  # rad: a move "reached" its target within this
+        self.lease = ControlLease()
+        self.outcomes: collections.OrderedDict[str, dict[str, Any]] = collections.OrderedDict()
+        self._move: dict[str, Any] | None = None  # the outcome record of the motion running now
         self.workspace = workspace  # None: joint limits only (e.g. the point backend)
         self.limits = limits or Limits(n=self.n)
         if self.limits.n != self.n:
@@ -111,7 +263,7 @@ class ArmServer:
         self.recent: collections.OrderedDict[str, None] = collections.OrderedDict()
         self.stats: dict[str, float] = dict.fromkeys(  # counts (int) and max_excursion (rad)
             ("moves", "duplicates", "violations", "refused", "ticks", "tick_violations", "state_excursions")
-            + ("stops", "requests", "motion_faults"),
+            + ("stops", "requests", "motion_faults", "cut_short", "lease_stops"),
             0,
         )
         self.stats["max_excursion"] = 0.0  # rad: how far a *measured* position went past a limit
@@ -157,7 +309,7 @@ class ArmServer:
         log.exception("arm server: motion tick failed; stopping")
         self.stats["motion_faults"] += 1
         self.error = f"motion fault: {type(e).__name__}: {str(e)[:120]}"
-        self._halt()
+        self._halt("fault", self.error)
 
     def _next_waypoint(self, cmd: np.ndarray, target: np.ndarray, speed: float | None) -> np.ndarray:
         step = target - cmd
@@ -167,6 +319,10 @@ class ArmServer:
         return cmd + step
 
     def _tick(self) -> None:
+        if self.lease.lapse():  # its holder went silent: nobody is commanding this motion any more
+            self.stats["lease_stops"] += 1
+            self._halt("stopped", "control lease lapsed")
+            return
         wp = self._next_waypoint(self._cmd, self._target, self._speed)
         if not np.isfinite(wp).all() or self._outside(wp):
             self.stats["tick_violations"] += 1  # the planner would have left the limits (> 1e-9 rad)
@@ -187,23 +343,58 @@ class ArmServer:
             return  # "motion that never finishes" keeps reporting moving; an overload halted it
         if self._ticks_left is not None:
             self._ticks_left -= 1
-            done = self._ticks_left <= 0
-        else:
-            at = np.allclose(self._cmd, self._target)
-            reached = at and np.max(np.abs(self.state.positions - self._target)) < self.settle_tol
-            still = at and np.max(np.abs(self.state.velocities)) < self.settle_tol
-            done = reached or (still and self._ticks_done > 2) or self._ticks_done >= self.max_ticks
-        if done:
+            if self._ticks_left <= 0:
+                self.moving = False
+                self._end_move("ticks_done")
+            return
+        at = np.allclose(self._cmd, self._target)
+        reached = at and np.max(np.abs(self.state.positions - self._target)) < self.settle_tol
+        still = at and np.max(np.abs(self.state.velocities)) < self.settle_tol
+        if reached or (still and self._ticks_done > 2):
             self.moving = False
+            self._end_move("reached" if self._error_rad() <= self.reach_tol else "stalled")
+        elif self._ticks_done >= self.max_ticks:
+            self.moving = False
+            if self._error_rad() <= self.reach_tol:  # there, still settling: reached
+                self._end_move("reached")
+            else:
+                self.stats["cut_short"] += 1
+                self._end_move("cut_short", f"the server's cap of {self.max_ticks} control periods ended it")
+
+    def _error_rad(self) -> float:
+        rec = self._move
+        if rec is None:
+            return 0.0
+        q = np.asarray(self.state.positions, float)
+        return float(np.max(np.abs(q - np.asarray(rec["target"], float)), initial=0.0))
+
+    def _end_move(self, state: str, why: str | None = None) -> None:
+        """Close the running move's outcome record (``state``: see the module docstring)."""
+        rec = self._move
+        if rec is None:
+            return
+        err = self._error_rad()
+        rec.update(
+            state=state,
+            reached=bool(err <= self.reach_tol) and state not in ("superseded", "fault"),
+            error_rad=round(err, 6),
+            final=_show(self.state.positions),
+            ticks=self._ticks_done,
+        )
+        if why:
+            rec["why"] = why
+        self._move = None
 
     def _check_current(self) -> None:
         cur = self.currents()
         if self.error is None and (not np.isfinite(cur).all() or np.max(np.abs(cur)) > self.trip_current):
             self.error = f"overload: |current| {np.max(np.abs(cur)):.2f} A > {self.trip_current} A"
-            self._halt()
+            self._halt("fault", self.error)
 
-    def _halt(self) -> bool:
-        """Stop now; True if the backend acknowledged. Never raises (an e-stop must always answer)."""
+    def _halt(self, state: str = "stopped", why: str | None = None) -> bool:
+        """Stop now; True if the backend acknowledged. Never raises (an e-stop must always answer).
+        A motion still running ends with ``state`` (its outcome record says ``why``)."""
+        was_moving = self.moving
         self.moving = False
         self._ticks_left = None
         ok = True
@@ -214,6 +405,8 @@ class ArmServer:
             log.exception("arm server: backend stop/read failed")
             ok = False
         self._target = self._cmd = self._clip(self.state.positions)
+        if was_moving or self._move is not None:
+            self._end_move(state, why)
         return ok
 
     # -- API -------------------------------------------------------------------------------
@@ -237,11 +430,22 @@ class ArmServer:
             }
 
     def status(self) -> dict[str, Any]:
-        """Motion status plus the state (so a client that sees "idle" has its observation too)."""
+        """Motion status plus the state (so a client that sees "idle" has its observation too),
+        and each recent move's own outcome (``outcomes`` by id, ``last_move``)."""
         with self.lock:
             st = self.read()
-            st.update(last_id=self.last_id, recent_ids=list(self.recent)[-16:])
+            if not self.moving and self._move is not None:  # ended outside the planner (a backend fault)
+                self._end_move("fault" if self.error else "stopped", self.error)
+            outs = {k: dict(v) for k, v in self.outcomes.items()}
+            last = outs.get(self.last_id)
+            st.update(last_id=self.last_id, recent_ids=list(self.recent)[-16:], outcomes=outs, last_move=last)
             return st
+
+    def outcome(self, cid: str) -> dict[str, Any] | None:
+        """The outcome record of move ``cid`` (None if it is not among the last 16)."""
+        with self.lock:
+            rec = self.outcomes.get(cid)
+            return None if rec is None else dict(rec)
 
     def _remember(self, cid: str) -> None:
         self.recent[cid] = None
@@ -303,20 +507,35 @@ class ArmServer:
                     "detail": f"path to {_show(target)} goes into the table: waypoint {low[0]} at "
                     f"{low[1]:.3f} m < {ws.min_z:.3f} m"
                 }
+            if self.moving and self._move is not None:
+                self._end_move("superseded", f"move {m.id} started before it ended")
             self._remember(m.id)
             self.stats["moves"] += 1
             self._target, self._speed, self._ticks_left = target, m.speed, m.ticks
             self._ticks_done = 0
+            self._move = {"id": m.id, "state": "running", "reached": False, "target": _show(target)}
+            self.outcomes[m.id] = self._move
+            while len(self.outcomes) > 16:
+                self.outcomes.popitem(last=False)
             self.moving = True
             self.wake.notify_all()
             return 200, {"id": m.id, "duplicate": False}
 
-    def stop(self) -> tuple[int, dict[str, Any]]:
+    def stop(self, why: str = "POST /stop") -> tuple[int, dict[str, Any]]:
         with self.lock:
             self.stats["stops"] += 1
-            if self._halt():
+            if self._halt("stopped", why):
                 return 200, {"stopped": True}
             return 503, {"stopped": False, "detail": "backend did not acknowledge the stop"}
+
+    def release_lease(self, token: str | None) -> tuple[int, dict[str, Any]]:
+        """Give the lease back; a motion still running under it is stopped."""
+        with self.lock:
+            code, body = self.lease.release(token)
+            if code == 200 and self.moving:
+                self.stats["lease_stops"] += 1
+                self._halt("stopped", "control lease released")
+            return code, body
 
     def recover(self) -> tuple[int, dict[str, Any]]:
         with self.lock:
@@ -341,6 +560,8 @@ class ArmServer:
         with self.lock:
             rng = None if m.seed is None else np.random.default_rng(m.seed)
             state = self.backend.reset(p, rng=rng) if rng is not None else self.backend.reset(p)
+            if self._move is not None:
+                self._end_move("stopped", "reset")
             self.moving, self.error, self._ticks_left = False, None, None
             self.state = state
             self._target = self._cmd = self._clip(self.state.positions)
