@@ -119,7 +119,19 @@ def panel_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def panel(fake_arm: FakeArm, panel_out: Path):
     proc = Proc(
-        ["panel", "--robot", fake_arm.url, "--port", "0", "--out", str(panel_out), "--fps", "4", "--camera-size", "160x120"],
+        [
+            "panel",
+            "--robot",
+            fake_arm.url,
+            "--port",
+            "0",
+            "--out",
+            str(panel_out),
+            "--fps",
+            "4",
+            "--camera-size",
+            "160x120",
+        ],
         r"open (http://\S+)",
         panel_out.parent,
     )
@@ -137,7 +149,9 @@ def shots(tmp_path_factory: pytest.TempPathFactory):
 @pytest.fixture(scope="module")
 def browser():
     if not CHROMIUM.exists():
-        pytest.skip("/usr/bin/chromium is absent (Debian packages chromium + chromium-driver; scripts/setup.sh installs them)")
+        pytest.skip(
+            "/usr/bin/chromium is absent (Debian packages chromium + chromium-driver; scripts/setup.sh installs them)"
+        )
     from playwright.sync_api import sync_playwright  # the dev extra; CI must have it
 
     with sync_playwright() as p:

@@ -23,7 +23,9 @@ def open_page(browser: Any, panel: Any, shots: Path | None = None, name: str = "
     page = browser.new_page(viewport={"width": 1280, "height": 860})
     page.goto(panel.url)
     page.wait_for_selector("#q0", timeout=15_000)
-    page.wait_for_function("() => document.getElementById('conn').textContent === 'connected'", timeout=10_000)
+    page.wait_for_function(
+        "() => document.getElementById('conn').textContent === 'connected'", timeout=10_000
+    )
     return page
 
 
@@ -85,7 +87,9 @@ def test_page_shows_the_arm_camera_and_a_stop_that_says_software_stop(browser, p
     page.close()
 
 
-def test_jog_past_a_joint_limit_is_refused_with_a_message_and_nothing_crosses_it(browser, panel, fake_arm, shots):
+def test_jog_past_a_joint_limit_is_refused_with_a_message_and_nothing_crosses_it(
+    browser, panel, fake_arm, shots
+):
     fake_arm.reset([3.05, -1.05, 0.35, 0.70])  # base 0.09 rad below its upper limit (pi)
     page = open_page(browser, panel)
     before = fake_arm.stats()["violations"]
@@ -147,7 +151,9 @@ def _episodes(out: Path) -> list[str]:
     return json.loads((out / "demos" / "dataset.json").read_text())["episodes"]
 
 
-def test_record_two_episodes_and_the_goal_image_as_teachbot_record_writes_them(browser, panel, panel_out, shots):
+def test_record_two_episodes_and_the_goal_image_as_teachbot_record_writes_them(
+    browser, panel, panel_out, shots
+):
     from teachbot.datasets import load_dataset
 
     page = open_page(browser, panel)
@@ -161,7 +167,9 @@ def test_record_two_episodes_and_the_goal_image_as_teachbot_record_writes_them(b
             time.sleep(0.8)
         page.screenshot(path=str(shots / f"05-recording-{k}.png")) if k == 1 else None
         page.click("#rec-stop")
-        page.wait_for_function("() => document.getElementById('rec-status').dataset.recording === '0'", timeout=30_000)
+        page.wait_for_function(
+            "() => document.getElementById('rec-status').dataset.recording === '0'", timeout=30_000
+        )
     page.click("#goal-capture")
     page.wait_for_selector("#goal-img:not([hidden])", timeout=10_000)
     page.screenshot(path=str(shots / "06-recorded.png"))
@@ -188,7 +196,9 @@ def test_double_click_on_record_says_so_and_records_one_episode(browser, panel, 
     page.screenshot(path=str(shots / "07-double-click.png"))
     time.sleep(0.5)
     page.click("#rec-stop")
-    page.wait_for_function("() => document.getElementById('rec-status').dataset.recording === '0'", timeout=30_000)
+    page.wait_for_function(
+        "() => document.getElementById('rec-status').dataset.recording === '0'", timeout=30_000
+    )
     assert _episodes(panel_out) == ["episode_0000", "episode_0001", "episode_0002"]
     meta = json.loads((panel_out / "demos" / "episode_0002" / "meta.json").read_text())
     assert meta["status"] == "ok" and meta["n_steps"] >= 3
@@ -214,7 +224,9 @@ def test_two_tabs_one_controls_the_other_watches_and_can_stop(browser, panel, fa
     assert settle_time(fake_arm, t0) < 0.2
     b.click("#take-control")
     a.wait_for_function("() => document.getElementById('control-status').textContent.includes('another tab')")
-    b.wait_for_function("() => document.getElementById('control-status').textContent.includes('this tab controls')")
+    b.wait_for_function(
+        "() => document.getElementById('control-status').textContent.includes('this tab controls')"
+    )
     a.close()
     b.close()
 
@@ -245,24 +257,59 @@ def test_train_from_the_page_shows_progress_the_reward_curve_and_the_report(brow
     page.select_option("#job-kind", "train")
     page.fill("#job-env", "arm-reach")
     page.fill("#job-agent", "ddpg")
-    page.fill("#job-steps", "200")
-    page.fill("#job-set", "learning_starts=50\neval_every=100\neval_episodes=1\nbatch_size=32")
+    page.fill("#job-steps", "100")
+    page.fill("#job-set", "learning_starts=50\neval_every=50\neval_episodes=1\nbatch_size=32")
     page.click("#job-start")
-    page.wait_for_function("() => document.getElementById('job-status').dataset.status === 'running'", timeout=10_000)
+    page.wait_for_function(
+        "() => document.getElementById('job-status').dataset.status === 'running'", timeout=10_000
+    )
     stop_t0 = time.monotonic()
     page.click("#stop")  # the stop answers while training is busy
     wait_message(page, "acknowledged")
     assert time.monotonic() - stop_t0 < 2.0
-    page.wait_for_function("() => document.getElementById('job-log').textContent.includes('step')", timeout=60_000)
-    page.wait_for_function("() => document.getElementById('job-status').dataset.status === 'done'", timeout=120_000)
+    page.wait_for_function(
+        "() => document.getElementById('job-log').textContent.includes('step')", timeout=60_000
+    )
+    page.wait_for_function(
+        "() => document.getElementById('job-status').dataset.status === 'done'", timeout=120_000
+    )
     page.wait_for_selector("#report h2, #report h3", timeout=10_000)
     report = page.inner_text("#report")
     assert "Run report" in report and "ddpg" in report
-    page.wait_for_function("() => Array.from(document.querySelectorAll('#report img')).some(i => i.naturalWidth > 0)")
+    page.wait_for_function(
+        "() => Array.from(document.querySelectorAll('#report img')).some(i => i.naturalWidth > 0)"
+    )
     assert float(page.get_attribute("#job-percent", "value") or 0) == 100
     page.screenshot(path=str(shots / "10-trained.png"), full_page=True)
     runs = list((panel_out / "runs").glob("train-*"))
     assert len(runs) == 1 and (runs[0] / "report.md").is_file() and (runs[0] / "episodes.csv").is_file()
+    page.close()
+
+
+def test_run_the_trained_policy_on_the_arm_and_stop_it(browser, panel, fake_arm, panel_out, shots):
+    page = open_page(browser, panel)
+    page.click("#tabs button[data-tab=run]")
+    page.wait_for_function("() => document.getElementById('runs').options.length > 0")
+    page.fill("#run-episodes", "5")
+    page.click("#run-start")
+    t_end = time.monotonic() + 60
+    while not fake_arm.state()["moving"]:  # the policy process starts and drives the arm
+        assert time.monotonic() < t_end, "the policy never moved the arm"
+        time.sleep(0.02)
+    time.sleep(0.3)
+    page.screenshot(path=str(shots / "11-policy.png"))
+    x, y = stop_button(page)
+    t0 = time.monotonic()
+    page.mouse.click(x, y)
+    took = settle_time(fake_arm, t0)
+    assert took < 0.2, f"motion ended {took * 1000:.0f} ms after the click during a policy run"
+    page.wait_for_function(
+        "() => document.getElementById('run-status').textContent.includes('cancelled')", timeout=20_000
+    )
+    time.sleep(0.5)
+    assert not fake_arm.state()["moving"]  # the policy did not move it again
+    eps = sorted((panel_out / "runs").glob("policy-*/robot/episode_*/meta.json"))
+    assert eps and json.loads(eps[-1].read_text())["status"] in ("interrupted", "ok", "error"), eps
     page.close()
 
 
@@ -274,11 +321,13 @@ def test_annotate_three_rover_situations_into_the_annotate_file(browser, panel, 
     page.fill("#ann-new-name", "walk")
     page.fill("#ann-steps", "12")
     page.click("#ann-walk")
-    page.wait_for_function("() => document.getElementById('ann-index').textContent.includes('of 12')", timeout=30_000)
+    page.wait_for_function(
+        "() => document.getElementById('ann-index').textContent.includes('of 12')", timeout=30_000
+    )
     for action in ("forward", "left", "backward"):
         page.click(f".ann-act[data-action={action}]")
     page.wait_for_function("() => document.getElementById('ann-progress').dataset.done === '3'")
-    page.screenshot(path=str(shots / "11-annotate.png"))
+    page.screenshot(path=str(shots / "12-annotate.png"))
     ann = Annotations.load(panel_out / "annotations" / "walk.json")
     assert ann.done == 3 and ann.labels[:3].tolist() == [0, 3, 1]  # forward, left, backward
     assert ann.annotator and len(ann.readings) == 12

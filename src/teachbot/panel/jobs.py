@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 PERCENT = re.compile(r"(\d{1,3})%\|")
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")  # progress bars move the cursor
 
 
 class Job:
@@ -78,7 +79,7 @@ class Job:
         self.lines.append(f"[exit code {self.returncode}]")
 
     def _line(self, text: str) -> None:
-        text = text.rstrip()
+        text = ANSI.sub("", text).rstrip()
         if not text:
             return
         m = PERCENT.search(text)

@@ -321,8 +321,20 @@ class ArmLink(Link):
             self.commander.close()
 
     def poll(self) -> None:
-        s = self.watcher.read()
-        st = self.watcher.status()
+        from teachbot.robots.arm.kinematics import fk
+
+        st = self.watcher.status()  # one call: the motion status carries the state too
+        ep = self.watcher.ep
+        try:
+            q = np.asarray(st[ep.positions_key], float)
+            v = np.asarray(st.get(ep.velocities_key, np.zeros_like(q)), float)
+            cur = st.get(ep.currents_key)
+            eff = None if cur is None else np.asarray(cur, float)
+        except (KeyError, TypeError, ValueError) as e:
+            raise RobotError(f"the arm's status lacks or garbles {e}") from None
+        if q.shape != (4,) or v.shape != (4,) or not np.isfinite(q).all():
+            raise RobotError(f"the arm's status has positions {q.tolist()[:8]}")
+        s = RobotState(q, v, eff, {"tool": fk(q)})
         self.state, self.status = s, st
         if self.safety.check_effort(s.efforts) and not self.status.get("lockdown_seen"):
             self.halt()
