@@ -10,50 +10,14 @@ import time
 from pathlib import Path
 
 import httpx
-import numpy as np
 import pytest
+from panel_util import StubLink
 
 from teachbot.panel.app import Panel, create_app
-from teachbot.panel.robot import Link
 from teachbot.panel.security import OutsideFolders, PanelGuard, confined, make_secret
 from teachbot.robots.arm.server.app import ServerThread, bind_socket
-from teachbot.robots.base import RobotState
 
 pytest.importorskip("fastapi")
-
-
-class StubLink(Link):
-    kind = "arm"
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.halts = 0
-
-    def poll(self) -> None:
-        self.state = RobotState(np.zeros(4), np.zeros(4), np.zeros(4), {})
-
-    def halt(self) -> bool:
-        self.halts += 1
-        return True
-
-    def check_axis(self, axis: str) -> None:
-        pass
-
-    def jog_step(self, jog) -> str:  # type: ignore[no-untyped-def]
-        return ""
-
-    def info(self) -> dict:
-        return {
-            "kind": "arm",
-            "url": "stub",
-            "joints": ["a", "b", "c", "d"],
-            "low": [-1] * 4,
-            "high": [1] * 4,
-            "axes": [],
-        }
-
-    def snapshot(self) -> dict:
-        return {"kind": "arm", "ok": True, "positions": [0.0] * 4}
 
 
 @pytest.fixture(scope="module")

@@ -79,7 +79,7 @@ class Job:
         self.lines.append(f"[exit code {self.returncode}]")
 
     def _line(self, text: str) -> None:
-        text = ANSI.sub("", text).rstrip()
+        text = ANSI.sub("", text).strip()
         if not text:
             return
         m = PERCENT.search(text)
