@@ -51,6 +51,7 @@ from teachbot.robots.arm.kinematics import fk
 from teachbot.robots.arm.limits import ARM_TABLE, TableWorkspace
 from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 from teachbot.robots.arm.rest_config import MAX_REPLY, RestArmConfig, RestArmEndpoints, is_finite_number
+from teachbot.robots.arm.rest_transport import deadline, deadline_transport
 from teachbot.robots.base import RobotDriver, RobotError, RobotState, RobotTimeout
 
 #: this process's control leases by (url, token, client name): {"token", "users"} (see RestArm._acquire_lease)
@@ -112,7 +113,9 @@ class RestArm(RobotDriver):
         t = httpx.Timeout(timeout, connect=min(self.cfg.connect_timeout, timeout))
         # plain http: no certificate store to load (that alone took seconds on a loaded machine)
         verify = self.cfg.url.startswith("https://")
-        return httpx.Client(base_url=self.cfg.url, timeout=t, headers=headers, verify=verify)
+        return httpx.Client(
+            base_url=self.cfg.url, timeout=t, headers=headers, transport=deadline_transport(verify)
+        )
 
     def connect(self) -> None:
         if self.client is None:
@@ -276,16 +279,23 @@ class RestArm(RobotDriver):
         if headers:
             kw["headers"] = headers
         data = bytearray()
-        with c.stream(method, path, **kw) as r:
-            for chunk in r.iter_bytes():
-                data += chunk
-                if len(data) > MAX_REPLY:
-                    raise BadReply(f"reply over {MAX_REPLY} bytes")
+        # every socket operation gets at most the time left (rest_transport): a server that drips
+        # its status line, headers or body cannot stretch the call past ``limit``
+        try:
+            with deadline(limit), c.stream(method, path, **kw) as r:
+                for chunk in r.iter_bytes():
+                    data += chunk
+                    if len(data) > MAX_REPLY:
+                        raise BadReply(f"reply over {MAX_REPLY} bytes")
+                    if time.monotonic() > t_end:
+                        raise httpx.ReadTimeout(f"reply not complete within the {limit:.2f} s deadline")
                 if time.monotonic() > t_end:
                     raise httpx.ReadTimeout(f"reply not complete within the {limit:.2f} s deadline")
-            if time.monotonic() > t_end:
-                raise httpx.ReadTimeout(f"reply not complete within the {limit:.2f} s deadline")
-            return r.status_code, bytes(data)
+                return r.status_code, bytes(data)
+        except httpx.TimeoutException as e:
+            if "deadline" in str(e):
+                raise
+            raise type(e)(f"no complete reply within the {limit:.2f} s deadline ({e})") from None
 
     def _read_call(self, name: str) -> dict[str, Any]:
         """A read with retries and exponential backoff (reads are safe to repeat)."""
