@@ -123,3 +123,30 @@ def test_perception_trained_once_teaches_a_new_goal(demos, tmp_path, capsys):
     rc = main(["teach", "--perception", str(tmp_path / "nowhere"), "--goal", str(other / "goal.png"), "--out", str(tmp_path / "x"), *TINY])
     assert rc == 2 and "no model file there" in capsys.readouterr().err
 
+
+
+def test_score_reports_spearman_within_8cm():
+    from teachbot.perception.score import score_embeddings
+
+    rng = np.random.default_rng(0)
+    goal = np.array([0.12, -0.1, 0.15])
+    tool = goal + rng.normal(scale=0.06, size=(300, 3))
+    d = np.linalg.norm(tool - goal, axis=1)
+    perfect = score_embeddings(tool, goal, tool, goal)  # the tool position itself: a perfect reward
+    assert perfect["spearman"] == pytest.approx(1.0) and perfect["spearman_within_8cm"] == pytest.approx(1.0)
+    assert perfect["within_8cm_n"] == int((d <= 0.08).sum())
+    # a reward that knows only far from near: perfect overall ranking is lost inside 8 cm
+    coarse = score_embeddings(np.where(d[:, None] <= 0.08, 0.0, tool), goal, tool, goal)
+    assert np.isnan(coarse["spearman_within_8cm"])  # constant inside: undefined, never a number
+
+
+def test_workspace_poses_cover_goals_in_front():
+    from teachbot.perception.poses import sample_workspace_joints
+    from teachbot.robots.arm.kinematics import fk_points
+
+    q, group = sample_workspace_joints(200, np.random.default_rng(1))
+    assert q.shape == (200, 4) and list(np.unique(group, return_counts=True)[1]) == [100, 60, 40]
+    pts = fk_points(q)
+    assert (pts[..., 2] > 0.0).all()
+    az = np.degrees(np.arctan2(pts[group == "front", -1, 1], pts[group == "front", -1, 0]))
+    assert az.min() < -60 and az.max() > 60  # both sides of the arm's front, not one region

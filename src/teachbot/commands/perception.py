@@ -214,8 +214,18 @@ def cmd_score(args: argparse.Namespace) -> int:
     from teachbot.perception.demos import Randomization
     from teachbot.perception.score import evaluate_model
 
+    goal = None
+    if args.goal is not None:
+        from teachbot.errors import UsageError
+        from teachbot.perception.demos import parse_goal
+
+        try:
+            goal = parse_goal(args.goal, seed=args.pose_seed)
+        except ValueError as e:
+            raise UsageError(f"--goal {args.goal}: {e}") from None
     res = evaluate_model(
         args.model,
+        goal=goal,
         videos=args.videos,
         n_poses=args.poses,
         pose_seed=args.pose_seed,
@@ -348,7 +358,9 @@ def add_parser(subparsers: Any) -> None:
         "'random' (a reachable goal in front of the arm that the camera sees, from --seed) or 'fixed' "
         "(0.17,0,0.17, the default); repeat for several goals (videos take them in turn)",
     )
-    s.add_argument("--goals", type=int, metavar="K", help="K random goals (from --seed); videos take them in turn")
+    s.add_argument(
+        "--goals", type=int, metavar="K", help="K random goals (from --seed); videos take them in turn"
+    )
     s.add_argument("--format", choices=(".mp4", ".avi"), default=".mp4", help="video container of the demos")
     s.add_argument(
         "--randomize",
@@ -369,6 +381,11 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument("--poses", type=int, default=1000, help="random arm poses for the 'poses' score (0: skip)")
     s.add_argument("--pose-seed", type=int, default=12, help="seed of the poses (and of their randomization)")
     s.add_argument("--randomize", action="store_true", help="render the poses with domain randomization")
+    s.add_argument(
+        "--goal",
+        metavar="X,Y,Z|random|fixed",
+        help="the goal the poses are scored against (default: goal.json beside --videos, else the fixed goal)",
+    )
     s.add_argument("--pose-cache", help="an .npz to read the rendered poses from / write them to")
     s.add_argument("--no-untrained", action="store_true", help="skip the untrained network's scores")
     s.add_argument("--out", help="also write the scores to this JSON file")

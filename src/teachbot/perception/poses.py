@@ -100,3 +100,68 @@ def render_poses(
         tool.append(robot.read().sensors["tool"])
     robot.close()
     return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, g)
+
+
+def sample_workspace_joints(n: int, rng: np.random.Generator, near: float = 0.08) -> tuple:
+    """(joints (n, 4), group (n,)) covering every goal region alike: 50 % ``front`` (IK of a random
+    reachable goal in front of the arm), 30 % ``joints`` (uniform angles, every point above the
+    table), 20 % ``near`` (IK of a point within ``near`` of a random goal in front)."""
+    from teachbot.envs.arm.reach import sample_goal
+    from teachbot.robots.arm.kinematics import fk_points, ik
+    from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
+
+    n_front, n_joint = n // 2, (3 * n) // 10
+    n_near = n - n_front - n_joint
+    out: list[np.ndarray] = []
+    while len(out) < n_front:
+        q, ok = ik(sample_goal("front", rng), n_pitch=361)
+        if ok:
+            out.append(q)
+    while len(out) < n_front + n_joint:
+        q = rng.uniform(JOINT_LOW, JOINT_HIGH, 4)
+        if (fk_points(q[None])[0][:, 2] > 0.03).all():
+            out.append(q)
+    while len(out) < n:
+        d = rng.normal(size=3)
+        q, ok = ik(sample_goal("front", rng) + d / np.linalg.norm(d) * near * rng.uniform() ** (1 / 3))
+        if ok:
+            out.append(q)
+    return np.stack(out), np.array(["front"] * n_front + ["joints"] * n_joint + ["near"] * n_near)
+
+
+def render_joint_set(
+    joints_group: tuple,
+    size: int,
+    rng: np.random.Generator,
+    randomize: Any,
+    clean: float = 0.0,
+    progress: bool = True,
+) -> PoseSet:
+    """Render the poses of ``joints_group`` (from :func:`sample_workspace_joints`): each with a new
+    ``randomize`` draw, except a ``clean`` fraction rendered with the clean scene and camera. The
+    goal fields hold the fixed goal (these sets train a base; they are not a score's goal)."""
+    from tqdm import tqdm
+
+    from teachbot.envs.arm.reach import FIXED_GOAL
+    from teachbot.perception.demos import CAMERA, ArmCamera, goal_configuration
+    from teachbot.robots.arm.sim import SimArm
+
+    q, group = joints_group
+    robot = SimArm()
+    robot.connect()
+    cam = ArmCamera(robot, size)
+    robot.reset(goal_configuration(np.asarray(FIXED_GOAL, float)))
+    goal_frame = cam()
+    frames, tool = [], []
+    for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
+        if rng.uniform() < clean:
+            robot.restore_appearance()
+            cam.distractors = []
+            cam.set_view(CAMERA)
+        else:
+            cam.randomize(randomize, rng)
+        robot.reset(qi)
+        frames.append(cam())
+        tool.append(robot.read().sensors["tool"])
+    robot.close()
+    return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, np.asarray(FIXED_GOAL, float))

@@ -1,4 +1,4 @@
-"""A base network pre-trained by this project on its own rendered arm images (issue 12).
+"""A base network pre-trained by teachbot on its own rendered arm images.
 
 Seed 000 §2.4 freezes a base CNN pre-trained on ImageNet and trains only the layers above it on
 the demos. No model hub is reachable here, so the frozen base is pre-trained by teachbot itself,
@@ -18,8 +18,8 @@ embedding (``head=pose``). Reproduce the shipped weights (``weights/arm_keypoint
     teachbot perception pretrain --out src/teachbot/perception/weights/arm_keypoints.safetensors
 
 (seeded: the poses, their randomization, the init and the batches; the same torch build gives the
-same file). Loaded weights-only with ``safetensors``. The second shipped base (issue 12 round 3,
-``base_weights=codec``; the mp4v round trip of the renders as augmentation, the same OpenCV build
+same file). Loaded weights-only with ``safetensors``. The second shipped base
+(``base_weights=codec``; the mp4v round trip of the renders as augmentation, the same OpenCV build
 gives the same frames)::
 
     teachbot perception pretrain --set codec=0.5 \
@@ -43,7 +43,7 @@ from teachbot.config import check, field
 from teachbot.devices import resolve_device  # the one device rule (TEACHBOT_DEVICE pins "auto")
 
 WEIGHTS = Path(__file__).parent / "weights" / "arm_keypoints.safetensors"
-#: issue 12 round 3: the same recipe plus the codec augmentation (``--set codec=0.5``); select it
+#: the same recipe plus the codec augmentation (``--set codec=0.5``); select it
 #: with ``base_weights=codec`` (EmbeddingConfig)
 WEIGHTS_CODEC = Path(__file__).parent / "weights" / "arm_keypoints_codec.safetensors"
 SHIPPED_WEIGHTS = {"default": WEIGHTS, "codec": WEIGHTS_CODEC}
@@ -62,8 +62,8 @@ POSE_SCALE = 10.0  # targets in decimetres: O(1) for the MSE
 
 @dataclass(frozen=True)
 class PretrainConfig:
-    # issue 12, round 2: 8,000 poses x 3,000 steps (was 4,000 x 1,000): near-goal pair ordering
-    # 0.62 -> 0.73, near-goal rho 0.32 -> 0.61, poses rho 0.902 kept (docs/perception.md)
+    # 8,000 poses x 3,000 steps (4,000 x 1,000 gave less): near-goal pair ordering
+    # 0.62 -> 0.73, near-goal rho 0.32 -> 0.61, poses rho 0.902 kept (docs/reproduction/teaching-real-robots.md)
     poses: int = field(8000, "randomized poses rendered for training")
     size: int = field(64, "image size")
     channels: int = field(32, "conv channels")
@@ -72,17 +72,28 @@ class PretrainConfig:
     batch_size: int = field(64, "images per step")
     lr: float = field(3e-3, "Adam learning rate (cosine decay to 0)")
     jitter: float = field(0.2, "colour jitter on top of the rendered randomization")
-    # issue 12, round 3: demos come as .mp4 files; the mp4v round trip alone moved the shipped
+    # demos come as .mp4 files; the mp4v round trip alone moved the shipped
     # base's held-out videos score from 0.969 / 0.928 (uncompressed) to 0.909 / 0.734
     codec: float = field(
         0.0, "probability that a training image is its mp4v round trip (as make-demos writes videos)"
     )
+    coverage: str = field(
+        "fixed-goal",
+        "which poses: fixed-goal (40 % IK of goals in front, 40 % random joints, 20 % within 5 cm of the "
+        "fixed goal: the first shipped bases) | workspace (50 % IK of goals in front, 30 % random joints, "
+        "20 % within 8 cm of random goals in front: every goal region alike)",
+    )
+    tool_weight: float = field(1.0, "weight of the tool point's coordinates in the loss (joints 3 and 4: 1)")
+    clean: float = field(0.0, "fraction of training renders with the clean camera (the rest randomized)")
     seed: int = field(0, "seed of poses, randomization, init and batches")
     threads: int = field(1, "torch CPU threads")
     device: str = field("auto", "auto | cpu | cuda")
 
     def __post_init__(self) -> None:
         check(self.poses >= 10, "poses", self.poses, "must be >= 10")
+        check(self.coverage in ("fixed-goal", "workspace"), "coverage", self.coverage, "must be fixed-goal or workspace")
+        check(self.tool_weight > 0, "tool_weight", self.tool_weight, "must be > 0")
+        check(0.0 <= self.clean <= 1.0, "clean", self.clean, "must be in [0, 1]")
         # the keypoint net's dense bottleneck is sized for 64 x 64 frames (stride 16 -> 4 x 4 x C)
         check(self.size == 64, "size", self.size, "must be 64 (the shipped keypoint net's input size)")
         check(self.steps > 0 and self.batch_size > 0, "steps", (self.steps, self.batch_size), "must be > 0")
@@ -94,7 +105,7 @@ class ArmKeypointNet(nn.Module):
 
     Conv-BatchNorm-ReLU x 4 (stride 16 overall), flattened, a 64-unit bottleneck, a 2-layer MLP to
     the 9 coordinates. A spatial-softmax keypoint bottleneck (Finn et al. 2016) was tried first and
-    did not leave the predict-the-mean plateau within the CPU budget (docs/perception.md); BatchNorm
+    did not leave the predict-the-mean plateau within the CPU budget (docs/reproduction/teaching-real-robots.md); BatchNorm
     and a dense bottleneck did. The bottleneck is what ``head=linear`` builds on."""
 
     def __init__(self, channels: int = 32, keypoints: int = 64):
@@ -158,7 +169,15 @@ def render_dataset(
         ps = PoseSet.load(cache)
         if len(ps.tool) == cfg.poses and ps.frames.shape[1] == cfg.size:
             return ps.frames, pose_targets(ps.joints)
-    ps = render_poses(cfg.poses, cfg.size, seed=1000 + cfg.seed, randomize=Randomization(), progress=progress)
+    if cfg.coverage == "workspace":
+        from teachbot.perception.poses import render_joint_set, sample_workspace_joints
+
+        rng = np.random.default_rng(1000 + cfg.seed)
+        ps = render_joint_set(
+            sample_workspace_joints(cfg.poses, rng), cfg.size, rng, Randomization(), cfg.clean, progress
+        )
+    else:
+        ps = render_poses(cfg.poses, cfg.size, seed=1000 + cfg.seed, randomize=Randomization(), progress=progress)
     if cache is not None:
         ps.save(cache)
     return ps.frames, pose_targets(ps.joints)
@@ -194,6 +213,7 @@ def pretrain(
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.steps)
     gen = torch.Generator().manual_seed(cfg.seed)
+    weight = torch.tensor([1.0] * 6 + [cfg.tool_weight] * 3, device=dev)  # joint 3, joint 4, tool
     losses = []
     for step in tqdm(range(cfg.steps), disable=not progress, desc="pretraining keypoints", mininterval=1):
         idx = torch.randint(len(xt), (cfg.batch_size,), generator=gen)
@@ -202,7 +222,7 @@ def pretrain(
             use = torch.rand(cfg.batch_size, generator=gen) < cfg.codec
             x = torch.where(use[:, None, None, None], xc[idx], x)
         x = augment(x, gen, cfg.jitter, 0.0).to(dev)
-        loss = nn.functional.mse_loss(net(x), yt[idx].to(dev))
+        loss = (((net(x) - yt[idx].to(dev)) ** 2) * weight).mean()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -53,6 +53,10 @@ def pair_order_fraction(latent_d: np.ndarray, true_d: np.ndarray, tie: float = 1
     return float(np.mean(np.sign(dl[keep]) == np.sign(dt[keep])))
 
 
+#: [m] the radius of the second Spearman: the region where the last centimetres are decided
+NEAR_RHO = 0.08
+
+
 def score_embeddings(
     y: np.ndarray,
     y_goal: np.ndarray,
@@ -73,6 +77,9 @@ def score_embeddings(
             m = np.asarray(group) == gname
             if m.sum() > 2:
                 out[f"spearman_{gname}"] = _spearman(latent_d[m], true_d[m])
+    within = true_d <= NEAR_RHO
+    out["spearman_within_8cm"] = _spearman(latent_d[within], true_d[within]) if within.sum() > 2 else float("nan")
+    out["within_8cm_n"] = int(within.sum())
     close = true_d <= near
     out["near_n"] = int(close.sum())
     out["near_pairs_correct"] = pair_order_fraction(latent_d[close], true_d[close])
@@ -114,8 +121,11 @@ def evaluate_model(
     cache: Any = None,
     untrained: bool = True,
     progress: bool = True,
+    goal: Any = None,
 ) -> dict[str, Any]:
     """Both scores of a model file, and of the untrained network of the same config side by side.
+
+    ``goal``: the ``poses`` goal (3,) [m]; default: ``goal.json`` beside ``videos``, else the fixed goal.
 
     ``videos``: a folder of held-out demos; the ``poses`` goal is ``goal.json`` beside them when
     there is one, else arm-reach's FIXED_GOAL. ``cache``: an .npz of rendered poses (re-rendered
@@ -131,8 +141,7 @@ def evaluate_model(
     if untrained:
         nets["untrained"] = untrained_like(model, seed=0)
     size = model.cfg.image_size
-    goal = None
-    if videos is not None and (Path(videos) / "goal.json").is_file():
+    if goal is None and videos is not None and (Path(videos) / "goal.json").is_file():
         goal = json.loads((Path(videos) / "goal.json").read_text())["goal_xyz"]
     res: dict[str, Any] = {"model": str(model_path)}
     if n_poses > 0:
@@ -141,6 +150,8 @@ def evaluate_model(
             poses = PoseSet.load(cache)
             if len(poses.tool) != n_poses or poses.frames.shape[1] != size:
                 poses = None
+            elif goal is not None and not np.allclose(poses.goal_xyz, np.asarray(goal, float)):
+                poses = None  # rendered for another goal
         if poses is None:
             poses = render_poses(n_poses, size, pose_seed, goal, randomize, progress)
             if cache is not None:

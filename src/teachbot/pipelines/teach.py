@@ -287,6 +287,7 @@ def teach(
                 "train_cpu_seconds",
                 "model",
                 "eval_videos",
+                "reused",
             )
         },
         "eval_step": column(evs, "step"),

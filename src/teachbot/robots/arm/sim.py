@@ -189,6 +189,13 @@ class SimArm(RobotDriver):
         """Move the (visual only) goal marker."""
         self.data.mocap_pos[0] = np.asarray(xyz, dtype=np.float64)
 
+    def restore_appearance(self) -> None:
+        """Undo :meth:`randomize_appearance`: the model's own colours and light."""
+        m = self.model
+        m.geom_rgba[:] = self._rgba0
+        m.mat_rgba[:] = self._mat_rgba0
+        m.light_diffuse[:], m.light_pos[:] = self._light0
+
     def randomize_appearance(self, rng: np.random.Generator) -> None:
         """Domain randomization of rendered frames: link/floor colours, light colour and position."""
         m = self.model
