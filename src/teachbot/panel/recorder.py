@@ -56,6 +56,11 @@ class Recorder:
         from teachbot.datasets import DatasetWriter
 
         with self.lock:
+            if self._stop.is_set() and self.log is not None:
+                raise RecordingError(
+                    f"{self.log.path.name} is still being saved (its video is written); "
+                    "this click changed nothing: try again in a moment"
+                )
             if self.log is not None:
                 raise RecordingError(
                     f"already recording {self.log.path.name} (for {time.monotonic() - self.started:.1f} s); "
@@ -124,8 +129,9 @@ class Recorder:
         if t is not None:
             t.join(60.0)  # the video is encoded when the episode ends
         if status == "ok":
+            video = f", video {self.last['video']}" if self.last.get("video") else ""
             self.link.messages.add(
-                "info", f"saved {self.last.get('episode')}: {self.last.get('steps')} steps"
+                "info", f"saved {self.last.get('episode')}: {self.last.get('steps')} steps{video}"
             )
         else:
             self.link.messages.add(

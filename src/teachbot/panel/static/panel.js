@@ -346,7 +346,7 @@ function wire() {
   $("pose-zero").onclick = () => api("/api/move", {pose: "zero"});
   $("clear-lockdown").onclick = () => api("/api/clear-lockdown", {});
   $("rec-start").onclick = () => api("/api/record/start", {dataset: $("dataset").value, task: $("task").value}).then(() => refreshDatasets()).catch(() => {});
-  $("rec-stop").onclick = () => api("/api/record/stop", {}).then(r => { msg(`saved ${r.episode}: ${r.steps} steps` + (r.video ? `, video ${r.video}` : "")); refreshDatasets(); }).catch(() => {});
+  $("rec-stop").onclick = () => api("/api/record/stop", {}).then(() => refreshDatasets()).catch(() => {});
   $("goal-capture").onclick = () => api("/api/goal", {dataset: $("dataset").value}).then(() => refreshDatasets()).catch(() => {});
   $("lerobot").onclick = () => api("/api/record/lerobot", {dataset: $("dataset").value, task: $("task").value}).then(r => msg("LeRobotDataset written: " + r.lerobot)).catch(() => {});
   $("dataset").onchange = refreshDatasets;
