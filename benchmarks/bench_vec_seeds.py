@@ -269,7 +269,7 @@ def run_timed(make: Any) -> dict[str, float]:
 
     t = make()
     upd, rep = Clock(), Clock()
-    t._update_round = upd.wrap(t._update_round)
+    t.update_round = upd.wrap(t.update_round)
     orig = teachbot.report.write_run_report
     teachbot.report.write_run_report = rep.wrap(orig)
     try:

@@ -1,4 +1,4 @@
-"""N independent seeds of DDPG(+HER) in one process (issue 17; the PureJaxRL idea, in torch).
+"""N independent seeds of DDPG(+HER) in one process (the PureJaxRL idea, in torch).
 
 ``teachbot train --env arm-reach --agent ddpg --seeds N`` builds N agents exactly as N single runs
 would (same initial weights, normalisers, RNG streams, buffers, HER samplers), stacks their
@@ -17,13 +17,19 @@ the seeds that need one run together (seeds in contiguous groups). ``agent.threa
 ``seed_threads``) cuts them into T groups stepped by T threads at once, every kernel 1-threaded, so
 seeds stay bit-identical while T cores work; a single thread with multi-threaded kernels
 (``seed_threads=1``, ``agent.threads > 1``) may split a seed's numbers differently. For experiments:
-:func:`train_seeds`. TensorBoard logs are not written (the CSVs are).
+:func:`train_seeds`. TensorBoard logs and evaluation videos are not written (the CSVs are).
+
+The loop is the single run's: every seed is a :class:`~teachbot.train.Trainer` (its agent, buffer,
+sampler, generator, counters and run folder), the seeds' envs are the slots of one batched
+:func:`~teachbot.rollout.rollout_batch`, and :class:`~teachbot.train.TrainLoop` does each seed's
+storing, logging, evaluating and checkpointing as it does for one seed. Only three things are
+batched across seeds: acting (one stacked forward pass), update rounds (stacked gradient steps)
+and evaluations (the due seeds' episodes on one vector env).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -32,15 +38,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from teachbot.agents.base import build_agent
 from teachbot.agents.ddpg.agent import DDPGAgent, stack_agents
-from teachbot.agents.her import HERSampler
-from teachbot.buffers import ReplayBuffer, UniformSampler
-from teachbot.config import ConfigError, override
-from teachbot.io import atomic_save_torch
-from teachbot.registry import get, make_env
+from teachbot.config import ConfigError
+from teachbot.registry import make_env
+from teachbot.rollout import VectorEnvSlots, rollout_batch
 from teachbot.rundir import RunDir
-from teachbot.train import TrainConfig, coerce_env_kwargs, episode_seed, split_sections
+from teachbot.train import Trainer, TrainLoop, coerce_env_kwargs, split_sections
 
 VEC_ENVS = ("arm-reach",)
 
@@ -58,6 +61,29 @@ def runs_of(gaps: np.ndarray) -> list[tuple[int, int]]:
         else:
             k += 1
     return out
+
+
+class _SeedsBehaviour:
+    """The seeds' behaviour policy: a seed still warming up acts at random (its trainer's
+    generator), the others through one stacked forward pass with their exploration noise."""
+
+    def __init__(self, vec: VecTrainer, envs: VectorEnvSlots, explore: bool):
+        self.vec, self.envs, self.explore = vec, envs, explore
+
+    def reset_slot(self, slot: int) -> None:
+        self.vec.trainers[slot].agent.reset()
+
+    def act_batch(self, obs: list[Any], slots: list[int], explore: bool) -> list[Any]:
+        trainers = self.vec.trainers
+        learned = [k for k in slots if not (self.explore and trainers[k].warming_up)]
+        means = self.vec.policy_means(self.envs.obs) if learned else None
+        actions = []
+        for k in slots:
+            if means is not None and k in learned:
+                actions.append(self.vec.agents[k].finish_action(means[k], explore=self.explore))
+            else:
+                actions.append(trainers[k].random_action())
+        return actions
 
 
 class VecTrainer:
@@ -80,28 +106,33 @@ class VecTrainer:
             )
         if len(seeds) < 1 or len(set(seeds)) != len(seeds):
             raise ConfigError(f"seeds={seeds}: need one or more distinct seeds")
-        tr, ag, en = split_sections(overrides or {})
-        tr = {**getattr(get("agent", agent).factory, "trainer_defaults", {}), **tr}
-        base: TrainConfig = override(TrainConfig(), tr)
-        self.cfgs = [dataclasses.replace(base, seed=s) for s in seeds]
-        self.cfg, self.seeds, self.S = base, list(seeds), len(seeds)
+        trainer_values, agent_values, env_values = split_sections(overrides or {})
+        self.seeds, self.n_seeds = list(seeds), len(seeds)
         self.env_name, self.agent_name = env, agent
-        self.env_kwargs = coerce_env_kwargs(env, {**(env_kwargs or {}), **en})
-        self.agent_overrides = ag
+        self.env_kwargs = coerce_env_kwargs(env, {**(env_kwargs or {}), **env_values})
         from teachbot.envs.arm.vec import ArmReachVec
 
         self.probe = make_env(env, **self.env_kwargs)  # spaces and compute_reward, as a single run's
-        self.venv = ArmReachVec(self.S, **self.env_kwargs)
-        self.eval_venv = ArmReachVec(self.S, **self.env_kwargs)
-        obs_sp, act_sp = self.probe.observation_space, self.probe.action_space
-        self.act_space = act_sp
-        self.agents: list[DDPGAgent] = [build_agent(agent, obs_sp, act_sp, ag, s) for s in seeds]  # type: ignore[misc]
+        self.venv = ArmReachVec(self.n_seeds, **self.env_kwargs)
+        self.eval_venv = ArmReachVec(self.n_seeds, **self.env_kwargs)
+        self.act_space = self.probe.action_space
+        flat = {
+            **trainer_values,
+            **{f"agent.{key}": value for key, value in agent_values.items()},
+        }
+        self.trainers = [
+            Trainer(
+                env, agent, Path(out) / f"s{s}", {**flat, "seed": s}, self.env_kwargs, envs=(self.probe, None)
+            )
+            for s in seeds
+        ]
+        self.cfg = self.trainers[0].cfg
         threads = self.agents[0].config.threads
         if seed_threads is None:  # agent.threads = T: T seed groups on T threads, kernels 1-threaded
             seed_threads = max(1, threads)
         if seed_threads < 1:
             raise ConfigError(f"seed_threads={seed_threads}: must be >= 1")
-        self.seed_threads = min(int(seed_threads), self.S)
+        self.seed_threads = min(int(seed_threads), self.n_seeds)
         if self.seed_threads > 1 or threads == 1:
             torch.set_num_threads(1)
         else:
@@ -114,82 +145,48 @@ class VecTrainer:
             else None
         )
         self.core = stack_agents(self.agents)
-        self.buffers = [ReplayBuffer(base.buffer_size, obs_sp, act_sp) for _ in seeds]
-        self.rngs = [np.random.default_rng(np.random.SeedSequence([s, 7])) for s in seeds]
-        if base.her_strategy != "none":
-            cr = self.probe.unwrapped.compute_reward  # type: ignore[attr-defined]
-            self.samplers: list[Any] = [HERSampler(cr, base.her_strategy, base.her_k) for _ in seeds]
-        else:
-            self.samplers = [UniformSampler() for _ in seeds]
-        self.runs = [RunDir(Path(out) / f"s{s}") for s in seeds]
-        n = self.S
-        self.step, self.episode, self.updates = np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
-        self.next_eval = np.full(n, base.eval_every or base.steps)
-        self.next_ckpt = np.full(n, base.checkpoint_every)
 
-    # -- per-seed files, as teachbot.train.Trainer writes them ---------------------------------------
+    # -- the seeds' trainers ----------------------------------------------------------------------
+    @property
+    def agents(self) -> list[DDPGAgent]:
+        return [trainer.agent for trainer in self.trainers]  # type: ignore[misc]
+
+    @property
+    def runs(self) -> list[RunDir]:
+        return [trainer.run for trainer in self.trainers]
+
+    @property
+    def updates(self) -> np.ndarray:
+        return np.array([trainer.updates for trainer in self.trainers])
+
     def config_dict(self, k: int) -> dict[str, Any]:
-        import platform
-
-        import gymnasium as gym
-
-        return {
-            "env": self.env_name,
-            "agent": self.agent_name,
-            "env_kwargs": self.env_kwargs,
-            "agent_overrides": self.agent_overrides,
-            "trainer": dataclasses.asdict(self.cfgs[k]),
-            "agent_config": dataclasses.asdict(self.agents[k].config),
-            "versions": {
-                "python": platform.python_version(),
-                "torch": torch.__version__,
-                "numpy": np.__version__,
-                "gymnasium": gym.__version__,
-            },
-            "vec_seeds": self.seeds,
-        }
-
-    def save_checkpoint(self, k: int) -> None:
-        run = self.runs[k]
-        if self.cfg.save_buffer:
-            self.buffers[k].save(run.buffer_path)
-        atomic_save_torch(
-            run.checkpoint_path,
-            {
-                "agent": self.agents[k].state_dict(),
-                "trainer": {
-                    "step": int(self.step[k]),
-                    "episode": int(self.episode[k]),
-                    "updates": int(self.updates[k]),
-                    "next_eval": int(self.next_eval[k]),
-                    "next_ckpt": int(self.next_ckpt[k]),
-                    "rng": self.rngs[k].bit_generator.state,
-                    "torch_rng": torch.get_rng_state(),
-                },
-                "meta": {"env": self.env_name, "agent": self.agent_name, "format": 1},
-            },
-        )
+        """Seed k's config.json: a single run's, plus the seeds trained with it."""
+        return {**self.trainers[k].config_dict(), "vec_seeds": self.seeds}
 
     # -- acting, learning, evaluating --------------------------------------------------------------
-    def _policy(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+    def policy_means(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """mu(s) of every seed on its own env's observation: (S, d_a) float64."""
         x = torch.stack(
             [
-                ag.preprocess(ag.batched_obs({k: v[i] for k, v in obs.items()}))
-                for i, ag in enumerate(self.agents)
+                agent.preprocess(agent.batched_obs({key: value[i] for key, value in obs.items()}))
+                for i, agent in enumerate(self.agents)
             ]
         )
         return self.core.act(x)[:, 0].cpu().numpy().astype(np.float64)
 
-    def _update_round(self, due: np.ndarray, logs: list[dict[str, list[float]]]) -> None:
-        """``gradient_steps`` stacked gradient steps for the seeds in ``due`` (as Trainer._update_round).
+    def update_round(self, slots: list[int], logs: list[dict[str, list[float]]]) -> None:
+        """``gradient_steps`` stacked gradient steps for the seeds in ``slots`` (as
+        :meth:`Trainer.update_round` does for one: only seeds whose learning has started).
 
         With ``seed_threads`` T > 1 the due seeds are cut into T groups of about equal size, each
         stepped by its own thread: seeds share no state (rows of the stacked tensors, buffers, RNGs,
         normalisers), torch releases the GIL inside its kernels and every kernel runs 1-threaded, so
         each seed's numbers are those of training it alone while both cores work."""
         cfg = self.cfg
-        due = due & (self.step >= cfg.learning_starts) & np.array([len(b) > 0 for b in self.buffers])
+        due = np.zeros(self.n_seeds, bool)
+        for k in slots:
+            trainer = self.trainers[k]
+            due[k] = trainer.step >= cfg.learning_starts and len(trainer.buffer) > 0
         idx = np.flatnonzero(due)
         if len(idx) == 0:
             return
@@ -198,135 +195,81 @@ class VecTrainer:
             return
         groups = []
         for part in np.array_split(idx, min(self.seed_threads, len(idx))):
-            mask = np.zeros(self.S, bool)
+            mask = np.zeros(self.n_seeds, bool)
             mask[part] = True
             groups.append(runs_of(mask))
-        for f in [self._pool.submit(self._grad_steps, g, logs) for g in groups]:
-            f.result()  # re-raises a worker's exception here
+        for future in [self._pool.submit(self._grad_steps, group, logs) for group in groups]:
+            future.result()  # re-raises a worker's exception here
 
     def _grad_steps(self, runs: list[tuple[int, int]], logs: list[dict[str, list[float]]]) -> None:
         """``gradient_steps`` steps of the seeds in ``runs`` (contiguous ``(lo, hi)`` ranges)."""
         cfg = self.cfg
         for lo, hi in runs:
             for _ in range(cfg.gradient_steps):
-                ts = []
+                tensors = []
                 for k in range(lo, hi):
-                    batch = self.samplers[k].sample(self.buffers[k], cfg.batch_size, self.rngs[k])
-                    ts.append(self.agents[k].batch_tensors(batch))
-                x, act, rew, x2, done = (torch.stack([t[j] for t in ts]) for j in range(5))
-                out = self.core.update(x, act, rew, x2, done, lo, hi).tolist()
+                    trainer = self.trainers[k]
+                    batch = trainer.sampler.sample(trainer.buffer, cfg.batch_size, trainer.rng)
+                    tensors.append(trainer.agent.batch_tensors(batch))  # type: ignore[attr-defined]
+                x, act, rew, x2, done = (
+                    torch.stack([seed_batch[j] for seed_batch in tensors]) for j in range(5)
+                )
+                losses = self.core.update(x, act, rew, x2, done, lo, hi).tolist()
                 soft = []
                 for k in range(lo, hi):
-                    ag = self.agents[k]
-                    ag.n_updates += 1
-                    soft.append(ag.n_updates % ag.config.target_update_every == 0)
-                    for name, v in zip(("critic_loss", "actor_loss", "q_mean"), out[k - lo]):
-                        logs[k].setdefault(name, []).append(float(v))
-                    self.updates[k] += 1
+                    agent = self.agents[k]
+                    agent.n_updates += 1
+                    soft.append(agent.n_updates % agent.config.target_update_every == 0)
+                    for name, value in zip(("critic_loss", "actor_loss", "q_mean"), losses[k - lo]):
+                        logs[k].setdefault(name, []).append(float(value))
+                    self.trainers[k].updates += 1
                 for a, b in runs_of(np.array(soft)):
                     self.core.soft_update(lo + a, lo + b)
 
-    def evaluate(self, due: np.ndarray) -> list[dict[str, Any] | None]:
-        """``eval_episodes`` noise-free episodes per due seed (teachbot.train.evaluate, batched)."""
-        E, n = self.cfg.eval_episodes, self.S
-        rets, lens, succ, final = (np.zeros((n, E)) for _ in range(4))
-        for ep in range(E):
-            seeds = [episode_seed(s, ep, stream=1) if due[k] else None for k, s in enumerate(self.seeds)]
-            obs, _ = self.eval_venv.reset(seed=seeds, options={"reset_mask": due})
-            running = due.copy()
-            while running.any():
-                act = self._scale(self._policy(obs))
-                obs, r, term, trunc, info = self.eval_venv.step(act)
-                for k in np.flatnonzero(running).tolist():
-                    rets[k, ep] += float(r[k])
-                    lens[k, ep] += 1
-                    if term[k] or trunc[k]:
-                        running[k] = False
-                        succ[k, ep] = float(info["is_success"][k])
-                        final[k, ep] = float(info["distance"][k])
-        out: list[dict[str, Any] | None] = []
-        for k in range(n):
-            if not due[k]:
-                out.append(None)
-                continue
-            out.append(
-                {
-                    "success_rate": float(np.nanmean(succ[k])),
-                    "return_mean": float(np.mean(rets[k])),
-                    "return_std": float(np.std(rets[k])),
-                    "length_mean": float(np.mean(lens[k])),
-                    "final_distance_mean": float(np.nanmean(final[k])),
-                }
-            )
-        return out
-
-    def _scale(self, u: np.ndarray) -> np.ndarray:
-        return np.stack([ag.finish_action(u[k], explore=False) for k, ag in enumerate(self.agents)])
+    def evaluate(self, slots: list[int]) -> list[dict[str, Any]]:
+        """``eval_episodes`` noise-free episodes of each seed in ``slots`` (teachbot.train.evaluate,
+        batched on the eval vector env), each recorded in its seed's eval.csv; their figures."""
+        episodes = self.cfg.eval_episodes
+        envs = VectorEnvSlots(self.eval_venv, self.act_space)
+        results = rollout_batch(
+            envs,
+            _SeedsBehaviour(self, envs, explore=False),
+            n_episodes=[episodes if k in slots else 0 for k in range(self.n_seeds)],
+            seed=self.seeds,
+            stream=1,
+            explore=False,
+        )
+        return [self.trainers[k].record_eval(results[k].summary(), None) for k in slots]
 
     # -- the loop ----------------------------------------------------------------------------------
     def train(self) -> list[dict[str, Any]]:
+        """Train every seed to ``steps``; each seed's final evaluation figures."""
         from tqdm import tqdm
 
-        cfg, n = self.cfg, self.S
+        cfg, trainers = self.cfg, self.trainers
         for k, run in enumerate(self.runs):
             run.write_config(self.config_dict(k))
         bar = tqdm(
-            total=n * cfg.steps, disable=not cfg.progress, unit="step", dynamic_ncols=True, mininterval=0.5
+            total=self.n_seeds * cfg.steps,
+            initial=sum(trainer.step for trainer in trainers),
+            disable=not cfg.progress,
+            unit="step",
+            dynamic_ncols=True,
+            mininterval=0.5,
         )
-        last_eval: list[dict[str, Any]] = [{} for _ in range(n)]
-        t0 = time.perf_counter()
-        sp = self.act_space
+        loop = TrainLoop(trainers, self.update_round, self.evaluate, [None] * self.n_seeds, bar)
+        envs = VectorEnvSlots(self.venv, self.act_space)
         try:
-            while (self.step < cfg.steps).any():
-                active = self.step < cfg.steps
-                seeds = [
-                    episode_seed(s, int(self.episode[k])) if active[k] else None
-                    for k, s in enumerate(self.seeds)
-                ]
-                obs, _ = self.venv.reset(seed=seeds, options={"reset_mask": active})
-                running = active.copy()
-                ended = np.zeros(n, bool)  # episode ended by the env (not cut by the budget)
-                ep_ret, ep_len = np.zeros(n), np.zeros(n, int)
-                succ, lock = np.full(n, np.nan), np.zeros(n, bool)
-                logs: list[dict[str, list[float]]] = [{} for _ in range(n)]
-                while running.any():
-                    acts = np.zeros((n, *sp.shape), sp.dtype)
-                    learned = running & (self.step >= cfg.learning_starts)
-                    u = self._policy(obs) if learned.any() else None
-                    for k in np.flatnonzero(running).tolist():
-                        if learned[k]:
-                            acts[k] = self.agents[k].finish_action(u[k], explore=True)  # type: ignore[index]
-                        else:
-                            acts[k] = self.rngs[k].uniform(sp.low, sp.high).astype(sp.dtype)
-                    nobs, r, term, trunc, info = self.venv.step(acts)
-                    stepped = running.copy()
-                    for k in np.flatnonzero(stepped).tolist():
-                        self.step[k] += 1
-                        ep_ret[k] += float(r[k])
-                        ep_len[k] += 1
-                        cut = bool(trunc[k]) or self.step[k] >= cfg.steps
-                        o = {key: v[k] for key, v in obs.items()}
-                        no = {key: v[k] for key, v in nobs.items()}
-                        self.buffers[k].add(o, acts[k], float(r[k]), no, bool(term[k]), cut and not term[k])
-                        if term[k] or trunc[k] or self.step[k] >= cfg.steps:
-                            running[k] = False
-                            ended[k] = bool(term[k] or trunc[k])
-                            succ[k] = float(info["is_success"][k])
-                            lock[k] = bool(info["lockdown"][k])
-                    obs = nobs
-                    if cfg.update_schedule == "step":
-                        self._update_round(stepped & (self.step % cfg.train_every == 0), logs)
-                for k in np.flatnonzero(active).tolist():
-                    if not ended[k]:
-                        self.buffers[k].end_episode()
-                    self.episode[k] += 1
-                    for name, v in self.agents[k].on_episode_end(self.buffers[k]).items():
-                        logs[k].setdefault(name, []).append(float(v))
-                if cfg.update_schedule == "episode":
-                    self._update_round(active & (self.episode % cfg.train_every == 0), logs)
-                self._end_episodes(active, ep_ret, ep_len, succ, lock, logs, last_eval)
-                bar.update(int(ep_len[active].sum()))
-                bar.set_postfix(sps=f"{self.step.sum() / max(time.perf_counter() - t0, 1e-9):.0f}")
+            rollout_batch(
+                envs,
+                _SeedsBehaviour(self, envs, explore=True),
+                n_steps=[cfg.steps - trainer.step for trainer in trainers],
+                seed=self.seeds,
+                stream=0,
+                first_episode=[trainer.episode for trainer in trainers],
+                explore=True,
+                callbacks=[loop],
+            )
         finally:
             bar.close()
             self.venv.close()
@@ -337,51 +280,7 @@ class VecTrainer:
 
         for run in self.runs:
             write_run_report(run.path)
-        return last_eval
-
-    def _end_episodes(
-        self,
-        active: np.ndarray,
-        ep_ret: np.ndarray,
-        ep_len: np.ndarray,
-        succ: np.ndarray,
-        lock: np.ndarray,
-        logs: list[dict[str, list[float]]],
-        last_eval: list[dict[str, Any]],
-    ) -> None:
-        cfg = self.cfg
-        for k in np.flatnonzero(active).tolist():
-            row = {
-                "step": int(self.step[k]),
-                "episode": int(self.episode[k]),
-                "return": float(ep_ret[k]),
-                "length": int(ep_len[k]),
-                "success": float(succ[k]),
-                "updates": int(self.updates[k]),
-                **{name: float(np.mean(v)) for name, v in logs[k].items()},
-            }
-            if lock[k]:
-                row["lockdown"] = 1.0
-            self.runs[k].csv("episodes").append(row)
-        due = active & ((self.step >= self.next_eval) | (self.step >= cfg.steps))
-        if due.any():
-            for k, res in enumerate(self.evaluate(due)):
-                if res is None:
-                    continue
-                last_eval[k] = res
-                row = {
-                    "step": int(self.step[k]),
-                    "episode": int(self.episode[k]),
-                    "updates": int(self.updates[k]),
-                    **res,
-                }
-                self.runs[k].csv("eval").append(row)
-                while self.next_eval[k] <= self.step[k]:
-                    self.next_eval[k] += cfg.eval_every or cfg.steps
-        for k in np.flatnonzero(active & ((self.step >= self.next_ckpt) | (self.step >= cfg.steps))).tolist():
-            self.save_checkpoint(k)
-            while self.next_ckpt[k] <= self.step[k]:
-                self.next_ckpt[k] += cfg.checkpoint_every
+        return loop.last_eval
 
 
 @dataclasses.dataclass
@@ -410,15 +309,14 @@ def train_seeds(
     "env.dynamics_randomization": True}``), without ``seed``. ``seed_threads`` (default
     ``agent.threads``, itself 1 by default) threads step the seeds in groups, each kernel 1-threaded.
     """
-    ov = dict(overrides or {})
-    if "seed" in ov or "trainer.seed" in ov:
-        raise ConfigError(
-            f"train_seeds: seed={ov.get('seed', ov.get('trainer.seed'))!r} in overrides; pass seeds="
-        )
+    run_overrides = dict(overrides or {})
+    if "seed" in run_overrides or "trainer.seed" in run_overrides:
+        given = run_overrides.get("seed", run_overrides.get("trainer.seed"))
+        raise ConfigError(f"train_seeds: seed={given!r} in overrides; pass seeds=")
     seeds = [int(s) for s in seeds]
-    t = VecTrainer(env, "ddpg", out, seeds, ov, seed_threads=seed_threads)
-    res = t.train()
+    vec = VecTrainer(env, "ddpg", out, seeds, run_overrides, seed_threads=seed_threads)
+    figures = vec.train()
     return [
-        SeedRun(s, t.agents[k], t.runs[k].checkpoint_path, t.runs[k].path, res[k])
+        SeedRun(s, vec.agents[k], vec.runs[k].checkpoint_path, vec.runs[k].path, figures[k])
         for k, s in enumerate(seeds)
     ]

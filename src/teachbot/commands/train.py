@@ -27,6 +27,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 f"--resume {args.resume} continues the run as configured: {', '.join(ignored)} "
                 "cannot change it (only --steps can)"
             )
+        check_resume_steps(args.resume, args.steps)  # before anything is loaded or rewritten
         trainer = Trainer.resume(args.resume, steps=args.steps)
         print(f"resuming {args.resume} at step {trainer.step} (buffer {len(trainer.buffer)} transitions)")
     else:
@@ -44,10 +45,26 @@ def cmd_train(args: argparse.Namespace) -> int:
         override(TrainConfig(), split_sections(run_overrides)[0])
         prepare_new_run(out, force=args.force)  # only teachbot runs; --force removes only what it wrote
         trainer = Trainer(args.env, args.agent, out, run_overrides)
-    res = trainer.train()
-    print(json.dumps({k: v for k, v in res.items() if not isinstance(v, list)}, indent=2))
+    figures = trainer.train()
+    print(json.dumps({k: v for k, v in figures.items() if not isinstance(v, list)}, indent=2))
     print(f"run directory: {trainer.run.path}  (report: {trainer.run.path / 'report.md'})")
     return 0
+
+
+def check_resume_steps(run: str, steps: int | None) -> None:
+    """``--resume RUN --steps N``: N must go beyond the step the run's snapshot was taken at."""
+    from teachbot.rundir import read_snapshot
+
+    if steps is None:
+        return
+    if steps <= 0:
+        raise UsageError(f"--steps {steps}: must be > 0")
+    snap = read_snapshot(run) if Path(run).is_dir() else None
+    if snap is not None and steps <= snap["step"]:
+        raise UsageError(
+            f"--steps {steps}: the run in {run} is already at step {snap['step']}; give a larger total "
+            "to train on (the run is left as it is)"
+        )
 
 
 def cmd_train_seeds(args: Any, run_overrides: dict[str, Any]) -> int:
@@ -72,32 +89,35 @@ def cmd_train_seeds(args: Any, run_overrides: dict[str, Any]) -> int:
             raise UsageError(f"{d} already holds a run; use another --out or --force")
         if args.force and (d / "config.json").is_file():
             shutil.rmtree(d)  # only ever a teachbot run directory (it has config.json)
-    res = VecTrainer(args.env, args.agent, out, seeds, run_overrides).train()
-    print(json.dumps({f"s{s}": r for s, r in zip(seeds, res)}, indent=2))
+    figures = VecTrainer(args.env, args.agent, out, seeds, run_overrides).train()
+    scalars = [{k: v for k, v in f.items() if not isinstance(v, list)} for f in figures]
+    print(json.dumps({f"s{s}": f for s, f in zip(seeds, scalars)}, indent=2))
     print(f"run directories: {out}/s{{{','.join(map(str, seeds))}}}")
     return 0
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser(
+    parser = sub.add_parser(
         "train",
         help="train an agent on an env into a run directory",
         description="Train AGENT on ENV. Config keys: trainer fields (steps, batch_size, ...), "
         "agent.<field>, env.<kwarg> (list them: teachbot config show trainer|AGENT|ENV). "
         "Example: --set agent.actor_lr=3e-4 --set env.goal_mode=sphere",
     )
-    s.add_argument("--env", help="teachbot env name (see `teachbot list`) or any gymnasium id")
-    s.add_argument("--agent", help="agent name (see `teachbot list`)")
-    s.add_argument("--steps", type=int, help="total env steps")
-    s.add_argument("--seed", type=int, help="seed of every random source")
-    s.add_argument("--out", help="run directory (default runs/<env>-<agent>-s<seed>)")
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable)")
-    s.add_argument(
+    parser.add_argument("--env", help="teachbot env name (see `teachbot list`) or any gymnasium id")
+    parser.add_argument("--agent", help="agent name (see `teachbot list`)")
+    parser.add_argument("--steps", type=int, help="total env steps")
+    parser.add_argument("--seed", type=int, help="seed of every random source")
+    parser.add_argument("--out", help="run directory (default runs/<env>-<agent>-s<seed>)")
+    parser.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a config value (repeatable)"
+    )
+    parser.add_argument(
         "--config", help="TOML or JSON file: [run] env/agent names, [trainer], [agent], [env] tables"
     )
-    s.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
-    s.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
-    s.add_argument(
+    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing run in --out")
+    parser.add_argument(
         "--seeds", type=int, metavar="N", help="train seeds SEED..SEED+N-1 in one process (ddpg, arm-reach)"
     )
-    s.set_defaults(func=cmd_train)
+    parser.set_defaults(func=cmd_train)

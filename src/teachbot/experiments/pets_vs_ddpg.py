@@ -74,7 +74,7 @@ def stop_at_trainer(stop_cm: float | None, *args: Any, **kwargs: Any) -> Any:
             res = super().run_eval(tb)
             d = res.get("final_distance_mean")
             if stop_cm is not None and d is not None and 100 * float(d) <= stop_cm:
-                self._stop = True
+                self.request_stop()
             return res
 
     return _StopAtTrainer(*args, **kwargs)
