@@ -15,6 +15,72 @@ def _col(rows: list[dict[str, str]], key: str) -> np.ndarray:
     return np.array([float(r[key]) if r.get(key, "") not in ("", None) else np.nan for r in rows])
 
 
+def _f(row: dict[str, str], key: str) -> float:
+    try:
+        return float(row.get(key, ""))
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _cm(v: float, unit: str = "") -> str:
+    return f"{100 * v:.2f}{unit}" if np.isfinite(v) else "–"
+
+
+def _training_wall_s(run: RunDir) -> float | None:
+    """Wall seconds from the run's start (config.json, written when training starts) to its last
+    episode row: training and its evaluations, read from the files' times (a resumed run counts
+    from its resumption)."""
+    try:
+        t0 = (run.path / "config.json").stat().st_mtime
+        t1 = max(
+            (run.path / f"{n}.csv").stat().st_mtime
+            for n in ("episodes", "eval")
+            if (run.path / f"{n}.csv").is_file()
+        )
+    except (OSError, ValueError):
+        return None
+    return max(t1 - t0, 0.0)
+
+
+def _result_lines(run: RunDir, cfg: dict, eps: list[dict[str, str]], evs: list[dict[str, str]]) -> list[str]:
+    """The first screen: what the run achieved, how long it took, where the pictures are."""
+    lines: list[str] = []
+    radius = cfg.get("env_kwargs", {}).get("distance_threshold")
+    if evs:
+        last = evs[-1]
+        n = cfg.get("trainer", {}).get("eval_episodes", "")
+        succ = _f(last, "success_rate")
+        within = f" (tool within {100 * float(radius):g} cm of the goal at the end)" if radius else ""
+        lines += [
+            f"**Final evaluation** ({n} episodes without exploration, at step {last['step']}):",
+            "",
+            "| success | mean final distance | worst final distance | mean return |",
+            "|---|---|---|---|",
+        ]
+        mean_d, max_d = (_cm(_f(last, k), " cm") for k in ("final_distance_mean", "final_distance_max"))
+        lines.append(f"| {succ:.2f}{within} | {mean_d} | {max_d} | {_f(last, 'return_mean'):.2f} |")
+        lines.append("")
+    wall = _training_wall_s(run)
+    if eps:
+        steps, n_eps = int(_f(eps[-1], "step")), len(eps)
+        took = f" in {wall:.0f} s wall time, with the evaluations" if wall is not None else ""
+        lines += [f"**Training**: {steps} env steps ({n_eps} episodes){took}.", ""]
+    return lines
+
+
+def _media_lines(path: Path) -> list[str]:
+    """The first evaluation filmstrip (and its video) for the first screen."""
+    vdir = path / "videos"
+    strips = sorted(vdir.glob("*_filmstrip.png")) if vdir.is_dir() else []
+    if not strips:
+        return []
+    st = strips[-1]  # the latest evaluation's
+    mp4 = st.with_name(st.name.removesuffix("_filmstrip.png") + ".mp4")
+    rel = st.relative_to(path).as_posix()
+    link = f" ([video]({mp4.relative_to(path).as_posix()}))" if mp4.is_file() else ""
+    return [f"![evaluation episode]({rel})", "", f"An evaluation episode{link}.", ""]
+
+
 def write_run_report(path: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
@@ -24,18 +90,7 @@ def write_run_report(path: str | Path) -> Path:
     cfg = run.read_config()
     eps, evs = run.csv("episodes").rows(), run.csv("eval").rows()
     lines = [f"# Run report: {cfg['agent']} on {cfg['env']}", ""]
-    lines += ["| setting | value |", "|---|---|"]
-    for k, v in {
-        "env": cfg["env"],
-        "agent": cfg["agent"],
-        "env kwargs": cfg["env_kwargs"],
-        "agent overrides": cfg["agent_overrides"],
-        "steps": cfg["trainer"]["steps"],
-        "seed": cfg["trainer"]["seed"],
-        "HER": cfg["trainer"]["her_strategy"],
-    }.items():
-        lines.append(f"| {k} | `{json.dumps(v) if not isinstance(v, str) else v}` |")
-    lines.append("")
+    lines += _result_lines(run, cfg, eps, evs)
     if eps:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
         s = _col(eps, "step")
@@ -53,13 +108,33 @@ def write_run_report(path: str | Path) -> Path:
             if np.isfinite(sr).any():
                 axes[1].plot(es, sr, "o-", color="C2", label="success rate")
                 axes[1].set(ylabel="success rate", ylim=(-0.05, 1.05))
+                fd = _col(evs, "final_distance_mean")
+                if np.isfinite(fd).any():
+                    ax2 = axes[1].twinx()
+                    ax2.plot(es, 100 * fd, "s--", color="C3", label="mean final distance")
+                    ax2.set(ylabel="mean final distance [cm]", ylim=(0, None))
+                    ax2.legend(loc="center right")
             else:
                 axes[1].plot(es, _col(evs, "return_mean"), "o-", color="C2", label="mean return")
                 axes[1].set(ylabel="return")
             axes[1].set(xlabel="env steps", title="evaluation (no exploration)")
-            axes[1].legend()
+            axes[1].legend(loc="center left")
         savefig(fig, run.plots / "learning_curve.png")
         lines += ["![learning curve](plots/learning_curve.png)", ""]
+    lines += _media_lines(run.path)
+    lines += ["## Settings", "", "| setting | value |", "|---|---|"]
+    for k, v in {
+        "env": cfg["env"],
+        "agent": cfg["agent"],
+        "env kwargs": cfg["env_kwargs"],
+        "agent overrides": cfg["agent_overrides"],
+        "steps": cfg["trainer"]["steps"],
+        "seed": cfg["trainer"]["seed"],
+        "HER": cfg["trainer"]["her_strategy"],
+    }.items():
+        lines.append(f"| {k} | `{json.dumps(v) if not isinstance(v, str) else v}` |")
+    lines.append("")
+    if eps:
         lines.append(
             f"Training: {len(eps)} episodes, {int(s[-1])} env steps, last-20 mean return "
             f"{np.mean(ret[-20:]):.3f}."
@@ -70,12 +145,14 @@ def write_run_report(path: str | Path) -> Path:
             "",
             "## Evaluations",
             "",
-            "| step | success rate | return mean | return std |",
-            "|---|---|---|---|",
+            "| step | success rate | return mean | return std | mean final distance [cm] | worst [cm] |",
+            "|---|---|---|---|---|---|",
         ]
         for r in evs:
+            fd, fm = (_cm(_f(r, k)) for k in ("final_distance_mean", "final_distance_max"))
             lines.append(
-                f"| {r['step']} | {r.get('success_rate', '')} | {r.get('return_mean', '')} | {r.get('return_std', '')} |"
+                f"| {r['step']} | {r.get('success_rate', '')} | {r.get('return_mean', '')} | {r.get('return_std', '')} "
+                f"| {fd} | {fm} |"
             )
         lines += [
             "",

@@ -68,6 +68,11 @@ class PETSConfig:
     iterations: int = field(3, "m: CEM iterations per action; PETS: 5")
     alpha: float = field(0.9, "CEM smoothing weight of the new elite statistics (the alpha of Teaching Real Robots)")
     action_cost: float = field(0.0, "weight of ||a||^2 in the default goal-distance cost")
+    yaw_cost: float = field(
+        0.0,
+        "arm_yaw frame: weight of the base-facing term rho_goal * max(0, |q1 - goal azimuth| - 0.3 rad) "
+        "added to the goal distance (0: off); it stops the planner reaching backwards over the top",
+    )
     warm_start: bool = field(True, "initialise CEM with the previous plan shifted by one step")
     threads: int = field(0, "torch threads (0: leave torch's setting)")
     device: str = field("auto", "where model and planner run: auto (CUDA when present), cpu, cuda, cuda:N")
@@ -111,8 +116,19 @@ class PETSConfig:
         check(self.lr > 0, "lr", self.lr, "must be > 0")
         check(self.max_train_steps >= 0, "max_train_steps", self.max_train_steps, "must be >= 0")
         check(self.action_cost >= 0, "action_cost", self.action_cost, "must be >= 0")
+        check(self.yaw_cost >= 0, "yaw_cost", self.yaw_cost, "must be >= 0")
+        check(
+            self.yaw_cost == 0 or self.state_frame == "arm_yaw",
+            "yaw_cost",
+            self.yaw_cost,
+            "needs state_frame='arm_yaw' (the term reads the base angle q1)",
+        )
         check(self.threads >= 0, "threads", self.threads, "must be >= 0")
         check(self.state_frame in frames.FRAMES, "state_frame", self.state_frame, f"one of {frames.FRAMES}")
+
+
+#: rad: how far from facing the goal the base may be before ``yaw_cost`` adds anything
+YAW_SLACK = 0.3
 
 
 def is_goal_space(space: gym.Space) -> bool:
@@ -214,11 +230,25 @@ class PETSAgent(Agent):
         return None
 
     def _frame_cost(self, goal: torch.Tensor) -> CostFn:
-        """The default goal-distance cost on a non-raw frame: decode the tool position first."""
+        """The default goal-distance cost on a non-raw frame: decode the tool position first.
+
+        With ``yaw_cost`` (arm_yaw frame), ``yaw_cost * rho_g * max(0, |q1 - phi_g| - YAW_SLACK)`` is
+        added, ``(rho_g, phi_g)`` the goal's horizontal distance and azimuth (phi_g in [-pi, pi], the
+        base's range, so the term points the base the way it can turn). A goal behind the arm is
+        otherwise a local minimum of the summed distance over the horizon: bending back over the
+        top lowers the distance at once and ends at the joint limits centimetres short, while
+        turning the base lowers it slowly at first (the distance's slope in the base angle is ~0
+        when facing away). Within ``YAW_SLACK`` of facing the goal the term is 0, so the tool's
+        lateral offset costs no precision."""
         frame, G, w = self.config.state_frame, self.goal_dim, self.config.action_cost
+        wy = self.config.yaw_cost
+        rho_g = float(torch.linalg.vector_norm(goal[:2]))
+        phi_g = float(torch.atan2(goal[1], goal[0]))
 
         def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
             c = torch.linalg.vector_norm(frames.decode_goal(frame, states, G) - goal, dim=-1)
+            if wy:
+                c = c + (wy * rho_g) * ((states[..., 0] - phi_g).abs_() - YAW_SLACK).clamp_(min=0.0)
             return c + w * (actions**2).sum(-1) if w else c
 
         return cost
