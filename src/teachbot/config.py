@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 import types
 import typing
@@ -76,16 +77,54 @@ def coerce(name: str, text: Any, tp: Any) -> Any:
                 return False
             raise ValueError
         if tp is int:
-            if isinstance(text, float) and not text.is_integer():
-                raise ValueError
-            return int(float(text)) if isinstance(text, str) and "e" in text.lower() else int(text)
+            if isinstance(text, bool) or isinstance(text, float) and not text.is_integer():
+                raise ValueError  # TOML's `true` is not the integer 1
+            v = int(float(text)) if isinstance(text, str) and "e" in text.lower() else int(text)
+            return check_number(name, v)
         if tp is float:
-            return float(text)
+            if isinstance(text, bool):
+                raise ValueError
+            return check_number(name, float(text))
         if tp is str:
             return str(text)
-    except (TypeError, ValueError):
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name}={text!r}: expected {getattr(tp, '__name__', tp)}") from None
     return text
+
+
+#: config names whose values must be > 0 (by the last part of the name) and those that must be >= 0
+POSITIVE_NAMES = ("steps", "max_episode_steps", "episodes", "batch_size", "buffer_size", "hz", "fps", "lr")
+POSITIVE_SUFFIXES = ("_lr", "_hz")
+NON_NEGATIVE_SUFFIXES = ("_s", "seed")
+INT_LIMIT = 2**63 - 1
+
+
+def check_number(name: str, v: int | float) -> int | float:
+    """A number from the command line or a config file: finite, within int64 for integers, > 0
+    for counts, rates, frequencies and learning rates, >= 0 for durations and seeds (by name)."""
+    key = name.rsplit(".", 1)[-1]
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ConfigError(f"{name}={v!r}: must be a finite number")
+    if isinstance(v, int) and abs(v) > INT_LIMIT:
+        raise ConfigError(f"{name}={v}: out of range (at most {INT_LIMIT})")
+    if (key in POSITIVE_NAMES or key.endswith(POSITIVE_SUFFIXES)) and not v > 0:
+        raise ConfigError(f"{name}={v!r}: must be > 0")
+    if key.endswith(NON_NEGATIVE_SUFFIXES) and not v >= 0:
+        raise ConfigError(f"{name}={v!r}: must be >= 0")
+    return v
+
+
+def did_you_mean(key: str, names: typing.Iterable[str]) -> str:
+    """`` (did you mean a, b?)`` for a misspelt ``key`` among ``names`` (empty if nothing is close)."""
+    import difflib
+
+    names = sorted(set(names))
+    close = set(difflib.get_close_matches(key, names, n=4, cutoff=0.6))
+    if len(key) >= 2:
+        close |= {n for n in names if key in n or n.startswith(key[:3])}
+    return f" (did you mean {', '.join(sorted(close)[:6])}?)" if close else ""
 
 
 def type_hints(cls: type) -> dict[str, Any]:
@@ -101,8 +140,7 @@ def override(cfg: T, values: dict[str, Any], *, prefix: str = "") -> T:
     changes: dict[str, Any] = {}
     for key, raw in values.items():
         if key not in names:
-            close = [n for n in names if n.startswith(key[:3])]
-            hint = f" (did you mean {', '.join(sorted(close))}?)" if close else ""
+            hint = did_you_mean(key, names)
             raise ConfigError(f"unknown config key {prefix}{key!r}{hint}; known: {', '.join(sorted(names))}")
         changes[key] = coerce(prefix + key, raw, hints[key])
     try:
@@ -133,6 +171,10 @@ def load_file(path: str | Path) -> dict[str, Any]:
         return json.loads(p.read_text())
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
         raise ConfigError(f"config file {str(p)!r} is not valid: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"config file {str(p)!r} is not UTF-8 text (byte {e.start}): {e.reason}") from None
+    except OSError as e:
+        raise ConfigError(f"config file {str(p)!r} cannot be read: {e.strerror or e}") from None
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
