@@ -302,6 +302,7 @@ def test_run_the_trained_policy_on_the_arm_and_stop_it(browser, panel, fake_arm,
     t0 = time.monotonic()
     page.mouse.click(x, y)
     took = settle_time(fake_arm, t0)
+    print(f"\npolicy run: motion ended {1000 * took:.0f} ms after the Stop click")
     assert took < 0.2, f"motion ended {took * 1000:.0f} ms after the click during a policy run"
     page.wait_for_function(
         "() => document.getElementById('run-status').textContent.includes('cancelled')", timeout=20_000

@@ -15,6 +15,7 @@ steps and video kept).
 
 import asyncio
 import json
+import math
 import re
 import threading
 import time
@@ -49,6 +50,17 @@ MEDIA = {
     ".mp4": "video/mp4",
     ".webm": "video/webm",
 }
+
+
+def finite(v: Any) -> Any:
+    """``v`` with every NaN / infinity replaced by None (JSON has neither; the page parses JSON)."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [finite(x) for x in v]
+    return v
 
 
 class PanelError(Exception):
@@ -151,9 +163,12 @@ class Panel:
     def _stop_policy(self, who: str) -> None:
         p = self.policy
         if p is not None and p.running:
-            p.cancel(grace_s=3.0)
+            p.freeze()  # no command of the policy's leaves after this instant
 
-            def keep_halting() -> None:  # until the policy process has let go of the arm
+            def keep_halting() -> None:  # a command already on its way is halted too
+                time.sleep(0.1)
+                self.link.halt()
+                p.cancel(grace_s=3.0)  # then Ctrl-C: it stops the arm and closes its episode
                 t_end = time.monotonic() + 3.0
                 while p.running and time.monotonic() < t_end:
                     time.sleep(0.05)
@@ -204,7 +219,15 @@ class Panel:
         for kv in body.get("set") or []:
             if not isinstance(kv, str) or not SETTING.match(kv):
                 raise PanelError(f"setting {str(kv)[:70]!r}: KEY=VALUE (letters, digits, . _ , : + -)", 422)
-            args += ["--set" if kind == "train" else "--learner-set", kv]
+            if kind == "train":
+                args += ["--set", kv]
+            elif kv.startswith("perception."):  # teach: perception (embedding / TCN) settings
+                args += ["--set", kv.removeprefix("perception.")]
+            elif kv.split("=", 1)[0] in ("holdout", "eval_episodes"):
+                k, v = kv.split("=", 1)
+                args += [f"--{k.replace('_', '-')}", str(_int(int(v) if v.isdigit() else v, k, 0, 1000))]
+            else:
+                args += ["--learner-set", kv]
         self.job = Job(kind, args, out, self.root, Path.cwd()).start()
         self.messages.add("info", f"{kind} started: {out.relative_to(self.root)}")
         return self.job.progress()
@@ -386,7 +409,7 @@ def create_app(panel: Panel, secret: str, host: str, port: int) -> Any:
 
     @app.get("/api/state")
     def state() -> Any:
-        return {"robot": panel.link.snapshot(), "recording": panel.recorder.summary()}
+        return finite({"robot": panel.link.snapshot(), "recording": panel.recorder.summary()})
 
     @app.get("/api/camera.jpg")
     def camera() -> Any:
@@ -398,7 +421,7 @@ def create_app(panel: Panel, secret: str, host: str, port: int) -> Any:
     # -- stop: never queued behind other work ----------------------------------------------------
     @app.post("/api/stop")
     async def stop(request: Request) -> Any:
-        return await run(panel.stop, "page", pool=panel.stop_pool)
+        return finite(await run(panel.stop, "page", pool=panel.stop_pool))
 
     # -- commanding (the controlling tab) --------------------------------------------------------
     @app.post("/api/control")
@@ -462,11 +485,11 @@ def create_app(panel: Panel, secret: str, host: str, port: int) -> Any:
     @app.post("/api/job/start")
     async def job_start(request: Request) -> Any:
         b = await body_of(request)
-        return await run(panel.start_job, b)
+        return finite(await run(panel.start_job, b))
 
     @app.get("/api/job")
     def job() -> Any:
-        return panel.job.progress() if panel.job is not None else {"status": "none"}
+        return finite(panel.job.progress()) if panel.job is not None else {"status": "none"}
 
     @app.post("/api/job/cancel")
     def job_cancel() -> Any:
@@ -484,11 +507,11 @@ def create_app(panel: Panel, secret: str, host: str, port: int) -> Any:
     async def policy_start(request: Request) -> Any:
         b = await body_of(request)
         tab = panel.claim(b.get("tab"))
-        return await run(panel.start_policy, b, tab)
+        return finite(await run(panel.start_policy, b, tab))
 
     @app.get("/api/policy")
     def policy() -> Any:
-        return panel.policy.progress() if panel.policy is not None else {"status": "none"}
+        return finite(panel.policy.progress()) if panel.policy is not None else {"status": "none"}
 
     # -- files (confined to the panel's folders) -------------------------------------------------
     @app.get("/api/file")
@@ -570,19 +593,21 @@ def create_app(panel: Panel, secret: str, host: str, port: int) -> Any:
                 pol = panel.policy.progress() if panel.policy is not None else None
                 await websocket.send_text(
                     json.dumps(
-                        {
-                            "t": "state",
-                            "robot": panel.link.snapshot(),
-                            "recording": panel.recorder.summary(),
-                            "control": {
-                                "you": panel.owner == tab,
-                                "taken": panel.owner is not None and panel.owner != tab,
-                                "tabs": len(panel.tabs),
-                            },
-                            "job": job,
-                            "policy": pol,
-                            "msgs": msgs,
-                        }
+                        finite(
+                            {
+                                "t": "state",
+                                "robot": panel.link.snapshot(),
+                                "recording": panel.recorder.summary(),
+                                "control": {
+                                    "you": panel.owner == tab,
+                                    "taken": panel.owner is not None and panel.owner != tab,
+                                    "tabs": len(panel.tabs),
+                                },
+                                "job": job,
+                                "policy": pol,
+                                "msgs": msgs,
+                            }
+                        )
                     )
                 )
                 await asyncio.sleep(0.1)

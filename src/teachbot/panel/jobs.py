@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import collections
 import csv
+import math
 import os
 import re
 import signal
@@ -39,6 +40,9 @@ class Job:
         self.returncode: int | None = None
         self.cancelled = False
         self._reader: threading.Thread | None = None
+        self._files: dict[str, Any] | None = None
+        self._files_t = 0.0
+        self._final = False
 
     @property
     def running(self) -> bool:
@@ -90,12 +94,22 @@ class Job:
                 return
         self.lines.append(text[:400])
 
+    def freeze(self) -> None:
+        """Pause the process at once (SIGSTOP): it sends nothing more until :meth:`cancel`."""
+        if self.running and self.proc is not None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGSTOP)
+            except ProcessLookupError:
+                pass
+
     def cancel(self, grace_s: float = 5.0) -> None:
+        """Ctrl-C (SIGINT, and SIGCONT should it be paused), then SIGKILL after ``grace_s``."""
         if not self.running or self.proc is None:
             return
         self.cancelled = True
         try:
             os.killpg(self.proc.pid, signal.SIGINT)
+            os.killpg(self.proc.pid, signal.SIGCONT)
         except ProcessLookupError:
             return
 
@@ -139,9 +153,11 @@ class Job:
             out = []
             for r in rows:
                 try:
-                    out.append([float(r["step"]), float(r[key])])
+                    x, y = float(r["step"]), float(r[key])
                 except (KeyError, ValueError):
                     continue
+                if math.isfinite(x) and math.isfinite(y):  # JSON has no NaN
+                    out.append([x, y])
             return out[-500:]
 
         return {
@@ -157,6 +173,12 @@ class Job:
         return str(found[0].relative_to(self.root)) if found else None
 
     def progress(self) -> dict[str, Any]:
+        """What the page shows; the curve and report are read from disk at most once a second."""
+        now = time.monotonic()
+        if self._files is None or now - self._files_t > 1.0 or (not self.running and not self._final):
+            self._final = not self.running
+            self._files = {"curve": self.curve(), "report": None if self.running else self.report()}
+            self._files_t = now
         status = (
             "running"
             if self.running
@@ -172,8 +194,8 @@ class Job:
             "running": self.running,
             "percent": 100.0 if self.returncode == 0 else self.percent,
             "lines": list(self.lines)[-25:],
-            "curve": self.curve(),
-            "report": None if self.running else self.report(),
+            "curve": self._files["curve"],
+            "report": self._files["report"],
             "out": str(self.out.relative_to(self.root)),
             "seconds": round((self.ended or time.time()) - self.started, 1),
         }

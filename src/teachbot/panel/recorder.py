@@ -66,7 +66,7 @@ class Recorder:
                     f"already recording {self.log.path.name} (for {time.monotonic() - self.started:.1f} s); "
                     "this click changed nothing: press 'Stop episode' to end it"
                 )
-            self.link.recording_state(max_age=1.0)  # refuse now, not after an empty episode
+            self.link.recording_state(max_age=2.0)  # refuse now, not after an empty episode
             out = self.folder(name)
             save_frames = bool(getattr(self.camera, "present", False))
             ds = DatasetWriter(out, {"hz": self.hz, **self.meta}, fps=self.hz, save_frames=save_frames)
@@ -76,6 +76,7 @@ class Recorder:
             self.dataset = out
             self._stop.clear()
             self._end = ("ok", "")
+            self.link.record_hz = self.hz
             self._thread = threading.Thread(target=self._run, name="panel-record", daemon=True)
             self._thread.start()
             self.link.messages.add("info", f"recording {out.name}/{self.log.path.name}")
@@ -88,7 +89,7 @@ class Recorder:
         status, reason = "ok", ""
         try:
             while not self._stop.is_set():
-                state = self.link.recording_state(max_age=0.5)
+                state = self.link.recording_state(max_age=2.0)  # a robot silent for 2 s ends it
                 frame, frame_t = self.camera.frame(max_age=0.5) if self.camera is not None else (None, None)
                 extra: dict[str, Any] = {}
                 if self.link.kind != "arm":
@@ -118,6 +119,7 @@ class Recorder:
                     }
                     self.log = None
                     self.owner = ""
+                    self.link.record_hz = 0.0
 
     def stop(self, status: str = "ok", reason: str = "") -> dict[str, Any]:
         with self.lock:

@@ -91,6 +91,7 @@ class Link:
         self.jog: Jog | None = None
         self.jog_lock = threading.Lock()
         self.busy = ""  # "move to home", "policy" ... while a commanded motion runs
+        self.record_hz = 0.0  # set while a recording runs
         self.stops = 0
         self.last_stop: dict[str, Any] = {}
         self._alive = True
@@ -113,9 +114,9 @@ class Link:
             t.join(2.0)
 
     def _watch_loop(self) -> None:
-        period = 1.0 / self.watch_hz
         next_t = time.monotonic()
         while self._alive:
+            period = 1.0 / max(self.watch_hz, self.record_hz)  # a recording gets a reading per step
             try:
                 self.poll()
                 if self.error:
@@ -284,7 +285,7 @@ class ArmLink(Link):
 
         from teachbot.robots.arm.rest_config import RestArmConfig
 
-        free = {"lease": False} if "lease" in {f.name for f in fields(RestArmConfig)} else {}
+        free: dict[str, Any] = {"lease": False} if "lease" in {f.name for f in fields(RestArmConfig)} else {}
         self.watcher = FKRestArm(url, token=token, timeout=2.0, read_retries=1, **free)
         self.commander = RestArm(url, token=token, timeout=2.0)
         self.stopper = RestArm(url, token=token, stop_timeout=0.5, **free)
@@ -293,7 +294,7 @@ class ArmLink(Link):
         self.safety = SafetyLayer(SafetyLimits(self.low, self.high, np.full(4, 0.2), np.full(4, 6.0)))
         self.jog_speed, self.cart_speed = float(jog_speed), float(cart_speed)
         self.lead_s = 0.25  # a jog target is this far ahead of the measured position
-        self.limit_margin = 0.01  # rad: "at the limit"
+        self.limit_margin = 0.02  # rad: "at the limit" (a servo may settle a little short of it)
 
     def connect(self) -> None:
         for arm in (self.watcher, self.stopper):
