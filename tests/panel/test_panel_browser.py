@@ -120,6 +120,11 @@ def test_jog_moves_the_joint_on_the_page_and_release_stops_it(browser, panel, fa
     page.mouse.up()
     took = settle_time(fake_arm, t0)
     assert took < 0.5, f"the arm moved on for {took:.3f} s after the jog button was released"
+    lease = fake_arm.http.get("/lease")
+    if lease.status_code == 200 and lease.json().get("held"):  # an arm server with a control lease
+        left = lease.json()["expires_in_s"]
+        time.sleep(1.0)  # the page keeps polling the state; that does not keep the lease alive
+        assert fake_arm.http.get("/lease").json()["expires_in_s"] < left - 0.5
     page.close()
 
 

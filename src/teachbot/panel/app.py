@@ -155,6 +155,9 @@ class Panel:
             self.messages.add("warn", "jog stopped: the page holding it went away")
         if owned and self.recorder.recording:
             self.recorder.abandon("the tab controlling the recording was closed or lost its connection")
+        let_go = getattr(self.link, "let_go", None)
+        if owned and let_go is not None and not (self.policy is not None and self.policy.running):
+            let_go()  # nobody here commands the arm now: its control lease is free for others
 
     # -- stop ----------------------------------------------------------------------------------
     def stop(self, who: str) -> dict[str, Any]:
