@@ -74,6 +74,12 @@ def settle_time(fake_arm: Any, t0: float, limit: float = 2.0) -> float:
     raise AssertionError(f"the arm still moved {limit} s after t0")
 
 
+def fake_arm_tool_z(fake_arm: Any) -> float:
+    from teachbot.robots.arm.kinematics import fk
+
+    return float(fk(np.asarray(fake_arm.state()["positions"]))[2])
+
+
 def test_page_shows_the_arm_camera_and_a_stop_that_says_software_stop(browser, panel, fake_arm, shots):
     page = open_page(browser, panel)
     q = fake_arm.state()["positions"]
@@ -120,6 +126,10 @@ def test_jog_moves_the_joint_on_the_page_and_release_stops_it(browser, panel, fa
     page.mouse.up()
     took = settle_time(fake_arm, t0)
     assert took < 0.5, f"the arm moved on for {took:.3f} s after the jog button was released"
+    z0 = fake_arm_tool_z(fake_arm)
+    hold(page, "#jog-z-plus", 0.8)  # the Cartesian jog: the tool goes up
+    time.sleep(0.3)
+    assert fake_arm_tool_z(fake_arm) > z0 + 0.01
     lease = fake_arm.http.get("/lease")
     if lease.status_code == 200 and lease.json().get("held"):  # an arm server with a control lease
         left = lease.json()["expires_in_s"]

@@ -120,7 +120,12 @@ def cmd_panel(args: argparse.Namespace) -> int:
             camera.start()
         link.start()
         secret = make_secret()
-        sock = bind_socket(args.host, args.port)
+        try:
+            sock = bind_socket(args.host, args.port)
+        except OSError as e:
+            raise UsageError(
+                f"cannot listen on {args.host}:{args.port}: {e.strerror} (--port 0 picks a free port)"
+            ) from None
         host, port = sock.getsockname()[:2]
         panel = Panel(link, camera, Path(args.out), spec, tuple(Path(d) for d in args.open or ()), args.hz)
         app = create_app(panel, secret, host, port)
