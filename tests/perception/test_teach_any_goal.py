@@ -150,3 +150,13 @@ def test_workspace_poses_cover_goals_in_front():
     assert (pts[..., 2] > 0.0).all()
     az = np.degrees(np.arctan2(pts[group == "front", -1, 1], pts[group == "front", -1, 0]))
     assert az.min() < -60 and az.max() > 60  # both sides of the arm's front, not one region
+
+
+def test_fixed_goal_from_the_command_line_is_parsed_or_named():
+    from teachbot.envs.arm.reach import check_goal
+    from teachbot.robots.arm.kinematics import WorkspaceError
+
+    assert check_goal("0.12,-0.1,0.15") == pytest.approx([0.12, -0.1, 0.15])  # --set env.fixed_goal=...
+    assert check_goal("[0.12, -0.1, 0.15]") == pytest.approx([0.12, -0.1, 0.15])
+    with pytest.raises(WorkspaceError, match="expected 3 finite coordinates"):
+        check_goal("0.1,x,0.2")

@@ -51,8 +51,9 @@ def train_one(
     eval_episodes: int,
     learning_starts: int,
     extra: dict[str, Any] | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
-    """Train one agent; returns the episode/eval CSV rows and (still open) ``env``, ``eval_env``
+    """Train one agent (``progress``: the trainer's progress bar); returns the episode/eval CSV rows and (still open) ``env``, ``eval_env``
     and ``agent`` when ``extra`` is given (the caller closes them), else closes the envs.
     ``extra``: more Trainer overrides (``agent.KEY`` for the agent), applied last."""
     from teachbot.train import Trainer
@@ -63,7 +64,7 @@ def train_one(
         "eval_every": eval_every,
         "eval_episodes": eval_episodes,
         "learning_starts": learning_starts,
-        "progress": False,
+        "progress": progress,
         "checkpoint_every": steps,
         "save_buffer": False,
         **agent_overrides(agent),
@@ -71,14 +72,14 @@ def train_one(
     if agent == "ddpg":
         ov.update({"batch_size": 128, "train_every": 1, "gradient_steps": 1, "her_strategy": "future"})
     ov.update(extra or {})
-    t = Trainer("arm-reach-image", agent, out, ov, env_kwargs)
-    t.train()
-    eps, evs = t.run.csv("episodes").rows(), t.run.csv("eval").rows()
+    trainer = Trainer("arm-reach-image", agent, out, ov, env_kwargs)
+    trainer.train()
+    eps, evs = trainer.run.csv("episodes").rows(), trainer.run.csv("eval").rows()
     if extra is None:
-        t.env.close()
-        t.eval_env.close()
+        trainer.env.close()
+        trainer.eval_env.close()
         return {"episodes": eps, "evals": evs}
-    return {"episodes": eps, "evals": evs, "env": t.env, "eval_env": t.eval_env, "agent": t.agent}
+    return {"episodes": eps, "evals": evs, "env": trainer.env, "eval_env": trainer.eval_env, "agent": trainer.agent}
 
 
 def column(rows: list[dict[str, str]], key: str) -> list[float]:

@@ -253,6 +253,12 @@ def teach(
     }
     ev = eval_every or max(steps // 6, 50)
     starts = min(250, steps // 4)
+    if progress:
+        print(
+            f"learner: {learner}, {steps} env steps on arm-reach-image (evaluation every {ev} steps, "
+            f"{eval_episodes} episodes)",
+            flush=True,
+        )
     r = train_one(
         learner,
         out / learner,
@@ -263,8 +269,11 @@ def teach(
         eval_episodes,
         starts,
         dict(learner_overrides or {}),
+        progress=progress,
     )
     c2 = time.process_time()
+    if progress:
+        print("evaluation filmstrip and report", flush=True)
     film = filmstrip(r["eval_env"], r["agent"], out / "filmstrip.png", seed=10_000 + seed)
     r["env"].close()
     r["eval_env"].close()

@@ -81,7 +81,14 @@ def sample_goal(mode: str, rng: np.random.Generator, fixed_goal: np.ndarray = FI
 
 
 def check_goal(goal: Any) -> np.ndarray:
-    g = np.asarray(goal, dtype=np.float64)
+    """A goal as 3 finite coordinates [m] inside the workspace (a "x,y,z" string is accepted, as
+    ``--set env.fixed_goal=0.1,0.05,0.2`` gives it); WorkspaceError naming it otherwise."""
+    if isinstance(goal, str):
+        goal = [p.strip() for p in goal.strip("[]() ").split(",")]
+    try:
+        g = np.asarray(goal, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise WorkspaceError(f"goal {goal!r}: expected 3 finite coordinates [m]") from None
     if g.shape != (3,) or not np.isfinite(g).all():
         raise WorkspaceError(f"goal {goal!r}: expected 3 finite coordinates [m]")
     if not in_workspace(g):
