@@ -23,7 +23,10 @@ def main(argv: list[str] | None = None) -> int:
     from teachbot.io import CheckpointError
     from teachbot.registry import UnknownNameError
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # --help, or a parse error argparse printed (the subcommand's usage)
+        return e.code if isinstance(e.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except (

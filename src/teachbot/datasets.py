@@ -304,13 +304,33 @@ class Episode:
         return np.stack([_imread(f)[:, :, ::-1] for f in self.frame_files])
 
 
+class DatasetError(ValueError):
+    """A dataset file is missing, truncated or not a teachbot dataset (the message names it)."""
+
+
+def _read_json(f: Path, what: str) -> Any:
+    """A dataset's JSON file, or ValueError naming the file (truncated, not UTF-8, not an object)."""
+    try:
+        d = json.loads(f.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{what} {str(f)!r} is missing") from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise DatasetError(f"{what} {str(f)!r} is truncated or corrupt: {e}") from None
+    if not isinstance(d, dict):
+        raise DatasetError(f"{what} {str(f)!r} is not a JSON object (a {type(d).__name__})")
+    return d
+
+
 def load_episode(path: str | Path) -> Episode:
     p = Path(path)
-    meta = json.loads((p / "meta.json").read_text())
+    meta = _read_json(p / "meta.json", "episode meta")
     npz = p / "states.npz"
     if meta.get("status") in END_STATES and npz.is_file():
-        with np.load(npz) as z:
-            states = {k: z[k] for k in z.files}
+        try:
+            with np.load(npz) as z:
+                states = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError) as e:
+            raise DatasetError(f"episode states {str(npz)!r} are truncated or corrupt: {e}") from None
     else:  # cut short (killed while recording): the per-step log is the truth
         states = stack_steps(read_steps(p))
     return Episode(p, meta, states, sorted((p / "frames").glob("*.png")))
@@ -318,7 +338,9 @@ def load_episode(path: str | Path) -> Episode:
 
 def load_dataset(root: str | Path) -> list[Episode]:
     r = Path(root)
-    idx = json.loads((r / "dataset.json").read_text())
+    idx = _read_json(r / "dataset.json", "dataset index")
+    if not isinstance(idx.get("episodes"), list) or not all(isinstance(n, str) for n in idx["episodes"]):
+        raise DatasetError(f"dataset index {str(r / 'dataset.json')!r} has no list of episode names")
     if idx.get("format") != FORMAT:
-        raise ValueError(f"{r} is not a {FORMAT} dataset (dataset.json format {idx.get('format')!r})")
+        raise DatasetError(f"{r} is not a {FORMAT} dataset (dataset.json format {idx.get('format')!r})")
     return [load_episode(r / name) for name in idx["episodes"] if (r / name / "meta.json").is_file()]

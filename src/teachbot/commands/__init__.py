@@ -13,10 +13,13 @@ FIRST = ("listing", "train", "eval", "experiment", "report")
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``teachbot`` parser with every subcommand (importing each command module)."""
-    parser = argparse.ArgumentParser(
+    from teachbot.commands.argtypes import Parser
+
+    parser = Parser(
         prog="teachbot", description="Teach robots tasks by learning: sim first, then real hardware."
     )
-    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    # Parser for every subcommand too: no abbreviations, its own usage and "did you mean" on errors
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
     names = [info.name for info in pkgutil.iter_modules(__path__)]
     for name in [*FIRST, *(n for n in names if n not in FIRST)]:
         module = importlib.import_module(f"{__name__}.{name}")

@@ -14,12 +14,13 @@ def _one_line(fn: Any) -> Any:
     """A LeRobotFormatError (it names the file or value) as the CLI's one-line usage error."""
 
     def wrapped(args: argparse.Namespace) -> int:
+        from teachbot.datasets import DatasetError
         from teachbot.errors import UsageError
         from teachbot.lerobot_format import LeRobotFormatError
 
         try:
             return int(fn(args))
-        except LeRobotFormatError as e:
+        except (LeRobotFormatError, DatasetError) as e:
             raise UsageError(str(e)) from None
 
     return wrapped

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from teachbot.errors import UsageError
@@ -19,12 +20,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.video < 0:
         raise UsageError(f"--video {args.video}: must be >= 0")
+    env_overrides = check_eval_args(args)  # before any env is built or file written
     res = evaluate_run(
         args.run,
         episodes=args.episodes,
         env=args.env,
         seed=args.seed,
-        env_overrides=dict(s.split("=", 1) for s in (args.set or [])),
+        env_overrides=env_overrides,
         video=args.video,
         robot=args.robot,
     )
@@ -37,6 +39,48 @@ def cmd_eval(args: argparse.Namespace) -> int:
         )
     print("wrote:\n  " + "\n  ".join(res["outputs"]), file=sys.stderr)  # stdout stays pure JSON
     return 130 if res["interrupted"] else 0
+
+
+def check_eval_args(args: argparse.Namespace) -> dict[str, str]:
+    """The run can be evaluated as asked (or UsageError naming what is wrong): ``--set`` pairs,
+    a config.json that still matches its checkpoint, ``--env`` with the run's spaces."""
+    from teachbot.config import split_overrides
+    from teachbot.io import load_torch
+    from teachbot.rundir import read_config
+
+    pairs = split_overrides(args.set or [])
+    cfg = read_config(args.run)
+    ck = Path(args.run) / "checkpoints" / "last.pt"
+    if ck.is_file():
+        meta = load_torch(ck).get("meta", {})
+        for key in ("env", "agent"):
+            if key in meta and meta[key] != cfg[key]:
+                raise UsageError(
+                    f"{args.run}: config.json names {key} {cfg[key]!r} but its checkpoint was trained with "
+                    f"{meta[key]!r} (config.json edited?); restore it or train again"
+                )
+    if args.env and args.env != cfg["env"] and args.robot is None:
+        from teachbot.registry import make_env
+
+        spaces = []
+        for name, kw in ((cfg["env"], cfg["env_kwargs"]), (args.env, {})):
+            e = make_env(name, **kw)
+            spaces.append((e.observation_space, e.action_space))
+            e.close()
+        if spaces[0] != spaces[1]:
+            raise UsageError(
+                f"--env {args.env}: its spaces (observation {_shape(spaces[1][0])}, action "
+                f"{_shape(spaces[1][1])}) differ from the run's env {cfg['env']!r} (observation "
+                f"{_shape(spaces[0][0])}, action {_shape(spaces[0][1])}): the policy cannot act there"
+            )
+    return pairs
+
+
+def _shape(space: Any) -> Any:
+    sub = getattr(space, "spaces", None)
+    if isinstance(sub, dict):
+        return {k: _shape(v) for k, v in sub.items()}
+    return getattr(space, "shape", space)
 
 
 def add_parser(sub: Any) -> None:

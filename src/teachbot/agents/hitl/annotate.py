@@ -92,12 +92,20 @@ _ALLOWED = (
 _FUNCS: dict[str, Callable[..., Any]] = {"min": min, "max": max, "abs": abs}
 
 
+MAX_EXPR = 2000  # characters: a labelling rule is a line, not a program
+
+
 def expression_rule(expr: str) -> Callable[[np.ndarray], int]:
-    """A labelling rule from an expression; raises ValueError naming what is not allowed."""
+    """A labelling rule from an expression; raises ValueError naming what is not allowed (the
+    expression is quoted shortened: a huge one never makes a huge message)."""
+    shown = expr if len(expr) <= 80 else f"{expr[:60]}... ({len(expr)} characters)"
+    if len(expr) > MAX_EXPR:
+        raise ValueError(f"rule {shown!r}: longer than {MAX_EXPR} characters")
+    expr_full, expr = expr, shown  # messages below quote the short form
     try:
-        tree = ast.parse(expr, mode="eval")
-    except SyntaxError as e:
-        raise ValueError(f"rule {expr!r}: not a Python expression ({e.msg})") from None
+        tree = ast.parse(expr_full, mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError) as e:
+        raise ValueError(f"rule {expr!r}: not a Python expression ({getattr(e, 'msg', e)})") from None
     names = {*SENSORS, "back", *_FUNCS}
     for node in ast.walk(tree):
         if not isinstance(node, _ALLOWED):
@@ -110,7 +118,13 @@ def expression_rule(expr: str) -> Callable[[np.ndarray], int]:
 
     def rule(reading: np.ndarray) -> int:
         env = {**dict(zip(SENSORS, map(float, reading))), "back": float(reading[1]), **_FUNCS}
-        return action_index(eval(code, {"__builtins__": {}}, env))  # noqa: S307 - whitelisted AST above
+        try:
+            value = eval(code, {"__builtins__": {}}, env)  # noqa: S307 - whitelisted AST above
+        except (ArithmeticError, TypeError, ValueError, RecursionError) as e:
+            raise ValueError(
+                f"rule {expr!r} failed on reading {np.round(reading, 2).tolist()}: {e}"
+            ) from None
+        return action_index(value)
 
     return rule
 
@@ -184,8 +198,8 @@ class Annotations:
     @classmethod
     def new(cls, readings: np.ndarray, **meta: Any) -> Annotations:
         r = np.asarray(readings, float)
-        if r.ndim != 2 or r.shape[1] != 4 or not np.isfinite(r).all():
-            raise ValueError(f"readings must be finite (N, 4) [cm], got shape {r.shape}")
+        if r.ndim != 2 or r.shape[1] != 4 or not np.isfinite(r).all() or (r < 0).any():
+            raise ValueError(f"readings must be finite, >= 0 and (N, 4) [cm], got shape {r.shape}")
         return cls(r, np.full(len(r), -1, np.int64), "", dict(meta))
 
     @property
@@ -215,12 +229,33 @@ class Annotations:
         p = Path(path)
         try:
             d = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as e:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise ValueError(f"annotation file {str(p)!r} cannot be read: {e}") from None
+        if not isinstance(d, dict):
+            raise ValueError(f"{str(p)!r} is not a {FORMAT} file (a JSON {type(d).__name__}, not an object)")
         if d.get("format") != FORMAT:
-            raise ValueError(f"{str(p)!r} is not a {FORMAT} file (format={d.get('format')!r})")
-        labels = np.array([-1 if v is None else action_index(v) for v in d["labels"]], np.int64)
-        readings = np.asarray(d["readings_cm"], float).reshape(-1, 4)
+            raise ValueError(f"{str(p)!r} is not a {FORMAT} file (format={str(d.get('format'))[:40]!r})")
+        for key in ("labels", "readings_cm"):
+            if not isinstance(d.get(key), list):
+                raise ValueError(f"{str(p)!r}: no {key!r} list (a damaged or foreign annotation file)")
+        try:
+            labels = np.array([-1 if v is None else action_index(v) for v in d["labels"]], np.int64)
+        except ValueError as e:
+            raise ValueError(f"{str(p)!r}: a label {str(e)[:120]}") from None
+        try:
+            readings = np.asarray(d["readings_cm"], float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{str(p)!r}: readings_cm is not a list of numbers") from None
+        if readings.ndim != 2 or readings.shape[1:] != (4,):
+            raise ValueError(f"{str(p)!r}: readings_cm has shape {readings.shape}, expected (N, 4)")
+        bad = np.flatnonzero(~np.isfinite(readings).all(axis=1) | (readings < 0).any(axis=1))
+        if len(bad):
+            raise ValueError(
+                f"{str(p)!r}: reading {int(bad[0])} is {readings[bad[0]].tolist()}: ranges must be finite and "
+                f">= 0 cm ({len(bad)} bad readings)"
+            )
         if len(labels) != len(readings):
             raise ValueError(f"{str(p)!r}: {len(readings)} readings but {len(labels)} labels")
+        if not isinstance(d.get("meta", {}), dict) or not isinstance(d.get("annotator", ""), str):
+            raise ValueError(f"{str(p)!r}: meta must be an object and annotator a string")
         return cls(readings, labels, d.get("annotator", ""), d.get("meta", {}))

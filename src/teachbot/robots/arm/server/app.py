@@ -27,6 +27,7 @@ renews the lease. With a server token, every call also needs ``Authorization: Be
 # could not be resolved).
 
 import asyncio
+import errno
 import hmac
 import logging
 import threading
@@ -246,7 +247,21 @@ def bind_socket(host: str = "127.0.0.1", port: int = 0) -> Any:
     # Accepted sockets inherit this; without it Nagle + delayed ACK add ~40 ms to every
     # keep-alive reply (uvicorn writes headers and body separately).
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-    sock.bind((host, port))
+    try:
+        sock.bind((host, port))
+    except OSError as e:
+        sock.close()
+        from teachbot.errors import UsageError
+
+        why = "in use by another program" if e.errno == errno.EADDRINUSE else (e.strerror or str(e))
+        raise UsageError(
+            f"cannot listen on {host}:{port}: {why} (choose another port, or 0 for a free one)"
+        ) from None
+    except (socket.gaierror, OverflowError) as e:
+        sock.close()
+        from teachbot.errors import UsageError
+
+        raise UsageError(f"cannot listen on {host!r}:{port}: {e}") from None
     sock.listen(128)  # connections queue from now on, even before uvicorn serves them
     return sock
 
