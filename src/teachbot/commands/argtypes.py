@@ -270,3 +270,19 @@ def check_types(parser: argparse.ArgumentParser) -> None:
                 a.type = _named(opt, finite_int if a.type is int else finite_float)
         elif (a.type is None or a.type is str) and name in OUT_NAMES and a.nargs is None:
             a.type = _named(opt, out_path)
+
+
+def check_learner_set(agent: str, pairs: list[str] | None) -> dict[str, str]:
+    """``--learner-set`` pairs for a learner ``agent``, checked before any long phase: KEY=VALUE
+    form, trainer fields and ``agent.<field>`` of that agent (bad values, "did you mean" for
+    misspelt keys). Returns the pairs as a dict. ConfigError / UnknownNameError naming what is wrong."""
+    from teachbot.config import override, split_overrides
+    from teachbot.registry import get
+    from teachbot.train import TrainConfig, split_sections
+
+    values = split_overrides(pairs or [])
+    trainer, agent_values, _env = split_sections(dict(values))
+    override(TrainConfig(), trainer)
+    cls: Any = get("agent", agent).factory
+    override(cls.config_cls(), agent_values, prefix="agent.")
+    return values

@@ -19,6 +19,7 @@ from typing import Any
 
 
 def cmd_teach(args: argparse.Namespace) -> int:
+    from teachbot.commands.argtypes import check_learner_set
     from teachbot.commands.perception import split_sets
     from teachbot.config import override
     from teachbot.errors import UsageError
@@ -27,6 +28,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     from teachbot.perception.video import VideoError
     from teachbot.pipelines.teach import default_embedding, teach
 
+    check_learner_set(args.learner, args.learner_set)  # before minutes of perception training
     e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
     emb = override(default_embedding() if args.embedding == "keypoints" else EmbeddingConfig(), e_ov)
     tcn = override(TCNConfig(), t_ov)
