@@ -155,20 +155,20 @@ def _usage_errors(func: Callable[[argparse.Namespace], int]) -> Callable[[argpar
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
+    group = subparsers.add_parser(
         "annotate",
         help="record a random walk and label its sensor readings (seed 004)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sub = p.add_subparsers(dest="annotate_command", required=True, metavar="ACTION")
-    w = sub.add_parser("walk", help="random walk from the arena centre, readings saved for labelling")
-    w.add_argument("--out", required=True, help="annotation file to write (JSON; an existing one is kept)")
-    w.add_argument("--steps", type=int, default=100, help="random actions (default 100, §2.1)")
-    w.add_argument("--seed", type=int, default=0)
-    w.add_argument("--robot", help="robot: sim (default) or serial:/dev/ttyUSB0[@115200]")
-    w.add_argument("--set", action="append", metavar="KEY=VALUE", help="arena env kwarg (env.key=value)")
-    w.set_defaults(func=_usage_errors(cmd_walk))
+    sub = group.add_subparsers(dest="annotate_command", required=True, metavar="ACTION")
+    walk = sub.add_parser("walk", help="random walk from the arena centre, readings saved for labelling")
+    walk.add_argument("--out", required=True, help="annotation file to write (JSON; an existing one is kept)")
+    walk.add_argument("--steps", type=int, default=100, help="random actions (default 100, §2.1)")
+    walk.add_argument("--seed", type=int, default=0)
+    walk.add_argument("--robot", help="robot: sim (default) or serial:/dev/ttyUSB0[@115200]")
+    walk.add_argument("--set", action="append", metavar="KEY=VALUE", help="arena env kwarg (env.key=value)")
+    walk.set_defaults(func=_usage_errors(cmd_walk))
     lab = sub.add_parser(
         "label", help="label readings: interactively (default), by Algorithm 2 or an expression"
     )
@@ -178,6 +178,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     lab.add_argument("--annotator", help="name stored with the labels")
     lab.add_argument("--no-suggest", action="store_true", help="do not show Algorithm 2's suggestion")
     lab.set_defaults(func=_usage_errors(cmd_label))
-    s = sub.add_parser("show", help="summarise an annotation file")
-    s.add_argument("file")
-    s.set_defaults(func=_usage_errors(cmd_show))
+    show = sub.add_parser("show", help="summarise an annotation file")
+    show.add_argument("file")
+    show.set_defaults(func=_usage_errors(cmd_show))

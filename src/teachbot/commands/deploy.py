@@ -227,7 +227,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         raise UsageError(f"'ik' is the arm's analytic IK controller; env {env_name!r} is not an arm reacher")
     if args.ik_baseline and not is_arm:
         raise UsageError(f"--ik-baseline: env {env_name!r} is not an arm reacher")
-    kw = task_kwargs(env_name, cfg.get("env_kwargs", {}))
+    env_kwargs = task_kwargs(env_name, cfg.get("env_kwargs", {}))
     params = _env_params(env_name)
     for flag, key, value in (
         ("--token", "token", args.token),
@@ -236,7 +236,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         if value is not None:
             if key not in params:
                 raise UsageError(f"{flag}: env {env_name!r} takes no {key}")
-            kw[key] = value
+            env_kwargs[key] = value
     if "robot" not in params:
         raise UsageError(f"env {env_name!r} takes no robot= (it is not robot-backed)")
     out = Path(args.out or f"runs/deploy-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -250,7 +250,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         d: lerobot_target(args.format, out / d, args.lerobot_out if d == "robot" else None, 1, "fps")
         for d in (("robot", "robot-ik") if want_ik else ("robot",))
     }
-    env = make_env(env_name, robot=args.robot, **kw)
+    env = make_env(env_name, robot=args.robot, **env_kwargs)
     fps = env.metadata.get("render_fps", 20)
     policy = load_policy(args.run, env)
     t0 = time.monotonic()
@@ -258,11 +258,11 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         res = run_episodes(
             env, policy, args.episodes, args.seed, out / "robot", label=f"{args.run} on {args.robot}"
         )
-        ik = None
+        ik_result = None
         if want_ik:
             from teachbot.robots.arm.ik_policy import IKPolicy
 
-            ik = run_episodes(
+            ik_result = run_episodes(
                 env,
                 IKPolicy(env.unwrapped.task.action_scale),
                 args.episodes,
@@ -280,24 +280,26 @@ def cmd_deploy(args: argparse.Namespace) -> int:
         f"env `{env_name}`; robot: success {rate_summary(res)}, mean final distance "
         f"{100 * res['final_distance_mean']:.2f} cm",
     ]
-    if ik:
+    if ik_result:
         lines.append(
-            f"- analytic IK on the robot: success {rate_summary(ik)}, mean final distance "
-            f"{100 * ik['final_distance_mean']:.2f} cm"
+            f"- analytic IK on the robot: success {rate_summary(ik_result)}, mean final distance "
+            f"{100 * ik_result['final_distance_mean']:.2f} cm"
         )
     if args.compare_sim:
         sims = ("arm-reach", "arm-reach-real") if is_arm else (cfg.get("env") or env_name,)
         for name in sims:
             sim_kw = task_kwargs(name, cfg.get("env_kwargs", {}))
             sim = make_env(name, **sim_kw)
-            s = run_episodes(sim, load_policy(args.run, sim), args.episodes, args.seed, None, label=name)
+            sim_result = run_episodes(
+                sim, load_policy(args.run, sim), args.episodes, args.seed, None, label=name
+            )
             sim.close()
             lines.append(
-                f"- same policy, same goals, in simulation `{name}` (no HTTP): success {rate_summary(s)}, "
-                f"mean final distance {100 * s['final_distance_mean']:.2f} cm; robot vs this: "
-                f"Fisher exact p = {fisher_p(res, s):.3f}"
+                f"- same policy, same goals, in simulation `{name}` (no HTTP): success {rate_summary(sim_result)}, "
+                f"mean final distance {100 * sim_result['final_distance_mean']:.2f} cm; robot vs this: "
+                f"Fisher exact p = {fisher_p(res, sim_result):.3f}"
             )
-            atomic_write_json(out / f"sim_{name}.json", s)
+            atomic_write_json(out / f"sim_{name}.json", sim_result)
     if any("error" in r for r in res["episodes"]):  # goal-conditioned: Table 4.2's per-axis errors
         lines += [
             "",
@@ -305,16 +307,18 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             "",
             error_table(
                 [r for r in res["episodes"] if "error" in r],
-                [r for r in ik["episodes"] if "error" in r] if ik else None,
+                [r for r in ik_result["episodes"] if "error" in r] if ik_result else None,
                 args.table_rows,
             ),
         ]
-        lines += ["", axis_summary("policy", res)] + ([axis_summary("analytic IK", ik)] if ik else [])
+        lines += ["", axis_summary("policy", res)] + (
+            [axis_summary("analytic IK", ik_result)] if ik_result else []
+        )
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     for d, target in targets.items():
         if target is not None:
-            eps = (res if d == "robot" else ik or {}).get("episodes", [])
+            eps = (res if d == "robot" else ik_result or {}).get("episodes", [])
             folders = [out / d / r["folder"] for r in eps if "folder" in r]
             write_lerobot(
                 out / d, folders, target, fps, args.task, "openmanipulator-x" if is_arm else env_name
@@ -323,39 +327,41 @@ def cmd_deploy(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser(
+    parser = sub.add_parser(
         "deploy",
         help="run a trained policy on a robot (any robot spec: REST arm, serial rover, ...) and log every episode",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    s.add_argument("run", help="run directory (its checkpoint) or 'ik' (analytic inverse kinematics)")
-    s.add_argument(
+    parser.add_argument("run", help="run directory (its checkpoint) or 'ik' (analytic inverse kinematics)")
+    parser.add_argument(
         "--robot",
         required=True,
         help="robot spec (teachbot.robots.spec): an arm API URL or rest:URL, 'fake' / 'fake-real' (in-process "
         "fake arm server), serial:/dev/ttyACM0 (rover), sim, a registered robot name",
     )
-    s.add_argument(
+    parser.add_argument(
         "--env",
         help="env to deploy in (default: the run's env; an arm reacher on a REST arm uses arm-reach-rest)",
     )
-    s.add_argument("--token", help="bearer token of the arm API")
-    s.add_argument("--episodes", type=int, default=20)
-    s.add_argument("--seed", type=int, default=12345, help="seed of the goals (same seeds -> same goals)")
-    s.add_argument("--out", help="output folder (default runs/deploy-<time>)")
-    s.add_argument(
+    parser.add_argument("--token", help="bearer token of the arm API")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument(
+        "--seed", type=int, default=12345, help="seed of the goals (same seeds -> same goals)"
+    )
+    parser.add_argument("--out", help="output folder (default runs/deploy-<time>)")
+    parser.add_argument(
         "--move-ticks",
         type=int,
         default=None,
         help="fake server only: control periods per move (1 = the sim's 50 ms step; default: to completion)",
     )
-    s.add_argument(
+    parser.add_argument(
         "--compare-sim", action="store_true", help="also run the policy in arm-reach and arm-reach-real"
     )
-    s.add_argument(
+    parser.add_argument(
         "--ik-baseline", action="store_true", help="also run the analytic IK controller on the robot"
     )
-    s.add_argument("--table-rows", type=int, default=3, help="rows of the Table 4.2-style error table")
-    add_format_args(s, "OUT/robot/lerobot")
-    s.set_defaults(func=cmd_deploy)
+    parser.add_argument("--table-rows", type=int, default=3, help="rows of the Table 4.2-style error table")
+    add_format_args(parser, "OUT/robot/lerobot")
+    parser.set_defaults(func=cmd_deploy)

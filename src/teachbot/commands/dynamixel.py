@@ -106,37 +106,41 @@ def cmd_serve_dynamixel(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_serve_parser(rs: Any) -> None:
+def add_serve_parser(commands: Any) -> None:
     """Adds ``serve-dynamixel`` to ``teachbot robot``'s subcommands."""
-    s = rs.add_parser(
+    parser = commands.add_parser(
         "serve-dynamixel",
         help="serve the real OpenMANIPULATOR-X (XM430 servos, Protocol 2.0) over the REST API",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    s.add_argument("--port", default="", help="serial device of the U2D2 / OpenCR, e.g. /dev/ttyUSB0")
-    s.add_argument("--baud", type=int, default=1_000_000, help="bus baud rate (the servos' setting)")
-    s.add_argument(
+    parser.add_argument("--port", default="", help="serial device of the U2D2 / OpenCR, e.g. /dev/ttyUSB0")
+    parser.add_argument("--baud", type=int, default=1_000_000, help="bus baud rate (the servos' setting)")
+    parser.add_argument(
         "--ids", type=_ids, default=None, help="servo IDs, joint 1..4 (default: the calibration's)"
     )
-    s.add_argument("--calibration", default=None, help="calibration JSON (default: the packaged one)")
-    s.add_argument("--host", default="127.0.0.1", help="address to bind (non-loopback needs --token)")
-    s.add_argument("--http-port", type=int, default=8765, help="HTTP port (0: a free one)")
-    s.add_argument("--token", help="require 'Authorization: Bearer TOKEN' on every call")
-    s.add_argument(
+    parser.add_argument("--calibration", default=None, help="calibration JSON (default: the packaged one)")
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (non-loopback needs --token)")
+    parser.add_argument("--http-port", type=int, default=8765, help="HTTP port (0: a free one)")
+    parser.add_argument("--token", help="require 'Authorization: Bearer TOKEN' on every call")
+    parser.add_argument(
         "--on-fault", choices=("hold", "torque-off"), default="hold", help="safe stop on a bus fault"
     )
-    s.add_argument("--watchdog", type=float, default=1.0, help="seconds without a request -> stop (0: off)")
-    s.add_argument("--watchdog-action", choices=("hold", "torque-off"), default="hold")
-    s.add_argument("--retries", type=int, default=1, help="re-reads of a packet lost or corrupt, then fault")
-    s.add_argument(
+    parser.add_argument(
+        "--watchdog", type=float, default=1.0, help="seconds without a request -> stop (0: off)"
+    )
+    parser.add_argument("--watchdog-action", choices=("hold", "torque-off"), default="hold")
+    parser.add_argument(
+        "--retries", type=int, default=1, help="re-reads of a packet lost or corrupt, then fault"
+    )
+    parser.add_argument(
         "--fake-bus", action="store_true", help="no hardware: fake XM430 bus on a pty (MuJoCo arm)"
     )
-    s.add_argument(
+    parser.add_argument(
         "--latency-timer", type=float, default=16.0, help="ms; the SDK waits 2x this + 2 ms for a reply"
     )
-    s.add_argument("--log-level", default="warning")
-    s.set_defaults(func=cmd_serve_dynamixel)
+    parser.add_argument("--log-level", default="warning")
+    parser.set_defaults(func=cmd_serve_dynamixel)
 
 
 def add_parser(sub: Any) -> None:

@@ -84,22 +84,22 @@ def _shape(space: Any) -> Any:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser("eval", help="evaluate a run's checkpoint; print and save figures")
-    s.add_argument("run", help="run directory")
-    s.add_argument("--episodes", type=int, default=20)
-    s.add_argument("--env", help="evaluate on another env (same spaces), e.g. the perturbed 'real' arm")
-    s.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="env kwarg override")
-    s.add_argument(
+    parser = sub.add_parser("eval", help="evaluate a run's checkpoint; print and save figures")
+    parser.add_argument("run", help="run directory")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--env", help="evaluate on another env (same spaces), e.g. the perturbed 'real' arm")
+    parser.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="env kwarg override")
+    parser.add_argument(
         "--robot",
         metavar="SPEC",
         help="evaluate on this robot (a robot spec: sim-real, rest:URL, fake, serial:PORT, ...)",
     )
-    s.add_argument(
+    parser.add_argument(
         "--video",
         type=int,
         default=0,
         metavar="N",
         help="also render the first N evaluation episodes to H.264 mp4 + filmstrip PNG in RUN/videos",
     )
-    s.set_defaults(func=cmd_eval)
+    parser.set_defaults(func=cmd_eval)

@@ -39,25 +39,29 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser("experiment", help="run a registered experiment over seeds on Ray; write one report")
-    s.add_argument("name")
-    s.add_argument("--seeds", type=int, help="number of seeds (default: the experiment's)")
-    s.add_argument(
+    parser = sub.add_parser(
+        "experiment", help="run a registered experiment over seeds on Ray; write one report"
+    )
+    parser.add_argument("name")
+    parser.add_argument("--seeds", type=int, help="number of seeds (default: the experiment's)")
+    parser.add_argument(
         "--first-seed",
         type=int,
         default=0,
         metavar="S",
         help="run seeds S..S+N-1 (fresh seeds for a replication)",
     )
-    s.add_argument("--workers", type=int, default=2, help="parallel Ray workers (1: run in-process)")
-    s.add_argument("--address", help="address of an existing Ray cluster (default: start a local one)")
-    s.add_argument("--out", help="output directory (default runs/experiments/<name>)")
-    s.add_argument("--quick", action="store_true", help="small budget (smoke test)")
-    s.add_argument("--force", action="store_true", help="replace an earlier run of the experiment in --out")
-    s.add_argument(
+    parser.add_argument("--workers", type=int, default=2, help="parallel Ray workers (1: run in-process)")
+    parser.add_argument("--address", help="address of an existing Ray cluster (default: start a local one)")
+    parser.add_argument("--out", help="output directory (default runs/experiments/<name>)")
+    parser.add_argument("--quick", action="store_true", help="small budget (smoke test)")
+    parser.add_argument(
+        "--force", action="store_true", help="replace an earlier run of the experiment in --out"
+    )
+    parser.add_argument(
         "--resume",
         action="store_true",
         help="continue an interrupted run in --out: keep its finished seeds, run the rest (same options)",
     )
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="experiment option")
-    s.set_defaults(func=cmd_experiment)
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="experiment option")
+    parser.set_defaults(func=cmd_experiment)

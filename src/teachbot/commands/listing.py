@@ -18,5 +18,5 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser("list", help="registered environments, agents, robots and experiments")
-    s.set_defaults(func=cmd_list)
+    parser = sub.add_parser("list", help="registered environments, agents, robots and experiments")
+    parser.set_defaults(func=cmd_list)

@@ -129,7 +129,7 @@ def record(
     from teachbot.datasets import DatasetWriter
     from teachbot.safety import SafetyLayer, SafetyLimits
 
-    ds = DatasetWriter(out, {"hz": hz, **(meta or {})}, fps=hz, save_frames=cam is not None)
+    dataset = DatasetWriter(out, {"hz": hz, **(meta or {})}, fps=hz, save_frames=cam is not None)
     driver = IKDriver(np.random.default_rng(seed), goal=goal) if drive == "ik" else None
     safety = None
     if driver is not None:  # scripted motion goes through the safety layer like any command
@@ -138,12 +138,12 @@ def record(
         safety = SafetyLayer(SafetyLimits(JOINT_LOW, JOINT_HIGH, np.full(4, 0.1)))
     folders = []
     period = 1.0 / hz
-    for ep in range(episodes):
+    for episode in range(episodes):
         if wait:
-            input(f"episode {ep}: get ready, then press Enter (Ctrl-C ends) ")
+            input(f"episode {episode}: get ready, then press Enter (Ctrl-C ends) ")
         if driver is not None and driver.fixed is not None and safety is not None:
             driver.preposition(arm, safety, period)
-        log = ds.episode({"episode": ep, "drive": drive, **({"goal_xyz": driver.goal.tolist()} if driver and driver.fixed is not None else {})})
+        log = dataset.episode({"episode": episode, "drive": drive, **({"goal_xyz": driver.goal.tolist()} if driver and driver.fixed is not None else {})})
         folders.append(log.path)
         with log:
             try:
@@ -226,15 +226,15 @@ def write_lerobot(
     return out
 
 
-def add_format_args(s: Any, default_out: str) -> None:
-    s.add_argument(
+def add_format_args(parser: Any, default_out: str) -> None:
+    parser.add_argument(
         "--format",
         choices=("teachbot", "lerobot"),
         default="teachbot",
         help="'lerobot': also write the run's episodes as a LeRobotDataset v3.0 ([lerobot] extra)",
     )
-    s.add_argument("--lerobot-out", help=f"LeRobot dataset folder, new or empty (default {default_out})")
-    s.add_argument("--task", default="", help="task text of the LeRobot dataset (meta/tasks.parquet)")
+    parser.add_argument("--lerobot-out", help=f"LeRobot dataset folder, new or empty (default {default_out})")
+    parser.add_argument("--task", default="", help="task text of the LeRobot dataset (meta/tasks.parquet)")
 
 
 @robot_errors
@@ -291,37 +291,37 @@ def cmd_record(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser(
+    parser = sub.add_parser(
         "record",
         help="record demonstrations (camera frames + joint states) from a robot",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    s.add_argument(
+    parser.add_argument(
         "--robot",
         required=True,
         help="robot spec (teachbot.robots.spec): an arm API URL (e.g. teachbot robot serve-fake), rest:URL, "
         "sim, serial:/dev/ttyACM0 with --env arena, a registered robot name",
     )
-    s.add_argument("--env", help="build the robot as this env does (e.g. arena for a rover); default: an arm")
-    s.add_argument("--token", help="bearer token of the arm API")
-    s.add_argument("--camera", required=True, help="device index, video file, stream URL, or 'none'")
-    s.add_argument("--out", required=True, help="dataset folder (episodes are appended)")
-    s.add_argument("--episodes", type=int, default=1, help="episodes to record")
-    s.add_argument("--steps", type=int, help="ticks per episode (default 200 unless --duration)")
-    s.add_argument("--duration", type=float, help="seconds per episode")
-    s.add_argument("--hz", type=float, default=10.0, help="recording rate")
-    s.add_argument("--max-age", type=float, default=0.5, help="oldest acceptable camera frame [s]")
-    s.add_argument(
+    parser.add_argument("--env", help="build the robot as this env does (e.g. arena for a rover); default: an arm")
+    parser.add_argument("--token", help="bearer token of the arm API")
+    parser.add_argument("--camera", required=True, help="device index, video file, stream URL, or 'none'")
+    parser.add_argument("--out", required=True, help="dataset folder (episodes are appended)")
+    parser.add_argument("--episodes", type=int, default=1, help="episodes to record")
+    parser.add_argument("--steps", type=int, help="ticks per episode (default 200 unless --duration)")
+    parser.add_argument("--duration", type=float, help="seconds per episode")
+    parser.add_argument("--hz", type=float, default=10.0, help="recording rate")
+    parser.add_argument("--max-age", type=float, default=0.5, help="oldest acceptable camera frame [s]")
+    parser.add_argument(
         "--drive", choices=("none", "ik"), default="none", help="'ik': scripted motion to random goals"
     )
-    s.add_argument(
+    parser.add_argument(
         "--goal",
         metavar="X,Y,Z|random",
         help="with --drive ik: every episode starts at a random pose and reaches this goal (metres, arm base "
         "frame; 'random': one reachable goal the camera sees, from --seed)",
     )
-    s.add_argument("--wait", action="store_true", help="press Enter before each episode")
-    s.add_argument("--seed", type=int, default=0, help="seed of the --drive ik goals")
-    add_format_args(s, "OUT/lerobot")
-    s.set_defaults(func=cmd_record)
+    parser.add_argument("--wait", action="store_true", help="press Enter before each episode")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the --drive ik goals")
+    add_format_args(parser, "OUT/lerobot")
+    parser.set_defaults(func=cmd_record)

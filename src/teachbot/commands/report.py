@@ -27,6 +27,6 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser("report", help="re-draw a run's or experiment's plots and report.md")
-    s.add_argument("dir")
-    s.set_defaults(func=cmd_report)
+    parser = sub.add_parser("report", help="re-draw a run's or experiment's plots and report.md")
+    parser.add_argument("dir")
+    parser.set_defaults(func=cmd_report)

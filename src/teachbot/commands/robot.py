@@ -89,15 +89,15 @@ def cmd_state(args: argparse.Namespace) -> int:
 
     arm = RestArm(args.url, token=args.token)
     with arm:
-        s = arm.read()
-        st = arm.status()
+        state = arm.read()
+        status = arm.status()
     json.dump(
         {
-            "positions": s.positions.tolist(),
-            "velocities": s.velocities.tolist(),
-            "currents": None if s.efforts is None else s.efforts.tolist(),
-            "moving": st.get("moving"),
-            "error": st.get("error"),
+            "positions": state.positions.tolist(),
+            "velocities": state.velocities.tolist(),
+            "currents": None if state.efforts is None else state.efforts.tolist(),
+            "moving": status.get("moving"),
+            "error": status.get("error"),
         },
         sys.stdout,
         indent=2,
@@ -107,40 +107,42 @@ def cmd_state(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
+    group = sub.add_parser(
         "robot",
         help="run the fake REST arm server; read an arm's state",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    rs = p.add_subparsers(dest="robot_command", required=True, metavar="ROBOT_COMMAND")
-    s = rs.add_parser("serve-fake", help="serve the simulated arm over REST, with optional faults")
-    s.add_argument("--host", default="127.0.0.1", help="address to bind (non-loopback needs --token)")
-    s.add_argument("--port", type=int, default=8765, help="port (0: a free one)")
-    s.add_argument("--token", help="require 'Authorization: Bearer TOKEN' on every call")
-    s.add_argument("--real", action="store_true", help="perturbed 'real' dynamics (arm-reach-real's)")
-    s.add_argument(
+    commands = group.add_subparsers(dest="robot_command", required=True, metavar="ROBOT_COMMAND")
+    parser = commands.add_parser("serve-fake", help="serve the simulated arm over REST, with optional faults")
+    parser.add_argument("--host", default="127.0.0.1", help="address to bind (non-loopback needs --token)")
+    parser.add_argument("--port", type=int, default=8765, help="port (0: a free one)")
+    parser.add_argument("--token", help="require 'Authorization: Bearer TOKEN' on every call")
+    parser.add_argument("--real", action="store_true", help="perturbed 'real' dynamics (arm-reach-real's)")
+    parser.add_argument(
         "--realtime", action="store_true", help="motions take wall-clock time (50 ms per control period)"
     )
-    s.add_argument("--latency", type=float, default=0.0, help="seconds added to every call")
-    s.add_argument("--drop-rate", type=float, default=0.0, help="fraction of replies cut off mid-way")
-    s.add_argument("--error-rate", type=float, default=0.0, help="fraction of calls answered HTTP 500")
-    s.add_argument("--malformed-rate", type=float, default=0.0, help="fraction of replies with broken JSON")
-    s.add_argument("--stuck", action="store_true", help="motions never finish")
-    s.add_argument("--overcurrent", type=float, default=0.0, help="amps added to every current reading")
-    s.add_argument("--fault-seed", type=int, default=0)
-    s.add_argument(
+    parser.add_argument("--latency", type=float, default=0.0, help="seconds added to every call")
+    parser.add_argument("--drop-rate", type=float, default=0.0, help="fraction of replies cut off mid-way")
+    parser.add_argument("--error-rate", type=float, default=0.0, help="fraction of calls answered HTTP 500")
+    parser.add_argument(
+        "--malformed-rate", type=float, default=0.0, help="fraction of replies with broken JSON"
+    )
+    parser.add_argument("--stuck", action="store_true", help="motions never finish")
+    parser.add_argument("--overcurrent", type=float, default=0.0, help="amps added to every current reading")
+    parser.add_argument("--fault-seed", type=int, default=0)
+    parser.add_argument(
         "--allow-origin",
         action="append",
         metavar="ORIGIN",
         help="a browser origin (e.g. http://127.0.0.1:3000) allowed to call the API; default none",
     )
-    s.add_argument("--log-level", default="warning")
-    s.set_defaults(func=cmd_serve_fake)
-    s = rs.add_parser("state", help="print an arm's joint angles, currents and status")
-    s.add_argument("url")
-    s.add_argument("--token")
-    s.set_defaults(func=cmd_state)
+    parser.add_argument("--log-level", default="warning")
+    parser.set_defaults(func=cmd_serve_fake)
+    parser = commands.add_parser("state", help="print an arm's joint angles, currents and status")
+    parser.add_argument("url")
+    parser.add_argument("--token")
+    parser.set_defaults(func=cmd_state)
     from teachbot.commands.dynamixel import add_serve_parser  # the real arm (issue 19)
 
-    add_serve_parser(rs)
+    add_serve_parser(commands)

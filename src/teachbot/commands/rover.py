@@ -60,14 +60,14 @@ def cmd_serve_firmware(args: argparse.Namespace) -> int:
 
     from teachbot.errors import UsageError
 
-    fw = Path(__file__).resolve().parents[3] / "firmware" / "rover"
+    firmware_dir = Path(__file__).resolve().parents[3] / "firmware" / "rover"
     gxx = shutil.which("g++")
-    if not (fw / "protocol.cpp").is_file():
-        raise UsageError(f"no firmware sources at {fw} (serve-firmware needs a source checkout)")
+    if not (firmware_dir / "protocol.cpp").is_file():
+        raise UsageError(f"no firmware sources at {firmware_dir} (serve-firmware needs a source checkout)")
     if gxx is None:
         raise UsageError("serve-firmware needs a C++ compiler: g++ not found on PATH")
     exe = Path(tempfile.mkdtemp(prefix="teachbot-fw-")) / "rover_host"
-    src = [str(fw / "protocol.cpp"), str(fw / "host" / "host_main.cpp")]
+    src = [str(firmware_dir / "protocol.cpp"), str(firmware_dir / "host" / "host_main.cpp")]
     r = subprocess.run([gxx, "-std=c++11", "-O1", "-o", str(exe), *src], capture_output=True, text=True)
     if r.returncode:
         raise UsageError(f"g++ failed: {r.stderr[-500:]}")
@@ -103,41 +103,46 @@ def cmd_ping(args: argparse.Namespace) -> int:
     rover = SerialRover(args.port, baudrate=args.baud, timeout_s=args.timeout)
     try:
         with rover:
-            st = rover.read()
+            state = rover.read()
     except RobotError as e:
         raise UsageError(str(e)) from None
     print(f"{args.port}: rover protocol, capabilities {sorted(rover.caps)}")
     print(
-        "  ultrasonic [cm] front/rear/right/left: " + " ".join(f"{v:.1f}" for v in st.sensors["ultrasonic"])
+        "  ultrasonic [cm] front/rear/right/left: "
+        + " ".join(f"{v:.1f}" for v in state.sensors["ultrasonic"])
     )
-    if "pose" in st.sensors:
-        print("  pose x, y [cm], heading [rad]: " + " ".join(f"{v:.3f}" for v in st.sensors["pose"]))
+    if "pose" in state.sensors:
+        print("  pose x, y [cm], heading [rad]: " + " ".join(f"{v:.3f}" for v in state.sensors["pose"]))
     return 0
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
+    group = subparsers.add_parser(
         "rover",
         help="serial rover: run the fake robot on a pty, ping a port",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sub = p.add_subparsers(dest="rover_command", required=True, metavar="ACTION")
-    s = sub.add_parser(
+    sub = group.add_subparsers(dest="rover_command", required=True, metavar="ACTION")
+    fake = sub.add_parser(
         "serve-fake", help="serve the arena sim behind the serial protocol on a pseudo-terminal"
     )
-    s.add_argument("--moving-obstacle", action="store_true", help="obstacle robot back and forth (Exp. D)")
-    s.add_argument("--realtime", action="store_true", help="take a drive's duration like the real robot")
-    s.add_argument("--no-sensor-noise", action="store_true")
-    s.add_argument("--motion-noise", type=float, default=0.03, help="track slip (relative std)")
-    s.add_argument("--width", type=float, default=150.0, help="arena width [cm]")
-    s.add_argument("--height", type=float, default=150.0, help="arena height [cm]")
-    s.set_defaults(func=cmd_serve_fake)
-    f = sub.add_parser("serve-firmware", help="compile the C++ firmware protocol (g++) and serve it on a pty")
-    f.add_argument("--time-scale", type=float, default=1.0, help="the firmware clock runs this much faster")
-    f.set_defaults(func=cmd_serve_firmware)
-    q = sub.add_parser("ping", help="say hello to a rover on PORT and print one reading")
-    q.add_argument("port")
-    q.add_argument("--baud", type=int, default=115200)
-    q.add_argument("--timeout", type=float, default=0.5, help="seconds per try")
-    q.set_defaults(func=cmd_ping)
+    fake.add_argument("--moving-obstacle", action="store_true", help="obstacle robot back and forth (Exp. D)")
+    fake.add_argument("--realtime", action="store_true", help="take a drive's duration like the real robot")
+    fake.add_argument("--no-sensor-noise", action="store_true")
+    fake.add_argument("--motion-noise", type=float, default=0.03, help="track slip (relative std)")
+    fake.add_argument("--width", type=float, default=150.0, help="arena width [cm]")
+    fake.add_argument("--height", type=float, default=150.0, help="arena height [cm]")
+    fake.set_defaults(func=cmd_serve_fake)
+    firmware = sub.add_parser(
+        "serve-firmware", help="compile the C++ firmware protocol (g++) and serve it on a pty"
+    )
+    firmware.add_argument(
+        "--time-scale", type=float, default=1.0, help="the firmware clock runs this much faster"
+    )
+    firmware.set_defaults(func=cmd_serve_firmware)
+    ping = sub.add_parser("ping", help="say hello to a rover on PORT and print one reading")
+    ping.add_argument("port")
+    ping.add_argument("--baud", type=int, default=115200)
+    ping.add_argument("--timeout", type=float, default=0.5, help="seconds per try")
+    ping.set_defaults(func=cmd_ping)

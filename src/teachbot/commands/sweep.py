@@ -36,7 +36,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    s = sub.add_parser(
+    parser = sub.add_parser(
         "sweep",
         help="train over config ranges on Ray Tune (grid, random or Optuna); one report",
         description="Ranges: --param KEY=v1,v2 (grid) or KEY=loguniform:LO:HI, uniform:LO:HI, "
@@ -44,17 +44,17 @@ def add_parser(sub: Any) -> None:
         "(teachbot config show trainer|AGENT|ENV). "
         "Example: teachbot sweep --env point-reach --agent ddpg --param agent.actor_lr=1e-4,1e-3",
     )
-    s.add_argument("--env", required=True)
-    s.add_argument("--agent", required=True)
-    s.add_argument("--param", action="append", metavar="KEY=SPEC", help="a range (repeatable)")
-    s.add_argument("--set", action="append", metavar="KEY=VALUE", help="a fixed setting of every trial")
-    s.add_argument("--steps", type=int, help="env steps per trial")
-    s.add_argument("--samples", type=int, default=1, help="draws of the sampled ranges (default 1)")
-    s.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 of every configuration")
-    s.add_argument("--metric", default="success_rate", help="final-evaluation figure to rank by")
-    s.add_argument("--mode", default="max", choices=("max", "min"))
-    s.add_argument("--search", default="random", choices=("random", "optuna"))
-    s.add_argument("--workers", type=int, default=2, help="trials in parallel (local Ray)")
-    s.add_argument("--address", help="Ray cluster address (default: a private local instance)")
-    s.add_argument("--out", help="output folder (default runs/sweeps/<env>-<agent>, numbered)")
-    s.set_defaults(func=cmd_sweep)
+    parser.add_argument("--env", required=True)
+    parser.add_argument("--agent", required=True)
+    parser.add_argument("--param", action="append", metavar="KEY=SPEC", help="a range (repeatable)")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="a fixed setting of every trial")
+    parser.add_argument("--steps", type=int, help="env steps per trial")
+    parser.add_argument("--samples", type=int, default=1, help="draws of the sampled ranges (default 1)")
+    parser.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 of every configuration")
+    parser.add_argument("--metric", default="success_rate", help="final-evaluation figure to rank by")
+    parser.add_argument("--mode", default="max", choices=("max", "min"))
+    parser.add_argument("--search", default="random", choices=("random", "optuna"))
+    parser.add_argument("--workers", type=int, default=2, help="trials in parallel (local Ray)")
+    parser.add_argument("--address", help="Ray cluster address (default: a private local instance)")
+    parser.add_argument("--out", help="output folder (default runs/sweeps/<env>-<agent>, numbered)")
+    parser.set_defaults(func=cmd_sweep)

@@ -351,13 +351,13 @@ class DDPGAgent(Agent):
         self, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor, x2: torch.Tensor, done: torch.Tensor
     ) -> dict[str, float]:
         """One gradient step of critic and actor on normalised tensors; soft target update."""
-        k = self.k
-        out = self.core.update(x[None], a[None], r[None], x2[None], done[None], k, k + 1)
+        seed_index = self.k
+        out = self.core.update(x[None], a[None], r[None], x2[None], done[None], seed_index, seed_index + 1)
         self.n_updates += 1
         if self.n_updates % self.config.target_update_every == 0:
-            self.core.soft_update(k, k + 1)
-        c, ac, q = out[0].tolist()
-        return {"critic_loss": c, "actor_loss": ac, "q_mean": q}
+            self.core.soft_update(seed_index, seed_index + 1)
+        critic_loss, actor_loss, q_mean = out[0].tolist()
+        return {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": q_mean}
 
     # -- persistence -------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -191,8 +191,10 @@ class QLambdaAgent(Agent):
         eps = buffer.episodes()
         if not eps:
             return {}
-        b = buffer.gather(eps[-1])
-        return self.add_episode(b.obs, b.action, b.reward, b.next_obs, bool(b.terminated[-1]))
+        episode = buffer.gather(eps[-1])
+        return self.add_episode(
+            episode.obs, episode.action, episode.reward, episode.next_obs, bool(episode.terminated[-1])
+        )
 
     def add_episode(
         self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray, terminated: bool

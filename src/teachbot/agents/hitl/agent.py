@@ -186,16 +186,16 @@ class HitlAgent(Agent):
 
     def learn(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray) -> dict[str, float]:
         """Algorithm 3 lines 7-15 on a batch (B, 4 x history): U, teaching signal, one SGD step."""
-        x = torch.as_tensor(np.asarray(obs, np.float32), device=self.device)
-        nx = torch.as_tensor(np.asarray(next_obs, np.float32), device=self.device)
-        a = np.asarray(action)
+        state = torch.as_tensor(np.asarray(obs, np.float32), device=self.device)
+        next_state = torch.as_tensor(np.asarray(next_obs, np.float32), device=self.device)
+        actions = np.asarray(action)
         winner = torch.as_tensor(
-            a.argmax(-1) if self.continuous else a.reshape(-1), device=self.device
+            actions.argmax(-1) if self.continuous else actions.reshape(-1), device=self.device
         ).long()
-        u = distance_gain(x[:, :4].double(), nx[:, :4].double()).float()
-        target = teaching_signal(winner, u)
-        loss = mse_step(self.net, self.opt, x / self.config.scale_cm, target)
-        return {"loss": loss, "U": float(u.mean()), "good": float((u >= 0).float().mean())}
+        gain = distance_gain(state[:, :4].double(), next_state[:, :4].double()).float()
+        target = teaching_signal(winner, gain)
+        loss = mse_step(self.net, self.opt, state / self.config.scale_cm, target)
+        return {"loss": loss, "U": float(gain.mean()), "good": float((gain >= 0).float().mean())}
 
     def update(self, batch: Batch) -> dict[str, float]:
         return self.learn(np.asarray(batch.obs), np.asarray(batch.action), np.asarray(batch.next_obs))

@@ -242,10 +242,10 @@ class IdkDQN(Agent):
 
     def train_step(self) -> dict[str, float]:
         """One SGD step on a random batch from the replay (none until it holds ``batch_size``)."""
-        b = self.cfg.batch_size
-        if self.r_size < b:
+        batch_size = self.cfg.batch_size
+        if self.r_size < batch_size:
             return {}
-        idx = self.rng.choice(self.r_size, size=b, replace=False)
+        idx = self.rng.choice(self.r_size, size=batch_size, replace=False)
         loss = self.q.sgd_step(
             self.r_obs[idx],
             self.replay_labels(idx),

@@ -333,18 +333,18 @@ class PETSAgent(Agent):
         return torch.as_tensor(x).to(self.device), torch.as_tensor(y).to(self.device)
 
     def train_model(self, inputs: torch.Tensor, targets: torch.Tensor) -> dict[str, float]:
-        c = self.config
+        config = self.config
         stats = fit_ensemble(
             self.model,
             inputs,
             targets,
             generator=self.gen,
             optimizer=self.optim,
-            max_epochs=c.max_epochs,
-            batch_size=c.model_batch_size,
-            holdout_ratio=c.holdout_ratio,
-            patience=c.patience,
-            max_steps=c.max_train_steps or None,
+            max_epochs=config.max_epochs,
+            batch_size=config.model_batch_size,
+            holdout_ratio=config.holdout_ratio,
+            patience=config.patience,
+            max_steps=config.max_train_steps or None,
         )
         self._folded = self._fold()
         self.trained = True
