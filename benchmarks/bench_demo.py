@@ -21,6 +21,7 @@ Pre-registered (before the confirmation run; tuning used seeds 100, 101 and 102 
     python benchmarks/bench_demo.py                 # 10 seeds -> benchmarks/results/demo.json
     python benchmarks/bench_demo.py --seeds 0 --out /tmp/demo.json
     python benchmarks/bench_demo.py --jobs 2        # two runs at once (wall times then overlap)
+    python benchmarks/bench_demo.py --merge a.json b.json   # one results file from partial runs
 """
 
 from __future__ import annotations
@@ -119,7 +120,10 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "demo.json"))
     ap.add_argument("--runs", default=None, help="where the run directories go (default: a temp dir)")
     ap.add_argument("--set", action="append", default=[], help="extra teachbot --set (not the demo then)")
+    ap.add_argument("--merge", nargs="+", default=None, help="combine these results files' seeds")
     a = ap.parse_args()
+    if a.merge:
+        return merge([Path(p) for p in a.merge], Path(a.out))
     seeds = [int(s) for s in a.seeds.split(",")]
     runs = Path(a.runs or tempfile.mkdtemp(prefix="bench_demo_"))
     extra = [x for s in a.set for x in ("--set", s)]
@@ -135,6 +139,14 @@ def main() -> int:
                 json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()}),
                 flush=True,
             )
+    res = results(per_seed, a.set, a.jobs, load0, time.time() - t0)
+    write(res, Path(a.out))
+    return 0
+
+
+def results(
+    per_seed: list[dict[str, Any]], extra_set: list[str], jobs: int, load0: list[float], wall: float
+) -> dict[str, Any]:
     summ = summarise(per_seed)
     first = per_seed[0]
     targets = {
@@ -145,14 +157,14 @@ def main() -> int:
         "median wall <= 120 s (meaningful on a quiet machine only)": summ["wall_s"]["median"] <= 120,
         "median CPU <= 120 s": summ["cpu_s"]["median"] <= 120,
     }
-    res = {
+    return {
         "benchmark": "the demo end to end: teachbot train --config configs/arm-reach-demo.toml, one process per seed",
         "method": "PETS (Chua et al. 2018): probabilistic ensemble + CEM model-predictive control",
         "config": str(CONFIG.relative_to(ROOT)),
-        "extra_set": a.set,
+        "extra_set": extra_set,
         "metric": "final evaluation of each run: 20 episodes, success = within distance_threshold (2 cm) at the last step",
         "commit": git_commit(),
-        "jobs": a.jobs,
+        "jobs": jobs,
         "machine": {
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
@@ -160,16 +172,32 @@ def main() -> int:
             "load_at_start": load0,
             "load_at_end": list(os.getloadavg()),
         },
-        "total_wall_s": time.time() - t0,
+        "total_wall_s": wall,
         "summary": summ,
         "targets": targets,
         "per_seed": per_seed,
     }
-    out = Path(a.out)
+
+
+def write(res: dict[str, Any], out: Path) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
-    print(json.dumps({"summary": summ, "targets": targets}, indent=2))
+    print(json.dumps({"summary": res["summary"], "targets": res["targets"]}, indent=2))
     print(f"wrote {out}")
+
+
+def merge(files: list[Path], out: Path) -> int:
+    """One results file from several partial ones (each seed once, in seed order)."""
+    parts = [json.loads(f.read_text()) for f in files]
+    by_seed = {r["seed"]: r for p in parts for r in p["per_seed"]}
+    per_seed = [by_seed[s] for s in sorted(by_seed)]
+    load0 = parts[0]["machine"]["load_at_start"]
+    res = results(per_seed, parts[0]["extra_set"], max(p["jobs"] for p in parts), load0, 0.0)
+    res["total_wall_s"] = None
+    res["merged_from"] = [
+        {"file": str(f), "commit": p["commit"], "jobs": p["jobs"]} for f, p in zip(files, parts)
+    ]
+    write(res, out)
     return 0
 
 
