@@ -17,6 +17,7 @@ loopback only unless ``--address`` names a cluster (:func:`teachbot.experiments.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,52 @@ SAMPLERS = ("loguniform", "uniform", "randint", "choice")
 
 class SweepError(ValueError):
     """A bad --param range; the message names it."""
+
+
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
+
+
+def one_line_cause(text: str) -> str:
+    """The cause of a failed trial in one line, from Ray's error text (its traceback's last
+    ``SomeError: message`` line), without terminal colour codes."""
+    lines = [ANSI.sub("", x).strip() for x in str(text).splitlines() if x.strip()]
+    causes = [x for x in lines if re.match(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt|Exit)\b", x)]
+    line = (causes or lines or ["unknown error"])[-1]
+    return line if len(line) <= 300 else line[:297] + "..."
+
+
+def check_trial_values(env: str, agent: str, base: dict[str, Any], params: list[str]) -> None:
+    """Before Ray starts: every key of --set and --param is a trainer field, agent.<field> or
+    env.<kwarg>, and every grid value and range end is a valid value for it (SweepError naming it)."""
+    from teachbot.config import ConfigError, override
+    from teachbot.registry import get
+    from teachbot.train import TrainConfig, coerce_env_kwargs, split_sections
+
+    cls: Any = get("agent", agent).factory
+
+    def check(values: dict[str, Any], what: str) -> None:
+        trainer, agent_values, env_values = split_sections(dict(values))
+        try:
+            override(TrainConfig(), {**cls.trainer_defaults, **trainer})
+            override(cls.config_cls(), agent_values, prefix="agent.")
+            coerce_env_kwargs(env, env_values)
+        except ConfigError as e:
+            raise SweepError(f"{what}: {e}") from None
+
+    check(base, "--set")
+    for p in params:
+        key, _, spec = p.partition("=")
+        kind, _, rest = spec.partition(":")
+        if kind in ("loguniform", "uniform", "randint"):
+            ends = rest.split(":")
+        else:
+            ends = (rest if kind == "choice" else spec).split(",")
+        if not key or not any(v.strip() for v in ends):
+            raise SweepError(f"--param {p!r}: no values (an empty grid or range)")
+        for v in ends:
+            if not v.strip():
+                raise SweepError(f"--param {p!r}: an empty value in {spec!r}")
+            check({**base, key: v.strip()}, f"--param {p!r}")
 
 
 def _num(s: str) -> Any:
@@ -89,7 +136,8 @@ def _trial(config: dict[str, Any], env: str, agent: str, base: dict[str, Any], o
     overrides = {**base, **config, "progress": False}
     t = Trainer(env, agent, d, overrides)
     res = t.train()
-    tune.report({metric: float(res.get(metric, np.nan)), "run_dir": str(d)})
+    figures = sorted(k for k, v in res.items() if isinstance(v, (int, float)))
+    tune.report({metric: float(res.get(metric, np.nan)), "run_dir": str(d), "figures": figures})
 
 
 def run_sweep(
@@ -116,6 +164,7 @@ def run_sweep(
     ray = require("ray", "teachbot sweep")
     tune = require("ray.tune", "teachbot sweep")
     space, sampled = parse_space(params, seeds)
+    check_trial_values(env, agent, base or {}, params)  # before Ray starts and before any folder
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     alg = None
@@ -154,15 +203,31 @@ def run_sweep(
     rows = []
     for r in grid:
         if r.error:
-            rows.append({"config": r.config, metric: None, "error": str(r.error).splitlines()[0]})
-        else:
-            rows.append(
-                {"config": r.config, metric: r.metrics.get(metric), "run_dir": r.metrics.get("run_dir")}
-            )
+            rows.append({"config": r.config, metric: None, "error": one_line_cause(str(r.error))})
+            continue
+        value = r.metrics.get(metric)
+        row = {"config": r.config, metric: value, "run_dir": r.metrics.get("run_dir")}
+        if value is None or not np.isfinite(value):
+            known = r.metrics.get("figures") or []
+            if known and metric not in known:
+                row["error"] = (
+                    f"--metric {metric!r} is not a final-evaluation figure (known: {', '.join(known)})"
+                )
+            else:
+                row["error"] = f"the final evaluation's {metric} is not a finite number ({value})"
+            row[metric] = None
+        rows.append(row)
     meta = {"env": env, "agent": agent, "params": params, "base": base or {}, "samples": samples}
     meta.update({"seeds": seeds, "metric": metric, "mode": mode, "search": search})
     atomic_write_json(out / "sweep.json", {**meta, "trials": rows})
     return write_sweep_report(out)
+
+
+def failed_trials(out: str | Path) -> tuple[int, int, str | None]:
+    """(failed, total, first cause) of a finished sweep (its sweep.json)."""
+    d = json.loads((Path(out) / "sweep.json").read_text())
+    errs = [t["error"] for t in d["trials"] if t.get("error")]
+    return len(errs), len(d["trials"]), errs[0] if errs else None
 
 
 def write_sweep_report(out: str | Path) -> Path:
@@ -204,7 +269,8 @@ def write_sweep_report(out: str | Path) -> Path:
         lines.append(f"| {i} | " + " | ".join(vals) + f" | {iv.fmt(3)} |")
     errs = [t for t in trials if t.get("error")]
     if errs:
-        lines += ["", f"{len(errs)} trial(s) failed: " + "; ".join(f"`{t['error']}`" for t in errs[:5])]
+        causes = "; ".join(f"`{ANSI.sub('', t['error'])}`" for t in errs[:5])
+        lines += ["", f"{len(errs)} of {len(trials)} trial(s) failed: {causes}"]
     (out / "plots").mkdir(exist_ok=True)
     for k in keys:
         xs = [t["config"].get(k) for t in trials if t[metric] is not None]

@@ -31,7 +31,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except SweepError as e:
         raise UsageError(str(e)) from e
-    print(f"report: {path}")
+    from teachbot.sweep import failed_trials
+
+    failed, total, cause = failed_trials(path.parent)
+    print(f"wrote: {path} ({path.parent / 'sweep.json'}, {path.parent / 'plots'}, trial runs in {path.parent / 'trials'})")
+    if failed:
+        import sys
+
+        print(f"teachbot sweep: error: {failed} of {total} trials failed; first: {cause}", file=sys.stderr)
+        return 1
     return 0
 
 
