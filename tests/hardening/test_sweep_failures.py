@@ -66,3 +66,20 @@ def test_a_sweep_whose_trials_all_fail_exits_non_zero(tmp_path, capsys):
     )
     report = (out / "report.md").read_text()
     assert "\x1b[" not in report and "2 of 2 trial(s) failed" in report
+
+
+def test_an_experiment_whose_seed_fails_on_a_worker_exits_1_with_the_cause(monkeypatch, tmp_path, capsys):
+    import teachbot.commands.experiment as cmd
+
+    class RayTaskError(Exception):  # what ray.get raises for a worker's error
+        __module__ = "ray.exceptions"
+
+    def failing(*a, **k):
+        raise RayTaskError(
+            'ray::_run_one() (pid=7)\n  File "runner.py", line 1\n\x1b[31mValueError: seed 3: the env diverged\x1b[0m'
+        )
+
+    monkeypatch.setattr(cmd, "_run", failing)
+    rc = main(["experiment", "pets-vs-ddpg", "--out", str(tmp_path / "e"), "--seeds", "1"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "a seed failed: ValueError: seed 3: the env diverged" in err and "\x1b[" not in err

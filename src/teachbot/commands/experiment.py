@@ -11,7 +11,6 @@ from teachbot.errors import UsageError
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     from teachbot.config import split_overrides
-    from teachbot.experiments.runner import run_experiment
     from teachbot.registry import get
 
     exp = get("experiment", args.name)
@@ -22,7 +21,28 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     seeds = args.seeds if args.seeds is not None else getattr(exp.factory, "default_seeds", 4)
     # --resume without --out continues the default folder itself, not a new numbered one
     out = args.out or default_out(f"runs/experiments/{args.name}", args.force or args.resume)
-    path = run_experiment(  # checks the options, then ``out`` (an earlier run's seeds), then runs
+    try:
+        path = _run(args, seeds, out, split_overrides)
+    except Exception as e:  # a seed failed on a Ray worker: its cause in one line, exit 1
+        if type(e).__module__.split(".")[0] != "ray":
+            raise
+        import sys
+
+        from teachbot.sweep import one_line_cause
+
+        print(
+            f"teachbot experiment: error: a seed failed: {one_line_cause(str(e))} (finished seeds are kept in {out}; --resume continues)",
+            file=sys.stderr,
+        )
+        return 1
+    print(f"report: {path}")
+    return 0
+
+
+def _run(args: argparse.Namespace, seeds: int, out: Any, split_overrides: Any) -> Any:
+    from teachbot.experiments.runner import run_experiment
+
+    return run_experiment(  # checks the options, then ``out`` (an earlier run's seeds), then runs
         args.name,
         seeds,
         args.workers,
@@ -34,8 +54,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         first_seed=args.first_seed,
         resume=args.resume,
     )
-    print(f"report: {path}")
-    return 0
 
 
 def add_parser(sub: Any) -> None:
