@@ -160,3 +160,27 @@ def test_fixed_goal_from_the_command_line_is_parsed_or_named():
     assert check_goal("[0.12, -0.1, 0.15]") == pytest.approx([0.12, -0.1, 0.15])
     with pytest.raises(WorkspaceError, match="expected 3 finite coordinates"):
         check_goal("0.1,x,0.2")
+
+
+def test_teach_help_names_its_defaults_and_its_examples_fit_the_default_learner():
+    import re
+
+    from teachbot.commands.config import command_parser
+    from teachbot.config import override
+    from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS
+    from teachbot.agents.pets.latent_head import PETSHeadConfig
+    from teachbot.train import TrainConfig
+
+    parser = command_parser("teach")
+    helps = {a.dest: a.help or "" for a in parser._actions}
+    assert f"default {DEFAULT_LEARNER}" in helps["learner"]
+    assert f"{DEFAULT_LEARNER} {DEFAULT_STEPS[DEFAULT_LEARNER]}" in helps["steps"]
+    examples = re.findall(r"([\w.]+)=(\w+)", helps["learner_set"])
+    assert examples
+    assert DEFAULT_LEARNER == "pets-head"
+    agent_cfg = PETSHeadConfig()
+    for key, value in examples:  # each example is a setting the default learner (or trainer) has
+        if key.startswith("agent."):
+            override(agent_cfg, {key[len("agent."):]: value})
+        else:
+            override(TrainConfig(), {key: value})

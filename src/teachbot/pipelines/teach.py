@@ -159,8 +159,10 @@ def curves_figure(eps: list[dict[str, str]], evs: list[dict[str, str]], path: Pa
 
 #: ``pets-head``: PETS planning in the joint state with a learned joints -> embedding head
 LEARNERS = ("ddpg", "pets", "pets-head")
-#: what ``teach`` runs with no ``--learner``: the learner that meets the any-goal benchmark
-DEFAULT_LEARNER = "ddpg"
+#: what ``teach`` runs with no ``--learner``: pets-head, the learner whose success held at the end
+#: of training in the registered teach runs (median 0.9 at 1,500 env steps; DDPG + HER 0.0 at 3,000,
+#: docs/reproduction/teaching-real-robots.md)
+DEFAULT_LEARNER = "pets-head"
 #: learner env steps with no ``--steps``
 DEFAULT_STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
 
