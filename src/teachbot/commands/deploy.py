@@ -323,6 +323,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             write_lerobot(
                 out / d, folders, target, fps, args.task, "openmanipulator-x" if is_arm else env_name
             )
+    print(f"wrote: {out / 'report.md'} (episode logs and results in {out})")
     return 0
 
 
