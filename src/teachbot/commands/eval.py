@@ -37,6 +37,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
             "episodes: the files below hold those episodes only",
             file=sys.stderr,
         )
+    if args.video > 0 and not res["interrupted"]:  # the run's report shows the new videos
+        from teachbot.report import write_run_report
+
+        res["outputs"].append(str(write_run_report(args.run)))
     print("wrote:\n  " + "\n  ".join(res["outputs"]), file=sys.stderr)  # stdout stays pure JSON
     return 130 if res["interrupted"] else 0
 
