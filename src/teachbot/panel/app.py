@@ -169,8 +169,9 @@ class Panel:
             p.freeze()  # no command of the policy's leaves after this instant
 
             def keep_halting() -> None:  # a command already on its way is halted too
-                time.sleep(0.1)
-                self.link.halt()
+                for _ in range(3):
+                    time.sleep(0.03)
+                    self.link.halt()
                 p.cancel(grace_s=3.0)  # then Ctrl-C: it stops the arm and closes its episode
                 t_end = time.monotonic() + 3.0
                 while p.running and time.monotonic() < t_end:

@@ -37,6 +37,7 @@ async function api(path, body, quiet = false) {
 
 // ---- stop: always the WebSocket (no handshake) and a POST as well ---------------------------------
 function stop() {
+  window.lastStopAt = Date.now();  // when the person pressed it (the page's clock)
   release();
   if (ws && ws.readyState === 1) ws.send(JSON.stringify({t: "stop"}));
   fetch("/api/stop", {method: "POST", headers: {"Content-Type": "application/json"}, body: "{}", keepalive: true})
