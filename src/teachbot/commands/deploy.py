@@ -190,15 +190,21 @@ def run_episodes(
         def should_stop(self) -> bool:
             return stop_on_lockdown and log.stop_after_lockdown
 
-    rollout(
-        env,
-        policy,
-        n_episodes=episodes,
-        seed=seed,
-        stream=1,
-        explore=False,
-        callbacks=[log, _StopOnLockdown()],
-    )
+    from teachbot.interrupt import EpisodeBar
+
+    bar = EpisodeBar(episodes, f"deploy {label}")  # episodes on a robot take seconds each
+    try:
+        rollout(
+            env,
+            policy,
+            n_episodes=episodes,
+            seed=seed,
+            stream=1,
+            explore=False,
+            callbacks=[log, _StopOnLockdown(), bar],
+        )
+    finally:
+        bar.close()
     return log.summary()
 
 
