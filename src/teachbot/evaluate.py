@@ -91,7 +91,7 @@ def evaluate_run(
     if video > 0 and not stop.signal:
         from teachbot.video import record_episodes
 
-        made = record_episodes(env_name, kwargs, agent, min(video, episodes), seed, run.path / "videos", name)
+        made = record_episodes(env_name, kwargs, agent, min(video, episodes), seed, run.videos, name)
         res["videos"] = [str(m["mp4"]) for m in made if m["mp4"]]
         if not res["videos"]:
             from teachbot.extras import missing_message

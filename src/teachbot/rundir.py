@@ -323,6 +323,15 @@ def real_subdir(run: str | Path, name: str) -> Path:
     return d
 
 
+def check_subdirs(run: str | Path) -> None:
+    """Before a command writes a run: its sub-folders are folders (or links teachbot will replace),
+    so a file where one should be is refused now, not after training (RunDirError naming it)."""
+    for name in ("checkpoints", "plots", "tb", "videos"):
+        d = Path(run) / name
+        if d.exists() and not d.is_symlink() and not d.is_dir():
+            raise RunDirError(f"{str(d)!r} should be a folder of the run but is a file; move it away")
+
+
 def _unlink_link(path: Path) -> None:
     """Before teachbot writes ``path``: a link there is removed, never written through."""
     if path.is_symlink():
@@ -578,6 +587,7 @@ def prepare_new_run(out: str | Path, force: bool = False) -> Path:
             f"--out {str(p)!r} is a non-empty folder that is not a teachbot run{legacy}; "
             "refusing to write into it" + (" or delete it" if force else "") + ": choose another --out"
         )
+    check_subdirs(p)
     return p
 
 
@@ -608,6 +618,7 @@ def check_resumable(path: str | Path) -> dict[str, Any]:
     cfg = read_config(p)
     if (p / MARKER).is_file() or (p / "checkpoints" / "last.pt").is_file():
         lock_run(p)  # one writer: a second --resume of the same run is refused here
+    check_subdirs(p)
     snap = recover_snapshot(p)
     ck = p / "checkpoints" / "last.pt"
     if not ck.is_file():

@@ -269,7 +269,7 @@ def log_eval_videos(trainer: Any, tb: Any) -> list[str]:
         t.agent,
         t.cfg.eval_videos,
         t.cfg.seed,
-        t.run.path / "videos",
+        t.run.videos,  # a real folder inside the run (a link there is replaced)
         f"step{t.step}",
     )
     if made:

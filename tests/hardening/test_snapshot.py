@@ -161,3 +161,25 @@ def test_a_log_that_is_a_link_is_replaced_not_appended_through(trained, tmp_path
         assert not csv.is_symlink()
     csv.unlink()
     csv.write_text(rows)
+
+
+def test_a_symlinked_videos_folder_is_replaced_by_eval(trained, tmp_path, capsys):
+    user = tmp_path / "my_videos"
+    user.mkdir()
+    (user / "holiday.mp4").write_bytes(b"a user's video")
+    (trained / "videos").symlink_to(user)
+    rc, err = run(["eval", trained, "--episodes", "1", "--video", "1"], capsys)
+    assert rc == 0, err
+    assert [p.name for p in user.iterdir()] == ["holiday.mp4"]
+    assert not (trained / "videos").is_symlink() and any((trained / "videos").iterdir())
+
+
+def test_a_file_where_a_run_folder_should_be_is_refused_before_training(trained, capsys):
+    import shutil
+
+    shutil.rmtree(trained / "plots")
+    (trained / "plots").write_text("not a folder")
+    before = digest(trained / "buffer.npz")
+    rc, err = run(["train", "--resume", trained, "--steps", "30"], capsys)
+    assert rc == 2 and "plots" in err and "is a file" in err
+    assert digest(trained / "buffer.npz") == before  # refused before any training
