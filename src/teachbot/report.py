@@ -95,9 +95,12 @@ def write_run_report(path: str | Path) -> Path:
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
         s = _col(eps, "step")
         ret = _col(eps, "return")
-        axes[0].plot(s, ret, alpha=0.3, color="C0", label="episode return")
-        if len(ret) >= 5:
-            win = min(20, len(ret))
+        few = len(ret) < 40
+        axes[0].plot(
+            s, ret, "o-" if few else "-", alpha=0.5 if few else 0.3, color="C0", label="episode return"
+        )
+        win = min(20, max(2, len(ret) // 3))
+        if len(ret) >= 2 * win:
             smooth = np.convolve(ret, np.full(win, 1.0 / win), mode="valid")
             axes[0].plot(s[win - 1 :], smooth, color="C1", label=f"mean of {win}")
         axes[0].set(xlabel="env steps", ylabel="return", title="training episodes")
@@ -105,20 +108,31 @@ def write_run_report(path: str | Path) -> Path:
         if evs:
             es = _col(evs, "step")
             sr = _col(evs, "success_rate")
+            tsucc = _col(eps, "success")
             if np.isfinite(sr).any():
-                axes[1].plot(es, sr, "o-", color="C2", label="success rate")
+                if np.isfinite(tsucc).all() and len(tsucc) >= 2 * win:
+                    roll = np.convolve(tsucc, np.full(win, 1.0 / win), mode="valid")
+                    axes[1].plot(
+                        s[win - 1 :], roll, color="C0", alpha=0.6, label=f"training episodes (mean of {win})"
+                    )
+                axes[1].plot(es, sr, "*-", color="C2", markersize=12, zorder=5, label="evaluation success")
                 axes[1].set(ylabel="success rate", ylim=(-0.05, 1.05))
                 fd = _col(evs, "final_distance_mean")
                 if np.isfinite(fd).any():
                     ax2 = axes[1].twinx()
-                    ax2.plot(es, 100 * fd, "s--", color="C3", label="mean final distance")
+                    ax2.plot(
+                        es, 100 * fd, "s--", color="C3", alpha=0.7, label="evaluation: mean final distance"
+                    )
                     ax2.set(ylabel="mean final distance [cm]", ylim=(0, None))
-                    ax2.legend(loc="center right")
+                    h1, l1 = axes[1].get_legend_handles_labels()
+                    h2, l2 = ax2.get_legend_handles_labels()
+                    ax2.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=8)
             else:
                 axes[1].plot(es, _col(evs, "return_mean"), "o-", color="C2", label="mean return")
                 axes[1].set(ylabel="return")
-            axes[1].set(xlabel="env steps", title="evaluation (no exploration)")
-            axes[1].legend(loc="center left")
+            axes[1].set(xlabel="env steps", title="success (evaluation: no exploration)")
+            if not axes[1].get_figure().axes[2:]:  # no distance axis: its own legend
+                axes[1].legend(loc="lower right", fontsize=8)
         savefig(fig, run.plots / "learning_curve.png")
         lines += ["![learning curve](plots/learning_curve.png)", ""]
     lines += _media_lines(run.path)
