@@ -245,6 +245,11 @@ def test_double_click_on_record_says_so_and_records_one_episode(pages, panel, pa
     assert _episodes(panel_out) == ["episode_0000", "episode_0001", "episode_0002"]
     meta = json.loads((panel_out / "demos" / "episode_0002" / "meta.json").read_text())
     assert meta["status"] == "ok" and meta["n_steps"] >= 3
+    page.fill("#task", "reach")
+    page.click("#lerobot")  # the episodes of this panel as a LeRobotDataset v3.0
+    wait_message(page, "LeRobotDataset", timeout=30.0)
+    info = json.loads((panel_out / "demos" / "lerobot" / "meta" / "info.json").read_text())
+    assert info["total_episodes"] == 3 and info["fps"] == 10
     page.close()
 
 
