@@ -188,6 +188,7 @@ ROBOT_KWARG_DOCS: dict[tuple[str, str], str] = {
     ("serial-rover", "step_ms"): "duration of one drive command [ms] (1..2000; the rover stops after it)",
     ("serial-rover", "timeout_s"): "seconds to wait for a reply before a retry",
     ("serial-rover", "retries"): "re-sends of a request whose reply was lost or garbled",
+    ("serial-rover", "exclusive"): "lock the port so that one program commands the rover at a time",
     (
         "sim-arm",
         "dynamics",

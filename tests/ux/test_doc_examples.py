@@ -212,9 +212,11 @@ def test_inline_doc_examples_parse_and_resolve(capsys):
     for where, cmd in INLINE:
         argv = _argv(cmd)
         if argv[-1] == "--help":
-            with pytest.raises(SystemExit) as exc:
-                main(argv)
-            assert exc.value.code == 0 and "usage: teachbot" in capsys.readouterr().out, where
+            try:
+                rc = main(argv)
+            except SystemExit as exc:  # argparse's own exit
+                rc = int(exc.code or 0)
+            assert rc == 0 and "usage: teachbot" in capsys.readouterr().out, where
             continue
         try:
             args = build_parser().parse_args(argv)

@@ -54,6 +54,8 @@ NOT_RUN: dict[tuple[str, str], str] = {
         "docs/hardware/rover.md",
         "teachbot train --env arena --agent hitl --set env.robot=serial:/dev/ttyACM0",
     ): ("a real rover on a USB serial port (the /dev/pts/N variant above it runs on the fake rover)"),
+    ("docs/hardware/openmanipulator-x.md", "teachbot robot serve-dynamixel"): "a heading naming the "
+    "command (the real arm needs --port; the --fake-bus example below it runs)",
     ("docs/reference/cli.md", "teachbot experiment her-reach --seeds 20 --address $HEAD_IP:6379"): (
         "a multi-node Ray cluster (tests/cluster runs --address on a loopback `ray start --head`)"
     ),
@@ -100,6 +102,9 @@ SMOKE_AGENT_SETS = {
         "agent.max_train_steps": "5",
         "env.max_episode_steps": "20",
     },
+    # the action models are trained on exploration data first (3,000 transitions: most of a run)
+    "ebnn": {"agent.models_examples": "300"},
+    "qlambda": {"agent.models_examples": "300"},
 }
 # Experiment options that are budgets (only lowered where an example sets them).
 SMOKE_EXPERIMENT_SETS = {"steps": "200", "goals": "3", "epochs": "1", "episodes": "2", "n_batches": "2"}
@@ -116,6 +121,10 @@ SMOKE_EXPERIMENT_ADD = {
         "eval_episodes": "1",
     },
     "idk-grid20": {"epochs": "4"},
+    **{  # the six EBNN experiments: action models, training episodes and tests, below --quick's
+        f"ebnn-{x}": {"max_episodes": "4", "model_examples": "300", "test_episodes": "4"}
+        for x in ("static", "obstacles", "moving", "lifelong", "transfer", "attention")
+    },
     "idk-grid10": {"epochs": "4"},
     "idk-undecidable": {"epochs": "4"},
     "pets-step-response": {"iterations": "1,2"},  # PETS iterations = episodes (1..50); --quick keeps them
@@ -128,6 +137,7 @@ SERVERS = {
     ("robot", "serve-dynamixel"): (r"dynamixel arm: serving on (http://\S+)", "--http-port"),
     ("rover", "serve-fake"): (r"fake rover serving on (/dev/pts/\d+)", None),
     ("rover", "serve-firmware"): (r"serving on (/dev/pts/\d+)", None),
+    ("panel",): (r"teachbot panel: open (http://\S+)", "--port"),
 }
 # Interactive commands read these answers from stdin (label 2, undo 1, take the suggestion, quit).
 STDIN = {("annotate", "label"): "f\nb\nu\n\nq\n"}
@@ -204,6 +214,10 @@ def smoke(argv: list[str]) -> list[str]:
             argv.append(sw)
     for k, v in dict(rule.get("sets", {})).items():
         _set_key(argv, k, v)
+    if fam == ("teach",) and "--learner" in argv and argv[argv.index("--learner") + 1].startswith("pets"):
+        for k, v in SMOKE_AGENT_SETS["pets"].items():  # the planner's budget, as for train
+            if k.startswith("agent."):
+                _set_key(argv, k, v, opt="--learner-set")
     if fam == ("train",):
         agent = _agent(argv) or ""
         for k, v in SMOKE_AGENT_SETS.get(agent, {}).items():
@@ -232,7 +246,8 @@ class Servers:
         argv = list(argv)
         doc_port = None
         if port_flag:  # a free port: CI runs other servers; later commands are pointed at it
-            doc_port = argv[argv.index(port_flag) + 1] if port_flag in argv else "8765"
+            default_port = "8770" if kind == ("panel",) else "8765"  # the panel's own default port
+            doc_port = argv[argv.index(port_flag) + 1] if port_flag in argv else default_port
             _set_flag(argv, port_flag, "0")
         p = subprocess.Popen(
             [sys.executable, "-m", "teachbot.cli", *argv],

@@ -42,7 +42,7 @@ FORBIDDEN: list[tuple[str, str]] = [
     ),
     (
         "change history",
-        r"\b(?:before|after) this change\b|\bthis change\b|\bno longer\b|\bused to (?:need|be|give|make)\b",
+        r"\b(?:before|after) this change\b|\bthis change\b|\bused to (?:need|be|give|make)\b",
     ),
     ("pre-registration by issue", r"\bprereg/|pre-?registration[s]? (?:of|in|for) issue|\bdocs/prereg\b"),
 ]

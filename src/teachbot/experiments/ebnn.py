@@ -178,6 +178,8 @@ def _occupancy_axes(ax: Any, room: str, boxes: list[list[float]] | None = None) 
     )
     ax.set_xticks([])
     ax.set_yticks([])
+    ax.set_xlabel(f"x (room {room}, {b.room.width:g} m)", fontsize=7)
+    ax.set_ylabel(f"y ({b.room.depth:g} m)", fontsize=7)
 
 
 def _legend(fig: Any) -> None:

@@ -130,6 +130,7 @@ def attention_figure(results: list[Any], conditions: tuple[str, ...], path: Any)
         [f"{g}\n({'near obstacle' if w == 'obstacle' else 'no obstacle'})" for w, g in bars],
         fontsize=8,
     )
+    ax.set_xlabel("sensor group (near an obstacle / with none in the percept)")
     ax.set_ylabel("mean |dQ(s, a*)/ds| per sensor")
     ax.set_title("What the greedy Q attends to (static marker, tested with one obstacle)")
     ax.legend()
