@@ -91,18 +91,28 @@ def settle_time(fake_arm: Any, t0: float, limit: float = 2.0) -> float:
     raise AssertionError(f"the arm still moved {limit} s after t0")
 
 
-def click_stop_and_time(page: Any, fake_arm: Any) -> float:
+def click_stop_and_time(page: Any, fake_arm: Any, limit: float = 2.0) -> float:
     """Click Stop like a person (press and release on the button); the seconds from the press, as
-    the page saw it, until the arm reports no motion and holds its position."""
+    the page saw it, to the first reading in which the arm reports no motion (its own time stamp,
+    the machine's monotonic clock); the arm must then hold its position."""
     x, y = stop_button(page)
     page.evaluate("() => { window.lastStopAt = null; }")
-    t0 = time.monotonic()
+    t_end = time.monotonic() + limit
     page.mouse.click(x, y)
-    settle_time(fake_arm, t0)
-    ended = time.time()  # the wall clock, as the page's Date.now()
+    while True:
+        s = fake_arm.state()
+        if not s["moving"]:
+            stopped_t, q = float(s["t"]), np.asarray(s["positions"])
+            break
+        assert time.monotonic() < t_end, f"the arm still moved {limit} s after the click"
+        time.sleep(0.01)
+    time.sleep(0.3)
+    held = np.asarray(fake_arm.state()["positions"])
+    assert np.max(np.abs(held - q)) < 2e-3, f"the arm moved on after it reported no motion: {q} -> {held}"
     pressed = page.evaluate("() => window.lastStopAt")
     assert pressed is not None, "the page did not see the click on Stop"
-    return ended - pressed / 1000.0
+    pressed_t = pressed / 1000.0 - (time.time() - time.monotonic())  # the page's clock -> monotonic
+    return stopped_t - pressed_t
 
 
 def fake_arm_tool_z(fake_arm: Any) -> float:
