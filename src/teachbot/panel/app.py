@@ -314,11 +314,14 @@ class Panel:
         return out
 
     def runs(self) -> list[dict[str, Any]]:
+        """Trained runs (a checkpoint) under the panel's folder and the ``--open`` folders, each
+        named relative to its folder (what ``/api/file`` and a policy run take)."""
         found = []
-        for cfg in sorted(self.root.rglob("checkpoints/last.pt")):
-            run = cfg.parent.parent
-            found.append({"path": str(run.relative_to(self.root)), "report": (run / "report.md").is_file()})
-        return found[:100]
+        for root in self.roots:
+            for ck in sorted(Path(root).rglob("checkpoints/last.pt")):
+                run = ck.parent.parent
+                found.append({"path": str(run.relative_to(root)), "report": (run / "report.md").is_file()})
+        return found[:200]
 
     def annotation_path(self, name: str) -> Path:
         _name(name, "annotation file")
