@@ -61,6 +61,7 @@ def test_record_goal_and_teach_from_the_panel(tmp_path: Path):
             body = {
                 "kind": "teach",
                 "dataset": "demos",
+                "learner": "ddpg",  # the quickest to a report at a few env steps
                 "steps": 60,
                 "set": ["perception.steps=20", "holdout=1", "eval_episodes=1", "learning_starts=20"],
             }

@@ -205,10 +205,11 @@ class Panel:
                 raise PanelError(f"{ds.name} has no goal image yet: press 'Capture goal image'")
             out = self._new_out("teach")
             args = ["teach", "--videos", str(videos), "--goal", str(goal), "--out", str(out)]
-            learner = body.get("learner", "ddpg")
-            if learner not in ("ddpg", "pets", "pets-head"):
-                raise PanelError(f"learner {learner!r}: ddpg, pets or pets-head", 422)
-            args += ["--learner", learner]
+            learner = body.get("learner")  # None: teach's own default
+            if learner is not None:
+                if learner not in ("ddpg", "pets", "pets-head"):
+                    raise PanelError(f"learner {str(learner)[:30]!r}: ddpg, pets or pets-head", 422)
+                args += ["--learner", learner]
             if steps is not None:
                 args += ["--steps", str(_int(steps, "steps", 10, 10_000_000))]
         elif kind == "train":

@@ -356,7 +356,7 @@ function wire() {
     const kind = $("job-kind").value, steps = $("job-steps").value;
     const body = {kind, set: $("job-set").value.split("\n").map(s => s.trim()).filter(s => s)};
     if (steps) body.steps = Number(steps);
-    if (kind === "teach") { body.dataset = $("job-dataset").value; body.learner = $("job-learner").value; }
+    if (kind === "teach") { body.dataset = $("job-dataset").value; if ($("job-learner").value) body.learner = $("job-learner").value; }
     else { body.env = $("job-env").value; body.agent = $("job-agent").value; }
     lastReport = null; $("report").innerHTML = "";
     api("/api/job/start", body).then(showJob).catch(() => {});
