@@ -103,7 +103,7 @@ class MetricsCSV:
         if path.exists():
             rows = self.rows()
             self.fields = list(rows[0].keys()) if rows else []
-            with path.open() as f:
+            with path.open(encoding="utf-8", errors="replace") as f:
                 header = f.readline().strip()
             if header:
                 self.fields = header.split(",")
@@ -111,14 +111,17 @@ class MetricsCSV:
     def rows(self) -> list[dict[str, str]]:
         if not self.path.exists():
             return []
-        with self.path.open(newline="") as f:
-            reader = csv.DictReader(f)
-            rows = []
-            for r in reader:
-                if None in r or any(v is None for v in r.values()):
-                    continue  # a torn last line from a kill
-                rows.append(r)
-            return rows
+        try:
+            with self.path.open(newline="", encoding="utf-8") as f:
+                reader = csv.DictReader(f)
+                rows = []
+                for r in reader:
+                    if None in r or any(v is None for v in r.values()):
+                        continue  # a torn last line from a kill
+                    rows.append(r)
+                return rows
+        except (UnicodeDecodeError, csv.Error) as e:
+            raise RunDirError(f"log {str(self.path)!r} is damaged (not a CSV text file): {e}") from None
 
     def append(self, row: dict[str, Any]) -> None:
         new = [k for k in row if k not in self.fields]
@@ -138,7 +141,14 @@ class MetricsCSV:
 
     def truncate_after(self, step: int, key: str = "step") -> None:
         """Drop rows with ``key`` > step (resuming from a checkpoint taken at ``step``)."""
-        rows = [r for r in self.rows() if r.get(key, "") != "" and float(r[key]) <= step]
+        try:
+            rows = [r for r in self.rows() if r.get(key, "") != "" and float(r[key]) <= step]
+        except RunDirError:
+            raise
+        except ValueError as e:
+            raise RunDirError(
+                f"log {str(self.path)!r} is damaged (a {key} that is not a number): {e}"
+            ) from None
         self._rewrite(rows)
 
     def _rewrite(self, rows: list[dict[str, Any]]) -> None:
@@ -348,7 +358,12 @@ def _sha256(path: Path) -> str:
 
 
 def _rows_upto(path: Path, step: int) -> int:
-    return sum(1 for r in MetricsCSV(path).rows() if r.get("step", "") != "" and float(r["step"]) <= step)
+    try:
+        return sum(1 for r in MetricsCSV(path).rows() if r.get("step", "") != "" and float(r["step"]) <= step)
+    except RunDirError:
+        raise
+    except ValueError as e:
+        raise RunDirError(f"log {str(path)!r} is damaged (a step that is not a number): {e}") from None
 
 
 def save_snapshot(
@@ -574,6 +589,8 @@ def prepare_new_run(out: str | Path, force: bool = False) -> Path:
         raise RunDirError(f"--out {str(p)!r} exists and is not a folder")
     if force:
         _refuse_unsafe(p, "--force")
+    if p.is_dir():
+        check_subdirs(p)  # before --force removes anything
     if is_run(p):
         if not force:
             raise RunDirError(
@@ -587,7 +604,6 @@ def prepare_new_run(out: str | Path, force: bool = False) -> Path:
             f"--out {str(p)!r} is a non-empty folder that is not a teachbot run{legacy}; "
             "refusing to write into it" + (" or delete it" if force else "") + ": choose another --out"
         )
-    check_subdirs(p)
     return p
 
 
