@@ -142,8 +142,10 @@ def load_torch(path: str | Path) -> Any:
     try:
         return torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises several types for truncated / foreign files
+        lines = [x.strip() for x in str(e).splitlines() if x.strip()]
+        why = next((x for x in lines if "error" in x.lower()), lines[0] if lines else type(e).__name__)
         raise CheckpointError(
-            f"checkpoint {str(p)!r} is corrupt or not a weights-only checkpoint: {e}"
+            f"checkpoint {str(p)!r} is corrupt or not a weights-only checkpoint: {why[:200]}"
         ) from None
 
 
