@@ -1,13 +1,14 @@
-"""``teachbot annotate``: the human part of seed 004 (§2.1, Algorithms 1-2).
+"""``teachbot annotate``: the human part of human-in-the-loop learning (Oriyama et al. 2025, §2.1,
+Algorithms 1-2).
 
     teachbot annotate walk --out walk.json [--steps 100] [--seed 0] [--robot serial:/dev/pts/3]
     teachbot annotate label walk.json                 # interactive: a person labels each reading
     teachbot annotate label walk.json --rule          # Algorithm 2 (nearest obstacle -> move away)
     teachbot annotate label walk.json --expr "'backward' if front < 25 else 'forward'"
     teachbot annotate show walk.json
-    teachbot train --env arena --agent hitl --set agent.annotations=walk.json --set learning_starts=0
+    teachbot train --env arena --agent hitl --set agent.annotations=walk.json
 
-The interactive session saves the file after every label (atomically), so it can be stopped at any
+Interactive labelling saves the file after every label (atomically), so it can be stopped at any
 point (q, Ctrl-D, Ctrl-C) and resumed by running the same command again.
 """
 
@@ -157,7 +158,7 @@ def _usage_errors(func: Callable[[argparse.Namespace], int]) -> Callable[[argpar
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     group = subparsers.add_parser(
         "annotate",
-        help="record a random walk and label its sensor readings (seed 004)",
+        help="record a random walk and label its sensor readings (human in the loop)",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -165,19 +166,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     walk = sub.add_parser("walk", help="random walk from the arena centre, readings saved for labelling")
     walk.add_argument("--out", required=True, help="annotation file to write (JSON; an existing one is kept)")
     walk.add_argument("--steps", type=int, default=100, help="random actions (default 100, §2.1)")
-    walk.add_argument("--seed", type=int, default=0)
+    walk.add_argument("--seed", type=int, default=0, help="seed of the random walk")
     walk.add_argument("--robot", help="robot: sim (default) or serial:/dev/ttyUSB0[@115200]")
     walk.add_argument("--set", action="append", metavar="KEY=VALUE", help="arena env kwarg (env.key=value)")
     walk.set_defaults(func=_usage_errors(cmd_walk))
     lab = sub.add_parser(
         "label", help="label readings: interactively (default), by Algorithm 2 or an expression"
     )
-    lab.add_argument("file")
+    lab.add_argument("file", help="annotation file written by annotate walk")
     lab.add_argument("--rule", action="store_true", help="label everything with Algorithm 2")
     lab.add_argument("--expr", help="label everything with this expression over front/rear/right/left")
     lab.add_argument("--annotator", help="name stored with the labels")
     lab.add_argument("--no-suggest", action="store_true", help="do not show Algorithm 2's suggestion")
     lab.set_defaults(func=_usage_errors(cmd_label))
     show = sub.add_parser("show", help="summarise an annotation file")
-    show.add_argument("file")
+    show.add_argument("file", help="annotation file to print")
     show.set_defaults(func=_usage_errors(cmd_show))

@@ -56,6 +56,6 @@ def add_parser(sub: Any) -> None:
     parser.add_argument("--camera", default="camera", help="camera name: observation.images.<camera>")
     parser.set_defaults(func=cmd_to_lerobot)
     parser = dsub.add_parser("show-lerobot", help="read a LeRobotDataset v3.0 folder and print its episodes")
-    parser.add_argument("root")
+    parser.add_argument("root", help="LeRobotDataset folder")
     parser.add_argument("--no-video", action="store_true", help="do not decode the videos")
     parser.set_defaults(func=cmd_show_lerobot)

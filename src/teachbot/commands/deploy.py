@@ -1,7 +1,7 @@
 """``teachbot deploy RUN --robot SPEC``: run a trained policy on a robot and log every step.
 
-Seed 001 §4.3: the policy learned in simulation drives the real arm to goals from Eq. 4.1, and
-Table 4.2 compares its per-axis error with the analytic inverse kinematics'. Here::
+As in Remman 2019 §4.3, the policy learned in simulation drives the real arm to goals from Eq. 4.1,
+and Table 4.2 compares its per-axis error with the analytic inverse kinematics'. Here::
 
     teachbot robot serve-fake --real &                       # or your arm's API
     teachbot deploy runs/arm-reach-ddpg-s0 --robot http://127.0.0.1:8765 --episodes 50 \\
@@ -352,7 +352,7 @@ def add_parser(sub: Any) -> None:
         help="env to deploy in (default: the run's env; an arm reacher on a REST arm uses arm-reach-rest)",
     )
     parser.add_argument("--token", help="bearer token of the arm API")
-    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--episodes", type=int, default=20, help="episodes on the robot")
     parser.add_argument(
         "--seed", type=int, default=12345, help="seed of the goals (same seeds -> same goals)"
     )

@@ -7,7 +7,7 @@
 
 Any REST client of the fake arm (``rest-arm``, ``arm-reach-rest``, ``teachbot deploy``) drives the
 real arm unchanged. The first line printed is ``dynamixel arm: serving on <url>``. See
-docs/real_robots.md for wiring, calibration and the first-run checklist.
+docs/hardware/openmanipulator-x.md for wiring, calibration and the first-run checklist.
 """
 
 from __future__ import annotations
@@ -129,7 +129,12 @@ def add_serve_parser(commands: Any) -> None:
     parser.add_argument(
         "--watchdog", type=float, default=1.0, help="seconds without a request -> stop (0: off)"
     )
-    parser.add_argument("--watchdog-action", choices=("hold", "torque-off"), default="hold")
+    parser.add_argument(
+        "--watchdog-action",
+        choices=("hold", "torque-off"),
+        default="hold",
+        help="what the watchdog does: hold position, or switch the torque off",
+    )
     parser.add_argument(
         "--retries", type=int, default=1, help="re-reads of a packet lost or corrupt, then fault"
     )
@@ -139,7 +144,9 @@ def add_serve_parser(commands: Any) -> None:
     parser.add_argument(
         "--latency-timer", type=float, default=16.0, help="ms; the SDK waits 2x this + 2 ms for a reply"
     )
-    parser.add_argument("--log-level", default="warning")
+    parser.add_argument(
+        "--log-level", default="warning", help="server log level (debug, info, warning, error)"
+    )
     parser.set_defaults(func=cmd_serve_dynamixel)
 
 

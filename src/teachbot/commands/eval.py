@@ -90,7 +90,9 @@ def _shape(space: Any) -> Any:
 def add_parser(sub: Any) -> None:
     parser = sub.add_parser("eval", help="evaluate a run's checkpoint; print and save figures")
     parser.add_argument("run", help="run directory")
-    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument(
+        "--episodes", type=int, default=20, help="evaluation episodes, without exploration noise"
+    )
     parser.add_argument("--env", help="evaluate on another env (same spaces), e.g. the perturbed 'real' arm")
     parser.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="env kwarg override")

@@ -60,7 +60,7 @@ def add_parser(sub: Any) -> None:
     parser = sub.add_parser(
         "experiment", help="run a registered experiment over seeds on Ray; write one report"
     )
-    parser.add_argument("name")
+    parser.add_argument("name", help="experiment name (see teachbot list)")
     parser.add_argument("--seeds", type=int, help="number of seeds (default: the experiment's)")
     parser.add_argument(
         "--first-seed",

@@ -28,5 +28,5 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     parser = sub.add_parser("report", help="re-draw a run's or experiment's plots and report.md")
-    parser.add_argument("dir")
+    parser.add_argument("dir", help="a run or experiment directory")
     parser.set_defaults(func=cmd_report)

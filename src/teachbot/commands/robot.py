@@ -130,19 +130,21 @@ def add_parser(sub: Any) -> None:
     )
     parser.add_argument("--stuck", action="store_true", help="motions never finish")
     parser.add_argument("--overcurrent", type=float, default=0.0, help="amps added to every current reading")
-    parser.add_argument("--fault-seed", type=int, default=0)
+    parser.add_argument("--fault-seed", type=int, default=0, help="seed of the random faults")
     parser.add_argument(
         "--allow-origin",
         action="append",
         metavar="ORIGIN",
         help="a browser origin (e.g. http://127.0.0.1:3000) allowed to call the API; default none",
     )
-    parser.add_argument("--log-level", default="warning")
+    parser.add_argument(
+        "--log-level", default="warning", help="server log level (debug, info, warning, error)"
+    )
     parser.set_defaults(func=cmd_serve_fake)
     parser = commands.add_parser("state", help="print an arm's joint angles, currents and status")
-    parser.add_argument("url")
-    parser.add_argument("--token")
+    parser.add_argument("url", help="the arm API's URL, e.g. http://127.0.0.1:8765")
+    parser.add_argument("--token", help="bearer token of the arm API")
     parser.set_defaults(func=cmd_state)
-    from teachbot.commands.dynamixel import add_serve_parser  # the real arm (issue 19)
+    from teachbot.commands.dynamixel import add_serve_parser  # the real arm
 
     add_serve_parser(commands)

@@ -1,9 +1,10 @@
-"""``teachbot rover``: the serial rover of seed 004 §3 without (or with) hardware.
+"""``teachbot rover``: the serial rover of human-in-the-loop learning (Oriyama et al. 2025, §3), without
+(or with) hardware.
 
     teachbot rover serve-fake [--moving-obstacle] [--realtime]   # prints /dev/pts/N, serves until Ctrl-C
     teachbot rover ping /dev/pts/N                               # hello + one reading
     teachbot rover serve-firmware                                # the C++ firmware's protocol on a pty (g++)
-    teachbot train --env arena --agent hitl --set env.robot=serial:/dev/pts/N --set learning_starts=0
+    teachbot train --env arena --agent hitl --set env.robot=serial:/dev/pts/N
 
 The fake runs the ``sim-rover`` arena behind the line protocol of ``teachbot.robots.rover.serial``
 on a pseudo-terminal, so the whole method runs against a serial port exactly as with the robot.
@@ -32,7 +33,7 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
     print(f"fake rover serving on {port}", flush=True)
     print(f"  try: teachbot rover ping {port}", flush=True)
     print(
-        f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port} --set learning_starts=0",
+        f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port}",
         flush=True,
     )
 
@@ -129,7 +130,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     fake.add_argument("--moving-obstacle", action="store_true", help="obstacle robot back and forth (Exp. D)")
     fake.add_argument("--realtime", action="store_true", help="take a drive's duration like the real robot")
-    fake.add_argument("--no-sensor-noise", action="store_true")
+    fake.add_argument("--no-sensor-noise", action="store_true", help="exact ultrasonic readings")
     fake.add_argument("--motion-noise", type=float, default=0.03, help="track slip (relative std)")
     fake.add_argument("--width", type=float, default=150.0, help="arena width [cm]")
     fake.add_argument("--height", type=float, default=150.0, help="arena height [cm]")
@@ -142,7 +143,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     firmware.set_defaults(func=cmd_serve_firmware)
     ping = sub.add_parser("ping", help="say hello to a rover on PORT and print one reading")
-    ping.add_argument("port")
-    ping.add_argument("--baud", type=int, default=115200)
+    ping.add_argument("port", help="serial port, e.g. /dev/ttyACM0 or a pty of the fake")
+    ping.add_argument("--baud", type=int, default=115200, help="serial baud rate")
     ping.add_argument("--timeout", type=float, default=0.5, help="seconds per try")
     ping.set_defaults(func=cmd_ping)

@@ -34,7 +34,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from teachbot.sweep import failed_trials
 
     failed, total, cause = failed_trials(path.parent)
-    print(f"wrote: {path} ({path.parent / 'sweep.json'}, {path.parent / 'plots'}, trial runs in {path.parent / 'trials'})")
+    print(
+        f"wrote: {path} ({path.parent / 'sweep.json'}, {path.parent / 'plots'}, trial runs in {path.parent / 'trials'})"
+    )
     if failed:
         import sys
 
@@ -52,16 +54,23 @@ def add_parser(sub: Any) -> None:
         "(teachbot config show trainer|AGENT|ENV). "
         "Example: teachbot sweep --env point-reach --agent ddpg --param agent.actor_lr=1e-4,1e-3",
     )
-    parser.add_argument("--env", required=True)
-    parser.add_argument("--agent", required=True)
+    parser.add_argument("--env", required=True, help="env name or gymnasium id")
+    parser.add_argument("--agent", required=True, help="agent name")
     parser.add_argument("--param", action="append", metavar="KEY=SPEC", help="a range (repeatable)")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE", help="a fixed setting of every trial")
     parser.add_argument("--steps", type=int, help="env steps per trial")
     parser.add_argument("--samples", type=int, default=1, help="draws of the sampled ranges (default 1)")
     parser.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 of every configuration")
     parser.add_argument("--metric", default="success_rate", help="final-evaluation figure to rank by")
-    parser.add_argument("--mode", default="max", choices=("max", "min"))
-    parser.add_argument("--search", default="random", choices=("random", "optuna"))
+    parser.add_argument(
+        "--mode", default="max", choices=("max", "min"), help="rank by the highest or the lowest metric"
+    )
+    parser.add_argument(
+        "--search",
+        default="random",
+        choices=("random", "optuna"),
+        help="how sampled ranges are drawn: random, or Optuna's TPE ([optuna] extra)",
+    )
     parser.add_argument("--workers", type=int, default=2, help="trials in parallel (local Ray)")
     parser.add_argument("--address", help="Ray cluster address (default: a private local instance)")
     parser.add_argument("--out", help="output folder (default runs/sweeps/<env>-<agent>, numbered)")
