@@ -309,7 +309,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
     if any("error" in r for r in res["episodes"]):  # goal-conditioned: Table 4.2's per-axis errors
         lines += [
             "",
-            "Per-axis error (Table 4.2 of seed 001; metres, error = goal - achieved):",
+            "Per-axis error (the layout of Remman 2019, Table 4.2; metres, error = goal - achieved):",
             "",
             error_table(
                 [r for r in res["episodes"] if "error" in r],
