@@ -225,10 +225,20 @@ class Harness:
         self.srv = ServerThread(create_app(self.arm)).__enter__()
         # generous: a 640x480 software render under a load of 30 can take seconds; a hang cannot
         self.client = httpx.Client(base_url=self.srv.url, timeout=60.0)
+        self._take_lease()  # the fuzzer is the arm's commander (a fuzzed /lease/release gives it away)
+        from teachbot.robots.arm.server.state import RENDER_SIZES
+
+        for w, h in RENDER_SIZES:  # every cached renderer made before memory is measured
+            self.client.get("/camera.jpg", params={"w": w, "h": h})
         self.ops = operations(self.client.get("/openapi.json").json())
         self.faults: dict[str, Any] = {}
         self.tally = Tally()
         self.warm_after, self.rss_warm = 1, rss_mb()
+
+    def _take_lease(self) -> None:
+        r = self.client.post("/lease", json={"client": "fuzz"})
+        if r.status_code == 200:
+            self.client.headers["X-Lease"] = r.json()["lease"]
 
     def close(self) -> None:
         self.client.close()
@@ -256,6 +266,8 @@ class Harness:
                 content=req["content"],
                 headers=req["headers"],
             )
+            if r.status_code == 409 and '"reason"' in r.text:  # the fuzz released or lost our lease
+                self._take_lease()
         except httpx.TransportError as e:
             if self.faults.get("drop_rate", 0) > 0 or self.faults.get("lose_rate", 0) > 0:
                 t.injected += 1
