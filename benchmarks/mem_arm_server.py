@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     statuses: dict[str, int] = {}
     t0, c0, load0 = time.perf_counter(), time.process_time(), list(os.getloadavg())
     with ServerThread(create_app(arm)) as srv, httpx.Client(base_url=srv.url, timeout=60.0) as c:
+        c.headers["X-Lease"] = c.post("/lease", json={"client": "mem"}).json()["lease"]  # the commander
         for i in range(1, a.warmup + a.requests + 1):
             code = str(one_request(c, rng, arm.n))
             statuses[code] = statuses.get(code, 0) + 1
