@@ -1,8 +1,22 @@
 #!/usr/bin/env bash
-# Install everything, then run the whole test suite (what CI runs).
+# Run the tests.
+#   scripts/test.sh            install everything (scripts/setup.sh), then the whole suite: what CI runs
+#   scripts/test.sh --fast     the fast tier, after every change: every test not marked slow or cluster,
+#                              the contract tests with 1,000 random/adversarial actions per env instead
+#                              of 10,000 (installs only when there is no .venv yet; after changing
+#                              dependencies run scripts/setup.sh)
+# Any other arguments go to pytest (e.g. scripts/test.sh --fast tests/ddpg -x).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+tier=()
+if [ "${1:-}" = "--fast" ]; then
+  shift
+  tier=(-m "not slow and not cluster")
+  export TEACHBOT_SAFETY_ACTIONS="${TEACHBOT_SAFETY_ACTIONS:-1000}"
+  [ -x .venv/bin/python ] || bash scripts/setup.sh
+else
+  bash scripts/setup.sh
+fi
 . .venv/bin/activate
 export MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa
-python -m pytest -q -p no:cacheprovider --durations=25 "$@"
+python -m pytest -q -p no:cacheprovider --durations=25 "${tier[@]}" "$@"

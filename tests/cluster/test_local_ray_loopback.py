@@ -12,7 +12,10 @@ import pytest
 
 from cluster.procnet import descendants, listening
 
-pytestmark = pytest.mark.skipif(not os.path.isdir("/proc/net"), reason="reads sockets from Linux /proc")
+pytestmark = [
+    pytest.mark.skipif(not os.path.isdir("/proc/net"), reason="reads sockets from Linux /proc"),
+    pytest.mark.slow,  # starts a local Ray instance (tens of seconds)
+]
 
 
 def test_local_ray_binds_and_advertises_loopback_only(monkeypatch):

@@ -6,6 +6,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.slow  # starts a local Ray instance in a fresh process (tens of seconds)
+
 SCRIPT = r"""
 import os
 os.nice(3)  # as if started with `nice -n 3`

@@ -36,7 +36,13 @@ def test_every_benchmark_script_is_covered():
     assert scripts - set(CASES) <= NOT_JSON, "a new benchmark needs a smoke case here"
 
 
-@pytest.mark.parametrize("script", sorted(CASES))
+# smoke runs that train for 9 s of CPU or more (measured one by one): the slow tier only
+SLOW = {"bench_ddpg_her_vs_sb3.py", "bench_perception.py", "bench_perception_arm.py", "bench_vec_seeds.py"}
+
+
+@pytest.mark.parametrize(
+    "script", [pytest.param(s, marks=pytest.mark.slow) if s in SLOW else s for s in sorted(CASES)]
+)
 def test_benchmark_smoke(script, tmp_path):
     args, produced = CASES[script]
     args = [a.format(out=tmp_path) for a in args]
