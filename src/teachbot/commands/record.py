@@ -143,7 +143,13 @@ def record(
             input(f"episode {episode}: get ready, then press Enter (Ctrl-C ends) ")
         if driver is not None and driver.fixed is not None and safety is not None:
             driver.preposition(arm, safety, period)
-        log = dataset.episode({"episode": episode, "drive": drive, **({"goal_xyz": driver.goal.tolist()} if driver and driver.fixed is not None else {})})
+        log = dataset.episode(
+            {
+                "episode": episode,
+                "drive": drive,
+                **({"goal_xyz": driver.goal.tolist()} if driver and driver.fixed is not None else {}),
+            }
+        )
         folders.append(log.path)
         with log:
             try:
@@ -303,7 +309,9 @@ def add_parser(sub: Any) -> None:
         help="robot spec (teachbot.robots.spec): an arm API URL (e.g. teachbot robot serve-fake), rest:URL, "
         "sim, serial:/dev/ttyACM0 with --env arena, a registered robot name",
     )
-    parser.add_argument("--env", help="build the robot as this env does (e.g. arena for a rover); default: an arm")
+    parser.add_argument(
+        "--env", help="build the robot as this env does (e.g. arena for a rover); default: an arm"
+    )
     parser.add_argument("--token", help="bearer token of the arm API")
     parser.add_argument("--camera", required=True, help="device index, video file, stream URL, or 'none'")
     parser.add_argument("--out", required=True, help="dataset folder (episodes are appended)")
