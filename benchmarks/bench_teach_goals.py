@@ -99,15 +99,25 @@ def run_teach(job: dict[str, Any]) -> dict[str, Any]:
         return json.loads((out / "report.json").read_text())
     demos = Path(job["demos"]) if job.get("demos") else None
     if demos is not None and not (demos / "demos.json").is_file():
-        make_demos(demos, n=job["n"], frames=100, seed=job["demo_seed"], goal=job["demo_goals"], progress=False)
+        make_demos(
+            demos, n=job["n"], frames=100, seed=job["demo_seed"], goal=job["demo_goals"], progress=False
+        )
     if job.get("perception_from"):  # train the shared perception once (a teach run's perception)
         pass
     goal_img = job["goal_image"]
     if goal_img is None:
         goal_img = str(demos / "goal.png")
     kw = dict(job.get("teach_kw", {}))
-    s = teach(demos if not job.get("perception") else None, goal_img, out, seed=job["seed"],
-              eval_episodes=job["eval_episodes"], progress=False, perception=job.get("perception"), **kw)
+    s = teach(
+        demos if not job.get("perception") else None,
+        goal_img,
+        out,
+        seed=job["seed"],
+        eval_episodes=job["eval_episodes"],
+        progress=False,
+        perception=job.get("perception"),
+        **kw,
+    )
     return s
 
 
@@ -168,7 +178,9 @@ def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[
             "mean_final_distance<=3cm": bool(np.mean(dist) <= 0.03),
             "stable_after_0.8": all(p["stable_after_0.8"] for p in per_goal),
         },
-        "cpu_seconds_per_teach": {"median": float(np.median(cpu)), "max": float(np.max(cpu))} if cpu else None,
+        "cpu_seconds_per_teach": {"median": float(np.median(cpu)), "max": float(np.max(cpu))}
+        if cpu
+        else None,
     }
 
 
@@ -185,10 +197,17 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> None:
     x = np.arange(len(gs))
     ax[0].bar(x, [g["success"] for g in gs], color="tab:green", label="mean over seeds")
     for i, g in enumerate(gs):
-        ax[0].plot([i] * len(g["success_per_seed"]), g["success_per_seed"], "k.", label="seed" if i == 0 else None)
+        ax[0].plot(
+            [i] * len(g["success_per_seed"]), g["success_per_seed"], "k.", label="seed" if i == 0 else None
+        )
     ax[0].axhline(0.8, ls="--", color="0.4", lw=0.8, label="0.8")
-    ax[0].set(xticks=x, xticklabels=[f"{g['azimuth_deg']:.0f}°\n{g['goal_xyz'][2]:.2f} m" for g in gs],
-              xlabel="goal (azimuth about joint 1, height)", ylabel="success within 4 cm", ylim=(0, 1.05))
+    ax[0].set(
+        xticks=x,
+        xticklabels=[f"{g['azimuth_deg']:.0f}°\n{g['goal_xyz'][2]:.2f} m" for g in gs],
+        xlabel="goal (azimuth about joint 1, height)",
+        ylabel="success within 4 cm",
+        ylim=(0, 1.05),
+    )
     ax[0].legend(fontsize=7)
     xy = np.array([g["goal_xyz"] for g in gs])
     sc = ax[1].scatter(xy[:, 1], xy[:, 0], c=[g["success"] for g in gs], cmap="RdYlGn", vmin=0, vmax=1, s=80)
@@ -207,7 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seeds", default=",".join(map(str, SEEDS)))
     ap.add_argument("--goals", type=int, help="only the first N goals (a partial look, reported as such)")
-    ap.add_argument("--smoke", action="store_true", help="1 goal, 1 seed, tiny budget (CI's check that it runs)")
+    ap.add_argument(
+        "--smoke", action="store_true", help="1 goal, 1 seed, tiny budget (CI's check that it runs)"
+    )
     ap.add_argument("--out", default=str(RESULTS))
     a = ap.parse_args(argv)
     seeds = tuple(int(s) for s in a.seeds.split(","))
@@ -224,51 +245,116 @@ def main(argv: list[str] | None = None) -> int:
     if a.set == "any":
         for k, g in enumerate(goals):
             for s in seeds:
-                jobs.append({"_goal": k, "out": str(out / f"goal{k}" / f"seed{s}"), "demos": str(out / f"goal{k}" / "demos"),
-                             "n": 3 if a.smoke else 15, "demo_seed": 2_000 + k, "demo_goals": g, "goal_image": None,
-                             "seed": s, "eval_episodes": eval_episodes, "teach_kw": teach_kw})
+                jobs.append(
+                    {
+                        "_goal": k,
+                        "out": str(out / f"goal{k}" / f"seed{s}"),
+                        "demos": str(out / f"goal{k}" / "demos"),
+                        "n": 3 if a.smoke else 15,
+                        "demo_seed": 2_000 + k,
+                        "demo_goals": g,
+                        "goal_image": None,
+                        "seed": s,
+                        "eval_episodes": eval_episodes,
+                        "teach_kw": teach_kw,
+                    }
+                )
     elif a.set == "demos":
         for k, g in enumerate(goals):
             for n in (3, 5, 10, 15):
-                jobs.append({"_goal": k, "_n": n, "out": str(out / f"goal{k}" / f"n{n}"), "demos": str(out / f"goal{k}" / f"demos{n}"),
-                             "n": n, "demo_seed": 2_000 + k, "demo_goals": g, "goal_image": None,
-                             "seed": seeds[0], "eval_episodes": eval_episodes, "teach_kw": {**teach_kw, "holdout": 1 if n <= 5 else 2}})
+                jobs.append(
+                    {
+                        "_goal": k,
+                        "_n": n,
+                        "out": str(out / f"goal{k}" / f"n{n}"),
+                        "demos": str(out / f"goal{k}" / f"demos{n}"),
+                        "n": n,
+                        "demo_seed": 2_000 + k,
+                        "demo_goals": g,
+                        "goal_image": None,
+                        "seed": seeds[0],
+                        "eval_episodes": eval_episodes,
+                        "teach_kw": {**teach_kw, "holdout": 1 if n <= 5 else 2},
+                    }
+                )
     else:  # reuse: the perception of one teach run on demos to 4 goals, then 4 new goals
         base = any_goals()
         demo_goals = [base[i] for i in (0, 2, 5, 7)]
         shared = out / "perception"
         if not (shared / "perception" / "model.pt").is_file():
-            run_teach({"_goal": -1, "out": str(shared), "demos": str(out / "demos"), "n": 4 if a.smoke else 16,
-                       "demo_seed": 2_100, "demo_goals": np.stack(demo_goals), "goal_image": None, "seed": seeds[0],
-                       "eval_episodes": 2, "teach_kw": {**teach_kw, "steps": 60, "eval_every": 60}})
+            run_teach(
+                {
+                    "_goal": -1,
+                    "out": str(shared),
+                    "demos": str(out / "demos"),
+                    "n": 4 if a.smoke else 16,
+                    "demo_seed": 2_100,
+                    "demo_goals": np.stack(demo_goals),
+                    "goal_image": None,
+                    "seed": seeds[0],
+                    "eval_episodes": 2,
+                    "teach_kw": {**teach_kw, "steps": 60, "eval_every": 60},
+                }
+            )
         for k, g in enumerate(goals):
             img = goal_image_job(g, out / f"goal{k}" / "goal")
             for s in seeds:
-                jobs.append({"_goal": k, "out": str(out / f"goal{k}" / f"seed{s}"), "goal_image": img,
-                             "perception": str(shared), "seed": s, "eval_episodes": eval_episodes, "teach_kw": teach_kw})
-    t0, c0 = time.perf_counter(), time.process_time()
+                jobs.append(
+                    {
+                        "_goal": k,
+                        "out": str(out / f"goal{k}" / f"seed{s}"),
+                        "goal_image": img,
+                        "perception": str(shared),
+                        "seed": s,
+                        "eval_episodes": eval_episodes,
+                        "teach_kw": teach_kw,
+                    }
+                )
+    t0, _c0 = time.perf_counter(), time.process_time()
     runs = []
     with ProcessPoolExecutor(max_workers=a.workers) as pool:
         for job, res in zip(jobs, pool.map(run_teach, jobs)):
             res = {**res, "_goal": job["_goal"], "_n": job.get("_n")}
             runs.append(res)
-            print(f"goal {job['_goal']} seed {job['seed']}{' n ' + str(job['_n']) if job.get('_n') else ''}: success "
-                  f"{res['final_success_rate']:.2f}, final distance {res['final_distance_m'] * 100:.1f} cm, "
-                  f"CPU {res['cpu_seconds']['total']:.0f} s", flush=True)
+            print(
+                f"goal {job['_goal']} seed {job['seed']}{' n ' + str(job['_n']) if job.get('_n') else ''}: success "
+                f"{res['final_success_rate']:.2f}, final distance {res['final_distance_m'] * 100:.1f} cm, "
+                f"CPU {res['cpu_seconds']['total']:.0f} s",
+                flush=True,
+            )
     if a.set == "demos":
         summary: dict[str, Any] = {"by_demos": {}}
         for n in (3, 5, 10, 15):
             summary["by_demos"][str(n)] = summarise([r for r in runs if r["_n"] == n], goals, seeds[:1])
     else:
         summary = summarise(runs, goals, seeds)
-    summary.update({"set": a.set, "smoke": a.smoke, "wall_seconds": time.perf_counter() - t0,
-                    "loadavg_end": list(os.getloadavg()), "partial_goals": a.goals})
+    summary.update(
+        {
+            "set": a.set,
+            "smoke": a.smoke,
+            "wall_seconds": time.perf_counter() - t0,
+            "loadavg_end": list(os.getloadavg()),
+            "partial_goals": a.goals,
+        }
+    )
     from teachbot.io import atomic_write_json
 
     atomic_write_json(out / "summary.json", summary)
     if a.set != "demos":
-        plot(summary, out / "success_by_goal.png", f"teach at goals over the workspace ({a.set}); seeds {list(seeds)}")
-        print(json.dumps({k: summary[k] for k in ("median_success", "min_success", "mean_final_distance_m", "targets")}, indent=2))
+        plot(
+            summary,
+            out / "success_by_goal.png",
+            f"teach at goals over the workspace ({a.set}); seeds {list(seeds)}",
+        )
+        print(
+            json.dumps(
+                {
+                    k: summary[k]
+                    for k in ("median_success", "min_success", "mean_final_distance_m", "targets")
+                },
+                indent=2,
+            )
+        )
     print(f"wrote {out / 'summary.json'}")
     return 0
 

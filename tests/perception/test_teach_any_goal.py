@@ -63,7 +63,9 @@ def test_make_demos_cli_goals(tmp_path, capsys):
     assert json.loads((out / "goal.json").read_text())["goal_xyz"] == pytest.approx(info["goals_xyz"][0])
     # each demo ends at its own goal (the servos lag the profile a little: within 1.5 cm)
     assert max(info["final_error_m"]) < 0.015
-    rc = main(["perception", "make-demos", "--out", str(tmp_path / "bad"), "--n", "1", "--goal", "0.5,0.5,0.5"])
+    rc = main(
+        ["perception", "make-demos", "--out", str(tmp_path / "bad"), "--n", "1", "--goal", "0.5,0.5,0.5"]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and "--goal 0.5,0.5,0.5" in err and "outside" in err
     assert not (tmp_path / "bad").exists()  # nothing written for a refused goal
@@ -93,10 +95,14 @@ def test_the_learner_never_reads_the_true_goal(demos, tmp_path, capsys):
     (blind / "demos.json").unlink()
     runs = {}
     for name, d in (("known", demos), ("blind", blind)):
-        rc = main(["teach", "--videos", str(d), "--goal", str(d / "goal.png"), "--out", str(tmp_path / name), *TINY])
+        rc = main(
+            ["teach", "--videos", str(d), "--goal", str(d / "goal.png"), "--out", str(tmp_path / name), *TINY]
+        )
         assert rc == 0, capsys.readouterr().err
         runs[name] = json.loads((tmp_path / name / "report.json").read_text())
-    assert runs["known"]["goal_xyz"] == pytest.approx([0.12, -0.1, 0.15]) and runs["blind"]["goal_xyz"] is None
+    assert (
+        runs["known"]["goal_xyz"] == pytest.approx([0.12, -0.1, 0.15]) and runs["blind"]["goal_xyz"] is None
+    )
     assert runs["known"]["eval_latent_return"] == runs["blind"]["eval_latent_return"]
     eps = [(tmp_path / n / "pets-head" / "episodes.csv").read_text().splitlines() for n in runs]
     ret = [[line.split(",")[:4] for line in e] for e in eps]
@@ -110,19 +116,34 @@ def test_the_learner_never_reads_the_true_goal(demos, tmp_path, capsys):
 @pytest.mark.slow
 def test_perception_trained_once_teaches_a_new_goal(demos, tmp_path, capsys):
     first = tmp_path / "first"
-    assert main(["teach", "--videos", str(demos), "--goal", str(demos / "goal.png"), "--out", str(first), *TINY]) == 0
+    assert (
+        main(["teach", "--videos", str(demos), "--goal", str(demos / "goal.png"), "--out", str(first), *TINY])
+        == 0
+    )
     other = tmp_path / "other"
     make_demos(other, n=1, frames=5, size=64, seed=1, goal=parse_goal("0.1,0.1,0.2"), progress=False)
     second = tmp_path / "second"
-    rc = main(["teach", "--perception", str(first), "--goal", str(other / "goal.png"), "--out", str(second), *TINY])
+    rc = main(
+        ["teach", "--perception", str(first), "--goal", str(other / "goal.png"), "--out", str(second), *TINY]
+    )
     assert rc == 0, capsys.readouterr().err
     s = json.loads((second / "report.json").read_text())
     assert s["perception"]["reused"] and s["perception"]["model"] == str(first / "perception" / "model.pt")
     assert not (second / "perception").exists()  # no perception training in the second run
     assert s["goal_xyz"] == pytest.approx([0.1, 0.1, 0.2])
-    rc = main(["teach", "--perception", str(tmp_path / "nowhere"), "--goal", str(other / "goal.png"), "--out", str(tmp_path / "x"), *TINY])
+    rc = main(
+        [
+            "teach",
+            "--perception",
+            str(tmp_path / "nowhere"),
+            "--goal",
+            str(other / "goal.png"),
+            "--out",
+            str(tmp_path / "x"),
+            *TINY,
+        ]
+    )
     assert rc == 2 and "no model file there" in capsys.readouterr().err
-
 
 
 def test_score_reports_spearman_within_8cm():
@@ -165,10 +186,10 @@ def test_fixed_goal_from_the_command_line_is_parsed_or_named():
 def test_teach_help_names_its_defaults_and_its_examples_fit_the_default_learner():
     import re
 
+    from teachbot.agents.pets.latent_head import PETSHeadConfig
     from teachbot.commands.config import command_parser
     from teachbot.config import override
     from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS
-    from teachbot.agents.pets.latent_head import PETSHeadConfig
     from teachbot.train import TrainConfig
 
     parser = command_parser("teach")
@@ -181,6 +202,6 @@ def test_teach_help_names_its_defaults_and_its_examples_fit_the_default_learner(
     agent_cfg = PETSHeadConfig()
     for key, value in examples:  # each example is a setting the default learner (or trainer) has
         if key.startswith("agent."):
-            override(agent_cfg, {key[len("agent."):]: value})
+            override(agent_cfg, {key[len("agent.") :]: value})
         else:
             override(TrainConfig(), {key: value})

@@ -71,7 +71,10 @@ def add_parser(subparsers: Any) -> None:
         "that comes from the images only. Example: teachbot perception make-demos --out runs/demos "
         "--goal random --seed 3 && teachbot teach --videos runs/demos --goal runs/demos/goal.png",
     )
-    s.add_argument("--videos", help="folder of demonstration videos (any format OpenCV reads); not needed with --perception")
+    s.add_argument(
+        "--videos",
+        help="folder of demonstration videos (any format OpenCV reads); not needed with --perception",
+    )
     s.add_argument(
         "--goal", required=True, help="goal image (png/jpg/..., any size: centre-cropped, resized)"
     )
@@ -92,9 +95,7 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument(
         "--steps",
         type=int,
-        help="learner env steps (default: "
-        + ", ".join(f"{k} {v}" for k, v in DEFAULT_STEPS.items())
-        + ")",
+        help="learner env steps (default: " + ", ".join(f"{k} {v}" for k, v in DEFAULT_STEPS.items()) + ")",
     )
     s.add_argument("--seed", type=int, default=0, help="seed of perception training and learner (default 0)")
     s.add_argument(
@@ -104,7 +105,9 @@ def add_parser(subparsers: Any) -> None:
         help="keypoints (default): the shipped pre-trained arm base, fine-tuned by time-contrastive "
         "training on the videos; tcn: the paper's small CNN trained from scratch on the videos",
     )
-    s.add_argument("--holdout", type=int, default=2, help="videos held out for the perception check (default 2)")
+    s.add_argument(
+        "--holdout", type=int, default=2, help="videos held out for the perception check (default 2)"
+    )
     s.add_argument("--eval-episodes", type=int, default=10, help="episodes per evaluation (default 10)")
     s.add_argument(
         "--set",

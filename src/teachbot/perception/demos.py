@@ -183,7 +183,9 @@ def parse_goal(spec: str | None, seed: int = 0) -> np.ndarray:
     try:
         xyz = [float(p) for p in parts]
     except ValueError:
-        raise ValueError(f"goal {spec!r}: expected X,Y,Z in metres (e.g. 0.15,0.05,0.2), 'random' or 'fixed'") from None
+        raise ValueError(
+            f"goal {spec!r}: expected X,Y,Z in metres (e.g. 0.15,0.05,0.2), 'random' or 'fixed'"
+        ) from None
     if len(xyz) != 3:
         raise ValueError(f"goal {spec!r}: expected 3 coordinates X,Y,Z in metres, got {len(xyz)}")
     try:

@@ -324,7 +324,6 @@ class EmbeddingNet(nn.Module):
             y = self.fc(self.spatial_softmax(self.head(self.base(x))))
         return nn.functional.normalize(y, dim=-1) if self.cfg.normalize else y
 
-
     def _weighted_pose(self, kp: torch.Tensor) -> torch.Tensor:
         """The pose layer's 9 values (joint 3, joint 4, tool), the joints' scaled by sqrt(joint_weight)."""
         pose = self.base.pose(kp)  # type: ignore[operator]

@@ -91,7 +91,12 @@ class PretrainConfig:
 
     def __post_init__(self) -> None:
         check(self.poses >= 10, "poses", self.poses, "must be >= 10")
-        check(self.coverage in ("fixed-goal", "workspace"), "coverage", self.coverage, "must be fixed-goal or workspace")
+        check(
+            self.coverage in ("fixed-goal", "workspace"),
+            "coverage",
+            self.coverage,
+            "must be fixed-goal or workspace",
+        )
         check(self.tool_weight > 0, "tool_weight", self.tool_weight, "must be > 0")
         check(0.0 <= self.clean <= 1.0, "clean", self.clean, "must be in [0, 1]")
         # the keypoint net's dense bottleneck is sized for 64 x 64 frames (stride 16 -> 4 x 4 x C)
@@ -177,7 +182,9 @@ def render_dataset(
             sample_workspace_joints(cfg.poses, rng), cfg.size, rng, Randomization(), cfg.clean, progress
         )
     else:
-        ps = render_poses(cfg.poses, cfg.size, seed=1000 + cfg.seed, randomize=Randomization(), progress=progress)
+        ps = render_poses(
+            cfg.poses, cfg.size, seed=1000 + cfg.seed, randomize=Randomization(), progress=progress
+        )
     if cache is not None:
         ps.save(cache)
     return ps.frames, pose_targets(ps.joints)

@@ -78,7 +78,9 @@ def score_embeddings(
             if m.sum() > 2:
                 out[f"spearman_{gname}"] = _spearman(latent_d[m], true_d[m])
     within = true_d <= NEAR_RHO
-    out["spearman_within_8cm"] = _spearman(latent_d[within], true_d[within]) if within.sum() > 2 else float("nan")
+    out["spearman_within_8cm"] = (
+        _spearman(latent_d[within], true_d[within]) if within.sum() > 2 else float("nan")
+    )
     out["within_8cm_n"] = int(within.sum())
     close = true_d <= near
     out["near_n"] = int(close.sum())

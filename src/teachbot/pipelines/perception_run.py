@@ -79,7 +79,13 @@ def train_one(
         trainer.env.close()
         trainer.eval_env.close()
         return {"episodes": eps, "evals": evs}
-    return {"episodes": eps, "evals": evs, "env": trainer.env, "eval_env": trainer.eval_env, "agent": trainer.agent}
+    return {
+        "episodes": eps,
+        "evals": evs,
+        "env": trainer.env,
+        "eval_env": trainer.eval_env,
+        "agent": trainer.agent,
+    }
 
 
 def column(rows: list[dict[str, str]], key: str) -> list[float]:

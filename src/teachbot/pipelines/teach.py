@@ -21,8 +21,8 @@ import math
 import os
 import shutil
 import time
-from pathlib import Path
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
