@@ -158,3 +158,10 @@ def browser():
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=BROWSER_ARGS)
         yield b
         b.close()
+
+
+@pytest.fixture()
+def proc_class() -> type[Proc]:
+    """:class:`Proc` for tests that start their own panel (a fixture, not an import of conftest:
+    that name is ambiguous when pytest collects several test folders at once)."""
+    return Proc

@@ -12,15 +12,13 @@ from pathlib import Path
 import httpx
 import pytest
 
-from conftest import Proc
-
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
 
 
-def test_record_goal_and_teach_from_the_panel(tmp_path: Path):
+def test_record_goal_and_teach_from_the_panel(tmp_path: Path, proc_class):
     from websockets.sync.client import connect
 
-    panel = Proc(
+    panel = proc_class(
         ["panel", "--robot", "sim", "--port", "0", "--out", str(tmp_path / "out")],
         r"open (http://\S+)",
         tmp_path,
