@@ -126,7 +126,10 @@ def write_run_report(path: str | Path) -> Path:
                     ax2.set(ylabel="mean final distance [cm]", ylim=(0, None))
                     h1, l1 = axes[1].get_legend_handles_labels()
                     h2, l2 = ax2.get_legend_handles_labels()
-                    ax2.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=8)
+                    # one legend for both, on the success axes (drawn above the twin, so it is not hidden)
+                    axes[1].legend(h1 + h2, l1 + l2, loc="lower right", fontsize=8)
+                    axes[1].set_zorder(ax2.get_zorder() + 1)
+                    axes[1].patch.set_visible(False)
             else:
                 axes[1].plot(es, _col(evs, "return_mean"), "o-", color="C2", label="mean return")
                 axes[1].set(ylabel="return")
