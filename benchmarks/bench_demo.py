@@ -121,7 +121,13 @@ def main() -> int:
     ap.add_argument("--runs", default=None, help="where the run directories go (default: a temp dir)")
     ap.add_argument("--set", action="append", default=[], help="extra teachbot --set (not the demo then)")
     ap.add_argument("--merge", nargs="+", default=None, help="combine these results files' seeds")
+    ap.add_argument(
+        "--smoke", action="store_true", help="one seed, 60 env steps, 2 evaluation episodes: checks that it runs"
+    )
     a = ap.parse_args()
+    if a.smoke:
+        a.seeds = a.seeds.split(",")[0]
+        a.set = [*a.set, "steps=60", "eval_episodes=2", "learning_starts=30"]
     if a.merge:
         return merge([Path(p) for p in a.merge], Path(a.out))
     seeds = [int(s) for s in a.seeds.split(",")]

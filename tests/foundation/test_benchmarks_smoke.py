@@ -24,6 +24,8 @@ CASES = {
     "bench_perception.py": (["--out", "{out}"], "perception_smoke.json"),
     "bench_perception_arm.py": (["--out", "{out}"], "perception_arm_smoke.json"),
     "bench_pets_planner.py": (["--out", "{out}/pets.json", "--no-mbrl"], "pets.json"),
+    "bench_demo.py": (["--out", "{out}/demo.json", "--runs", "{out}/runs"], "demo.json"),
+    "bench_teach_goals.py": (["--out", "{out}", "--workers", "1"], "any-smoke/summary.json"),
     "bench_vec_seeds.py": (["--out", "{out}/vec.json"], "vec.json"),
 }
 # bench_gpu.py needs CUDA to produce figures; without it the script must say so and exit 0
@@ -37,7 +39,13 @@ def test_every_benchmark_script_is_covered():
 
 
 # smoke runs that train for 9 s of CPU or more (measured one by one): the slow tier only
-SLOW = {"bench_ddpg_her_vs_sb3.py", "bench_perception.py", "bench_perception_arm.py", "bench_vec_seeds.py"}
+SLOW = {
+    "bench_ddpg_her_vs_sb3.py",
+    "bench_perception.py",
+    "bench_perception_arm.py",
+    "bench_vec_seeds.py",
+    "bench_teach_goals.py",
+}
 
 
 @pytest.mark.parametrize(
