@@ -285,6 +285,7 @@ class Trainer:
         self.next_ckpt = self.cfg.checkpoint_every
         self._stop = False
         self._interrupted = False
+        self.checkpointed_step = -1  # the step of the newest checkpoint this process wrote
 
     @classmethod
     def resume(cls, out: str | Path, steps: int | None = None) -> Trainer:
@@ -489,6 +490,7 @@ class Trainer:
     def checkpoint(self) -> None:
         """Save a checkpoint and schedule the next one."""
         self.save_checkpoint()
+        self.checkpointed_step = self.step
         while self.next_ckpt <= self.step:
             self.next_ckpt += self.cfg.checkpoint_every
 
@@ -529,6 +531,10 @@ class Trainer:
                 explore=True,
                 callbacks=[loop],
             )
+            if self._stop and self.checkpointed_step != self.step:
+                # a stop that came between two episodes ends the loop before the next episode's
+                # end, where checkpoints are written: the step reached is saved here
+                self.checkpoint()
         except KeyboardInterrupt:  # a second Ctrl-C: stop now, keep the last consistent checkpoint
             raise
         finally:
