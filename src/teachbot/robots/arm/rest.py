@@ -455,11 +455,19 @@ class RestArm(RobotDriver):
             )
 
     def command(self, target: np.ndarray, **kwargs: Any) -> None:
-        """RobotDriver API: an absolute joint target, waiting until the motion is done (seed 000 §2.3)."""
+        """RobotDriver API: an absolute joint target, waiting until the motion is done (seed 000 §2.3).
+
+        An env's step is one such command; a move the server's tick cap cut short is an outcome the
+        env observes in the next reading (``last_move`` keeps it), not an error. A move that was
+        stopped, superseded or ended in a fault still raises :class:`MoveNotReached`."""
         extra = kwargs.get("extra") or self.move_extra
-        self.move(
-            target, relative=False, speed=kwargs.get("speed"), wait=kwargs.get("wait", True), extra=extra
-        )
+        try:
+            self.move(
+                target, relative=False, speed=kwargs.get("speed"), wait=kwargs.get("wait", True), extra=extra
+            )
+        except MoveNotReached:
+            if (self.last_move or {}).get("state") != "cut_short":
+                raise
 
     def gripper(self, close: bool) -> None:
         body = {self.ep.id_key: uuid.uuid4().hex, "action": "close" if close else "open"}
