@@ -69,7 +69,6 @@ def check_resume_steps(run: str, steps: int | None) -> None:
 
 def cmd_train_seeds(args: Any, run_overrides: dict[str, Any]) -> int:
     """``teachbot train ... --seeds N``: seeds ``--seed .. --seed + N - 1`` in one process."""
-    import shutil
 
     from teachbot.train_vec import VecTrainer
 
@@ -87,8 +86,13 @@ def cmd_train_seeds(args: Any, run_overrides: dict[str, Any]) -> int:
         d = out / f"s{s}"
         if (d / "checkpoints" / "last.pt").exists() and not args.force:
             raise UsageError(f"{d} already holds a run; use another --out or --force")
-        if args.force and (d / "config.json").is_file():
-            shutil.rmtree(d)  # only ever a teachbot run directory (it has config.json)
+        if args.force and d.is_dir():
+            from teachbot.rundir import RunDirError, remove_run
+
+            try:
+                remove_run(d)  # only what teachbot wrote there; a user's files stay
+            except RunDirError as e:
+                raise UsageError(str(e)) from None
     figures = VecTrainer(args.env, args.agent, out, seeds, run_overrides).train()
     scalars = [{k: v for k, v in f.items() if not isinstance(v, list)} for f in figures]
     print(json.dumps({f"s{s}": f for s, f in zip(seeds, scalars)}, indent=2))
