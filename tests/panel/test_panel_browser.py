@@ -349,8 +349,14 @@ def test_run_the_trained_policy_on_the_arm_and_stop_it(pages, panel, fake_arm, p
     page.fill("#run-episodes", "5")
     page.click("#run-start")
     t_end = time.monotonic() + 60
-    while not fake_arm.state()["moving"]:  # the policy process starts and drives the arm
-        assert time.monotonic() < t_end, "the policy never moved the arm"
+
+    def driving() -> bool:  # the policy's episode has begun (its folder says so) and the arm moves;
+        # "moving" alone can be an earlier test's motion while the deploy process is still starting
+        metas = list((panel_out / "runs").glob("policy-*/robot/episode_*/meta.json"))
+        return bool(metas) and fake_arm.state()["moving"]
+
+    while not driving():
+        assert time.monotonic() < t_end, "the policy never started an episode that moved the arm"
         time.sleep(0.02)
     time.sleep(0.3)
     page.screenshot(path=str(shots / "11-policy.png"))
