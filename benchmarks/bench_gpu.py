@@ -7,11 +7,11 @@ float32 matmul on the same GPU (TF32 off, so the peak and the workloads use the 
 * PETS planning, one action at the PETS paper's reacher settings (ensemble 5 x 4 x 200, 20
   particles, CEM 400/40 x 5, H 25; ``--preset`` picks another of bench_pets_planner's presets);
 * one DDPG+HER update at Table 4.1's settings (3 x 256 nets, batch 256; the fused update);
-* one training step of the perception embedding network (seed 000's TCN model, 64^2 images, batch
+* one training step of the perception embedding network (the TCN model of Teaching Real Robots, 64^2 images, batch
   ``--perception-batch``; forward + backward + Adam);
 * the small agents whose default device is the CPU (latency-bound nets), timed on the GPU *and*
   on the CPU (``cpu_ms_per_call``, their default path) so the JSON shows whether ``device=cuda``
-  pays: one ``idk-dqn`` SGD step (seed 003's 100-40-40-8 net, batch 30, from a full 1,000-transition
+  pays: one ``idk-dqn`` SGD step (the 100-40-40-8 net of Robotic Grasper using Raspberry Pi, batch 30, from a full 1,000-transition
   replay; the CPU runs it in numpy) and one ``ebnn`` episode replay (2 sweeps x 60 Adam steps with
   Tangent-Prop slopes over 20 memorised 50-step episodes, random action models).
 

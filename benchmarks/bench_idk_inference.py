@@ -1,4 +1,4 @@
-"""Seed 003 embedded inference: per-step latency of the numpy-only policy and its model-file size.
+"""Embedded inference of the grasper Q-network (Robotic Grasper using Raspberry Pi): per-step latency of the numpy-only policy and its model-file size.
 
 Targets (issue 7): inference <= 50 us per step on this machine, model file <= 20 KB.
 

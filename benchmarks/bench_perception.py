@@ -13,7 +13,7 @@ For each perception approach: train on the default demo set (15 sim-arm demos x 
 
 Approaches (``--approaches``, comma-separated; all by default):
 
-* ``tcn``: seed 000's TCN, small CNN base trained from scratch (the previous default);
+* ``tcn``: the TCN of Teaching Real Robots, small CNN base trained from scratch (the previous default);
 * ``tcn_e8_raw``: the same with E = 8 and no L2 normalisation (lower-dimensional, unnormalised latent);
 * ``tcn_rand``: the seed's TCN on the clean + randomized demo sets (30 videos, augmentation by data);
 * ``kp_linear``: the shipped keypoint base pre-trained on teachbot's own randomized renders

@@ -1,4 +1,4 @@
-"""Benchmark (issues 5, 12; seed 000 Figs 10-11): the arm trained from images, DDPG+HER vs PETS.
+"""Benchmark (Teaching Real Robots Figs 10-11): the arm trained from images, DDPG+HER vs PETS.
 
 First pre-registration (issue 12, last session, written before its runs; result: DDPG median
 success 0.0 at 3,000 steps, MISSED; PETS not run to its budget; now in
@@ -299,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         "--reward",
         choices=("squared", "distance"),
         default=REWARD,
-        help="latent reward: squared -||.||^2 (seed 000) or distance -||.|| (pre-registered default)",
+        help="latent reward: squared -||.||^2 (Teaching Real Robots) or distance -||.|| (pre-registered default)",
     )
     p.add_argument(
         "--ddpg-set", action="append", default=[], metavar="KEY=VALUE", help="DDPG/trainer override"

@@ -2,7 +2,7 @@
 
 Pre-registered (issue 19, before the first run):
 
-* **Deploy** (seed 001 §4.3, Table 4.2): the analytic IK policy (``teachbot deploy ik``), or a
+* **Deploy** (Deep RL for Robotic Manipulation §4.3, Table 4.2): the analytic IK policy (``teachbot deploy ik``), or a
   sim-trained run directory with ``--run``, drives ``arm-reach-rest`` over real HTTP on loopback
   through the serve-dynamixel stack (``DynamixelServerArm`` -> ``DynamixelArm`` -> dynamixel-sdk ->
   pty -> fake bus -> ``arm-reach-real``'s perturbed MuJoCo arm, real_seed 0). 20 episodes, goals

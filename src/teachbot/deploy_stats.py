@@ -1,4 +1,4 @@
-"""The statistics of ``teachbot deploy``'s report: the Table 4.2-style error table of seed 001,
+"""The statistics of ``teachbot deploy``'s report: the Table 4.2-style error table of Deep RL for Robotic Manipulation,
 per-axis mean errors, Wilson intervals of success rates and a Fisher exact test between two."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 
 
 def error_table(rows: list[dict[str, Any]], ik_rows: list[dict[str, Any]] | None, n: int) -> str:
-    """Table 4.2 of seed 001: goal, achieved and per-axis error (goal - achieved) [m]."""
+    """Table 4.2 of Deep RL for Robotic Manipulation: goal, achieved and per-axis error (goal - achieved) [m]."""
     f = lambda v: " ".join(f"{x:.4f}" for x in v)  # noqa: E731
     head = "| goal point | learned policy achieved goal | learned policy goal error |"
     sep = "|---|---|---|"

@@ -1,4 +1,4 @@
-"""The safety layer every env uses, sim or real (seed 000 §2.3).
+"""The safety layer every env uses, sim or real (Teaching Real Robots §2.3).
 
 It stands between an agent's action and the robot driver:
 
@@ -7,7 +7,7 @@ It stands between an agent's action and the robot driver:
 * :meth:`SafetyLayer.filter` turns a desired target into a safe one: clipped to the position
   limits and to at most ``max_delta`` away from the present position;
 * :meth:`SafetyLayer.check_effort` trips a **lockdown** when a current/effort reading exceeds its
-  limit (the episode ends with a safe stop, as seed 000's current lockdown);
+  limit (the episode ends with a safe stop, like the current lockdown in Teaching Real Robots);
 * :meth:`SafetyLayer.estop` latches an emergency stop: every later command raises
   :class:`EmergencyStop` until :meth:`SafetyLayer.reset_estop`;
 * :meth:`SafetyLayer.check_path` checks a commanded **path** (the waypoints a driver or server

@@ -1,4 +1,4 @@
-"""Hindsight Experience Replay as a replay-buffer goal relabeller (seed 001, §2.1.4; Andrychowicz et al.).
+"""Hindsight Experience Replay as a replay-buffer goal relabeller (Deep RL for Robotic Manipulation, §2.1.4; Andrychowicz et al.).
 
 It is an agent's replay choice (as SB3's ``replay_buffer_class``): the default
 :meth:`teachbot.agents.base.Agent.make_sampler` builds ``HERSampler(env.compute_reward, strategy, k)``
@@ -7,7 +7,7 @@ and the trainer calls ``.sample(buffer, batch_size, rng)`` instead of uniform re
 own their replay refuse the request with a ConfigError. A fraction ``k / (k + 1)`` of each batch (rounded to the nearest transition) gets a
 substituted goal; its reward is recomputed with the env's vectorised ``compute_reward``.
 
-Strategies (seed 001, §2.1.4), for a transition at step ``t`` of an episode of length ``L``; the
+Strategies (Deep RL for Robotic Manipulation, §2.1.4), for a transition at step ``t`` of an episode of length ``L``; the
 substituted goal is the *achieved goal after* step ``j`` (``next_obs["achieved_goal"]``), as in
 OpenAI baselines and SB3, so ``j = t`` gives the transition its own outcome and reward 0:
 

@@ -1,4 +1,4 @@
-"""Export a trained seed 003 Q-network to the numpy-only weights file that ``qpolicy`` reads.
+"""Export a trained grasper Q-network (Robotic Grasper using Raspberry Pi) to the numpy-only weights file that ``qpolicy`` reads.
 
     python -m teachbot.embedded.export runs/grasp-grid-idk-dqn-s0 idk_policy.npz [float16|float32]
 

@@ -1,4 +1,4 @@
-"""Numpy-only inference of seed 003's Q-network (§V-A), as it would run on a Raspberry Pi.
+"""Numpy-only inference of the grasper Q-network (Robotic Grasper using Raspberry Pi §V-A), as it would run on a Raspberry Pi.
 
 This file is self-contained (numpy is its only import, no teachbot, no torch): copy it and the
 exported weights file to the Pi and run::

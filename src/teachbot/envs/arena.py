@@ -1,4 +1,4 @@
-"""``arena``: collision avoidance of a tracked robot with four ultrasonic sensors (seed 004).
+"""``arena``: collision avoidance of a tracked robot with four ultrasonic sensors (Human-in-the-loop Transfer Learning).
 
 Robot + task + safety, as every teachbot env. The robot is a driver picked by a robot spec
 (:func:`teachbot.robots.spec.make_robot`, family ``rover``): the in-process simulator ``sim-rover``
@@ -6,7 +6,7 @@ Robot + task + safety, as every teachbot env. The robot is a driver picked by a 
 a real Arduino robot or ``teachbot rover serve-fake``), so the same task and learner run on both.
 
 Observation: the four readings front, rear, right, left [cm] at t, t-1, t-2 (``history`` frames,
-newest first, 4 x history values); missing history at the start is zero (seed 004 §2.3).
+newest first, 4 x history values); missing history at the start is zero (Human-in-the-loop Transfer Learning §2.3).
 Actions (§3.2), at ``speed_pwm`` = 200 of +-400: 0 forward (200, 200), 1 backward (-200, -200),
 2 right turn (200, 0), 3 left turn (0, 200): a turn stops one track and pivots about it.
 Continuous control (Experiment G, §4.7): the action is the four output activations in [0, 1]; the
@@ -62,7 +62,7 @@ def start_pose(name: str, width: float, height: float) -> np.ndarray:
 
 
 def distance_gain(prev: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """U(a(t)) of seed 004 Eqs 1-2 for readings (..., 4): ||new[i1, i2]|| - ||prev[i1, i2]||,
+    """U(a(t)) of Human-in-the-loop Transfer Learning Eqs 1-2 for readings (..., 4): ||new[i1, i2]|| - ||prev[i1, i2]||,
     where i1, i2 index the two smallest readings of ``prev`` (time t)."""
     prev, new = np.asarray(prev, float), np.asarray(new, float)
     idx = np.argsort(prev, axis=-1, kind="stable")[..., :2]

@@ -1,4 +1,4 @@
-"""``grasp-grid``: seed 003's grid simulation of an end-to-end grasper (§VI, Fig. 3).
+"""``grasp-grid``: the grid simulation of an end-to-end grasper (Robotic Grasper using Raspberry Pi §VI, Fig. 3).
 
 A camera on a 3-motor arm sees an N x N grayscale image (N = 10 or 20) with one object in it;
 the agent must bring the object to the centre of the image, zoom in on it and close the gripper.
@@ -6,7 +6,7 @@ the agent must bring the object to the centre of the image, zoom in on it and cl
 State: the object's cell in the camera image at zoom 0, ``(row, col)`` with row 0 at the top and
 col 0 at the left, and a zoom level ``z`` in ``{0, ..., zoom_levels - 1}``.
 
-Actions (``Discrete(8)``, the outputs of seed 003 §V-A / Fig. 2; validated by
+Actions (``Discrete(8)``, the outputs of Robotic Grasper using Raspberry Pi §V-A / Fig. 2; validated by
 :func:`teachbot.safety.validate_action`):
 
 ====  ======================  ===================================================================
@@ -28,22 +28,22 @@ The centre cells are those nearest the image's geometric centre ``((N-1)/2, (N-1
 cells ``{N/2 - 1, N/2}^2`` for even N (the centre of a 10 x 10 image is a pixel corner), the one
 cell ``((N-1)/2, (N-1)/2)`` for odd N.
 
-Each motor command is one fixed step (seed 003: "a fixed step size of 1 degree"), here one cell or
+Each motor command is one fixed step (Robotic Grasper using Raspberry Pi: "a fixed step size of 1 degree"), here one cell or
 one zoom level. A command that would move past a limit is a no-op (the joint is at its stop): the
 object's cell stays in ``[0, N-1]`` (standard) or in ``[-margin, N-1+margin]`` (the
 **undecidable** variant, ``undecidable=True``, margin 5 as in Fig. 3e), and ``z`` in its range.
 
 Image (the observation, a flat ``Box(0, 1, (N*N,), float32)`` in row-major order, i.e. the 8-bit
-grayscale frame / 255 that seed 003's network takes as its N^2 inputs): black (0) everywhere except
+grayscale frame / 255 that the paper's network takes as its N^2 inputs): black (0) everywhere except
 the object, drawn white (1) as a square of side ``2 z + 1`` centred on its cell: zooming in makes the
 object look bigger, without moving it. Pixels outside the grid are not drawn, so in the undecidable
 variant an object more than ``z`` cells outside the grid leaves the image completely black: every
-such state looks the same, and no action can be decided from it (seed 003 §V-B2, "a state which has
+such state looks the same, and no action can be decided from it (Robotic Grasper using Raspberry Pi §V-B2, "a state which has
 no information").
 
-Reward: -1 per step, +1 for the step with a successful grasp (seed 003 §V-A), which terminates the
+Reward: -1 per step, +1 for the step with a successful grasp (Robotic Grasper using Raspberry Pi §V-A), which terminates the
 episode (``info["is_success"] = 1``). A failed grasp costs its -1 and the episode goes on. The episode
-is truncated after ``max_steps`` steps (default ``10 N``; seed 003 gives no number).
+is truncated after ``max_steps`` steps (default ``10 N``; the paper gives no number).
 
 Start: "every epoch was initialized with the object at a random position within a random edge of
 the grid" (§VI): one of the 4 edges uniformly, then a uniform cell along it, ``z = 0``. Reset with
@@ -73,7 +73,7 @@ from teachbot.safety import validate_action
 
 
 def edge_start(grid: int, rng: np.random.Generator) -> tuple[int, int]:
-    """A random cell on a random edge of an ``grid`` x ``grid`` image (seed 003 §VI)."""
+    """A random cell on a random edge of an ``grid`` x ``grid`` image (Robotic Grasper using Raspberry Pi §VI)."""
     edge = int(rng.integers(4))
     k = int(rng.integers(grid))
     return [(0, k), (grid - 1, k), (k, 0), (k, grid - 1)][edge]
@@ -86,7 +86,7 @@ def edge_starts(grid: int, n: int, seed: int) -> list[tuple[int, int]]:
 
 
 class GraspGridEnv(gym.Env):
-    """The grid grasper of seed 003 §VI (see the module docstring for the exact dynamics)."""
+    """The grid grasper (Robotic Grasper using Raspberry Pi §VI; see the module docstring for the exact dynamics)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 

@@ -10,7 +10,7 @@ What ``render_mode="rgb_array"`` gives those envs, so ``teachbot eval --video`` 
   U(a), collisions). A robot that does not report its pose (a real rover over serial) gets a
   sensor-only view: the beams around a robot fixed at the centre.
 * :func:`draw_point` — the [-1, 1]^2 table: the goal and its success radius, the point and its path.
-* :func:`draw_nav` — ``nav-marker``'s room (seed 002): walls, furniture, the obstacle boxes, the
+* :func:`draw_nav` — ``nav-marker``'s room (Lifelong Learning Perspective): walls, furniture, the obstacle boxes, the
   marker on its wall and the success radius, the robot with its 24 sonar readings (decoded from
   the percept it was given) and its path.
 

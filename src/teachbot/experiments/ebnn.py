@@ -1,4 +1,4 @@
-"""Seed 002 (Thrun 1994) §IV: learning to navigate to a marker with and without action models.
+"""Lifelong Learning Perspective (Thrun 1994) §IV: learning to navigate to a marker with and without action models.
 
 ``ebnn-static``     marker fixed for the whole experiment (Fig. 6; paper: < 19 episodes with models, 24 without)
 ``ebnn-moving``     marker moved every episode (paper: < 25 with, 35 without)

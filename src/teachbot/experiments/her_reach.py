@@ -1,4 +1,4 @@
-"""``her-reach``: DDPG+HER on the arm's fixed, front and sphere goals (seed 001 §4.2, Figs 4.6-4.8).
+"""``her-reach``: DDPG+HER on the arm's fixed, front and sphere goals (Deep RL for Robotic Manipulation §4.2, Figs 4.6-4.8).
 
 The thesis's procedure: ``epochs`` epochs of ``episodes`` training episodes (30 x 30; 30 x 60 for
 the sphere task), and after each epoch noise-free evaluation episodes (4 for the fixed goal, where

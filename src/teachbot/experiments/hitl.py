@@ -1,4 +1,4 @@
-"""Experiments A-G of seed 004 §4: ``teachbot experiment hitl-a`` ... ``hitl-g``.
+"""Experiments A-G of Human-in-the-loop Transfer Learning §4: ``teachbot experiment hitl-a`` ... ``hitl-g``.
 
 Every seed runs the whole method once: a 100-step random walk from the centre of the static arena,
 Algorithm-2 annotation, 4-30-4 pre-training, then for each condition a fresh robot and network

@@ -1,4 +1,4 @@
-"""The report of the seed-004 experiments (:mod:`teachbot.experiments.hitl`), beside them: tables laid out like Tables 2-3 and the paper's figures.
+"""The report of the Human-in-the-loop Transfer Learning experiments (:mod:`teachbot.experiments.hitl`), beside them: tables laid out like Tables 2-3 and the paper's figures.
 
 Two Welch tests per comparison (t > 0: the pre-trained robot kept further from obstacles):
 

@@ -1,4 +1,4 @@
-"""Seed 003 Fig. 3: "I don't know" vs epsilon-greedy on the grid grasper.
+"""Robotic Grasper using Raspberry Pi Fig. 3: "I don't know" vs epsilon-greedy on the grid grasper.
 
 * ``idk-grid10`` / ``idk-grid20`` (Fig. 3a-d): 500 epochs on a 10 x 10 / 20 x 20 grid.
 * ``idk-undecidable`` (Fig. 3e): grid 10, the object may leave the image by 5 cells, 100 epochs.

@@ -1,4 +1,4 @@
-"""Report of the ``idk-*`` experiments (seed 003 Fig. 3): the paper's measures, tests and curves."""
+"""Report of the ``idk-*`` experiments (Robotic Grasper using Raspberry Pi Fig. 3): the paper's measures, tests and curves."""
 
 from __future__ import annotations
 

@@ -1,15 +1,15 @@
-"""``perception-arm``: the whole system of seed 000 (Figs 10-11) — PETS vs DDPG on ``arm-reach-image``.
+"""``perception-arm``: the whole system of Teaching Real Robots (Figs 10-11) — PETS vs DDPG on ``arm-reach-image``.
 
 Per seed, each agent is trained by :class:`teachbot.train.Trainer` on the sim arm whose state is
 the embedding of the camera frame (plus joint angles) and whose reward is the latent distance to a
-goal image. Reported: the latent reward over training time (training-episode returns, seed 000
+goal image. Reported: the latent reward over training time (training-episode returns, Teaching Real Robots
 Fig. 11), and the *true* tool-to-goal error reached in noise-free evaluations (the agents never
 see it).
 
 Options (``--set``): ``model`` and ``goal_image`` (required; from ``teachbot perception train`` /
 ``make-demos``), ``steps`` (env steps per agent), ``eval_every``, ``eval_episodes``, ``start_mode``,
 ``reward`` (``distance``: r = -||y - y_goal||, the default since a diagnosis of DDPG's drift, see
-docs/reproduction/teaching-real-robots.md; ``squared``: seed 000's -||.||^2). The reward comes only from the images; the
+docs/reproduction/teaching-real-robots.md; ``squared``: the -||.||^2 of Teaching Real Robots). The reward comes only from the images; the
 true tool position is used for the evaluation numbers only, never by a learner or for selection.
 """
 

@@ -1,10 +1,10 @@
-"""``pets-step-response``: seed 000 Fig. 9, the arm reaching a point, over PETS iterations.
+"""``pets-step-response``: Teaching Real Robots Fig. 9, the arm reaching a point, over PETS iterations.
 
 Procedure (per seed): the ``arm-reach`` arm starts at HOME with the fixed goal (0.17, 0, 0.17);
 iteration 0 is one episode of uniform random actions (the warm-up); every iteration k >= 1 is one
 planned episode (MPC with CEM over the ensemble, replanning every 50 ms step) after the model has
 been retrained on everything collected so far. The tool-to-goal distance over the episode is
-recorded at the iterations of seed 000's Fig. 9 (1, 5, 8, 50), each a condition of the report:
+recorded at the iterations of Teaching Real Robots Fig. 9 (1, 5, 8, 50), each a condition of the report:
 
 * curve ``distance_cm`` over the episode's steps (mean +- 95 % CI over seeds);
 * scalars ``final_error_cm``, ``overshoot_cm`` (past the goal along the start->goal line) and

@@ -1,6 +1,6 @@
 """``pets-vs-ddpg``: env steps until the arm reaches random goals within 2 cm, PETS vs DDPG+HER.
 
-Task: ``arm-reach`` with ``goal_mode=sphere`` (seed 001 Eq. 4.1 goals), 50-step episodes from
+Task: ``arm-reach`` with ``goal_mode=sphere`` (Deep RL for Robotic Manipulation Eq. 4.1 goals), 50-step episodes from
 HOME, success radius ``distance_threshold = 0.02`` m for both agents (DDPG+HER's sparse reward uses
 it; PETS plans on the distance itself). Both are evaluated on the same ``eval_episodes`` goals
 (reset seeds ``episode_seed(seed, i, stream=1)``, as :func:`teachbot.train.evaluate`), without

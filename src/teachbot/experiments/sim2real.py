@@ -1,4 +1,4 @@
-"""``sim2real``: learned policy vs analytic IK on the "real" arm (seed 001 §4.3 Table 4.2, §2.1.5).
+"""``sim2real``: learned policy vs analytic IK on the "real" arm (Deep RL for Robotic Manipulation §4.3 Table 4.2, §2.1.5).
 
 Per seed, two DDPG+HER policies are trained on the nominal sim arm (sphere goals, Eq. 4.1): one
 plain (``plain``) and one with dynamics randomization (``dynrand``: masses, damping, servo gain,

@@ -4,7 +4,7 @@ The file is :class:`teachbot.agents.hitl.annotate.Annotations` (JSON, saved atom
 label), so the page, ``teachbot annotate label FILE`` and ``teachbot train --agent hitl --set
 agent.annotations=FILE`` all read and write the same thing, and a labelling session left half
 way is resumed by either. A new file comes from the same random walk as ``teachbot annotate
-walk`` (seed 004 §2.1) in the simulated arena.
+walk`` (Human-in-the-loop Transfer Learning §2.1) in the simulated arena.
 """
 
 from __future__ import annotations

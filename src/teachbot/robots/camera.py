@@ -1,6 +1,6 @@
-"""Buffer-less camera capture (seed 000 §2.3): a reader thread keeps only the newest frame.
+"""Buffer-less camera capture (Teaching Real Robots §2.3): a reader thread keeps only the newest frame.
 
-Seed 000 §2.3 notes that a learning loop needs "a buffer-less video capture class (instead of an
+The Teaching Real Robots paper (§2.3) notes that a learning loop needs "a buffer-less video capture class (instead of an
 ordinary video capture class from OpenCV)": ``cv2.VideoCapture.read()`` returns the *oldest*
 frame queued by the driver, so a loop that runs slower than the camera sees the past. Here a
 daemon thread grabs frames as fast as the source delivers them and overwrites one slot;
@@ -117,7 +117,7 @@ class _Paced:
 
 
 class BufferlessCamera:
-    """A camera whose reads always give the newest frame (seed 000 §2.3).
+    """A camera whose reads always give the newest frame (Teaching Real Robots §2.3).
 
     ``read_latest(max_age, timeout)`` returns ``(frame, timestamp)``: the newest frame, waiting at
     most ``timeout`` seconds for one at most ``max_age`` seconds old (``max_age=None``: any frame);

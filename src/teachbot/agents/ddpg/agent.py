@@ -1,4 +1,4 @@
-"""DDPG (seed 001, §2.1.3 Algorithm 1; hyperparameters Table 4.1; networks §4.2 Figs 4.4-4.5).
+"""DDPG (Deep RL for Robotic Manipulation, §2.1.3 Algorithm 1; hyperparameters Table 4.1; networks §4.2 Figs 4.4-4.5).
 
 * actor mu(s|theta_mu): 3 x 256 ReLU, tanh output (scaled to the action box); critic Q(s, a|theta_Q):
   3 x 256 ReLU on [s, a], linear output.

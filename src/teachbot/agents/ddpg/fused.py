@@ -1,4 +1,4 @@
-"""The DDPG update of Algorithm 1 (seed 001, §2.1.3) for S independent seeds at once, by hand.
+"""The DDPG update of Algorithm 1 (Deep RL for Robotic Manipulation, §2.1.3) for S independent seeds at once, by hand.
 
 Every network is an MLP whose weights are stacked across seeds, ``W (S, out, in)``, ``b (S, 1, out)``,
 so one batched matmul (``baddbmm``/``bmm``) serves all seeds (the PureJaxRL idea, in torch); a

@@ -1,1 +1,1 @@
-"""EBNN and λ-return Q-learning with episode replay (seed 002, Thrun 1994)."""
+"""EBNN and λ-return Q-learning with episode replay (Lifelong Learning Perspective, Thrun 1994)."""

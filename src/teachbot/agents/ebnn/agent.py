@@ -1,4 +1,4 @@
-"""``qlambda`` and ``ebnn``: Q-learning with λ-returns and episode replay, with and without EBNN (seed 002).
+"""``qlambda`` and ``ebnn``: Q-learning with λ-returns and episode replay, with and without EBNN (Lifelong Learning Perspective).
 
 Both agents keep one Q net per action (46 -> 8 -> 1) and memorise every episode. After each
 episode (:meth:`QLambdaAgent.on_episode_end`, or :meth:`add_episode` from a fast experiment loop)

@@ -1,4 +1,4 @@
-"""What a learned Q controller attends to, and how its test episodes end (seed 002, §IV mechanism).
+"""What a learned Q controller attends to, and how its test episodes end (Lifelong Learning Perspective, §IV mechanism).
 
 The paper's explanation of EBNN's obstacle result (§IV, Fig. 7): the action models' slopes make the
 controller depend on the marker (camera) features and ignore the sonar changes that obstacles

@@ -1,4 +1,4 @@
-"""The maths of seed 002: λ-return targets (Eq. 2), EBNN slopes (Eq. 3), LOB* weights, Tangent-Prop fit.
+"""The maths of the Lifelong Learning Perspective paper: λ-return targets (Eq. 2), EBNN slopes (Eq. 3), LOB* weights, Tangent-Prop fit.
 
 Episodes are held padded, batched over episodes, so every function here is one loop over time
 (at most ``max_episode_steps`` iterations) of batched tensor ops, never a loop over episodes:

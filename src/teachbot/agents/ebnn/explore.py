@@ -1,4 +1,4 @@
-"""Exploration data for the action models (seed 002, §IV: "a training corpus of ... 3,000
+"""Exploration data for the action models (Lifelong Learning Perspective, §IV: "a training corpus of ... 3,000
 examples, taken from some 700 episodes ... distributed roughly equally among the seven action
 model networks", gathered as a side effect of experimenting with the robot).
 

@@ -1,4 +1,4 @@
-"""Action models M_a and the lifelong knowledge store (seed 002, §III and §IV).
+"""Action models M_a and the lifelong knowledge store (Lifelong Learning Perspective, §III and §IV).
 
 M_a maps a 46-d percept to the next percept plus the immediate reward (46 -> 15 -> 46 + 1, one
 net per action). They are trained *beforehand* on exploration data with Backpropagation and a

@@ -1,6 +1,6 @@
 """One small network per action, stored as stacked tensors so all actions run as one tensor op.
 
-Seed 002 uses a separate net per action both for Q (46 -> 8 -> 1, §II/§IV) and for the action
+The Lifelong Learning Perspective paper uses a separate net per action both for Q (46 -> 8 -> 1, §II/§IV) and for the action
 models M_a (46 -> 15 -> 46 + reward, §III/§IV). :class:`PerActionMLP` holds the A nets as weight
 tensors W1 (A, in, h), b1 (A, h), W2 (A, h, out), b2 (A, out) and evaluates
 

@@ -1,4 +1,4 @@
-"""``hitl``: the human-in-the-loop transfer learner of seed 004 (Algorithms 1-3) as a teachbot agent.
+"""``hitl``: the human-in-the-loop transfer learner (Human-in-the-loop Transfer Learning, Algorithms 1-3) as a teachbot agent.
 
 Construction runs Algorithm 1 lines 2-11: with ``pretrain=True`` it loads an annotated data set
 (``annotations=FILE`` written by ``teachbot annotate``) or, without one, performs the 100-step
@@ -58,7 +58,7 @@ class HitlConfig:
     weight_decay: float = field(1e-4, "online SGD weight decay")
     epsilon: float = field(0.0, "probability of a random action (the paper: 0, always the winner)")
     # default cpu, not auto: a 12-30-4 net updated on a batch of 1 per robot step is latency-bound,
-    # and a GPU round trip per step is slower than the CPU (seed 004 ran it on a laptop)
+    # and a GPU round trip per step is slower than the CPU (the Human-in-the-loop Transfer Learning paper ran it on a laptop)
     device: str = field("cpu", "where the online network lives: cpu (default), auto, cuda, cuda:N")
 
     def __post_init__(self) -> None:
@@ -127,7 +127,7 @@ def pretrain_from_config(
 class HitlAgent(Agent):
     config_cls = HitlConfig
     contract_env = "arena"  # the registry-wide contract test builds us on this env
-    # online learning from the first step: no random warm-up (seed 004 learns on every action)
+    # online learning from the first step: no random warm-up (the Human-in-the-loop Transfer Learning paper learns on every action)
     trainer_defaults = {"learning_starts": 0}
 
     def __init__(

@@ -1,4 +1,4 @@
-"""Data acquisition and human annotation (seed 004 §2.1, Algorithms 1-2).
+"""Data acquisition and human annotation (Human-in-the-loop Transfer Learning §2.1, Algorithms 1-2).
 
 * :func:`random_walk`: the robot starts at the centre and performs 100 random actions; the four
   readings before each action are recorded (no learning).

@@ -1,4 +1,4 @@
-"""The learning maths of seed 004 §2: the 4-30-4 network, pre-training, the 4 -> 12 transfer, U(a),
+"""The learning maths of Human-in-the-loop Transfer Learning §2: the 4-30-4 network, pre-training, the 4 -> 12 transfer, U(a),
 the teaching signals and one online update.
 
 * Network (§2.1, §2.3): inputs -> 30 sigmoid -> 4 outputs. The paper says the output layer repeats
@@ -24,7 +24,7 @@ from torch import nn
 
 
 class HitlNet(nn.Module):
-    """``n_in`` -> ``hidden`` sigmoid -> ``n_out`` sigmoid(k z) (seed 004 Fig. 1)."""
+    """``n_in`` -> ``hidden`` sigmoid -> ``n_out`` sigmoid(k z) (Human-in-the-loop Transfer Learning Fig. 1)."""
 
     def __init__(
         self,

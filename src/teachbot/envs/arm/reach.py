@@ -1,4 +1,4 @@
-"""``arm-reach``: the OpenMANIPULATOR-X reacher of seed 001 §4.2, on the robot/task/safety split.
+"""``arm-reach``: the OpenMANIPULATOR-X reacher of Deep RL for Robotic Manipulation §4.2, on the robot/task/safety split.
 
 * observation = 4 joint angles + 4 joint velocities, achieved_goal = tool xyz, desired_goal =
   target xyz (with the goal, the thesis's 11-d state);

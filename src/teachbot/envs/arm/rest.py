@@ -1,11 +1,11 @@
-"""``arm-reach-rest``: the arm-reach task on an arm driven over REST (seed 000 §2.3, seed 001 §4.3).
+"""``arm-reach-rest``: the arm-reach task on an arm driven over REST (Teaching Real Robots §2.3, Deep RL for Robotic Manipulation §4.3).
 
 The same spaces, task (:class:`~teachbot.envs.arm.reach.ArmReachTask`) and safety layer as
 ``arm-reach``; only the robot differs: a :class:`~teachbot.robots.arm.rest.RestArm` whose tool
 position is the arm's forward kinematics of the joint angles it reports (a real arm has no tool
 sensor; ``kinematics.fk`` equals the MuJoCo tool site to 1e-16 m).
 
-A step follows seed 000 §2.3: validate the action, scale it to joint-angle offsets, filter the
+A step follows Teaching Real Robots §2.3: validate the action, scale it to joint-angle offsets, filter the
 target through the safety layer, send it, **wait until the motion ends**, then read the joint
 angles and currents. A current above ``effort_limit`` trips the safety layer's lockdown, which
 ends the episode after a safe stop. Any robot error or Ctrl-C during a step sends a stop before it

@@ -1,1 +1,1 @@
-"""Mobile-robot navigation to a visual marker (seed 002, Thrun §IV): the ``nav-marker`` env."""
+"""Mobile-robot navigation to a visual marker (Lifelong Learning Perspective, Thrun §IV): the ``nav-marker`` env."""

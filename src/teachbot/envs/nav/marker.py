@@ -1,4 +1,4 @@
-"""``nav-marker``: one Xavier-like robot learning to reach a marker (seed 002, §IV).
+"""``nav-marker``: one Xavier-like robot learning to reach a marker (Lifelong Learning Perspective, §IV).
 
 A thin gymnasium wrapper around a :class:`~teachbot.envs.nav.world.NavBatch` of one robot, so the
 single env and the vectorised batch share every line of simulation code. Observation: Box(0, 1,

@@ -1,4 +1,4 @@
-"""A vectorised simulation of many Xavier-like robots navigating to a marker (seed 002, §IV).
+"""A vectorised simulation of many Xavier-like robots navigating to a marker (Lifelong Learning Perspective, §IV).
 
 Every robot of a :class:`NavBatch` lives in its own copy of one room (axis-aligned walls and
 furniture, optional obstacles), carries 24 noisy sonars, a narrow laser and a camera tracking the

@@ -1,6 +1,6 @@
-"""Dynamics perturbation of the arm model: the "real" arm and dynamics randomization (seed 001 §2.1.5).
+"""Dynamics perturbation of the arm model: the "real" arm and dynamics randomization (Deep RL for Robotic Manipulation §2.1.5).
 
-Following Peng et al. (seed 001 [20], §2.1.5) the randomised quantities are the link masses, the
+Following Peng et al. (Deep RL for Robotic Manipulation [20], §2.1.5) the randomised quantities are the link masses, the
 joint damping, the position-controller gain, observation noise and (in place of the time step
 between actions) a one-step action delay. Joint friction is randomised too (XM430 servos differ).
 :class:`ArmDynamics` is one concrete perturbation, :class:`DynamicsRanges` the distribution it

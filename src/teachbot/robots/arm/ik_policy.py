@@ -1,4 +1,4 @@
-"""The analytic-IK controller of seed 001's Table 4.2: the one IK baseline teachbot uses.
+"""The analytic-IK controller of Deep RL for Robotic Manipulation, Table 4.2: the one IK baseline teachbot uses.
 
 ``action_scale`` defaults to arm-reach's 0.15 rad per unit action; pass the task's value.
 """

@@ -1,4 +1,4 @@
-"""Analytic forward and inverse kinematics of the OpenMANIPULATOR-X (seed 001 §2.2.1-2.2.2), numpy, vectorised.
+"""Analytic forward and inverse kinematics of the OpenMANIPULATOR-X (Deep RL for Robotic Manipulation §2.2.1-2.2.2), numpy, vectorised.
 
 Forward kinematics is the product of the joint transforms H = A_1(q_1) ... A_4(q_4) (§2.2.1)
 written out in closed form. Joint 1 turns the arm plane about z; joints 2-4 are parallel pitch

@@ -1,6 +1,6 @@
-"""``rest-arm``: a robot arm driven over a REST API with httpx (seed 000 §2.3).
+"""``rest-arm``: a robot arm driven over a REST API with httpx (Teaching Real Robots §2.3).
 
-Seed 000 §2.3 controls the arm "using RestAPI request[s] ... low-level API control": read the
+The Teaching Real Robots paper (§2.3) controls the arm "using RestAPI request[s] ... low-level API control": read the
 joint angles and motor currents, send angle targets, wait for the movement to finish, then
 acquire the observation. This driver does that with the failure handling a real network needs:
 
@@ -318,7 +318,7 @@ class RestArm(RobotDriver):
     def read(self) -> RobotState:
         """Joint angles, velocities, currents (``efforts``) and gripper. If the status reply that
         ended the last move carried the state (``state_in_status``), that reply is used once: it is
-        the reading "when the robot finishes its movement" (seed 000 §2.3) and saves a round trip."""
+        the reading "when the robot finishes its movement" (Teaching Real Robots §2.3) and saves a round trip."""
         self.calls["reads"] += 1
         d, self._idle_reply = self._idle_reply, None
         if d is None or time.monotonic() - self._idle_t > 0.05:  # only straight after the move
@@ -455,7 +455,7 @@ class RestArm(RobotDriver):
             )
 
     def command(self, target: np.ndarray, **kwargs: Any) -> None:
-        """RobotDriver API: an absolute joint target, waiting until the motion is done (seed 000 §2.3).
+        """RobotDriver API: an absolute joint target, waiting until the motion is done (Teaching Real Robots §2.3).
 
         An env's step is one such command; a move the server's tick cap cut short is an outcome the
         env observes in the next reading (``last_move`` keeps it), not an error. A move that was

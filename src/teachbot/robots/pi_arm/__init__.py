@@ -1,1 +1,1 @@
-"""The Raspberry Pi grasper arm of seed 003: steppers/PWM servos on GPIO, the grasper loop, its grid world."""
+"""The Raspberry Pi grasper arm (Robotic Grasper using Raspberry Pi): steppers/PWM servos on GPIO, the grasper loop, its grid world."""

@@ -1,4 +1,4 @@
-"""Seed 003's end-to-end grasper loop: camera frame -> N x N grayscale -> Q-network -> one motor step.
+"""The end-to-end grasper loop (Robotic Grasper using Raspberry Pi): camera frame -> N x N grayscale -> Q-network -> one motor step.
 
 Each step (§V-A): read the newest camera frame through the buffer-less capture
 (:class:`~teachbot.robots.camera.BufferlessCamera`, ``read_latest(max_age)``), convert it to 8-bit

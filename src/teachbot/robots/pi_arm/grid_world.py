@@ -1,4 +1,4 @@
-"""The grid world seen by seed 003's camera: the 8 actions and the rendered N x N frame.
+"""The grid world seen by the grasper's camera (Robotic Grasper using Raspberry Pi): the 8 actions and the rendered N x N frame.
 
 The Pi arm's simulated camera (:class:`~teachbot.robots.camera.RenderCamera` in the grasper loop) and
 the ``grasp-grid`` task both draw frames with :func:`render_image`; see :mod:`teachbot.envs.grasp_grid`

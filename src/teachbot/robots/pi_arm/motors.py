@@ -1,6 +1,6 @@
-"""Motor drivers for seed 003's low-cost arm (§IV-A), on a Raspberry Pi's GPIO or a recording fake.
+"""Motor drivers for the low-cost grasper arm (Robotic Grasper using Raspberry Pi §IV-A), on a Raspberry Pi's GPIO or a recording fake.
 
-The arm of seed 003: the hip is a 1.8 degree/step **stepper** through a ~1:7 pulley (STEP/DIR
+The paper's arm: the hip is a 1.8 degree/step **stepper** through a ~1:7 pulley (STEP/DIR
 driver); shoulder and elbow are DC gear motors behind a window-comparator servo taking a **PWM**
 duty cycle of 10 % to 90 % for the joint's 90 degree range; the gripper is switched on/off.
 
@@ -164,7 +164,7 @@ class StepperMotor:
     """A STEP/DIR stepper driver: ``move(deg)`` emits round(|deg| * steps_per_degree) pulses.
 
     Default: 1.8 degree/step motor through a 1:7 pulley = 7 / 1.8 = 3.89 motor steps per joint
-    degree (seed 003's hip). Fractions of a step are carried over, so positions never drift.
+    degree (the paper's hip). Fractions of a step are carried over, so positions never drift.
     """
 
     def __init__(
@@ -259,7 +259,7 @@ JOINT_HIGH = np.array([90.0, 90.0, 90.0, 1.0])
 def arm_safety(
     step_deg: float = 1.0, low: np.ndarray = JOINT_LOW, high: np.ndarray = JOINT_HIGH
 ) -> SafetyLayer:
-    """Joint limits, and at most one fixed step (seed 003: 1 degree) per joint per command."""
+    """Joint limits, and at most one fixed step (Robotic Grasper using Raspberry Pi: 1 degree) per joint per command."""
     return SafetyLayer(
         SafetyLimits(
             low=np.asarray(low, float),

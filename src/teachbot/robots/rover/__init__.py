@@ -1,1 +1,1 @@
-"""The rover of seed 004: simulated arena rover, serial line-protocol driver, and its pty fake."""
+"""The tracked rover (Human-in-the-loop Transfer Learning): simulated arena rover, serial line-protocol driver, and its pty fake."""

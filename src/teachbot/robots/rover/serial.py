@@ -1,4 +1,4 @@
-"""``serial-rover``: an Arduino tracked robot (seed 004 §3) over a serial line (USB or Bluetooth SPP).
+"""``serial-rover``: an Arduino tracked robot (Human-in-the-loop Transfer Learning §3) over a serial line (USB or Bluetooth SPP).
 
 The line protocol (ASCII, one request -> one reply; full text in docs/hardware/rover.md)::
 

@@ -1,4 +1,4 @@
-"""``sim-rover``: a simulated tracked robot (the Zumo of seed 004 §3) in an arena of wall panels.
+"""``sim-rover``: a simulated tracked robot (the Zumo of Human-in-the-loop Transfer Learning, §3) in an arena of wall panels.
 
 The world: a rectangle of wall panels (default 150 x 150 cm, 3 panels of 50 cm a side = the
 paper's 12 polypropylene panels), optionally an identical obstacle robot driving back and forth
@@ -45,7 +45,7 @@ MIN_CM, MAX_CM = 2.0, 400.0
 
 @dataclass(frozen=True)
 class RoverBody:
-    """Geometry and drive of the tracked robot (Zumo-like, seed 004 Table 1)."""
+    """Geometry and drive of the tracked robot (Zumo-like, Human-in-the-loop Transfer Learning Table 1)."""
 
     radius_cm: float = 6.5  # collision disc: half diagonal of 8.7 x 9.8 cm
     track_cm: float = 8.5  # distance between the two track centre lines

@@ -1,6 +1,6 @@
 """``dynamixel-arm``: the real OpenMANIPULATOR-X's four XM430 servos over ``dynamixel-sdk`` (Protocol 2.0).
 
-Seed 001 trains on this arm; seed 000 §2.3 drives its arm over REST -- ``teachbot robot
+The Deep RL for Robotic Manipulation paper trains on this arm; the Teaching Real Robots paper (§2.3) drives its arm over REST -- ``teachbot robot
 serve-dynamixel`` puts this driver behind the same REST API as the fake server.
 
 ``connect()`` opens the port (a U2D2 on /dev/ttyUSB0, or the fake bus's pty), pings every ID and
