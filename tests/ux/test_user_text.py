@@ -3,9 +3,10 @@
 No issue numbers, development rounds, sessions, helpers, stop rules, timestamps of the project's
 own work or "what I would try next" in README.md, docs/**, benchmarks/README.md, any ``--help``,
 ``teachbot list``, any ``teachbot config show``, the reports a run writes, or the docstrings under
-src/teachbot. The papers are named by title, never "seed 00N" nor a path outside the repository
-(docstrings may cite "seed 00N §x.y" beside the equation they implement, as the design notes ask;
-nothing a user reads from the CLI or the docs may). A doc path named anywhere must exist.
+src/teachbot. The papers are named by title (with the section, equation or figure), never "seed 00N"
+nor a path outside the repository: not in the docs, the CLI, the reports, nor anywhere in the
+sources under src/teachbot, benchmarks/ and configs/ (docstrings, comments, help strings). A doc
+path named anywhere must exist.
 
 This list is a floor, not the goal: a synonym for a development round is the same defect. The
 negative controls at the bottom show each pattern catches what it is for.
@@ -46,9 +47,11 @@ FORBIDDEN: list[tuple[str, str]] = [
     ),
     ("pre-registration by issue", r"\bprereg/|pre-?registration[s]? (?:of|in|for) issue|\bdocs/prereg\b"),
 ]
-#: what the docs and the CLI must not say; docstrings may still cite "seed 00N" beside an equation
+#: a paper cited by the project's own shorthand instead of its title
+PAPER_SHORTHAND = ("paper as 'seed 00N'", r"\bseeds? 00\d\b|\bseed-00\d\b")
+#: what the docs and the CLI must not say either
 FORBIDDEN_USER = FORBIDDEN + [
-    ("paper as 'seed 00N'", r"\bseeds? 00\d\b|\bseed-00\d\b"),
+    PAPER_SHORTHAND,
     ("path outside the repository", r"\.\./shared|shared/seeds"),
 ]
 DOC_PATH = re.compile(r"\bdocs/[\w./-]+\.md\b")
@@ -78,6 +81,62 @@ def test_cli_help_list_and_config_show_say_nothing_about_the_work_history():
 def test_docstrings_say_nothing_about_the_work_history():
     hits = _hits(docstrings(), FORBIDDEN)
     assert not hits, "\n".join(hits)
+
+
+#: sources scanned line by line for PAPER_SHORTHAND: every docstring, comment and help string
+SOURCES = ["src/teachbot/**/*.py", "benchmarks/*.py", "configs/**/*.toml", "scripts/*"]
+#: PENDING: still cite "seed 00N" while they are being rewritten; remove each once it names the
+#: papers by title (test_pending_sources_still_pending fails as soon as one is clean)
+PENDING = {
+    "src/teachbot/agents/idk_dqn/__init__.py",
+    "src/teachbot/agents/idk_dqn/agent.py",
+    "src/teachbot/agents/idk_dqn/network.py",
+    "src/teachbot/agents/pets/__init__.py",
+    "src/teachbot/agents/pets/agent.py",
+    "src/teachbot/agents/pets/cem.py",
+    "src/teachbot/agents/pets/ensemble.py",
+    "src/teachbot/agents/pets/frames.py",
+    "src/teachbot/agents/pets/propagation.py",
+    "src/teachbot/agents/pets/rollout.py",
+    "src/teachbot/envs/arm/image.py",
+    "src/teachbot/perception/__init__.py",
+    "src/teachbot/perception/model.py",
+    "src/teachbot/perception/pipeline.py",
+    "src/teachbot/perception/pretrain.py",
+    "src/teachbot/perception/report.py",
+    "src/teachbot/perception/reward.py",
+    "src/teachbot/perception/score.py",
+    "src/teachbot/perception/tcn.py",
+    "src/teachbot/perception/triplets.py",
+    "src/teachbot/perception/video.py",
+    "src/teachbot/pipelines/teach.py",
+}
+
+
+def _source_files() -> dict[str, str]:
+    files = {f for g in SOURCES for f in ROOT.glob(g) if f.is_file() and "__pycache__" not in f.parts}
+    return {str(f.relative_to(ROOT)): f.read_text(errors="replace") for f in sorted(files)}
+
+
+def test_sources_name_the_papers_by_title():
+    """No "seed 00N" in any docstring, comment or help string of src/teachbot, benchmarks, configs."""
+    texts = (
+        (f"{rel}:{i}", line)
+        for rel, text in _source_files().items()
+        if rel not in PENDING
+        for i, line in enumerate(text.splitlines(), 1)
+    )
+    hits = _hits(texts, [PAPER_SHORTHAND])
+    assert not hits, "\n".join(hits)
+
+
+def test_pending_sources_still_pending():
+    """Every PENDING file exists and still cites "seed 00N"; a clean one leaves PENDING."""
+    sources = _source_files()
+    stale = sorted(
+        rel for rel in PENDING if rel not in sources or not _hits([(rel, sources[rel])], [PAPER_SHORTHAND])
+    )
+    assert not stale, "remove from PENDING (they name the papers by title now): " + ", ".join(stale)
 
 
 def test_reports_say_nothing_about_the_work_history(tmp_path):
