@@ -122,7 +122,9 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], help="extra teachbot --set (not the demo then)")
     ap.add_argument("--merge", nargs="+", default=None, help="combine these results files' seeds")
     ap.add_argument(
-        "--smoke", action="store_true", help="one seed, 60 env steps, 2 evaluation episodes: checks that it runs"
+        "--smoke",
+        action="store_true",
+        help="one seed, 60 env steps, 2 evaluation episodes: checks that it runs",
     )
     a = ap.parse_args()
     if a.smoke:

@@ -88,9 +88,15 @@ def test_a_log_that_lost_rows_is_refused(trained, capsys):
 
 def test_a_second_writer_is_refused_naming_the_first(trained, capsys):
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time\nfrom teachbot.rundir import lock_run\n"
-         "lock_run(sys.argv[1]); print('held', flush=True); time.sleep(60)", str(trained)],
-        stdout=subprocess.PIPE, text=True,
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\nfrom teachbot.rundir import lock_run\n"
+            "lock_run(sys.argv[1]); print('held', flush=True); time.sleep(60)",
+            str(trained),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
     )
     try:
         assert holder.stdout.readline().strip() == "held"

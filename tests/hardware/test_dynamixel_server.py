@@ -114,7 +114,8 @@ def _fault_case(rig: Rig, inject, message: str) -> None:
 
 def test_silent_servo_safe_stop_and_recover(rig):
     _fault_case(rig, lambda: rig.bus.mute(12), "servo ID 12 did not answer")
-    assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 409  # still silent
+    # still silent
+    assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 409
     rig.bus.mute(12, False)
     assert httpx.post(rig.url + "/recover", headers=rig.lease(), timeout=10).status_code == 200
     assert rig.state()["error"] is None and rig.move(HOME).status_code == 200

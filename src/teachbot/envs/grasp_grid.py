@@ -199,7 +199,9 @@ class GraspGridEnv(gym.Env):
 
 
 @register(
-    "env", "grasp-grid", description="the Pi grasper's grid world: centre, zoom in, grasp; N x N image, 8 actions"
+    "env",
+    "grasp-grid",
+    description="the Pi grasper's grid world: centre, zoom in, grasp; N x N image, 8 actions",
 )
 def make_grasp_grid(
     grid: int = 10,

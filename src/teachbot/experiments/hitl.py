@@ -204,7 +204,9 @@ class HitlA(HitlExperiment):
 
 
 @register(
-    "experiment", "hitl-b", description="Oriyama et al. Exp. B: online RL without pre-training from three starts"
+    "experiment",
+    "hitl-b",
+    description="Oriyama et al. Exp. B: online RL without pre-training from three starts",
 )
 class HitlB(HitlExperiment):
     cases = {f"{k}/scratch": ({"start": v}, False, True, "agent") for k, v in START.items()}
@@ -247,7 +249,9 @@ class HitlF(HitlExperiment):
 
 
 @register(
-    "experiment", "hitl-g", description="Oriyama et al. Exp. G: continuous speed control, sigmoid(0.5 x) outputs"
+    "experiment",
+    "hitl-g",
+    description="Oriyama et al. Exp. G: continuous speed control, sigmoid(0.5 x) outputs",
 )
 class HitlG(HitlExperiment):
     cases = _pair("continuous", {"continuous": True})
