@@ -13,6 +13,7 @@ import difflib
 import math
 import os
 import sys
+from collections.abc import Callable
 from typing import Any, NoReturn
 
 SEED_MAX = 2**32 - 1  # numpy's legacy seeding, torch and gymnasium all take this range
@@ -125,26 +126,27 @@ def port(text: str) -> int:
     return v
 
 
-def positive_int(limit: int = 2**31 - 1) -> Any:
-    def check(text: str) -> int:
-        v = _int(text)
-        if not 1 <= v <= limit:
-            raise argparse.ArgumentTypeError(f"{text}: must be an integer in 1..{limit}")
+def _checked(parse: Callable[[str], Any], ok: Callable[[Any], bool], why: str, name: str) -> Any:
+    """A checked type: ``parse(text)``, refused as "TEXT: why" unless ``ok`` holds for the value."""
+
+    def check(text: str) -> Any:
+        v = parse(text)
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"{text}: {why}")
         return v
 
-    check.__name__ = "positive integer"
+    check.__name__ = name
     return check
+
+
+def positive_int(limit: int = 2**31 - 1) -> Any:
+    return _checked(_int, lambda v: 1 <= v <= limit, f"must be an integer in 1..{limit}", "positive integer")
 
 
 def positive_float(limit: float = 1e9) -> Any:
-    def check(text: str) -> float:
-        v = _float(text)
-        if not 0 < v <= limit:
-            raise argparse.ArgumentTypeError(f"{text}: must be a number > 0 and <= {limit:g}")
-        return v
-
-    check.__name__ = "positive number"
-    return check
+    return _checked(
+        _float, lambda v: 0 < v <= limit, f"must be a number > 0 and <= {limit:g}", "positive number"
+    )
 
 
 def out_path(text: str) -> str:
@@ -182,25 +184,11 @@ def check_port_free(host: str, p: int) -> None:
 
 
 def nonneg_float(limit: float = 1e9) -> Any:
-    def check(text: str) -> float:
-        v = _float(text)
-        if not 0 <= v <= limit:
-            raise argparse.ArgumentTypeError(f"{text}: must be a number in 0..{limit:g}")
-        return v
-
-    check.__name__ = "number >= 0"
-    return check
+    return _checked(_float, lambda v: 0 <= v <= limit, f"must be a number in 0..{limit:g}", "number >= 0")
 
 
 def nonneg_int(limit: int = 2**31 - 1) -> Any:
-    def check(text: str) -> int:
-        v = _int(text)
-        if not 0 <= v <= limit:
-            raise argparse.ArgumentTypeError(f"{text}: must be an integer in 0..{limit}")
-        return v
-
-    check.__name__ = "integer >= 0"
-    return check
+    return _checked(_int, lambda v: 0 <= v <= limit, f"must be an integer in 0..{limit}", "integer >= 0")
 
 
 def finite_int(text: str) -> int:
