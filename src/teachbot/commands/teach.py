@@ -32,6 +32,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
     emb = override(default_embedding() if args.embedding == "keypoints" else EmbeddingConfig(), e_ov)
     tcn = override(TCNConfig(), t_ov)
+    goal_space = args.reward or ("tool" if emb.base == "arm" else "embedding")
     extra = {}
     for kv in args.learner_set or []:
         k, _, v = kv.partition("=")
@@ -51,6 +52,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
             learner_overrides=extra,
             progress=not args.no_progress,
             perception=args.perception,
+            goal_space=goal_space,
         )
     except VideoError as e:
         raise UsageError(str(e)) from None
@@ -104,6 +106,14 @@ def add_parser(subparsers: Any) -> None:
         default="keypoints",
         help="keypoints (default): the shipped pre-trained arm base, fine-tuned by time-contrastive "
         "training on the videos; tcn: the paper's small CNN trained from scratch on the videos",
+    )
+    s.add_argument(
+        "--reward",
+        choices=("tool", "embedding"),
+        help="tool (default with the keypoints embedding): minus the distance from the tool (the arm's "
+        "joint readings) to the goal's tool position, which the perception reads from the goal image and "
+        "refines on the arm's own camera frames; embedding (default with tcn): the paper's distance "
+        "between the frame's and the goal image's embeddings",
     )
     s.add_argument(
         "--holdout", type=int, default=2, help="videos held out for the perception check (default 2)"

@@ -220,7 +220,10 @@ def random_start(rng: np.random.Generator) -> np.ndarray:
     from teachbot.envs.arm.reach import sample_goal
     from teachbot.robots.arm.kinematics import ik
 
-    return ik(sample_goal("front", rng))[0]
+    while True:  # ik's pitch grid can miss a draw at the edge of reach (NaN angles): draw again
+        q, found = ik(sample_goal("front", rng))
+        if found:
+            return q
 
 
 def render_demo(

@@ -165,6 +165,8 @@ LEARNERS = ("ddpg", "pets", "pets-head")
 DEFAULT_LEARNER = "pets-head"
 #: learner env steps with no ``--steps``
 DEFAULT_STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
+#: what the reward compares: tool positions (default) or embeddings (the paper's)
+GOAL_SPACES = ("tool", "embedding")
 
 
 def resolve_perception(path: str | Path) -> Path:
@@ -195,18 +197,27 @@ def teach(
     learner_overrides: dict[str, Any] | None = None,
     progress: bool = True,
     perception: str | Path | None = None,
+    goal_space: str = "tool",
 ) -> dict[str, Any]:
     """The whole pipeline; returns (and writes to ``out/report.json``) the summary.
 
     ``perception``: a trained perception model (file or run folder, :func:`resolve_perception`) to
     use instead of training one on ``videos`` (then ``videos`` may be None): the paper's workflow of
-    training the perception once and giving a new goal image each time."""
+    training the perception once and giving a new goal image each time.
+
+    ``goal_space``: ``tool`` (default) rewards the distance from the tool (the arm's joint readings
+    through its kinematics) to the goal image's tool position, estimated by the perception model's
+    arm base and refined on the robot's own frames (:mod:`teachbot.perception.calibrate`; the frames
+    are kept in ``out/calibration.npz``); ``embedding`` is the paper's latent distance to the goal
+    image. Either way the goal comes from the goal image alone."""
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
     from teachbot.pipelines.perception_run import REWARD, train_one
 
     if learner not in LEARNERS:
         raise ValueError(f"learner={learner!r}: must be one of {', '.join(LEARNERS)}")
+    if goal_space not in GOAL_SPACES:
+        raise ValueError(f"goal_space={goal_space!r}: must be one of {', '.join(GOAL_SPACES)}")
     from teachbot.perception.model import EmbeddingConfig
 
     emb = emb or default_embedding()
@@ -228,8 +239,15 @@ def teach(
         raise VideoError("give --videos (to train the perception) or --perception (a trained one)")
     else:
         check_videos(videos, min_frames_for(tcn.pos_margin_final))
+    if goal_space == "tool" and emb.base != "arm":
+        raise VideoError(
+            f"the tool-space reward needs a perception model on the pre-trained arm base (base=arm); this "
+            f"one has base={emb.base!r}: use the keypoints embedding, or the embedding reward"
+        )
     goal_img = read_goal_image(goal, emb.image_size)
     out.mkdir(parents=True, exist_ok=True)
+    calibration = out / "calibration.npz"
+    calibration.unlink(missing_ok=True)  # an earlier run's frames may come from another base
     write_image(out / "goal.png", goal_img)
     beside = Path(goal).with_suffix(".json")
     goal_xyz = None
@@ -252,7 +270,10 @@ def teach(
         "goal_image": str(out / "goal.png"),
         "start_mode": "random",
         "reward": REWARD,
+        "goal_space": goal_space,
     }
+    if goal_space == "tool":
+        env_kwargs["calibration"] = str(calibration)
     ev = eval_every or max(steps // 6, 50)
     starts = min(250, steps // 4)
     if progress:
@@ -277,6 +298,13 @@ def teach(
     if progress:
         print("evaluation filmstrip and report", flush=True)
     film = filmstrip(r["eval_env"], r["agent"], out / "filmstrip.png", seed=10_000 + seed)
+    estimate = None
+    calib = getattr(r["env"].unwrapped.task, "calibration", None)
+    if calib is not None:
+        calib.sync()
+        estimate = {"tool_m": calib.refine().tolist(), "frames": len(calib)}
+        if goal_xyz is not None:  # reporting only: how far the image's estimate is from the truth
+            estimate["error_m"] = float(np.linalg.norm(np.asarray(estimate["tool_m"]) - np.asarray(goal_xyz)))
     r["env"].close()
     r["eval_env"].close()
     from teachbot.pipelines.perception_run import column
@@ -290,6 +318,8 @@ def teach(
         "learner": learner,
         "seed": seed,
         "env_steps": steps,
+        "goal_space": goal_space,
+        "goal_estimate": estimate,
         "perception": {
             k: m.get(k)
             for k in (
@@ -340,6 +370,27 @@ def default_embedding() -> Any:
         linear_weight=0.1,
         normalize=False,
     )
+
+
+def _estimate_line(s: dict[str, Any]) -> str:
+    e = s.get("goal_estimate")
+    if not e:
+        return ""
+    where = ", ".join(f"{c:.3f}" for c in e["tool_m"])
+    off = f", {e['error_m'] * 100:.1f} cm from the true goal" if "error_m" in e else ""
+    return (
+        f"- **Goal seen in the image**: tool at ({where}) m{off} (estimated from the goal image, refined "
+        f"on {e['frames']} frames of the arm)."
+    )
+
+
+def _reward_words(s: dict[str, Any]) -> str:
+    if s.get("goal_space", "embedding") == "tool":
+        return (
+            "reward = minus the distance from the tool (joint readings) to the goal's tool position "
+            "estimated from the goal image; the true goal position is never used."
+        )
+    return "the reward comes from the images only (latent distance to the goal image)."
 
 
 def _selected_eval(evs: list[dict[str, str]]) -> dict[str, float] | None:
@@ -400,6 +451,7 @@ def write_report(out: Path, s: dict[str, Any]) -> Path:
             if known and sel
             else ""
         ),
+        _estimate_line(s),
         "",
         "![goal](goal.png) ![filmstrip](filmstrip.png)",
         "",
@@ -407,7 +459,7 @@ def write_report(out: Path, s: dict[str, Any]) -> Path:
         "",
         perception,
         "",
-        f"Learner: {s['learner']}, {s['env_steps']} env steps; the reward comes from the images only.",
+        f"Learner: {s['learner']}, {s['env_steps']} env steps; {_reward_words(s)}",
         "",
         f"CPU: perception {s['cpu_seconds']['perception']:.0f} s, learner {s['cpu_seconds']['learner']:.0f} s, "
         f"total {s['cpu_seconds']['total']:.0f} s (this process); wall {s['wall_seconds']:.0f} s at load average "

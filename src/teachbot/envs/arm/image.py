@@ -69,12 +69,16 @@ class ArmImageTask(Task):
         start_mode: str = "random",
         bound: float = 1.0,
         reward: str = "squared",
+        calibration: Any = None,
     ):
         if start_mode not in ("random", "home"):
             raise ValueError(f"start_mode={start_mode!r}: must be 'random' or 'home'")
         if reward not in ("squared", "distance"):
             raise ValueError(f"reward={reward!r}: must be 'squared' or 'distance'")
         self.reward_kind = reward
+        #: goal_space="tool": a ToolGoalCalibration (the goal image's tool position, refined by the
+        #: robot's own frames); the achieved goal is the tool from the joint readings
+        self.calibration = calibration
         self.latent, self.frame_fn, self.goal_frame_fn = latent, frame_fn, goal_frame_fn
         self.goal_xyz = goal_xyz
         self.action_scale, self.distance_threshold, self.start_mode = (
@@ -82,7 +86,7 @@ class ArmImageTask(Task):
             float(distance_threshold),
             start_mode,
         )
-        e = int(latent.dim)
+        e = int(latent.dim) if calibration is None else 3
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         jl, jh = (JOINT_LOW - 0.5).astype(np.float32), (JOINT_HIGH + 0.5).astype(np.float32)
         vmax = np.full(4, 100.0, np.float32)
@@ -107,7 +111,12 @@ class ArmImageTask(Task):
         from teachbot.perception.demos import random_start
         from teachbot.robots.arm.model import HOME
 
-        if self.goal is None:
+        if self.calibration is not None:
+            if self.calibration.z_goal is None:
+                self.calibration.set_goal(self.goal_frame_fn())
+            self.calibration.sync()  # this env's frames so far, and those of the run's other envs
+            self.goal = self._clip(self.calibration.refine())  # re-estimated at every reset
+        elif self.goal is None:
             self.latent.set_goal(self.goal_frame_fn())
             self.goal = self._clip(self.latent.goal)
         options = options or {}
@@ -125,9 +134,17 @@ class ArmImageTask(Task):
     def observe(self, state: RobotState) -> dict[str, np.ndarray]:
         frame = state.frame if state.frame is not None else self.frame_fn()
         assert self.goal is not None
+        if self.calibration is not None:
+            from teachbot.robots.arm.kinematics import fk
+
+            tool = fk(state.positions)  # where the joint readings put the tool
+            self.calibration.add(frame, tool)
+            achieved = self._clip(tool)
+        else:
+            achieved = self._clip(self.latent.encode(frame))
         return {
             "observation": np.concatenate([state.positions, state.velocities]).astype(np.float32),
-            "achieved_goal": self._clip(self.latent.encode(frame)),
+            "achieved_goal": achieved,
             "desired_goal": self.goal.copy(),
         }
 
@@ -144,6 +161,8 @@ class ArmImageTask(Task):
             "distance": float("nan"),
             "is_success": float("nan"),
         }
+        if self.calibration is not None:
+            info["goal_estimate"] = self.goal.astype(float).tolist()  # from the goal image
         if self.goal_xyz is not None and "tool" in state.sensors:
             d = float(goal_distance(state.sensors["tool"], self.goal_xyz))
             info.update(distance=d, is_success=float(d <= self.distance_threshold))
@@ -158,7 +177,10 @@ class ArmImageEnv(RobotTaskEnv):
 
     def close(self) -> None:
         cam = getattr(self, "camera", None)
+        calibration = getattr(self.task, "calibration", None)
         try:
+            if calibration is not None:
+                calibration.sync()  # the last episode's frames reach the file
             super().close()
         finally:
             if cam is not None:
@@ -183,6 +205,8 @@ def make_arm_reach_image(
     torch_threads: int = 1,
     robot: str | dict[str, Any] | RobotDriver | None = None,
     reward: str = "squared",
+    goal_space: str = "embedding",
+    calibration: str | None = None,
 ) -> ArmImageEnv:
     """``model``: a ``teachbot perception train`` model file; ``goal_image``: the goal (png/jpg, or a
     video whose last frame is the goal); ``goal_xyz``: the goal's true tool position for reporting
@@ -191,7 +215,14 @@ def make_arm_reach_image(
     for :func:`teachbot.robots.camera.open_camera`, or a ``BufferlessCamera`` (e.g. a fake).
     ``torch_threads``: torch CPU threads for the encoder (0: leave torch's setting): one thread avoids
     oversubscribing a shared CPU for this one-image forward pass. ``reward``: ``squared`` (seed 000,
-    -||.||^2) or ``distance`` (-||.||, see the module docstring)."""
+    -||.||^2) or ``distance`` (-||.||, see the module docstring).
+
+    ``goal_space``: ``embedding`` (the paper's: achieved/desired goals are embeddings of the frame
+    and of the goal image) or ``tool`` (``teach``'s default: the achieved goal is the tool position
+    from the joint readings, the desired goal the goal image's tool position estimated by the
+    model's arm base and refined on the robot's own frames, :mod:`teachbot.perception.calibrate`;
+    needs a model with ``base=arm``). ``calibration``: the ``.npz`` file the frames are kept in
+    (shared by a run's envs; None: this env's memory only)."""
     import torch
 
     from teachbot.perception.demos import ArmCamera, goal_configuration
@@ -241,9 +272,23 @@ def make_arm_reach_image(
 
     latent = LatentGoal(net, None)
     bound = 1.0 if net.cfg.normalize else 1e3
+    calib = None
+    if goal_space == "tool":
+        from teachbot.perception.calibrate import ToolGoalCalibration
+
+        if net.cfg.base != "arm":
+            raise ValueError(
+                f"goal_space='tool' needs a perception model with base=arm (its pose layer estimates the "
+                f"goal's tool position); this model has base={net.cfg.base!r}"
+            )
+        calib = ToolGoalCalibration(net.base, calibration)
+        bound = 1.0  # [m]: the arm reaches 0.4 m
+    elif goal_space != "embedding":
+        raise ValueError(f"goal_space={goal_space!r}: must be 'embedding' or 'tool'")
     task = ArmImageTask(
-        latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound, reward
-    )
+        latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound, reward,
+        calib,
+    )  # fmt: skip
     env = ArmImageEnv(robot, task, arm_safety(action_scale, effort_limit), max_episode_steps)
     env.camera = cam  # type: ignore[attr-defined]
     return env
