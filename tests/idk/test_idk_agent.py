@@ -93,23 +93,41 @@ def test_revelation_at_replay_draws_again_each_time(rho):
         assert np.any(revealed.any(0) & ~revealed.all(0))
 
 
-def test_strict_argmax_is_the_default_and_margin_is_a_departure():
-    """§V-B2: IDK is executed iff it has more value than all other actions (a tie: the action)."""
+def test_the_default_idk_rule_fires_within_half_a_unit_of_the_best_action():
+    """Default: IDK wins when Q(s, IDK) >= max_a Q(s, a) - 0.5, i.e. where the network cannot tell
+    its best action from a random one. Hand-computed: the best action is 2 with Q = -19.0, so IDK
+    wins for Q(s, IDK) >= -19.5 and loses below."""
     env, ag = make()
-    assert ag.cfg.idk_margin == 0.0
+    assert ag.cfg.idk_margin == 0.5
     obs, _ = env.reset(seed=0)
     ag.q.W[2][:] = 0.0  # Q(s, .) = the output bias, whatever s
+    ag.q.b[2][:] = np.array([-20.0, -19.9, -19.0, -20.0, -20.0, -20.0, -20.0, -19.5], np.float32)
+    assert ag.decide(obs, True)[1] == "idk"  # -19.5 >= -19.0 - 0.5: exactly on the margin
+    assert ag.decide(obs, False)[1] == "idk"  # evaluation (no exploration) uses the same rule
+    ag.q.b[2][IDK] = -19.25
+    assert ag.decide(obs, True)[1] == "idk"  # below the best action, within the margin
+    ag.q.b[2][IDK] = -19.51
+    assert ag.decide(obs, True) == (2, "greedy")  # 0.51 below the best: the best action
+    # the collapsed network of a run that never reached the goal: every value on the floor -20,
+    # spread by noise (0.12); the default explores there (IDK at every such image)
+    ag.q.b[2][:] = np.array([-19.9, -19.95, -19.88, -20.0, -19.93, -19.97, -19.91, -19.99], np.float32)
+    assert ag.decide(obs, True)[1] == "idk"
+
+
+def test_the_papers_strict_argmax_is_idk_margin_0():
+    """§V-B2: IDK is executed iff it has more value than all other actions (a tie: the action)."""
+    env, ag = make(idk_margin=0.0)
+    obs, _ = env.reset(seed=0)
+    ag.q.W[2][:] = 0.0
     ag.q.b[2][:] = np.array([0, 0, 0.5, 0, 0, 0, 0, 0.5], np.float32)
     assert ag.decide(obs, True) == (2, "greedy")  # a tie goes to the action
     ag.q.b[2][IDK] = 0.501
     assert ag.decide(obs, True)[1] == "idk"
     ag.q.b[2][IDK] = 0.2
     assert ag.decide(obs, True) == (2, "greedy")
-    _, m = make(idk_margin=0.5)
-    m.q = ag.q
-    assert m.decide(obs, True)[1] == "idk"  # within the margin IDK wins: the departure
-    ag.q.b[2][IDK] = -0.1
-    assert m.decide(obs, True) == (2, "greedy")
+    # the same collapsed floor as above: the strict rule follows the noise (action 2, -19.88)
+    ag.q.b[2][:] = np.array([-19.9, -19.95, -19.88, -20.0, -19.93, -19.97, -19.91, -19.99], np.float32)
+    assert ag.decide(obs, True) == (2, "greedy")
 
 
 def test_a_greedy_step_is_stored_as_taken_and_a_foreign_action_as_given():

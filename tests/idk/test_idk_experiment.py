@@ -48,7 +48,7 @@ def test_conditions_and_comparisons_exist():
         assert set(exp.conditions) <= set(SCHEDULES) and exp.comparisons
         assert ("idk", "egreedy-1.0") in exp.comparisons  # the pre-registered primary test
     assert all(a in SCHEDULES and b in SCHEDULES for a, b in COMPARISONS)
-    assert SCHEDULES["idk"] == {"mode": "idk"}  # the paper's rule is the agent's default
+    assert SCHEDULES["idk"] == {"mode": "idk", "idk_margin": 0.0}  # the paper's rule, pinned
 
 
 def test_idk_agent_learns_grid10():
@@ -72,7 +72,12 @@ def test_schedules_are_the_papers():
     assert SCHEDULES["egreedy-0.5"] == {"mode": "egreedy", "eps_start": 0.5, "eps_decay": 0.01}
     c = IdkDQNConfig()
     assert c.eps_every == 10 and c.lr == 0.3 and c.batch_size == 30 and c.replay_size == 1000
-    assert c.idk_margin == 0.0 and c.hidden == 40
+    assert c.hidden == 40
+    assert c.idk_margin == 0.5, "the agent's default is the idk-margin condition's rule"
+    # the paper's strict argmax is one setting away, and every paper-rule condition pins it
+    assert SCHEDULES["idk-margin"] == {"mode": "idk", "idk_margin": 0.5}
+    for cond in ("idk", "idk-noclip", "idk-store", "idk-bias1"):
+        assert SCHEDULES[cond]["idk_margin"] == 0.0, cond
 
 
 def test_diagnostics_count_idk_states_and_no_ops():

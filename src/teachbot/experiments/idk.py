@@ -16,9 +16,9 @@ the experimental setup for corresponding epochs"): for each seed every condition
 of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and the same initial weights.
 
 Conditions (agent fields in :data:`SCHEDULES`): ``idk`` - the paper's rule (strict argmax over the
-8 outputs, Keras' zero IDK bias; the agent's defaults); ``idk-bias1`` - the same with the IDK
-output's bias starting at 1 (above every return); ``idk-margin`` - this project's departure, IDK also wins when the
-best other action beats it by less than 0.5; ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
+8 outputs, ``idk_margin=0``, Keras' zero IDK bias); ``idk-bias1`` - the same with the IDK output's
+bias starting at 1 (above every return); ``idk-margin`` - this project's departure and the agent's
+default, IDK also wins when the best other action beats it by less than 0.5; ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
 control of Fig. 3c-e) and ``egreedy-0.5`` (0.5, -0.01: Fig. 3b); ``*-noclip`` - the same without the
 target clipping stabilisation (``target_clip=False``), to measure its effect; ``*-store`` - the
 revelation drawn once when a step is stored instead of at each replay (``reveal_at="store"``).
@@ -56,17 +56,18 @@ from teachbot.experiments.base import Curve, Experiment, SeedResult
 from teachbot.registry import register
 
 _EG1 = {"mode": "egreedy", "eps_start": 1.0, "eps_decay": 0.05}
+_PAPER = {"mode": "idk", "idk_margin": 0.0}  # the paper's rule: IDK only as the strict argmax
 SCHEDULES: dict[str, dict[str, Any]] = {
-    "idk": {"mode": "idk"},
+    "idk": _PAPER,
     "idk-margin": {"mode": "idk", "idk_margin": 0.5},
     "egreedy-1.0": _EG1,
     "egreedy-0.5": {"mode": "egreedy", "eps_start": 0.5, "eps_decay": 0.01},
-    "idk-noclip": {"mode": "idk", "target_clip": False},
+    "idk-noclip": {**_PAPER, "target_clip": False},
     "idk-margin-noclip": {"mode": "idk", "idk_margin": 0.5, "target_clip": False},
     "egreedy-1.0-noclip": {**_EG1, "target_clip": False},
-    "idk-store": {"mode": "idk", "reveal_at": "store"},
+    "idk-store": {**_PAPER, "reveal_at": "store"},
     "idk-margin-store": {"mode": "idk", "idk_margin": 0.5, "reveal_at": "store"},
-    "idk-bias1": {"mode": "idk", "idk_bias": 1.0},  # the IDK output starts above every return
+    "idk-bias1": {**_PAPER, "idk_bias": 1.0},  # the IDK output starts above every return
 }
 #: every pair an experiment tests (those whose two conditions it runs)
 COMPARISONS: tuple[tuple[str, str], ...] = (
@@ -195,6 +196,9 @@ class IdkExperiment(Experiment):
                 raise ValueError(f"conditions={options['conditions']!r}: need some of {sorted(SCHEDULES)}")
         self.conditions = conds  # type: ignore[misc]  # per-instance subset of the class default
         self.comparisons = tuple(p for p in COMPARISONS if p[0] in conds and p[1] in conds)  # type: ignore[misc]
+        # seeds/<seed>/idk_policy.npz: the network of the agent's default rule (idk-margin) when it
+        # runs, else the paper's rule's (idk); none when neither runs
+        self.exported_condition = next((c for c in ("idk-margin", "idk") if c in conds), None)
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         epochs = min(self.n_epochs, 20) if quick else self.n_epochs
@@ -244,7 +248,7 @@ class IdkExperiment(Experiment):
                     "idk_states",
                 )
             }
-            if cond == "idk" and not quick:
+            if cond == self.exported_condition and not quick:
                 from teachbot.embedded.export import export_agent
 
                 export_agent(agent, out_dir / "idk_policy.npz", grid=self.grid)

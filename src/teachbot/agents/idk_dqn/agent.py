@@ -1,23 +1,33 @@
 """The "I don't know" Q-learner of seed 003 §V and its epsilon-greedy control (§VI).
 
-**IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs (strict argmax, a tie goes to
-the action). When the IDK output wins, execute an action drawn uniformly from the 7 others (the
-"random action"). The **revelation factor** rho decides what an IDK step trains: with probability
+**IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs. When the IDK output wins
+(below), execute an action drawn uniformly from the 7 others (the "random action"). The **revelation factor** rho decides what an IDK step trains: with probability
 rho the executed action ("revealed as if it had been chosen by the model while in that state"),
 otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s. The draw
 is made each time the step is replayed ("at a later stage during training", ``reveal_at="replay"``)
 or once when it is stored (``"store"``). There is no other exploration (no epsilon).
+
+**When IDK wins** (``idk_margin``, default 0.5): IDK also wins when the best other action beats it
+by less than the margin, i.e. wherever the network cannot tell its best action from a random one.
+``idk_margin=0`` is the paper's literal rule (IDK only as the strict argmax). Why the default is
+not the paper's: with -1 per step and lr 0.3, all 8 values of a network that has not yet found the
+goal fall together to one floor, -1/(1-gamma) = -20 (eq. 1's fixed point for an agent never
+rewarded, IDK included: no value can rise above it before a success). There the values differ by
+noise only (a median spread of 0.1-0.2 over the sim's images, the top two 0.01 apart), and the
+strict argmax picks IDK only where that noise puts it on top: every other image gets one fixed,
+noise-chosen action, and the walk loops (pushing against a joint stop) instead of exploring, so a
+run may never reach the goal (the documented ``grasp-grid`` command, 20,000 steps: 0 successes in
+200 episodes at seeds 0 and 2, their final networks' IDK output the argmax in 1 of the sim's 201
+images). A margin above that noise turns the floor into random exploration until the first success
+separates the values; after it IDK fires only where the values stay close.
 
 Departures from the paper and open choices, each a config field whose paper value is one setting away:
 
 * ``idk_bias`` (default 0 = Keras' zero bias; the paper: "the weights are randomly initialized" and
   nothing else): an initial bias of the IDK output. 1 (IDK starts above every return) is the
   ``idk-bias1`` condition of the experiments; it is not in the text.
-* ``idk_margin`` (default 0 = the paper's strict argmax): IDK also wins when the best other action
-  beats it by less than the margin (this project's departure, the ``idk-margin`` condition). Why it
-  exists: with the paper's -1 per step and lr 0.3, all 8 values of a network that has not yet found
-  the goal fall together to the floor -1/(1-gamma); the strict argmax then follows noise-level
-  differences into loops (pushing against a joint stop) and IDK wins only by noise
+* ``idk_margin`` (default 0.5; 0 = the paper's strict argmax): above. The experiments run both, as
+  the ``idk`` (margin 0) and ``idk-margin`` (0.5) conditions
   (docs/reproduction/robotic-grasper-raspberry-pi.md).
 * ``target_clip`` (default on) and ``td_clip`` (default off): stabilisations the paper does not have.
 
@@ -77,7 +87,7 @@ class IdkDQNConfig:
     )
     revelation: float = field(0.9, "rho: P(an IDK step is replayed as its revealed action); else as IDK")
     idk_margin: float = field(
-        0.0, "IDK also wins when the best other action beats it by less than this (paper: 0 = argmax)"
+        0.5, "IDK also wins when the best other action beats it by less than this (0: paper's argmax)"
     )
     reveal_at: Literal["replay", "store"] = field(
         "replay", "when the revelation draw happens: each time a sample is replayed, or once when stored"
@@ -174,9 +184,11 @@ class IdkDQN(Agent):
     def decide(self, obs: np.ndarray, explore: bool) -> tuple[int, str]:
         """(executed action, why) for one observation; why in greedy|idk|eps_random.
 
-        IDK mode: the strict argmax over all 8 outputs (§V-B2: "if the model finds that choosing a
-        random action has more value than all other actions then it will execute that random
-        action"); ``idk_margin`` > 0 is this project's departure (IDK also wins near-ties).
+        IDK mode: IDK wins when Q(s, IDK) >= max_a Q(s, a) - ``idk_margin`` (default 0.5: also
+        within the margin, where the network cannot tell its best action from a random one). With
+        ``idk_margin=0`` the paper's strict argmax over all 8 outputs (§V-B2: "if the model finds
+        that choosing a random action has more value than all other actions then it will execute
+        that random action"; a tie goes to the action).
         """
         if self.cfg.mode == "egreedy" and explore and self.rng.random() < self.epsilon:
             return int(self.rng.integers(IDK)), "eps_random"
