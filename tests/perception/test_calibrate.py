@@ -34,62 +34,67 @@ def test_local_fit_by_hand_one_feature():
 
 
 class FakeTrunk(nn.Module):
-    """A stand-in for the arm base: bottleneck = mean colour (3 values) x 2; pose = tool 0.5 dm off."""
+    """A stand-in for the arm base: its 9 pose values are the mean colour (3 values) x 3 in dm, 0.5 dm off."""
 
-    n_keypoints = 6
-
-    def keypoints(self, x: torch.Tensor) -> torch.Tensor:
-        m = x.mean(dim=(2, 3))
-        return torch.cat([m, 2 * m], dim=1)
-
-    def pose(self, z: torch.Tensor) -> torch.Tensor:
-        out = torch.zeros(len(z), 9)
-        out[:, 6:9] = z[:, :3] * 10.0 + 0.5  # decimetres: the base is 5 cm off on every axis
-        return out
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.mean(dim=(2, 3)).repeat(1, 3) * 10.0 + 0.5
 
 
 def frame(c: np.ndarray) -> np.ndarray:
     return np.broadcast_to((np.asarray(c) * 255).astype(np.uint8), (64, 64, 3)).copy()
 
 
-def test_the_goal_estimate_moves_from_the_base_to_the_frames_truth(tmp_path):
-    cal = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", k=32, ridge=1e-6)
+def test_the_goal_estimate_moves_from_the_base_to_the_frames_truth(tmp_path, monkeypatch):
+    import teachbot.perception.calibrate as calibrate
+
+    # the joints "are" the colour: pose_points(q) = (q[:3], q[:3], q[:3])
+    monkeypatch.setattr(calibrate, "pose_points", lambda q: np.tile(np.asarray(q, float)[:3], 3))
+    cal = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", k=32, ridge=1e-9)
     goal_colour = np.array([0.2, 0.4, 0.6])
     base_only = cal.set_goal(frame(goal_colour))
-    assert base_only == pytest.approx(goal_colour + 0.05, abs=3e-3)  # the base's 5 cm bias, 8-bit colour
+    assert base_only == pytest.approx(np.tile(goal_colour + 0.05, 3), abs=3e-3)  # the base is 5 cm off
     rng = np.random.default_rng(1)
-    for _ in range(60):  # frames around the goal; the joints say the tool is at the colour itself
+    for _ in range(60):  # frames around the goal
         c = np.clip(goal_colour + rng.uniform(-0.1, 0.1, 3), 0, 1)
-        q = np.round(c * 255) / 255
-        cal.add(frame(c), q)
+        cal.add(frame(c), np.r_[np.round(c * 255) / 255, 0.0])
     cal.sync()
-    assert cal.refine() == pytest.approx(goal_colour, abs=3e-3)  # the bias is calibrated away
+    assert cal.refine() == pytest.approx(np.tile(goal_colour, 3), abs=3e-3)  # the bias is calibrated away
+    assert cal.tool == pytest.approx(goal_colour, abs=3e-3)
     # a second env of the run shares the file: it sees the same frames, without duplicates
-    other = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", k=32, ridge=1e-6)
+    other = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", k=32, ridge=1e-9)
     other.set_goal(frame(goal_colour))
     other.sync()
     assert len(other) == 60 and other.refine() == pytest.approx(cal.estimate)
-    other.add(frame(goal_colour), goal_colour)
+    other.add(frame(goal_colour), np.r_[goal_colour, 0.0])
     other.sync()
     cal.sync()
     assert len(cal) == 61 == len(other)
+
+
+def test_pose_points_are_the_kinematics_joint_3_joint_4_and_tool():
+    from teachbot.perception.calibrate import pose_points
+    from teachbot.robots.arm.kinematics import fk, fk_points
+
+    q = np.array([0.3, -0.2, 0.4, 0.1])
+    pts = pose_points(q)
+    assert pts[6:9] == pytest.approx(fk(q)) and pts[:3] == pytest.approx(fk_points(q)[1])
 
 
 def test_a_corrupt_or_foreign_calibration_file_is_named(tmp_path):
     bad = tmp_path / "cal.npz"
     bad.write_bytes(b"not an npz")
     cal = ToolGoalCalibration(FakeTrunk(), bad)
-    cal.add(frame(np.array([0.1, 0.2, 0.3])), np.zeros(3))
+    cal.add(frame(np.array([0.1, 0.2, 0.3])), np.zeros(4))
     with pytest.raises(ValueError, match="cal.npz.*unreadable"):
         cal.sync()
-    np.savez(bad, z=np.zeros((2, 4)), tool=np.zeros((2, 3)), base=np.zeros((2, 3)))
-    with pytest.raises(ValueError, match="another perception model"):
+    np.savez(bad, pose=np.zeros((2, 4)), base=np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="not written by this version"):
         cal.sync()
 
 
-def test_nan_joint_readings_are_not_kept(tmp_path):
+def test_nan_joint_readings_are_not_kept():
     cal = ToolGoalCalibration(FakeTrunk(), None)
-    cal.add(frame(np.array([0.1, 0.2, 0.3])), np.array([np.nan, 0.0, 0.0]))
+    cal.add(frame(np.array([0.1, 0.2, 0.3])), np.array([np.nan, 0.0, 0.0, 0.0]))
     cal.sync()
     assert len(cal) == 0
 
@@ -97,6 +102,7 @@ def test_nan_joint_readings_are_not_kept(tmp_path):
 def test_arm_reach_image_tool_space(tmp_path):
     """The achieved goal is fk(joint readings), the desired goal the image's estimate; the reward is
     minus their distance; frames accumulate in the file and the estimate is redone at each reset."""
+    from teachbot.perception.calibrate import pose_points
     from teachbot.perception.model import EmbeddingConfig, build_model, save_model
     from teachbot.registry import make_env
     from teachbot.robots.arm.kinematics import fk
@@ -117,9 +123,14 @@ def test_arm_reach_image_tool_space(tmp_path):
         assert r == pytest.approx(-d, abs=1e-5) and info["goal_estimate"] == pytest.approx(first)
     env.reset(seed=1)
     with np.load(path) as f:
-        assert len(f["z"]) == 13  # the first reset's frame and 12 steps
+        assert len(f["pose"]) == 13  # the first reset's frame and 12 steps
     assert not np.allclose(env.unwrapped.task.goal, first)  # re-estimated from the frames
     env.close()
+    pose_env = make_env("arm-reach-image", model=str(model), goal_space="pose")
+    obs, _ = pose_env.reset(seed=0)
+    q = pose_env.unwrapped.robot.read().positions
+    assert obs["achieved_goal"] == pytest.approx(pose_points(q), abs=1e-6) and obs["desired_goal"].shape == (9,)
+    pose_env.close()
     with pytest.raises(ValueError, match="goal_space='tool' needs a perception model with base=arm"):
         make_env("arm-reach-image", goal_space="tool")
     with pytest.raises(ValueError, match="goal_space='joint'"):

@@ -43,8 +43,9 @@ from teachbot.io import atomic_savez
 
 #: frames nearest to the goal image (in the base's bottleneck) that the local fit uses
 NEIGHBOURS = 64
-#: ridge penalty of the local fit (features are ReLU outputs of order 1; 1.0 keeps 64 points stable)
-RIDGE = 1.0
+#: ridge penalty of the local fit's slopes (inputs in metres, 64 neighbours: 1e-2 lets the slope follow
+#: the data once they spread over a few cm, and holds it at zero while they do not)
+RIDGE = 1e-2
 #: frames kept (the oldest go first); 20,000 x 67 float32 values = 5 MB
 MAX_FRAMES = 20_000
 
@@ -74,8 +75,17 @@ def local_fit(
     return np.asarray(coef[-1])
 
 
+def pose_points(q: np.ndarray) -> np.ndarray:
+    """Joint angles (..., 4) -> the 9 pose values the arm base estimates: joint 3, joint 4, tool [m]."""
+    from teachbot.robots.arm.kinematics import fk_points
+
+    q = np.asarray(q, np.float64)
+    return fk_points(q)[..., 1:, :].reshape(*q.shape[:-1], 9)
+
+
 class ToolGoalCalibration:
-    """The goal image's tool position [m], refined by the robot's own (frame, joint-reading) pairs.
+    """The arm pose in the goal image (joint 3, joint 4, tool [m]), refined by the robot's own
+    (frame, joint-reading) pairs.
 
     ``trunk``: the :class:`~teachbot.perception.pretrain.ArmKeypointNet` (frozen base of an
     ``arm`` embedding model). ``path``: the shared memory file (None: this object's memory only).
@@ -88,84 +98,84 @@ class ToolGoalCalibration:
         self.scale = float(POSE_SCALE)
         self.path = Path(path) if path is not None else None
         self.k, self.ridge = int(k), float(ridge)
-        self.z = np.zeros((0, trunk.n_keypoints), np.float32)
-        self.y = np.zeros((0, 3), np.float32)  # the tool from the joints
-        self.p = np.zeros((0, 3), np.float32)  # the base's own tool estimate
-        self._new: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self.z_goal: np.ndarray | None = None
-        self.p_goal: np.ndarray | None = None
+        self.truth = np.zeros((0, 9), np.float32)  # the pose from the joint readings
+        self.base = np.zeros((0, 9), np.float32)  # the base's estimate of it from the frame
+        self._new: list[tuple[np.ndarray, np.ndarray]] = []
+        self.base_goal: np.ndarray | None = None
         self.estimate: np.ndarray | None = None
 
     @torch.no_grad()
-    def features(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(B, 64, 64, 3) uint8 frames -> (bottleneck (B, F), the base's tool estimate (B, 3) [m])."""
+    def features(self, frames: np.ndarray) -> np.ndarray:
+        """(B, H, W, 3) uint8 frames -> the base's pose estimate (B, 9) [m]."""
         from teachbot.perception.triplets import to_tensor
         from teachbot.perception.video import resize_frame
 
         f = np.asarray(frames, np.uint8)
         f = np.stack([resize_frame(x, 64) for x in (f if f.ndim == 4 else f[None])])
-        z = self.trunk.keypoints(to_tensor(f))
-        p = self.trunk.pose(z)[:, 6:9] / self.scale
-        return z.numpy().astype(np.float32), p.numpy().astype(np.float32)
+        return (self.trunk(to_tensor(f)) / self.scale).numpy().astype(np.float32)
 
     def set_goal(self, goal_frame: np.ndarray) -> np.ndarray:
-        z, p = self.features(goal_frame)
-        self.z_goal, self.p_goal = z[0], p[0]
+        self.base_goal = self.features(goal_frame)[0]
         return self.refine()
 
-    def add(self, frame: np.ndarray, tool: np.ndarray) -> None:
-        """One frame of the robot and its tool position from the joint readings (kept until :meth:`sync`)."""
-        z, p = self.features(frame)
-        t = np.asarray(tool, np.float32).reshape(3)
-        if np.all(np.isfinite(t)) and np.all(np.isfinite(z)):
-            self._new.append((z[0], t, p[0]))
+    def add(self, frame: np.ndarray, joints: np.ndarray) -> None:
+        """One frame of the robot and its joint readings (kept until :meth:`sync`)."""
+        t = pose_points(np.asarray(joints, np.float64).reshape(4)).astype(np.float32)
+        b = self.features(frame)[0]
+        if np.all(np.isfinite(t)) and np.all(np.isfinite(b)):
+            self._new.append((t, b))
 
     def sync(self) -> None:
         """Merge this object's new pairs with the shared file's (under an flock) and write it back."""
         new = self._new
         self._new = []
-        if new:
-            nz, ny, np_ = (np.stack(c) for c in zip(*new))
-        else:
-            nz, ny, np_ = self.z[:0], self.y[:0], self.p[:0]
+        nt, nb = (np.stack(c) for c in zip(*new)) if new else (self.truth[:0], self.base[:0])
         if self.path is None:
-            self.z, self.y, self.p = (np.r_[a, b][-MAX_FRAMES:] for a, b in ((self.z, nz), (self.y, ny), (self.p, np_)))
+            self.truth = np.r_[self.truth, nt][-MAX_FRAMES:]
+            self.base = np.r_[self.base, nb][-MAX_FRAMES:]
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         lock = self.path.with_name(self.path.name + ".lock")
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-            z, y, p = self.z[:0], self.y[:0], self.p[:0]
+            t, b = self.truth[:0], self.base[:0]
             if self.path.is_file():
                 try:
                     with np.load(self.path, allow_pickle=False) as d:
-                        z, y, p = d["z"], d["tool"], d["base"]
+                        t, b = d["pose"], d["base"]
                 except (OSError, ValueError, KeyError) as e:
                     raise ValueError(
                         f"calibration file {str(self.path)!r} is unreadable ({e}); remove it to start afresh"
                     ) from None
-                if z.shape[1:] != (self.z.shape[1],):
+                if t.shape[1:] != (9,) or b.shape != t.shape:
                     raise ValueError(
-                        f"calibration file {str(self.path)!r} holds {z.shape[1:]} features, this base gives "
-                        f"{self.z.shape[1]}: it belongs to another perception model (remove it)"
+                        f"calibration file {str(self.path)!r} holds arrays {t.shape} / {b.shape}, not (N, 9): "
+                        "it was not written by this version (remove it)"
                     )
-            z, y, p = (np.r_[a, b][-MAX_FRAMES:].astype(np.float32) for a, b in ((z, nz), (y, ny), (p, np_)))
-            if len(nz):
-                atomic_savez(self.path, z=z, tool=y, base=p)
-            self.z, self.y, self.p = z, y, p
+            t = np.r_[t, nt][-MAX_FRAMES:].astype(np.float32)
+            b = np.r_[b, nb][-MAX_FRAMES:].astype(np.float32)
+            if len(nt):
+                atomic_savez(self.path, pose=t, base=b)
+            self.truth, self.base = t, b
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
 
     def refine(self) -> np.ndarray:
-        """The goal's tool position [m] from the pairs so far (the base's estimate with none)."""
-        assert self.z_goal is not None and self.p_goal is not None, "set_goal first"
-        goal = self.p_goal.astype(np.float64)
-        if len(self.z) >= 8:
-            goal = goal + local_fit(self.z, self.y - self.p, self.z_goal, self.k, self.ridge)
+        """The goal image's arm pose (9 values [m]) from the pairs so far (the base's with none)."""
+        assert self.base_goal is not None, "set_goal first"
+        goal = self.base_goal.astype(np.float64)
+        if len(self.truth) >= 8:
+            goal = goal + local_fit(self.base, self.truth - self.base, self.base_goal, self.k, self.ridge)
         self.estimate = goal
         return goal
 
+    @property
+    def tool(self) -> np.ndarray:
+        """The goal's tool position [m] (the last 3 of :meth:`refine`'s values)."""
+        assert self.estimate is not None, "set_goal first"
+        return self.estimate[6:9]
+
     def __len__(self) -> int:
-        return len(self.z) + len(self._new)
+        return len(self.truth) + len(self._new)

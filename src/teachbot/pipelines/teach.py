@@ -166,7 +166,7 @@ DEFAULT_LEARNER = "pets-head"
 #: learner env steps with no ``--steps``
 DEFAULT_STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
 #: what the reward compares: tool positions (default) or embeddings (the paper's)
-GOAL_SPACES = ("tool", "embedding")
+GOAL_SPACES = ("pose", "tool", "embedding")
 
 
 def resolve_perception(path: str | Path) -> Path:
@@ -239,7 +239,7 @@ def teach(
         raise VideoError("give --videos (to train the perception) or --perception (a trained one)")
     else:
         check_videos(videos, min_frames_for(tcn.pos_margin_final))
-    if goal_space == "tool" and emb.base != "arm":
+    if goal_space != "embedding" and emb.base != "arm":
         raise VideoError(
             f"the tool-space reward needs a perception model on the pre-trained arm base (base=arm); this "
             f"one has base={emb.base!r}: use the keypoints embedding, or the embedding reward"
@@ -272,7 +272,7 @@ def teach(
         "reward": REWARD,
         "goal_space": goal_space,
     }
-    if goal_space == "tool":
+    if goal_space != "embedding":
         env_kwargs["calibration"] = str(calibration)
     ev = eval_every or max(steps // 6, 50)
     starts = min(250, steps // 4)
@@ -302,7 +302,8 @@ def teach(
     calib = getattr(r["env"].unwrapped.task, "calibration", None)
     if calib is not None:
         calib.sync()
-        estimate = {"tool_m": calib.refine().tolist(), "frames": len(calib)}
+        calib.refine()
+        estimate = {"tool_m": calib.tool.tolist(), "frames": len(calib)}
         if goal_xyz is not None:  # reporting only: how far the image's estimate is from the truth
             estimate["error_m"] = float(np.linalg.norm(np.asarray(estimate["tool_m"]) - np.asarray(goal_xyz)))
     r["env"].close()
@@ -385,7 +386,7 @@ def _estimate_line(s: dict[str, Any]) -> str:
 
 
 def _reward_words(s: dict[str, Any]) -> str:
-    if s.get("goal_space", "embedding") == "tool":
+    if s.get("goal_space", "embedding") != "embedding":
         return (
             "reward = minus the distance from the tool (joint readings) to the goal's tool position "
             "estimated from the goal image; the true goal position is never used."

@@ -70,6 +70,7 @@ class ArmImageTask(Task):
         bound: float = 1.0,
         reward: str = "squared",
         calibration: Any = None,
+        goal_space: str = "embedding",
     ):
         if start_mode not in ("random", "home"):
             raise ValueError(f"start_mode={start_mode!r}: must be 'random' or 'home'")
@@ -78,7 +79,7 @@ class ArmImageTask(Task):
         self.reward_kind = reward
         #: goal_space="tool": a ToolGoalCalibration (the goal image's tool position, refined by the
         #: robot's own frames); the achieved goal is the tool from the joint readings
-        self.calibration = calibration
+        self.calibration, self.goal_space = calibration, goal_space
         self.latent, self.frame_fn, self.goal_frame_fn = latent, frame_fn, goal_frame_fn
         self.goal_xyz = goal_xyz
         self.action_scale, self.distance_threshold, self.start_mode = (
@@ -86,7 +87,7 @@ class ArmImageTask(Task):
             float(distance_threshold),
             start_mode,
         )
-        e = int(latent.dim) if calibration is None else 3
+        e = int(latent.dim) if calibration is None else (3 if goal_space == "tool" else 9)
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         jl, jh = (JOINT_LOW - 0.5).astype(np.float32), (JOINT_HIGH + 0.5).astype(np.float32)
         vmax = np.full(4, 100.0, np.float32)
@@ -112,10 +113,11 @@ class ArmImageTask(Task):
         from teachbot.robots.arm.model import HOME
 
         if self.calibration is not None:
-            if self.calibration.z_goal is None:
+            if self.calibration.base_goal is None:
                 self.calibration.set_goal(self.goal_frame_fn())
             self.calibration.sync()  # this env's frames so far, and those of the run's other envs
-            self.goal = self._clip(self.calibration.refine())  # re-estimated at every reset
+            pose = self.calibration.refine()  # re-estimated at every reset
+            self.goal = self._clip(pose[6:9] if self.goal_space == "tool" else pose)
         elif self.goal is None:
             self.latent.set_goal(self.goal_frame_fn())
             self.goal = self._clip(self.latent.goal)
@@ -135,11 +137,11 @@ class ArmImageTask(Task):
         frame = state.frame if state.frame is not None else self.frame_fn()
         assert self.goal is not None
         if self.calibration is not None:
-            from teachbot.robots.arm.kinematics import fk
+            from teachbot.perception.calibrate import pose_points
 
-            tool = fk(state.positions)  # where the joint readings put the tool
-            self.calibration.add(frame, tool)
-            achieved = self._clip(tool)
+            self.calibration.add(frame, state.positions)
+            pose = pose_points(state.positions)  # where the joint readings put joints 3, 4 and the tool
+            achieved = self._clip(pose[6:9] if self.goal_space == "tool" else pose)
         else:
             achieved = self._clip(self.latent.encode(frame))
         return {
@@ -218,10 +220,10 @@ def make_arm_reach_image(
     -||.||^2) or ``distance`` (-||.||, see the module docstring).
 
     ``goal_space``: ``embedding`` (the paper's: achieved/desired goals are embeddings of the frame
-    and of the goal image) or ``tool`` (``teach``'s default: the achieved goal is the tool position
-    from the joint readings, the desired goal the goal image's tool position estimated by the
+    and of the goal image), ``pose`` (the achieved goal is the arm's pose, joints 3 and 4 and the
+    tool, from the joint readings; the desired goal the pose in the goal image, estimated by the
     model's arm base and refined on the robot's own frames, :mod:`teachbot.perception.calibrate`;
-    needs a model with ``base=arm``). ``calibration``: the ``.npz`` file the frames are kept in
+    needs a model with ``base=arm``) or ``tool`` (as ``pose``, the tool position alone). ``calibration``: the ``.npz`` file the frames are kept in
     (shared by a run's envs; None: this env's memory only)."""
     import torch
 
@@ -273,21 +275,21 @@ def make_arm_reach_image(
     latent = LatentGoal(net, None)
     bound = 1.0 if net.cfg.normalize else 1e3
     calib = None
-    if goal_space == "tool":
+    if goal_space in ("tool", "pose"):
         from teachbot.perception.calibrate import ToolGoalCalibration
 
         if net.cfg.base != "arm":
             raise ValueError(
-                f"goal_space='tool' needs a perception model with base=arm (its pose layer estimates the "
+                f"goal_space={goal_space!r} needs a perception model with base=arm (its pose layer estimates the "
                 f"goal's tool position); this model has base={net.cfg.base!r}"
             )
         calib = ToolGoalCalibration(net.base, calibration)
         bound = 1.0  # [m]: the arm reaches 0.4 m
     elif goal_space != "embedding":
-        raise ValueError(f"goal_space={goal_space!r}: must be 'embedding' or 'tool'")
+        raise ValueError(f"goal_space={goal_space!r}: must be 'embedding', 'tool' or 'pose'")
     task = ArmImageTask(
         latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound, reward,
-        calib,
+        calib, goal_space,
     )  # fmt: skip
     env = ArmImageEnv(robot, task, arm_safety(action_scale, effort_limit), max_episode_steps)
     env.camera = cam  # type: ignore[attr-defined]
