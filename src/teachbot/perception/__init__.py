@@ -1,4 +1,4 @@
-"""Self-supervised perception from video demonstrations (seed 000 §2.4).
+"""Self-supervised perception from video demonstrations (Teaching Real Robots §2.4).
 
 video      read a folder of the user's videos / write generated demos (OpenCV), goal images
 demos      scripted sim-arm reaching demos, the perception camera (``make-demos``)

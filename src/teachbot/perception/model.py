@@ -1,4 +1,4 @@
-"""The embedding model of seed 000 §2.4 (Fig. 4): base CNN -> two conv layers -> spatial softmax
+"""The embedding model of Teaching Real Robots §2.4 (Fig. 4): base CNN -> two conv layers -> spatial softmax
 -> fully connected layer -> embedding y_e = f_theta(x) in R^E (E = 32 by default).
 
 Two bases:

@@ -2,7 +2,7 @@
 
 The run directory holds ``model.pt`` (weights only), ``metrics.json`` (Spearman rho of reward vs
 frame index on held-out videos, untrained vs trained; training time; load average), the
-figures ``plots/before.png``, ``plots/after.png`` (seed 000 Figs 5-6), ``plots/loss.png``,
+figures ``plots/before.png``, ``plots/after.png`` (Teaching Real Robots Figs 5-6), ``plots/loss.png``,
 ``goal.png`` (the last frame of the first video: a ready goal image) and ``report.md``.
 """
 

@@ -1,6 +1,6 @@
 """A base network pre-trained by teachbot on its own rendered arm images.
 
-Seed 000 §2.4 freezes a base CNN pre-trained on ImageNet and trains only the layers above it on
+Teaching Real Robots §2.4 freezes a base CNN pre-trained on ImageNet and trains only the layers above it on
 the demos. No model hub is reachable here, so the frozen base is pre-trained by teachbot itself,
 on domain-randomized renders (Tobin et al. 2017: colours, light, camera jitter, distractors;
 :class:`teachbot.perception.demos.Randomization`) of random arm poses, to regress the 3-D

@@ -1,4 +1,4 @@
-"""Figures 5-6 of seed 000: the latent space in 2-D (PCA) coloured by time, and the reward
+"""Figures 5-6 of Teaching Real Robots: the latent space in 2-D (PCA) coloured by time, and the reward
 r(x_t) = -||y(x_t) - y(x_last)||^2 over time for each video, for one model (drawn before and after
 training)."""
 

@@ -1,6 +1,6 @@
 """The perception system as an env component: frame -> state y_e(x), and the latent reward.
 
-Seed 000 §2.3: the env "load[s] a pre-trained embedding model to be used to get states out of
+Teaching Real Robots §2.3: the env "load[s] a pre-trained embedding model to be used to get states out of
 sensors' data"; §2.4: r(x) = -||y_e(x) - y_e(x_target)||^2 with the target a goal image the user
 gives (or the last frame of a chosen demo).
 """

@@ -1,4 +1,4 @@
-"""How good is a learned reward for the learner? Scores of r(x) = -||y(x) - y(x_goal)||^2 (seed 000 §2.4).
+"""How good is a learned reward for the learner? Scores of r(x) = -||y(x) - y(x_goal)||^2 (Teaching Real Robots §2.4).
 
 Two scores:
 

@@ -1,4 +1,4 @@
-"""Time-contrastive training of the embedding (seed 000 §2.4, "Time Contrastive Training").
+"""Time-contrastive training of the embedding (Teaching Real Robots §2.4, "Time Contrastive Training").
 
 The embedding should satisfy ||y(a) - y(p)||^2 + alpha <= ||y(a) - y(n)||^2 for each triplet, so
 the loss is the hinge
@@ -123,7 +123,7 @@ def embed(model: EmbeddingNet, frames: np.ndarray, batch: int = 256) -> np.ndarr
 
 
 def latent_reward(y: np.ndarray, y_goal: np.ndarray) -> np.ndarray:
-    """r = -||y - y_goal||^2 over the last axis (seed 000 §2.4)."""
+    """r = -||y - y_goal||^2 over the last axis (Teaching Real Robots §2.4)."""
     return -np.sum((np.asarray(y) - np.asarray(y_goal)) ** 2, axis=-1)
 
 

@@ -1,4 +1,4 @@
-"""Time-contrastive triplets (seed 000 §2.4, "The Dataset Formulation") and their augmentation.
+"""Time-contrastive triplets (Teaching Real Robots §2.4, "The Dataset Formulation") and their augmentation.
 
 An anchor frame a is drawn from a video; the positive p from the frames within the positive
 margin of it (0 < |p - a| <= pos_margin), the negative n from the frames beyond the negative margin

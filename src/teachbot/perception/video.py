@@ -1,6 +1,6 @@
 """Demonstration videos: read a folder of the user's video files, write generated demos (OpenCV).
 
-Seed 000 §2.3: "the user [...] just wants to collect some video demonstrations to train the
+Teaching Real Robots §2.3: "the user [...] just wants to collect some video demonstrations to train the
 perception system". Any container/codec OpenCV can decode works (a smartphone's .mp4 included).
 Frames are returned RGB, uint8, centre-cropped to a square and resized to a small square (the
 embedding model runs on CPU); goal images get the same crop and resize.

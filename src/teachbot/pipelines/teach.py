@@ -1,6 +1,6 @@
-"""``teachbot teach``: a folder of videos and one goal image -> a trained arm (seed 000 §2.3-2.5, Figs 10-11).
+"""``teachbot teach``: a folder of videos and one goal image -> a trained arm (Teaching Real Robots §2.3-2.5, Figs 10-11).
 
-One command runs the whole system of seed 000: (1) check the inputs (every video readable and
+One command runs the whole system of Teaching Real Robots: (1) check the inputs (every video readable and
 long enough for the time-contrastive margins; the goal image readable, large enough, not too
 elongated), (2) perception training on the videos (:func:`teachbot.perception.pipeline.train_from_videos`),
 (3) the learner (DDPG+HER, PETS, or ``pets-head``: PETS in the joint state with a learned joints ->
@@ -264,7 +264,7 @@ def teach(
         m = train_from_videos(videos, out / "perception", emb, tcn, holdout=holdout, progress=progress)
     c1 = time.process_time()
     # the reward comes from the images only (goal.json is for the report's true error, never the learner);
-    # --learner-set env.reward=squared gives seed 000's -||.||^2
+    # --learner-set env.reward=squared gives Teaching Real Robots' -||.||^2
     env_kwargs = {
         "model": m["model"],
         "goal_image": str(out / "goal.png"),

@@ -1,2 +1,2 @@
-"""PETS (seed 000 §2.5): probabilistic ensemble (:mod:`.ensemble`), particle propagation
+"""PETS (Teaching Real Robots §2.5): probabilistic ensemble (:mod:`.ensemble`), particle propagation
 (:mod:`.propagation`), CEM / random shooting (:mod:`.cem`) and the MPC agent (:mod:`.agent`)."""

@@ -1,6 +1,6 @@
 """``pets``: model-based RL with a probabilistic ensemble and CEM model-predictive control.
 
-Seed 000 §2.5 (Fig. 7): (1) interact with the environment, (2) learn the transition model with an
+Teaching Real Robots §2.5 (Fig. 7): (1) interact with the environment, (2) learn the transition model with an
 ensemble of probabilistic networks (:mod:`.ensemble`), (3) plan with model predictive control,
 (4) optimise the plan with the cross-entropy method (:mod:`.cem`) over particles propagated
 through the ensemble (:mod:`.propagation`). The agent replans at every step and executes only the

@@ -1,6 +1,6 @@
 """Action-sequence optimisers for MPC: the cross-entropy method and random shooting.
 
-CEM as seed 000 §2.5 writes it ("The Optimizer - Cross-Entropy Maximizer"):
+CEM as Teaching Real Robots §2.5 writes it ("The Optimizer - Cross-Entropy Maximizer"):
 
     A_i = {a^i_0, ..., a^i_{H-1}},  a^i_t ~ N(mu^m_t, Sigma^m_t)          (sample N sequences)
     A_elites = sort(A_i)[:J]                                               (J lowest predicted cost)

@@ -1,4 +1,4 @@
-"""The transition model: an ensemble of probabilistic networks (seed 000 §2.5, "Ensemble neural
+"""The transition model: an ensemble of probabilistic networks (Teaching Real Robots §2.5, "Ensemble neural
 network"; PETS, Chua et al. 2018, §4.1).
 
 Each of the E members is a swish MLP (default 4 hidden layers of 200) that outputs a diagonal

@@ -15,7 +15,7 @@ and angles are replaced by sin/cos. This module is that hook for teachbot's envs
   state is ``[q1..q4, dq1..dq4, rho, l, z]`` (11-d, like ``raw``) and q1 is *not a network input*
   (its weights in the first layer are zero; training inputs are constant in that column): the
   networks predict every change from rotation-invariant inputs, so what one azimuth taught holds
-  at every other (seed 000 §2.5 plans in joint space; this is a departure in what the model
+  at every other (Teaching Real Robots §2.5 plans in joint space; this is a departure in what the model
   sees, not in what it predicts or how the planner uses it). Measured effect in docs/reproduction/teaching-real-robots.md.
 """
 

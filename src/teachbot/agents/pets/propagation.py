@@ -1,6 +1,6 @@
 """Particle propagation through the ensemble: the predicted cost of candidate action sequences.
 
-Seed 000 §2.5: "we used particles of the initial state, and propagate them using the ENN model:
+Teaching Real Robots §2.5: "we used particles of the initial state, and propagate them using the ENN model:
 ``s^p_{t+1} ~ f_theta(s^p_t, a_t), s^p_0 = s_0``; then we use the state cost function to find the cost
 of the series". The three propagation schemes of PETS (Chua et al. 2018, §5):
 

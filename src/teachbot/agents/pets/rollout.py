@@ -79,7 +79,7 @@ def run_episode(
 
 
 def step_response(ep: Episode, band: float = 0.02) -> dict[str, float]:
-    """Step-response figures of one reaching episode (seed 000 Fig. 9).
+    """Step-response figures of one reaching episode (Teaching Real Robots Fig. 9).
 
     * ``final_error``: tool-to-goal distance at the last step [m];
     * ``overshoot``: how far the tool went *past* the goal along the start->goal line [m]:

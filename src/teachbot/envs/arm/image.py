@@ -1,6 +1,6 @@
-"""``arm-reach-image``: the sim arm reaching the pose shown in a goal image (seed 000 §2.3-2.5, Fig. 10).
+"""``arm-reach-image``: the sim arm reaching the pose shown in a goal image (Teaching Real Robots §2.3-2.5, Fig. 10).
 
-The whole system of seed 000: the env loads a trained embedding model (``teachbot perception
+The whole system of Teaching Real Robots: the env loads a trained embedding model (``teachbot perception
 train``), turns every camera frame x_t into a state y_e(x_t), and rewards the latent distance to the
 goal image, r = -||y_e(x_t) - y_e(x_goal)||^2 (§2.4). Observation (Fetch-style dict, so PETS's
 goal-distance cost and DDPG+HER work unchanged):
@@ -151,7 +151,7 @@ class ArmImageTask(Task):
         }
 
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info: Any = None) -> np.ndarray:
-        """r = -||y_e(x) - y_e(x_goal)||^2 (seed 000 §2.4; ``reward="distance"``: -||.||), vectorised."""
+        """r = -||y_e(x) - y_e(x_goal)||^2 (Teaching Real Robots §2.4; ``reward="distance"``: -||.||), vectorised."""
         d = np.asarray(achieved, np.float64) - np.asarray(desired, np.float64)
         sq = np.sum(d * d, axis=-1)
         return -(np.sqrt(sq) if self.reward_kind == "distance" else sq).astype(np.float32)
@@ -216,7 +216,7 @@ def make_arm_reach_image(
     rendered). ``camera``: read frames from this camera instead of the sim renderer: a spec string
     for :func:`teachbot.robots.camera.open_camera`, or a ``BufferlessCamera`` (e.g. a fake).
     ``torch_threads``: torch CPU threads for the encoder (0: leave torch's setting): one thread avoids
-    oversubscribing a shared CPU for this one-image forward pass. ``reward``: ``squared`` (seed 000,
+    oversubscribing a shared CPU for this one-image forward pass. ``reward``: ``squared`` (Teaching Real Robots,
     -||.||^2) or ``distance`` (-||.||, see the module docstring).
 
     ``goal_space``: ``embedding`` (the paper's: achieved/desired goals are embeddings of the frame
