@@ -24,6 +24,9 @@ Pre-registered design (written before the confirmation run; nothing below is tun
   goals (``--set any``'s cells 0, 2, 5, 7), then ``teach --perception`` at 4 goals no demo reached
   (one per azimuth bin, drawn as above from ``default_rng(29_002)``), seeds 31-33; the same targets.
 * ``--set demos``: success against the number of demos (3, 5, 10, 15) at ``any``'s goals, seed 31.
+* Reward precision (clean camera): per run, the Spearman of its final reward with minus the true
+  tool distance over poses within 8 cm of the goal and over the workspace (target >= 0.9 both), and
+  the error of the goal position the run read from the goal image (reported; never used).
 
 CPU: each ``teach`` records its process CPU, wall time and load average in its report.json;
 ``--workers 2`` runs two at a time. Results: ``benchmarks/results/teach_any_goal/<set>/``
@@ -140,6 +143,34 @@ def goal_image_job(goal: np.ndarray, folder: Path) -> str:
     return str(folder / "goal.png")
 
 
+def reward_precision(run: dict[str, Any], goal: np.ndarray, n: int = 400, seed: int = 0) -> dict[str, float]:
+    """Spearman of the run's final reward with minus the true tool distance, over poses within 8 cm
+    of the goal and over the workspace (:func:`teachbot.perception.poses.sample_pose_joints`): the
+    reward of a tool- or pose-space run is minus the distance of the pose from the joint readings to
+    the goal image's refined estimate (its report's ``goal_estimate``). NaN for embedding runs."""
+    from scipy.stats import spearmanr
+
+    from teachbot.perception.calibrate import pose_points
+    from teachbot.perception.poses import sample_pose_joints
+    from teachbot.robots.arm.kinematics import fk
+
+    est = run.get("goal_estimate") or {}
+    if "pose_m" not in est:
+        return {"spearman_within_8cm": float("nan"), "spearman_all": float("nan")}
+    rng = np.random.default_rng(seed)
+    q, _ = sample_pose_joints(n, rng, goal)
+    near, _ = sample_pose_joints(5 * n, rng, goal)
+    near = near[np.linalg.norm(fk(near) - goal, axis=1) <= 0.08]
+    out = {}
+    for name, qs in (("spearman_all", q), ("spearman_within_8cm", near)):
+        if run.get("goal_space") == "tool":
+            r = -np.linalg.norm(fk(qs) - np.asarray(est["tool_m"]), axis=1)
+        else:
+            r = -np.linalg.norm(pose_points(qs) - np.asarray(est["pose_m"]), axis=1)
+        out[name] = float(spearmanr(r, -np.linalg.norm(fk(qs) - goal, axis=1)).statistic)
+    return out
+
+
 def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[int, ...]) -> dict[str, Any]:
     per_goal = []
     for k, g in enumerate(goals):
@@ -151,9 +182,14 @@ def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[
             s = r["eval_success_rate"]
             first = next((i for i, x in enumerate(s) if x >= 0.8), None)
             later_ok.append(first is None or min(s[first:]) >= 0.6)
+        prec = [reward_precision(r, g) for r in rs]
+        est_err = [(r.get("goal_estimate") or {}).get("error_m", float("nan")) for r in rs]
         per_goal.append(
             {
                 "goal_xyz": np.round(g, 4).tolist(),
+                "goal_estimate_error_m_per_seed": est_err,
+                "reward_spearman_within_8cm_per_seed": [p["spearman_within_8cm"] for p in prec],
+                "reward_spearman_all_per_seed": [p["spearman_all"] for p in prec],
                 "azimuth_deg": float(np.degrees(np.arctan2(g[1], g[0]))),
                 "success_per_seed": succ,
                 "success": float(np.mean(succ)) if succ else float("nan"),
@@ -172,6 +208,12 @@ def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[
         "median_success": float(np.median(succ)),
         "min_success": float(np.min(succ)),
         "mean_final_distance_m": float(np.mean(dist)),
+        "reward_spearman_within_8cm_min": float(
+            np.nanmin([x for p in per_goal for x in p["reward_spearman_within_8cm_per_seed"]] or [np.nan])
+        ),
+        "goal_estimate_error_m_max": float(
+            np.nanmax([x for p in per_goal for x in p["goal_estimate_error_m_per_seed"]] or [np.nan])
+        ),
         "targets": {
             "median_success>=0.8": bool(np.median(succ) >= 0.8),
             "every_goal>=0.6": bool(np.min(succ) >= 0.6),

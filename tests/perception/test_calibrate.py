@@ -135,3 +135,25 @@ def test_arm_reach_image_tool_space(tmp_path):
         make_env("arm-reach-image", goal_space="tool")
     with pytest.raises(ValueError, match="goal_space='joint'"):
         make_env("arm-reach-image", model=str(model), goal_space="joint")
+
+
+@pytest.mark.parametrize("space", ["tool", "pose"])
+def test_explore_moves_half_the_training_goals_near_the_estimate(tmp_path, space):
+    from teachbot.perception.model import EmbeddingConfig, build_model, save_model
+    from teachbot.registry import make_env
+
+    model = save_model(
+        tmp_path / "m.pt", build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False))
+    )
+    env = make_env("arm-reach-image", model=str(model), goal_space=space, explore=0.05)
+    task = env.unwrapped.task
+    moved = []
+    for seed in range(16):
+        obs, info = env.reset(seed=seed)
+        est = task.estimate.astype(float)
+        d = np.abs(obs["desired_goal"].astype(float) - est).max()
+        moved.append(d > 1e-6)
+        tool_shift = np.linalg.norm(obs["desired_goal"][-3:].astype(float) - est[-3:])
+        assert tool_shift < (0.0501 if space == "tool" else 0.2)  # tool: inside the ball
+    assert 3 <= sum(moved) <= 13  # about half (binomial 16, 0.5: outside [3, 13] has p < 0.005)
+    env.close()

@@ -26,13 +26,13 @@ def cmd_teach(args: argparse.Namespace) -> int:
     from teachbot.perception.model import EmbeddingConfig
     from teachbot.perception.tcn import TCNConfig
     from teachbot.perception.video import VideoError
-    from teachbot.pipelines.teach import default_embedding, teach
+    from teachbot.pipelines.teach import DEFAULT_GOAL_SPACE, default_embedding, teach
 
     check_learner_set(args.learner, args.learner_set)  # before minutes of perception training
     e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
     emb = override(default_embedding() if args.embedding == "keypoints" else EmbeddingConfig(), e_ov)
     tcn = override(TCNConfig(), t_ov)
-    goal_space = args.reward or ("tool" if emb.base == "arm" else "embedding")
+    goal_space = args.reward or (DEFAULT_GOAL_SPACE if emb.base == "arm" else "embedding")
     extra = {}
     for kv in args.learner_set or []:
         k, _, v = kv.partition("=")
@@ -63,7 +63,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
 
 def add_parser(subparsers: Any) -> None:
-    from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS
+    from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS, GOAL_SPACES
 
     s = subparsers.add_parser(
         "teach",
@@ -109,11 +109,11 @@ def add_parser(subparsers: Any) -> None:
     )
     s.add_argument(
         "--reward",
-        choices=("tool", "embedding"),
-        help="tool (default with the keypoints embedding): minus the distance from the tool (the arm's "
-        "joint readings) to the goal's tool position, which the perception reads from the goal image and "
-        "refines on the arm's own camera frames; embedding (default with tcn): the paper's distance "
-        "between the frame's and the goal image's embeddings",
+        choices=GOAL_SPACES,
+        help="pose (default with the keypoints embedding): minus the distance between the arm's pose from "
+        "its joint readings (joints 3, 4 and the tool) and the pose the perception reads in the goal image, "
+        "refined on the arm's own camera frames; tool: the same for the tool point alone; embedding "
+        "(default with tcn): the paper's distance between the frame's and the goal image's embeddings",
     )
     s.add_argument(
         "--holdout", type=int, default=2, help="videos held out for the perception check (default 2)"

@@ -165,8 +165,9 @@ LEARNERS = ("ddpg", "pets", "pets-head")
 DEFAULT_LEARNER = "pets-head"
 #: learner env steps with no ``--steps``
 DEFAULT_STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
-#: what the reward compares: tool positions (default) or embeddings (the paper's)
+#: what the reward compares: the arm's pose (default), the tool point, or embeddings (the paper's)
 GOAL_SPACES = ("pose", "tool", "embedding")
+DEFAULT_GOAL_SPACE = "pose"
 
 
 def resolve_perception(path: str | Path) -> Path:
@@ -197,7 +198,7 @@ def teach(
     learner_overrides: dict[str, Any] | None = None,
     progress: bool = True,
     perception: str | Path | None = None,
-    goal_space: str = "tool",
+    goal_space: str = DEFAULT_GOAL_SPACE,
 ) -> dict[str, Any]:
     """The whole pipeline; returns (and writes to ``out/report.json``) the summary.
 
@@ -303,7 +304,7 @@ def teach(
     if calib is not None:
         calib.sync()
         calib.refine()
-        estimate = {"tool_m": calib.tool.tolist(), "frames": len(calib)}
+        estimate = {"tool_m": calib.tool.tolist(), "pose_m": calib.estimate.tolist(), "frames": len(calib)}
         if goal_xyz is not None:  # reporting only: how far the image's estimate is from the truth
             estimate["error_m"] = float(np.linalg.norm(np.asarray(estimate["tool_m"]) - np.asarray(goal_xyz)))
     r["env"].close()

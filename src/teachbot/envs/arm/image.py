@@ -71,6 +71,7 @@ class ArmImageTask(Task):
         reward: str = "squared",
         calibration: Any = None,
         goal_space: str = "embedding",
+        explore: float = 0.0,
     ):
         if start_mode not in ("random", "home"):
             raise ValueError(f"start_mode={start_mode!r}: must be 'random' or 'home'")
@@ -80,6 +81,10 @@ class ArmImageTask(Task):
         #: goal_space="tool": a ToolGoalCalibration (the goal image's tool position, refined by the
         #: robot's own frames); the achieved goal is the tool from the joint readings
         self.calibration, self.goal_space = calibration, goal_space
+        #: calibrated goal spaces: half the resets give the learner a goal up to ``explore`` m from the
+        #: estimate, so the arm looks around where it believes the goal is (the frames there refine
+        #: it); 0 for evaluation
+        self.explore = float(explore)
         self.latent, self.frame_fn, self.goal_frame_fn = latent, frame_fn, goal_frame_fn
         self.goal_xyz = goal_xyz
         self.action_scale, self.distance_threshold, self.start_mode = (
@@ -118,12 +123,31 @@ class ArmImageTask(Task):
             self.calibration.sync()  # this env's frames so far, and those of the run's other envs
             pose = self.calibration.refine()  # re-estimated at every reset
             self.goal = self._clip(pose[6:9] if self.goal_space == "tool" else pose)
+            self.estimate = self.goal.copy()
         elif self.goal is None:
             self.latent.set_goal(self.goal_frame_fn())
             self.goal = self._clip(self.latent.goal)
         options = options or {}
         start = options.get("start", random_start(rng) if self.start_mode == "random" else HOME)
+        if self.calibration is not None and self.explore > 0 and rng.uniform() < 0.5:
+            self.goal = self._clip(self._look_around(pose, rng))
         return robot.reset(np.asarray(start, float), rng=rng)
+
+    def _look_around(self, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """A goal near the estimate: the tool moved by up to ``explore`` m (uniform in the ball); for
+        the pose, the joint angles that fit the estimated pose, moved so the tool moves about as far."""
+        if self.goal_space == "tool":
+            d = rng.normal(size=3)
+            return pose[6:9] + d / np.linalg.norm(d) * self.explore * rng.uniform() ** (1 / 3)
+        from scipy.optimize import least_squares
+
+        from teachbot.perception.calibrate import pose_points
+        from teachbot.robots.arm.kinematics import ik
+
+        q0, _ = ik(pose[6:9])
+        q0 = np.nan_to_num(q0) if not np.all(np.isfinite(q0)) else q0
+        q = least_squares(lambda x: pose_points(x) - pose, q0).x
+        return pose_points(q + rng.normal(0.0, self.explore / 0.25 / 2, 4))  # 0.25 m: the arm's reach
 
     def target(self, action: np.ndarray, state: RobotState) -> np.ndarray:
         return state.positions + self.action_scale * np.asarray(action, dtype=np.float64)
@@ -164,7 +188,7 @@ class ArmImageTask(Task):
             "is_success": float("nan"),
         }
         if self.calibration is not None:
-            info["goal_estimate"] = self.goal.astype(float).tolist()  # from the goal image
+            info["goal_estimate"] = self.estimate.astype(float).tolist()  # from the goal image
         if self.goal_xyz is not None and "tool" in state.sensors:
             d = float(goal_distance(state.sensors["tool"], self.goal_xyz))
             info.update(distance=d, is_success=float(d <= self.distance_threshold))
@@ -209,6 +233,7 @@ def make_arm_reach_image(
     reward: str = "squared",
     goal_space: str = "embedding",
     calibration: str | None = None,
+    explore: float = 0.0,
 ) -> ArmImageEnv:
     """``model``: a ``teachbot perception train`` model file; ``goal_image``: the goal (png/jpg, or a
     video whose last frame is the goal); ``goal_xyz``: the goal's true tool position for reporting
@@ -224,7 +249,9 @@ def make_arm_reach_image(
     tool, from the joint readings; the desired goal the pose in the goal image, estimated by the
     model's arm base and refined on the robot's own frames, :mod:`teachbot.perception.calibrate`;
     needs a model with ``base=arm``) or ``tool`` (as ``pose``, the tool position alone). ``calibration``: the ``.npz`` file the frames are kept in
-    (shared by a run's envs; None: this env's memory only)."""
+    (shared by a run's envs; None: this env's memory only). ``explore``: with a calibrated goal
+    space, half the resets give the learner a goal up to this far [m] from the estimate, so the arm
+    looks around it (a training env's setting; evaluate with 0)."""
     import torch
 
     from teachbot.perception.demos import ArmCamera, goal_configuration
@@ -289,7 +316,7 @@ def make_arm_reach_image(
         raise ValueError(f"goal_space={goal_space!r}: must be 'embedding', 'tool' or 'pose'")
     task = ArmImageTask(
         latent, frame_fn, gxyz, goal_frame_fn, action_scale, distance_threshold, start_mode, bound, reward,
-        calib, goal_space,
+        calib, goal_space, explore,
     )  # fmt: skip
     env = ArmImageEnv(robot, task, arm_safety(action_scale, effort_limit), max_episode_steps)
     env.camera = cam  # type: ignore[attr-defined]
