@@ -7,7 +7,7 @@ import pytest
 
 from teachbot.agents.idk_dqn.agent import IdkDQNConfig
 from teachbot.envs.grasp_grid import GraspGridEnv, edge_starts
-from teachbot.experiments.idk import SCHEDULES, IdkUndecidable, run_condition
+from teachbot.experiments.idk import SCHEDULES, IdkGrid10, IdkUndecidable, run_condition
 from teachbot.registry import entries
 
 
@@ -93,3 +93,11 @@ def test_diagnostics_count_idk_states_and_no_ops():
     # the undecidable grid has 10 x 10 cells x 2 zooms + black = 201 distinct images; a random walk
     # from an edge for 100 steps pushes into a stop (or grasps off-centre) in some of its steps
     assert r["noop_steps"].sum() > 0
+
+
+def test_each_seed_exports_the_default_rules_network():
+    """seeds/<seed>/idk_policy.npz holds the idk-margin network (the agent's default rule) when that
+    condition runs, else the paper's rule's; none with neither."""
+    assert IdkGrid10().exported_condition == "idk-margin"
+    assert IdkGrid10(conditions="idk,egreedy-1.0").exported_condition == "idk"
+    assert IdkGrid10(conditions="egreedy-1.0").exported_condition is None

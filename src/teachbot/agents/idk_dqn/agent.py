@@ -1,25 +1,26 @@
 """The "I don't know" Q-learner of seed 003 §V and its epsilon-greedy control (§VI).
 
 **IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs. When the IDK output wins
-(below), execute an action drawn uniformly from the 7 others (the "random action"). The **revelation factor** rho decides what an IDK step trains: with probability
-rho the executed action ("revealed as if it had been chosen by the model while in that state"),
-otherwise IDK itself, so that Q(s, IDK) learns the value of choosing a random action in s. The draw
-is made each time the step is replayed ("at a later stage during training", ``reveal_at="replay"``)
-or once when it is stored (``"store"``). There is no other exploration (no epsilon).
+(below), execute an action drawn uniformly from the 7 others (the "random action"). The
+**revelation factor** rho decides what an IDK step trains: with probability rho the executed
+action ("revealed as if it had been chosen by the model while in that state"), otherwise IDK
+itself, so that Q(s, IDK) learns the value of choosing a random action in s. The draw is made each
+time the step is replayed ("at a later stage during training", ``reveal_at="replay"``) or once
+when it is stored (``"store"``). There is no other exploration (no epsilon).
 
 **When IDK wins** (``idk_margin``, default 0.5): IDK also wins when the best other action beats it
 by less than the margin, i.e. wherever the network cannot tell its best action from a random one.
 ``idk_margin=0`` is the paper's literal rule (IDK only as the strict argmax). Why the default is
 not the paper's: with -1 per step and lr 0.3, all 8 values of a network that has not yet found the
 goal fall together to one floor, -1/(1-gamma) = -20 (eq. 1's fixed point for an agent never
-rewarded, IDK included: no value can rise above it before a success). There the values differ by
-noise only (a median spread of 0.1-0.2 over the sim's images, the top two 0.01 apart), and the
-strict argmax picks IDK only where that noise puts it on top: every other image gets one fixed,
-noise-chosen action, and the walk loops (pushing against a joint stop) instead of exploring, so a
-run may never reach the goal (the documented ``grasp-grid`` command, 20,000 steps: 0 successes in
-200 episodes at seeds 0 and 2, their final networks' IDK output the argmax in 1 of the sim's 201
-images). A margin above that noise turns the floor into random exploration until the first success
-separates the values; after it IDK fires only where the values stay close.
+rewarded, IDK included). There the values differ by noise only (a median spread of 0.12-0.22 over
+the sim's images, the top two 0.01-0.05 apart), and the strict argmax picks IDK only where that
+noise puts it on top: every other image gets one fixed, noise-chosen action, and the walk loops
+(pushing against a joint stop) instead of exploring, so a run may never reach the goal (the
+documented ``grasp-grid`` command, 20,000 steps: 0 successes in 200 episodes at seeds 0, 2 and 4
+of 20, their final networks' IDK output the argmax in 1-2 of the sim's 201 images, 54-100 % of
+their greedy steps no-ops). A margin above that noise turns the floor into random exploration
+until the first success separates the values; after it IDK fires only where the values stay close.
 
 Departures from the paper and open choices, each a config field whose paper value is one setting away:
 
