@@ -8,29 +8,7 @@ import pytest
 import torch
 from torch import nn
 
-from teachbot.perception.calibrate import ToolGoalCalibration, local_fit
-
-
-def test_local_fit_recovers_a_linear_map_exactly():
-    rng = np.random.default_rng(0)
-    z = rng.normal(size=(200, 5))
-    a, b = rng.normal(size=(5, 3)), np.array([0.1, -0.2, 0.3])
-    y = z @ a + b
-    z0 = rng.normal(size=5)
-    assert local_fit(z, y, z0, k=40, ridge=1e-9) == pytest.approx(z0 @ a + b, abs=1e-6)
-
-
-def test_local_fit_by_hand_one_feature():
-    # two neighbours of z0 = 0 at distance 1 and 2: tricube weights (1-(1/2)^3)^3 + 1e-3 and 1e-3;
-    # with a huge ridge the slope vanishes and the value is the weighted mean of y
-    z = np.array([[1.0], [2.0], [10.0]])
-    y = np.array([[3.0], [5.0], [100.0]])
-    w1, w2 = (1 - 0.125) ** 3 + 1e-3, 1e-3
-    got = local_fit(z, y, np.zeros(1), k=2, ridge=1e12)
-    assert got == pytest.approx([(w1 * 3 + w2 * 5) / (w1 + w2)], rel=1e-6)
-    # no ridge: the line through (1, 3) and (2, 5) evaluated at 0
-    assert local_fit(z, y, np.zeros(1), k=2, ridge=0.0) == pytest.approx([1.0])
-    assert local_fit(np.zeros((0, 1)), np.zeros((0, 3)), np.zeros(1)).shape == (3,)
+from teachbot.perception.calibrate import ToolGoalCalibration
 
 
 class FakeTrunk(nn.Module):
@@ -44,31 +22,44 @@ def frame(c: np.ndarray) -> np.ndarray:
     return np.broadcast_to((np.asarray(c) * 255).astype(np.uint8), (64, 64, 3)).copy()
 
 
-def test_the_goal_estimate_moves_from_the_base_to_the_frames_truth(tmp_path, monkeypatch):
+def test_the_goal_is_the_pose_of_the_best_matching_frame_near_the_base_estimate(tmp_path, monkeypatch):
     import teachbot.perception.calibrate as calibrate
 
     # the joints "are" the colour: pose_points(q) = (q[:3], q[:3], q[:3])
     monkeypatch.setattr(calibrate, "pose_points", lambda q: np.tile(np.asarray(q, float)[:3], 3))
-    cal = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", k=32, ridge=1e-9)
+    cal = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", gate=0.08)
     goal_colour = np.array([0.2, 0.4, 0.6])
     base_only = cal.set_goal(frame(goal_colour))
-    assert base_only == pytest.approx(np.tile(goal_colour + 0.05, 3), abs=3e-3)  # the base is 5 cm off
-    rng = np.random.default_rng(1)
-    for _ in range(60):  # frames around the goal
-        c = np.clip(goal_colour + rng.uniform(-0.1, 0.1, 3), 0, 1)
-        cal.add(frame(c), np.r_[np.round(c * 255) / 255, 0.0])
+    assert base_only == pytest.approx(np.tile(goal_colour + 0.05, 3), abs=3e-3)  # no frames: the base, 5 cm off
+    near = goal_colour + np.array([0.01, -0.01, 0.0])  # looks almost like the goal image
+    far = goal_colour + np.array([0.3, 0.0, 0.0])  # its base estimate is outside the gate
+    for c in (goal_colour + 0.03, near, goal_colour - 0.04, far):
+        cal.add(frame(c), np.r_[c, 0.0])
     cal.sync()
-    assert cal.refine() == pytest.approx(np.tile(goal_colour, 3), abs=3e-3)  # the bias is calibrated away
-    assert cal.tool == pytest.approx(goal_colour, abs=3e-3)
+    assert cal.refine() == pytest.approx(np.tile(np.round(near * 255) / 255, 3), abs=5e-3)
+    assert cal.match["gated"] == 3 and cal.tool == pytest.approx(near, abs=5e-3)
     # a second env of the run shares the file: it sees the same frames, without duplicates
-    other = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", k=32, ridge=1e-9)
+    other = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz")
     other.set_goal(frame(goal_colour))
     other.sync()
-    assert len(other) == 60 and other.refine() == pytest.approx(cal.estimate)
-    other.add(frame(goal_colour), np.r_[goal_colour, 0.0])
+    assert len(other) == 4 and other.refine() == pytest.approx(cal.estimate)
+    other.add(frame(goal_colour), np.r_[goal_colour, 0.0])  # the goal pose itself, seen by the other env
     other.sync()
     cal.sync()
-    assert len(cal) == 61 == len(other)
+    assert len(cal) == 5 == len(other)
+    assert cal.refine() == pytest.approx(np.tile(goal_colour, 3), abs=1e-6)  # the exact match wins
+    assert cal.match["pixel_distance"] == pytest.approx(0.0)
+
+
+def test_thumbnails_blur_by_hand():
+    from teachbot.perception.calibrate import BLUR, THUMB, blurred
+
+    t = np.zeros((1, THUMB, THUMB, 3), np.uint8)
+    t[0, THUMB // 2, THUMB // 2] = 255
+    b = blurred(t).reshape(THUMB, THUMB, 3)
+    g = np.exp(-0.5 / BLUR**2)  # one pixel off the centre, relative to the centre (separable Gaussian)
+    assert b[THUMB // 2, THUMB // 2 + 1, 0] / b[THUMB // 2, THUMB // 2, 0] == pytest.approx(g, rel=0.05)
+    assert b.sum() / 3 == pytest.approx(255.0, rel=1e-3)  # a blur keeps the total
 
 
 def test_pose_points_are_the_kinematics_joint_3_joint_4_and_tool():
@@ -87,7 +78,7 @@ def test_a_corrupt_or_foreign_calibration_file_is_named(tmp_path):
     cal.add(frame(np.array([0.1, 0.2, 0.3])), np.zeros(4))
     with pytest.raises(ValueError, match="cal.npz.*unreadable"):
         cal.sync()
-    np.savez(bad, pose=np.zeros((2, 4)), base=np.zeros((2, 4)))
+    np.savez(bad, pose=np.zeros((2, 4)), base=np.zeros((2, 4)), thumbs=np.zeros((2, 3, 3, 3), np.uint8))
     with pytest.raises(ValueError, match="not written by this version"):
         cal.sync()
 
@@ -124,7 +115,14 @@ def test_arm_reach_image_tool_space(tmp_path):
     env.reset(seed=1)
     with np.load(path) as f:
         assert len(f["pose"]) == 13  # the first reset's frame and 12 steps
-    assert not np.allclose(env.unwrapped.task.goal, first)  # re-estimated from the frames
+        tools = f["pose"][:, 6:9]
+    cal = env.unwrapped.task.calibration
+    assert cal.match["frames"] == 13  # re-estimated at the reset: a gated frame's tool, or the base's
+    goal = env.unwrapped.task.goal
+    if cal.match["gated"]:
+        assert np.abs(tools - goal).max(axis=1).min() < 1e-6
+    else:
+        assert goal == pytest.approx(first)
     env.close()
     pose_env = make_env("arm-reach-image", model=str(model), goal_space="pose")
     obs, _ = pose_env.reset(seed=0)

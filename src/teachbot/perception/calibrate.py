@@ -1,32 +1,35 @@
-"""Where is the goal? The goal image's tool position, calibrated on the arm's own camera frames.
+"""Where is the goal? The arm pose in the goal image, found among the arm's own camera frames.
 
-``teach``'s default reward (``goal_space="tool"`` of ``arm-reach-image``) is the distance from the
-tool to the goal, with the two ends measured differently:
+``teach``'s default reward (``goal_space="pose"`` of ``arm-reach-image``) is minus the distance
+between two arm poses (joint 3, joint 4 and the tool, 9 values [m]) measured differently:
 
-* the **tool** comes from the arm's joint readings through its kinematics
-  (:func:`teachbot.robots.arm.kinematics.fk`), as any arm controller knows where its tool is;
-* the **goal** comes from the goal image only: the pre-trained arm base (:mod:`teachbot.perception.pretrain`)
-  turns every frame into a 64-value pose bottleneck ``z`` and a tool estimate ``p(z)``, and this
-  module refines the estimate of the goal image with every frame the arm has seen of itself.
+* the arm's **current pose** comes from its joint readings through its kinematics
+  (:func:`teachbot.robots.arm.kinematics.fk_points`), as any arm controller knows where its links are;
+* the **goal pose** comes from the goal image only, in two steps:
 
-The refinement is a locally weighted regression of the base's error. Each frame the robot
-sees gives a pair (``z``, tool from its joints); the residuals ``fk(q) - p(z)`` of the ``k`` frames
-nearest to the goal image in ``z`` (tricube weights on the distance) are fitted by ridge
-regression on ``z`` and evaluated at the goal image: ``goal = p(z_goal) + r(z_goal)``. With no
-frames it is the base's own estimate; the ridge pulls the correction to zero where the frames are
-few. As the learner moves toward the estimate, frames near the goal accumulate and the estimate
-sharpens: on eight goals over the front workspace the base alone is 2-8 cm off, the refined
-estimate 0.2-1.8 cm after the arm has looked around the estimate three times
-(docs/reproduction/teaching-real-robots.md).
+  1. *coarse*: the pre-trained arm base (:mod:`teachbot.perception.pretrain`) reads the pose in the
+     goal image (2-8 cm off at the tool, the shipped base on goals over the front workspace);
+  2. *fine*: every frame the arm sees of itself is kept with its pose from the joint readings. Of
+     the frames whose base estimate of the tool lies within ``GATE`` of the goal image's, the one
+     that looks most like the goal image (the smallest distance between blurred
+     ``THUMB`` x ``THUMB`` thumbnails) gives the goal: its pose. With no such frame, the base's estimate.
 
-Why not the embedding distance of the paper: within 8 cm of a goal turned far about joint 1 the
-video-trained embedding orders poses by true distance with Spearman 0.0-0.73, and a whole-arm
-embedding is capped at 0.31-0.89 by the elbow's redundancy; the learner follows such a cost to a
-minimum that is not the goal. The tool-space reward has the goal estimate's error as its only
-error. The true goal position (``goal.json``) is never read here.
+The learner is sent to the estimate, and in training half the time near it (``explore`` of the
+env): the frames there let a closer match be found, so the estimate walks to the goal. In a probe
+on eight development goals (the arm looking around the estimate six times, 60 frames each) the
+base alone was 2.1-7.7 cm off, the matched pose 0.1-1.6 cm (median 0.5 cm). Pixel matching against
+the arm's own frames assumes the goal photo comes from the same camera and scene as the frames
+(the normal case: the user photographs the arm where it works); the gate keeps a frame that looks
+alike but sits far away from winning.
+
+Why not the paper's embedding distance or a calibrated regressor: within 8 cm of a goal turned far
+about joint 1 the video-trained embedding orders poses by true distance with Spearman 0.0-0.73,
+and the base's error varies from pose to pose by centimetres, so no regression on its outputs can
+correct it (measured: a locally weighted fit of its residuals made a 0.8 cm estimate 4.4 cm).
+The true goal position (``goal.json``) is never read here.
 
 Frames are shared through a file (``path``, an ``.npz`` in the run folder): the training and the
-evaluation env of a run (and a resumed run) add their frames to one memory, under an ``flock``.
+evaluation env of a run add their frames to one memory, under an ``flock``.
 """
 
 from __future__ import annotations
@@ -41,38 +44,12 @@ import torch
 
 from teachbot.io import atomic_savez
 
-#: frames nearest to the goal image (in the base's bottleneck) that the local fit uses
-NEIGHBOURS = 64
-#: ridge penalty of the local fit's slopes (inputs in metres, 64 neighbours: 1e-2 lets the slope follow
-#: the data once they spread over a few cm, and holds it at zero while they do not)
-RIDGE = 1e-2
-#: frames kept (the oldest go first); 20,000 x 67 float32 values = 5 MB
+#: thumbnail side [px] and blur [px] of the pixel match (64 px frames; the blur widens the basin)
+THUMB, BLUR = 24, 1.0
+#: frames whose base tool estimate is farther than this [m] from the goal image's are not matched
+GATE = 0.08
+#: frames kept (the oldest go first); 20,000 x (1,728 + 72) bytes = 36 MB
 MAX_FRAMES = 20_000
-
-
-def local_fit(
-    z: np.ndarray,
-    y: np.ndarray,
-    z0: np.ndarray,
-    k: int = NEIGHBOURS,
-    ridge: float = RIDGE,
-) -> np.ndarray:
-    """Locally weighted ridge regression of ``y`` (N, D) on ``z`` (N, F), evaluated at ``z0`` (F,).
-
-    The ``k`` rows nearest to ``z0`` get tricube weights ``(1 - (d / d_k)^3)^3`` (+1e-3, so the
-    farthest still counts); the intercept is not penalised. Zeros (D,) with no rows."""
-    z, y, z0 = np.asarray(z, np.float64), np.asarray(y, np.float64), np.asarray(z0, np.float64)
-    if len(z) == 0:
-        return np.zeros(y.shape[1] if y.ndim == 2 else 0)
-    d = np.linalg.norm(z - z0, axis=1)
-    idx = np.argsort(d, kind="stable")[: min(k, len(z))]
-    h = float(d[idx[-1]]) + 1e-9
-    w = (1.0 - np.clip(d[idx] / h, 0.0, 1.0) ** 3) ** 3 + 1e-3
-    zb = np.c_[z[idx] - z0, np.ones(len(idx))]  # centred at z0: the intercept is the value there
-    a = zb.T @ (zb * w[:, None])
-    a[:-1, :-1] += ridge * np.eye(zb.shape[1] - 1)
-    coef = np.linalg.lstsq(a, zb.T @ (y[idx] * w[:, None]), rcond=None)[0]
-    return np.asarray(coef[-1])
 
 
 def pose_points(q: np.ndarray) -> np.ndarray:
@@ -83,30 +60,54 @@ def pose_points(q: np.ndarray) -> np.ndarray:
     return fk_points(q)[..., 1:, :].reshape(*q.shape[:-1], 9)
 
 
+def thumbnail(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 -> (THUMB, THUMB, 3) uint8 (area resize of the square centre crop)."""
+    import cv2
+
+    from teachbot.perception.video import resize_frame
+
+    return cv2.resize(resize_frame(np.asarray(frame, np.uint8), 64), (THUMB, THUMB), interpolation=cv2.INTER_AREA)
+
+
+def blurred(thumbs: np.ndarray) -> np.ndarray:
+    """(N, T, T, 3) uint8 thumbnails -> (N, T*T*3) float32, Gaussian-blurred by BLUR px."""
+    import cv2
+
+    t = np.asarray(thumbs, np.float32)
+    if len(t) == 0:
+        return t.reshape(0, THUMB * THUMB * 3)
+    out = np.stack([cv2.GaussianBlur(x, (0, 0), BLUR) for x in t]) if BLUR else t
+    return out.reshape(len(t), -1)
+
+
 class ToolGoalCalibration:
-    """The arm pose in the goal image (joint 3, joint 4, tool [m]), refined by the robot's own
-    (frame, joint-reading) pairs.
+    """The arm pose in the goal image (9 values [m]): the base's estimate, then the best-matching
+    frame of the robot's own (frame, joint-reading) pairs.
 
     ``trunk``: the :class:`~teachbot.perception.pretrain.ArmKeypointNet` (frozen base of an
     ``arm`` embedding model). ``path``: the shared memory file (None: this object's memory only).
     """
 
-    def __init__(self, trunk: Any, path: str | Path | None = None, k: int = NEIGHBOURS, ridge: float = RIDGE):
+    def __init__(self, trunk: Any, path: str | Path | None = None, gate: float = GATE):
         from teachbot.perception.pretrain import POSE_SCALE
 
         self.trunk = trunk.eval()
         self.scale = float(POSE_SCALE)
         self.path = Path(path) if path is not None else None
-        self.k, self.ridge = int(k), float(ridge)
-        self.truth = np.zeros((0, 9), np.float32)  # the pose from the joint readings
-        self.base = np.zeros((0, 9), np.float32)  # the base's estimate of it from the frame
-        self._new: list[tuple[np.ndarray, np.ndarray]] = []
+        self.gate = float(gate)
+        self.pose = np.zeros((0, 9), np.float32)  # from the joint readings
+        self.base = np.zeros((0, 9), np.float32)  # the base's estimate from the frame
+        self.thumbs = np.zeros((0, THUMB, THUMB, 3), np.uint8)
+        self._blurred = np.zeros((0, THUMB * THUMB * 3), np.float32)
+        self._new: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.base_goal: np.ndarray | None = None
+        self.goal_thumb: np.ndarray | None = None
         self.estimate: np.ndarray | None = None
+        self.match: dict[str, float] = {}
 
     @torch.no_grad()
     def features(self, frames: np.ndarray) -> np.ndarray:
-        """(B, H, W, 3) uint8 frames -> the base's pose estimate (B, 9) [m]."""
+        """(B, H, W, 3) or (H, W, 3) uint8 frames -> the base's pose estimate (B, 9) [m]."""
         from teachbot.perception.triplets import to_tensor
         from teachbot.perception.video import resize_frame
 
@@ -116,58 +117,83 @@ class ToolGoalCalibration:
 
     def set_goal(self, goal_frame: np.ndarray) -> np.ndarray:
         self.base_goal = self.features(goal_frame)[0]
+        self.goal_thumb = blurred(thumbnail(goal_frame)[None])[0]
         return self.refine()
 
     def add(self, frame: np.ndarray, joints: np.ndarray) -> None:
         """One frame of the robot and its joint readings (kept until :meth:`sync`)."""
-        t = pose_points(np.asarray(joints, np.float64).reshape(4)).astype(np.float32)
+        p = pose_points(np.asarray(joints, np.float64).reshape(4)).astype(np.float32)
         b = self.features(frame)[0]
-        if np.all(np.isfinite(t)) and np.all(np.isfinite(b)):
-            self._new.append((t, b))
+        if np.all(np.isfinite(p)) and np.all(np.isfinite(b)):
+            self._new.append((p, b, thumbnail(frame)))
 
     def sync(self) -> None:
-        """Merge this object's new pairs with the shared file's (under an flock) and write it back."""
+        """Merge this object's new frames with the shared file's (under an flock) and write it back."""
         new = self._new
         self._new = []
-        nt, nb = (np.stack(c) for c in zip(*new)) if new else (self.truth[:0], self.base[:0])
+        if new:
+            nq, nb, nt = (np.stack(c) for c in zip(*new))
+        else:
+            nq, nb, nt = self.pose[:0], self.base[:0], self.thumbs[:0]
         if self.path is None:
-            self.truth = np.r_[self.truth, nt][-MAX_FRAMES:]
-            self.base = np.r_[self.base, nb][-MAX_FRAMES:]
+            self._keep(np.r_[self.pose, nq], np.r_[self.base, nb], np.r_[self.thumbs, nt])
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         lock = self.path.with_name(self.path.name + ".lock")
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-            t, b = self.truth[:0], self.base[:0]
+            q, b, t = self.pose[:0], self.base[:0], self.thumbs[:0]
             if self.path.is_file():
                 try:
                     with np.load(self.path, allow_pickle=False) as d:
-                        t, b = d["pose"], d["base"]
+                        q, b, t = d["pose"], d["base"], d["thumbs"]
                 except (OSError, ValueError, KeyError) as e:
                     raise ValueError(
                         f"calibration file {str(self.path)!r} is unreadable ({e}); remove it to start afresh"
                     ) from None
-                if t.shape[1:] != (9,) or b.shape != t.shape:
+                if q.shape[1:] != (9,) or b.shape != q.shape or t.shape[1:] != (THUMB, THUMB, 3):
                     raise ValueError(
-                        f"calibration file {str(self.path)!r} holds arrays {t.shape} / {b.shape}, not (N, 9): "
-                        "it was not written by this version (remove it)"
+                        f"calibration file {str(self.path)!r} holds arrays {q.shape} / {b.shape} / {t.shape}, "
+                        f"not (N, 9) / (N, 9) / (N, {THUMB}, {THUMB}, 3): not written by this version (remove it)"
                     )
-            t = np.r_[t, nt][-MAX_FRAMES:].astype(np.float32)
-            b = np.r_[b, nb][-MAX_FRAMES:].astype(np.float32)
-            if len(nt):
-                atomic_savez(self.path, pose=t, base=b)
-            self.truth, self.base = t, b
+            q, b, t = np.r_[q, nq], np.r_[b, nb], np.r_[t, nt]
+            if len(nq):
+                atomic_savez(self.path, pose=q[-MAX_FRAMES:], base=b[-MAX_FRAMES:], thumbs=t[-MAX_FRAMES:])
+            self._keep(q, b, t)
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
 
+    def _keep(self, q: np.ndarray, b: np.ndarray, t: np.ndarray) -> None:
+        """Hold the merged memory; blur only the thumbnails not held before (the file only grows)."""
+        n = len(self.thumbs)
+        if n <= len(t) and np.array_equal(t[:n], self.thumbs):
+            blur = np.r_[self._blurred, blurred(t[n:])]
+        else:  # the file was cut to MAX_FRAMES by another env: blur it all again
+            blur = blurred(t)
+        self._blurred = blur[-MAX_FRAMES:]
+        self.pose = q.astype(np.float32)[-MAX_FRAMES:]
+        self.base = b.astype(np.float32)[-MAX_FRAMES:]
+        self.thumbs = t[-MAX_FRAMES:]
+
     def refine(self) -> np.ndarray:
-        """The goal image's arm pose (9 values [m]) from the pairs so far (the base's with none)."""
-        assert self.base_goal is not None, "set_goal first"
+        """The goal image's arm pose (9 values [m]) from the frames so far (the base's with none)."""
+        assert self.base_goal is not None and self.goal_thumb is not None, "set_goal first"
         goal = self.base_goal.astype(np.float64)
-        if len(self.truth) >= 8:
-            goal = goal + local_fit(self.base, self.truth - self.base, self.base_goal, self.k, self.ridge)
+        self.match = {"frames": float(len(self.pose)), "gated": 0.0}
+        if len(self.pose):
+            near = np.linalg.norm(self.base[:, 6:9] - self.base_goal[6:9], axis=1) <= self.gate
+            if near.any():
+                idx = np.flatnonzero(near)
+                d = np.linalg.norm(self._blurred[idx] - self.goal_thumb, axis=1)
+                best = int(idx[int(np.argmin(d))])
+                goal = self.pose[best].astype(np.float64)
+                self.match = {
+                    "frames": float(len(self.pose)),
+                    "gated": float(len(idx)),
+                    "pixel_distance": float(d.min()),
+                }
         self.estimate = goal
         return goal
 
@@ -178,4 +204,4 @@ class ToolGoalCalibration:
         return self.estimate[6:9]
 
     def __len__(self) -> int:
-        return len(self.truth) + len(self._new)
+        return len(self.pose) + len(self._new)

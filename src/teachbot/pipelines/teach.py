@@ -168,6 +168,8 @@ DEFAULT_STEPS = {"ddpg": 3000, "pets": 1500, "pets-head": 1500}
 #: what the reward compares: the arm's pose (default), the tool point, or embeddings (the paper's)
 GOAL_SPACES = ("pose", "tool", "embedding")
 DEFAULT_GOAL_SPACE = "pose"
+#: [m] half the training episodes aim this close to the goal estimate, so the arm looks around it
+EXPLORE = 0.05
 
 
 def resolve_perception(path: str | Path) -> Path:
@@ -275,6 +277,7 @@ def teach(
     }
     if goal_space != "embedding":
         env_kwargs["calibration"] = str(calibration)
+        env_kwargs["explore"] = EXPLORE
     ev = eval_every or max(steps // 6, 50)
     starts = min(250, steps // 4)
     if progress:
@@ -304,7 +307,8 @@ def teach(
     if calib is not None:
         calib.sync()
         calib.refine()
-        estimate = {"tool_m": calib.tool.tolist(), "pose_m": calib.estimate.tolist(), "frames": len(calib)}
+        estimate = {"tool_m": calib.tool.tolist(), "pose_m": calib.estimate.tolist(), "frames": len(calib),
+                    "match": calib.match}  # fmt: skip
         if goal_xyz is not None:  # reporting only: how far the image's estimate is from the truth
             estimate["error_m"] = float(np.linalg.norm(np.asarray(estimate["tool_m"]) - np.asarray(goal_xyz)))
     r["env"].close()
@@ -381,8 +385,8 @@ def _estimate_line(s: dict[str, Any]) -> str:
     where = ", ".join(f"{c:.3f}" for c in e["tool_m"])
     off = f", {e['error_m'] * 100:.1f} cm from the true goal" if "error_m" in e else ""
     return (
-        f"- **Goal seen in the image**: tool at ({where}) m{off} (estimated from the goal image, refined "
-        f"on {e['frames']} frames of the arm)."
+        f"- **Goal seen in the image**: tool at ({where}) m{off} (the arm's own frame that best matches "
+        f"the goal image, of {e['frames']})."
     )
 
 
