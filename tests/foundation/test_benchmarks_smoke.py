@@ -27,6 +27,7 @@ CASES = {
     "bench_demo.py": (["--out", "{out}/demo.json", "--runs", "{out}/runs"], "demo.json"),
     "bench_teach_goals.py": (["--out", "{out}", "--workers", "1"], "any-smoke/summary.json"),
     "bench_vec_seeds.py": (["--out", "{out}/vec.json"], "vec.json"),
+    "bench_grasper_seeds.py": (["--out", "{out}/grasper.json", "--runs", "{out}/runs"], "grasper.json"),
 }
 # bench_gpu.py needs CUDA to produce figures; without it the script must say so and exit 0
 # (test_gpu_benchmark_without_cuda below); bench_nav_env.py prints instead of writing JSON.
@@ -45,6 +46,7 @@ SLOW = {
     "bench_perception_arm.py",
     "bench_vec_seeds.py",
     "bench_teach_goals.py",
+    "bench_grasper_seeds.py",
 }
 
 
