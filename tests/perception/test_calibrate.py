@@ -136,22 +136,32 @@ def test_arm_reach_image_tool_space(tmp_path):
 
 
 @pytest.mark.parametrize("space", ["tool", "pose"])
-def test_explore_moves_half_the_training_goals_near_the_estimate(tmp_path, space):
+def test_explore_looks_around_the_estimate_before_each_training_episode(tmp_path, space):
+    from teachbot.perception.calibrate import pose_points
     from teachbot.perception.model import EmbeddingConfig, build_model, save_model
     from teachbot.registry import make_env
+    from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 
     model = save_model(
         tmp_path / "m.pt", build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False))
     )
     env = make_env("arm-reach-image", model=str(model), goal_space=space, explore=0.05)
     task = env.unwrapped.task
-    moved = []
-    for seed in range(16):
-        obs, info = env.reset(seed=seed)
-        est = task.estimate.astype(float)
-        d = np.abs(obs["desired_goal"].astype(float) - est).max()
-        moved.append(d > 1e-6)
-        tool_shift = np.linalg.norm(obs["desired_goal"][-3:].astype(float) - est[-3:])
-        assert tool_shift < (0.0501 if space == "tool" else 0.2)  # tool: inside the ball
-    assert 3 <= sum(moved) <= 13  # about half (binomial 16, 0.5: outside [3, 13] has p < 0.005)
+    obs, _ = env.reset(seed=0)
+    cal = task.calibration
+    looks = len(cal) - 1  # the episode's first frame is the last one
+    assert 4 <= looks <= task.LOOKS
+    first = cal.pose[0].astype(float)  # the first look: about 0.1 rad per joint around the base's estimate
+    assert np.linalg.norm(first[6:9] - cal.base_goal[6:9]) < 0.2
+    assert obs["desired_goal"] == pytest.approx(task.estimate)  # the learner aims at the estimate
+    env.step(env.action_space.sample())
+    env.reset(seed=1)
+    assert len(cal) >= 1 + looks + 1 + 4
+    q = env.unwrapped.robot.read().positions
+    assert np.all(q >= JOINT_LOW - 1e-9) and np.all(q <= JOINT_HIGH + 1e-9)
+    assert obs["achieved_goal"].shape == ((3,) if space == "tool" else pose_points(q).shape)
     env.close()
+    quiet = make_env("arm-reach-image", model=str(model), goal_space=space)  # evaluation: no looks
+    quiet.reset(seed=0)
+    assert len(quiet.unwrapped.task.calibration) == 1
+    quiet.close()

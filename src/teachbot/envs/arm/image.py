@@ -81,9 +81,9 @@ class ArmImageTask(Task):
         #: goal_space="tool": a ToolGoalCalibration (the goal image's tool position, refined by the
         #: robot's own frames); the achieved goal is the tool from the joint readings
         self.calibration, self.goal_space = calibration, goal_space
-        #: calibrated goal spaces: half the resets give the learner a goal up to ``explore`` m from the
-        #: estimate, so the arm looks around where it believes the goal is (the frames there refine
-        #: it); 0 for evaluation
+        #: calibrated goal spaces: before each training episode the arm looks around the pose it
+        #: believes the goal image shows (:meth:`_look_around`, ``explore`` [m] ~ its spread at the
+        #: tool); 0 for evaluation
         self.explore = float(explore)
         self.latent, self.frame_fn, self.goal_frame_fn = latent, frame_fn, goal_frame_fn
         self.goal_xyz = goal_xyz
@@ -120,6 +120,8 @@ class ArmImageTask(Task):
         if self.calibration is not None:
             if self.calibration.base_goal is None:
                 self.calibration.set_goal(self.goal_frame_fn())
+            if self.explore > 0:
+                self._look_around(robot, rng)
             self.calibration.sync()  # this env's frames so far, and those of the run's other envs
             pose = self.calibration.refine()  # re-estimated at every reset
             self.goal = self._clip(pose[6:9] if self.goal_space == "tool" else pose)
@@ -129,25 +131,35 @@ class ArmImageTask(Task):
             self.goal = self._clip(self.latent.goal)
         options = options or {}
         start = options.get("start", random_start(rng) if self.start_mode == "random" else HOME)
-        if self.calibration is not None and self.explore > 0 and rng.uniform() < 0.5:
-            self.goal = self._clip(self._look_around(pose, rng))
         return robot.reset(np.asarray(start, float), rng=rng)
 
-    def _look_around(self, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """A goal near the estimate: the tool moved by up to ``explore`` m (uniform in the ball); for
-        the pose, the joint angles that fit the estimated pose, moved so the tool moves about as far."""
-        if self.goal_space == "tool":
-            d = rng.normal(size=3)
-            return pose[6:9] + d / np.linalg.norm(d) * self.explore * rng.uniform() ** (1 / 3)
+    #: poses the arm takes around its goal estimate at each training reset (half of them 3x closer)
+    LOOKS = 8
+
+    def _look_around(self, robot: RobotDriver, rng: np.random.Generator) -> None:
+        """Before a training episode the arm takes LOOKS poses around the pose it believes the goal
+        image shows (the joint angles that fit the estimate, moved by ``explore`` / 0.5 rad per joint,
+        every other look a third of that) and keeps each frame with its joint readings: the frames
+        there are what lets a closer match to the goal image be found."""
         from scipy.optimize import least_squares
 
         from teachbot.perception.calibrate import pose_points
-        from teachbot.robots.arm.kinematics import ik
+        from teachbot.robots.arm.kinematics import fk_points, ik
 
+        assert self.calibration is not None
+        self.calibration.sync()
+        pose = self.calibration.refine()
         q0, _ = ik(pose[6:9])
-        q0 = np.nan_to_num(q0) if not np.all(np.isfinite(q0)) else q0
-        q = least_squares(lambda x: pose_points(x) - pose, q0).x
-        return pose_points(q + rng.normal(0.0, self.explore / 0.25 / 2, 4))  # 0.25 m: the arm's reach
+        q0 = np.where(np.isfinite(q0), q0, 0.0)
+        q_fit = np.clip(least_squares(lambda x: pose_points(x) - pose, q0).x, JOINT_LOW, JOINT_HIGH)
+        sigma = self.explore / 0.5
+        for i in range(self.LOOKS):
+            q = np.clip(q_fit + rng.normal(0.0, sigma if i % 2 == 0 else sigma / 3, 4), JOINT_LOW, JOINT_HIGH)
+            if not (fk_points(q)[:, 2] > 0.03).all():  # a link at the table: not a pose to take
+                continue
+            state = robot.reset(q)
+            frame = state.frame if state.frame is not None else self.frame_fn()
+            self.calibration.add(frame, state.positions)
 
     def target(self, action: np.ndarray, state: RobotState) -> np.ndarray:
         return state.positions + self.action_scale * np.asarray(action, dtype=np.float64)
@@ -250,8 +262,8 @@ def make_arm_reach_image(
     model's arm base and refined on the robot's own frames, :mod:`teachbot.perception.calibrate`;
     needs a model with ``base=arm``) or ``tool`` (as ``pose``, the tool position alone). ``calibration``: the ``.npz`` file the frames are kept in
     (shared by a run's envs; None: this env's memory only). ``explore``: with a calibrated goal
-    space, half the resets give the learner a goal up to this far [m] from the estimate, so the arm
-    looks around it (a training env's setting; evaluate with 0)."""
+    space, before each episode the arm takes a few poses around the one it believes the goal image
+    shows, spread about this far [m] (a training env's setting; evaluate with 0)."""
     import torch
 
     from teachbot.perception.demos import ArmCamera, goal_configuration
