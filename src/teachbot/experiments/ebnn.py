@@ -36,17 +36,26 @@ from teachbot.train import episode_seed
 
 
 def _models(
-    store_dir: Path, room: str, seed: int, n_examples: int, choices: tuple[int, ...] | None = None
+    store_dir: Path,
+    room: str,
+    seed: int,
+    n_examples: int,
+    choices: tuple[int, ...] | None = None,
+    form: str = "direct",
 ) -> tuple[Any, dict[str, Any]]:
     """Action models for ``room`` from the knowledge store, trained (and stored) if missing.
 
-    ``choices``: the marker places the robot's earlier tasks used (None: all of the room's)."""
+    ``choices``: the marker places the robot's earlier tasks used (None: all of the room's).
+    ``form``: the models' output form (``agent.model_form``); residual entries keep the names they
+    had before direct models existed, so an older store's models are found again."""
     from teachbot.agents.ebnn.explore import collect_exploration
     from teachbot.agents.ebnn.models import ModelStore, train_action_models
 
     store = ModelStore(store_dir)
-    name = f"room{room}-seed{seed}-n{n_examples}" + (
-        "" if choices is None else f"-m{''.join(map(str, choices))}"
+    name = (
+        f"room{room}-seed{seed}-n{n_examples}"
+        + ("" if choices is None else f"-m{''.join(map(str, choices))}")
+        + ("" if form == "residual" else f"-{form}")
     )
     if store.path(name).is_file():
         m = store.load(name)
@@ -54,7 +63,7 @@ def _models(
     d = collect_exploration(
         n_examples, room=room, marker="moving", seed=10_000 + seed, marker_choices=choices
     )
-    m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed)
+    m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed, form=form)
     trained_on = {
         "room": room,
         "marker": "moving",
@@ -309,8 +318,17 @@ class _NavExperiment(Experiment):
         stop = str(o.get("stop_at_criterion", False)).lower() in ("1", "true", "yes")
         agent_ov = {k[6:]: v for k, v in o.items() if k.startswith("agent.")}
         store = Path(o["store"]) if o.get("store") else out_dir / "store"
-        models, meta = _models(store, self.models_room, seed, n_ex, self.models_places)
-        res = SeedResult(extra={"models": {"val_rmse": meta["val_rmse"], "trained_on": meta["trained_on"]}})
+        form = override(EBNNConfig(), agent_ov).model_form
+        models, meta = _models(store, self.models_room, seed, n_ex, self.models_places, form)
+        res = SeedResult(
+            extra={
+                "models": {
+                    "val_rmse": meta["val_rmse"],
+                    "trained_on": meta["trained_on"],
+                    "form": meta.get("form", "residual"),
+                }
+            }
+        )
         from teachbot.envs.nav.marker import NavMarkerEnv
 
         space = NavMarkerEnv()
@@ -323,7 +341,9 @@ class _NavExperiment(Experiment):
                     space.action_space,
                     override(EBNNConfig(), agent_ov),
                     seed,
-                    models=_models(store, self.train_task["room"], seed, n_ex)[0] if own else models,
+                    models=_models(store, self.train_task["room"], seed, n_ex, form=form)[0]
+                    if own
+                    else models,
                 )
             else:
                 agent = QLambdaAgent(
@@ -343,6 +363,14 @@ class _NavExperiment(Experiment):
                     n_ex,
                     sorted(agent_ov.items()),
                     {"stop": stop},
+                    # the models' form and the slope weight are in the key unless they are the
+                    # settings of the stores written before the form option (residual, 1.0),
+                    # whose controllers are then found again; another form or weight learns anew
+                    *(
+                        [{"form": form, "slope_gain": agent.config.slope_gain}]
+                        if cond.startswith("ebnn") and (form, agent.config.slope_gain) != ("residual", 1.0)
+                        else []
+                    ),
                 ],
                 sort_keys=True,
             )

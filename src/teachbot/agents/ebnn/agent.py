@@ -27,7 +27,7 @@ import torch
 
 from teachbot.agents.base import Agent
 from teachbot.agents.ebnn import core
-from teachbot.agents.ebnn.models import ActionModels, ModelStore, train_action_models
+from teachbot.agents.ebnn.models import MODEL_FORMS, ActionModels, ModelStore, train_action_models
 from teachbot.agents.ebnn.nets import PerActionMLP
 from teachbot.config import check, field
 from teachbot.devices import DeviceError, check_device_spec, resolve_device, to_cpu
@@ -46,7 +46,11 @@ class QLambdaConfig:
     sweeps: int = field(2, "replay sweeps after each episode (re-estimate all targets, then fit)")
     epsilon: float = field(0.1, "ε-greedy exploration while training")
     slope_gain: float = field(0.0, "α: weight of the slope error E_slope (0: plain Q-learning)")
-    delta_max: float = field(0.0, "LOB* δ_max; 0 = 3 x the action models' validation RMS error")
+    delta_max: float = field(
+        0.0,
+        "LOB* δ_max; 0 = 3 x the action models' validation RMS error; -1 = the largest δ of the "
+        "memorised transitions (the paper's 0 <= δ <= δ_max, nothing clipped)",
+    )
     lob_final: bool = field(False, "also discount the final slope by its model's error (not in the paper)")
     models_path: str = field(
         "", "action-model store file (.pt) to load; '' = train models on exploration data"
@@ -54,6 +58,11 @@ class QLambdaConfig:
     models_room: str = field("A", "room of the exploration data when models are trained here")
     models_examples: int = field(3000, "exploration examples for the action models (paper: 800-3,000)")
     models_seed: int = field(0, "seed of the exploration data and model initialisation")
+    model_form: str = field(
+        "direct",
+        "action models' output when trained here: direct (s', the paper's) or residual (s' - s); "
+        "loaded models keep their own",
+    )
     # default cpu, not auto: 46-8-1 nets (one per action) are latency-bound; a GPU gains nothing
     device: str = field("cpu", "where the Q nets live: cpu (default), auto (CUDA when present), cuda, cuda:N")
 
@@ -68,12 +77,13 @@ class QLambdaConfig:
         )
         check(0 <= self.epsilon <= 1, "epsilon", self.epsilon, "must be in [0, 1]")
         check(
-            self.slope_gain >= 0 and self.delta_max >= 0,
+            self.slope_gain >= 0 and (self.delta_max >= 0 or self.delta_max == -1),
             "slope_gain/delta_max",
             (self.slope_gain, self.delta_max),
-            "must be >= 0",
+            "must be >= 0 (delta_max: or -1)",
         )
         check(self.models_examples >= 100, "models_examples", self.models_examples, "must be >= 100")
+        check(self.model_form in MODEL_FORMS, "model_form", self.model_form, f"must be one of {MODEL_FORMS}")
         try:
             check_device_spec(self.device)
         except DeviceError as e:
@@ -82,17 +92,18 @@ class QLambdaConfig:
 
 @dataclass(frozen=True)
 class EBNNConfig(QLambdaConfig):
-    slope_gain: float = field(1.0, "α: weight of the slope error E_slope (Tangent-Prop)")
+    # 0.3: chosen on the tuning seeds 900-904 with direct models (docs/guides/ebnn.md)
+    slope_gain: float = field(0.3, "α: weight of the slope error E_slope (Tangent-Prop)")
 
 
-def default_models(room: str, n_examples: int, seed: int) -> ActionModels:
+def default_models(room: str, n_examples: int, seed: int, form: str = "direct") -> ActionModels:
     """Action models trained on random exploration in ``room`` (cached per process)."""
     from teachbot.agents.ebnn.explore import collect_exploration
 
-    key = (room, n_examples, seed)
+    key = (room, n_examples, seed, form)
     if key not in _MODEL_CACHE:
         d = collect_exploration(n_examples, room=room, seed=seed)
-        m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed)
+        m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed, form=form)
         m.meta["trained_on"] = {
             "room": room,
             "marker": "moving",
@@ -148,7 +159,7 @@ class QLambdaAgent(Agent):
         """``m`` itself on the CPU; a copy on another device (a cached or caller's models stay put)."""
         if next(m.net.parameters()).device == self.device:
             return m
-        return ActionModels(copy.deepcopy(m.net).to(self.device), m.val_rmse, dict(m.meta))
+        return ActionModels(copy.deepcopy(m.net).to(self.device), m.val_rmse, dict(m.meta), m.form)
 
     # -- acting ------------------------------------------------------------------------------
     def q_values(self, obs: np.ndarray) -> np.ndarray:
@@ -178,7 +189,7 @@ class QLambdaAgent(Agent):
                 self._models = self._on_device(ModelStore(p.parent).load(p.stem))
             else:
                 self._models = self._on_device(
-                    default_models(c.models_room, c.models_examples, c.models_seed)
+                    default_models(c.models_room, c.models_examples, c.models_seed, c.model_form)
                 )
         return self._models
 
@@ -210,7 +221,7 @@ class QLambdaAgent(Agent):
         ep = {k: v.to(self.device) for k, v in ep.items()}
         m = self.models
         if m is not None:  # explain the episode once: the models are frozen, so this is cached
-            jac, gr = core.model_jacobians(m.net, ep["obs"], ep["action"])
+            jac, gr = core.model_jacobians(m.net, ep["obs"], ep["action"], m.form)
             ep["jac_m"], ep["grad_r"] = jac, gr
             ep["delta"] = m.rms_error(ep["obs"], ep["action"], ep["next_obs"])
         self.episodes.append(ep)
@@ -283,8 +294,14 @@ class QLambdaAgent(Agent):
 
     @property
     def delta_max(self) -> float:
+        """LOB*'s δ_max: the configured value, the largest memorised δ (-1), or 3 x the validation error (0)."""
+        if self.config.delta_max > 0:
+            return self.config.delta_max
+        if self.config.delta_max == -1:
+            deltas = [float(e["delta"].max()) for e in self.episodes if "delta" in e]
+            return max(max(deltas, default=0.0), 1e-12)
         m = self.models
-        return self.config.delta_max or (3.0 * m.val_rmse if m is not None else 1.0)
+        return 3.0 * m.val_rmse if m is not None else 1.0
 
     # -- persistence -------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -300,6 +317,7 @@ class QLambdaAgent(Agent):
             state["models"] = {
                 "weights": {k: v.detach().cpu().clone() for k, v in self._models.net.state_dict().items()},
                 "val_rmse": self._models.val_rmse,
+                "form": self._models.form,
             }
         return state
 
@@ -316,7 +334,11 @@ class QLambdaAgent(Agent):
             net.load_state_dict(w)
             for prm in net.parameters():
                 prm.requires_grad_(False)
-            self._models = ActionModels(net.to(self.device), float(state["models"]["val_rmse"]))
+            self._models = ActionModels(
+                net.to(self.device),
+                float(state["models"]["val_rmse"]),
+                form=state["models"].get("form", "residual"),  # checkpoints before the option: residual
+            )
 
 
 @register(

@@ -135,3 +135,45 @@ def attention_figure(results: list[Any], conditions: tuple[str, ...], path: Any)
     ax.set_title("What the greedy Q attends to (static marker, tested with one obstacle)")
     ax.legend()
     savefig(fig, path)
+
+
+def model_slope_summary(
+    models: Any, obs: np.ndarray, act: np.ndarray, next_obs: np.ndarray
+) -> dict[str, float]:
+    """What the action models' slopes ∂M(s, a)/∂s look like (the paper's Fig. 5) on transitions.
+
+    Over the given (s, a, s') (data the models did not see): ``sonar_diag`` the mean diagonal entry
+    of the 24 x 24 sonar block, ``sonar_diag_pos`` the fraction of those entries > 0,
+    ``sonar_diag_dominance`` mean |diagonal| / mean |off-diagonal| of that block, ``eff_rank`` the
+    entropy effective rank exp(H(σ / Σσ)) of the full 46 x 46 ∂M/∂s and ``rank_1pct`` the number of
+    its singular values above 1 % of the largest (both means over transitions), ``rmse`` the RMS
+    error of the predicted next percept. ``straight_*``: the same diagonal numbers for the
+    straight-ahead action only (no turn: its true sonar slopes lie on the main diagonal; a turn
+    shifts them by the turn over the 15 ° sonar spacing).
+    """
+    from teachbot.agents.ebnn import core
+
+    s = torch.as_tensor(np.asarray(obs, np.float32))
+    a = torch.as_tensor(np.asarray(act)).long()
+    sn = torch.as_tensor(np.asarray(next_obs, np.float32))
+    jac, _ = core.model_jacobians(models.net, s, a, models.form)
+    block = jac[:, :N_SONAR, :N_SONAR]
+    diag = torch.diagonal(block, dim1=1, dim2=2)
+    off = block.abs().sum((1, 2)) - diag.abs().sum(1)
+    sv = torch.linalg.svdvals(jac)
+    p = sv / sv.sum(1, keepdim=True)
+    eff = torch.exp(-(p * torch.log(p.clamp(min=1e-30))).sum(1))
+    out = {
+        "sonar_diag": float(diag.mean()),
+        "sonar_diag_pos": float((diag > 0).float().mean()),
+        "sonar_diag_dominance": float(diag.abs().mean() / (off / (N_SONAR * (N_SONAR - 1))).mean()),
+        "eff_rank": float(eff.mean()),
+        "rank_1pct": float((sv > 0.01 * sv[:, :1]).sum(1).float().mean()),
+        "rmse": float(models.rms_error(s, a, sn).mean()),
+    }
+    straight = torch.as_tensor(np.asarray(TURN_DEG) == 0)[a]
+    if straight.any():
+        d = diag[straight]
+        out["straight_sonar_diag"] = float(d.mean())
+        out["straight_sonar_diag_pos"] = float((d > 0).float().mean())
+    return out

@@ -76,12 +76,13 @@ def lob_weights(
 
 
 def model_jacobians(
-    models: PerActionMLP, s: torch.Tensor, a: torch.Tensor
+    models: PerActionMLP, s: torch.Tensor, a: torch.Tensor, form: str = "residual"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Jacobians of the action models at (s, a), batched with torch.func.vmap(jacrev).
 
-    s (B, D), a (B,). Returns (∂M(s, a)/∂s (B, D, D), ∂r(M(s, a))/∂s (B, D)) in env units. The
-    model predicts s' = s + Δ(s) (see models.py), so ∂M/∂s = I + ∂Δ/∂s.
+    s (B, D), a (B,). Returns (∂M(s, a)/∂s (B, D, D), ∂r(M(s, a))/∂s (B, D)) in env units.
+    ``form`` (see models.py): ``"direct"``, the net's output is s', so ∂M/∂s is the net's own
+    Jacobian; ``"residual"``, it predicts s' = s + Δ(s), so ∂M/∂s = I + ∂Δ/∂s.
     """
     D = s.shape[1]
 
@@ -90,7 +91,8 @@ def model_jacobians(
 
     with torch.no_grad():
         J = vmap(jacrev(f))(s, a)  # (B, D + 1, D)
-    return J[:, :D] + torch.eye(D, device=s.device)[None], J[:, D] * Q_SCALE
+    jm = J[:, :D] + torch.eye(D, device=s.device)[None] if form == "residual" else J[:, :D]
+    return jm, J[:, D] * Q_SCALE
 
 
 def q_input_grads(q: PerActionMLP, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:

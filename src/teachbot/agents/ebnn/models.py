@@ -3,9 +3,28 @@
 M_a maps a 46-d percept to the next percept plus the immediate reward (46 -> 15 -> 46 + 1, one
 net per action). They are trained *beforehand* on exploration data with Backpropagation and a
 cross-validation scheme against over-fitting (a held-out split, early stopping per action net),
-then frozen while Q is learned. Departure: the nets predict the change s' - s (s' = s + Δ(s)),
-which makes the identity part of ∂M/∂s exact (the paper's Fig. 5 shows that diagonal) and is
-easier to fit from ~3,000 examples; the reward output is scaled by 1/100.
+then frozen while Q is learned. The reward output is scaled by 1/100.
+
+Two forms of the percept output (``form``, see :data:`MODEL_FORMS`):
+
+* ``"direct"`` (the paper's: "each action model mapped 46 sensor values to 46 sensor
+  predictions"): the net's output *is* s'. ∂M/∂s = W2ᵀ diag(1 - h²) W1ᵀ passes through 15 hidden
+  units, so it has rank ≤ 15, and its diagonal is whatever the fit found.
+* ``"residual"``: the net predicts the change s' - s, s' = s + Δ(s), so ∂M/∂s = I + ∂Δ/∂s: an
+  identity is built into every slope, full rank whatever the data say.
+
+The default is ``"direct"`` because it is the form whose slopes look like the paper's Fig. 5
+("the bulk of positive gradients along the main diagonal, and the cross-dependencies between
+different sensors") as a *learned* property. Measured on held-out exploration data (5 model
+seeds, 3,000 training examples each, room A; docs/guides/ebnn.md): direct models' sonar-block
+diagonal is positive in 85-90 % of its entries (91-98 % for the straight-ahead action), mean
++0.07, 1.4 x the mean |off-diagonal| entry, so a positive diagonal stands out *and* the
+cross-dependencies are of the same order, as in the figure; effective rank ≈ 9 (≤ 15). Residual
+models' diagonal is the built-in identity (mean +0.91, 15-19 x the off-diagonal): it would look
+like a plain diagonal line beside which the cross-dependencies are barely visible, and it is there
+whatever the data say. Both forms predict equally well (held-out RMS error 0.084-0.091 per value
+for both, against 0.20 for "nothing changes"). ``"residual"`` stays available
+(``model_form = "residual"``); store entries written before the option are residual.
 
 :class:`ModelStore` is the robot's lifelong knowledge: the models' weights (weights-only
 ``torch.save``) together with what they were trained on, so a later task (another room, another
@@ -27,21 +46,33 @@ from teachbot.agents.ebnn.nets import PerActionMLP
 from teachbot.io import CheckpointError, atomic_save_torch, load_torch
 
 STORE_FORMAT = 1
+MODEL_FORMS = ("direct", "residual")
 
 
 @dataclass
 class ActionModels:
-    """Frozen action models plus their validation error and provenance (``meta``)."""
+    """Frozen action models plus their validation error, provenance (``meta``) and output form.
+
+    ``form`` says how the net's percept output is read: ``"direct"`` (it is s') or
+    ``"residual"`` (it is s' - s). Models built without a recorded form (store entries and
+    checkpoints written before the option existed) are residual.
+    """
 
     net: PerActionMLP
     val_rmse: float
     meta: dict[str, Any] = field(default_factory=dict)
+    form: str = "residual"
+
+    def __post_init__(self) -> None:
+        if self.form not in MODEL_FORMS:
+            raise ValueError(f"action-model form {self.form!r}: not one of {MODEL_FORMS}")
 
     def predict(self, s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(next percept (B, D), reward (B,) in env units) for s (B, D), a (B,)."""
         with torch.no_grad():
             out = self.net.taken(s, a)
-        return s + out[:, :-1], out[:, -1] * 100.0
+        nxt = s + out[:, :-1] if self.form == "residual" else out[:, :-1]
+        return nxt, out[:, -1] * 100.0
 
     def rms_error(self, s: torch.Tensor, a: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
         """δ: the RMS error of the predicted next percept, per transition (B,) (for LOB*)."""
@@ -62,13 +93,18 @@ def train_action_models(
     max_epochs: int = 1500,
     patience: int = 150,
     reward_weight: float = 1.0,
+    form: str = "direct",
 ) -> ActionModels:
     """Fit one model per action (batched as one net stack) with early stopping on a held-out split.
+
+    ``form``: ``"direct"`` fits s', ``"residual"`` fits s' - s (module docstring).
 
     Full-batch Adam; every ``max_epochs`` step evaluates the validation MSE of each action's net
     and keeps, per action, the weights of its best validation epoch; training stops once no net
     improved for ``patience`` epochs.
     """
+    if form not in MODEL_FORMS:
+        raise ValueError(f"action-model form {form!r}: not one of {MODEL_FORMS}")
     g = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
     D = obs.shape[1]
@@ -83,7 +119,8 @@ def train_action_models(
     for k in range(n_actions):  # once, at setup
         i = np.flatnonzero(act == k)
         X[k, : len(i)] = torch.as_tensor(obs[i], dtype=torch.float32)
-        Y[k, : len(i), :D] = torch.as_tensor(next_obs[i] - obs[i], dtype=torch.float32)
+        target = next_obs[i] - obs[i] if form == "residual" else next_obs[i]
+        Y[k, : len(i), :D] = torch.as_tensor(target, dtype=torch.float32)
         Y[k, : len(i), D] = torch.as_tensor(reward[i], dtype=torch.float32) / 100.0
         is_val[k, : len(i)] = torch.as_tensor(val_np[i])
         valid[k, : len(i)] = True
@@ -123,7 +160,7 @@ def train_action_models(
             p.copy_(b)
         h = torch.tanh(torch.bmm(X, net.w1) + net.b1[:, None])
         pred = (torch.bmm(h, net.w2) + net.b2[:, None])[..., :D]
-        rms = ((pred - Y[..., :D]) ** 2).mean(-1).sqrt()
+        rms = ((pred - Y[..., :D]) ** 2).mean(-1).sqrt()  # s' - s and s' differ by s: same error
         rmse = float((rms * va_m).sum() / va_m.sum().clamp(min=1))
     for p in net.parameters():
         p.requires_grad_(False)
@@ -135,7 +172,9 @@ def train_action_models(
             "n_val": int(val_np.sum()),
             "hidden": hidden,
             "val_mse_per_action": best_val.tolist(),
+            "form": form,
         },
+        form,
     )
 
 
@@ -158,6 +197,7 @@ class ModelStore:
             "n_in": net.n_in,
             "n_hidden": net.n_hidden,
             "n_out": net.n_out,
+            "form": models.form,
             "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "format": STORE_FORMAT,
         }
@@ -176,7 +216,7 @@ class ModelStore:
             raise CheckpointError(f"{self.path(name)}: not an action-model store entry: {e}") from None
         for p in net.parameters():
             p.requires_grad_(False)
-        return ActionModels(net, float(m["val_rmse"]), dict(m))
+        return ActionModels(net, float(m["val_rmse"]), dict(m), m.get("form", "residual"))
 
     def names(self) -> list[str]:
         return sorted(p.stem for p in self.root.glob("*.pt"))
