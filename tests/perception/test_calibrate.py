@@ -78,7 +78,7 @@ def test_a_corrupt_or_foreign_calibration_file_is_named(tmp_path):
     cal.add(frame(np.array([0.1, 0.2, 0.3])), np.zeros(4))
     with pytest.raises(ValueError, match="cal.npz.*unreadable"):
         cal.sync()
-    np.savez(bad, pose=np.zeros((2, 4)), base=np.zeros((2, 4)), thumbs=np.zeros((2, 3, 3, 3), np.uint8))
+    np.savez(bad, joints=np.zeros((2, 4)), pose=np.zeros((2, 4)), base=np.zeros((2, 4)), thumbs=np.zeros((2, 3, 3, 3), np.uint8))
     with pytest.raises(ValueError, match="not written by this version"):
         cal.sync()
 
@@ -151,8 +151,8 @@ def test_explore_looks_around_the_estimate_before_each_training_episode(tmp_path
     cal = task.calibration
     looks = len(cal) - 1  # the episode's first frame is the last one
     assert 4 <= looks <= task.LOOKS
-    first = cal.pose[0].astype(float)  # the first look: about 0.1 rad per joint around the base's estimate
-    assert np.linalg.norm(first[6:9] - cal.base_goal[6:9]) < 0.2
+    first = cal.pose[0].astype(float)  # the first look: the joints that fit the base's estimate
+    assert np.linalg.norm(first[6:9] - cal.base_goal[6:9]) < 0.05
     assert obs["desired_goal"] == pytest.approx(task.estimate)  # the learner aims at the estimate
     env.step(env.action_space.sample())
     env.reset(seed=1)
@@ -165,3 +165,29 @@ def test_explore_looks_around_the_estimate_before_each_training_episode(tmp_path
     quiet.reset(seed=0)
     assert len(quiet.unwrapped.task.calibration) == 1
     quiet.close()
+
+
+def test_gauss_newton_step_lands_on_the_goal_of_a_linear_image(monkeypatch):
+    """Frames whose colour is linear in the joints (colour = 0.3 + 0.5 q[:3]): one damped step from
+    the best frame, with the Jacobian regressed from its neighbours, lands on the goal's joints
+    (damping 1 % of the mean curvature and 8-bit colour: within 0.02 rad)."""
+    import teachbot.perception.calibrate as calibrate
+
+    monkeypatch.setattr(calibrate, "pose_points", lambda q: np.tile(np.asarray(q, float)[:3], 3))
+    cal = ToolGoalCalibration(FakeTrunk(), None, gate=1.0)
+
+    def colour(q):
+        return 0.3 + 0.5 * np.asarray(q)[:3]
+
+    q_goal = np.array([0.1, 0.2, 0.3, 0.0])
+    cal.set_goal(frame(colour(q_goal)))
+    rng = np.random.default_rng(0)
+    q_best = q_goal + np.array([0.06, -0.05, 0.04, 0.0])
+    cal.add(frame(colour(q_best)), q_best)
+    for _ in range(12):
+        q = q_best + rng.uniform(-0.1, 0.1, 4) * [1, 1, 1, 0] + np.array([0.04, 0.0, 0.0, 0.0])
+        cal.add(frame(colour(q)), q)  # all a little farther from the goal than q_best, most of them
+    cal.sync()
+    cal.refine()
+    assert cal.proposal is not None
+    assert cal.proposal[:3] == pytest.approx(q_goal[:3], abs=0.02)

@@ -48,6 +48,9 @@ from teachbot.io import atomic_savez
 THUMB, BLUR = 24, 1.0
 #: frames whose base tool estimate is farther than this [m] from the goal image's are not matched
 GATE = 0.08
+#: [rad] the Gauss-Newton step's Jacobian is regressed from frames this close to the best one (per joint),
+#: and the step is at most MAX_STEP per joint
+STEP_REGION, MAX_STEP = 0.15, 0.1
 #: frames kept (the oldest go first); 20,000 x (1,728 + 72) bytes = 36 MB
 MAX_FRAMES = 20_000
 
@@ -95,15 +98,17 @@ class ToolGoalCalibration:
         self.scale = float(POSE_SCALE)
         self.path = Path(path) if path is not None else None
         self.gate = float(gate)
+        self.joints = np.zeros((0, 4), np.float32)  # the joint readings
         self.pose = np.zeros((0, 9), np.float32)  # from the joint readings
         self.base = np.zeros((0, 9), np.float32)  # the base's estimate from the frame
         self.thumbs = np.zeros((0, THUMB, THUMB, 3), np.uint8)
         self._blurred = np.zeros((0, THUMB * THUMB * 3), np.float32)
-        self._new: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._new: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.base_goal: np.ndarray | None = None
         self.goal_thumb: np.ndarray | None = None
         self.estimate: np.ndarray | None = None
         self.match: dict[str, float] = {}
+        self.proposal: np.ndarray | None = None  # joint angles to look at next (a Gauss-Newton step)
 
     @torch.no_grad()
     def features(self, frames: np.ndarray) -> np.ndarray:
@@ -122,50 +127,52 @@ class ToolGoalCalibration:
 
     def add(self, frame: np.ndarray, joints: np.ndarray) -> None:
         """One frame of the robot and its joint readings (kept until :meth:`sync`)."""
-        p = pose_points(np.asarray(joints, np.float64).reshape(4)).astype(np.float32)
+        q = np.asarray(joints, np.float64).reshape(4)
+        p = pose_points(q).astype(np.float32)
         b = self.features(frame)[0]
         if np.all(np.isfinite(p)) and np.all(np.isfinite(b)):
-            self._new.append((p, b, thumbnail(frame)))
+            self._new.append((q.astype(np.float32), p, b, thumbnail(frame)))
 
     def sync(self) -> None:
         """Merge this object's new frames with the shared file's (under an flock) and write it back."""
         new = self._new
         self._new = []
         if new:
-            nq, nb, nt = (np.stack(c) for c in zip(*new))
+            nj, nq, nb, nt = (np.stack(c) for c in zip(*new))
         else:
-            nq, nb, nt = self.pose[:0], self.base[:0], self.thumbs[:0]
+            nj, nq, nb, nt = self.joints[:0], self.pose[:0], self.base[:0], self.thumbs[:0]
         if self.path is None:
-            self._keep(np.r_[self.pose, nq], np.r_[self.base, nb], np.r_[self.thumbs, nt])
+            self._keep(np.r_[self.joints, nj], np.r_[self.pose, nq], np.r_[self.base, nb], np.r_[self.thumbs, nt])
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         lock = self.path.with_name(self.path.name + ".lock")
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
-            q, b, t = self.pose[:0], self.base[:0], self.thumbs[:0]
+            j, q, b, t = self.joints[:0], self.pose[:0], self.base[:0], self.thumbs[:0]
             if self.path.is_file():
                 try:
                     with np.load(self.path, allow_pickle=False) as d:
-                        q, b, t = d["pose"], d["base"], d["thumbs"]
+                        j, q, b, t = d["joints"], d["pose"], d["base"], d["thumbs"]
                 except (OSError, ValueError, KeyError) as e:
                     raise ValueError(
                         f"calibration file {str(self.path)!r} is unreadable ({e}); remove it to start afresh"
                     ) from None
-                if q.shape[1:] != (9,) or b.shape != q.shape or t.shape[1:] != (THUMB, THUMB, 3):
+                if q.shape[1:] != (9,) or b.shape != q.shape or t.shape[1:] != (THUMB, THUMB, 3) or j.shape != (len(q), 4):
                     raise ValueError(
                         f"calibration file {str(self.path)!r} holds arrays {q.shape} / {b.shape} / {t.shape}, "
                         f"not (N, 9) / (N, 9) / (N, {THUMB}, {THUMB}, 3): not written by this version (remove it)"
                     )
-            q, b, t = np.r_[q, nq], np.r_[b, nb], np.r_[t, nt]
+            j, q, b, t = np.r_[j, nj], np.r_[q, nq], np.r_[b, nb], np.r_[t, nt]
             if len(nq):
-                atomic_savez(self.path, pose=q[-MAX_FRAMES:], base=b[-MAX_FRAMES:], thumbs=t[-MAX_FRAMES:])
-            self._keep(q, b, t)
+                m = slice(-MAX_FRAMES, None)
+                atomic_savez(self.path, joints=j[m], pose=q[m], base=b[m], thumbs=t[m])
+            self._keep(j, q, b, t)
         finally:
             fcntl.flock(fd, fcntl.LOCK_UN)
             os.close(fd)
 
-    def _keep(self, q: np.ndarray, b: np.ndarray, t: np.ndarray) -> None:
+    def _keep(self, j: np.ndarray, q: np.ndarray, b: np.ndarray, t: np.ndarray) -> None:
         """Hold the merged memory; blur only the thumbnails not held before (the file only grows)."""
         n = len(self.thumbs)
         if n <= len(t) and np.array_equal(t[:n], self.thumbs):
@@ -173,15 +180,19 @@ class ToolGoalCalibration:
         else:  # the file was cut to MAX_FRAMES by another env: blur it all again
             blur = blurred(t)
         self._blurred = blur[-MAX_FRAMES:]
+        self.joints = j.astype(np.float32)[-MAX_FRAMES:]
         self.pose = q.astype(np.float32)[-MAX_FRAMES:]
         self.base = b.astype(np.float32)[-MAX_FRAMES:]
         self.thumbs = t[-MAX_FRAMES:]
 
     def refine(self) -> np.ndarray:
-        """The goal image's arm pose (9 values [m]) from the frames so far (the base's with none)."""
+        """The goal image's arm pose (9 values [m]) from the frames so far (the base's with none):
+        the pose of the best-matching frame; also sets :attr:`proposal`, the joint angles to look at
+        next (:meth:`gauss_newton` from that frame, or None)."""
         assert self.base_goal is not None and self.goal_thumb is not None, "set_goal first"
         goal = self.base_goal.astype(np.float64)
         self.match = {"frames": float(len(self.pose)), "gated": 0.0}
+        self.proposal = None
         if len(self.pose):
             near = np.linalg.norm(self.base[:, 6:9] - self.base_goal[6:9], axis=1) <= self.gate
             if near.any():
@@ -194,8 +205,27 @@ class ToolGoalCalibration:
                     "gated": float(len(idx)),
                     "pixel_distance": float(d.min()),
                 }
+                self.proposal = self.gauss_newton(best, idx)
         self.estimate = goal
         return goal
+
+    def gauss_newton(self, best: int, idx: np.ndarray) -> np.ndarray | None:
+        """One damped Gauss-Newton step on the thumbnail distance from frame ``best``: the image's
+        Jacobian in the joints is regressed from the frames (of ``idx``) within STEP_REGION rad of
+        it; the step is at most MAX_STEP rad. None with fewer than 6 such frames."""
+        qb, tb = self.joints[best].astype(np.float64), self._blurred[best].astype(np.float64)
+        dq = self.joints[idx].astype(np.float64) - qb
+        close = np.abs(dq).max(axis=1) <= STEP_REGION
+        close &= idx != best
+        if close.sum() < 6:
+            return None
+        dt = self._blurred[idx[close]].astype(np.float64) - tb
+        jac = np.linalg.lstsq(dq[close], dt, rcond=None)[0].T  # (pixels, 4)
+        jtj = jac.T @ jac
+        damp = 1e-2 * np.trace(jtj) / 4 + 1e-9
+        step = np.linalg.solve(jtj + damp * np.eye(4), jac.T @ (self.goal_thumb - tb))
+        n = float(np.abs(step).max())
+        return qb + step * min(1.0, MAX_STEP / max(n, 1e-12))
 
     @property
     def tool(self) -> np.ndarray:

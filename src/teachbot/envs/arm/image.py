@@ -137,10 +137,11 @@ class ArmImageTask(Task):
     LOOKS = 8
 
     def _look_around(self, robot: RobotDriver, rng: np.random.Generator) -> None:
-        """Before a training episode the arm takes LOOKS poses around the pose it believes the goal
-        image shows (the joint angles that fit the estimate, moved by ``explore`` / 0.5 rad per joint,
-        every other look a third of that) and keeps each frame with its joint readings: the frames
-        there are what lets a closer match to the goal image be found."""
+        """Before a training episode the arm takes LOOKS poses and keeps each frame with its joint
+        readings: first the calibration's Gauss-Newton proposal (or the joint angles that fit the
+        estimate), then around it (``explore`` / 0.5 rad per joint, every other look a third of
+        that). The frames there are what lets a closer match to the goal image be found and the
+        image's Jacobian be regressed."""
         from scipy.optimize import least_squares
 
         from teachbot.perception.calibrate import pose_points
@@ -149,12 +150,16 @@ class ArmImageTask(Task):
         assert self.calibration is not None
         self.calibration.sync()
         pose = self.calibration.refine()
-        q0, _ = ik(pose[6:9])
-        q0 = np.where(np.isfinite(q0), q0, 0.0)
-        q_fit = np.clip(least_squares(lambda x: pose_points(x) - pose, q0).x, JOINT_LOW, JOINT_HIGH)
+        centre = self.calibration.proposal  # a Gauss-Newton step on the image match, once frames allow
+        if centre is None:
+            q0, _ = ik(pose[6:9])
+            q0 = np.where(np.isfinite(q0), q0, 0.0)
+            centre = least_squares(lambda x: pose_points(x) - pose, q0).x
+        centre = np.clip(centre, JOINT_LOW, JOINT_HIGH)
         sigma = self.explore / 0.5
-        for i in range(self.LOOKS):
-            q = np.clip(q_fit + rng.normal(0.0, sigma if i % 2 == 0 else sigma / 3, 4), JOINT_LOW, JOINT_HIGH)
+        for i in range(self.LOOKS):  # the centre itself, then around it
+            spread = 0.0 if i == 0 else (sigma if i % 2 else sigma / 3)
+            q = np.clip(centre + rng.normal(0.0, spread, 4), JOINT_LOW, JOINT_HIGH)
             if not (fk_points(q)[:, 2] > 0.03).all():  # a link at the table: not a pose to take
                 continue
             state = robot.reset(q)
