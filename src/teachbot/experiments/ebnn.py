@@ -274,7 +274,8 @@ def trajectory_figures(
     lines += [
         "",
         f"Action models: held-out RMS error {np.mean(mv):.4f} (mean over seeds); trained on "
-        f"{results[0].extra['models']['trained_on']}.",
+        f"{results[0].extra['models']['trained_on']}; "
+        f"{results[0].extra['models'].get('form', 'residual')} form.",
     ]
     return "\n".join(lines)
 
