@@ -48,8 +48,8 @@ class EmbeddingConfig:
     base_weights: str | None = field(
         None,
         "resnet18: path of a .safetensors / .pt state dict (torchvision key names); "
-        "arm: a `perception pretrain` .safetensors, or `codec` (the shipped codec-augmented base; "
-        "default: the shipped base)",
+        "arm: a `perception pretrain` .safetensors, `codec` (the shipped codec-augmented base) or "
+        "`workspace` (the shipped base pre-trained over the whole front workspace); default: the shipped base",
     )
     head: Literal["conv", "linear", "pose", "pose_ft", "pose_linear"] = field(
         "conv",

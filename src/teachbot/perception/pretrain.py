@@ -24,6 +24,15 @@ gives the same frames)::
 
     teachbot perception pretrain --set codec=0.5 \
         --out src/teachbot/perception/weights/arm_keypoints_codec.safetensors
+
+The third (``base_weights=workspace``): 12,000 poses spread over the whole front workspace
+(``coverage=workspace``: every goal region alike, not a fifth of them near the fixed goal), the
+tool point's error weighted 4x, a quarter of the renders clean, half through the codec; 6,000
+steps (400 CPU-s)::
+
+    teachbot perception pretrain --set coverage=workspace --set poses=12000 --set steps=6000 \
+        --set tool_weight=4 --set clean=0.25 --set codec=0.5 \
+        --out src/teachbot/perception/weights/arm_keypoints_workspace.safetensors
 """
 
 from __future__ import annotations
@@ -46,12 +55,15 @@ WEIGHTS = Path(__file__).parent / "weights" / "arm_keypoints.safetensors"
 #: the same recipe plus the codec augmentation (``--set codec=0.5``); select it
 #: with ``base_weights=codec`` (EmbeddingConfig)
 WEIGHTS_CODEC = Path(__file__).parent / "weights" / "arm_keypoints_codec.safetensors"
-SHIPPED_WEIGHTS = {"default": WEIGHTS, "codec": WEIGHTS_CODEC}
+#: with ``base_weights=workspace``: poses over the whole front workspace, tool weighted 4x (see above)
+WEIGHTS_WORKSPACE = Path(__file__).parent / "weights" / "arm_keypoints_workspace.safetensors"
+SHIPPED_WEIGHTS = {"default": WEIGHTS, "codec": WEIGHTS_CODEC, "workspace": WEIGHTS_WORKSPACE}
 
 
 def arm_weights(name: str | Path | None) -> Path:
     """The keypoint weights file of ``base_weights``: None / ``default`` = the shipped base,
-    ``codec`` = the shipped codec-augmented base, anything else a path."""
+    ``codec`` = the shipped codec-augmented base, ``workspace`` = the one pre-trained over the whole
+    front workspace, anything else a path."""
     if name is None:
         return WEIGHTS
     return SHIPPED_WEIGHTS.get(str(name), Path(name))
