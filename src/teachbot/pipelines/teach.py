@@ -361,16 +361,14 @@ def default_embedding() -> Any:
     """The perception default of ``teach`` (the registered winner of docs/reproduction/teaching-real-robots.md)."""
     from teachbot.perception.model import EmbeddingConfig
 
-    # The registered perception test (docs/reproduction/teaching-real-robots.md, held-out data): the
-    # codec-augmented base (trained partly on mp4 round trips of its renders, as a user's videos are)
-    # with its pose layer beside 0.1 x a TCN-trained linear layer is the one embedding that met both
-    # targets (poses 0.916, held-out videos 0.971 / 0.921); the whole teach pipeline was measured
-    # with it (pets-head: latent-selected median 1.0, at 1,500 steps 0.9, seeds 5-9). The shipped
-    # base's pose layer alone is
-    # EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False).
+    # The base is the one pre-trained over the whole front workspace: its coarse reading of the
+    # goal image is what the search for the goal pose starts from (5.1 vs 6.0 cm off at a goal 69
+    # degrees to the right; 0.8-3.5 vs 2.1-7.7 cm over six development goals for its probe twin).
+    # Above it, the pose layer beside 0.1 x a TCN-trained linear layer: the registered perception
+    # test's winner (docs/reproduction/teaching-real-robots.md), which --reward embedding uses.
     return EmbeddingConfig(
         base="arm",
-        base_weights="codec",
+        base_weights="workspace",
         head="pose_linear",
         embedding_dim=25,
         linear_weight=0.1,
