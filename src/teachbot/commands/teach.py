@@ -69,8 +69,8 @@ def add_parser(subparsers: Any) -> None:
         "teach",
         help="videos + a goal image -> perception training -> the arm learns (one report)",
         description="Teach the simulated arm the pose shown in a goal image: train the perception on "
-        "demonstration videos (or reuse a trained one with --perception), then learn with a reward "
-        "that comes from the images only. Example: teachbot perception make-demos --out runs/demos "
+        "demonstration videos (or reuse a trained one with --perception), then learn a goal that "
+        "comes from the goal image alone. Example: teachbot perception make-demos --out runs/demos "
         "--goal random --seed 3 && teachbot teach --videos runs/demos --goal runs/demos/goal.png",
     )
     s.add_argument(
@@ -91,7 +91,7 @@ def add_parser(subparsers: Any) -> None:
         choices=("ddpg", "pets", "pets-head"),
         default=DEFAULT_LEARNER,
         help=f"default {DEFAULT_LEARNER}. pets-head: PETS in the joint state, cost through a learned "
-        "joints -> embedding head; pets: PETS on the latent state; ddpg: DDPG + HER",
+        "joints -> goal-space head; pets: PETS on the goal space; ddpg: DDPG + HER",
     )
     s.add_argument("--out", default="runs/teach", help="run directory (default runs/teach)")
     s.add_argument(
@@ -104,8 +104,8 @@ def add_parser(subparsers: Any) -> None:
         "--embedding",
         choices=("keypoints", "tcn"),
         default="keypoints",
-        help="keypoints (default): the shipped pre-trained arm base, fine-tuned by time-contrastive "
-        "training on the videos; tcn: the paper's small CNN trained from scratch on the videos",
+        help="keypoints (default): the shipped arm base pre-trained over the whole workspace, with a layer "
+        "trained time-contrastively on the videos; tcn: the paper's small CNN trained from scratch on the videos",
     )
     s.add_argument(
         "--reward",
