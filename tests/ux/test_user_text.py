@@ -87,11 +87,7 @@ def test_docstrings_say_nothing_about_the_work_history():
 SOURCES = ["src/teachbot/**/*.py", "benchmarks/*.py", "configs/**/*.toml", "scripts/*"]
 #: PENDING: still cite "seed 00N" while they are being rewritten; remove each once it names the
 #: papers by title (test_pending_sources_still_pending fails as soon as one is clean)
-PENDING = {
-    "src/teachbot/agents/idk_dqn/__init__.py",
-    "src/teachbot/agents/idk_dqn/agent.py",
-    "src/teachbot/agents/idk_dqn/network.py",
-}
+PENDING: set[str] = set()
 
 
 def _source_files() -> dict[str, str]:

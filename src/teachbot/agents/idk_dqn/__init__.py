@@ -1,1 +1,1 @@
-"""Seed 003: an end-to-end grasping Q-network with an "I don't know" output (see ``agent``)."""
+"""Robotic Grasper using Raspberry Pi: an end-to-end grasping Q-network with an "I don't know" output (see ``agent``)."""

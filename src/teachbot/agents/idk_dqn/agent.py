@@ -1,4 +1,4 @@
-"""The "I don't know" Q-learner of seed 003 §V and its epsilon-greedy control (§VI).
+"""The "I don't know" Q-learner of Robotic Grasper using Raspberry Pi §V and its epsilon-greedy control (§VI).
 
 **IDK mode** (``idk-dqn``, §V-B2). Act greedily over the 8 outputs. When the IDK output wins
 (below), execute an action drawn uniformly from the 7 others (the "random action"). The

@@ -1,4 +1,4 @@
-"""Seed 003 §V-A's Q-network and its one-step Q-learning update (eqs. 1-3 on a batch).
+"""Robotic Grasper using Raspberry Pi §V-A's Q-network and its one-step Q-learning update (eqs. 1-3 on a batch).
 
 N^2 grayscale inputs -> 40 ReLU -> 40 ReLU -> 8 linear outputs (motor 1 CW/CCW, motor 2 CW/CCW,
 motor 3 CW/CCW, gripper, "I don't know"). "The weights are randomly initialized": we use Keras'
@@ -60,7 +60,7 @@ def q_targets(
     n_greedy: int,
     y_range: tuple[float, float] | None = None,
 ) -> torch.Tensor:
-    """y = R + gamma * max_a' Q(s', a') (seed 003 eq. 1), no bootstrap from a terminal s'.
+    """y = R + gamma * max_a' Q(s', a') (Robotic Grasper using Raspberry Pi eq. 1), no bootstrap from a terminal s'.
 
     ``y_range`` (lo, hi): clip y into the range every true return lies in (a stabilisation the paper
     does not have; see :class:`~teachbot.agents.idk_dqn.agent.IdkDQNConfig` ``target_clip``).
@@ -90,7 +90,7 @@ def td_loss(
     ``mse`` over all 8 outputs and the batch, so only the taken action gets a gradient, scaled by 1/8.
     ``action``: mean over the batch of (Q(s, a) - y)^2 (a PyTorch DQN's usual loss; 8x the step).
 
-    ``td_clip`` c > 0: Mnih et al.'s error clipping (seed 003's reference [2]): each squared error
+    ``td_clip`` c > 0: Mnih et al.'s error clipping (the grasper paper's reference [2]): each squared error
     becomes 2 * Huber_c(err), equal to err^2 for |err| <= c and linear beyond, so the gradient's TD
     error is clipped to [-c, c]. A stabilisation the paper does not mention (see docs/guides/idk.md).
     """
