@@ -30,7 +30,9 @@ def test_the_goal_is_the_pose_of_the_best_matching_frame_near_the_base_estimate(
     cal = ToolGoalCalibration(FakeTrunk(), tmp_path / "cal.npz", gate=0.08)
     goal_colour = np.array([0.2, 0.4, 0.6])
     base_only = cal.set_goal(frame(goal_colour))
-    assert base_only == pytest.approx(np.tile(goal_colour + 0.05, 3), abs=3e-3)  # no frames: the base, 5 cm off
+    assert base_only == pytest.approx(
+        np.tile(goal_colour + 0.05, 3), abs=3e-3
+    )  # no frames: the base, 5 cm off
     near = goal_colour + np.array([0.01, -0.01, 0.0])  # looks almost like the goal image
     far = goal_colour + np.array([0.3, 0.0, 0.0])  # its base estimate is outside the gate
     for c in (goal_colour + 0.03, near, goal_colour - 0.04, far):
@@ -78,7 +80,13 @@ def test_a_corrupt_or_foreign_calibration_file_is_named(tmp_path):
     cal.add(frame(np.array([0.1, 0.2, 0.3])), np.zeros(4))
     with pytest.raises(ValueError, match="cal.npz.*unreadable"):
         cal.sync()
-    np.savez(bad, joints=np.zeros((2, 4)), pose=np.zeros((2, 4)), base=np.zeros((2, 4)), thumbs=np.zeros((2, 3, 3, 3), np.uint8))
+    np.savez(
+        bad,
+        joints=np.zeros((2, 4)),
+        pose=np.zeros((2, 4)),
+        base=np.zeros((2, 4)),
+        thumbs=np.zeros((2, 3, 3, 3), np.uint8),
+    )
     with pytest.raises(ValueError, match="not written by this version"):
         cal.sync()
 
@@ -99,10 +107,13 @@ def test_arm_reach_image_tool_space(tmp_path):
     from teachbot.robots.arm.kinematics import fk
 
     model = save_model(
-        tmp_path / "m.pt", build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False))
+        tmp_path / "m.pt",
+        build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False)),
     )
     path = tmp_path / "cal.npz"
-    env = make_env("arm-reach-image", model=str(model), goal_space="tool", calibration=str(path), reward="distance")
+    env = make_env(
+        "arm-reach-image", model=str(model), goal_space="tool", calibration=str(path), reward="distance"
+    )
     obs, _ = env.reset(seed=0)
     assert obs["achieved_goal"].shape == (3,) == obs["desired_goal"].shape
     first = obs["desired_goal"].copy()
@@ -127,7 +138,9 @@ def test_arm_reach_image_tool_space(tmp_path):
     pose_env = make_env("arm-reach-image", model=str(model), goal_space="pose")
     obs, _ = pose_env.reset(seed=0)
     q = pose_env.unwrapped.robot.read().positions
-    assert obs["achieved_goal"] == pytest.approx(pose_points(q), abs=1e-6) and obs["desired_goal"].shape == (9,)
+    assert obs["achieved_goal"] == pytest.approx(pose_points(q), abs=1e-6) and obs["desired_goal"].shape == (
+        9,
+    )
     pose_env.close()
     with pytest.raises(ValueError, match="goal_space='tool' needs a perception model with base=arm"):
         make_env("arm-reach-image", goal_space="tool")
@@ -143,7 +156,8 @@ def test_explore_looks_around_the_estimate_before_each_training_episode(tmp_path
     from teachbot.robots.arm.model import JOINT_HIGH, JOINT_LOW
 
     model = save_model(
-        tmp_path / "m.pt", build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False))
+        tmp_path / "m.pt",
+        build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False)),
     )
     env = make_env("arm-reach-image", model=str(model), goal_space=space, explore=0.05)
     task = env.unwrapped.task

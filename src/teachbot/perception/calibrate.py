@@ -69,7 +69,9 @@ def thumbnail(frame: np.ndarray) -> np.ndarray:
 
     from teachbot.perception.video import resize_frame
 
-    return cv2.resize(resize_frame(np.asarray(frame, np.uint8), 64), (THUMB, THUMB), interpolation=cv2.INTER_AREA)
+    return cv2.resize(
+        resize_frame(np.asarray(frame, np.uint8), 64), (THUMB, THUMB), interpolation=cv2.INTER_AREA
+    )
 
 
 def blurred(thumbs: np.ndarray) -> np.ndarray:
@@ -142,7 +144,9 @@ class ToolGoalCalibration:
         else:
             nj, nq, nb, nt = self.joints[:0], self.pose[:0], self.base[:0], self.thumbs[:0]
         if self.path is None:
-            self._keep(np.r_[self.joints, nj], np.r_[self.pose, nq], np.r_[self.base, nb], np.r_[self.thumbs, nt])
+            self._keep(
+                np.r_[self.joints, nj], np.r_[self.pose, nq], np.r_[self.base, nb], np.r_[self.thumbs, nt]
+            )
             return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         lock = self.path.with_name(self.path.name + ".lock")
@@ -158,7 +162,12 @@ class ToolGoalCalibration:
                     raise ValueError(
                         f"calibration file {str(self.path)!r} is unreadable ({e}); remove it to start afresh"
                     ) from None
-                if q.shape[1:] != (9,) or b.shape != q.shape or t.shape[1:] != (THUMB, THUMB, 3) or j.shape != (len(q), 4):
+                if (
+                    q.shape[1:] != (9,)
+                    or b.shape != q.shape
+                    or t.shape[1:] != (THUMB, THUMB, 3)
+                    or j.shape != (len(q), 4)
+                ):
                     raise ValueError(
                         f"calibration file {str(self.path)!r} holds arrays {q.shape} / {b.shape} / {t.shape}, "
                         f"not (N, 9) / (N, 9) / (N, {THUMB}, {THUMB}, 3): not written by this version (remove it)"

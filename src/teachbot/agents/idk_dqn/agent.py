@@ -349,7 +349,9 @@ class IdkDQN(Agent):
 
 
 @register(
-    "agent", "idk-dqn", description="the Pi grasper's Q-network with an 'I don't know' output and revelation factor (Sreedhar)"
+    "agent",
+    "idk-dqn",
+    description="the Pi grasper's Q-network with an 'I don't know' output and revelation factor (Sreedhar)",
 )
 class IdkDQNAgent(IdkDQN):
     pass
@@ -363,7 +365,9 @@ class EgreedyDQNConfig(IdkDQNConfig):
 
 
 @register(
-    "agent", "egreedy-dqn", description="the Pi grasper paper's control: the same Q-network, epsilon-greedy (Mnih et al.)"
+    "agent",
+    "egreedy-dqn",
+    description="the Pi grasper paper's control: the same Q-network, epsilon-greedy (Mnih et al.)",
 )
 class EgreedyDQNAgent(IdkDQN):
     config_cls: ClassVar[type] = EgreedyDQNConfig

@@ -66,7 +66,9 @@ class PETSConfig:
     population: int = field(100, "candidate action sequences per CEM iteration; PETS: 400")
     elites: int = field(10, "J: elites kept per CEM iteration; PETS: 40")
     iterations: int = field(3, "m: CEM iterations per action; PETS: 5")
-    alpha: float = field(0.9, "CEM smoothing weight of the new elite statistics (the alpha of Teaching Real Robots)")
+    alpha: float = field(
+        0.9, "CEM smoothing weight of the new elite statistics (the alpha of Teaching Real Robots)"
+    )
     action_cost: float = field(0.0, "weight of ||a||^2 in the default goal-distance cost")
     yaw_cost: float = field(
         0.0,
@@ -138,7 +140,9 @@ def is_goal_space(space: gym.Space) -> bool:
 
 
 @register(
-    "agent", "pets", description="PETS: probabilistic ensemble + CEM model-predictive control (Teaching Real Robots §2.5)"
+    "agent",
+    "pets",
+    description="PETS: probabilistic ensemble + CEM model-predictive control (Teaching Real Robots §2.5)",
 )
 class PETSAgent(Agent):
     config_cls = PETSConfig
