@@ -87,7 +87,7 @@ def interactive(ann: object, path: str, stdin: TextIO, stdout: TextIO, suggest: 
                 added -= 1
                 ann.save(path)
             else:
-                print("nothing to undo in this session", file=stdout)
+                print("nothing to undo since annotate started", file=stdout)
             continue
         try:
             label = action_index(hint if (ans == "" and hint) else ans)

@@ -168,7 +168,7 @@ class Recorder:
         return {"goal": str(path.relative_to(self.root))}
 
     def export_lerobot(self, name: str, task: str) -> dict[str, Any]:
-        """This session's episodes of dataset ``name`` as a LeRobotDataset v3.0 in ``name/lerobot``
+        """The episodes recorded since the panel started, of dataset ``name`` as a LeRobotDataset v3.0 in ``name/lerobot``
         (what ``teachbot record --format lerobot`` writes; the ``[lerobot]`` extra)."""
         from teachbot.extras import require
         from teachbot.lerobot_format import LeRobotFormatError, check_fps, check_target, from_teachbot_dataset
