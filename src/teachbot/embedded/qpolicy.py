@@ -15,6 +15,12 @@ idk_index, n_greedy] (n_greedy: 8 when the IDK output may be chosen, 7 for an ep
 
 "I don't know" (§V-B2): when the IDK output has the highest value, :meth:`QPolicy.act` returns a
 uniformly random action among the other seven (from the policy's own generator).
+
+Bootstrapped heads (``idk_rule="heads"`` agents; an optional ``heads`` array [K, idk_agree,
+idk_spread] in the file): ``W3`` is (40, K * 8), K stacked heads. The policy acts on the heads'
+mean over the 7 real actions, a* = argmax; "I don't know" fires when fewer than ``idk_agree`` of
+the heads have a* as their own greedy action, or (``idk_spread`` > 0) when the heads' standard
+deviation of Q(s, a*) exceeds ``idk_spread``. K heads cost K times the last layer only.
 """
 
 from __future__ import annotations
@@ -35,22 +41,29 @@ class QPolicy:
         idk: int = 7,
         n_greedy: int = 8,
         seed: int | None = None,
+        heads: int = 1,
+        idk_agree: float = 0.6,
+        idk_spread: float = 0.0,
     ):
         self.W = [np.ascontiguousarray(w, np.float32) for w in weights]
         self.b = [np.ascontiguousarray(b, np.float32) for b in biases]
         if len(self.W) != 3 or self.W[0].shape[0] != grid * grid:
             raise ValueError(f"expected 3 layers with {grid * grid} inputs, got {[w.shape for w in self.W]}")
         self.grid, self.idk, self.n_greedy = int(grid), int(idk), int(n_greedy)
-        self.n_actions = self.W[2].shape[1]
+        self.heads, self.idk_agree, self.idk_spread = int(heads), float(idk_agree), float(idk_spread)
+        if self.heads < 1 or self.W[2].shape[1] % self.heads:
+            raise ValueError(f"{self.W[2].shape[1]} outputs do not split into {heads} heads")
+        self.n_actions = self.W[2].shape[1] // self.heads
         self.rng = np.random.default_rng(seed)
         self._h1 = np.empty(self.W[0].shape[1], np.float32)  # preallocated: no allocation per step
         self._h2 = np.empty(self.W[1].shape[1], np.float32)
-        self._q = np.empty(self.n_actions, np.float32)
+        self._q = np.empty(self.W[2].shape[1], np.float32)
 
     @classmethod
     def load(cls, path: str, seed: int | None = None) -> QPolicy:
         with np.load(path, allow_pickle=False) as z:
             meta = z["meta"]
+            hd = z["heads"] if "heads" in z.files else np.array([1, 0.6, 0.0])
             if int(meta[0]) != FORMAT:
                 raise ValueError(f"{path}: weights format {int(meta[0])}, this module reads {FORMAT}")
             return cls(
@@ -60,10 +73,15 @@ class QPolicy:
                 idk=int(meta[3]),
                 n_greedy=int(meta[4]),
                 seed=seed,
+                heads=int(hd[0]),
+                idk_agree=float(hd[1]),
+                idk_spread=float(hd[2]),
             )
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """Q (8,) for one observation (N^2,) in [0, 1]. Returns an internal buffer: copy to keep it."""
+        """Q (K * 8,) for one observation (N^2,) in [0, 1] (K = 1 unless the file has heads).
+
+        Returns an internal buffer: copy to keep it."""
         x = np.asarray(obs, np.float32).reshape(-1)
         np.dot(x, self.W[0], out=self._h1)
         self._h1 += self.b[0]
@@ -77,7 +95,15 @@ class QPolicy:
 
     def greedy(self, obs: np.ndarray) -> int:
         """The network's choice, IDK included (index ``idk``)."""
-        return int(np.argmax(self.q_values(obs)[: self.n_greedy]))
+        q = self.q_values(obs)
+        if self.heads == 1:
+            return int(np.argmax(q[: self.n_greedy]))
+        qk = q.reshape(self.heads, self.n_actions)[:, : self.idk]  # heads x real actions
+        a = int(np.argmax(qk.mean(0)))  # the heads' mean
+        agree = np.count_nonzero(qk.argmax(1) == a) / self.heads
+        if agree < self.idk_agree or (self.idk_spread > 0 and float(qk[:, a].std()) > self.idk_spread):
+            return self.idk
+        return a
 
     def act(self, obs: np.ndarray) -> tuple[int, bool]:
         """(action to execute in 0..idk-1, whether it came from "I don't know")."""

@@ -22,6 +22,16 @@ of 20, their final networks' IDK output the argmax in 1-2 of the sim's 201 image
 their greedy steps no-ops). A margin above that noise turns the floor into random exploration
 until the first success separates the values; after it IDK fires only where the values stay close.
 
+**Uncertainty-triggered IDK** (``idk_rule="heads"``; a departure from the paper's mechanism, off
+by default): "I don't know" fires where K bootstrapped heads on the shared trunk disagree (Osband
+et al. 2016), i.e. from epistemic uncertainty instead of from the IDK output's learned value; the
+maths, the measure and why are in :mod:`teachbot.agents.idk_dqn.heads`. ``idk_rule="value"`` (the
+default) keeps the rules above unchanged.
+
+**Softmax mode** (``mode="softmax"``, a baseline for comparisons, not in the paper): a Boltzmann
+draw over the 7 real actions, P(a) proportional to exp(Q(s, a) / ``temperature``); greedy in
+evaluation.
+
 Departures from the paper and open choices, each a config field whose paper value is one setting away:
 
 * ``idk_bias`` (default 0 = Keras' zero bias; the paper: "the weights are randomly initialized" and
@@ -63,6 +73,7 @@ import numpy as np
 import torch
 
 from teachbot.agents.base import Agent, refuse_her
+from teachbot.agents.idk_dqn.heads import HeadsQ, head_uncertainty, idk_fires
 from teachbot.agents.idk_dqn.network import IDK, N_ACTIONS, NumpyQ, TorchQ
 from teachbot.buffers import Batch, LatestSampler, ReplayRequest
 from teachbot.config import check, field
@@ -72,8 +83,8 @@ from teachbot.registry import register
 
 @dataclass(frozen=True)
 class IdkDQNConfig:
-    mode: Literal["idk", "egreedy"] = field(
-        "idk", "idk: 'I don't know' output + revelation; egreedy: control"
+    mode: Literal["idk", "egreedy", "softmax"] = field(
+        "idk", "idk: 'I don't know' + revelation; egreedy: control; softmax: Boltzmann exploration"
     )
     hidden: int = field(40, "neurons in each of the two ReLU hidden layers (paper: 40)")
     lr: float = field(0.3, "SGD learning rate (paper: 0.3)")
@@ -90,6 +101,18 @@ class IdkDQNConfig:
     idk_margin: float = field(
         0.5, "IDK also wins when the best other action beats it by less than this (0: paper's argmax)"
     )
+    idk_rule: Literal["value", "heads"] = field(
+        "value", "value: the IDK output's value decides (paper); heads: bootstrapped heads disagree"
+    )
+    heads: int = field(5, "heads rule: bootstrapped output heads on the shared trunk")
+    head_p: float = field(1.0, "heads rule: P(a stored transition is in a head's bootstrap sample)")
+    idk_agree: float = field(
+        0.6, "heads rule: IDK when fewer than this share of heads pick the ensemble's action"
+    )
+    idk_spread: float = field(
+        0.0, "heads rule: IDK also when the heads' std of Q at that action exceeds this; 0 = off"
+    )
+    temperature: float = field(0.1, "softmax: Boltzmann temperature over the 7 real actions")
     reveal_at: Literal["replay", "store"] = field(
         "replay", "when the revelation draw happens: each time a sample is replayed, or once when stored"
     )
@@ -122,6 +145,25 @@ class IdkDQNConfig:
             self.eps_start,
             "need 0 <= eps_min <= eps_start <= 1",
         )
+        check(self.mode in ("idk", "egreedy", "softmax"), "mode", self.mode, "must be idk|egreedy|softmax")
+        check(self.idk_rule in ("value", "heads"), "idk_rule", self.idk_rule, "must be value|heads")
+        check(
+            self.idk_rule == "value" or self.mode == "idk",
+            "idk_rule",
+            self.idk_rule,
+            f"heads is an IDK rule: needs mode=idk, not {self.mode}",
+        )
+        check(
+            self.idk_rule == "value" or self.device == "cpu",
+            "device",
+            self.device,
+            "idk_rule=heads trains on the CPU (numpy) only",
+        )
+        check(self.heads >= 2, "heads", self.heads, "must be >= 2 (disagreement needs two heads)")
+        check(0 < self.head_p <= 1, "head_p", self.head_p, "must be in (0, 1]")
+        check(0 <= self.idk_agree <= 1, "idk_agree", self.idk_agree, "must be in [0, 1]")
+        check(self.idk_spread >= 0, "idk_spread", self.idk_spread, "must be >= 0 (0 = off)")
+        check(self.temperature > 0, "temperature", self.temperature, "must be > 0")
         check(self.idk_margin >= 0, "idk_margin", self.idk_margin, "must be >= 0")
         check(self.td_clip >= 0, "td_clip", self.td_clip, "must be >= 0 (0 = no clipping)")
         check(self.reveal_at in ("replay", "store"), "reveal_at", self.reveal_at, "must be replay|store")
@@ -148,15 +190,22 @@ class IdkDQN(Agent):
             raise ValueError(f"idk-dqn needs a flat Box image observation, got {observation_space}")
         self.cfg = config
         self.n_in = int(observation_space.shape[0])
-        q = NumpyQ(self.n_in, config.hidden, N_ACTIONS, rng=np.random.default_rng([int(seed), 30]))
-        if config.mode == "idk":
+        init_rng = np.random.default_rng([int(seed), 30])
+        self.n_heads = config.heads if config.idk_rule == "heads" else 1
+        q = (
+            HeadsQ(self.n_in, config.hidden, N_ACTIONS, self.n_heads, rng=init_rng)
+            if self.n_heads > 1
+            else NumpyQ(self.n_in, config.hidden, N_ACTIONS, rng=init_rng)
+        )
+        if config.mode == "idk" and self.n_heads == 1:
             q.b[2][IDK] = config.idk_bias
         # the CPU trains the numpy network (the paper's path); CUDA the same network in torch,
         # initialised from the same draw (network.TorchQ)
         self.device = resolve_device(config.device)
         self.q: NumpyQ | TorchQ = q if self.device.type == "cpu" else TorchQ(q, self.device)
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 3]))
-        self.n_greedy = N_ACTIONS if config.mode == "idk" else IDK
+        # the heads rule decides IDK from the heads' disagreement: its IDK output is never chosen
+        self.n_greedy = N_ACTIONS if config.mode == "idk" and self.n_heads == 1 else IDK
         cap = config.replay_size
         self.r_obs = np.zeros((cap, self.n_in), np.float32)
         self.r_next = np.zeros((cap, self.n_in), np.float32)
@@ -165,6 +214,7 @@ class IdkDQN(Agent):
         self.r_u = np.zeros(cap, np.float32)  # the storage-time revelation draw (reveal_at=store)
         self.r_rew = np.zeros(cap, np.float32)
         self.r_term = np.zeros(cap, np.float32)
+        self.r_mask = np.ones((cap, self.n_heads), bool)  # heads rule: each head's bootstrap sample
         self.r_pos = self.r_size = 0
         self.epoch = 0
         self.counts = {"idk": 0, "eps_random": 0, "steps": 0}
@@ -180,7 +230,25 @@ class IdkDQN(Agent):
         return max(c.eps_min, c.eps_start - c.eps_decay * (self.epoch // c.eps_every))
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        return self.q.forward(np.asarray(obs, np.float32).reshape(1, -1))[0]
+        """Q (8,) for one observation (the heads rule: the mean over its heads)."""
+        return self.q_batch(np.asarray(obs, np.float32).reshape(1, -1))[0]
+
+    def q_batch(self, x: np.ndarray) -> np.ndarray:
+        """Q (B, 8) for x (B, N^2) (the heads rule: the mean over its heads)."""
+        q = self.q.forward(x)
+        return q if self.n_heads == 1 else q.reshape(len(x), self.n_heads, -1).mean(1)
+
+    def idk_images(self, x: np.ndarray) -> np.ndarray:
+        """Where this agent's rule says "I don't know", for a batch x (B, N^2): bool (B,)."""
+        c = self.cfg
+        q = self.q.forward(np.asarray(x, np.float32))
+        if c.mode != "idk":
+            return np.zeros(len(x), bool)
+        if self.n_heads > 1:
+            _, agree, spread = head_uncertainty(q.reshape(len(x), self.n_heads, -1), IDK)
+            return idk_fires(agree, spread, c.idk_agree, c.idk_spread)
+        best = q[:, :IDK].max(1)
+        return q[:, IDK] > best if c.idk_margin == 0 else q[:, IDK] >= best - c.idk_margin
 
     def decide(self, obs: np.ndarray, explore: bool) -> tuple[int, str]:
         """(executed action, why) for one observation; why in greedy|idk|eps_random.
@@ -193,7 +261,21 @@ class IdkDQN(Agent):
         """
         if self.cfg.mode == "egreedy" and explore and self.rng.random() < self.epsilon:
             return int(self.rng.integers(IDK)), "eps_random"
+        if self.n_heads > 1:  # the heads rule: "I don't know" where the heads disagree (heads.py)
+            qk = self.q.forward(np.asarray(obs, np.float32).reshape(1, -1)).reshape(self.n_heads, -1)
+            a_star, agree, spread = head_uncertainty(qk, IDK)
+            if idk_fires(agree, spread, self.cfg.idk_agree, self.cfg.idk_spread):
+                return int(self.rng.integers(IDK)), "idk"
+            return int(a_star), "greedy"
         q = self.q_values(obs)
+        if self.cfg.mode == "softmax":
+            best = int(np.argmax(q[:IDK]))
+            if not explore:
+                return best, "greedy"
+            z = (q[:IDK] - q[best]) / self.cfg.temperature  # Boltzmann over the 7 real actions
+            p = np.exp(z)
+            a = int(self.rng.choice(IDK, p=p / p.sum()))
+            return a, "greedy" if a == best else "eps_random"
         best = int(np.argmax(q[:IDK]))
         m = self.cfg.idk_margin
         idk_wins = q[IDK] > q[best] if m == 0 else q[IDK] >= q[best] - m
@@ -230,9 +312,12 @@ class IdkDQN(Agent):
         if p is not None and p[1] == act and np.array_equal(p[0], o):
             was_idk = p[2]
         self._pending = None
-        if act == IDK and self.cfg.mode == "egreedy":
+        if act == IDK and self.cfg.mode != "idk":
             return -1  # the env resolved an IDK we did not choose: the control never trains IDK
         i = self.r_pos
+        if self.n_heads > 1:  # its bootstrap mask; the heads' IDK output is never a label
+            self.r_mask[i] = self.rng.random(self.n_heads) < self.cfg.head_p
+            was_idk = False
         u = float(self.rng.random()) if was_idk else 0.0
         self.r_obs[i], self.r_act[i], self.r_rew[i] = o, act, reward
         self.r_idk[i], self.r_u[i] = was_idk, u
@@ -259,6 +344,7 @@ class IdkDQN(Agent):
         if self.r_size < batch_size:
             return {}
         idx = self.rng.choice(self.r_size, size=batch_size, replace=False)
+        extra = {"mask": self.r_mask[idx]} if self.n_heads > 1 else {}
         loss = self.q.sgd_step(
             self.r_obs[idx],
             self.replay_labels(idx),
@@ -271,6 +357,7 @@ class IdkDQN(Agent):
             self.cfg.loss,
             self.cfg.td_clip,
             (-1.0 / (1.0 - self.cfg.gamma), 1.0) if self.cfg.target_clip else None,
+            **extra,
         )
         return {"loss": loss}
 
@@ -309,6 +396,7 @@ class IdkDQN(Agent):
                 "u": torch.from_numpy(self.r_u[:n].copy()),
                 "reward": torch.from_numpy(self.r_rew[:n].copy()),
                 "terminated": torch.from_numpy(self.r_term[:n].copy()),
+                "mask": torch.from_numpy(self.r_mask[:n].copy()),
                 "pos": self.r_pos,
                 "size": n,
             },
@@ -319,13 +407,16 @@ class IdkDQN(Agent):
             "mode": self.cfg.mode,
             "n_inputs": self.n_in,
             "hidden": self.cfg.hidden,
+            "heads": self.n_heads,
+            "idk_rule": [self.cfg.idk_agree, self.cfg.idk_spread] if self.n_heads > 1 else [],
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if state["n_inputs"] != self.n_in or state["hidden"] != self.cfg.hidden:
+        heads = int(state.get("heads", 1))
+        if state["n_inputs"] != self.n_in or state["hidden"] != self.cfg.hidden or heads != self.n_heads:
             raise ValueError(
-                f"checkpoint is a {state['n_inputs']}-{state['hidden']} network, "
-                f"this agent is {self.n_in}-{self.cfg.hidden}"
+                f"checkpoint is a {state['n_inputs']}-{state['hidden']} network with {heads} head(s), "
+                f"this agent is {self.n_in}-{self.cfg.hidden} with {self.n_heads}"
             )
         self.q.load_torch_state(state["q"])
         rp = state["replay"]
@@ -336,6 +427,8 @@ class IdkDQN(Agent):
             rp["reward"].numpy(),
             rp["terminated"].numpy(),
         )
+        if "mask" in rp:
+            self.r_mask[:n] = rp["mask"].numpy()
         if "idk" in rp:
             self.r_idk[:n], self.r_u[:n] = rp["idk"].numpy(), rp["u"].numpy()
         else:  # an older checkpoint stored the drawn label: IDK steps are already resolved
@@ -359,8 +452,8 @@ class IdkDQNAgent(IdkDQN):
 
 @dataclass(frozen=True)
 class EgreedyDQNConfig(IdkDQNConfig):
-    mode: Literal["idk", "egreedy"] = field(
-        "egreedy", "idk: 'I don't know' output + revelation; egreedy: control"
+    mode: Literal["idk", "egreedy", "softmax"] = field(
+        "egreedy", "idk: 'I don't know' + revelation; egreedy: control; softmax: Boltzmann exploration"
     )
 
 
