@@ -198,3 +198,14 @@ def test_heads_rule_learns_the_undecidable_grid():
     assert r["idk"].sum() > 0  # it did say "I don't know"
     assert 0 < ag.idk_images(probe_images(10)).mean() < 1  # ... in some images, not all
     assert time.process_time() - t0 < 30
+
+
+def test_the_experiment_runs_the_heads_condition(tmp_path):
+    from teachbot.experiments.idk import IdkUndecidable
+
+    exp = IdkUndecidable(epochs="6", conditions="idk-heads,egreedy-1.0")
+    assert exp.comparisons == (("idk-heads", "egreedy-1.0"),)
+    res = exp.run_seed(2, tmp_path, quick=True)
+    sc = res.scalars["idk-heads"]
+    assert sc["eps_random_per_epoch"] == 0.0 and sc["idk_per_epoch"] > 0
+    assert 0.0 <= sc["idk_state_frac"] <= 1.0

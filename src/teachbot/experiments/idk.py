@@ -18,7 +18,10 @@ of starts (:func:`~teachbot.envs.grasp_grid.edge_starts`) and the same initial w
 Conditions (agent fields in :data:`SCHEDULES`): ``idk`` - the paper's rule (strict argmax over the
 8 outputs, ``idk_margin=0``, Keras' zero IDK bias); ``idk-bias1`` - the same with the IDK output's
 bias starting at 1 (above every return); ``idk-margin`` - this project's departure and the agent's
-default, IDK also wins when the best other action beats it by less than 0.5; ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
+default, IDK also wins when the best other action beats it by less than 0.5; ``idk-heads`` - a
+departure from the paper's mechanism, IDK where 5 bootstrapped heads disagree on the action
+(``idk_rule="heads"``, :mod:`teachbot.agents.idk_dqn.heads`; not a default condition, run it with
+``--set conditions=...``); ``egreedy-1.0`` (epsilon 1, -0.05 every 10 epochs: the
 control of Fig. 3c-e) and ``egreedy-0.5`` (0.5, -0.01: Fig. 3b); ``*-noclip`` - the same without the
 target clipping stabilisation (``target_clip=False``), to measure its effect; ``*-store`` - the
 revelation drawn once when a step is stored instead of at each replay (``reveal_at="store"``).
@@ -68,6 +71,7 @@ SCHEDULES: dict[str, dict[str, Any]] = {
     "idk-store": {**_PAPER, "reveal_at": "store"},
     "idk-margin-store": {"mode": "idk", "idk_margin": 0.5, "reveal_at": "store"},
     "idk-bias1": {**_PAPER, "idk_bias": 1.0},  # the IDK output starts above every return
+    "idk-heads": {"mode": "idk", "idk_rule": "heads"},  # IDK where bootstrapped heads disagree
 }
 #: every pair an experiment tests (those whose two conditions it runs)
 COMPARISONS: tuple[tuple[str, str], ...] = (
@@ -83,6 +87,9 @@ COMPARISONS: tuple[tuple[str, str], ...] = (
     ("idk-margin", "idk-margin-store"),
     ("idk", "idk-bias1"),
     ("idk-bias1", "egreedy-1.0"),
+    ("idk-heads", "egreedy-1.0"),
+    ("idk-heads", "idk-margin"),
+    ("idk-heads", "egreedy-0.5"),
 )
 _AGENT_FIELDS = {f.name for f in dataclasses.fields(IdkDQNConfig)}
 DIVERGED_Q = 1e3  # |Q| above this (true values lie in [-1/(1-gamma), 1]) or non-finite: diverged
@@ -141,11 +148,16 @@ def run_condition(
             dark += int(not info["visible"])
             obs, done, t = nobs, term or trunc, t + 1
         with np.errstate(all="ignore"):
-            qp = agent.q.forward(probe)
-            qmax = float(np.abs(qp).max())
-            # diagnostics of the IDK rule: in what fraction of all images IDK is the strict argmax,
-            # and how far apart the 8 values are (a collapse to one floor makes IDK win by noise)
-            out["idk_states"][ep] = float((qp[:, IDK_OUT] > qp[:, :IDK_OUT].max(1)).mean())
+            qmax = float(np.abs(agent.q.forward(probe)).max())
+            qp = agent.q_batch(probe)  # the heads rule: the mean over heads
+            # diagnostics of the IDK rule: in what fraction of all images IDK is the strict argmax
+            # (the heads rule: where its heads disagree), and how far apart the 8 values are (a
+            # collapse to one floor makes IDK win by noise)
+            out["idk_states"][ep] = float(
+                agent.idk_images(probe).mean()
+                if agent.n_heads > 1
+                else (qp[:, IDK_OUT] > qp[:, :IDK_OUT].max(1)).mean()
+            )
             out["q_spread"][ep] = float(np.median(qp.max(1) - qp.min(1)))
         ep_log = agent.on_episode_end()
         out["steps"][ep], out["success"][ep] = t, info["is_success"]
@@ -198,7 +210,7 @@ class IdkExperiment(Experiment):
         self.comparisons = tuple(p for p in COMPARISONS if p[0] in conds and p[1] in conds)  # type: ignore[misc]
         # seeds/<seed>/idk_policy.npz: the network of the agent's default rule (idk-margin) when it
         # runs, else the paper's rule's (idk); none when neither runs
-        self.exported_condition = next((c for c in ("idk-margin", "idk") if c in conds), None)
+        self.exported_condition = next((c for c in ("idk-margin", "idk", "idk-heads") if c in conds), None)
 
     def run_seed(self, seed: int, out_dir: Path, quick: bool = False) -> SeedResult:
         epochs = min(self.n_epochs, 20) if quick else self.n_epochs

@@ -20,8 +20,16 @@ COLOURS = {
     "idk-store": "tab:gray",
     "idk-margin-store": "tab:olive",
     "idk-bias1": "darkviolet",  # not green: green is the IDK-step count line
+    "idk-heads": "navy",
 }
-MAIN = ("idk", "idk-margin", "egreedy-1.0", "egreedy-0.5", "idk-bias1")  # the Fig. 3-style curves
+MAIN = (
+    "idk",
+    "idk-margin",
+    "egreedy-1.0",
+    "egreedy-0.5",
+    "idk-bias1",
+    "idk-heads",
+)  # the Fig. 3-style curves
 
 
 def _smooth(y: np.ndarray, k: int = 10) -> np.ndarray:
