@@ -1,6 +1,6 @@
 """Embedded inference of the grasper Q-network (Robotic Grasper using Raspberry Pi): per-step latency of the numpy-only policy and its model-file size.
 
-Targets (issue 7): inference <= 50 us per step on this machine, model file <= 20 KB.
+Targets: inference <= 50 us per step on this machine, model file <= 20 KB.
 
     python benchmarks/bench_idk_inference.py [--smoke]   -> benchmarks/results/idk_inference.json
 
@@ -10,6 +10,11 @@ preprocessing of a 640x480 RGB webcam frame (grayscale + 10x10 area downsampling
 an IDK agent trained briefly on grasp-grid (weights' values do not change the latency). Timings are
 medians of repeated timeit blocks, wall clock and process CPU time; the machine is shared, so
 os.getloadavg() is recorded (the wall clock includes waiting for a core).
+
+The uncertainty-triggered "I don't know" (``idk_rule="heads"``, K bootstrapped heads stacked in the
+last layer) is measured the same way, as ``grid10_heads5`` / ``grid20_heads5`` (the default K = 5)
+and ``grid10_heads10``: K heads multiply the last layer's parameters (40 x 8 + 8 per head) and add
+the heads' vote to each step.
 """
 
 from __future__ import annotations
@@ -26,12 +31,13 @@ from pathlib import Path
 import numpy as np
 
 
-def train(grid: int, steps: int):
+def train(grid: int, steps: int, heads: int = 1):
     from teachbot.agents.idk_dqn.agent import IdkDQN, IdkDQNConfig
     from teachbot.envs.grasp_grid import GraspGridEnv
 
     env = GraspGridEnv(grid)
-    ag = IdkDQN(env.observation_space, env.action_space, IdkDQNConfig(), seed=0)
+    cfg = IdkDQNConfig(idk_rule="heads", heads=heads) if heads > 1 else IdkDQNConfig()
+    ag = IdkDQN(env.observation_space, env.action_space, cfg, seed=0)
     obs, _ = env.reset(seed=0)
     for _ in range(steps):
         a = int(ag.act(obs, True))
@@ -100,8 +106,8 @@ def main() -> int:
         "targets": {"inference_us": 50, "file_kb": 20},
     }
     tmp = Path(tempfile.mkdtemp(prefix="idk_bench_"))
-    for grid in (10, 20):
-        env, ag = train(grid, 300 if args.smoke else 3000)
+    for grid, heads in ((10, 1), (20, 1), (10, 5), (20, 5), (10, 10)):
+        env, ag = train(grid, 300 if args.smoke else 3000, heads)
         obs = env.reset(seed=1)[0]
         row: dict = {"parameters": int(sum(w.size + b.size for w, b in zip(ag.q.W, ag.q.b)))}
         for dtype in ("float16", "float32"):
@@ -119,7 +125,10 @@ def main() -> int:
                     for z in (0, 1)
                 ]
             )
-            ref = ag.q.forward(imgs).argmax(1)
+            if heads == 1:
+                ref = ag.q.forward(imgs).argmax(1)
+            else:  # the heads' rule: the ensemble's action, or IDK where the heads disagree
+                ref = np.where(ag.idk_images(imgs), 7, ag.q_batch(imgs)[:, :7].argmax(1))
             row[dtype]["greedy_agreement_with_training_net"] = float(
                 np.mean([pol.greedy(x) == a for x, a in zip(imgs, ref)])
             )
@@ -131,18 +140,20 @@ def main() -> int:
                 return int(net(xt).argmax())
 
         row["torch_forward_argmax"] = per_call_us(torch_act, max(number // 5, 50), repeat)
-        res[f"grid{grid}"] = row
+        row["heads"] = heads
+        res[f"grid{grid}" + (f"_heads{heads}" if heads > 1 else "")] = row
     frame = np.random.default_rng(0).integers(0, 256, (480, 640, 3), dtype=np.uint8)
     res["preprocess_640x480_to_10x10"] = per_call_us(
         lambda: preprocess(frame, 10), max(number // 50, 20), repeat
     )
     res["loadavg_after"] = list(os.getloadavg())
-    g10 = res["grid10"]["float16"]
-    res["meets_targets_grid10_float16"] = {
-        "inference_wall_median": g10["act"]["median_us"] <= 50,
-        "inference_cpu_median": g10["act"]["cpu_median_us"] <= 50,
-        "file": g10["file_bytes"] <= 20 * 1024,
-    }
+    for key in ("grid10", "grid10_heads5"):
+        g10 = res[key]["float16"]
+        res[f"meets_targets_{key}_float16"] = {
+            "inference_wall_median": g10["act"]["median_us"] <= 50,
+            "inference_cpu_median": g10["act"]["cpu_median_us"] <= 50,
+            "file": g10["file_bytes"] <= 20 * 1024,
+        }
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(res, indent=2) + "\n")
