@@ -5,7 +5,8 @@
 #                              the contract tests with 1,000 random/adversarial actions per env instead
 #                              of 10,000 (installs only when there is no .venv yet; after changing
 #                              dependencies run scripts/setup.sh)
-# Any other arguments go to pytest (e.g. scripts/test.sh --fast tests/ddpg -x).
+# Both run one pytest worker per core (pytest-xdist, whole test files per worker: TEACHBOT_TEST_WORKERS=1
+# for a single process). Any other arguments go to pytest (e.g. scripts/test.sh --fast tests/ddpg -x).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tier=()
@@ -19,4 +20,6 @@ else
 fi
 . .venv/bin/activate
 export MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa
-python -m pytest -q -p no:cacheprovider --durations=25 "${tier[@]}" "$@"
+workers=(-n "${TEACHBOT_TEST_WORKERS:-auto}" --dist loadfile)
+[ "${TEACHBOT_TEST_WORKERS:-}" = 1 ] && workers=()
+python -m pytest -q -p no:cacheprovider --durations=25 "${workers[@]}" "${tier[@]}" "$@"

@@ -4,6 +4,11 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 # CPU is the tested default: device="auto" would pick CUDA on a GPU machine (bench_gpu.py covers that)
 os.environ.setdefault("TEACHBOT_DEVICE", "cpu")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # scripts/test.sh runs one pytest worker per core: one thread each (and in the commands the
+    # tests start), not one per core in every worker
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -156,16 +156,26 @@ def _agent_env(agent_name: str):
     raise AssertionError(f"agent {agent_name} builds on no registered env")
 
 
+# planners at a tenth of their default search (the round trip is about the saved state, not the
+# plan's quality): the model-based agents' 300 steps otherwise take about a minute each
+SMALL_AGENT = {
+    "pets": {"population": 20, "iterations": 2, "horizon": 5, "max_epochs": 5},
+    "pets-head": {"population": 20, "iterations": 2, "horizon": 5, "max_epochs": 5},
+}
+
+
 @pytest.mark.parametrize("name", AGENTS)
 def test_agent_state_round_trip_gives_identical_actions(name, tmp_path):
     from teachbot.train import Trainer
 
     env_name, env = _agent_env(name)
+    small = SMALL_AGENT.get(name, {})
     t = Trainer(
         env_name,
         name,
         tmp_path / "run",
         {
+            "agent": dict(small),
             "steps": 300,
             "learning_starts": 100,
             "batch_size": 32,
@@ -180,7 +190,7 @@ def test_agent_state_round_trip_gives_identical_actions(name, tmp_path):
     torch.save(t.agent.state_dict(), buf)
     buf.seek(0)
     state = torch.load(buf, weights_only=True)
-    fresh = build_agent(name, env.observation_space, env.action_space, {}, seed=99)
+    fresh = build_agent(name, env.observation_space, env.action_space, dict(small), seed=99)
     fresh.load_state_dict(state)
     obs, _ = env.reset(seed=7)
     for i in range(15):
