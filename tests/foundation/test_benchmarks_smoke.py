@@ -21,6 +21,7 @@ CASES = {
     "bench_arm_env.py": (["--out", "{out}/arm.json"], "arm.json"),
     "bench_ddpg_her_vs_sb3.py": (["--out", "{out}/ddpg.json"], "ddpg.json"),
     "bench_idk_inference.py": (["--out", "{out}/idk.json"], "idk.json"),
+    "bench_idk_fair.py": (["--out", "{out}/fair.json"], "fair.json"),
     "bench_perception.py": (["--out", "{out}"], "perception_smoke.json"),
     "bench_perception_arm.py": (["--out", "{out}"], "perception_arm_smoke.json"),
     "bench_pets_planner.py": (["--out", "{out}/pets.json", "--no-mbrl"], "pets.json"),
@@ -47,6 +48,7 @@ SLOW = {
     "bench_vec_seeds.py",
     "bench_teach_goals.py",
     "bench_grasper_seeds.py",
+    "bench_idk_fair.py",
 }
 
 
