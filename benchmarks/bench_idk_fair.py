@@ -27,8 +27,9 @@ paper's measure: online learning, no window).
 * ``idk-margin``: IDK also within a margin of the best action, margin in {0.2, 0.5, 1, 2};
 * ``idk-heads``: IDK where 5 bootstrapped heads disagree, idk_agree in {0.4, 0.6, 0.8, 1};
 * ``true-state`` (the simulation's upper reference for a learner): ``egreedy-decay``'s network and
-  candidates, fed a one-hot of the true (row, column, zoom) instead of the image, so nothing is
-  hidden from it, not even where the object is when the image is black.
+  candidates, fed the true state instead of the image (one-hots of the row and the column, the
+  margin included, and of the zoom), so nothing is hidden from it, not even where the object is
+  when the image is black.
 
 Also reported, without tuning: ``planner``, the scripted policy given the true state (move to the
 nearest centre cell, zoom in, grasp), the best any policy can do within the step limit.
@@ -102,10 +103,10 @@ SENSITIVITY: dict[str, list[Any]] = {"revelation": [0.5, 1.0], "gamma": [0.9, 0.
 
 
 def one_hot_state(env: Any) -> np.ndarray:
-    """The true (row, column, zoom) as a one-hot over every state the env can be in."""
+    """The true state as three one-hots side by side: row, column (margin included) and zoom."""
     side = env.hi - env.lo + 1
-    x = np.zeros(side * side * env.zoom_levels, np.float32)
-    x[((env.row - env.lo) * side + (env.col - env.lo)) * env.zoom_levels + env.zoom] = 1.0
+    x = np.zeros(2 * side + env.zoom_levels, np.float32)
+    x[env.row - env.lo] = x[side + env.col - env.lo] = x[2 * side + env.zoom] = 1.0
     return x
 
 
@@ -248,12 +249,18 @@ def main(argv: list[str] | None = None) -> int:
     if a.time_one:
         runs = [train_run(m, CANDIDATES[m][1][0], sc, TUNING_SEEDS[0]) for m in CANDIDATES]
         per = {r["method"]: round(r["cpu_s"], 2) for r in runs}
-        mean = float(np.mean(list(per.values())))
-        n_runs = len(CANDIDATES) * (4 * len(TUNING_SEEDS) + len(CONFIRMATION_SEEDS))
-        n_sens = len(CANDIDATES) * len(SENSITIVITY_SEEDS) * (1 + 4) + len(HAS_IDK_OUTPUT) * 2 * len(
-            SENSITIVITY_SEEDS
+        # runs per method: 4 candidates x tuning seeds, the confirmation seeds, and the sensitivity
+        # seeds at the selected setting and at 4 changes (+2 revelation values with an IDK output)
+        n_m = {
+            m: 4 * len(TUNING_SEEDS)
+            + len(CONFIRMATION_SEEDS)
+            + len(SENSITIVITY_SEEDS) * (5 + 2 * (m in HAS_IDK_OUTPUT))
+            for m in CANDIDATES
+        }
+        total = sum(per[m] * n_m[m] for m in CANDIDATES)
+        res.update(
+            cpu_s_one_run=per, runs=n_m, est_total_cpu_s=round(total), est_total_cpu_h=round(total / 3600, 2)
         )
-        res.update(cpu_s_one_run=per, runs=n_runs + n_sens, est_total_cpu_s=round(mean * (n_runs + n_sens)))
         res["planner_success_tuning_seeds"] = planner_success(sc, TUNING_SEEDS)
         print(json.dumps(res, indent=2))
         out.parent.mkdir(parents=True, exist_ok=True)
