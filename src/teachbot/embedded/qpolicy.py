@@ -58,6 +58,7 @@ class QPolicy:
         self._h1 = np.empty(self.W[0].shape[1], np.float32)  # preallocated: no allocation per step
         self._h2 = np.empty(self.W[1].shape[1], np.float32)
         self._q = np.empty(self.W[2].shape[1], np.float32)
+        self._m = np.empty(self.idk, np.float32)
 
     @classmethod
     def load(cls, path: str, seed: int | None = None) -> QPolicy:
@@ -99,7 +100,9 @@ class QPolicy:
         if self.heads == 1:
             return int(np.argmax(q[: self.n_greedy]))
         qk = q.reshape(self.heads, self.n_actions)[:, : self.idk]  # heads x real actions
-        a = int(np.argmax(qk.mean(0)))  # the heads' mean
+        np.add.reduce(qk, 0, out=self._m)  # the heads' mean, as numpy's mean computes it (faster)
+        self._m /= self.heads
+        a = int(self._m.argmax())
         agree = np.count_nonzero(qk.argmax(1) == a) / self.heads
         if agree < self.idk_agree or (self.idk_spread > 0 and float(qk[:, a].std()) > self.idk_spread):
             return self.idk
