@@ -141,7 +141,8 @@ def override(cfg: T, values: dict[str, Any], *, prefix: str = "") -> T:
     for key, raw in values.items():
         if key not in names:
             hint = did_you_mean(key, names)
-            raise ConfigError(f"unknown config key {prefix}{key!r}{hint}; known: {', '.join(sorted(names))}")
+            known = ", ".join(sorted(names)) or "none (it has no settings)"
+            raise ConfigError(f"unknown config key {prefix + key!r}{hint}; known: {known}")
         changes[key] = coerce(prefix + key, raw, hints[key])
     try:
         return dataclasses.replace(cfg, **changes)  # type: ignore[type-var]
@@ -166,15 +167,18 @@ def load_file(path: str | Path) -> dict[str, Any]:
     if not p.is_file():
         raise ConfigError(f"config file {str(p)!r} does not exist")
     try:
-        if p.suffix == ".toml":
-            return tomllib.loads(p.read_text())
-        return json.loads(p.read_text())
+        data = tomllib.loads(p.read_text()) if p.suffix == ".toml" else json.loads(p.read_text())
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
         raise ConfigError(f"config file {str(p)!r} is not valid: {e}") from None
     except UnicodeDecodeError as e:
         raise ConfigError(f"config file {str(p)!r} is not UTF-8 text (byte {e.start}): {e.reason}") from None
     except OSError as e:
         raise ConfigError(f"config file {str(p)!r} cannot be read: {e.strerror or e}") from None
+    if not isinstance(data, dict):  # a JSON list or number: there are no tables to read
+        raise ConfigError(
+            f"config file {str(p)!r} holds a JSON {type(data).__name__}, not an object of tables"
+        )
+    return data
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:

@@ -169,12 +169,13 @@ class DatasetWriter:
         fsync: bool = True,
     ):
         self.root = Path(root)
+        existing = check_dataset_out(self.root)  # before anything is written there
         self.root.mkdir(parents=True, exist_ok=True)
         self.fps, self.save_frames, self.fsync = fps, save_frames, fsync
         idx = self.root / "dataset.json"
         self.index = (
-            json.loads(idx.read_text())
-            if idx.is_file()
+            existing
+            if existing is not None
             else {
                 "format": FORMAT,
                 "version": VERSION,
@@ -321,6 +322,40 @@ def _read_json(f: Path, what: str) -> Any:
     return d
 
 
+def check_dataset_out(root: str | Path) -> dict[str, Any] | None:
+    """A folder episodes may be written to: new, empty, or a teachbot dataset (its index is
+    returned, to append to). DatasetError naming the folder or file otherwise: a user's folder, a
+    foreign or damaged ``dataset.json`` is never written over."""
+    r = Path(root)
+    if r.is_symlink() or (r.exists() and not r.is_dir()):
+        raise DatasetError(f"{str(r)!r} is {'a link' if r.is_symlink() else 'a file'}, not a dataset folder")
+    idx = r / "dataset.json"
+    if not (idx.exists() or idx.is_symlink()):
+        if r.is_dir() and any(r.iterdir()):
+            raise DatasetError(
+                f"{str(r)!r} is a non-empty folder that is not a teachbot dataset (no dataset.json); "
+                "refusing to write into it: choose another folder"
+            )
+        return None
+    if idx.is_symlink():
+        raise DatasetError(f"dataset index {str(idx)!r} is a link; refusing to write through it")
+    index = _read_json(idx, "dataset index")
+    if index.get("format") != FORMAT:
+        raise DatasetError(
+            f"{str(r)!r} holds another program's dataset.json (format {index.get('format')!r}, not {FORMAT!r}); "
+            "choose another folder"
+        )
+    eps = index.get("episodes")
+    if not isinstance(eps, list) or not all(isinstance(n, str) and _plain_name(n) for n in eps):
+        raise DatasetError(f"dataset index {str(idx)!r} has no list of episode folder names")
+    return index
+
+
+def _plain_name(name: str) -> bool:
+    """An episode folder name inside the dataset (no path separator, no '..')."""
+    return bool(name) and "/" not in name and "\\" not in name and name not in (".", "..")
+
+
 def load_episode(path: str | Path) -> Episode:
     p = Path(path)
     meta = _read_json(p / "meta.json", "episode meta")
@@ -341,6 +376,12 @@ def load_dataset(root: str | Path) -> list[Episode]:
     idx = _read_json(r / "dataset.json", "dataset index")
     if not isinstance(idx.get("episodes"), list) or not all(isinstance(n, str) for n in idx["episodes"]):
         raise DatasetError(f"dataset index {str(r / 'dataset.json')!r} has no list of episode names")
+    outside = [n for n in idx["episodes"] if not _plain_name(n)]
+    if outside:  # an edited index must not make a converter read (or a writer write) elsewhere
+        raise DatasetError(
+            f"dataset index {str(r / 'dataset.json')!r} names episode {outside[0]!r}, which is not a folder "
+            "of the dataset"
+        )
     if idx.get("format") != FORMAT:
         raise DatasetError(f"{r} is not a {FORMAT} dataset (dataset.json format {idx.get('format')!r})")
     return [load_episode(r / name) for name in idx["episodes"] if (r / name / "meta.json").is_file()]

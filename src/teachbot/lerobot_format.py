@@ -358,7 +358,12 @@ def teachbot_episodes(src: str | Path, only: list[str] | None = None) -> tuple[l
         item = _deploy_arrays(ep) if is_deploy else _record_arrays(ep)
         if item is None:
             continue
-        fps = fps or float(ep.meta.get("fps", 10.0))
+        value = ep.meta.get("fps", 10.0)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < float("inf"):
+            raise LeRobotFormatError(
+                f"episode meta {str(ep.path / 'meta.json')!r}: fps {value!r} is not a positive number"
+            )
+        fps = fps or float(value)
         eps.append(item)
     return eps, fps or 10.0
 

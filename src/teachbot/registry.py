@@ -233,7 +233,14 @@ def _looks_like_gym_id(name: str) -> bool:
 def make_env(name: str, **kwargs: Any) -> Any:
     """A teachbot env by name, or any installed gymnasium id (``FetchReach-v4``, ``Pendulum-v1``)."""
     if has("env", name) or (not _looks_like_gym_id(name) and name in entries("env")):
-        return make("env", name, **kwargs)
+        try:
+            return make("env", name, **kwargs)
+        except ValueError as e:  # an env refusing a setting names it (start='nowhere': ...)
+            if not kwargs or type(e) is not ValueError:
+                raise
+            from teachbot.errors import SettingError
+
+            raise SettingError(f"env {name!r}: {e}") from None
     import gymnasium
 
     if name.startswith("Fetch") or name.startswith("Hand"):

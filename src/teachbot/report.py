@@ -12,7 +12,8 @@ from teachbot.rundir import RunDir
 
 
 def _col(rows: list[dict[str, str]], key: str) -> np.ndarray:
-    return np.array([float(r[key]) if r.get(key, "") not in ("", None) else np.nan for r in rows])
+    """A column as floats; an empty or damaged value is NaN (a gap in the plot, not a failure)."""
+    return np.array([_f(r, key) for r in rows])
 
 
 def _f(row: dict[str, str], key: str) -> float:
@@ -62,9 +63,15 @@ def _result_lines(run: RunDir, cfg: dict, eps: list[dict[str, str]], evs: list[d
         lines.append("")
     wall = _training_wall_s(run)
     if eps:
-        steps, n_eps = int(_f(eps[-1], "step")), len(eps)
+        steps = [v for v in (_f(r, "step") for r in eps) if np.isfinite(v)]  # a damaged row: skipped
+        n_eps = len(eps)
         took = f" in {wall:.0f} s wall time, with the evaluations" if wall is not None else ""
-        lines += [f"**Training**: {steps} env steps ({n_eps} episodes){took}.", ""]
+        done = (
+            f"{int(max(steps))} env steps"
+            if steps
+            else "env steps unknown (episodes.csv has no step numbers)"
+        )
+        lines += [f"**Training**: {done} ({n_eps} episodes){took}.", ""]
     return lines
 
 
@@ -153,8 +160,8 @@ def write_run_report(path: str | Path) -> Path:
     lines.append("")
     if eps:
         lines.append(
-            f"Training: {len(eps)} episodes, {int(s[-1])} env steps, last-20 mean return "
-            f"{np.mean(ret[-20:]):.3f}."
+            f"Training: {len(eps)} episodes, {int(np.nanmax(s)) if np.isfinite(s).any() else '?'} env steps, "
+            f"last-20 mean return {np.nanmean(ret[-20:]) if np.isfinite(ret[-20:]).any() else float('nan'):.3f}."
         )
     if evs:
         last = evs[-1]

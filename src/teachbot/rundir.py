@@ -582,8 +582,9 @@ def remove_run(path: str | Path) -> list[Path]:
     return left
 
 
-def prepare_new_run(out: str | Path, force: bool = False) -> Path:
-    """Check (and with ``force`` clear) ``out`` before a new run is written there."""
+def prepare_new_run(out: str | Path, force: bool = False, clear: bool = True) -> Path:
+    """Check (and with ``force`` clear) ``out`` before a new run is written there. ``clear=False``:
+    every check, nothing removed (a caller that still validates settings clears afterwards)."""
     p = Path(out)
     if p.exists() and not p.is_dir():
         raise RunDirError(f"--out {str(p)!r} exists and is not a folder")
@@ -597,7 +598,8 @@ def prepare_new_run(out: str | Path, force: bool = False) -> Path:
                 f"{str(p)!r} already holds a teachbot run; use --resume {p}, another --out, or --force "
                 "(removes only what teachbot wrote there)"
             )
-        remove_run(p)
+        if clear:
+            remove_run(p)
     elif _non_empty(p):
         legacy = " (it has a config.json but no run marker)" if (p / "config.json").exists() else ""
         raise RunDirError(
@@ -619,6 +621,19 @@ def read_config(path: str | Path) -> dict[str, Any]:
     missing = [k for k in CONFIG_KEYS if not isinstance(cfg, dict) or k not in cfg]
     if missing:
         raise RunDirError(f"run config {str(f)!r} lacks {', '.join(missing)}")
+    for key, kind in (
+        ("env", str),
+        ("agent", str),
+        ("env_kwargs", dict),
+        ("agent_overrides", dict),
+        ("trainer", dict),
+    ):
+        if not isinstance(cfg[key], kind):
+            what = "a name (text)" if kind is str else "an object"
+            raise RunDirError(
+                f"run config {str(f)!r}: {key} is {type(cfg[key]).__name__} {str(cfg[key])[:40]}, not {what} "
+                "(config.json edited?)"
+            )
     return cfg
 
 

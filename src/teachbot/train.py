@@ -32,10 +32,11 @@ import numpy as np
 from teachbot.agents.base import Agent, build_agent  # noqa: F401 - Agent: re-exported for type hints
 from teachbot.buffers import ReplayBuffer, ReplayRequest, Sampler
 from teachbot.config import ConfigError, check, coerce, did_you_mean, field, override
+from teachbot.errors import SettingError
 from teachbot.io import atomic_save_torch, load_torch
-from teachbot.registry import get, has, make_env
+from teachbot.registry import UnknownNameError, get, has, make_env
 from teachbot.rollout import Callback, EpisodeEnd, EpisodeStart, Step, episode_seed, rollout
-from teachbot.rundir import RunDir, check_resumable, save_snapshot
+from teachbot.rundir import RunDir, RunDirError, check_resumable, save_snapshot
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -295,7 +296,16 @@ class Trainer:
         overrides = {**config["trainer"], **agent_keys}
         if steps is not None:
             overrides["steps"] = steps
-        trainer = cls(config["env"], config["agent"], out, overrides, config["env_kwargs"])
+        try:
+            trainer = cls(config["env"], config["agent"], out, overrides, config["env_kwargs"])
+        except (
+            ConfigError,
+            UnknownNameError,
+            SettingError,
+        ) as e:  # the run's own settings: config.json was edited
+            raise RunDirError(
+                f"run config {str(Path(out) / 'config.json')!r}: {e} (config.json edited?)"
+            ) from None
         if run.checkpoint_path.is_file():
             trainer.load_checkpoint()
         return trainer

@@ -146,11 +146,11 @@ def test_an_edited_config_json_and_another_envs_spaces_are_refused(run_dir, caps
         ('{"format": "teachbot-hitl-annotations/1", "readings_cm": [[1, 2, 3, 4]]}', "no 'labels' list"),
         (
             '{"format": "teachbot-hitl-annotations/1", "readings_cm": [[-500, 2, 3, 4]], "labels": [null]}',
-            "ranges must be finite and >= 0",
+            "ranges must be finite and in 0..1000 cm",
         ),
         (
             '{"format": "teachbot-hitl-annotations/1", "readings_cm": [[NaN, 2, 3, 4]], "labels": [null]}',
-            "ranges must be finite and >= 0",
+            "ranges must be finite and in 0..1000 cm",
         ),
     ],
 )

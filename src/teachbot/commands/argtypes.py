@@ -199,6 +199,18 @@ def finite_float(text: str) -> float:
     return _float(text)
 
 
+LOG_LEVELS = ("critical", "error", "warning", "info", "debug", "trace")  # uvicorn's names
+
+
+def log_level(text: str) -> str:
+    """A server log level, refused while parsing (uvicorn would fail with a KeyError at start)."""
+    v = text.strip().lower()
+    if v not in LOG_LEVELS:
+        near = _close(v, list(LOG_LEVELS))
+        raise argparse.ArgumentTypeError(f"{text!r}: not a log level; one of {', '.join(LOG_LEVELS)}{near}")
+    return v
+
+
 DAY = 86400.0
 #: checked types by option name (dest), for options declared with type=int / float / str
 BY_NAME: dict[str, Any] = {
@@ -236,7 +248,10 @@ BY_NAME: dict[str, Any] = {
     "motion_noise": nonneg_float(10.0),
     "width": positive_float(10_000.0),
     "height": positive_float(10_000.0),
+    "move_ticks": positive_int(10**6),  # control periods of one move (at 20 Hz: 14 hours)
 }
+#: checked types of text options (declared without type=), by option name
+TEXT_BY_NAME: dict[str, Any] = {"log_level": log_level}
 OUT_NAMES = ("out", "output")
 
 
@@ -258,6 +273,8 @@ def check_types(parser: argparse.ArgumentParser) -> None:
                 a.type = _named(opt, finite_int if a.type is int else finite_float)
         elif (a.type is None or a.type is str) and name in OUT_NAMES and a.nargs is None:
             a.type = _named(opt, out_path)
+        elif (a.type is None or a.type is str) and name in TEXT_BY_NAME and a.nargs is None:
+            a.type = _named(opt, TEXT_BY_NAME[name])
 
 
 def check_learner_set(agent: str, pairs: list[str] | None) -> dict[str, str]:

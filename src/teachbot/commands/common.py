@@ -36,8 +36,15 @@ def run_pair_from_config(args: argparse.Namespace) -> None:
     """Fill ``args.env`` / ``args.agent`` from the ``[run]`` table of ``--config`` (flags win)."""
     if args.config:
         from teachbot.config import load_file
+        from teachbot.errors import UsageError
 
         run_section = load_file(args.config).get("run", {})
+        if not isinstance(run_section, dict):
+            raise UsageError(f'--config {args.config}: [run] must be a table (env = "...", agent = "...")')
+        for key in ("env", "agent"):
+            value = run_section.get(key)
+            if value is not None and (not isinstance(value, str) or not value.strip()):
+                raise UsageError(f"--config {args.config}: [run] {key} = {value!r}: must be a name (text)")
         args.env = args.env or run_section.get("env")
         args.agent = args.agent or run_section.get("agent")
 

@@ -252,6 +252,7 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             f"--lerobot-out {args.lerobot_out!r}: with --ik-baseline there are two datasets "
             "(OUT/robot/lerobot, OUT/robot-ik/lerobot); leave --lerobot-out out"
         )
+    check_deploy_out(out, ("robot", "robot-ik") if want_ik else ("robot",))
     targets = {
         d: lerobot_target(args.format, out / d, args.lerobot_out if d == "robot" else None, 1, "fps")
         for d in (("robot", "robot-ik") if want_ik else ("robot",))
@@ -331,6 +332,26 @@ def cmd_deploy(args: argparse.Namespace) -> int:
             )
     print(f"wrote: {out / 'report.md'} (episode logs and results in {out})")
     return 0
+
+
+def check_deploy_out(out: Path, datasets: tuple[str, ...]) -> None:
+    """``--out`` is new, empty or an earlier deployment's folder (its episodes are appended to),
+    never a user's folder whose report.md would be overwritten: UsageError naming it."""
+    from teachbot.datasets import DatasetError, check_dataset_out
+    from teachbot.errors import UsageError
+
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise UsageError(f"--out {out}: {'a link' if out.is_symlink() else 'a file'}, not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "robot" / "dataset.json").is_file():
+        raise UsageError(
+            f"--out {out}: a non-empty folder that is not an earlier deployment (no robot/dataset.json); "
+            "refusing to write into it: choose another --out"
+        )
+    for d in datasets:
+        try:
+            check_dataset_out(out / d)
+        except DatasetError as e:
+            raise UsageError(f"--out {out}: {e}") from None
 
 
 def add_parser(sub: Any) -> None:

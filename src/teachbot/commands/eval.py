@@ -20,6 +20,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.video < 0:
         raise UsageError(f"--video {args.video}: must be >= 0")
+    if args.video > args.episodes:  # it renders the first N of the evaluation episodes
+        raise UsageError(
+            f"--video {args.video}: more than the {args.episodes} evaluation episode(s); "
+            f"at most --episodes (add --episodes {args.video} for that many videos)"
+        )
     env_overrides = check_eval_args(args)  # before any env is built or file written
     res = evaluate_run(
         args.run,

@@ -259,6 +259,12 @@ def cmd_record(args: argparse.Namespace) -> int:
             goal = parse_goal(args.goal, seed=args.seed)
         except ValueError as e:
             raise UsageError(f"--goal {args.goal}: {e}") from None
+    from teachbot.datasets import DatasetError, check_dataset_out
+
+    try:
+        check_dataset_out(args.out)  # new, empty or a teachbot dataset: before the robot is opened
+    except DatasetError as e:
+        raise UsageError(f"--out {args.out}: {e}") from None
     lerobot = lerobot_target(args.format, args.out, args.lerobot_out, args.hz, "--hz")
     cam = open_source(args.camera)
     arm, env, family = open_robot(args.robot, args.env, args.token)

@@ -87,7 +87,9 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
 def cmd_state(args: argparse.Namespace) -> int:
     from teachbot.robots.arm.rest import RestArm
 
-    arm = RestArm(args.url, token=args.token)
+    # reading is not commanding: no control lease, so the state of an arm that another client
+    # drives (a deploy, the panel) can be looked at
+    arm = RestArm(args.url, token=args.token, lease=False)
     with arm:
         state = arm.read()
         status = arm.status()

@@ -28,20 +28,18 @@ def cmd_serve_fake(args: argparse.Namespace) -> int:
         motion_noise=args.motion_noise,
         moving_obstacle=args.moving_obstacle,
     )
-    fake = FakeRover(sim, realtime=args.realtime)
-    port = fake.start()
-    print(f"fake rover serving on {port}", flush=True)
-    print(f"  try: teachbot rover ping {port}", flush=True)
-    print(
-        f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port}",
-        flush=True,
-    )
 
     def _term(*_: object) -> None:
         raise KeyboardInterrupt
 
+    # before the port is printed: a caller that read the port and sends SIGTERM gets a clean stop
     signal.signal(signal.SIGTERM, _term)
+    fake = FakeRover(sim, realtime=args.realtime)
     try:
+        port = fake.start()
+        print(f"fake rover serving on {port}", flush=True)
+        print(f"  try: teachbot rover ping {port}", flush=True)
+        print(f"  or:  teachbot train --env arena --agent hitl --set env.robot=serial:{port}", flush=True)
         fake.serve_forever()
     except KeyboardInterrupt:
         print("fake rover stopped", file=sys.stderr)

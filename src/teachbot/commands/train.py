@@ -43,8 +43,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         run_overrides = overrides(args)
         get("agent", args.agent)  # bad names and trainer values fail before --force removes anything
         override(TrainConfig(), split_sections(run_overrides)[0])
-        prepare_new_run(out, force=args.force)  # only teachbot runs; --force removes only what it wrote
+        prepare_new_run(out, force=args.force, clear=False)  # every check, nothing removed yet
+        # building the trainer checks the env and agent settings (it writes nothing): a bad one
+        # fails here, with an earlier run in --out still whole
         trainer = Trainer(args.env, args.agent, out, run_overrides)
+        prepare_new_run(out, force=args.force)  # only teachbot runs; --force removes only what it wrote
     figures = trainer.train()
     print(json.dumps({k: v for k, v in figures.items() if not isinstance(v, list)}, indent=2))
     print(f"run directory: {trainer.run.path}  (report: {trainer.run.path / 'report.md'})")

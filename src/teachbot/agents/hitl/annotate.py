@@ -27,6 +27,9 @@ from teachbot.envs.arena import ACTIONS, SENSORS
 from teachbot.io import atomic_write_json
 from teachbot.rollout import Callback, FunctionPolicy, Step, rollout
 
+#: the longest range an annotation may hold: the rover driver's bound (10 m; its sensors reach ~4 m)
+MAX_RANGE_CM = 1000.0
+
 FORMAT = "teachbot-hitl-annotations/1"
 #: Algorithm 2: nearest sensor -> action away from it
 AWAY = {"front": "backward", "rear": "forward", "right": "left", "left": "right"}
@@ -248,11 +251,15 @@ class Annotations:
             raise ValueError(f"{str(p)!r}: readings_cm is not a list of numbers") from None
         if readings.ndim != 2 or readings.shape[1:] != (4,):
             raise ValueError(f"{str(p)!r}: readings_cm has shape {readings.shape}, expected (N, 4)")
-        bad = np.flatnonzero(~np.isfinite(readings).all(axis=1) | (readings < 0).any(axis=1))
+        bad = np.flatnonzero(
+            ~np.isfinite(readings).all(axis=1)
+            | (readings < 0).any(axis=1)
+            | (readings > MAX_RANGE_CM).any(axis=1)
+        )
         if len(bad):
             raise ValueError(
                 f"{str(p)!r}: reading {int(bad[0])} is {readings[bad[0]].tolist()}: ranges must be finite and "
-                f">= 0 cm ({len(bad)} bad readings)"
+                f"in 0..{MAX_RANGE_CM:g} cm ({len(bad)} bad readings)"
             )
         if len(labels) != len(readings):
             raise ValueError(f"{str(p)!r}: {len(readings)} readings but {len(labels)} labels")
