@@ -209,3 +209,20 @@ def test_the_experiment_runs_the_heads_condition(tmp_path):
     sc = res.scalars["idk-heads"]
     assert sc["eps_random_per_epoch"] == 0.0 and sc["idk_per_epoch"] > 0
     assert 0.0 <= sc["idk_state_frac"] <= 1.0
+
+
+def test_softmax_mode_draws_boltzmann_over_the_real_actions():
+    """Q = (0, ln 2, ln 4, -inf-ish, ...) at temperature 1: P = 1/7, 2/7, 4/7 for actions 0, 1, 2."""
+    env = GraspGridEnv(10)
+    ag = IdkDQN(
+        env.observation_space, env.action_space, IdkDQNConfig(mode="softmax", temperature=1.0), seed=0
+    )
+    obs, _ = env.reset(seed=0)
+    ag.q.W[2][:] = 0.0
+    ag.q.b[2][:] = np.array([0.0, np.log(2), np.log(4), -50, -50, -50, -50, 100.0], np.float32)
+    acts = np.array([int(ag.act(obs, explore=True)) for _ in range(7000)])
+    freq = np.bincount(acts, minlength=7) / 7000
+    np.testing.assert_allclose(freq[:3], [1 / 7, 2 / 7, 4 / 7], atol=0.03)  # binomial sd <= 0.006
+    assert freq[3:].sum() == 0  # never IDK (100) nor the -50 actions (P ~ 1e-22)
+    assert ag.counts["eps_random"] == int((acts != 2).sum())
+    assert ag.decide(obs, explore=False) == (2, "greedy")

@@ -257,7 +257,9 @@ class IdkDQN(Agent):
         within the margin, where the network cannot tell its best action from a random one). With
         ``idk_margin=0`` the paper's strict argmax over all 8 outputs (§V-B2: "if the model finds
         that choosing a random action has more value than all other actions then it will execute
-        that random action"; a tie goes to the action).
+        that random action"; a tie goes to the action). ``idk_rule="heads"``: IDK where the bootstrapped
+        heads disagree (:mod:`~teachbot.agents.idk_dqn.heads`). Softmax mode: a Boltzmann draw when
+        exploring (why: eps_random when it is not the greedy action), the greedy action otherwise.
         """
         if self.cfg.mode == "egreedy" and explore and self.rng.random() < self.epsilon:
             return int(self.rng.integers(IDK)), "eps_random"

@@ -5,7 +5,9 @@ highest. teachbot's ``idk_rule="heads"`` replaces that test with one on **episte
 measured the way Bootstrapped DQN does (Osband, Blundell, Pritzel & Van Roy, *Deep Exploration via
 Bootstrapped DQN*, NeurIPS 2016): K small output heads share the paper's trunk (N^2 -> 40 -> 40);
 each head keeps its own Glorot draw and learns from its own bootstrap sample of the replay (a
-Bernoulli(p) mask drawn once per stored transition, Osband et al. §3). Where the data pin a state's
+Bernoulli(p) mask drawn once per stored transition, Osband et al. §3; ``head_p``, default 1: every
+head learns from every transition and the heads differ by their initial draws and their own
+targets, the setting that did best on development seeds, docs/guides/idk.md). Where the data pin a state's
 values down, the heads agree; where they have not (a state never visited, an action never tried
 there, a black image that could be anything), each head extrapolates from its own random draw and
 they disagree. That disagreement is what "the network does not know" means here.
