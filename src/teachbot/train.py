@@ -545,7 +545,8 @@ class Trainer:
                 # a stop that came between two episodes ends the loop before the next episode's
                 # end, where checkpoints are written: the step reached is saved here
                 self.checkpoint()
-        except KeyboardInterrupt:  # a second Ctrl-C: stop now, keep the last consistent checkpoint
+        except BaseException:  # a second Ctrl-C or a failure: keep the last consistent checkpoint
+            self.run.close()  # and release the run's lock now (a caller may go on in this process)
             raise
         finally:
             bar.close()

@@ -260,26 +260,30 @@ class VecTrainer:
         loop = TrainLoop(trainers, self.update_round, self.evaluate, [None] * self.n_seeds, bar)
         envs = VectorEnvSlots(self.venv, self.act_space)
         try:
-            rollout_batch(
-                envs,
-                _SeedsBehaviour(self, envs, explore=True),
-                n_steps=[cfg.steps - trainer.step for trainer in trainers],
-                seed=self.seeds,
-                stream=0,
-                first_episode=[trainer.episode for trainer in trainers],
-                explore=True,
-                callbacks=[loop],
-            )
-        finally:
-            bar.close()
-            self.venv.close()
-            self.eval_venv.close()
-            if self._pool is not None:
-                self._pool.shutdown(wait=True, cancel_futures=True)
-        from teachbot.report import write_run_report
+            try:
+                rollout_batch(
+                    envs,
+                    _SeedsBehaviour(self, envs, explore=True),
+                    n_steps=[cfg.steps - trainer.step for trainer in trainers],
+                    seed=self.seeds,
+                    stream=0,
+                    first_episode=[trainer.episode for trainer in trainers],
+                    explore=True,
+                    callbacks=[loop],
+                )
+            finally:
+                bar.close()
+                self.venv.close()
+                self.eval_venv.close()
+                if self._pool is not None:
+                    self._pool.shutdown(wait=True, cancel_futures=True)
+            from teachbot.report import write_run_report
 
-        for run in self.runs:
-            write_run_report(run.path)
+            for run in self.runs:
+                write_run_report(run.path)
+        finally:  # finished or failed: every seed's run lock is released here, not at process exit
+            for run in self.runs:
+                run.close()
         return loop.last_eval
 
 
