@@ -266,3 +266,24 @@ def test_vec_trainer_releases_its_run_locks_when_it_finishes_or_fails(tmp_path, 
     with pytest.raises(RuntimeError, match="the env failed"):
         vec.train()
     assert all(_lock_key(run.path) not in _LOCKS for run in vec.runs)
+
+
+def test_record_shows_each_episode_and_names_its_folder(box, capsys):
+    rec = ["record", "--robot", "sim", "--camera", "none", "--drive", "ik", "--episodes", "2", "--steps", "3"]
+    assert main([*rec, "--out", "d2"]) == 0
+    cap = capsys.readouterr()
+    assert "episode 1/2: 3 ticks -> d2/episode_0000\nepisode 2/2: 3 ticks -> d2/episode_0001\n" in cap.out
+    assert "episode 2/2" in cap.err  # the bar over each episode's ticks
+    assert "recorded 2 episode(s) into d2" in cap.out
+
+
+def test_perception_score_names_the_file_it_wrote(monkeypatch, tmp_path, capsys):
+    import teachbot.perception.score as pe
+
+    monkeypatch.setattr(pe, "evaluate_model", lambda *a, **k: {"rho": 0.5})
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "m.pt").write_bytes(b"")
+    rc = main(["perception", "score", "--model", "m.pt", "--out", "score.json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert json.loads(cap.out) == {"rho": 0.5} and "wrote: score.json" in cap.err

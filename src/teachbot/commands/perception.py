@@ -238,6 +238,8 @@ def cmd_score(args: argparse.Namespace) -> int:
 
         atomic_write_json(args.out, res)
     print(json.dumps(res, indent=2))
+    if args.out:  # stdout stays pure JSON
+        print(f"wrote: {args.out}", file=sys.stderr)
     return 0
 
 

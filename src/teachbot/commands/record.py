@@ -151,7 +151,13 @@ def record(
             }
         )
         folders.append(log.path)
-        with log:
+        from tqdm import tqdm
+
+        ticks = steps if steps is not None else int(round((duration or 0.0) * hz))  # a bar over the ticks
+        bar = tqdm(
+            total=ticks, desc=f"episode {episode + 1}/{episodes}", unit="tick", leave=False, mininterval=0.5
+        )
+        with log, bar:
             try:
                 t_end = time.monotonic() + duration if duration else None
                 i, next_t = 0, time.monotonic()
@@ -167,12 +173,14 @@ def record(
                         extra.update({f"sensor_{k}": v for k, v in state.sensors.items()})
                     frame, frame_t = cam.read_latest(max_age=max_age) if cam is not None else (None, None)
                     log.add(state, frame, frame_t, **extra)
+                    bar.update(1)
                     i += 1
                     next_t += period
                     time.sleep(max(0.0, next_t - time.monotonic()))
             except BaseException:
                 arm.stop()
                 raise
+        print(f"episode {episode + 1}/{episodes}: {i} ticks -> {log.path}", flush=True)
     return folders
 
 

@@ -120,7 +120,12 @@ def pretrain(
     net = HitlNet(4, hidden, 4, k, g)
     opt = torch.optim.SGD(net.parameters(), lr=lr)
     losses = []
-    for _ in range(epochs):
+    from tqdm import tqdm
+
+    # a minute or more on a busy CPU: a bar in a terminal (disable=None: none when stderr is not one)
+    for _ in tqdm(
+        range(epochs), desc="pre-training on annotated readings", unit="epoch", disable=None, leave=False
+    ):
         perm = torch.randperm(len(x), generator=g)
         tot = 0.0
         for i in range(0, len(x), batch_size):
