@@ -29,15 +29,19 @@ CASES = {
     "bench_teach_goals.py": (["--out", "{out}", "--workers", "1"], "any-smoke/summary.json"),
     "bench_vec_seeds.py": (["--out", "{out}/vec.json"], "vec.json"),
     "bench_grasper_seeds.py": (["--out", "{out}/grasper.json", "--runs", "{out}/runs"], "grasper.json"),
+    "hostile_inputs.py": (["--out", "{out}/hostile.json"], "hostile.json"),
 }
+# scripts with a smoke mode that are not named bench_*: covered like the benchmarks
+OTHER_SMOKE = {"hostile_inputs.py"}
 # bench_gpu.py needs CUDA to produce figures; without it the script must say so and exit 0
 # (test_gpu_benchmark_without_cuda below); bench_nav_env.py prints instead of writing JSON.
 NOT_JSON = {"bench_nav_env.py", "bench_gpu.py"}
 
 
 def test_every_benchmark_script_is_covered():
-    scripts = {p.name for p in (ROOT / "benchmarks").glob("bench_*.py")}
+    scripts = {p.name for p in (ROOT / "benchmarks").glob("bench_*.py")} | OTHER_SMOKE
     assert scripts - set(CASES) <= NOT_JSON, "a new benchmark needs a smoke case here"
+    assert all((ROOT / "benchmarks" / s).is_file() for s in OTHER_SMOKE)
 
 
 # smoke runs that train for 9 s of CPU or more (measured one by one): the slow tier only
@@ -49,6 +53,7 @@ SLOW = {
     "bench_teach_goals.py",
     "bench_grasper_seeds.py",
     "bench_idk_fair.py",
+    "hostile_inputs.py",  # 12 cases, each a fresh process (about 20 s of CPU)
 }
 
 
