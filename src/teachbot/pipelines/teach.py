@@ -4,8 +4,9 @@ One command runs the whole system of Teaching Real Robots: (1) check the inputs 
 long enough for the time-contrastive margins; the goal image readable, large enough, not too
 elongated), (2) perception training on the videos (:func:`teachbot.perception.pipeline.train_from_videos`),
 (3) the learner (DDPG+HER, PETS, or ``pets-head``: PETS in the joint state with a learned joints ->
-embedding head) on ``arm-reach-image`` with the latent reward r = -||y(x) - y(x_goal)|| (the
-paper's squared one with ``env.reward=squared``), (4) one report: the reward over
+embedding head) on ``arm-reach-image``, rewarded by the distance to the goal pose seen in the goal
+image (``goal_space="pose"``, the default; see :func:`teach`) or by the paper's latent reward
+r = -||y(x) - y(x_goal)|| (``goal_space="embedding"``; the squared one with ``env.reward=squared``), (4) one report: the reward over
 training time (Fig. 11), the true final tool error of the evaluations over env steps (when the
 goal's true position is known: ``goal.json`` beside the goal image, as ``make-demos`` writes), the
 goal image, and an evaluation filmstrip of the arm.
@@ -208,11 +209,12 @@ def teach(
     use instead of training one on ``videos`` (then ``videos`` may be None): the paper's workflow of
     training the perception once and giving a new goal image each time.
 
-    ``goal_space``: ``tool`` (default) rewards the distance from the tool (the arm's joint readings
-    through its kinematics) to the goal image's tool position, estimated by the perception model's
-    arm base and refined on the robot's own frames (:mod:`teachbot.perception.calibrate`; the frames
-    are kept in ``out/calibration.npz``); ``embedding`` is the paper's latent distance to the goal
-    image. Either way the goal comes from the goal image alone."""
+    ``goal_space``: ``pose`` (default) rewards minus the distance between the arm's pose (joint 3,
+    joint 4 and the tool, from the joint readings through the kinematics) and the pose seen in the
+    goal image, read by the perception model's arm base and refined on the robot's own frames
+    (:mod:`teachbot.perception.calibrate`; the frames are kept in ``out/calibration.npz``); ``tool``
+    the same for the tool position alone; ``embedding`` is the paper's latent distance to the goal
+    image. Every way, the goal comes from the goal image alone."""
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
     from teachbot.pipelines.perception_run import REWARD, train_one
