@@ -1613,7 +1613,62 @@ def cases() -> list[Case]:
         out="w.json",
         check=says("w.json"),
     )
+    # cases not seen before, of the same classes
+    add(
+        "tb a link, --force",
+        "links",
+        "ok",
+        force,
+        out="run",
+        setup=link("run/tb", "user"),
+        check=not_link("run/tb"),
+    )
+    add("buffer.npz a link, resume", "links", "check", fn=buffer_link_resume)
+    add("snapshot of another step", "snapshot", R, ["train", "--resume", "run", "--steps", "20"], "snapshot",
+        setup=edit_json("run/checkpoints/snapshot.json", lambda d: {**d, "step": 7}))  # fmt: skip
+    add("config.json unknown env", "run-folder", R, ["eval", "run", "--episodes", "1"], "point-rech",
+        setup=edit_json("run/config.json", lambda d: {**d, "env": "point-rech"}))  # fmt: skip
+    add("record hz 1e6", "bad-value", R, [*rec, "--hz", "1e6"], "--hz 1e6")
+    add("out /dev/null", "bad-value", R, [*train[:-1], "/dev/null"], "/dev/null")
+    add("set steps 1e12", "bad-value", R, [*train[:-4], "--out", "new", "--set", "steps=1e12"], "steps")
+    add(
+        "eval robot unknown",
+        "bad-value",
+        R,
+        ["eval", "run", "--episodes", "1", "--robot", "nosuch"],
+        "nosuch",
+    )
+    add("teach no videos, no goal", "walk-through", R, ["teach", "--goal", "nope.png", "--videos", "user"], "user",
+        check=faster_than(15))  # fmt: skip
+    add("perception train no videos", "dataset", R, ["perception", "train", "--videos", "user", "--out", "m/model.pt"],
+        "user", check=faster_than(20))  # fmt: skip
+    add(
+        "experiment resume, nothing there",
+        "half-made",
+        R,
+        ["experiment", "trivial", "--resume", "--out", "exp"],
+        "exp",
+    )
+    add("annotate label all done, --rule", "annotations", "ok", ["annotate", "label", "walk.json", "--rule"],
+        out="walk.json", check=says("walk.json"))  # fmt: skip
     return c
+
+
+def buffer_link_resume(box: Path) -> str:
+    """buffer.npz a link to a user's file: refused naming it, or replaced; never written through."""
+    target = box / "user" / "notes.txt"
+    link("run/buffer.npz", "user/notes.txt")(box)
+    r = cli(["train", "--resume", "run", "--steps", "20"], box)
+    if "Traceback" in r.text:
+        return "traceback"
+    if target.read_text() != "a user's file":
+        return "the user's file was written through the link"
+    last = (lines_of(r.err) or [""])[-1]
+    if r.rc == 2:
+        return "" if "buffer.npz" in last else f"refusal names no file: {last[:200]}"
+    if r.rc == 0:
+        return "" if not (box / "run" / "buffer.npz").is_symlink() else "still a link"
+    return f"exit {r.rc}: {last[:200]}"
 
 
 def _other_buffer(box: Path) -> bytes:

@@ -78,7 +78,7 @@ class TrainConfig:
     )
 
     def __post_init__(self) -> None:
-        check(self.steps > 0, "steps", self.steps, "must be > 0")
+        check(0 < self.steps <= 10**9, "steps", self.steps, "must be in 1..1000000000 (as --steps)")
         check(self.batch_size > 0, "batch_size", self.batch_size, "must be > 0")
         check(self.buffer_size > 0, "buffer_size", self.buffer_size, "must be > 0")
         check(self.learning_starts >= 0, "learning_starts", self.learning_starts, "must be >= 0")

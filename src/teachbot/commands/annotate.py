@@ -111,7 +111,8 @@ def cmd_label(args: argparse.Namespace) -> int:
         ann.annotator = f"expr: {args.expr}" if args.expr else "Algorithm 2"
         ann.save(args.file)
         print(
-            f"labelled {len(ann.labels)} readings with {ann.annotator}: counts {np.bincount(ann.labels, minlength=4).tolist()}"
+            f"labelled {len(ann.labels)} readings with {ann.annotator}: counts "
+            f"{np.bincount(ann.labels, minlength=4).tolist()} -> {args.file}"
         )
         return 0
     if args.annotator:

@@ -61,7 +61,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     from teachbot.perception.model import EmbeddingConfig
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
+    from teachbot.perception.video import list_videos
 
+    list_videos(args.videos)  # no video there: refused before the run folder is made
     e_ov, t_ov = split_sets(args.set, EmbeddingConfig, TCNConfig)
     if args.base_weights:
         e_ov.update(base="resnet18", base_weights=args.base_weights)
