@@ -287,3 +287,23 @@ def test_perception_score_names_the_file_it_wrote(monkeypatch, tmp_path, capsys)
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert json.loads(cap.out) == {"rho": 0.5} and "wrote: score.json" in cap.err
+
+
+def test_set_steps_is_bounded_like_the_option(box, capsys):
+    """Before: --set steps=1e12 was taken and trained until stopped."""
+    line = refused([*TRAIN, "--out", "new", "--set", "steps=1e12"], capsys)
+    assert line == "teachbot train: error: steps=1000000000000: must be in 1..1000000000 (as --steps)"
+    assert not (box / "new").exists()
+
+
+def test_perception_train_without_videos_makes_no_folder(box, capsys):
+    line = refused(["perception", "train", "--videos", "user", "--out", "m/model.pt"], capsys)
+    assert line.startswith("teachbot perception: error: video folder 'user' holds no video file (.mp4,")
+    assert not (box / "m").exists()  # before: m/plots was left behind
+
+
+def test_annotate_label_by_rule_names_the_file(box, capsys):
+    (box / "walk.json").write_text(ANN % ("[[10, 20, 30, 40], [5, 6, 7, 8]]", "[null, null]"))
+    assert main(["annotate", "label", "walk.json", "--rule"]) == 0
+    out = capsys.readouterr().out
+    assert out.strip().endswith("-> walk.json") and "labelled 2 readings with Algorithm 2" in out
