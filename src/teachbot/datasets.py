@@ -169,7 +169,7 @@ class DatasetWriter:
         fsync: bool = True,
     ):
         self.root = Path(root)
-        existing = check_dataset_out(self.root)  # before anything is written there
+        existing = check_dataset_out(self.root, strict=False)  # before anything is written there
         self.root.mkdir(parents=True, exist_ok=True)
         self.fps, self.save_frames, self.fsync = fps, save_frames, fsync
         idx = self.root / "dataset.json"
@@ -322,16 +322,18 @@ def _read_json(f: Path, what: str) -> Any:
     return d
 
 
-def check_dataset_out(root: str | Path) -> dict[str, Any] | None:
+def check_dataset_out(root: str | Path, strict: bool = True) -> dict[str, Any] | None:
     """A folder episodes may be written to: new, empty, or a teachbot dataset (its index is
-    returned, to append to). DatasetError naming the folder or file otherwise: a user's folder, a
-    foreign or damaged ``dataset.json`` is never written over."""
+    returned, to append to). DatasetError naming the folder or file otherwise: a user's folder
+    (``strict``: a command's ``--out``), a foreign or damaged ``dataset.json`` is never written
+    over. ``strict=False`` (a writer whose caller chose the folder, e.g. the panel's, where the goal
+    image may come first) lets other files be there."""
     r = Path(root)
     if r.is_symlink() or (r.exists() and not r.is_dir()):
         raise DatasetError(f"{str(r)!r} is {'a link' if r.is_symlink() else 'a file'}, not a dataset folder")
     idx = r / "dataset.json"
     if not (idx.exists() or idx.is_symlink()):
-        if r.is_dir() and any(r.iterdir()):
+        if strict and r.is_dir() and any(r.iterdir()):
             raise DatasetError(
                 f"{str(r)!r} is a non-empty folder that is not a teachbot dataset (no dataset.json); "
                 "refusing to write into it: choose another folder"
