@@ -14,6 +14,7 @@ moment leaves the previous checkpoint loadable.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
 import platform
@@ -546,7 +547,8 @@ class Trainer:
                 # end, where checkpoints are written: the step reached is saved here
                 self.checkpoint()
         except BaseException:  # a second Ctrl-C or a failure: keep the last consistent checkpoint
-            self.run.close()  # and release the run's lock now (a caller may go on in this process)
+            with contextlib.suppress(OSError):  # (a full disk: the first error is the one to tell)
+                self.run.close()  # and release the run's lock now (a caller may go on in this process)
             raise
         finally:
             bar.close()

@@ -29,6 +29,7 @@ and evaluations (the due seeds' episodes on one vector env).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -281,9 +282,13 @@ class VecTrainer:
 
             for run in self.runs:
                 write_run_report(run.path)
-        finally:  # finished or failed: every seed's run lock is released here, not at process exit
+        except BaseException:  # failed: every seed's run lock is released now, not at process exit
             for run in self.runs:
-                run.close()
+                with contextlib.suppress(OSError):  # (a full disk: the first error is the one to tell)
+                    run.close()
+            raise
+        for run in self.runs:  # finished: TensorBoard's files recorded, the locks released
+            run.close()
         return loop.last_eval
 
 
