@@ -87,7 +87,7 @@ def resolve(spec: str, family: str) -> tuple[str, str | None, dict[str, Any]]:
         name = scheme
     else:
         raise UnknownNameError(
-            f"robot={spec!r}: not a robot spec for a {family} env; known: {', '.join(known_specs(family))} "
+            f"robot={spec!r}: not a robot spec for {'an' if family[:1] in 'aeiou' else 'a'} {family} env; known: {', '.join(known_specs(family))} "
             "(scheme[:argument], a registered robot name, a dict with 'type', or a RobotDriver)"
         )
     if scheme in _WHOLE_SPEC:
