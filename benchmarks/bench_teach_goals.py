@@ -24,6 +24,15 @@ Pre-registered design (written before the confirmation run; nothing below is tun
   goals (``--set any``'s cells 0, 2, 5, 7), then ``teach --perception`` at 4 goals no demo reached
   (one per azimuth bin, drawn as above from ``default_rng(29_002)``), seeds 31-33; the same targets.
 * ``--set demos``: success against the number of demos (3, 5, 10, 15) at ``any``'s goals, seed 31.
+* ``--set camera`` (the goal estimate under camera moves): at ``any``'s goals, the goal-pose search
+  alone (no learner): 40 resets of the image env (``goal_space=pose``, ``explore=0.05``: its looks
+  around the estimate), each followed by 10 uniform random actions (``default_rng(7)``), with the
+  camera clean and at two draws of :class:`~teachbot.perception.demos.Randomization` (defaults:
+  camera moved up to 3 cm / 3 deg, random colours and light, 3 distractors; draws
+  ``default_rng(101)`` and ``(102)``), the goal image taken by the same camera. Reported: the
+  estimate's tool error and the Spearman of the pose reward and of the tool-only reward with minus
+  the true tool distance (within 8 cm / over the workspace, as below). The perception model is
+  ``teach``'s default, untrained above its pre-trained base (the pose reward uses the base only).
 * Reward precision (clean camera): per run, the Spearman of its final reward with minus the true
   tool distance over poses within 8 cm of the goal and over the workspace (target >= 0.9 both), and
   the error of the goal position the run read from the goal image (reported; never used).
@@ -34,6 +43,7 @@ CPU: each ``teach`` records its process CPU, wall time and load average in its r
 
     python benchmarks/bench_teach_goals.py --set any --workers 2
     python benchmarks/bench_teach_goals.py --set any --smoke      # 1 goal, 1 seed, tiny budget
+    python benchmarks/bench_teach_goals.py --set camera           # the goal estimate under camera moves
 """
 
 from __future__ import annotations
@@ -171,6 +181,152 @@ def reward_precision(run: dict[str, Any], goal: np.ndarray, n: int = 400, seed: 
     return out
 
 
+def pose_spearman(est: np.ndarray, goal: np.ndarray, n: int = 400, seed: int = 0) -> dict[str, float]:
+    """Spearman with minus the true tool distance of the pose reward (9 values) and of the tool-only
+    reward to the estimate ``est``, over poses within 8 cm of ``goal`` and over the workspace."""
+    from scipy.stats import spearmanr
+
+    from teachbot.perception.calibrate import pose_points
+    from teachbot.perception.poses import sample_pose_joints
+    from teachbot.robots.arm.kinematics import fk
+
+    rng = np.random.default_rng(seed)
+    q, _ = sample_pose_joints(n, rng, goal)
+    near, _ = sample_pose_joints(5 * n, rng, goal)
+    near = near[np.linalg.norm(fk(near) - goal, axis=1) <= 0.08]
+    out = {}
+    for name, qs in (("all", q), ("within_8cm", near)):
+        truth = -np.linalg.norm(fk(qs) - goal, axis=1)
+        pose = -np.linalg.norm(pose_points(qs) - est, axis=1)
+        tool = -np.linalg.norm(fk(qs) - est[6:9], axis=1)
+        out[f"pose_spearman_{name}"] = float(spearmanr(pose, truth).statistic)
+        out[f"tool_spearman_{name}"] = float(spearmanr(tool, truth).statistic)
+    return out
+
+
+#: camera conditions of --set camera: (name, Randomization draw seed or None for the clean camera)
+CAMERA_CONDITIONS = (("clean", None), ("moved-101", 101), ("moved-102", 102))
+
+
+def camera_job(job: dict[str, Any]) -> dict[str, Any]:
+    """The goal-pose search alone at one goal and camera condition (see the module docstring)."""
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    import torch
+
+    torch.set_num_threads(1)
+    from teachbot.perception.demos import Randomization
+    from teachbot.registry import make_env
+
+    goal = np.asarray(job["goal"], float)
+    t0 = time.process_time()
+    env = make_env(
+        "arm-reach-image", model=job["model"], goal_xyz=goal.tolist(), goal_space="pose", explore=0.05
+    )
+    task = env.unwrapped.task
+    view = None
+    if job["camera_seed"] is not None:  # before the first reset: the goal image is taken by this camera
+        view = task.frame_fn.randomize(Randomization(), np.random.default_rng(job["camera_seed"]))
+    rng = np.random.default_rng(7)
+    try:
+        for r in range(job["resets"]):
+            env.reset(seed=r)
+            for _ in range(job["steps"]):
+                env.step(rng.uniform(-1, 1, 4))
+        est = task.calibration.refine()
+        base = task.calibration.base_goal
+    finally:
+        env.close()
+    return {
+        "_goal": job["_goal"],
+        "camera": job["camera"],
+        "view": view,
+        "estimate_error_m": float(np.linalg.norm(est[6:9] - goal)),
+        "base_error_m": float(np.linalg.norm(base[6:9] - goal)),
+        **pose_spearman(est, goal),
+        "cpu_seconds": time.process_time() - t0,
+    }
+
+
+def run_camera(goals: list[np.ndarray], out: Path, workers: int, smoke: bool) -> dict[str, Any]:
+    from teachbot.io import atomic_write_json
+    from teachbot.perception.model import build_model, save_model
+    from teachbot.pipelines.teach import default_embedding
+
+    out.mkdir(parents=True, exist_ok=True)
+    model = out / "model.pt"
+    if not model.is_file():  # teach's default model; only its pre-trained base is used here
+        save_model(model, build_model(default_embedding(), seed=0))
+    conds = CAMERA_CONDITIONS[:2] if smoke else CAMERA_CONDITIONS
+    jobs = [
+        {
+            "_goal": k,
+            "goal": g.tolist(),
+            "camera": name,
+            "camera_seed": cs,
+            "model": str(model),
+            "resets": 3 if smoke else 40,
+            "steps": 2 if smoke else 10,
+        }
+        for k, g in enumerate(goals)
+        for name, cs in conds
+    ]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(camera_job, jobs))
+    for r in rows:
+        print(
+            f"goal {r['_goal']} {r['camera']}: estimate {r['estimate_error_m'] * 100:.2f} cm off (base "
+            f"{r['base_error_m'] * 100:.1f} cm); Spearman within 8 cm pose {r['pose_spearman_within_8cm']:.2f}, "
+            f"tool {r['tool_spearman_within_8cm']:.2f}",
+            flush=True,
+        )
+    err = [r["estimate_error_m"] for r in rows]
+    summary = {
+        "set": "camera",
+        "smoke": smoke,
+        "goals": [np.round(g, 4).tolist() for g in goals],
+        "runs": rows,
+        "estimate_error_m": {"median": float(np.median(err)), "max": float(np.max(err))},
+        "pose_spearman_within_8cm_min": float(min(r["pose_spearman_within_8cm"] for r in rows)),
+        "tool_spearman_within_8cm_min": float(min(r["tool_spearman_within_8cm"] for r in rows)),
+        "wall_seconds": time.perf_counter() - t0,
+        "loadavg_end": list(os.getloadavg()),
+    }
+    atomic_write_json(out / "summary.json", summary)
+    plot_camera(summary, out / "estimate_by_camera.png")
+    print(f"wrote {out / 'summary.json'}")
+    return summary
+
+
+def plot_camera(summary: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+
+    rows = summary["runs"]
+    names = list(dict.fromkeys(r["camera"] for r in rows))
+    goals = sorted({r["_goal"] for r in rows})
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    w = 0.8 / len(names)
+    for i, name in enumerate(names):
+        rs = {r["_goal"]: r for r in rows if r["camera"] == name}
+        x = np.arange(len(goals)) + (i - (len(names) - 1) / 2) * w
+        ax[0].bar(x, [rs[g]["estimate_error_m"] * 100 for g in goals], w, label=name)
+        ax[1].bar(x, [rs[g]["pose_spearman_within_8cm"] for g in goals], w, label=f"{name}, pose reward")
+        ax[1].plot(x, [rs[g]["tool_spearman_within_8cm"] for g in goals], "k_", ms=10,
+                   label="tool-only reward" if i == 0 else None)  # fmt: skip
+    ax[0].set(xticks=range(len(goals)), xlabel="goal", ylabel="goal estimate's tool error [cm]")
+    ax[1].axhline(0.9, ls="--", color="0.4", lw=0.8, label="0.9")
+    ax[1].set(xticks=range(len(goals)), xlabel="goal", ylabel="Spearman within 8 cm", ylim=(0, 1.05))
+    ax[0].legend(fontsize=7)
+    ax[1].legend(fontsize=6)
+    fig.suptitle("goal-pose search alone (40 looks), clean and moved cameras", fontsize=9)
+    savefig(fig, path)
+
+
 def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[int, ...]) -> dict[str, Any]:
     per_goal = []
     for k, g in enumerate(goals):
@@ -264,7 +420,7 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--set", choices=("any", "reuse", "demos"), default="any")
+    ap.add_argument("--set", choices=("any", "reuse", "demos", "camera"), default="any")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seeds", default=",".join(map(str, SEEDS)))
     ap.add_argument("--goals", type=int, help="only the first N goals (a partial look, reported as such)")
@@ -275,9 +431,12 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     seeds = tuple(int(s) for s in a.seeds.split(","))
     out = Path(a.out) / (a.set + ("-smoke" if a.smoke else ""))
-    goals = any_goals() if a.set in ("any", "demos") else reuse_goals()
+    goals = any_goals() if a.set in ("any", "demos", "camera") else reuse_goals()
     if a.goals:
         goals = goals[: a.goals]
+    if a.set == "camera":
+        run_camera(goals[:1] if a.smoke else goals, out, a.workers, a.smoke)
+        return 0
     teach_kw: dict[str, Any] = {}
     eval_episodes = 20
     if a.smoke:

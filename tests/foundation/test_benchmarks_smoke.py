@@ -109,3 +109,20 @@ def test_gpu_benchmark_without_cuda(tmp_path):
         assert json.loads((tmp_path / "g.json").read_text()), "empty GPU benchmark result"
     else:  # the clean skip: one line saying why, and no result file
         assert "no CUDA device" in r.stdout and not (tmp_path / "g.json").exists()
+
+
+@pytest.mark.slow
+def test_teach_goals_camera_set_smoke(tmp_path):
+    """bench_teach_goals.py --set camera (the goal-pose search under camera moves) runs and reports
+    finite figures for each condition: an estimate error under the arm's reach and Spearman values."""
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_teach_goals.py"), "--set", "camera", "--smoke",
+         "--out", str(tmp_path), "--workers", "1"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=600, env={**os.environ, "MUJOCO_GL": "osmesa"},
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    data = json.loads((tmp_path / "camera-smoke" / "summary.json").read_text())
+    assert [row["camera"] for row in data["runs"]] == ["clean", "moved-101"]
+    for row in data["runs"]:
+        assert 0 <= row["estimate_error_m"] < 0.4 and -1 <= row["pose_spearman_within_8cm"] <= 1
+    assert (tmp_path / "camera-smoke" / "estimate_by_camera.png").is_file()
