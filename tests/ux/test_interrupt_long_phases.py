@@ -154,7 +154,10 @@ def test_perception_train_interrupt_says_no_model_was_written(tmp_path, monkeypa
         raise KeyboardInterrupt
 
     monkeypatch.setattr(pipeline, "train_from_videos", interrupted)
+    videos = tmp_path / "videos"
+    videos.mkdir()
+    (videos / "demo.mp4").write_bytes(b"")  # the up-front check needs a video file there; training is faked
     model = tmp_path / "m.pt"
-    assert main(["perception", "train", "--videos", str(tmp_path), "--out", str(model)]) == 130
+    assert main(["perception", "train", "--videos", str(videos), "--out", str(model)]) == 130
     err = capsys.readouterr().err
     assert f"no model written ({model} is unchanged)" in err and not model.exists()
