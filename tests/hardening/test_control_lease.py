@@ -241,3 +241,33 @@ def test_one_program_is_one_commander_its_drivers_share_the_lease(server):
     assert httpx.get(url + "/lease").json()["held"]  # still used by the other driver
     evaluate.close()
     assert not httpx.get(url + "/lease").json()["held"]
+
+
+def test_rover_dropped_without_close_does_not_make_the_port_shared():
+    """A driver dropped without close() (its port closed by the garbage collector) no longer counts as
+    this process holding the port: the next driver locks it again, so a second program is refused."""
+    import gc
+    import subprocess
+    import sys
+
+    from teachbot.robots.rover.fake import FakeRover
+    from teachbot.robots.rover.serial import SerialRover
+
+    probe = (
+        "import sys\nfrom teachbot.robots.rover.serial import SerialRover\nfrom teachbot.robots.base import RobotError\n"
+        "try:\n    SerialRover(sys.argv[1]).connect()\nexcept RobotError as e:\n    print(e); sys.exit(3)\n"
+    )
+    with FakeRover() as fake:
+        leaked = SerialRover(fake.port)
+        leaked.connect()
+        del leaked  # never closed
+        gc.collect()
+        again = SerialRover(fake.port)
+        again.connect()
+        try:
+            p = subprocess.run(
+                [sys.executable, "-c", probe, fake.port], capture_output=True, text=True, timeout=60
+            )
+            assert p.returncode == 3 and "in use by another program" in p.stdout, p.stdout + p.stderr
+        finally:
+            again.close()

@@ -50,6 +50,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+import weakref
 from typing import Any
 
 import numpy as np
@@ -66,8 +67,11 @@ MAX_RANGE_MM = 10_000  # an ultrasonic reading beyond 10 m is not a reading
 MAX_POSE_CM = 10_000.0  # a pose beyond 100 m of the origin is not in any arena
 
 
-#: serial ports this process has open (so its own second driver shares the port, not a new program)
-_HELD: dict[str, int] = {}
+#: serial ports this process has open (so its own second driver shares the port, not a new program):
+#: port -> the open pyserial objects on it. Weak and checked for ``is_open``: a driver dropped without
+#: close() (its port closed by the garbage collector) no longer counts, so a port name the OS reuses
+#: (a pty) is not mistaken for one this process holds.
+_HELD: dict[str, weakref.WeakSet] = {}
 _HELD_LOCK = threading.Lock()
 
 
@@ -214,7 +218,7 @@ class SerialRover(RobotDriver):
         # exclusive: one commander at a time (an flock on the port; a second program is refused).
         # Drivers of this process (a training env and its evaluation env) share the port.
         with _HELD_LOCK:
-            mine = _HELD.get(self.port, 0) > 0
+            mine = any(getattr(s, "is_open", False) for s in _HELD.get(self.port, ()))
         excl = self.exclusive and not mine
         try:
             self.ser = serial.Serial(
@@ -228,7 +232,7 @@ class SerialRover(RobotDriver):
                 ) from None
             raise RobotError(f"serial-rover: cannot open {self.port}: {e}") from None
         with _HELD_LOCK:
-            _HELD[self.port] = _HELD.get(self.port, 0) + 1
+            _HELD.setdefault(self.port, weakref.WeakSet()).add(self.ser)
         self.ser.reset_input_buffer()
         self._buf = b""
         _, args = self.request("H")
@@ -246,12 +250,13 @@ class SerialRover(RobotDriver):
 
     def close(self) -> None:
         if self.ser is not None:
+            ser = self.ser
             try:
-                self.ser.close()
+                ser.close()
             finally:
                 self.ser = None
                 with _HELD_LOCK:
-                    _HELD[self.port] = _HELD.get(self.port, 1) - 1
+                    _HELD.get(self.port, weakref.WeakSet()).discard(ser)
 
     def _readline(self, deadline: float) -> bytes | None:
         while b"\n" not in self._buf:
