@@ -562,7 +562,7 @@ def kill_between_buffer_and_checkpoint(box: Path) -> str:
 
 def real_kill_then_resume(box: Path) -> str:
     """A real SIGKILL at some point of a run, then --resume: equal to the uninterrupted run."""
-    argv = [*TRAIN, "--steps", "400", "--set", "checkpoint_every=20", "--seed", "3"]
+    argv = [*TRAIN, "--steps", "4000", "--set", "checkpoint_every=20", "--seed", "3"]
     ref = cli([*argv, "--out", "ref"], box)
     if ref.rc != 0:
         return f"the uninterrupted run failed: {lines_of(ref.err)[-1:]}"
@@ -573,13 +573,18 @@ def real_kill_then_resume(box: Path) -> str:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+    # killed once a few snapshots stand, far from the end (a fast machine runs 4,000 random steps in seconds)
     t_end = time.monotonic() + 60
-    while time.monotonic() < t_end and not (box / "cut" / "checkpoints" / "last.pt").exists():
-        time.sleep(0.02)
-    time.sleep(0.15)
+    while time.monotonic() < t_end and p.poll() is None:
+        try:
+            if json.loads((box / "cut" / "checkpoints" / "snapshot.json").read_text()).get("step", 0) >= 100:
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.005)
     p.kill()
     p.wait()
-    r = cli(["train", "--resume", "cut", "--steps", "400"], box)
+    r = cli(["train", "--resume", "cut", "--steps", "4000"], box)
     if r.rc != 0 or "Traceback" in r.text:
         if p.returncode == 0:
             return "the run ended before the kill (make it longer)"

@@ -66,7 +66,7 @@ def check_resume_steps(run: str, steps: int | None) -> None:
     if snap is not None and steps <= snap["step"]:
         raise UsageError(
             f"--steps {steps}: the run in {run} is already at step {snap['step']}; give a larger total "
-            "to train on (the run is left as it is)"
+            f"to train on (the run is left as it is; `teachbot report {run}` rewrites its report)"
         )
 
 

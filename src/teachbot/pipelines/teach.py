@@ -391,10 +391,16 @@ def _estimate_line(s: dict[str, Any]) -> str:
 
 
 def _reward_words(s: dict[str, Any]) -> str:
-    if s.get("goal_space", "embedding") != "embedding":
+    space = s.get("goal_space", "embedding")
+    if space == "pose":
+        return (
+            "reward = minus the distance between the arm's pose (joints 3, 4 and the tool, from its joint "
+            "readings) and the pose read in the goal image; the true goal position is never used."
+        )
+    if space == "tool":
         return (
             "reward = minus the distance from the tool (joint readings) to the goal's tool position "
-            "estimated from the goal image; the true goal position is never used."
+            "read in the goal image; the true goal position is never used."
         )
     return "the reward comes from the images only (latent distance to the goal image)."
 
