@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import sys
 import time
@@ -58,6 +59,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+#: worker processes start fresh: the reuse set trains its shared perception (torch, OpenMP threads)
+#: in this process first, and a worker forked after that can deadlock
+SPAWN = multiprocessing.get_context("spawn")
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "teach_any_goal"
@@ -271,7 +276,7 @@ def run_camera(goals: list[np.ndarray], out: Path, workers: int, smoke: bool) ->
         for name, cs in conds
     ]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=SPAWN) as pool:
         rows = list(pool.map(camera_job, jobs))
     for r in rows:
         print(
@@ -513,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
     t0, _c0 = time.perf_counter(), time.process_time()
     runs = []
-    with ProcessPoolExecutor(max_workers=a.workers) as pool:
+    with ProcessPoolExecutor(max_workers=a.workers, mp_context=SPAWN) as pool:
         for job, res in zip(jobs, pool.map(run_teach, jobs)):
             res = {**res, "_goal": job["_goal"], "_n": job.get("_n")}
             runs.append(res)
