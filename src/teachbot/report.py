@@ -173,10 +173,10 @@ def write_run_report(path: str | Path) -> Path:
             "|---|---|---|---|---|---|",
         ]
         for r in evs:
-            fd, fm = (_cm(_f(r, k)) for k in ("final_distance_mean", "final_distance_max"))
+            mean_cm, worst_cm = (_cm(_f(r, k)) for k in ("final_distance_mean", "final_distance_max"))
             lines.append(
                 f"| {r['step']} | {r.get('success_rate', '')} | {r.get('return_mean', '')} | {r.get('return_std', '')} "
-                f"| {fd} | {fm} |"
+                f"| {mean_cm} | {worst_cm} |"
             )
         lines += [
             "",

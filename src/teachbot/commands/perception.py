@@ -353,7 +353,9 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument("--n", type=int, default=10, help="number of demos (default 10)")
     s.add_argument("--frames", type=int, default=100, help="frames per demo (default 100)")
     s.add_argument("--size", type=int, default=64, help="rendered image size, square (default 64)")
-    s.add_argument("--seed", type=int, default=0, help="seed of the start poses and of random goals (default 0)")
+    s.add_argument(
+        "--seed", type=int, default=0, help="seed of the start poses and of random goals (default 0)"
+    )
     s.add_argument(
         "--goal",
         action="append",
@@ -365,7 +367,12 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument(
         "--goals", type=int, metavar="K", help="K random goals (from --seed); videos take them in turn"
     )
-    s.add_argument("--format", choices=(".mp4", ".avi"), default=".mp4", help="video container of the demos (default .mp4)")
+    s.add_argument(
+        "--format",
+        choices=(".mp4", ".avi"),
+        default=".mp4",
+        help="video container of the demos (default .mp4)",
+    )
     s.add_argument(
         "--randomize",
         action="store_true",

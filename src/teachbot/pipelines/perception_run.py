@@ -73,8 +73,9 @@ def train_one(
         ov.update({"batch_size": 128, "train_every": 1, "gradient_steps": 1, "her_strategy": "future"})
     ov.update(extra or {})
     trainer = Trainer("arm-reach-image", agent, out, ov, env_kwargs)
+    assert trainer.eval_env is not None  # a Trainer built from names makes both envs
     task = getattr(trainer.eval_env.unwrapped, "task", None)
-    if getattr(task, "explore", 0.0):
+    if task is not None and float(getattr(task, "explore", 0.0)) > 0:
         task.explore = 0.0  # evaluations aim at the goal the image shows, never a looked-around one
     trainer.train()
     eps, evs = trainer.run.csv("episodes").rows(), trainer.run.csv("eval").rows()

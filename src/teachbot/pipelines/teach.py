@@ -266,6 +266,7 @@ def teach(
     else:
         if progress:
             print(f"perception: training on the videos in {videos}", flush=True)
+        assert videos is not None  # checked above
         m = train_from_videos(videos, out / "perception", emb, tcn, holdout=holdout, progress=progress)
     c1 = time.process_time()
     # the reward comes from the images only (goal.json is for the report's true error, never the learner);
