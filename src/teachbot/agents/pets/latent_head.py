@@ -51,6 +51,9 @@ from teachbot.agents.pets.propagation import CostFn
 from teachbot.config import check, field
 from teachbot.registry import register
 
+#: where the cost's goal-space values come from (:attr:`PETSHeadConfig.head_model`)
+HEAD_MODELS = ("learned", "arm-kinematics")
+
 
 @dataclass(frozen=True)
 class PETSHeadConfig(PETSConfig):
@@ -71,9 +74,17 @@ class PETSHeadConfig(PETSConfig):
         1.0, "weight of the heads' disagreement (latent units) in the cost; needs K >= 2 (0: off)"
     )
     terminal_weight: float = field(0.0, "extra weight of the last horizon step's cost (1 + w in all)")
+    head_model: str = field(
+        "learned",
+        "learned: the MLP heads above, regressed on the achieved goals; arm-kinematics: the arm's exact "
+        "forward kinematics of the 4 joint angles, for goal spaces computed from the joint readings "
+        "(arm-reach-image's pose, 9 values, or tool, 3; no head is fitted)",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        check(self.head_model in HEAD_MODELS, "head_model", self.head_model,
+              f"must be one of {', '.join(HEAD_MODELS)}")  # fmt: skip
         for name in ("head_hidden", "head_layers", "head_steps", "head_batch", "head_ensemble"):
             check(getattr(self, name) >= 1, name, getattr(self, name), "must be >= 1")
         check(self.head_inputs >= 0, "head_inputs", self.head_inputs, "must be >= 0")
@@ -145,6 +156,14 @@ class PETSHeadAgent(PETSAgent):
             )
         if config.head_inputs > obs_dim:
             raise ValueError(f"head_inputs={config.head_inputs}: the observation has only {obs_dim} entries")
+        if config.head_model == "arm-kinematics":
+            if goal_dim not in (3, 9) or obs_dim < 4 or config.head_inputs not in (0, 4):
+                raise ValueError(
+                    f"head_model='arm-kinematics' needs the arm's joint angles first in the observation "
+                    f"(head_inputs 0 or 4, got {config.head_inputs}; observation {obs_dim}-d) and a goal space "
+                    f"of the tool (3) or the pose (9), got {goal_dim}"
+                )
+            config = dataclasses.replace(config, head_inputs=4)
         # the ensemble models the observation alone: build PETS on a dict space with an empty goal
         empty = gym.spaces.Box(-1.0, 1.0, (0,), np.float32)
         model_space = gym.spaces.Dict(
@@ -154,6 +173,7 @@ class PETSHeadAgent(PETSAgent):
         self.observation_space = observation_space
         self.config = config  # the frame's dropped input (q1) then applies in dataset() and _fold()
         self.head_in = config.head_inputs or obs_dim
+        self.goal_dim = goal_dim
         self.head_gen = torch.Generator().manual_seed(seed + 7_919)
         self.head = GoalHead(
             self.head_in, goal_dim, config.head_hidden, config.head_layers, self.head_gen
@@ -189,10 +209,22 @@ class PETSHeadAgent(PETSAgent):
         o = np.asarray(obs["observation"], np.float32)
         return o.reshape(*(o.shape[:-1] if o.ndim > 1 else ()), -1)
 
+    def kinematic_goal(self, q: torch.Tensor) -> torch.Tensor:
+        """``head_model='arm-kinematics'``: the goal-space values of joint angles q (..., 4): joint 3,
+        joint 4 and the tool (9, the pose) or the tool alone (3), as the env computes them."""
+        from teachbot.robots.arm.kinematics import fk_points_torch
+
+        points = fk_points_torch(q)
+        if self.goal_dim == 3:
+            return points[..., 3, :]
+        return points[..., 1:, :].reshape(*q.shape[:-1], 9)
+
     def _cost(self, obs: Any) -> CostFn | None:
         if self._cost_fn is not None:
             return self._cost_fn
         goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1)).to(self.device)
+        if self.config.head_model == "arm-kinematics":
+            return self._kinematic_cost(goal)
         head, k, w = self.head, self.head_in, self.config.action_cost
         K, beta, wt, H = (
             self.config.head_ensemble,
@@ -236,6 +268,22 @@ class PETSHeadAgent(PETSAgent):
             return c + w * (actions**2).sum(-1) if w else c
 
         return ensemble_cost
+
+    def _kinematic_cost(self, goal: torch.Tensor) -> CostFn:
+        """||FK(q) - goal|| (+ the terminal weight and the action cost): the exact cost of the env's
+        reward for goal spaces computed from the joint readings."""
+        w, wt, H = self.config.action_cost, self.config.terminal_weight, self.config.horizon
+        calls = [0]
+
+        def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+            c = torch.linalg.vector_norm(self.kinematic_goal(states[..., :4]) - goal, dim=-1)
+            if wt:
+                calls[0] += 1
+                if calls[0] % H == 0:
+                    c = c * (1.0 + wt)
+            return c + w * (actions**2).sum(-1) if w else c
+
+        return cost
 
     # -- learning ----------------------------------------------------------------------------------
     def head_pairs(self, buffer: Any) -> tuple[torch.Tensor, torch.Tensor]:
@@ -291,7 +339,7 @@ class PETSHeadAgent(PETSAgent):
 
     def on_episode_end(self, buffer: Any) -> dict[str, float]:
         stats = super().on_episode_end(buffer)
-        if stats:  # the model was retrained: refit the head on the same data
+        if stats and self.config.head_model == "learned":  # the model was retrained: refit the head
             stats = {**stats, **self.fit_head(*self.head_pairs(buffer))}
         return stats
 

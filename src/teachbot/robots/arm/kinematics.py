@@ -20,6 +20,8 @@ returned. Only the choice among solutions is discretised, not the solution itsel
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from teachbot.robots.arm.model import (
@@ -59,6 +61,24 @@ def fk_points(q: np.ndarray) -> np.ndarray:
     h = np.stack([np.full_like(a, H0), h3, h4, h5], axis=-1)
     c1, s1 = np.cos(q1)[..., None], np.sin(q1)[..., None]
     return np.stack([X0 + rho * c1, rho * s1, h], axis=-1)
+
+
+def fk_points_torch(q: Any) -> Any:
+    """:func:`fk_points` for a torch tensor q (..., 4) -> (..., 4, 3), differentiable, in q's dtype
+    and device (a planner's cost of predicted joint states)."""
+    import torch
+
+    q1, a = q[..., 0], q[..., 1]
+    b = a + q[..., 2]
+    c = b + q[..., 3]
+    rho3 = L1X * torch.cos(a) + L1Z * torch.sin(a)
+    h3 = H0 - L1X * torch.sin(a) + L1Z * torch.cos(a)
+    rho4, h4 = rho3 + L2 * torch.cos(b), h3 - L2 * torch.sin(b)
+    rho5, h5 = rho4 + L3 * torch.cos(c), h4 - L3 * torch.sin(c)
+    rho = torch.stack([torch.zeros_like(a), rho3, rho4, rho5], dim=-1)
+    h = torch.stack([torch.full_like(a, H0), h3, h4, h5], dim=-1)
+    c1, s1 = torch.cos(q1)[..., None], torch.sin(q1)[..., None]
+    return torch.stack([X0 + rho * c1, rho * s1, h], dim=-1)
 
 
 def fk(q: np.ndarray) -> np.ndarray:
