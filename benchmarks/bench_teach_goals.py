@@ -387,6 +387,30 @@ def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[
     }
 
 
+def plot_demos(summary: dict[str, Any], path: Path, title: str) -> None:
+    """``--set demos``: success and final distance against the number of demos, one line per goal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from teachbot.plots import savefig
+
+    counts = sorted(summary["by_demos"], key=int)
+    n = [int(c) for c in counts]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    for k, g in enumerate(summary["by_demos"][counts[0]]["goals"]):
+        label = f"goal {k}: {g['azimuth_deg']:.0f}°, {g['goal_xyz'][2]:.2f} m"
+        ax[0].plot(n, [summary["by_demos"][c]["goals"][k]["success"] for c in counts], "o-", label=label)
+        ax[1].plot(n, [100 * summary["by_demos"][c]["goals"][k]["final_distance_m"] for c in counts], "o-")
+    ax[0].axhline(0.8, ls="--", color="0.4", lw=0.8)
+    ax[0].set(xticks=n, xlabel="demos", ylabel="success within 4 cm", ylim=(0, 1.05))
+    ax[0].legend(fontsize=7)
+    ax[1].set(xticks=n, xlabel="demos", ylabel="mean final distance [cm]", ylim=(0, None))
+    fig.suptitle(title, fontsize=9)
+    savefig(fig, path)
+
+
 def plot(summary: dict[str, Any], path: Path, title: str) -> None:
     import matplotlib
 
@@ -546,7 +570,11 @@ def main(argv: list[str] | None = None) -> int:
     from teachbot.io import atomic_write_json
 
     atomic_write_json(out / "summary.json", summary)
-    if a.set != "demos":
+    if a.set == "demos":
+        plot_demos(
+            summary, out / "success_by_demos.png", f"teach against the number of demos; seed {seeds[0]}"
+        )
+    else:
         plot(
             summary,
             out / "success_by_goal.png",
