@@ -47,20 +47,24 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def fk_points(q: np.ndarray) -> np.ndarray:
-    """World positions of joint 2, joint 3, joint 4 and the tool for joint angles q (..., 4) -> (..., 4, 3)."""
-    q = np.asarray(q, dtype=np.float64)
+def _fk_points(q: Any, xp: Any) -> Any:
+    """The chain of :func:`fk_points` for an array module ``xp`` (numpy, or torch: differentiable)."""
     q1, a = q[..., 0], q[..., 1]
     b = a + q[..., 2]
     c = b + q[..., 3]
-    rho3 = L1X * np.cos(a) + L1Z * np.sin(a)
-    h3 = H0 - L1X * np.sin(a) + L1Z * np.cos(a)
-    rho4, h4 = rho3 + L2 * np.cos(b), h3 - L2 * np.sin(b)
-    rho5, h5 = rho4 + L3 * np.cos(c), h4 - L3 * np.sin(c)
-    rho = np.stack([np.zeros_like(a), rho3, rho4, rho5], axis=-1)
-    h = np.stack([np.full_like(a, H0), h3, h4, h5], axis=-1)
-    c1, s1 = np.cos(q1)[..., None], np.sin(q1)[..., None]
-    return np.stack([X0 + rho * c1, rho * s1, h], axis=-1)
+    rho3 = L1X * xp.cos(a) + L1Z * xp.sin(a)
+    h3 = H0 - L1X * xp.sin(a) + L1Z * xp.cos(a)
+    rho4, h4 = rho3 + L2 * xp.cos(b), h3 - L2 * xp.sin(b)
+    rho5, h5 = rho4 + L3 * xp.cos(c), h4 - L3 * xp.sin(c)
+    rho = xp.stack([xp.zeros_like(a), rho3, rho4, rho5], axis=-1)
+    h = xp.stack([xp.full_like(a, H0), h3, h4, h5], axis=-1)
+    c1, s1 = xp.cos(q1)[..., None], xp.sin(q1)[..., None]
+    return xp.stack([X0 + rho * c1, rho * s1, h], axis=-1)
+
+
+def fk_points(q: np.ndarray) -> np.ndarray:
+    """World positions of joint 2, joint 3, joint 4 and the tool for joint angles q (..., 4) -> (..., 4, 3)."""
+    return _fk_points(np.asarray(q, dtype=np.float64), np)
 
 
 def fk_points_torch(q: Any) -> Any:
@@ -68,17 +72,7 @@ def fk_points_torch(q: Any) -> Any:
     and device (a planner's cost of predicted joint states)."""
     import torch
 
-    q1, a = q[..., 0], q[..., 1]
-    b = a + q[..., 2]
-    c = b + q[..., 3]
-    rho3 = L1X * torch.cos(a) + L1Z * torch.sin(a)
-    h3 = H0 - L1X * torch.sin(a) + L1Z * torch.cos(a)
-    rho4, h4 = rho3 + L2 * torch.cos(b), h3 - L2 * torch.sin(b)
-    rho5, h5 = rho4 + L3 * torch.cos(c), h4 - L3 * torch.sin(c)
-    rho = torch.stack([torch.zeros_like(a), rho3, rho4, rho5], dim=-1)
-    h = torch.stack([torch.full_like(a, H0), h3, h4, h5], dim=-1)
-    c1, s1 = torch.cos(q1)[..., None], torch.sin(q1)[..., None]
-    return torch.stack([X0 + rho * c1, rho * s1, h], dim=-1)
+    return _fk_points(q, torch)
 
 
 def fk(q: np.ndarray) -> np.ndarray:
