@@ -9,6 +9,7 @@ pytest temporary folder (``panel-shots``, printed at the end).
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -342,10 +343,34 @@ def test_train_from_the_page_shows_progress_the_reward_curve_and_the_report(page
     page.close()
 
 
+def _trained_run(panel_out: Path) -> str:
+    """The run the train test above left (config.json + checkpoint), as the page names it. The
+    tests below need it: one missing (a test run on its own, or apart from this file) is said so
+    at once, not read as an empty list on the page."""
+    from teachbot.panel.jobs import find_run
+
+    trained = [find_run(d) for d in sorted((panel_out / "runs").glob("train-*"))]
+    assert trained and trained[0] is not None, (
+        f"no trained policy under {panel_out / 'runs'}: this test runs after the train test of this file"
+    )
+    return str(trained[0].relative_to(panel_out))
+
+
+def wait_listed(page: Any, run: str, timeout_ms: float = 15_000) -> None:
+    """Until the Run tab lists ``run`` (the page reads the list when the tab opens, then every 3 s)."""
+    page.wait_for_function(
+        "run => Array.from(document.getElementById('runs').options).some(o => o.value === run)",
+        arg=run,
+        timeout=timeout_ms,
+    )
+
+
 def test_run_the_trained_policy_on_the_arm_and_stop_it(pages, panel, fake_arm, panel_out, shots):
+    trained = _trained_run(panel_out)
     page = pages(panel)
     page.click("#tabs button[data-tab=run]")
-    page.wait_for_function("() => document.getElementById('runs').options.length > 0")
+    wait_listed(page, trained)
+    page.select_option("#runs", trained)
     page.fill("#run-episodes", "5")
     page.click("#run-start")
     t_end = time.monotonic() + 60
@@ -370,6 +395,19 @@ def test_run_the_trained_policy_on_the_arm_and_stop_it(pages, panel, fake_arm, p
     assert not fake_arm.state()["moving"]  # the policy did not move it again
     eps = sorted((panel_out / "runs").glob("policy-*/robot/episode_*/meta.json"))
     assert eps and json.loads(eps[-1].read_text())["status"] in ("interrupted", "ok", "error"), eps
+    page.close()
+
+
+def test_a_run_that_appears_after_the_run_tab_was_opened_is_listed(pages, panel, panel_out):
+    trained = _trained_run(panel_out)
+    page = pages(panel)
+    page.click("#tabs button[data-tab=run]")
+    wait_listed(page, trained)
+    page.select_option("#runs", trained)
+    later = panel_out / "runs" / "copied-later"  # a run trained elsewhere, copied in now
+    shutil.copytree(panel_out / trained, later)
+    wait_listed(page, str(later.relative_to(panel_out)))  # with no click on "refresh"
+    assert page.eval_on_selector("#runs", "s => s.value") == trained  # the choice stays chosen
     page.close()
 
 

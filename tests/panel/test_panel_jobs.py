@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from panel_util import StubLink
@@ -86,6 +88,25 @@ def test_find_run_needs_a_checkpoint(tmp_path):
     (tmp_path / "a" / "b" / "checkpoints").mkdir()
     (tmp_path / "a" / "b" / "checkpoints" / "last.pt").write_bytes(b"")
     assert find_run(tmp_path) == tmp_path / "a" / "b"
+
+
+def test_the_runs_list_leaves_out_a_folder_gone_while_it_is_read(panel, tmp_path, monkeypatch):
+    """The page reads the list every few seconds while other processes write into the folder: a
+    folder removed between being listed and being read is left out, the rest is still listed."""
+    for name in ("a", "b"):
+        (tmp_path / "runs" / name / "checkpoints").mkdir(parents=True)
+        (tmp_path / "runs" / name / "checkpoints" / "last.pt").write_bytes(b"")
+    (tmp_path / "runs" / "a" / "report.md").write_text("# a\n")
+    (tmp_path / "runs" / "gone").mkdir()
+    real_scandir = os.scandir
+
+    def scandir(path: Any) -> Any:  # "gone" was listed, then removed before it was read
+        if Path(path).name == "gone":
+            raise FileNotFoundError(2, "No such file or directory", str(path))
+        return real_scandir(path)
+
+    monkeypatch.setattr(os, "scandir", scandir)
+    assert panel.runs() == [{"path": "runs/a", "report": True}, {"path": "runs/b", "report": False}]
 
 
 def test_policy_run_is_refused_without_a_rest_arm_or_a_trained_run(panel, tmp_path):

@@ -16,6 +16,7 @@ steps and video kept).
 import asyncio
 import json
 import math
+import os
 import re
 import threading
 import time
@@ -316,11 +317,20 @@ class Panel:
 
     def runs(self) -> list[dict[str, Any]]:
         """Trained runs (a checkpoint) under the panel's folder and the ``--open`` folders, each
-        named relative to its folder (what ``/api/file`` and a policy run take)."""
+        named relative to its folder (what ``/api/file`` and a policy run take).
+
+        The page reads this every few seconds while its Run tab is open, while other processes
+        write into these folders. ``os.walk`` skips a folder that is gone or unreadable by the
+        time it is listed (a run deleted, a temporary folder renamed into place); ``Path.rglob``
+        raises then, and one such folder would fail the whole list."""
         found = []
         for root in self.roots:
-            for ck in sorted(Path(root).rglob("checkpoints/last.pt")):
-                run = ck.parent.parent
+            runs = [
+                Path(d)
+                for d, subdirs, _ in os.walk(root)  # like rglob: symbolic links to folders not entered
+                if "checkpoints" in subdirs and (Path(d) / "checkpoints" / "last.pt").is_file()
+            ]
+            for run in sorted(runs):
                 found.append({"path": str(run.relative_to(root)), "report": (run / "report.md").is_file()})
         return found[:200]
 

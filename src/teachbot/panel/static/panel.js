@@ -273,11 +273,27 @@ async function refreshDatasets() {
   $("goal-img").hidden = !(cur && cur.goal);
   if (cur && cur.goal) $("goal-img").src = "/api/file?path=" + encodeURIComponent(name + "/goal.png") + "&t=" + Date.now();
 }
-async function refreshRuns() {
-  const runs = await api("/api/runs");
-  const sel = $("runs"); const keep = sel.value; sel.innerHTML = "";
-  for (const r of runs) { const o = document.createElement("option"); o.value = o.textContent = r.path; sel.appendChild(o); }
-  if (keep) sel.value = keep;
+// The Run tab's list is read when the tab opens and then every RUNS_EVERY_MS while it is shown: a
+// run that finishes training (here or in a terminal) after the tab was opened appears by itself,
+// and one failed read does not leave the list empty until someone presses "refresh".
+const RUNS_EVERY_MS = 3000;
+let runsShown = null, runsReading = false;
+async function refreshRuns(quiet = false) {
+  if (runsReading) return;  // a read is on its way: its answer is as fresh as this one's
+  runsReading = true;
+  try {
+    const paths = (await api("/api/runs", undefined, quiet)).map(r => r.path);
+    if (paths.join("\n") === runsShown) return;  // unchanged: an open drop-down stays open
+    const sel = $("runs"); const keep = sel.value; sel.innerHTML = "";
+    for (const p of paths) { const o = document.createElement("option"); o.value = o.textContent = p; sel.appendChild(o); }
+    if (paths.includes(keep)) sel.value = keep;  // the person's choice stays chosen
+    runsShown = paths.join("\n");
+  } finally {
+    runsReading = false;
+  }
+}
+function pollRuns() {
+  if (!$("tab-run").hidden && !document.hidden && ws && ws.readyState === 1) refreshRuns(true).catch(() => {});
 }
 
 // ---- annotation -------------------------------------------------------------------------------------
@@ -340,7 +356,7 @@ function wire() {
     for (const x of document.querySelectorAll("#tabs button")) x.classList.toggle("on", x === b);
     for (const t of document.querySelectorAll(".tab")) t.hidden = t.id !== "tab-" + b.dataset.tab;
     if (b.dataset.tab === "record") refreshDatasets();
-    if (b.dataset.tab === "run") refreshRuns();
+    if (b.dataset.tab === "run") refreshRuns().catch(() => {});  // api() shows what failed
     if (b.dataset.tab === "annotate") refreshAnnFiles();
   };
   $("pose-home").onclick = () => api("/api/move", {pose: "home"});
@@ -363,7 +379,7 @@ function wire() {
   };
   $("job-cancel").onclick = () => api("/api/job/cancel", {}).catch(() => {});
   $("report-open").onclick = () => openReport($("report-open").dataset.path);
-  $("run-refresh").onclick = refreshRuns;
+  $("run-refresh").onclick = () => refreshRuns().catch(() => {});
   $("run-start").onclick = () => api("/api/policy/start", {run: $("runs").value, episodes: Number($("run-episodes").value)}).catch(() => {});
   $("ann-refresh").onclick = () => refreshAnnFiles();
   $("ann-files").onchange = () => openAnn($("ann-files").value);
@@ -408,5 +424,6 @@ async function main() {
   connect();
   if (info.camera) camera();
   refreshDatasets().catch(() => {});
+  setInterval(pollRuns, RUNS_EVERY_MS);
 }
 main();
