@@ -30,9 +30,11 @@ Pre-registered design (written before the confirmation run; nothing below is tun
   camera clean and at two draws of :class:`~teachbot.perception.demos.Randomization` (defaults:
   camera moved up to 3 cm / 3 deg, random colours and light, 3 distractors; draws
   ``default_rng(101)`` and ``(102)``), the goal image taken by the same camera. Reported: the
-  estimate's tool error and the Spearman of the pose reward and of the tool-only reward with minus
-  the true tool distance (within 8 cm / over the workspace, as below). The perception model is
-  ``teach``'s default, untrained above its pre-trained base (the pose reward uses the base only).
+  estimate's tool error and the Spearman with minus the true tool distance (within 8 cm / over the
+  workspace, as below) of the reward (``tool_spearman_*``: minus the tool's distance to the
+  estimate's) and of pets-head's planner cost (``pose_spearman_*``: the distance over the whole
+  pose, joints 3, 4 and the tool). The perception model is
+  ``teach``'s default, untrained above its pre-trained base (the goal estimate uses the base only).
 * Reward precision (clean camera): per run, the Spearman of its final reward with minus the true
   tool distance over poses within 8 cm of the goal and over the workspace (target >= 0.9 both), and
   the error of the goal position the run read from the goal image (reported; never used).
@@ -161,8 +163,10 @@ def goal_image_job(goal: np.ndarray, folder: Path) -> str:
 def reward_precision(run: dict[str, Any], goal: np.ndarray, n: int = 400, seed: int = 0) -> dict[str, float]:
     """Spearman of the run's final reward with minus the true tool distance, over poses within 8 cm
     of the goal and over the workspace (:func:`teachbot.perception.poses.sample_pose_joints`): the
-    reward of a tool- or pose-space run is minus the distance of the pose from the joint readings to
-    the goal image's refined estimate (its report's ``goal_estimate``). NaN for embedding runs."""
+    reward of a tool- or pose-space run is minus the distance of the tool from the joint readings to
+    the goal image's refined estimate of the tool (its report's ``goal_estimate``); for a pose-space
+    run also ``cost_spearman_*``, the same for pets-head's planner cost (the distance over the whole
+    pose: joints 3, 4 and the tool). NaN for embedding runs."""
     from scipy.stats import spearmanr
 
     from teachbot.perception.calibrate import pose_points
@@ -178,17 +182,18 @@ def reward_precision(run: dict[str, Any], goal: np.ndarray, n: int = 400, seed: 
     near = near[np.linalg.norm(fk(near) - goal, axis=1) <= 0.08]
     out = {}
     for name, qs in (("spearman_all", q), ("spearman_within_8cm", near)):
-        if run.get("goal_space") == "tool":
-            r = -np.linalg.norm(fk(qs) - np.asarray(est["tool_m"]), axis=1)
-        else:
-            r = -np.linalg.norm(pose_points(qs) - np.asarray(est["pose_m"]), axis=1)
-        out[name] = float(spearmanr(r, -np.linalg.norm(fk(qs) - goal, axis=1)).statistic)
+        truth = -np.linalg.norm(fk(qs) - goal, axis=1)
+        r = -np.linalg.norm(fk(qs) - np.asarray(est["tool_m"]), axis=1)
+        out[name] = float(spearmanr(r, truth).statistic)
+        if run.get("goal_space") == "pose":
+            c = -np.linalg.norm(pose_points(qs) - np.asarray(est["pose_m"]), axis=1)
+            out[f"cost_{name}"] = float(spearmanr(c, truth).statistic)
     return out
 
 
 def pose_spearman(est: np.ndarray, goal: np.ndarray, n: int = 400, seed: int = 0) -> dict[str, float]:
-    """Spearman with minus the true tool distance of the pose reward (9 values) and of the tool-only
-    reward to the estimate ``est``, over poses within 8 cm of ``goal`` and over the workspace."""
+    """Spearman with minus the true tool distance of the pose distance (9 values: the planner's cost)
+    and of the reward (the tool's distance) to the estimate ``est``, over poses within 8 cm of ``goal`` and over the workspace."""
     from scipy.stats import spearmanr
 
     from teachbot.perception.calibrate import pose_points
@@ -281,8 +286,8 @@ def run_camera(goals: list[np.ndarray], out: Path, workers: int, smoke: bool) ->
     for r in rows:
         print(
             f"goal {r['_goal']} {r['camera']}: estimate {r['estimate_error_m'] * 100:.2f} cm off (base "
-            f"{r['base_error_m'] * 100:.1f} cm); Spearman within 8 cm pose {r['pose_spearman_within_8cm']:.2f}, "
-            f"tool {r['tool_spearman_within_8cm']:.2f}",
+            f"{r['base_error_m'] * 100:.1f} cm); Spearman within 8 cm: reward (tool) "
+            f"{r['tool_spearman_within_8cm']:.2f}, planner cost (pose) {r['pose_spearman_within_8cm']:.2f}",
             flush=True,
         )
     err = [r["estimate_error_m"] for r in rows]
@@ -320,9 +325,9 @@ def plot_camera(summary: dict[str, Any], path: Path) -> None:
         rs = {r["_goal"]: r for r in rows if r["camera"] == name}
         x = np.arange(len(goals)) + (i - (len(names) - 1) / 2) * w
         ax[0].bar(x, [rs[g]["estimate_error_m"] * 100 for g in goals], w, label=name)
-        ax[1].bar(x, [rs[g]["pose_spearman_within_8cm"] for g in goals], w, label=f"{name}, pose reward")
-        ax[1].plot(x, [rs[g]["tool_spearman_within_8cm"] for g in goals], "k_", ms=10,
-                   label="tool-only reward" if i == 0 else None)  # fmt: skip
+        ax[1].bar(x, [rs[g]["tool_spearman_within_8cm"] for g in goals], w, label=f"{name}, reward (tool)")
+        ax[1].plot(x, [rs[g]["pose_spearman_within_8cm"] for g in goals], "k_", ms=10,
+                   label="planner cost (pose)" if i == 0 else None)  # fmt: skip
     ax[0].set(xticks=range(len(goals)), xlabel="goal", ylabel="goal estimate's tool error [cm]")
     ax[1].axhline(0.9, ls="--", color="0.4", lw=0.8, label="0.9")
     ax[1].set(xticks=range(len(goals)), xlabel="goal", ylabel="Spearman within 8 cm", ylim=(0, 1.05))
@@ -351,6 +356,9 @@ def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[
                 "goal_estimate_error_m_per_seed": est_err,
                 "reward_spearman_within_8cm_per_seed": [p["spearman_within_8cm"] for p in prec],
                 "reward_spearman_all_per_seed": [p["spearman_all"] for p in prec],
+                "planner_cost_spearman_within_8cm_per_seed": [
+                    p.get("cost_spearman_within_8cm", float("nan")) for p in prec
+                ],
                 "azimuth_deg": float(np.degrees(np.arctan2(g[1], g[0]))),
                 "success_per_seed": succ,
                 "success": float(np.mean(succ)) if succ else float("nan"),
@@ -371,6 +379,9 @@ def summarise(runs: list[dict[str, Any]], goals: list[np.ndarray], seeds: tuple[
         "mean_final_distance_m": float(np.mean(dist)),
         "reward_spearman_within_8cm_min": float(
             np.nanmin([x for p in per_goal for x in p["reward_spearman_within_8cm_per_seed"]] or [np.nan])
+        ),
+        "reward_spearman_all_min": float(
+            np.nanmin([x for p in per_goal for x in p["reward_spearman_all_per_seed"]] or [np.nan])
         ),
         "goal_estimate_error_m_max": float(
             np.nanmax([x for p in per_goal for x in p["goal_estimate_error_m_per_seed"]] or [np.nan])

@@ -148,6 +148,36 @@ def test_arm_reach_image_tool_space(tmp_path):
         make_env("arm-reach-image", model=str(model), goal_space="joint")
 
 
+def test_pose_space_rewards_the_tool_distance_alone(tmp_path):
+    """goal_space="pose": the goals carry joints 3, 4 and the tool, the reward reads the tool alone --
+    two poses with the tool at the same place (the arm is redundant) get the same reward, whatever
+    their wrist; HER's vectorised compute_reward agrees with the step's reward."""
+    from teachbot.perception.calibrate import pose_points
+    from teachbot.perception.model import EmbeddingConfig, build_model, save_model
+    from teachbot.registry import make_env
+    from teachbot.robots.arm.kinematics import fk
+
+    model = save_model(
+        tmp_path / "m.pt",
+        build_model(EmbeddingConfig(base="arm", head="pose", embedding_dim=9, normalize=False)),
+    )
+    env = make_env("arm-reach-image", model=str(model), goal_space="pose", reward="distance")
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, r, *_ = env.step(env.action_space.sample())
+        tool = fk(env.unwrapped.robot.read().positions)
+        assert r == pytest.approx(-np.linalg.norm(tool - obs["desired_goal"][6:9]), abs=1e-5)
+        assert r == pytest.approx(float(env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"])))
+    goal = pose_points(np.array([0.3, -0.2, 0.4, 0.5])).astype(np.float32)
+    other = goal.copy()
+    other[:6] += 0.05  # the same tool point, another posture
+    far = goal.copy()
+    far[6:9] += np.array([0.03, 0.0, -0.04], np.float32)  # 5 cm off at the tool
+    r = env.unwrapped.compute_reward(np.stack([goal, other, far]), np.stack([goal, goal, goal]))
+    np.testing.assert_allclose(r, [0.0, 0.0, -0.05], atol=1e-6)
+    env.close()
+
+
 @pytest.mark.parametrize("space", ["tool", "pose"])
 def test_explore_looks_around_the_estimate_before_each_training_episode(tmp_path, space):
     from teachbot.perception.calibrate import pose_points

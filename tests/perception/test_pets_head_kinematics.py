@@ -48,7 +48,7 @@ def test_torch_forward_kinematics_equals_numpy_and_its_gradient_matches_finite_d
 
 
 @pytest.mark.parametrize("goal_dim", [9, 3])
-def test_the_kinematic_cost_is_the_envs_reward_distance(goal_dim):
+def test_the_kinematic_cost_is_the_goal_space_distance(goal_dim):
     """The cost of a state is ||pose(q) - goal|| exactly (pose: joints 3, 4 and the tool; tool: 3)."""
     obs_space, act_space = spaces(8, goal_dim)
     agent = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**SMALL, head_model="arm-kinematics"))

@@ -110,9 +110,10 @@ def add_parser(subparsers: Any) -> None:
     s.add_argument(
         "--reward",
         choices=GOAL_SPACES,
-        help="pose (default with the keypoints embedding): minus the distance between the arm's pose from "
-        "its joint readings (joints 3, 4 and the tool) and the pose the perception reads in the goal image, "
-        "refined on the arm's own camera frames; tool: the same for the tool point alone; embedding "
+        help="pose (default with the keypoints embedding): minus the distance from the tool (joint readings) "
+        "to the tool in the pose the perception reads in the goal image, refined on the arm's own camera "
+        "frames; the goals carry the whole pose (joints 3, 4 and the tool) and pets-head plans on all of it; "
+        "tool: goals of the tool point alone; embedding "
         "(default with tcn): the paper's distance between the frame's and the goal image's embeddings",
     )
     s.add_argument(

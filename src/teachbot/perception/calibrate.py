@@ -1,7 +1,8 @@
 """Where is the goal? The arm pose in the goal image, found among the arm's own camera frames.
 
-``teach``'s default reward (``goal_space="pose"`` of ``arm-reach-image``) is minus the distance
-between two arm poses (joint 3, joint 4 and the tool, 9 values [m]) measured differently:
+``teach``'s default goals (``goal_space="pose"`` of ``arm-reach-image``) are two arm poses (joint 3,
+joint 4 and the tool, 9 values [m]) measured differently; its reward is minus the distance between
+their tool points:
 
 * the arm's **current pose** comes from its joint readings through its kinematics
   (:func:`teachbot.robots.arm.kinematics.fk_points`), as any arm controller knows where its links are;

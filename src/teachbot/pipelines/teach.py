@@ -209,11 +209,13 @@ def teach(
     use instead of training one on ``videos`` (then ``videos`` may be None): the paper's workflow of
     training the perception once and giving a new goal image each time.
 
-    ``goal_space``: ``pose`` (default) rewards minus the distance between the arm's pose (joint 3,
-    joint 4 and the tool, from the joint readings through the kinematics) and the pose seen in the
-    goal image, read by the perception model's arm base and refined on the robot's own frames
-    (:mod:`teachbot.perception.calibrate`; the frames are kept in ``out/calibration.npz``); ``tool``
-    the same for the tool position alone; ``embedding`` is the paper's latent distance to the goal
+    ``goal_space``: ``pose`` (default): the goals are the arm's pose (joint 3, joint 4 and the tool,
+    from the joint readings through the kinematics) and the pose seen in the goal image, read by the
+    perception model's arm base and refined on the robot's own frames
+    (:mod:`teachbot.perception.calibrate`; the frames are kept in ``out/calibration.npz``); the
+    reward is minus the distance of the tool alone, and ``pets-head`` plans on the distance over the
+    whole pose (the posture the photo shows: the arm is redundant); ``tool`` the goals are the tool
+    position alone; ``embedding`` is the paper's latent distance to the goal
     image. Every way, the goal comes from the goal image alone."""
     from teachbot.perception.pipeline import train_from_videos
     from teachbot.perception.tcn import TCNConfig
@@ -395,8 +397,9 @@ def _reward_words(s: dict[str, Any]) -> str:
     space = s.get("goal_space", "embedding")
     if space == "pose":
         return (
-            "reward = minus the distance between the arm's pose (joints 3, 4 and the tool, from its joint "
-            "readings) and the pose read in the goal image; the true goal position is never used."
+            "reward = minus the distance from the tool (joint readings) to the tool in the pose read in the "
+            "goal image; the goals carry the whole pose (joints 3, 4 and the tool), and pets-head plans on "
+            "the distance over all of it (the posture the photo shows); the true goal position is never used."
         )
     if space == "tool":
         return (

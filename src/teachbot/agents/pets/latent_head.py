@@ -270,8 +270,8 @@ class PETSHeadAgent(PETSAgent):
         return ensemble_cost
 
     def _kinematic_cost(self, goal: torch.Tensor) -> CostFn:
-        """||FK(q) - goal|| (+ the terminal weight and the action cost): the exact cost of the env's
-        reward for goal spaces computed from the joint readings."""
+        """||FK(q) - goal|| (+ the terminal weight and the action cost): the exact goal-space distance
+        for goal spaces computed from the joint readings (the pose's 9 values, or the tool's 3)."""
         w, wt, H = self.config.action_cost, self.config.terminal_weight, self.config.horizon
         calls = [0]
 

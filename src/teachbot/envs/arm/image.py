@@ -191,9 +191,21 @@ class ArmImageTask(Task):
             "desired_goal": self.goal.copy(),
         }
 
+    #: goal_space="pose": the reward reads the tool's 3 of the pose's 9 values (joint 3, joint 4, tool)
+    TOOL = slice(6, 9)
+
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info: Any = None) -> np.ndarray:
-        """r = -||y_e(x) - y_e(x_goal)||^2 (Teaching Real Robots §2.4; ``reward="distance"``: -||.||), vectorised."""
-        d = np.asarray(achieved, np.float64) - np.asarray(desired, np.float64)
+        """r = -||y_e(x) - y_e(x_goal)||^2 (Teaching Real Robots §2.4; ``reward="distance"``: -||.||), vectorised.
+
+        With ``goal_space="pose"`` the goals carry the whole pose (joints 3 and 4 and the tool), but the
+        reward is the distance of the tool alone: success means the tool at the goal, and the arm is
+        redundant (4 joints for 3 coordinates), so poses equally close at the tool can differ by
+        centimetres at the wrist -- a reward over all 9 values would rank them by posture. The posture
+        stays in the goals for a learner that wants it (``pets-head`` plans on the 9-value distance)."""
+        a, b = np.asarray(achieved, np.float64), np.asarray(desired, np.float64)
+        if self.goal_space == "pose":
+            a, b = a[..., self.TOOL], b[..., self.TOOL]
+        d = a - b
         sq = np.sum(d * d, axis=-1)
         return -(np.sqrt(sq) if self.reward_kind == "distance" else sq).astype(np.float32)
 
@@ -265,7 +277,8 @@ def make_arm_reach_image(
     and of the goal image), ``pose`` (the achieved goal is the arm's pose, joints 3 and 4 and the
     tool, from the joint readings; the desired goal the pose in the goal image, estimated by the
     model's arm base and refined on the robot's own frames, :mod:`teachbot.perception.calibrate`;
-    needs a model with ``base=arm``) or ``tool`` (as ``pose``, the tool position alone). ``calibration``: the ``.npz`` file the frames are kept in
+    needs a model with ``base=arm``; the reward reads the tool's values of both) or ``tool`` (as
+    ``pose``, the goals the tool position alone). ``calibration``: the ``.npz`` file the frames are kept in
     (shared by a run's envs; None: this env's memory only). ``explore``: with a calibrated goal
     space, before each episode the arm takes a few poses around the one it believes the goal image
     shows, spread about this far [m] (a training env's setting; evaluate with 0)."""
