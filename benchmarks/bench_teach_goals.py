@@ -24,6 +24,9 @@ Pre-registered design (written before the confirmation run; nothing below is tun
   goals (``--set any``'s cells 0, 2, 5, 7), then ``teach --perception`` at 4 goals no demo reached
   (one per azimuth bin, drawn as above from ``default_rng(29_002)``), seeds 31-33; the same targets.
 * ``--set demos``: success against the number of demos (3, 5, 10, 15) at ``any``'s goals, seed 31.
+* ``--set fresh`` (a second confirmation on the current code, registered before its run): 8 new
+  goals drawn as ``any``'s from ``default_rng(29_003)`` (``FRESH_SEED``), demos seeded 2_200 + k,
+  seeds 41, 42, 43 (``FRESH_SEEDS``, unused before), otherwise ``any``'s design and targets.
 * ``--set camera`` (the goal estimate under camera moves): at ``any``'s goals, the goal-pose search
   alone (no learner): 40 resets of the image env (``goal_space=pose``, ``explore=0.05``: its looks
   around the estimate), each followed by 10 uniform random actions (``default_rng(7)``), with the
@@ -68,8 +71,9 @@ SPAWN = multiprocessing.get_context("spawn")
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "teach_any_goal"
-GOAL_SEED, REUSE_SEED = 29_001, 29_002
+GOAL_SEED, REUSE_SEED, FRESH_SEED = 29_001, 29_002, 29_003
 SEEDS = (31, 32, 33)
+FRESH_SEEDS = (41, 42, 43)
 AZIMUTH_BINS = ((-90, -45), (-45, 0), (0, 45), (45, 90))
 HEIGHT_SPLIT = 0.17  # [m]
 
@@ -99,6 +103,10 @@ def spread_goals(seed: int, cells: list[tuple[int, int]]) -> list[np.ndarray]:
 
 def any_goals() -> list[np.ndarray]:
     return spread_goals(GOAL_SEED, [(a, h) for a in range(4) for h in range(2)])
+
+
+def fresh_goals() -> list[np.ndarray]:
+    return spread_goals(FRESH_SEED, [(a, h) for a in range(4) for h in range(2)])
 
 
 def reuse_goals() -> list[np.ndarray]:
@@ -460,18 +468,19 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--set", choices=("any", "reuse", "demos", "camera"), default="any")
+    ap.add_argument("--set", choices=("any", "reuse", "demos", "camera", "fresh"), default="any")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--seeds", default=",".join(map(str, SEEDS)))
+    ap.add_argument("--seeds", help=f"default {SEEDS} ({FRESH_SEEDS} for --set fresh)")
     ap.add_argument("--goals", type=int, help="only the first N goals (a partial look, reported as such)")
     ap.add_argument(
         "--smoke", action="store_true", help="1 goal, 1 seed, tiny budget (CI's check that it runs)"
     )
     ap.add_argument("--out", default=str(RESULTS))
     a = ap.parse_args(argv)
-    seeds = tuple(int(s) for s in a.seeds.split(","))
+    default_seeds = FRESH_SEEDS if a.set == "fresh" else SEEDS
+    seeds = tuple(int(s) for s in a.seeds.split(",")) if a.seeds else default_seeds
     out = Path(a.out) / (a.set + ("-smoke" if a.smoke else ""))
-    goals = any_goals() if a.set in ("any", "demos", "camera") else reuse_goals()
+    goals = {"reuse": reuse_goals, "fresh": fresh_goals}.get(a.set, any_goals)()
     if a.goals:
         goals = goals[: a.goals]
     if a.set == "camera":
@@ -483,7 +492,8 @@ def main(argv: list[str] | None = None) -> int:
         goals, seeds, eval_episodes = goals[:1], seeds[:1], 2
         teach_kw = {"steps": 60, "eval_every": 60, "tcn": None}
     jobs = []
-    if a.set == "any":
+    if a.set in ("any", "fresh"):
+        demo_seed0 = 2_200 if a.set == "fresh" else 2_000
         for k, g in enumerate(goals):
             for s in seeds:
                 jobs.append(
@@ -492,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
                         "out": str(out / f"goal{k}" / f"seed{s}"),
                         "demos": str(out / f"goal{k}" / "demos"),
                         "n": 3 if a.smoke else 15,
-                        "demo_seed": 2_000 + k,
+                        "demo_seed": demo_seed0 + k,
                         "demo_goals": g,
                         "goal_image": None,
                         "seed": s,
