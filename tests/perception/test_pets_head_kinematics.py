@@ -105,3 +105,33 @@ def test_bad_kinematic_settings_are_named(obs_dim, goal_dim, cfg, why):
     obs_space, act_space = spaces(obs_dim, goal_dim)
     with pytest.raises(ValueError, match=why):
         PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**{"head_model": "arm-kinematics", **cfg}))
+
+
+@pytest.mark.parametrize("head_model", ["learned", "arm-kinematics"])
+def test_yaw_cost_adds_the_base_facing_term_to_the_goal_cost(head_model):
+    """yaw_cost w: cost = goal-space cost + w * rho_g * max(0, |q1 - phi_g| - 0.3), by hand: the goal's
+    tool at (0, 0.2) m (rho_g 0.2, phi_g pi/2); q1 = pi/2 adds nothing, q1 = 0 adds
+    w * 0.2 * (pi/2 - 0.3), q1 = -pi/2 w * 0.2 * (pi - 0.3)."""
+    obs_space, act_space = spaces(8, 9)
+    goal = np.r_[np.zeros(6), 0.0, 0.2, 0.15].astype(np.float32)
+    obs = {"observation": np.zeros(8, np.float32), "desired_goal": goal}
+    cfg = dict(SMALL, state_frame="arm_yaw", head_inputs=4, head_model=head_model)
+    plain = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**cfg), seed=3)
+    yawed = PETSHeadAgent(obs_space, act_space, PETSHeadConfig(**cfg, yaw_cost=2.0), seed=3)
+    q1 = torch.tensor([np.pi / 2, 0.0, -np.pi / 2])
+    states = torch.zeros(3, 8)
+    states[:, 0] = q1
+    states[:, 1:4] = torch.tensor([-0.5, 0.4, 0.3])
+    with torch.no_grad():
+        extra = yawed._cost(obs)(states, torch.zeros(3, 4)) - plain._cost(obs)(states, torch.zeros(3, 4))
+    expect = 2.0 * 0.2 * np.array([0.0, np.pi / 2 - 0.3, np.pi - 0.3])
+    np.testing.assert_allclose(extra.numpy(), expect, atol=1e-5)
+
+
+def test_yaw_cost_needs_a_tool_or_pose_goal_space():
+    obs_space, act_space = spaces(8, 16)  # an embedding: no tool position to take the azimuth of
+    cfg = PETSHeadConfig(**SMALL, state_frame="arm_yaw", head_inputs=4, yaw_cost=1.0)
+    with pytest.raises(
+        ValueError, match=r"yaw_cost=1.0 needs the arm's goal space of the tool \(3\) or the pose"
+    ):
+        PETSHeadAgent(obs_space, act_space, cfg)

@@ -104,6 +104,9 @@ def test_the_learner_never_reads_the_true_goal(demos, tmp_path, capsys):
         runs["known"]["goal_xyz"] == pytest.approx([0.12, -0.1, 0.15]) and runs["blind"]["goal_xyz"] is None
     )
     assert runs["known"]["eval_latent_return"] == runs["blind"]["eval_latent_return"]
+    # the base-facing planner term is on by default; its azimuth is the goal estimate's, not goal.json's
+    cfg = json.loads((tmp_path / "blind" / "pets-head" / "config.json").read_text())
+    assert float(cfg["agent_overrides"]["yaw_cost"]) == 1.0
     eps = [(tmp_path / n / "pets-head" / "episodes.csv").read_text().splitlines() for n in runs]
     ret = [[line.split(",")[:4] for line in e] for e in eps]
     assert ret[0] == ret[1] and len(ret[0]) > 1
@@ -189,7 +192,8 @@ def test_teach_help_names_its_defaults_and_its_examples_fit_the_default_learner(
     from teachbot.agents.pets.latent_head import PETSHeadConfig
     from teachbot.commands.config import command_parser
     from teachbot.config import override
-    from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS
+    from teachbot.pipelines.perception_run import agent_overrides
+    from teachbot.pipelines.teach import DEFAULT_LEARNER, DEFAULT_STEPS, HEAD_OVERRIDES
     from teachbot.train import TrainConfig
 
     parser = command_parser("teach")
@@ -199,7 +203,8 @@ def test_teach_help_names_its_defaults_and_its_examples_fit_the_default_learner(
     examples = re.findall(r"([\w.]+)=(\w+)", helps["learner_set"])
     assert examples
     assert DEFAULT_LEARNER == "pets-head"
-    agent_cfg = PETSHeadConfig()
+    teach_agent = {**agent_overrides(DEFAULT_LEARNER), **HEAD_OVERRIDES}  # what teach's default runs
+    agent_cfg = override(PETSHeadConfig(), {k[len("agent.") :]: v for k, v in teach_agent.items()})
     for key, value in examples:  # each example is a setting the default learner (or trainer) has
         if key.startswith("agent."):
             override(agent_cfg, {key[len("agent.") :]: value})

@@ -130,7 +130,8 @@ def add_parser(subparsers: Any) -> None:
         "--learner-set",
         action="append",
         metavar="KEY=VALUE",
-        help="learner/trainer override, e.g. agent.horizon=20 or eval_every=250",
+        help="learner/trainer override, e.g. agent.horizon=20 or eval_every=250 (pets-head on the pose or tool "
+        "reward runs with agent.yaw_cost=1.0, its base-facing planner term, unless set here)",
     )
     s.add_argument("--no-progress", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_teach)

@@ -171,6 +171,10 @@ GOAL_SPACES = ("pose", "tool", "embedding")
 DEFAULT_GOAL_SPACE = "pose"
 #: [m] half the training episodes aim this close to the goal estimate, so the arm looks around it
 EXPLORE = 0.05
+#: pets-head on the tool or pose goals: the planner's base-facing term (``yaw_cost``, the arm preset's
+#: weight, configs/arm-reach-demo.toml): from a start turned far the other way about joint 1, folding
+#: the arm in towards the base is otherwise a local minimum of the planner's summed distance
+HEAD_OVERRIDES = {"agent.yaw_cost": 1.0}
 
 
 def resolve_perception(path: str | Path) -> Path:
@@ -300,7 +304,10 @@ def teach(
         ev,
         eval_episodes,
         starts,
-        dict(learner_overrides or {}),
+        {
+            **(HEAD_OVERRIDES if learner == "pets-head" and goal_space != "embedding" else {}),
+            **(learner_overrides or {}),
+        },
         progress=progress,
     )
     c2 = time.process_time()

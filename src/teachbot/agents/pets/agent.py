@@ -34,7 +34,7 @@ import torch
 from teachbot.agents.base import Agent
 from teachbot.agents.pets import frames
 from teachbot.agents.pets.cem import CEM, PlanResult, RandomShooting
-from teachbot.agents.pets.ensemble import FoldedModel, ProbabilisticEnsemble, fit_ensemble
+from teachbot.agents.pets.ensemble import FoldedModel, ProbabilisticEnsemble, fit_ensemble, with_onednn
 from teachbot.agents.pets.frames import Frame
 from teachbot.agents.pets.propagation import CostFn, ParticleEvaluator, goal_distance_cost
 from teachbot.config import check, field
@@ -77,6 +77,11 @@ class PETSConfig:
     )
     warm_start: bool = field(True, "initialise CEM with the previous plan shifted by one step")
     threads: int = field(0, "torch threads (0: leave torch's setting)")
+    cpu_matmul: Literal["onednn", "mkl"] = field(
+        "onednn",
+        "planner forward on a CPU: onednn (packed weights, bias and swish fused; 1.4-1.9x faster on "
+        "AMD EPYC, rounding differs in the last bits) or mkl (torch.bmm, the earlier planner bit for bit)",
+    )
     device: str = field("auto", "where model and planner run: auto (CUDA when present), cpu, cuda, cuda:N")
     state_frame: Frame = field(
         "raw", "model state: raw [obs, achieved_goal] or arm_yaw (arm in the joint-1 frame, q1 not an input)"
@@ -126,6 +131,7 @@ class PETSConfig:
             "needs state_frame='arm_yaw' (the term reads the base angle q1)",
         )
         check(self.threads >= 0, "threads", self.threads, "must be >= 0")
+        check(self.cpu_matmul in ("onednn", "mkl"), "cpu_matmul", self.cpu_matmul, "one of onednn, mkl")
         check(self.state_frame in frames.FRAMES, "state_frame", self.state_frame, f"one of {frames.FRAMES}")
 
 
@@ -258,11 +264,14 @@ class PETSAgent(Agent):
         return cost
 
     def _fold(self) -> FoldedModel:
-        """The planning snapshot; inputs the frame drops get zero first-layer weights."""
+        """The planning snapshot; inputs the frame drops get zero first-layer weights. On a CPU with
+        ``cpu_matmul="onednn"`` the weights are then packed for oneDNN (:func:`.ensemble.with_onednn`)."""
         f = self.model.folded()
         drop = list(frames.dropped_inputs(self.config.state_frame))
         if drop:
             f.weights[0][:, drop, :] = 0.0
+        if self.config.cpu_matmul == "onednn":
+            f = with_onednn(f)  # after the edit above: packing copies the weights
         return f
 
     # -- acting ------------------------------------------------------------------------------------

@@ -43,6 +43,10 @@ class FoldedModel(NamedTuple):
     zero-padded to a multiple of :data:`OUT_PAD` columns, never read (planner speed: 2 x 11 = 22
     columns cost ~1.3x the time of 24 in MKL's bmm on these CPUs; each column's dot products are
     unchanged, so the outputs are bit-identical, as tests/pets/test_pets_planner_speed.py checks).
+
+    ``onednn`` (set by :func:`with_onednn`, the agent's default on a CPU) holds each member's layers
+    packed for oneDNN, built from ``weights``/``biases`` once: call :func:`with_onednn` again after
+    changing them.
     """
 
     weights: list[Tensor]
@@ -50,6 +54,8 @@ class FoldedModel(NamedTuple):
     max_logvar: Tensor
     min_logvar: Tensor
     logvar_shift: Tensor
+    #: oneDNN-packed copies of the weights for the CPU forward (:func:`with_onednn`); None: bmm
+    onednn: OneDNNLayers | None = None
 
     @property
     def members(self) -> int:
@@ -215,7 +221,12 @@ def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) ->
 
     Rows go through all layers in blocks of ``block`` (cache-resident activations, reused
     buffers); each block is bmm into a scratch buffer, in-place bias add and swish. (A measured
-    departure from one big bmm per layer: same maths, rounding may differ in the last bit.)"""
+    departure from one big bmm per layer: same maths, rounding may differ in the last bit.)
+
+    A CPU model with ``onednn`` packed weights (:func:`with_onednn`) runs :func:`_onednn_forward`
+    instead: the same maths, about 1.4-1.9x faster, rounding different in the last bits."""
+    if model.onednn is not None and x.device.type == "cpu":
+        return _onednn_forward(model, model.onednn, x)
     E, B = x.shape[0], x.shape[1]
     last = len(model.weights) - 1
     n_out = model.weights[-1].shape[-1]
@@ -234,6 +245,95 @@ def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) ->
             h = buf
     o = model.max_logvar.shape[0]
     mean, lv = out[..., :o], out[..., o : 2 * o]  # columns past 2 o: the last layer's zero padding
+    return mean, bound_logvar(lv, model.max_logvar, model.min_logvar) + model.logvar_shift
+
+
+#: rows per oneDNN call of the CPU forward (per member): 800 measured fastest of 256-1600 at the
+#: PETS-reacher batch (1600 rows per member), and the realtime batch (100) is one call
+ONEDNN_BLOCK = 800
+#: below this many rows per member the first layer (15 inputs: each oneDNN call is mostly its fixed
+#: ~10 us overhead) is one bmm over all members, bias and swish in place (measured: 56 vs 102 us at
+#: the realtime batch of 100 rows; even at 300, oneDNN ahead from 400)
+ONEDNN_FIRST_LAYER_MIN_ROWS = 300
+_onednn_ok: bool | None = None
+
+
+def onednn_available() -> bool:
+    """Whether this torch has oneDNN's packed linear (``torch.ops.mkldnn._linear_pointwise``)."""
+    global _onednn_ok
+    if _onednn_ok is None:
+        try:
+            w = torch.ops.mkldnn._reorder_linear_weight(torch.ones(2, 3), 4)
+            y = torch.ops.mkldnn._linear_pointwise(torch.ones(4, 3), w, torch.zeros(2), "swish", [], "")
+            _onednn_ok = bool(torch.allclose(y, F.silu(torch.full((4, 2), 3.0))))
+        except (AttributeError, RuntimeError, NotImplementedError):
+            _onednn_ok = False
+    return _onednn_ok
+
+
+class OneDNNLayers:
+    """A folded model's layers for oneDNN's linear (its CPU kernels), one list per member.
+
+    Why: on the AMD EPYC CPUs the benchmarks run on, MKL takes its generic (AVX2) code path, and
+    ``torch.bmm`` at the planner's shapes reaches about 105 GFLOP/s of one core; oneDNN's kernels
+    use AVX-512 there (a 2048^2 product: ~240 GFLOP/s against MKL's ~107) and fuse the bias add and
+    the swish into the product, so no separate passes over the activations remain. Each member's
+    weight is re-laid-out once here (``_reorder_linear_weight``), not per call. The last layer keeps
+    its ``2 out`` columns (no zero padding: oneDNN gains nothing from it).
+
+    Pickles and deep-copies by packing again from the dense tensors (packed tensors are opaque).
+    """
+
+    def __init__(self, weights: list[Tensor], biases: list[Tensor], n_out: int, rows: int = ONEDNN_BLOCK):
+        self._dense = (weights, biases, n_out, rows)
+        last = len(weights) - 1
+        self.layers: list[list[tuple[Tensor, Tensor]]] = []
+        for e in range(int(weights[0].shape[0])):
+            member = []
+            for i, (w, b) in enumerate(zip(weights, biases)):
+                w_e, b_e = (w[e, :, :n_out], b[e, 0, :n_out]) if i == last else (w[e], b[e, 0])
+                # oneDNN's linear takes (out, in) weights: y = x W^T + b
+                packed = torch.ops.mkldnn._reorder_linear_weight(w_e.t().contiguous(), rows)
+                member.append((packed, b_e.contiguous()))
+            self.layers.append(member)
+
+    def __reduce__(self) -> tuple[type, tuple[object, ...]]:
+        return (OneDNNLayers, self._dense)
+
+
+def with_onednn(model: FoldedModel, rows: int = ONEDNN_BLOCK) -> FoldedModel:
+    """``model`` with its weights packed for the oneDNN forward (unchanged if oneDNN is missing or
+    the weights are not float32 on the CPU)."""
+    w0 = model.weights[0]
+    if w0.device.type != "cpu" or w0.dtype != torch.float32 or not onednn_available():
+        return model
+    n_out = 2 * int(model.max_logvar.shape[0])
+    return model._replace(onednn=OneDNNLayers(model.weights, model.biases, n_out, rows))
+
+
+def _onednn_forward(model: FoldedModel, packed: OneDNNLayers, x: Tensor) -> tuple[Tensor, Tensor]:
+    """:func:`folded_forward` by oneDNN: per member, blocks of ``ONEDNN_BLOCK`` rows through all layers,
+    each layer one call with the bias and the swish fused in (swish as oneDNN computes it: the same
+    function, rounded differently in the last bits)."""
+    linear = torch.ops.mkldnn._linear_pointwise
+    E, B = x.shape[0], x.shape[1]
+    first = 0
+    if B < ONEDNN_FIRST_LAYER_MIN_ROWS and len(model.weights) > 1:
+        x = torch.bmm(x, model.weights[0], out=_buffer(0, (E, B, model.weights[0].shape[-1]), x))
+        _swish(x.add_(model.biases[0]))
+        first = 1
+    parts = []
+    for e in range(E):
+        *hidden, (w_out, b_out) = packed.layers[e][first:]
+        xe = x[e]
+        for r0 in range(0, B, ONEDNN_BLOCK):
+            h = xe[r0 : r0 + ONEDNN_BLOCK]
+            for w, b in hidden:
+                h = linear(h, w, b, "swish", [], "")
+            parts.append(linear(h, w_out, b_out, "none", [], ""))
+    out = (parts[0] if len(parts) == 1 else torch.cat(parts)).view(E, B, -1)
+    o = model.max_logvar.shape[0]
+    mean, lv = out[..., :o], out[..., o:]
     return mean, bound_logvar(lv, model.max_logvar, model.min_logvar) + model.logvar_shift
 
 

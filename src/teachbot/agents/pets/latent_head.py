@@ -164,12 +164,20 @@ class PETSHeadAgent(PETSAgent):
                     f"of the tool (3) or the pose (9), got {goal_dim}"
                 )
             config = dataclasses.replace(config, head_inputs=4)
+        if config.yaw_cost and (goal_dim not in (3, 9) or obs_dim != 8):
+            raise ValueError(
+                f"pets-head yaw_cost={config.yaw_cost} needs the arm's goal space of the tool (3) or the pose "
+                f"(9, the tool last), whose tool position gives the goal's azimuth, and the arm's 8-d "
+                f"observation (joint 1 first); got a {goal_dim}-d goal and a {obs_dim}-d observation"
+            )
         # the ensemble models the observation alone: build PETS on a dict space with an empty goal
         empty = gym.spaces.Box(-1.0, 1.0, (0,), np.float32)
         model_space = gym.spaces.Dict(
             {"observation": sp["observation"], "achieved_goal": empty, "desired_goal": empty}
         )
-        super().__init__(model_space, action_space, dataclasses.replace(config, state_frame="raw"), seed)
+        super().__init__(
+            model_space, action_space, dataclasses.replace(config, state_frame="raw", yaw_cost=0.0), seed
+        )
         self.observation_space = observation_space
         self.config = config  # the frame's dropped input (q1) then applies in dataset() and _fold()
         self.head_in = config.head_inputs or obs_dim
@@ -219,10 +227,43 @@ class PETSHeadAgent(PETSAgent):
             return points[..., 3, :]
         return points[..., 1:, :].reshape(*q.shape[:-1], 9)
 
+    def yaw_term(self, goal: torch.Tensor) -> Any:
+        """``yaw_cost`` w > 0: states (..., 8) -> ``w * rho_g * max(0, |q1 - phi_g| - YAW_SLACK)``, the
+        base-facing term of :meth:`PETSAgent._frame_cost` with (rho_g, phi_g) the horizontal distance
+        and azimuth of the goal's tool (the goal's last 3 values); None when w = 0. A goal turned far
+        about joint 1 from the arm's start is otherwise a local minimum of the summed distance:
+        folding the arm in towards the base lowers the distance at once, turning the base only
+        slowly at first."""
+        from teachbot.agents.pets.agent import YAW_SLACK
+
+        wy = self.config.yaw_cost
+        if not wy:
+            return None
+        tool = goal[-3:]
+        scale = wy * float(torch.linalg.vector_norm(tool[:2]))
+        phi_g = float(torch.atan2(tool[1], tool[0]))
+
+        def term(states: torch.Tensor) -> torch.Tensor:
+            return scale * ((states[..., 0] - phi_g).abs() - YAW_SLACK).clamp(min=0.0)
+
+        return term
+
     def _cost(self, obs: Any) -> CostFn | None:
         if self._cost_fn is not None:
             return self._cost_fn
         goal = torch.as_tensor(np.asarray(obs["desired_goal"], np.float32).reshape(-1)).to(self.device)
+        base = self._goal_cost(goal)
+        yaw = self.yaw_term(goal)
+        if yaw is None:
+            return base
+
+        def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+            return base(states, actions) + yaw(states)
+
+        return cost
+
+    def _goal_cost(self, goal: torch.Tensor) -> CostFn:
+        """The goal-space cost (learned heads or the arm's kinematics), before the yaw term."""
         if self.config.head_model == "arm-kinematics":
             return self._kinematic_cost(goal)
         head, k, w = self.head, self.head_in, self.config.action_cost
