@@ -3,7 +3,9 @@
 The reference below is the planner as it was before them, verbatim: the last layer unpadded (22
 columns for the arm), the network input concatenated afresh at every step, the state and the noise
 out of place. Same seeds in, ``torch.equal`` out, for every propagation scheme, both cost paths,
-batches spanning several forward blocks, and whole CEM plans of the agent.
+batches spanning several forward blocks, and whole CEM plans of the agent. This is the bmm path
+(``cpu_matmul="mkl"``); the oneDNN forward, the CPU default since, rounds differently in the last
+bits and is checked against it within float tolerance in tests/pets/test_pets_onednn.py.
 """
 
 from __future__ import annotations
@@ -133,7 +135,9 @@ def test_evaluator_is_bit_identical_to_the_previous_one(propagation, reward):
 def _arm_agent(seed: int) -> PETSAgent:
     box = lambda n: spaces.Box(-np.inf, np.inf, (n,), np.float32)  # noqa: E731
     obs = spaces.Dict({"observation": box(8), "achieved_goal": box(3), "desired_goal": box(3)})
-    cfg = PETSConfig(hidden=48, layers=3, population=60, elites=6, horizon=5, iterations=2, device="cpu")
+    cfg = PETSConfig(
+        hidden=48, layers=3, population=60, elites=6, horizon=5, iterations=2, device="cpu", cpu_matmul="mkl"
+    )
     ag = PETSAgent(obs, spaces.Box(-1.0, 1.0, (4,), np.float32), cfg, seed=seed)
     ag.trained = True
     return ag
