@@ -6,12 +6,16 @@ state, 4-d action):
 * teachbot's planner (:meth:`PETSAgent.plan`: CEM over particles through the folded ensemble),
 * mbrl-lib's ``TrajectoryOptimizerAgent`` + ``CEMOptimizer`` + ``GaussianMLP`` at the same
   settings (in its own venv, via ``benchmarks/mbrl_planner_worker.py``),
-* a 2048x2048 float32 torch matmul (the peak the planner's FLOP/s is compared with),
+* a 2048x2048 float32 torch matmul (the peak the planner's FLOP/s is compared with; MKL's), and
+  the same product by oneDNN (``peak_onednn_gflops``: on the AMD EPYC cores measured, MKL runs its
+  generic AVX2 code and oneDNN AVX-512, about 2.2x MKL's rate; the planner's CPU forward is oneDNN's,
+  ``cpu_matmul="onednn"``, so its fraction of this peak is recorded too),
 
 * the planner's own forward passes alone (issue 17: where the time goes): ``forward`` = the
-  folded ensemble's forward (``folded_forward``: bmm, bias, SiLU) on one horizon step's batch, and
-  ``bmm_only`` = the same batched matmuls with nothing else, the floor no planner built on torch's
-  bmm can beat; both as fractions of the same round's matmul peak,
+  folded ensemble's forward (``folded_forward``: oneDNN linear with bias and SiLU fused) on one
+  horizon step's batch, ``forward_bmm`` = the bmm forward (``cpu_matmul="mkl"``: bmm, bias, SiLU),
+  and ``bmm_only`` = the same batched matmuls with nothing else, the floor no planner built on
+  torch's bmm can beat; all as fractions of the same round's (MKL) matmul peak,
 
 at each preset (``pets_reacher``: the PETS paper's reacher settings; ``realtime``: the 10 Hz arm
 preset) and each thread count. Ratios (speed-up, fraction of peak) are taken within a round, where
@@ -131,6 +135,26 @@ def matmul_peak(threads: int, n: int = 2048, reps: int = 5) -> float:
     return 2 * n**3 / best / 1e9
 
 
+def onednn_peak(threads: int, n: int = 2048, reps: int = 5) -> float:
+    """:func:`matmul_peak` by oneDNN's linear with a packed weight (the planner's kernel); nan
+    without oneDNN."""
+    from teachbot.agents.pets.ensemble import onednn_available
+
+    if not onednn_available():
+        return float("nan")
+    torch.set_num_threads(threads)
+    a = torch.randn(n, n)
+    w = torch.ops.mkldnn._reorder_linear_weight(torch.randn(n, n), n)
+    mm = lambda: torch.ops.mkldnn._linear_pointwise(a, w, None, "none", [], "")  # noqa: E731
+    mm()
+    best = float("inf")
+    for _ in range(reps):
+        t0 = CLOCK()
+        mm()
+        best = min(best, CLOCK() - t0)
+    return 2 * n**3 / best / 1e9
+
+
 class MbrlWorker:
     def __init__(self) -> None:
         self.proc = subprocess.Popen(
@@ -159,8 +183,9 @@ class MbrlWorker:
 
 
 def forward_fractions(agent: PETSAgent, peak: float, passes: int) -> dict[str, float]:
-    """Fractions of ``peak`` reached by one horizon step's forward (``forward``) and by its bmm calls
-    alone (``bmm_only``), on the planner's batch: members x candidates x particles per member."""
+    """Fractions of ``peak`` reached by one horizon step's forward (``forward``: the planner's, oneDNN
+    on a CPU), by the bmm forward (``forward_bmm``) and by its bmm calls alone (``bmm_only``), on the
+    planner's batch: members x candidates x particles per member."""
     from teachbot.agents.pets.ensemble import FORWARD_BLOCK, folded_forward
 
     f = agent.evaluator(arm_obs()).model
@@ -180,7 +205,12 @@ def forward_fractions(agent: PETSAgent, peak: float, passes: int) -> dict[str, f
 
     flops = f.flops_per_input() * E * B * passes
     out = {}
-    for name, fn in (("forward", lambda: folded_forward(f, x)), ("bmm_only", bmm_only)):
+    f_bmm = f._replace(onednn=None)
+    for name, fn in (
+        ("forward", lambda: folded_forward(f, x)),
+        ("forward_bmm", lambda: folded_forward(f_bmm, x)),
+        ("bmm_only", bmm_only),
+    ):
         fn()
         t0 = CLOCK()
         for _ in range(passes):
@@ -225,10 +255,12 @@ def run(
                                 raise RuntimeError(f"mbrl worker: {w.get('error')}")
                             row["mbrl_s"] = statistics.median(w["seconds_per_action"])
                     row["peak_gflops"] = max(row["peak_gflops"], matmul_peak(th))
+                    row["peak_onednn_gflops"] = onednn_peak(th)
                     torch.set_num_threads(th)
                     row.update(forward_fractions(agent, row["peak_gflops"], agent.config.horizon))
                     row["teachbot_gflops"] = flops / row["teachbot_s"] / 1e9
                     row["teachbot_frac_peak"] = row["teachbot_gflops"] / row["peak_gflops"]
+                    row["teachbot_frac_onednn_peak"] = row["teachbot_gflops"] / row["peak_onednn_gflops"]
                     if "mbrl_s" in row:
                         row["mbrl_gflops"] = flops / row["mbrl_s"] / 1e9
                         row["mbrl_frac_peak"] = row["mbrl_gflops"] / row["peak_gflops"]

@@ -18,6 +18,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
+from teachbot.agents.pets import ensemble
 from teachbot.agents.pets.agent import PETSAgent, PETSConfig
 from teachbot.agents.pets.ensemble import (
     ONEDNN_BLOCK,
@@ -27,6 +28,7 @@ from teachbot.agents.pets.ensemble import (
     bound_logvar,
     folded_forward,
     onednn_available,
+    use_onednn,
     with_onednn,
 )
 from teachbot.agents.pets.propagation import ParticleEvaluator, goal_distance_cost
@@ -43,6 +45,33 @@ def _model(S: int = 11, A: int = 4, out: int = 11, hidden: int = 64, layers: int
             b.normal_(0.0, 0.3, generator=g)
         m.max_logvar.fill_(-2.0)
     return m.folded(elites_only=False)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """The planner's setting (configs and benchmarks: 1 thread), where the size rule is measured."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture
+def any_size(monkeypatch):
+    """oneDNN for every batch (the tests' models are below the size where the planner takes it)."""
+    monkeypatch.setattr(ensemble, "ONEDNN_MIN_WORK", 0)
+
+
+def test_small_batches_and_models_stay_on_bmm():
+    """The size rule: the realtime batch of a 4 x 200 model takes oneDNN, the arm preset's 3 x 128
+    model at the same batch (bmm as fast there) and tiny models do not, so their plans are unchanged."""
+    g = torch.Generator().manual_seed(0)
+    big = with_onednn(ProbabilisticEnsemble(15, 11, 5, 200, 4, generator=g).folded())
+    arm = with_onednn(ProbabilisticEnsemble(15, 11, 5, 128, 3, generator=g).folded())
+    assert use_onednn(big, 100, 1) and use_onednn(big, 50, 1) and not use_onednn(big, 40, 1)
+    assert not use_onednn(arm, 100, 1) and use_onednn(arm, 200, 1)
+    assert not use_onednn(big._replace(onednn=None), 10_000, 1)
+    assert not use_onednn(big, 100, 2) and use_onednn(big, 1600, 2)  # threads need more work per call
 
 
 def _reference(f: FoldedModel, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -66,7 +95,7 @@ def _reference(f: FoldedModel, x: torch.Tensor) -> tuple[torch.Tensor, torch.Ten
     "rows", [7, ONEDNN_FIRST_LAYER_MIN_ROWS + 13, ONEDNN_BLOCK + 45]
 )  # first layer by bmm; by oneDNN; several row blocks, the last partial
 @pytest.mark.parametrize("layers", [1, 3])
-def test_onednn_forward_matches_a_plain_reference_and_the_bmm_path(rows, layers):
+def test_onednn_forward_matches_a_plain_reference_and_the_bmm_path(rows, layers, any_size):
     f = _model(layers=layers)
     p = with_onednn(f)
     assert p.onednn is not None and f.onednn is None
@@ -78,14 +107,14 @@ def test_onednn_forward_matches_a_plain_reference_and_the_bmm_path(rows, layers)
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
 
 
-def test_onednn_forward_takes_the_expanded_input_of_the_expectation_path():
+def test_onednn_forward_takes_the_expanded_input_of_the_expectation_path(any_size):
     f = _model()
     x = torch.randn(40, 15, generator=torch.Generator().manual_seed(2)).expand(5, 40, 15)
     for a, r in zip(folded_forward(with_onednn(f), x), _reference(f, x.contiguous())):
         torch.testing.assert_close(a, r, rtol=1e-5, atol=1e-5)
 
 
-def test_packed_model_deep_copies_and_pickles_by_packing_again():
+def test_packed_model_deep_copies_and_pickles_by_packing_again(any_size):
     p = with_onednn(_model())
     x = torch.randn(5, 9, 15, generator=torch.Generator().manual_seed(3))
     want = folded_forward(p, x)
@@ -101,7 +130,7 @@ def test_with_onednn_leaves_other_dtypes_unpacked():
 
 
 @pytest.mark.parametrize("propagation", ["ts_inf", "ts1", "expectation"])
-def test_evaluator_costs_match_the_bmm_path(propagation):
+def test_evaluator_costs_match_the_bmm_path(propagation, any_size):
     f = _model()
     cost = goal_distance_cost(torch.tensor([0.1, -0.2, 0.3]), slice(8, 11), action_weight=0.05)
     s0 = torch.randn(11, generator=torch.Generator().manual_seed(2))
@@ -136,7 +165,7 @@ def _agent(matmul: str, seed: int, **kw) -> PETSAgent:
 @pytest.mark.parametrize(
     "kw",
     [
-        dict(hidden=48, layers=3, population=60, elites=6, horizon=5, iterations=2),
+        dict(hidden=96, layers=3, population=240, elites=12, horizon=5, iterations=2),
         dict(),  # the realtime preset (the defaults)
         dict(particles=20, population=400, elites=40, horizon=6, iterations=2),  # PETS' CEM, shorter H
     ],
@@ -154,6 +183,8 @@ def test_cem_plans_match_the_bmm_path(kw):
     ]
     new, old = _agent("onednn", 5, **kw), _agent("mkl", 5, **kw)
     assert new.evaluator(obs[0]).model.onednn is not None and old.evaluator(obs[0]).model.onednn is None
+    c = new.config
+    assert use_onednn(new.evaluator(obs[0]).model, c.population * c.particles // 5, 1)
     for o in obs:
         a, b = new.plan(o), old.plan(o)
         assert torch.equal(a.actions, b.actions) and torch.equal(a.mean, b.mean)

@@ -79,8 +79,9 @@ class PETSConfig:
     threads: int = field(0, "torch threads (0: leave torch's setting)")
     cpu_matmul: Literal["onednn", "mkl"] = field(
         "onednn",
-        "planner forward on a CPU: onednn (packed weights, bias and swish fused; 1.4-1.9x faster on "
-        "AMD EPYC, rounding differs in the last bits) or mkl (torch.bmm, the earlier planner bit for bit)",
+        "planner forward on a CPU: onednn (packed weights, bias and swish fused; 1.4-1.9x faster at the "
+        "realtime and paper presets on AMD EPYC, small models stay on bmm; rounding differs in the last "
+        "bits) or mkl (torch.bmm, the earlier planner bit for bit)",
     )
     device: str = field("auto", "where model and planner run: auto (CUDA when present), cpu, cuda, cuda:N")
     state_frame: Frame = field(

@@ -224,9 +224,10 @@ def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) ->
     departure from one big bmm per layer: same maths, rounding may differ in the last bit.)
 
     A CPU model with ``onednn`` packed weights (:func:`with_onednn`) runs :func:`_onednn_forward`
-    instead: the same maths, about 1.4-1.9x faster, rounding different in the last bits."""
-    if model.onednn is not None and x.device.type == "cpu":
-        return _onednn_forward(model, model.onednn, x)
+    instead when the batch is large enough (:func:`use_onednn`): the same maths, 1.4-1.9x faster
+    at the realtime and PETS-reacher settings, rounding different in the last bits."""
+    if use_onednn(model, x.shape[1]) and x.device.type == "cpu":
+        return _onednn_forward(model, model.onednn, x)  # type: ignore[arg-type]
     E, B = x.shape[0], x.shape[1]
     last = len(model.weights) - 1
     n_out = model.weights[-1].shape[-1]
@@ -252,9 +253,15 @@ def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) ->
 #: PETS-reacher batch (1600 rows per member), and the realtime batch (100) is one call
 ONEDNN_BLOCK = 800
 #: below this many rows per member the first layer (15 inputs: each oneDNN call is mostly its fixed
-#: ~10 us overhead) is one bmm over all members, bias and swish in place (measured: 56 vs 102 us at
-#: the realtime batch of 100 rows; even at 300, oneDNN ahead from 400)
+#: ~10 us overhead) is one bmm over all members, bias and swish in place (5 members, one core: 56 us
+#: against oneDNN's 102 at 100 rows, even at 300 rows, oneDNN ahead from 400)
 ONEDNN_FIRST_LAYER_MIN_ROWS = 300
+#: oneDNN is used only when a member's largest layer has at least this many multiply-adds per step
+#: (rows x in x out): each oneDNN call costs ~10-14 us on top of its product and there are E per layer
+#: against one bmm, so small models stay faster on bmm (same-run, one loaded core: 200 x 200 layers at
+#: 100 rows 0.63x the bmm time, 128 x 128 at 100 rows 0.82x per layer but no gain over the whole
+#: planner, 64 x 64 1.7x slower). 2e6 keeps the arm preset (3 x 128, 100 rows: 1.6e6) on bmm, unchanged.
+ONEDNN_MIN_WORK = 2_000_000
 _onednn_ok: bool | None = None
 
 
@@ -287,6 +294,10 @@ class OneDNNLayers:
     def __init__(self, weights: list[Tensor], biases: list[Tensor], n_out: int, rows: int = ONEDNN_BLOCK):
         self._dense = (weights, biases, n_out, rows)
         last = len(weights) - 1
+        #: multiply-adds per row of the member's largest layer (see ONEDNN_MIN_WORK)
+        self.max_layer_work = max(
+            int(w.shape[1]) * (n_out if i == last else int(w.shape[2])) for i, w in enumerate(weights)
+        )
         self.layers: list[list[tuple[Tensor, Tensor]]] = []
         for e in range(int(weights[0].shape[0])):
             member = []
@@ -309,6 +320,18 @@ def with_onednn(model: FoldedModel, rows: int = ONEDNN_BLOCK) -> FoldedModel:
         return model
     n_out = 2 * int(model.max_logvar.shape[0])
     return model._replace(onednn=OneDNNLayers(model.weights, model.biases, n_out, rows))
+
+
+def use_onednn(model: FoldedModel, rows: int, threads: int | None = None) -> bool:
+    """Whether :func:`folded_forward` takes oneDNN for ``rows`` rows per member on ``threads`` torch
+    threads (default: torch's setting): packed weights and enough work per call, at least
+    :data:`ONEDNN_MIN_WORK` x threads^2. (With 2 threads each call's rows are split and every call
+    forks and joins: at 2 threads, load ~6, the PETS-reacher planner took 0.47-0.53x the bmm
+    planner's time but the realtime one 0.95-1.3x, so the realtime batch stays on bmm there.)"""
+    if model.onednn is None:
+        return False
+    th = torch.get_num_threads() if threads is None else threads
+    return rows * model.onednn.max_layer_work >= ONEDNN_MIN_WORK * th * th
 
 
 def _onednn_forward(model: FoldedModel, packed: OneDNNLayers, x: Tensor) -> tuple[Tensor, Tensor]:
