@@ -226,8 +226,9 @@ def folded_forward(model: FoldedModel, x: Tensor, block: int = FORWARD_BLOCK) ->
     A CPU model with ``onednn`` packed weights (:func:`with_onednn`) runs :func:`_onednn_forward`
     instead when the batch is large enough (:func:`use_onednn`): the same maths, 1.4-1.9x faster
     at the realtime and PETS-reacher settings, rounding different in the last bits."""
-    if use_onednn(model, x.shape[1]) and x.device.type == "cpu":
-        return _onednn_forward(model, model.onednn, x)  # type: ignore[arg-type]
+    packed = model.onednn
+    if packed is not None and x.device.type == "cpu" and use_onednn(model, x.shape[1]):
+        return _onednn_forward(model, packed, x)
     E, B = x.shape[0], x.shape[1]
     last = len(model.weights) - 1
     n_out = model.weights[-1].shape[-1]
