@@ -347,11 +347,10 @@ def _onednn_forward(model: FoldedModel, packed: OneDNNLayers, x: Tensor) -> tupl
         _swish(x.add_(model.biases[0]))
         first = 1
     parts = []
-    for e in range(E):
-        *hidden, (w_out, b_out) = packed.layers[e][first:]
-        xe = x[e]
+    for layers, xe in zip(packed.layers, x.unbind(0)):
+        *hidden, (w_out, b_out) = layers[first:]
         for r0 in range(0, B, ONEDNN_BLOCK):
-            h = xe[r0 : r0 + ONEDNN_BLOCK]
+            h = xe if B <= ONEDNN_BLOCK else xe[r0 : r0 + ONEDNN_BLOCK]
             for w, b in hidden:
                 h = linear(h, w, b, "swish", [], "")
             parts.append(linear(h, w_out, b_out, "none", [], ""))
