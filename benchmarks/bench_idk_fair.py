@@ -188,12 +188,24 @@ def planner_success(sc: dict[str, Any], seeds: list[int]) -> float:
     return float(np.mean(wins))
 
 
-def run_all(jobs: list[tuple], workers: int) -> list[dict[str, Any]]:
-    if workers <= 1:
-        return [train_run(m, p, sc, s, **ch) for m, p, sc, s, ch in jobs]
-    with ProcessPoolExecutor(workers) as ex:
-        futs = [ex.submit(train_run, m, p, sc, s, **ch) for m, p, sc, s, ch in jobs]
-        return [f.result() for f in futs]
+def run_all(jobs: list[tuple], workers: int, phase: str = "runs") -> list[dict[str, Any]]:
+    """Every job's train_run result, in the jobs' order; a progress bar (stderr) counts finished runs."""
+    from concurrent.futures import as_completed
+
+    from tqdm import tqdm
+
+    with tqdm(total=len(jobs), desc=phase, unit="run", file=sys.stderr) as bar:
+        if workers <= 1:
+            out = []
+            for m, p, sc, s, ch in jobs:
+                out.append(train_run(m, p, sc, s, **ch))
+                bar.update()
+            return out
+        with ProcessPoolExecutor(workers) as ex:
+            futs = [ex.submit(train_run, m, p, sc, s, **ch) for m, p, sc, s, ch in jobs]
+            for _ in as_completed(futs):
+                bar.update()
+            return [f.result() for f in futs]
 
 
 def holm(p: list[float]) -> list[float]:
@@ -270,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     n_cand = 2 if a.smoke else 4
     # 1. tuning: every candidate of every method on the tuning seeds; the best mean is selected
     jobs = [(m, p, sc, s, {}) for m, (_, cands) in CANDIDATES.items() for p in cands[:n_cand] for s in tuning]
-    tune = run_all(jobs, a.workers)
+    tune = run_all(jobs, a.workers, "tuning")
     selected: dict[str, dict[str, Any]] = {}
     res["tuning"] = {}
     for m, (_, cands) in CANDIDATES.items():
@@ -279,7 +291,9 @@ def main(argv: list[str] | None = None) -> int:
         selected[m] = cands[:n_cand][int(np.argmax(means))]  # argmax: the first of equal means
         res["tuning"][m] = {"candidates": cands[:n_cand], "means": means, "selected": selected[m]}
     # 2. confirmation on fresh seeds
-    conf = run_all([(m, selected[m], sc, s, {}) for m in CANDIDATES for s in confirm], a.workers)
+    conf = run_all(
+        [(m, selected[m], sc, s, {}) for m in CANDIDATES for s in confirm], a.workers, "confirmation"
+    )
     vals = {m: np.array([r["success_rate"] for r in conf if r["method"] == m]) for m in CANDIDATES}
     from teachbot.stats import interval
 
@@ -308,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     sjobs = [(m, selected[m], sc, s, ch) for m in CANDIDATES for ch in changes for s in sens]
     sjobs += [(m, selected[m], sc, s, {"revelation": rho}) for m in HAS_IDK_OUTPUT
               for rho in SENSITIVITY["revelation"] for s in sens]  # fmt: skip
-    srun = run_all(sjobs, a.workers)
+    srun = run_all(sjobs, a.workers, "sensitivity")
     table: dict[str, dict[str, Any]] = {}
     for m in CANDIDATES:
         base = np.array([r["success_rate"] for r in srun if r["method"] == m and not r["change"]])
