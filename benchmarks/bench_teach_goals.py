@@ -23,7 +23,9 @@ Pre-registered design (written before the confirmation run; nothing below is tun
 * ``--set reuse`` (perception once, many goals): one perception model trained on 16 demos to 4
   goals (``--set any``'s cells 0, 2, 5, 7), then ``teach --perception`` at 4 goals no demo reached
   (one per azimuth bin, drawn as above from ``default_rng(29_002)``), seeds 31-33; the same targets.
-* ``--set demos``: success against the number of demos (3, 5, 10, 15) at ``any``'s goals, seed 31.
+* ``--set demos``: success against the number of demos (3, 5, 10, 15) at ``fresh``'s goals, seed
+  41, demos seeded as ``fresh``'s (2_200 + k): the 15-demo point is ``fresh``'s own run at seed 41
+  (the same job, not run twice).
 * ``--set fresh`` (a second confirmation on the current code, registered before its run): 8 new
   goals drawn as ``any``'s from ``default_rng(29_003)`` (``FRESH_SEED``), demos seeded 2_200 + k,
   seeds 41, 42, 43 (``FRESH_SEEDS``, unused before), otherwise ``any``'s design and targets.
@@ -130,8 +132,6 @@ def run_teach(job: dict[str, Any]) -> dict[str, Any]:
         make_demos(
             demos, n=job["n"], frames=100, seed=job["demo_seed"], goal=job["demo_goals"], progress=False
         )
-    if job.get("perception_from"):  # train the shared perception once (a teach run's perception)
-        pass
     goal_img = job["goal_image"]
     if goal_img is None:
         goal_img = str(demos / "goal.png")
@@ -470,17 +470,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--set", choices=("any", "reuse", "demos", "camera", "fresh"), default="any")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--seeds", help=f"default {SEEDS} ({FRESH_SEEDS} for --set fresh)")
+    ap.add_argument("--seeds", help=f"default {SEEDS} ({FRESH_SEEDS} for --set fresh and demos)")
     ap.add_argument("--goals", type=int, help="only the first N goals (a partial look, reported as such)")
     ap.add_argument(
         "--smoke", action="store_true", help="1 goal, 1 seed, tiny budget (CI's check that it runs)"
     )
     ap.add_argument("--out", default=str(RESULTS))
     a = ap.parse_args(argv)
-    default_seeds = FRESH_SEEDS if a.set == "fresh" else SEEDS
+    default_seeds = FRESH_SEEDS if a.set in ("fresh", "demos") else SEEDS
     seeds = tuple(int(s) for s in a.seeds.split(",")) if a.seeds else default_seeds
     out = Path(a.out) / (a.set + ("-smoke" if a.smoke else ""))
-    goals = {"reuse": reuse_goals, "fresh": fresh_goals}.get(a.set, any_goals)()
+    goals = {"reuse": reuse_goals, "fresh": fresh_goals, "demos": fresh_goals}.get(a.set, any_goals)()
     if a.goals:
         goals = goals[: a.goals]
     if a.set == "camera":
@@ -510,17 +510,19 @@ def main(argv: list[str] | None = None) -> int:
                         "teach_kw": teach_kw,
                     }
                 )
-    elif a.set == "demos":
+    elif a.set == "demos":  # fresh's goals, demos and first seed; 15 demos is fresh's own run
+        fresh = Path(a.out) / ("fresh" + ("-smoke" if a.smoke else ""))
         for k, g in enumerate(goals):
             for n in (3, 5, 10, 15):
+                full = n == 15 and not a.smoke
                 jobs.append(
                     {
                         "_goal": k,
                         "_n": n,
-                        "out": str(out / f"goal{k}" / f"n{n}"),
-                        "demos": str(out / f"goal{k}" / f"demos{n}"),
+                        "out": str(fresh / f"goal{k}" / f"seed{seeds[0]}" if full else out / f"goal{k}" / f"n{n}"),
+                        "demos": str(fresh / f"goal{k}" / "demos" if full else out / f"goal{k}" / f"demos{n}"),
                         "n": n,
-                        "demo_seed": 2_000 + k,
+                        "demo_seed": 2_200 + k,
                         "demo_goals": g,
                         "goal_image": None,
                         "seed": seeds[0],
