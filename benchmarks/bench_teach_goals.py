@@ -519,8 +519,12 @@ def main(argv: list[str] | None = None) -> int:
                     {
                         "_goal": k,
                         "_n": n,
-                        "out": str(fresh / f"goal{k}" / f"seed{seeds[0]}" if full else out / f"goal{k}" / f"n{n}"),
-                        "demos": str(fresh / f"goal{k}" / "demos" if full else out / f"goal{k}" / f"demos{n}"),
+                        "out": str(
+                            fresh / f"goal{k}" / f"seed{seeds[0]}" if full else out / f"goal{k}" / f"n{n}"
+                        ),
+                        "demos": str(
+                            fresh / f"goal{k}" / "demos" if full else out / f"goal{k}" / f"demos{n}"
+                        ),
                         "n": n,
                         "demo_seed": 2_200 + k,
                         "demo_goals": g,
