@@ -26,6 +26,7 @@ TEACHBOT = [sys.executable, "-m", "teachbot.cli"]
 
 def _start(args: list[str]) -> subprocess.Popen:
     env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa", "TEACHBOT_DEVICE": "cpu"}
+    env["PYTHONFAULTHANDLER"] = "1"  # a child that hangs is sent SIGABRT: its threads' stacks go to stderr
     return subprocess.Popen(
         [*TEACHBOT, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
     )
@@ -132,8 +133,14 @@ def test_pretrain_first_signal_stops_and_writes_no_weights(tmp_path, sig, phase)
     try:
         p.wait(timeout=30)
     except subprocess.TimeoutExpired:
-        p.kill()
-        pytest.fail(f"still running 30 s after the first {signal.Signals(sig).name}")
+        p.send_signal(signal.SIGABRT)  # faulthandler: where it is stuck
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+        pytest.fail(
+            f"still running 30 s after the first {signal.Signals(sig).name}:\n{err_reader.rest()[-6000:]}"
+        )
     err = err_reader.rest()
     assert p.returncode == 130, err[-2000:]
     assert f"no weights written ({out} is unchanged)" in err

@@ -107,6 +107,14 @@ class ArmCamera:
             self.distractors.append((int(kinds[k]), np.array([h, h, h]), pos, rgba))
         return {**view, "distractors": len(self.distractors)}
 
+    def close(self) -> None:
+        """Free the distractor renderer's GL context now (in its own context), not at interpreter exit."""
+        if self._renderer is not None:
+            from teachbot.robots.arm.sim import _close_renderer
+
+            r, self._renderer = self._renderer, None
+            _close_renderer(r)
+
     def __call__(self) -> np.ndarray:
         if not self.distractors:
             return self.robot.render(width=self.size, height=self.size, camera=self.cam)

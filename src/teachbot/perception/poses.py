@@ -88,17 +88,20 @@ def render_poses(
     robot = SimArm()
     robot.connect()
     cam = ArmCamera(robot, size)
-    robot.reset(goal_configuration(g))
-    goal_frame = cam()
-    frames, tool = [], []
-    rrng = np.random.default_rng([seed, 1])
-    for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
-        if randomize is not None:
-            cam.randomize(randomize, rrng)
-        robot.reset(qi)
-        frames.append(cam())
-        tool.append(robot.read().sensors["tool"])
-    robot.close()
+    try:  # a Ctrl-C mid-loop frees the GL contexts here, not in finalizers at interpreter exit
+        robot.reset(goal_configuration(g))
+        goal_frame = cam()
+        frames, tool = [], []
+        rrng = np.random.default_rng([seed, 1])
+        for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
+            if randomize is not None:
+                cam.randomize(randomize, rrng)
+            robot.reset(qi)
+            frames.append(cam())
+            tool.append(robot.read().sensors["tool"])
+    finally:
+        cam.close()
+        robot.close()
     return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, g)
 
 
@@ -150,18 +153,21 @@ def render_joint_set(
     robot = SimArm()
     robot.connect()
     cam = ArmCamera(robot, size)
-    robot.reset(goal_configuration(np.asarray(FIXED_GOAL, float)))
-    goal_frame = cam()
-    frames, tool = [], []
-    for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
-        if rng.uniform() < clean:
-            robot.restore_appearance()
-            cam.distractors = []
-            cam.set_view(CAMERA)
-        else:
-            cam.randomize(randomize, rng)
-        robot.reset(qi)
-        frames.append(cam())
-        tool.append(robot.read().sensors["tool"])
-    robot.close()
+    try:  # as render_poses: the GL contexts are freed here on a Ctrl-C too
+        robot.reset(goal_configuration(np.asarray(FIXED_GOAL, float)))
+        goal_frame = cam()
+        frames, tool = [], []
+        for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
+            if rng.uniform() < clean:
+                robot.restore_appearance()
+                cam.distractors = []
+                cam.set_view(CAMERA)
+            else:
+                cam.randomize(randomize, rng)
+            robot.reset(qi)
+            frames.append(cam())
+            tool.append(robot.read().sensors["tool"])
+    finally:
+        cam.close()
+        robot.close()
     return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, np.asarray(FIXED_GOAL, float))
