@@ -170,17 +170,9 @@ def _agent(matmul: str, seed: int, **kw) -> PETSAgent:
         dict(particles=20, population=400, elites=40, horizon=6, iterations=2),  # PETS' CEM, shorter H
     ],
 )
-def test_cem_plans_match_the_bmm_path(kw):
+def test_cem_plans_match_the_bmm_path(kw, arm_goal_obs):
     """Warm-started MPC steps: the same actions and the predicted cost within float tolerance."""
-    rng = np.random.default_rng(0)
-    obs = [
-        {
-            "observation": rng.normal(size=8).astype(np.float32),
-            "achieved_goal": rng.normal(size=3).astype(np.float32) * 0.2,
-            "desired_goal": np.array([0.17, 0.0, 0.17], np.float32),
-        }
-        for _ in range(3)
-    ]
+    obs = arm_goal_obs
     new, old = _agent("onednn", 5, **kw), _agent("mkl", 5, **kw)
     assert new.evaluator(obs[0]).model.onednn is not None and old.evaluator(obs[0]).model.onednn is None
     c = new.config

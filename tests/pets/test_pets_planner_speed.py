@@ -143,17 +143,9 @@ def _arm_agent(seed: int) -> PETSAgent:
     return ag
 
 
-def test_cem_plans_of_the_agent_are_bit_identical(monkeypatch):
+def test_cem_plans_of_the_agent_are_bit_identical(monkeypatch, arm_goal_obs):
     """Three warm-started MPC steps of the agent vs the same agent planning with the previous code."""
-    rng = np.random.default_rng(0)
-    obs = [
-        {
-            "observation": rng.normal(size=8).astype(np.float32),
-            "achieved_goal": rng.normal(size=3).astype(np.float32) * 0.2,
-            "desired_goal": np.array([0.17, 0.0, 0.17], np.float32),
-        }
-        for _ in range(3)
-    ]
+    obs = arm_goal_obs
     new = _arm_agent(5)
     plans_new = [new.plan(o) for o in obs]
     old = _arm_agent(5)

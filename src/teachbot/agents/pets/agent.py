@@ -24,6 +24,7 @@ perception issue's latent distance to a goal embedding goes there).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
@@ -140,6 +141,21 @@ class PETSConfig:
 YAW_SLACK = 0.3
 
 
+def base_facing_term(weight: float, tool: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor] | None:
+    """The arm's base-facing planner term, or None when ``weight`` is 0: states (..., 8) (joint 1
+    first) -> ``weight * rho_g * max(0, |q1 - phi_g| - YAW_SLACK)``, ``(rho_g, phi_g)`` the horizontal
+    distance and azimuth of the goal's tool position ``tool`` (3 values)."""
+    if not weight:
+        return None
+    scale = weight * float(torch.linalg.vector_norm(tool[:2]))
+    phi_g = float(torch.atan2(tool[1], tool[0]))
+
+    def term(states: torch.Tensor) -> torch.Tensor:
+        return scale * ((states[..., 0] - phi_g).abs_() - YAW_SLACK).clamp_(min=0.0)
+
+    return term
+
+
 def is_goal_space(space: gym.Space) -> bool:
     return isinstance(space, gym.spaces.Dict) and {"observation", "achieved_goal", "desired_goal"} <= set(
         space.spaces
@@ -252,14 +268,12 @@ class PETSAgent(Agent):
         when facing away). Within ``YAW_SLACK`` of facing the goal the term is 0, so the tool's
         lateral offset costs no precision."""
         frame, G, w = self.config.state_frame, self.goal_dim, self.config.action_cost
-        wy = self.config.yaw_cost
-        rho_g = float(torch.linalg.vector_norm(goal[:2]))
-        phi_g = float(torch.atan2(goal[1], goal[0]))
+        yaw = base_facing_term(self.config.yaw_cost, goal)
 
         def cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
             c = torch.linalg.vector_norm(frames.decode_goal(frame, states, G) - goal, dim=-1)
-            if wy:
-                c = c + (wy * rho_g) * ((states[..., 0] - phi_g).abs_() - YAW_SLACK).clamp_(min=0.0)
+            if yaw is not None:
+                c = c + yaw(states)
             return c + w * (actions**2).sum(-1) if w else c
 
         return cost

@@ -234,19 +234,9 @@ class PETSHeadAgent(PETSAgent):
         about joint 1 from the arm's start is otherwise a local minimum of the summed distance:
         folding the arm in towards the base lowers the distance at once, turning the base only
         slowly at first."""
-        from teachbot.agents.pets.agent import YAW_SLACK
+        from teachbot.agents.pets.agent import base_facing_term
 
-        wy = self.config.yaw_cost
-        if not wy:
-            return None
-        tool = goal[-3:]
-        scale = wy * float(torch.linalg.vector_norm(tool[:2]))
-        phi_g = float(torch.atan2(tool[1], tool[0]))
-
-        def term(states: torch.Tensor) -> torch.Tensor:
-            return scale * ((states[..., 0] - phi_g).abs() - YAW_SLACK).clamp(min=0.0)
-
-        return term
+        return base_facing_term(self.config.yaw_cost, goal[-3:])
 
     def _cost(self, obs: Any) -> CostFn | None:
         if self._cost_fn is not None:
