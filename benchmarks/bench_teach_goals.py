@@ -512,8 +512,8 @@ def main(argv: list[str] | None = None) -> int:
                 )
     elif a.set == "demos":  # fresh's goals, demos and first seed; 15 demos is fresh's own run
         fresh = Path(a.out) / ("fresh" + ("-smoke" if a.smoke else ""))
-        for k, g in enumerate(goals):
-            for n in (3, 5, 10, 15):
+        for n in (3, 5, 10, 15):  # the fewest demos first, at every goal
+            for k, g in enumerate(goals):
                 full = n == 15 and not a.smoke
                 jobs.append(
                     {
