@@ -11,7 +11,14 @@ barely changes the image when it tilts.
 
     python benchmarks/diag_wrist_visibility.py   -> benchmarks/results/teach_any_goal/wrist_visibility.{json,png}
 
-No learner runs; about a minute of one core.
+Second part (``ranking``), at the cases where ``teach``'s goal estimate missed (``any`` goal 0 under
+the moved cameras, ``fresh`` goal 0 clean) and two goals on the left for contrast: 400 poses
+drawn uniformly within +-0.25 rad of the goal configuration per joint (``default_rng(0)``) and the
+wrist-turned pose are compared with the goal image by the pixel distance at several resolutions
+(the match's 24-px thumbnails, 32 and 48 px, the full 64 px, blurred 0-2 px): does the
+wrist-turned pose rank first, and how far is the best-ranked pose's tool from the goal?
+
+No learner runs; about two minutes of one core.
 """
 
 from __future__ import annotations
@@ -65,6 +72,64 @@ def measure(goal: np.ndarray, camera_seed: int | None) -> dict[str, Any]:
     }
 
 
+#: (set, goal, camera) of the ranking part: the estimate's misses, then two left goals
+RANKING_CASES = (
+    ("any", 0, "moved-101"),
+    ("any", 0, "moved-102"),
+    ("fresh", 0, "clean"),
+    ("any", 5, "moved-101"),
+    ("fresh", 6, "clean"),
+)
+RESOLUTIONS = ((24, 1.0), (32, 1.0), (48, 1.0), (64, 0.0), (64, 1.0), (64, 2.0))
+
+
+def ranking(goal: np.ndarray, camera_seed: int | None, n: int = 400) -> dict[str, Any]:
+    import cv2
+
+    from teachbot.perception.demos import ArmCamera, Randomization, goal_configuration
+    from teachbot.robots.arm.sim import SimArm
+
+    robot = SimArm()
+    robot.connect()
+    cam = ArmCamera(robot, 64)
+    rng = np.random.default_rng(0)
+    try:
+        if camera_seed is not None:
+            cam.randomize(Randomization(), np.random.default_rng(camera_seed))
+        q = goal_configuration(goal)
+        robot.reset(q)
+        goal_img = cam()
+        poses = [q + [0, 0, 0, WRIST], q + [0, 0, 0, -WRIST]] + [
+            q + rng.uniform(-0.25, 0.25, 4) for _ in range(n)
+        ]
+        frames, tools = [], []
+        for p in poses:
+            robot.reset(p)
+            frames.append(cam())
+            tools.append(robot.read().sensors["tool"])
+    finally:
+        cam.close()
+        robot.close()
+    dist = np.linalg.norm(np.stack(tools) - goal, axis=1)
+    out = {}
+    for size, blur in RESOLUTIONS:
+
+        def prep(f: np.ndarray, size: int = size, blur: float = blur) -> np.ndarray:
+            x = f.astype(np.float32)
+            if size != 64:
+                x = cv2.resize(x, (size, size), interpolation=cv2.INTER_AREA)
+            return (cv2.GaussianBlur(x, (0, 0), blur) if blur else x).ravel()
+
+        g = prep(goal_img)
+        d = np.array([np.linalg.norm(prep(f) - g) for f in frames])
+        order = np.argsort(d)
+        out[f"{size}px_blur{blur:g}"] = {
+            "wrist_turned_rank": int(min(np.flatnonzero(order == 0)[0], np.flatnonzero(order == 1)[0])) + 1,
+            "best_tool_error_m": float(dist[order[0]]),
+        }
+    return {"poses": n + 2, "by_resolution": out}
+
+
 def main() -> int:
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     from bench_teach_goals import CAMERA_CONDITIONS, any_goals, fresh_goals
@@ -85,8 +150,24 @@ def main() -> int:
                     "deg from the line of sight",
                     flush=True,
                 )
+    sets, cams = {"any": any_goals(), "fresh": fresh_goals()}, dict(CAMERA_CONDITIONS)
+    ranks = []
+    for name, k, cam_name in RANKING_CASES:
+        r = {"set": name, "goal": k, "camera": cam_name, **ranking(sets[name][k], cams[cam_name])}
+        ranks.append(r)
+        print(
+            f"ranking, {name} goal {k} {cam_name}: "
+            + "; ".join(
+                f"{res}: wrist-turned pose ranks {v['wrist_turned_rank']}, best {100 * v['best_tool_error_m']:.1f} cm"
+                for res, v in r["by_resolution"].items()
+            ),
+            flush=True,
+        )
     OUT.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(OUT / "summary.json", {"wrist_rad": WRIST, "changed_threshold": CHANGED, "rows": rows})
+    atomic_write_json(
+        OUT / "summary.json",
+        {"wrist_rad": WRIST, "changed_threshold": CHANGED, "rows": rows, "ranking": ranks},
+    )
     plot(rows, OUT / "pixels_by_azimuth.png")
     print(f"wrote {OUT / 'summary.json'}")
     return 0
