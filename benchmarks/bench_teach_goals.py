@@ -476,6 +476,11 @@ def main(argv: list[str] | None = None) -> int:
         "--smoke", action="store_true", help="1 goal, 1 seed, tiny budget (CI's check that it runs)"
     )
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument(
+        "--summarise",
+        action="store_true",
+        help="run nothing: summarise the runs already done (a stopped run; reported as partial)",
+    )
     a = ap.parse_args(argv)
     default_seeds = FRESH_SEEDS if a.set in ("fresh", "demos") else SEEDS
     seeds = tuple(int(s) for s in a.seeds.split(",")) if a.seeds else default_seeds
@@ -569,6 +574,10 @@ def main(argv: list[str] | None = None) -> int:
                 )
     t0, _c0 = time.perf_counter(), time.process_time()
     runs = []
+    missing = []
+    if a.summarise:  # only the finished runs; the rest are listed as missing
+        missing = [j["out"] for j in jobs if not (Path(j["out"]) / "report.json").is_file()]
+        jobs = [j for j in jobs if j["out"] not in missing]
     with ProcessPoolExecutor(max_workers=a.workers, mp_context=SPAWN) as pool:
         for job, res in zip(jobs, pool.map(run_teach, jobs)):
             res = {**res, "_goal": job["_goal"], "_n": job.get("_n")}
@@ -579,11 +588,15 @@ def main(argv: list[str] | None = None) -> int:
                 f"CPU {res['cpu_seconds']['total']:.0f} s",
                 flush=True,
             )
-    if a.set == "demos":
+    if a.set == "demos":  # a number of demos is summarised only when every goal's run is done
         summary: dict[str, Any] = {"by_demos": {}}
         for n in (3, 5, 10, 15):
-            summary["by_demos"][str(n)] = summarise([r for r in runs if r["_n"] == n], goals, seeds[:1])
+            rs = [r for r in runs if r["_n"] == n]
+            if len({r["_goal"] for r in rs}) == len(goals):
+                summary["by_demos"][str(n)] = summarise(rs, goals, seeds[:1])
     else:
+        if missing:
+            raise SystemExit(f"--summarise: {len(missing)} runs not done ({missing[0]} ...); run them first")
         summary = summarise(runs, goals, seeds)
     summary.update(
         {
@@ -592,6 +605,7 @@ def main(argv: list[str] | None = None) -> int:
             "wall_seconds": time.perf_counter() - t0,
             "loadavg_end": list(os.getloadavg()),
             "partial_goals": a.goals,
+            "missing_runs": [str(Path(m).relative_to(Path(a.out))) for m in missing],
         }
     )
     from teachbot.io import atomic_write_json
