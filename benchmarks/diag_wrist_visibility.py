@@ -38,15 +38,11 @@ CHANGED = 20  # a pixel counts as changed when a channel moves by more than this
 
 
 def measure(goal: np.ndarray, camera_seed: int | None) -> dict[str, Any]:
-    from teachbot.perception.demos import CAMERA, ArmCamera, Randomization, goal_configuration
+    from teachbot.perception.demos import CAMERA, Randomization, arm_camera, goal_configuration
     from teachbot.robots.arm.kinematics import fk_points
-    from teachbot.robots.arm.sim import SimArm
 
-    robot = SimArm()
-    robot.connect()
-    cam = ArmCamera(robot, 64)
     view = CAMERA
-    try:
+    with arm_camera(64) as (robot, cam):
         if camera_seed is not None:
             view = cam.randomize(Randomization(), np.random.default_rng(camera_seed))
         q = goal_configuration(goal)
@@ -57,9 +53,6 @@ def measure(goal: np.ndarray, camera_seed: int | None) -> dict[str, Any]:
             robot.reset(q + [0, 0, 0, sign * WRIST])
             changed.append(int((np.abs(cam().astype(int) - img).max(-1) > CHANGED).sum()))
             moved.append(float(np.linalg.norm(robot.read().sensors["tool"] - tool)))
-    finally:
-        cam.close()
-        robot.close()
     az, el = np.radians(view["azimuth"]), np.radians(view["elevation"])
     sight = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     pts = fk_points(q[None])[0]
@@ -86,14 +79,10 @@ RESOLUTIONS = ((24, 1.0), (32, 1.0), (48, 1.0), (64, 0.0), (64, 1.0), (64, 2.0))
 def ranking(goal: np.ndarray, camera_seed: int | None, n: int = 400) -> dict[str, Any]:
     import cv2
 
-    from teachbot.perception.demos import ArmCamera, Randomization, goal_configuration
-    from teachbot.robots.arm.sim import SimArm
+    from teachbot.perception.demos import Randomization, arm_camera, goal_configuration
 
-    robot = SimArm()
-    robot.connect()
-    cam = ArmCamera(robot, 64)
     rng = np.random.default_rng(0)
-    try:
+    with arm_camera(64) as (robot, cam):
         if camera_seed is not None:
             cam.randomize(Randomization(), np.random.default_rng(camera_seed))
         q = goal_configuration(goal)
@@ -107,9 +96,6 @@ def ranking(goal: np.ndarray, camera_seed: int | None, n: int = 400) -> dict[str
             robot.reset(p)
             frames.append(cam())
             tools.append(robot.read().sensors["tool"])
-    finally:
-        cam.close()
-        robot.close()
     dist = np.linalg.norm(np.stack(tools) - goal, axis=1)
     out = {}
     for size, blur in RESOLUTIONS:

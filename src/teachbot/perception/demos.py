@@ -15,6 +15,8 @@ every demo), ``goal.json`` (goal tool xyz and joint angles, so envs can report t
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -133,6 +135,22 @@ class ArmCamera:
             )
             sc.ngeom += 1
         return np.asarray(r.render(), dtype=np.uint8)
+
+
+@contextlib.contextmanager
+def arm_camera(size: int = 64) -> Iterator[tuple[Any, ArmCamera]]:
+    """A connected simulated arm and its perception camera; both closed on leaving (a Ctrl-C too:
+    their GL contexts are freed then, not by finalizers at interpreter exit)."""
+    from teachbot.robots.arm.sim import SimArm
+
+    robot = SimArm()
+    robot.connect()
+    cam = ArmCamera(robot, size)
+    try:
+        yield robot, cam
+    finally:
+        cam.close()
+        robot.close()
 
 
 #: vertical field of view of the perception camera [deg] (MuJoCo's default for a free camera)

@@ -79,16 +79,12 @@ def render_poses(
     from tqdm import tqdm
 
     from teachbot.envs.arm.reach import FIXED_GOAL
-    from teachbot.perception.demos import ArmCamera, goal_configuration
-    from teachbot.robots.arm.sim import SimArm
+    from teachbot.perception.demos import arm_camera, goal_configuration
 
     g = np.asarray(FIXED_GOAL if goal is None else goal, float)
     rng = np.random.default_rng(seed)
     q, group = sample_pose_joints(n, rng, g)
-    robot = SimArm()
-    robot.connect()
-    cam = ArmCamera(robot, size)
-    try:  # a Ctrl-C mid-loop frees the GL contexts here, not in finalizers at interpreter exit
+    with arm_camera(size) as (robot, cam):
         robot.reset(goal_configuration(g))
         goal_frame = cam()
         frames, tool = [], []
@@ -99,9 +95,6 @@ def render_poses(
             robot.reset(qi)
             frames.append(cam())
             tool.append(robot.read().sensors["tool"])
-    finally:
-        cam.close()
-        robot.close()
     return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, g)
 
 
@@ -146,14 +139,10 @@ def render_joint_set(
     from tqdm import tqdm
 
     from teachbot.envs.arm.reach import FIXED_GOAL
-    from teachbot.perception.demos import CAMERA, ArmCamera, goal_configuration
-    from teachbot.robots.arm.sim import SimArm
+    from teachbot.perception.demos import CAMERA, arm_camera, goal_configuration
 
     q, group = joints_group
-    robot = SimArm()
-    robot.connect()
-    cam = ArmCamera(robot, size)
-    try:  # as render_poses: the GL contexts are freed here on a Ctrl-C too
+    with arm_camera(size) as (robot, cam):
         robot.reset(goal_configuration(np.asarray(FIXED_GOAL, float)))
         goal_frame = cam()
         frames, tool = [], []
@@ -167,7 +156,4 @@ def render_joint_set(
             robot.reset(qi)
             frames.append(cam())
             tool.append(robot.read().sensors["tool"])
-    finally:
-        cam.close()
-        robot.close()
     return PoseSet(np.stack(frames), np.stack(tool), q, group, goal_frame, np.asarray(FIXED_GOAL, float))
