@@ -112,10 +112,10 @@ class ArmCamera:
     def close(self) -> None:
         """Free the distractor renderer's GL context now (in its own context), not at interpreter exit."""
         if self._renderer is not None:
-            from teachbot.robots.arm.sim import _close_renderer
+            from teachbot.robots.arm.sim import close_renderer
 
             r, self._renderer = self._renderer, None
-            _close_renderer(r)
+            close_renderer(r)
 
     def __call__(self) -> np.ndarray:
         if not self.distractors:

@@ -143,7 +143,7 @@ class SimArm(RobotDriver):
     def close(self) -> None:
         self.connected = False
         for r in self._renderers.values():
-            _close_renderer(r)
+            close_renderer(r)
         self._renderers.clear()
 
     def reset(
@@ -217,7 +217,7 @@ class SimArm(RobotDriver):
         if r is None:
             r = mujoco.Renderer(self.model, height=key[0], width=key[1])
             while len(self._renderers) >= self.MAX_RENDERERS:  # each holds a GL context: bound them
-                _close_renderer(self._renderers.pop(next(iter(self._renderers))))  # least recently used
+                close_renderer(self._renderers.pop(next(iter(self._renderers))))  # least recently used
         self._renderers[key] = r  # (re)inserted last: dict order is the recency order
         r.update_scene(self.data, camera=camera)
         return np.asarray(r.render(), dtype=np.uint8)
@@ -225,12 +225,12 @@ class SimArm(RobotDriver):
     def __del__(self) -> None:
         for r in getattr(self, "_renderers", {}).values():
             try:
-                _close_renderer(r)
+                close_renderer(r)
             except Exception:  # noqa: BLE001 - interpreter shutdown
                 pass
 
 
-def _close_renderer(r: Any) -> None:
+def close_renderer(r: Any) -> None:
     """Close a mujoco Renderer in its own GL context. ``Renderer.close`` frees the MjrContext's GL
     objects in whatever context is current; with several renderers that is another one's, whose
     textures and buffers it then deletes (measured: later frames of the others came out garbled)."""
