@@ -38,6 +38,16 @@ def steer_policy(batch: NavBatch, gain: float = 0.8) -> np.ndarray:
     return np.argmin(np.abs(np.deg2rad(TURN_DEG)[None] - gain * br[:, None]), 1)
 
 
+def camera_steer_policy(obs: np.ndarray, batch: NavBatch, gain: float = 0.8) -> np.ndarray:
+    """A reference that sees only the percept: steer by the bearing the 12 camera values code
+    (their weighted mean), straight on while the camera sees nothing (the marker hidden)."""
+    cam = np.asarray(obs)[:, N_SONAR + N_LASER :]
+    total = cam.sum(1)
+    br = (cam * batch.cam_centres[None]).sum(1) / np.maximum(total, 1e-9)
+    a = np.argmin(np.abs(np.deg2rad(TURN_DEG)[None] - gain * br[:, None]), 1)
+    return np.where(total > 1e-6, a, int(np.flatnonzero(TURN_DEG == 0.0)[0]))
+
+
 def attention(q: Any, obs: np.ndarray) -> dict[str, float]:
     """Mean over states of |∂Q(s, a*)/∂s| (env units) per group: ``<group>`` summed over the group's
     sensors, ``<group>_per_sensor`` averaged over them. ``q`` is a ``PerActionMLP`` of Q / 100."""

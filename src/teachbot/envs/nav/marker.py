@@ -40,6 +40,8 @@ class NavMarkerEnv(gym.Env):
         start_bearing: float | None = None,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (300, 360),
+        obstacle_size: tuple[float, float] | None = None,
+        occlusion: bool | None = None,
     ):
         from teachbot.envs.topdown import check_render_args
 
@@ -56,6 +58,8 @@ class NavMarkerEnv(gym.Env):
             marker_index=marker_index,
             marker_choices=marker_choices,
             start_bearing=start_bearing,
+            obstacle_size=obstacle_size,
+            occlusion=occlusion,
         )
         self.observation_space = spaces.Box(0.0, 1.0, (OBS_DIM,), np.float32)
         self.action_space = spaces.Discrete(N_ACTIONS)
@@ -150,8 +154,12 @@ def make_nav_marker(
     marker_index: int = 0,
     render_mode: str | None = None,
     render_size: tuple[int, int] = (300, 360),
+    obstacle_size: tuple[float, float] | None = None,
+    occlusion: bool | None = None,
 ) -> NavMarkerEnv:
-    """``render_mode="rgb_array"``: top-down frames of ``render_size`` (height, width) pixels."""
+    """``render_mode="rgb_array"``: top-down frames of ``render_size`` (height, width) pixels.
+    ``obstacle_size``: (smallest, largest) side of the square obstacles in m (default 0.8-1.1);
+    ``occlusion``: obstacles hide the marker from the camera (default: it is seen over them)."""
     return NavMarkerEnv(
         room=room,
         marker=marker,
@@ -160,4 +168,6 @@ def make_nav_marker(
         marker_index=marker_index,
         render_mode=render_mode,
         render_size=render_size,
+        obstacle_size=obstacle_size,
+        occlusion=occlusion,
     )

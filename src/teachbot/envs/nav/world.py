@@ -140,6 +140,8 @@ class NavParams:
     slow_dist: float = 0.9
     turn_dist: float = 0.55
     stop_dist: float = 0.15
+    obstacle_size: tuple[float, float] = (0.8, 1.1)  # side of the square obstacles, uniform in this range
+    occlusion: bool = False  # obstacles hide the marker from the camera (they are lower by default)
 
 
 class NavBatch:
@@ -168,6 +170,8 @@ class NavBatch:
         marker_index: int = 0,
         marker_choices: tuple[int, ...] | None = None,
         start_bearing: float | None = None,
+        obstacle_size: tuple[float, float] | None = None,
+        occlusion: bool | None = None,
     ):
         if room not in ROOMS:
             raise ValueError(f"room={room!r}: known rooms {sorted(ROOMS)}")
@@ -194,6 +198,16 @@ class NavBatch:
                     "must be in view at the start)"
                 )
             self.p = dataclasses.replace(self.p, start_bearing=float(start_bearing))
+        if obstacle_size is not None:
+            lo, hi = (float(v) for v in obstacle_size)
+            if not 0.2 <= lo <= hi <= 3.0:
+                raise ValueError(
+                    f"obstacle_size={tuple(obstacle_size)}: need 0.2 <= smallest <= largest <= 3.0 (the "
+                    "side of a square obstacle in m)"
+                )
+            self.p = dataclasses.replace(self.p, obstacle_size=(lo, hi))
+        if occlusion is not None:
+            self.p = dataclasses.replace(self.p, occlusion=bool(occlusion))
         self.static_segs = room_segments(self.room)
         self.rngs = [np.random.default_rng(i) for i in range(n)]
         self.pose = np.zeros((n, 3))
@@ -278,20 +292,37 @@ class NavBatch:
         )
         mx, my, nx, ny = self.marker[i]
         no_boxes = np.zeros((1, 0, 4))
+        # a start where the first obstacle does not fit on the way is drawn again, so that a test
+        # "with one obstacle" always has one (large obstacles need starts far from the marker)
         for _ in range(10_000):
             xy = rng.uniform([0.0, 0.0], [r.width, r.depth])
             d = np.hypot(xy[0] - mx, xy[1] - my)
             depth = (xy[0] - mx) * nx + (xy[1] - my) * ny
-            if (
+            if not (
                 p.start_dist[0] <= d <= p.start_dist[1]
                 and depth > 1.0
                 and not self.occupied(xy[None], no_boxes, 0.7)[0]
             ):
+                continue
+            head = np.arctan2(my - xy[1], mx - xy[0]) + np.deg2rad(
+                rng.uniform(-p.start_bearing, p.start_bearing)
+            )
+            boxes = self._place_obstacles(rng, xy, self.marker[i, :2])
+            if self.n_obstacles == 0 or boxes[0, 0] != -10.0:
                 break
         else:  # pragma: no cover - every shipped room has room to start in
-            raise RuntimeError(f"room {r.name}: found no start pose")
-        head = np.arctan2(my - xy[1], mx - xy[0]) + np.deg2rad(rng.uniform(-p.start_bearing, p.start_bearing))
+            raise RuntimeError(f"room {r.name}: found no start pose (obstacle_size={p.obstacle_size})")
         self.pose[i] = (xy[0], xy[1], wrap(head))
+        self.obstacles[i] = boxes
+        self.key[i] = rng.integers(0, 2**63, dtype=np.int64)
+        self.t[i] = 0
+
+    def _place_obstacles(self, rng: np.random.Generator, xy: np.ndarray, marker_xy: np.ndarray) -> np.ndarray:
+        """(n_obstacles, 4) boxes for a start at ``xy``: the first on the straight path to the
+        marker, the others anywhere free; a box that finds no place stays parked at -10 (none)."""
+        p, r = self.p, self.room
+        mx, my = marker_xy
+        no_boxes = np.zeros((1, 0, 4))
         boxes = np.full((self.n_obstacles, 4), -10.0)
         for k in range(self.n_obstacles):
             for _ in range(1000):
@@ -300,16 +331,32 @@ class NavBatch:
                     c = xy + f * (np.array([mx, my]) - xy) + rng.uniform(-0.3, 0.3, 2)
                 else:
                     c = rng.uniform([0.0, 0.0], [r.width, r.depth])
-                half = rng.uniform(0.4, 0.55)
+                half = rng.uniform(p.obstacle_size[0] / 2, p.obstacle_size[1] / 2)
                 bx = np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half])
                 far_start = np.hypot(*(c - xy)) > half + 0.9
                 far_marker = np.hypot(c[0] - mx, c[1] - my) > half + p.success_radius + 0.3
                 if far_start and far_marker and not self.occupied(c[None], no_boxes, half + 0.1)[0]:
                     boxes[k] = bx
                     break
-        self.obstacles[i] = boxes
-        self.key[i] = rng.integers(0, 2**63, dtype=np.int64)
-        self.t[i] = 0
+        return boxes
+
+    def occluded(self) -> np.ndarray:
+        """(n,) whether an obstacle box lies on the line of sight robot -> marker (slab test)."""
+        if self.n_obstacles == 0:
+            return np.zeros(self.n, bool)
+        p0 = self.pose[:, None, :2]  # n 1 2
+        d = self.marker[:, None, :2] - p0
+        lo, hi = self.obstacles[..., :2], self.obstacles[..., 2:]  # n k 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (lo - p0) / d, (hi - p0) / d
+        tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
+        # a coordinate along which the sight line does not move: inside the slab or never in it
+        flat = np.abs(d) < 1e-12
+        inside = (p0 >= lo) & (p0 <= hi)
+        tmin = np.where(flat, np.where(inside, -np.inf, np.inf), tmin)
+        tmax = np.where(flat, np.where(inside, np.inf, -np.inf), tmax)
+        enter, leave = tmin.max(-1), tmax.min(-1)
+        return ((leave >= np.maximum(enter, 0.0)) & (enter <= 1.0)).any(-1)
 
     # -- sensing -----------------------------------------------------------------------------
     def observe(self) -> np.ndarray:
@@ -325,7 +372,8 @@ class NavBatch:
         laser = np.clip(laser / p.laser_range + p.laser_noise * noise[:, N_SONAR:], 0.0, 1.0)
         b, _, _ = self.bearing()
         cam = np.exp(-0.5 * ((b[:, None] - self.cam_centres[None, :]) / np.deg2rad(p.camera_sigma)) ** 2)
-        cam = cam * self.visible()[:, None]
+        seen = self.visible() & ~self.occluded() if p.occlusion else self.visible()
+        cam = cam * seen[:, None]
         return np.concatenate([sonar, laser, cam], 1).astype(np.float32)
 
     # -- motion ------------------------------------------------------------------------------

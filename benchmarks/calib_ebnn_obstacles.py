@@ -1,0 +1,248 @@
+"""Calibrate the obstacle test of Lifelong Learning Perspective (Fig. 7) before any EBNN run on it.
+
+    python benchmarks/calib_ebnn_obstacles.py [--workers N]
+        -> benchmarks/results/ebnn_calibration/calibration.json, calibration.png
+    python benchmarks/calib_ebnn_obstacles.py --smoke    # 2 seeds, 4 episodes: the script runs
+
+The paper's premise: trained without obstacles, plain Q-learning "consistently failed" when large
+obstacles blocked the path, while EBNN "reliably (>90%)" reached the marker. A test of that claim
+needs a world where the first half holds: plain Q fails while the task itself stays doable. This
+script measures only plain Q-learning and two scripted references (no EBNN run) on a declared list
+of candidate obstacle tests, and picks one by a rule fixed here before the first run.
+
+**Registered before the first run.**
+
+* Calibration seeds 700-719 (20 seeds; the EBNN tuning seeds 900-904 and every confirmation seed
+  are other numbers).
+* Plain Q-learning (``qlambda``, its defaults) trained on the static task (room A, the marker at
+  place 0, no obstacles, ε-greedy as in the experiments) for **20 episodes** (the paper's data scale:
+  "on average, less than 20 training examples per Q-network") and, descriptive only, 40 episodes
+  (the earlier experiments' length).
+* Each controller is tested greedily on the experiments' 50 test starts of its seed
+  (``episode_seed(seed, i, stream=3)``) with one obstacle of each candidate, and with none.
+* References, on the same 20 x 50 = 1,000 starts: ``bearing`` (steers by the true bearing to the
+  marker, ``analysis.steer_policy``: it shows what the world and its avoidance routine allow) and
+  ``camera`` (steers by the bearing the camera values code, straight on while they are blank:
+  ``analysis.camera_steer_policy``; what a reactive controller can do from the percept alone).
+* Candidates, in this order (obstacle side in m; ``occluding``: the box hides the marker from the
+  camera while it is on the line of sight, the episode ends as lost only when the marker leaves
+  the pan range):
+
+  1. 0.8-1.1, seen over (the earlier test);  2. 1.0-1.3, seen over;
+  3. 0.8-1.1, occluding;  4. 1.0-1.3, occluding;  5. two boxes of 0.8-1.1, occluding.
+
+  (Larger boxes were left out after a look at the bearing reference alone, which needs no learning:
+  1.2-1.5 m gets 0.8975 and 1.6-2.0 m 0.79 of 400 starts; its losses are the avoidance routine
+  turning the robot until the marker leaves the pan range.)
+* **Rule**: the frozen test is the first candidate in that order where plain Q's mean greedy
+  success after 20 episodes is <= 0.30 and the bearing reference's success is >= 0.90. If none
+  qualifies, the script says so and nothing is frozen.
+
+The frozen test then goes into the experiments' code (``ebnn.CALIBRATED_OBSTACLES``) in a commit of
+its own, with this file's figures, before the first EBNN run on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "benchmarks" / "results" / "ebnn_calibration"
+SEEDS = list(range(700, 720))
+EPISODES = (20, 40)
+PRIMARY_EPISODES = 20
+N_TEST = 50
+CANDIDATES: list[dict[str, Any]] = [
+    {"name": "0.8-1.1 m, seen over", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": False},
+    {"name": "1.0-1.3 m, seen over", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": False},
+    {"name": "0.8-1.1 m, occluding", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": True},
+    {"name": "1.0-1.3 m, occluding", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": True},
+    {"name": "2 x 0.8-1.1 m, occluding", "obstacles": 2, "obstacle_size": (0.8, 1.1), "occlusion": True},
+]
+PLAIN_Q_MAX, REFERENCE_MIN = 0.30, 0.90
+
+
+def _env(c: dict[str, Any] | None) -> dict[str, Any]:
+    base: dict[str, Any] = {"room": "A", "marker": "fixed"}
+    if c is not None:
+        base.update({k: c[k] for k in ("obstacles", "obstacle_size", "occlusion")})
+    return base
+
+
+def _test_seeds(seed: int, n: int) -> list[int]:
+    from teachbot.rollout import episode_seed
+
+    return [episode_seed(seed, i, stream=3) for i in range(n)]
+
+
+def train_and_test(job: tuple[int, int, int]) -> dict[str, Any]:
+    """One plain-Q run: train ``episodes`` on the static task, test on every candidate."""
+    seed, episodes, n_test = job
+    import torch
+
+    from teachbot.agents.ebnn.agent import QLambdaAgent, QLambdaConfig
+    from teachbot.agents.ebnn.analysis import greedy_outcomes, q_policy
+    from teachbot.envs.nav.marker import NavMarkerEnv
+    from teachbot.envs.nav.world import NavBatch
+    from teachbot.experiments.ebnn import learn
+
+    torch.set_num_threads(1)
+    cpu0 = time.process_time()
+    space = NavMarkerEnv()
+    agent = QLambdaAgent(space.observation_space, space.action_space, QLambdaConfig(), seed)
+    run = learn(agent, {"room": "A", "marker": "fixed"}, seed, episodes, 5, keep=(), stop=False)
+    out: dict[str, Any] = {
+        "seed": seed,
+        "episodes": episodes,
+        "learned_at": run["learned_at"],
+        "train_success": float(np.mean(run["success"])),
+        "test": {},
+    }
+    seeds = _test_seeds(seed, n_test)
+    for c in [None, *CANDIDATES]:
+        r = greedy_outcomes(q_policy(agent.q_values), NavBatch(n_test, **_env(c)), seeds)
+        out["test"]["none" if c is None else c["name"]] = {k: r[k] for k in ("success", "lost", "cut")}
+    out["cpu_s"] = time.process_time() - cpu0
+    return out
+
+
+def references(seeds: list[int], n_test: int) -> dict[str, dict[str, dict[str, float]]]:
+    from teachbot.agents.ebnn.analysis import camera_steer_policy, greedy_outcomes, steer_policy
+    from teachbot.envs.nav.world import NavBatch
+
+    starts = [s for seed in seeds for s in _test_seeds(seed, n_test)]
+    pols = {"bearing": lambda o, b: steer_policy(b), "camera": camera_steer_policy}
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for c in [None, *CANDIDATES]:
+        name = "none" if c is None else c["name"]
+        out[name] = {}
+        for pname, pol in pols.items():
+            r = greedy_outcomes(pol, NavBatch(len(starts), **_env(c)), starts)
+            out[name][pname] = {k: r[k] for k in ("success", "lost", "cut")}
+    return out
+
+
+def _ci(x: list[float], rng: np.random.Generator) -> list[float]:
+    a = np.asarray(x)
+    bs = rng.choice(a, (10_000, len(a))).mean(1)
+    return [float(np.percentile(bs, 2.5)), float(np.percentile(bs, 97.5))]
+
+
+def figure(res: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = ["none", *[c["name"] for c in CANDIDATES]]
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(10, 4.2))
+    w = 0.2
+    for j, ep in enumerate(res["registered"]["episodes"]):
+        s = res["summary"][f"qlambda_{ep}"]
+        m = [s[n]["mean"] for n in names]
+        lo = [s[n]["mean"] - s[n]["ci95"][0] for n in names]
+        hi = [s[n]["ci95"][1] - s[n]["mean"] for n in names]
+        ax.bar(x + (j - 1.5) * w, m, w, yerr=[lo, hi], capsize=3, label=f"plain Q, {ep} training episodes")
+    for j, ref in enumerate(("bearing", "camera")):
+        ax.bar(
+            x + (j + 0.5) * w,
+            [res["references"][n][ref]["success"] for n in names],
+            w,
+            label=f"reference: {ref} steering",
+            alpha=0.6,
+        )
+    ax.axhline(PLAIN_Q_MAX, color="k", ls=":", lw=1)
+    ax.axhline(REFERENCE_MIN, color="k", ls="--", lw=1)
+    ax.set_xticks(x, ["no obstacle", *[n.replace(", ", "\n") for n in names[1:]]], fontsize=8)
+    ax.set_ylabel("greedy test success")
+    ax.set_ylim(0, 1.05)
+    chosen = res["frozen"]["name"] if res["frozen"] else "none qualifies"
+    sd = res["registered"]["seeds"]
+    ax.set_title(f"Obstacle test calibration (seeds {sd[0]}-{sd[-1]}): frozen = {chosen}", fontsize=10)
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--smoke", action="store_true", help="2 seeds, 4 episodes, 5 test starts")
+    ap.add_argument("--out", default=str(OUT))
+    args = ap.parse_args()
+    if args.workers < 1:
+        ap.error(f"--workers {args.workers}: must be >= 1")
+    from tqdm import tqdm
+
+    seeds = SEEDS[:2] if args.smoke else SEEDS
+    episodes = (4,) if args.smoke else EPISODES
+    primary = episodes[0]
+    n_test = 5 if args.smoke else N_TEST
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0, cpu0, load0 = time.time(), time.process_time(), os.getloadavg()
+    jobs = [(s, ep, n_test) for ep in episodes for s in seeds]
+    with ProcessPoolExecutor(args.workers) as pool:
+        runs = list(tqdm(pool.map(train_and_test, jobs), total=len(jobs), desc="plain Q", unit="run", file=sys.stderr))
+    refs = references(seeds, n_test)
+    rng = np.random.default_rng(0)
+    summary: dict[str, Any] = {}
+    for ep in episodes:
+        rs = [r for r in runs if r["episodes"] == ep]
+        summary[f"qlambda_{ep}"] = {
+            name: {
+                "mean": float(np.mean([r["test"][name]["success"] for r in rs])),
+                "ci95": _ci([r["test"][name]["success"] for r in rs], rng),
+                "lost": float(np.mean([r["test"][name]["lost"] for r in rs])),
+                "cut": float(np.mean([r["test"][name]["cut"] for r in rs])),
+                "per_seed": [r["test"][name]["success"] for r in rs],
+            }
+            for name in ["none", *[c["name"] for c in CANDIDATES]]
+        }
+        summary[f"qlambda_{ep}"]["learned"] = float(np.mean([r["learned_at"] is not None for r in rs]))
+    frozen = None
+    for c in CANDIDATES:
+        q = summary[f"qlambda_{primary}"][c["name"]]["mean"]
+        ref = refs[c["name"]]["bearing"]["success"]
+        c_ok = q <= PLAIN_Q_MAX and ref >= REFERENCE_MIN
+        print(f"{c['name']:28s} plain Q {q:.3f}  bearing ref {ref:.3f}  camera ref "
+              f"{refs[c['name']]['camera']['success']:.3f}  {'QUALIFIES' if c_ok else ''}")
+        if c_ok and frozen is None:
+            frozen = {**c, "obstacle_size": list(c["obstacle_size"])}
+    res = {
+        "smoke": args.smoke,
+        "registered": {
+            "seeds": seeds,
+            "episodes": list(episodes),
+            "primary_episodes": primary,
+            "test_starts_per_seed": n_test,
+            "candidates": [{**c, "obstacle_size": list(c["obstacle_size"])} for c in CANDIDATES],
+            "rule": f"first candidate with plain-Q mean success <= {PLAIN_Q_MAX} after {primary} "
+            f"episodes and bearing reference >= {REFERENCE_MIN}",
+        },
+        "summary": summary,
+        "references": refs,
+        "runs": runs,
+        "frozen": frozen,
+        "cpu_s": round(time.process_time() - cpu0 + sum(r["cpu_s"] for r in runs), 1),
+        "wall_s": round(time.time() - t0, 1),
+        "load_before_after": [load0, os.getloadavg()],
+    }
+    (out / "calibration.json").write_text(json.dumps(res, indent=1))
+    figure(res, out / "calibration.png")
+    print(f"frozen: {frozen['name'] if frozen else 'NONE QUALIFIES'}; wrote {out / 'calibration.json'}")
+
+
+if __name__ == "__main__":
+    main()
