@@ -1,16 +1,16 @@
 """Calibrate the obstacle test of Lifelong Learning Perspective (Fig. 7) before any EBNN run on it.
 
-    python benchmarks/calib_ebnn_obstacles.py [--workers N]
-        -> benchmarks/results/ebnn_calibration/calibration.json, calibration.png
+    python benchmarks/calib_ebnn_obstacles.py [--stage 1|2] [--workers N]
+        -> benchmarks/results/ebnn_calibration/stage<N>.json, stage<N>.png
     python benchmarks/calib_ebnn_obstacles.py --smoke    # 2 seeds, 4 episodes: the script runs
 
 The paper's premise: trained without obstacles, plain Q-learning "consistently failed" when large
 obstacles blocked the path, while EBNN "reliably (>90%)" reached the marker. A test of that claim
 needs a world where the first half holds: plain Q fails while the task itself stays doable. This
 script measures only plain Q-learning and two scripted references (no EBNN run) on a declared list
-of candidate obstacle tests, and picks one by a rule fixed here before the first run.
+of candidate obstacle tests, and picks one by a rule fixed here before the run.
 
-**Registered before the first run.**
+**Registered before the first run (both stages).**
 
 * Calibration seeds 700-719 (20 seeds; the EBNN tuning seeds 900-904 and every confirmation seed
   are other numbers).
@@ -24,19 +24,28 @@ of candidate obstacle tests, and picks one by a rule fixed here before the first
   marker, ``analysis.steer_policy``: it shows what the world and its avoidance routine allow) and
   ``camera`` (steers by the bearing the camera values code, straight on while they are blank:
   ``analysis.camera_steer_policy``; what a reactive controller can do from the percept alone).
-* Candidates, in this order (obstacle side in m; ``occluding``: the box hides the marker from the
-  camera while it is on the line of sight, the episode ends as lost only when the marker leaves
-  the pan range):
-
-  1. 0.8-1.1, seen over (the earlier test);  2. 1.0-1.3, seen over;
-  3. 0.8-1.1, occluding;  4. 1.0-1.3, occluding;  5. two boxes of 0.8-1.1, occluding.
-
-  (Larger boxes were left out after a look at the bearing reference alone, which needs no learning:
-  1.2-1.5 m gets 0.8975 and 1.6-2.0 m 0.79 of 400 starts; its losses are the avoidance routine
-  turning the robot until the marker leaves the pan range.)
-* **Rule**: the frozen test is the first candidate in that order where plain Q's mean greedy
+* **Rule**: the frozen test is the first candidate in the stage's order where plain Q's mean greedy
   success after 20 episodes is <= 0.30 and the bearing reference's success is >= 0.90. If none
   qualifies, the script says so and nothing is frozen.
+
+**Stage 1** (obstacle side in m; ``occluding``: the box hides the marker from the camera while it
+is on the line of sight; the episode ends as lost only when the marker leaves the pan range; boxes
+0.1 m from walls and furniture, as the world had then): 1. 0.8-1.1, seen over (the earlier test);
+2. 1.0-1.3, seen over; 3. 0.8-1.1, occluding; 4. 1.0-1.3, occluding; 5. two boxes of 0.8-1.1,
+occluding. (Larger boxes were left out after a look at the bearing reference alone, which needs no
+learning: 1.2-1.5 m got 0.8975 and 1.6-2.0 m 0.79 of 400 starts.) Result: none qualified: plain Q
+0.62 / 0.60 / 0.44 / 0.38 / 0.41, bearing reference 0.911 / 0.897 / 0.911 / 0.897 / 0.876.
+
+**Why stage 2.** The reference's losses were a fault of the world, not of the task: a box 0.1 m
+from a wall sealed the corridor along it, the avoidance routine deflected into that pocket and
+turned the robot up to 120 deg in one action, and the marker left the pan range. The world now
+keeps every obstacle ``obstacle_passage`` = 0.9 m (more than the robot's 0.6 m width) from walls
+and furniture (the reference, alone: 0.98 / 0.96 / 0.98 / 0.91 at 0.8-1.1 / 1.0-1.3 / 1.2-1.5 /
+1.4-1.8 m occluding, 500 other starts).
+
+**Stage 2** (0.9 m passage), in this order: 1. 0.8-1.1, seen over; 2. 0.8-1.1, occluding;
+3. 1.0-1.3, occluding; 4. 1.2-1.5, occluding; 5. 1.4-1.8, occluding. The plain-Q controllers are
+the same as stage 1's (their training has no obstacles and the same seeds); only the tests change.
 
 The frozen test then goes into the experiments' code (``ebnn.CALIBRATED_OBSTACLES``) in a commit of
 its own, with this file's figures, before the first EBNN run on it.
@@ -61,20 +70,32 @@ SEEDS = list(range(700, 720))
 EPISODES = (20, 40)
 PRIMARY_EPISODES = 20
 N_TEST = 50
-CANDIDATES: list[dict[str, Any]] = [
-    {"name": "0.8-1.1 m, seen over", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": False},
-    {"name": "1.0-1.3 m, seen over", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": False},
-    {"name": "0.8-1.1 m, occluding", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": True},
-    {"name": "1.0-1.3 m, occluding", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": True},
-    {"name": "2 x 0.8-1.1 m, occluding", "obstacles": 2, "obstacle_size": (0.8, 1.1), "occlusion": True},
-]
+STAGES: dict[int, list[dict[str, Any]]] = {
+    1: [
+        {"name": "0.8-1.1 m, seen over", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": False},
+        {"name": "1.0-1.3 m, seen over", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": False},
+        {"name": "0.8-1.1 m, occluding", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": True},
+        {"name": "1.0-1.3 m, occluding", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": True},
+        {"name": "2 x 0.8-1.1 m, occluding", "obstacles": 2, "obstacle_size": (0.8, 1.1), "occlusion": True},
+    ],
+    2: [
+        {"name": "0.8-1.1 m, seen over", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": False},
+        {"name": "0.8-1.1 m, occluding", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": True},
+        {"name": "1.0-1.3 m, occluding", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": True},
+        {"name": "1.2-1.5 m, occluding", "obstacles": 1, "obstacle_size": (1.2, 1.5), "occlusion": True},
+        {"name": "1.4-1.8 m, occluding", "obstacles": 1, "obstacle_size": (1.4, 1.8), "occlusion": True},
+    ],
+}
+#: the obstacles' distance from walls and furniture in each stage (stage 1: the world as it was)
+PASSAGE = {1: 0.1, 2: 0.9}
 PLAIN_Q_MAX, REFERENCE_MIN = 0.30, 0.90
 
 
-def _env(c: dict[str, Any] | None) -> dict[str, Any]:
+def _env(c: dict[str, Any] | None, stage: int) -> dict[str, Any]:
     base: dict[str, Any] = {"room": "A", "marker": "fixed"}
     if c is not None:
         base.update({k: c[k] for k in ("obstacles", "obstacle_size", "occlusion")})
+        base["obstacle_passage"] = PASSAGE[stage]
     return base
 
 
@@ -84,9 +105,9 @@ def _test_seeds(seed: int, n: int) -> list[int]:
     return [episode_seed(seed, i, stream=3) for i in range(n)]
 
 
-def train_and_test(job: tuple[int, int, int]) -> dict[str, Any]:
-    """One plain-Q run: train ``episodes`` on the static task, test on every candidate."""
-    seed, episodes, n_test = job
+def train_and_test(job: tuple[int, int, int, int]) -> dict[str, Any]:
+    """One plain-Q run: train ``episodes`` on the static task, test on every candidate of ``stage``."""
+    seed, episodes, n_test, stage = job
     import torch
 
     from teachbot.agents.ebnn.agent import QLambdaAgent, QLambdaConfig
@@ -108,25 +129,25 @@ def train_and_test(job: tuple[int, int, int]) -> dict[str, Any]:
         "test": {},
     }
     seeds = _test_seeds(seed, n_test)
-    for c in [None, *CANDIDATES]:
-        r = greedy_outcomes(q_policy(agent.q_values), NavBatch(n_test, **_env(c)), seeds)
+    for c in [None, *STAGES[stage]]:
+        r = greedy_outcomes(q_policy(agent.q_values), NavBatch(n_test, **_env(c, stage)), seeds)
         out["test"]["none" if c is None else c["name"]] = {k: r[k] for k in ("success", "lost", "cut")}
     out["cpu_s"] = time.process_time() - cpu0
     return out
 
 
-def references(seeds: list[int], n_test: int) -> dict[str, dict[str, dict[str, float]]]:
+def references(seeds: list[int], n_test: int, stage: int) -> dict[str, dict[str, dict[str, float]]]:
     from teachbot.agents.ebnn.analysis import camera_steer_policy, greedy_outcomes, steer_policy
     from teachbot.envs.nav.world import NavBatch
 
     starts = [s for seed in seeds for s in _test_seeds(seed, n_test)]
     pols = {"bearing": lambda o, b: steer_policy(b), "camera": camera_steer_policy}
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for c in [None, *CANDIDATES]:
+    for c in [None, *STAGES[stage]]:
         name = "none" if c is None else c["name"]
         out[name] = {}
         for pname, pol in pols.items():
-            r = greedy_outcomes(pol, NavBatch(len(starts), **_env(c)), starts)
+            r = greedy_outcomes(pol, NavBatch(len(starts), **_env(c, stage)), starts)
             out[name][pname] = {k: r[k] for k in ("success", "lost", "cut")}
     return out
 
@@ -143,7 +164,7 @@ def figure(res: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = ["none", *[c["name"] for c in CANDIDATES]]
+    names = ["none", *[c["name"] for c in res["registered"]["candidates"]]]
     x = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(10, 4.2))
     w = 0.2
@@ -179,8 +200,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--smoke", action="store_true", help="2 seeds, 4 episodes, 5 test starts")
+    ap.add_argument("--stage", type=int, choices=sorted(STAGES), default=max(STAGES))
     ap.add_argument("--out", default=str(OUT))
     args = ap.parse_args()
+    stage = args.stage
+    cands = STAGES[stage]
     if args.workers < 1:
         ap.error(f"--workers {args.workers}: must be >= 1")
     from tqdm import tqdm
@@ -192,10 +216,10 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0, cpu0, load0 = time.time(), time.process_time(), os.getloadavg()
-    jobs = [(s, ep, n_test) for ep in episodes for s in seeds]
+    jobs = [(s, ep, n_test, stage) for ep in episodes for s in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         runs = list(tqdm(pool.map(train_and_test, jobs), total=len(jobs), desc="plain Q", unit="run", file=sys.stderr))
-    refs = references(seeds, n_test)
+    refs = references(seeds, n_test, stage)
     rng = np.random.default_rng(0)
     summary: dict[str, Any] = {}
     for ep in episodes:
@@ -208,11 +232,11 @@ def main() -> None:
                 "cut": float(np.mean([r["test"][name]["cut"] for r in rs])),
                 "per_seed": [r["test"][name]["success"] for r in rs],
             }
-            for name in ["none", *[c["name"] for c in CANDIDATES]]
+            for name in ["none", *[c["name"] for c in cands]]
         }
         summary[f"qlambda_{ep}"]["learned"] = float(np.mean([r["learned_at"] is not None for r in rs]))
     frozen = None
-    for c in CANDIDATES:
+    for c in cands:
         q = summary[f"qlambda_{primary}"][c["name"]]["mean"]
         ref = refs[c["name"]]["bearing"]["success"]
         c_ok = q <= PLAIN_Q_MAX and ref >= REFERENCE_MIN
@@ -223,11 +247,13 @@ def main() -> None:
     res = {
         "smoke": args.smoke,
         "registered": {
+            "stage": stage,
+            "obstacle_passage": PASSAGE[stage],
             "seeds": seeds,
             "episodes": list(episodes),
             "primary_episodes": primary,
             "test_starts_per_seed": n_test,
-            "candidates": [{**c, "obstacle_size": list(c["obstacle_size"])} for c in CANDIDATES],
+            "candidates": [{**c, "obstacle_size": list(c["obstacle_size"])} for c in cands],
             "rule": f"first candidate with plain-Q mean success <= {PLAIN_Q_MAX} after {primary} "
             f"episodes and bearing reference >= {REFERENCE_MIN}",
         },
@@ -239,9 +265,9 @@ def main() -> None:
         "wall_s": round(time.time() - t0, 1),
         "load_before_after": [load0, os.getloadavg()],
     }
-    (out / "calibration.json").write_text(json.dumps(res, indent=1))
-    figure(res, out / "calibration.png")
-    print(f"frozen: {frozen['name'] if frozen else 'NONE QUALIFIES'}; wrote {out / 'calibration.json'}")
+    (out / f"stage{stage}.json").write_text(json.dumps(res, indent=1))
+    figure(res, out / f"stage{stage}.png")
+    print(f"frozen: {frozen['name'] if frozen else 'NONE QUALIFIES'}; wrote {out / f'stage{stage}.json'}")
 
 
 if __name__ == "__main__":

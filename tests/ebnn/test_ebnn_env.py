@@ -182,3 +182,68 @@ def test_start_bearing_option_widens_the_starts_and_is_validated():
     assert wide.visible().all()  # the marker is in view at every start
     with pytest.raises(ValueError, match="start_bearing=95"):
         NavBatch(1, start_bearing=95.0)
+
+
+def test_occluding_obstacles_hide_the_marker_only_on_the_line_of_sight():
+    b = NavBatch(1, obstacles=1, occlusion=True)
+    b.reset(seeds=[0])
+    mx, my = b.marker[0, :2]
+    b.pose[0] = (mx, my - 4.0, np.pi / 2)  # 4 m in front of the marker, facing it (a vertical sight line)
+    cam = slice(N_SONAR + N_LASER, None)
+    b.obstacles[0, 0] = (mx - 0.5, my - 2.5, mx + 0.5, my - 1.5)  # a box 1.5-2.5 m ahead, on the line
+    assert b.occluded()[0] and np.all(b.observe()[0, cam] == 0)
+    seen_over = NavBatch(1, obstacles=1)  # the default: the marker hangs above the boxes
+    seen_over.reset(seeds=[0])
+    seen_over.pose[0], seen_over.obstacles[0, 0] = b.pose[0], b.obstacles[0, 0]
+    assert seen_over.observe()[0, cam].max() > 0.5
+    b.obstacles[0, 0] = (mx + 0.6, my - 2.5, mx + 1.6, my - 1.5)  # beside the line: the marker is seen
+    assert not b.occluded()[0] and b.observe()[0, cam].max() > 0.5
+    b.obstacles[0, 0] = (mx - 0.5, my - 6.0, mx + 0.5, my - 5.0)  # behind the robot: seen
+    assert not b.occluded()[0]
+    # a diagonal sight line that passes the box's corner by 0.1 m, then one that cuts it
+    b.pose[0] = (mx - 3.0, my - 3.0, np.pi / 4)
+    b.obstacles[0, 0] = (mx - 1.9, my - 1.0, mx - 1.5, my - 0.6)
+    assert not b.occluded()[0]
+    b.obstacles[0, 0] = (mx - 1.7, my - 1.7, mx - 1.3, my - 1.3)
+    assert b.occluded()[0]
+    # losing the marker behind a box does not end the episode: only leaving the pan range does
+    b.pose[0] = (mx, my - 4.0, np.pi / 2)
+    b.obstacles[0, 0] = (mx - 0.5, my - 2.5, mx + 0.5, my - 1.5)
+    assert b.visible()[0]
+
+
+def test_obstacle_size_is_used_validated_and_every_one_obstacle_start_has_its_box():
+    for size in ((0.8, 1.1), (1.2, 1.5)):
+        b = NavBatch(400, obstacles=1, obstacle_size=size)
+        b.reset(seeds=list(range(400)))
+        side = b.obstacles[:, 0, 2] - b.obstacles[:, 0, 0]
+        assert (b.obstacles[:, 0, 0] != -10.0).all()  # placed at every start (earlier: 4 % had none)
+        assert side.min() >= size[0] - 1e-9 and side.max() <= size[1] + 1e-9
+        np.testing.assert_allclose(side, b.obstacles[:, 0, 3] - b.obstacles[:, 0, 1])  # squares
+        # a passage wider than the robot (0.6 m) between every box and the walls: no sealed corridor
+        x0, y0, x1, y1 = b.obstacles[:, 0].T
+        gap = np.minimum.reduce([x0, y0, b.room.width - x1, b.room.depth - y1])
+        assert gap.min() >= b.p.obstacle_passage - 1e-9 and b.p.obstacle_passage > 2 * b.p.radius
+    with pytest.raises(ValueError, match=r"obstacle_size=\(1.5, 1.0\)"):
+        NavBatch(1, obstacle_size=(1.5, 1.0))
+    with pytest.raises(ValueError, match="obstacle_passage=-1"):
+        NavBatch(1, obstacle_passage=-1.0)
+    env = NavMarkerEnv(obstacles=1, obstacle_size=(1.2, 1.3), occlusion=True)
+    env.reset(seed=3)
+    assert env.batch.p.occlusion and 1.2 <= env.batch.obstacles[0, 0, 2] - env.batch.obstacles[0, 0, 0] <= 1.3
+
+
+def test_camera_steering_reference_reads_only_the_camera():
+    from teachbot.agents.ebnn.analysis import camera_steer_policy
+
+    b = NavBatch(1)
+    b.reset(seeds=[0])
+    mx, my = b.marker[0, :2]
+    b.pose[0] = (mx, my - 4.0, np.pi / 2)
+    straight = int(np.flatnonzero(TURN_DEG == 0.0)[0])
+    assert camera_steer_policy(b.observe(), b)[0] == straight  # marker dead ahead
+    b.pose[0, 2] = np.pi / 2 - np.deg2rad(60)  # marker 60 deg to the left: 0.8 x 60 = 48 -> sharp left
+    assert TURN_DEG[camera_steer_policy(b.observe(), b)[0]] == 60.0
+    blank = b.observe()
+    blank[:, N_SONAR + N_LASER :] = 0.0  # nothing seen: straight on
+    assert camera_steer_policy(blank, b)[0] == straight

@@ -28,8 +28,10 @@ Camera: the pan unit tracks the marker ("making heavily use of the robot's pan/t
 over +-90 deg (the paper gives no range; the earlier +-70 deg lost the marker whenever the
 avoidance routine turned the robot round a box: the reference controller then lost it in 19 %).
 
-Departures from the paper (it used a real robot): the world is 2-D and exact; the marker is seen
-over obstacles (it hangs above them), so "lost" means outside the field of view or behind its wall;
+Departures from the paper (it used a real robot): the world is 2-D and exact; by default the marker
+is seen over obstacles (it hangs above them; ``occlusion=True``: a box on the line of sight hides
+it, the camera values are zero, and the episode goes on), so "lost" means outside the field of view
+or behind its wall;
 "halting in front of the marker" is reaching ``success_radius`` with the marker near the image
 centre (the robot then halts: its avoidance routine would stop it at the wall anyway).
 
@@ -142,6 +144,9 @@ class NavParams:
     stop_dist: float = 0.15
     obstacle_size: tuple[float, float] = (0.8, 1.1)  # side of the square obstacles, uniform in this range
     occlusion: bool = False  # obstacles hide the marker from the camera (they are lower by default)
+    # free space between an obstacle and any wall or furniture: a box 0.1 m from a wall sealed the
+    # corridor, and the avoidance routine turned the robot away from the marker in that pocket
+    obstacle_passage: float = 0.9
 
 
 class NavBatch:
@@ -149,8 +154,11 @@ class NavBatch:
 
     room: "A" or "B" (see :data:`ROOMS`); marker: "fixed" (the room's marker place
     ``marker_index`` for the whole experiment) or "moving" (a random one of the places
-    ``marker_choices``, all by default, each episode); obstacles: number of 0.8-1.1 m boxes put on
-    the way at each reset (the first on the straight line start -> marker).
+    ``marker_choices``, all by default, each episode); obstacles: number of square boxes put on
+    the way at each reset (the first on the straight line start -> marker), their side uniform in
+    ``obstacle_size`` (default 0.8-1.1 m), at least ``obstacle_passage`` (default 0.9 m) from every
+    wall and piece of furniture; ``occlusion``: the boxes hide the marker from the camera while they
+    are on the line of sight (default: it hangs above them). These override :class:`NavParams`.
     """
 
     #: deflections (deg) of the motion direction the avoidance routine tries, smallest first
@@ -172,6 +180,7 @@ class NavBatch:
         start_bearing: float | None = None,
         obstacle_size: tuple[float, float] | None = None,
         occlusion: bool | None = None,
+        obstacle_passage: float | None = None,
     ):
         if room not in ROOMS:
             raise ValueError(f"room={room!r}: known rooms {sorted(ROOMS)}")
@@ -208,6 +217,10 @@ class NavBatch:
             self.p = dataclasses.replace(self.p, obstacle_size=(lo, hi))
         if occlusion is not None:
             self.p = dataclasses.replace(self.p, occlusion=bool(occlusion))
+        if obstacle_passage is not None:
+            if not 0.0 <= obstacle_passage <= 2.0:
+                raise ValueError(f"obstacle_passage={obstacle_passage}: must be in [0, 2] m")
+            self.p = dataclasses.replace(self.p, obstacle_passage=float(obstacle_passage))
         self.static_segs = room_segments(self.room)
         self.rngs = [np.random.default_rng(i) for i in range(n)]
         self.pose = np.zeros((n, 3))
@@ -335,7 +348,8 @@ class NavBatch:
                 bx = np.array([c[0] - half, c[1] - half, c[0] + half, c[1] + half])
                 far_start = np.hypot(*(c - xy)) > half + 0.9
                 far_marker = np.hypot(c[0] - mx, c[1] - my) > half + p.success_radius + 0.3
-                if far_start and far_marker and not self.occupied(c[None], no_boxes, half + 0.1)[0]:
+                clear = not self.occupied(c[None], no_boxes, half + p.obstacle_passage)[0]
+                if far_start and far_marker and clear:
                     boxes[k] = bx
                     break
         return boxes
