@@ -208,31 +208,6 @@ def run_all(jobs: list[tuple], workers: int, phase: str = "runs") -> list[dict[s
             return [f.result() for f in futs]
 
 
-def holm(p: list[float]) -> list[float]:
-    """Holm-Bonferroni adjusted p-values (step-down, monotone), in the input order."""
-    order = np.argsort(p)
-    adj = np.empty(len(p))
-    running = 0.0
-    for i, k in enumerate(order):
-        running = max(running, min(1.0, (len(p) - i) * p[k]))
-        adj[k] = running
-    return adj.tolist()
-
-
-def paired_test(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
-    from scipy.stats import wilcoxon
-
-    from teachbot.stats import interval
-
-    d = a - b
-    if np.all(d == 0):
-        p = 1.0
-    else:
-        p = float(wilcoxon(a, b, zero_method="wilcox", alternative="two-sided").pvalue)
-    iv = interval(d)
-    return {"mean_diff": float(d.mean()), "ci": [float(iv.low), float(iv.high)], "p": p, "n": len(d)}
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", choices=sorted(SCENARIOS), default="undecidable")
@@ -295,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         [(m, selected[m], sc, s, {}) for m in CANDIDATES for s in confirm], a.workers, "confirmation"
     )
     vals = {m: np.array([r["success_rate"] for r in conf if r["method"] == m]) for m in CANDIDATES}
-    from teachbot.stats import interval
+    from teachbot.stats import holm, interval, paired_test
 
     res["confirmation"] = {
         m: {

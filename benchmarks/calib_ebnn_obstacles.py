@@ -47,6 +47,17 @@ and furniture (the reference, alone: 0.98 / 0.96 / 0.98 / 0.91 at 0.8-1.1 / 1.0-
 3. 1.0-1.3, occluding; 4. 1.2-1.5, occluding; 5. 1.4-1.8, occluding. The plain-Q controllers are
 the same as stage 1's (their training has no obstacles and the same seeds); only the tests change.
 
+Result of stage 2: none qualified either. Plain Q after 20 episodes 0.675 / 0.473 / 0.420 / 0.407 /
+0.359, bearing reference 0.974 / 0.974 / 0.969 / 0.969 / 0.938 (camera reference 0.974 / 0.937 /
+0.892 / 0.830 / 0.704). Plain Q does not "consistently fail" here: it degrades with larger and
+occluding boxes, while the reference falls below 0.90 beyond 1.4-1.8 m (1.6-2.0 m: 0.888; two
+boxes of 1.0-1.3 m: 0.874, 500 other starts).
+
+**Frozen for H1** (decided after stage 2, before any EBNN run on it): the candidate of stage 2
+with the lowest plain-Q success among those whose bearing reference is >= 0.90: one occluding box
+of 1.4-1.8 m (plain Q 0.359, reference 0.938). The paper's premise (plain Q <= 0.30) is therefore
+only partly met, and the H1 verdict says so.
+
 The frozen test then goes into the experiments' code (``ebnn.CALIBRATED_OBSTACLES``) in a commit of
 its own, with this file's figures, before the first EBNN run on it.
 """
@@ -218,7 +229,9 @@ def main() -> None:
     t0, cpu0, load0 = time.time(), time.process_time(), os.getloadavg()
     jobs = [(s, ep, n_test, stage) for ep in episodes for s in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
-        runs = list(tqdm(pool.map(train_and_test, jobs), total=len(jobs), desc="plain Q", unit="run", file=sys.stderr))
+        runs = list(
+            tqdm(pool.map(train_and_test, jobs), total=len(jobs), desc="plain Q", unit="run", file=sys.stderr)
+        )
     refs = references(seeds, n_test, stage)
     rng = np.random.default_rng(0)
     summary: dict[str, Any] = {}
@@ -240,8 +253,10 @@ def main() -> None:
         q = summary[f"qlambda_{primary}"][c["name"]]["mean"]
         ref = refs[c["name"]]["bearing"]["success"]
         c_ok = q <= PLAIN_Q_MAX and ref >= REFERENCE_MIN
-        print(f"{c['name']:28s} plain Q {q:.3f}  bearing ref {ref:.3f}  camera ref "
-              f"{refs[c['name']]['camera']['success']:.3f}  {'QUALIFIES' if c_ok else ''}")
+        print(
+            f"{c['name']:28s} plain Q {q:.3f}  bearing ref {ref:.3f}  camera ref "
+            f"{refs[c['name']]['camera']['success']:.3f}  {'QUALIFIES' if c_ok else ''}"
+        )
         if c_ok and frozen is None:
             frozen = {**c, "obstacle_size": list(c["obstacle_size"])}
     res = {

@@ -219,3 +219,38 @@ def welch(a: np.ndarray, b: np.ndarray) -> Welch:
         r = stats.ttest_ind(a, b, equal_var=False)
     df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
     return Welch(float(r.statistic), float(r.pvalue), float(df), ma, mb, len(a), len(b))
+
+
+def holm(p: list[float]) -> list[float]:
+    """Holm-Bonferroni adjusted p-values (step-down, made monotone, capped at 1), in the input order."""
+    order = np.argsort(p, kind="stable")
+    adj = np.empty(len(p))
+    running = 0.0
+    for i, k in enumerate(order):
+        running = max(running, min(1.0, (len(p) - i) * float(p[k])))
+        adj[k] = running
+    return adj.tolist()
+
+
+def paired_test(a: np.ndarray, b: np.ndarray) -> dict[str, float | int | list[float]]:
+    """Seed-paired comparison of ``a`` and ``b`` (same seeds, same order): the mean difference
+    a - b with its bootstrap interval and the two-sided Wilcoxon signed-rank p (zero differences
+    dropped, ``zero_method="wilcox"``; 1.0 when every difference is zero)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape or a.ndim != 1:
+        raise ValueError(f"paired_test needs two 1-D arrays of one length (got {a.shape} and {b.shape})")
+    d = a - b
+    p = 1.0 if np.all(d == 0) else float(stats.wilcoxon(a, b, zero_method="wilcox").pvalue)
+    iv = interval(d)
+    return {"mean_diff": float(d.mean()), "ci": [float(iv.low), float(iv.high)], "p": p, "n": int(len(d))}
+
+
+def logrank_censored(t_a: np.ndarray, event_a: np.ndarray, t_b: np.ndarray, event_b: np.ndarray) -> float:
+    """Two-sided log-rank p for times to an event, right-censored where ``event`` is false (e.g.
+    episodes to learn, cut at the training budget when the robot never learned)."""
+
+    def data(t: np.ndarray, e: np.ndarray) -> stats.CensoredData:
+        t, e = np.asarray(t, float), np.asarray(e, bool)
+        return stats.CensoredData(uncensored=t[e], right=t[~e])
+
+    return float(stats.logrank(data(t_a, event_a), data(t_b, event_b)).pvalue)

@@ -98,6 +98,7 @@ def learn(
     traj: dict[str, Any] = {}
     learned_at = None
     at_criterion = None
+    alphas: list[float] = []  # mean LOB* weight of the slopes fitted after each episode (EBNN only)
     for ep in range(max_episodes):
         o, info = env.reset(seed=episode_seed(seed, ep))
         poses = [info["pose"][:2].tolist()]
@@ -116,7 +117,9 @@ def learn(
             o = no
             if term or trunc:
                 break
-        agent.add_episode(np.array(obs_l), np.array(A), np.array(R), np.array(N), term)
+        stats = agent.add_episode(np.array(obs_l), np.array(A), np.array(R), np.array(N), term)
+        if "lob_alpha_mean" in stats:
+            alphas.append(stats["lob_alpha_mean"])
         succ.append(float(info["is_success"]))
         lengths.append(len(A))
         traj[str(ep)] = {"xy": poses, "success": succ[-1], "marker": env.batch.marker[0, :2].tolist()}
@@ -132,6 +135,7 @@ def learn(
         "success": succ,
         "lengths": lengths,
         "learned_at": learned_at,
+        "lob_alpha_mean": float(np.mean(alphas)) if alphas else None,
         "trajectories": {str(k): traj[str(k)] for k in keep_eps},
         # Q weights at the criterion (None: never learned, or it was met at the last episode);
         # not JSON: the caller stores it beside the run
@@ -290,10 +294,12 @@ class _NavExperiment(Experiment):
     train_task: ClassVar[dict[str, Any]] = {"room": "A", "marker": "fixed"}
     tests: ClassVar[dict[str, dict[str, Any]]] = {"test_success": {"room": "A", "marker": "fixed"}}
     models_room: ClassVar[str] = "A"
+    #: training episodes per condition unless ``max_episodes`` says otherwise
+    default_episodes: ClassVar[int] = 40
     #: marker places of the tasks the models' data came from (None: all places of the room)
     models_places: ClassVar[tuple[int, ...] | None] = None
     option_docs: ClassVar[dict[str, str] | None] = {
-        "max_episodes": "training episodes per condition (default 40; 8 with --quick)",
+        "max_episodes": "training episodes per condition (default 40, ebnn-obstacles 20; 8 with --quick)",
         "streak": "consecutive successes that count as learned (default 5)",
         "test_episodes": "evaluation episodes per test (default 50; 10 with --quick)",
         "model_examples": "transitions used to train the action models (default 3000; 600 with --quick)",
@@ -312,7 +318,7 @@ class _NavExperiment(Experiment):
 
         torch.set_num_threads(1)
         o = self.options
-        max_eps = int(o.get("max_episodes", 8 if quick else 40))
+        max_eps = int(o.get("max_episodes", 8 if quick else self.default_episodes))
         streak = int(o.get("streak", 5))
         n_test = int(o.get("test_episodes", 10 if quick else 50))
         n_ex = int(o.get("model_examples", 600 if quick else 3000))
@@ -335,12 +341,23 @@ class _NavExperiment(Experiment):
         space = NavMarkerEnv()
         for cond in self.conditions:
             if cond.startswith("ebnn"):
-                # "ebnn-own": the in-domain reference, models trained in the task's own room
-                own = cond == "ebnn-own"
+                # "ebnn-own": the in-domain reference, models trained in the task's own room;
+                # "ebnn-own-matched": the same models, the slope term scaled so that its mean LOB*
+                # weight (slope_gain x mean α) equals the transferred models' ("ebnn") in this seed
+                own = cond.startswith("ebnn-own")
+                cfg = override(EBNNConfig(), agent_ov)
+                if cond == "ebnn-own-matched":
+                    if cfg.slope_gain <= 0:
+                        raise ValueError(
+                            f"agent.slope_gain={cfg.slope_gain}: ebnn-own-matched scales the slope "
+                            "term, so it needs slope_gain > 0"
+                        )
+                    a_tr, a_own = (res.scalars[c]["lob_alpha_mean"] for c in ("ebnn", "ebnn-own"))
+                    cfg = override(cfg, {"slope_gain": cfg.slope_gain * a_tr / max(a_own, 1e-12)})
                 agent: Any = EBNNAgent(
                     space.observation_space,
                     space.action_space,
-                    override(EBNNConfig(), agent_ov),
+                    cfg,
                     seed,
                     models=_models(store, self.train_task["room"], seed, n_ex, form=form)[0]
                     if own
@@ -402,6 +419,9 @@ class _NavExperiment(Experiment):
                 "learned": float(learned),
                 "train_success_rate": float(np.mean(run["success"])),
             }
+            if run.get("lob_alpha_mean") is not None:  # controllers stored before it was recorded: none
+                scal["lob_alpha_mean"] = run["lob_alpha_mean"]
+                scal["slope_weight"] = agent.config.slope_gain * run["lob_alpha_mean"]
             tests: dict[str, Any] = {}
             scal.update(self.extra_metrics(agent, seed, n_test))
             for name, kw in self.tests.items():
@@ -468,6 +488,19 @@ class EBNNMoving(_NavExperiment):
     }
 
 
+#: The obstacle test of H1 (benchmarks/calib_ebnn_obstacles.py, frozen before any EBNN run on it):
+#: one occluding box of 1.4-1.8 m on the way, 0.9 m from walls and furniture. Of the calibrated
+#: candidates whose bearing-steering reference reaches >= 0.90 (here 0.938), the one where plain
+#: Q-learning after 20 episodes does worst (0.359; the paper's premise, <= 0.30, is met by none).
+CALIBRATED_OBSTACLES: dict[str, Any] = {
+    "room": "A",
+    "marker": "fixed",
+    "obstacles": 1,
+    "obstacle_size": (1.4, 1.8),
+    "occlusion": True,
+}
+
+
 @register(
     "experiment",
     "ebnn-obstacles",
@@ -475,7 +508,14 @@ class EBNNMoving(_NavExperiment):
     "obstacles on the path and with the marker moved",
 )
 class EBNNObstacles(_NavExperiment):
+    """Fig. 7: trained on the static task without obstacles for 20 episodes (the paper's data scale),
+    the final controller tested on the calibrated obstacle test (``test_success_calibrated``, H1),
+    without obstacles, with the earlier 0.8-1.1 m boxes seen over, with two, and the marker moved."""
+
+    default_episodes: ClassVar[int] = 20
     tests: ClassVar[dict[str, dict[str, Any]]] = {
+        "test_success_calibrated": CALIBRATED_OBSTACLES,
+        "test_success": {"room": "A", "marker": "fixed"},
         "test_success_obstacles": {"room": "A", "marker": "fixed", "obstacles": 1},
         "test_success_two_obstacles": {"room": "A", "marker": "fixed", "obstacles": 2},
         "test_success_marker_moved": {"room": "A", "marker": "moving"},
@@ -489,11 +529,16 @@ class EBNNObstacles(_NavExperiment):
     "up learning in room B with another marker",
 )
 class EBNNTransfer(_NavExperiment):
-    conditions: ClassVar[tuple[str, ...]] = ("ebnn", "qlambda", "ebnn-own")
+    """``ebnn``: room-A models in room B; ``ebnn-own``: room B's own models; ``ebnn-own-matched``:
+    room B's own models with the slope term scaled (per seed) to the transferred models' mean LOB*
+    weight, so that "the transferred models help" is not "weaker slopes help"."""
+
+    conditions: ClassVar[tuple[str, ...]] = ("ebnn", "qlambda", "ebnn-own", "ebnn-own-matched")
     comparisons: ClassVar[tuple[tuple[str, str], ...] | None] = (
         ("ebnn", "qlambda"),
         ("ebnn-own", "qlambda"),
         ("ebnn", "ebnn-own"),
+        ("ebnn", "ebnn-own-matched"),
     )
     train_task: ClassVar[dict[str, Any]] = {"room": "B", "marker": "fixed"}
     tests: ClassVar[dict[str, dict[str, Any]]] = {
