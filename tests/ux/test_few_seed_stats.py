@@ -67,3 +67,42 @@ def test_band_per_point_and_no_band_for_one_seed():
     np.testing.assert_allclose(m, [0.5, 1.0, 2.0])
     assert (lo[0], hi[0]) == (0.0, 1.0) and (lo[1], hi[1]) == (1.0, 1.0)
     assert np.isnan(lo[2]) and np.isnan(hi[2])  # one seed there: no band
+
+
+def test_holm_adjusts_step_down_by_hand():
+    from teachbot.stats import holm
+
+    # sorted 0.01, 0.02, 0.03, 0.04 (n = 4): x4, x3, x2, x1 = 0.04, 0.06, 0.06, 0.04 -> monotone
+    # 0.04, 0.06, 0.06, 0.06; given in another order, the adjusted values follow their inputs
+    np.testing.assert_allclose(holm([0.03, 0.01, 0.04, 0.02]), [0.06, 0.04, 0.06, 0.06])
+    assert holm([0.5, 0.9]) == [1.0, 1.0]  # capped at 1
+    assert holm([0.2]) == [0.2]
+
+
+def test_paired_test_uses_the_pairs_and_refuses_mismatched_arrays():
+    from scipy.stats import wilcoxon
+
+    from teachbot.stats import paired_test
+
+    a = np.array([3.0, 5.0, 2.0, 8.0, 7.0, 4.0, 6.0, 9.0])
+    b = a + np.array([1.0, 2.0, 1.5, 3.0, 0.5, 2.5, 1.0, 2.0])  # b always worse by 0.5-3
+    r = paired_test(a, b)
+    assert r["mean_diff"] == -1.6875 and r["n"] == 8
+    assert r["p"] == wilcoxon(a, b).pvalue and r["p"] < 0.01  # all 8 signs agree: exact p = 2/256
+    # the same values shuffled across seeds lose the pairing: no longer significant
+    assert paired_test(a, np.roll(b, 3))["p"] > 0.05
+    assert paired_test(a, a)["p"] == 1.0
+    with pytest.raises(ValueError, match=r"\(8,\) and \(7,\)"):
+        paired_test(a, b[:7])
+
+
+def test_logrank_treats_never_learned_as_censored():
+    from teachbot.stats import logrank_censored
+
+    fast = np.array([2.0, 3, 3, 4, 5, 5, 6, 7, 8, 9])
+    slow = np.array([10.0, 12, 15, 18, 20, 25, 40, 40, 40, 40])
+    learned_slow = slow < 40  # four seeds never learned within the 40-episode budget
+    p = logrank_censored(fast, np.ones(10, bool), slow, learned_slow)
+    assert p < 1e-3
+    # identical groups: no evidence of a difference
+    assert logrank_censored(fast, np.ones(10, bool), fast, np.ones(10, bool)) > 0.99
