@@ -29,6 +29,10 @@ action models from random exploration in a fresh store; no stored model set is r
   primary), Holm across H1-H4 (a family of 4); beside each episodes-to-learn test, the two-sided
   log-rank test with never-learned seeds right-censored at 40 (``teachbot.stats.logrank_censored``).
   Means with 95 % percentile-bootstrap intervals.
+* **Ablations** (descriptive, not in the family; run after the confirmation on the same seeds):
+  ``ebnn-obstacles`` and ``ebnn-static`` with (residual models, slope weight 1: the earlier
+  defaults), (direct, 1) and (residual, 0.3), each against the default EBNN (direct, 0.3) and plain
+  Q on the H1 and H2 metrics, two-sided paired Wilcoxon p, unadjusted.
 * **Power** (paired t approximation): the earlier 20-seed static runs had a per-seed SD of the
   paired difference of 10 episodes; for the paper's gap (24 vs 19 episodes, 5) 40 seeds give power
   0.87 at alpha = 0.05 and 0.70 at alpha = 0.0125 (Holm's first step). Smaller gaps are likely to
@@ -60,6 +64,13 @@ HYPOTHESES: dict[str, tuple[str, str, str, str, str]] = {
     "H3": ("ebnn-lifelong", "episodes_to_learn", "ebnn", "qlambda", "lower"),
     "H4": ("ebnn-transfer", "episodes_to_learn", "ebnn", "qlambda", "lower"),
 }
+#: ablation -> the agent settings it changes (``--set agent.X=V``)
+ABLATIONS: dict[str, dict[str, str]] = {
+    "residual-a1": {"agent.model_form": "residual", "agent.slope_gain": "1.0"},
+    "direct-a1": {"agent.model_form": "direct", "agent.slope_gain": "1.0"},
+    "residual-a0.3": {"agent.model_form": "residual", "agent.slope_gain": "0.3"},
+}
+ABLATION_EXPERIMENTS = {"ebnn-obstacles": "test_success_calibrated", "ebnn-static": "episodes_to_learn"}
 SECONDARY: dict[str, tuple[str, str, str, str]] = {
     "H4-matched": ("ebnn-transfer", "episodes_to_learn", "ebnn", "ebnn-own-matched"),
     "H4-own": ("ebnn-transfer", "episodes_to_learn", "ebnn", "ebnn-own"),
@@ -69,9 +80,12 @@ SECONDARY: dict[str, tuple[str, str, str, str]] = {
 }
 
 
-def run(names: list[str], workers: int, smoke: bool) -> None:
+def run(names: list[str], workers: int, smoke: bool, ablation: str | None = None) -> None:
+    root = Path("/tmp/ebnn-confirm-smoke") if smoke else RUNS
+    if ablation is not None:
+        root = root / f"ablation-{ablation}"
     for name in names:
-        out = (Path("/tmp/ebnn-confirm-smoke") if smoke else RUNS) / name
+        out = root / name
         cmd = [
             str(Path(sys.executable).parent / "teachbot"),
             "experiment",
@@ -88,6 +102,8 @@ def run(names: list[str], workers: int, smoke: bool) -> None:
         cmd += (
             ["--quick", "--force"] if smoke else (["--resume"] if (out / "experiment.json").is_file() else [])
         )
+        for k, v in (ABLATIONS[ablation] if ablation else {}).items():
+            cmd += ["--set", f"{k}={v}"]
         print("$", " ".join(cmd), flush=True)
         t0, load0 = time.time(), os.getloadavg()
         subprocess.run(cmd, check=True)
@@ -148,6 +164,31 @@ def analyse(root: Path, out: Path) -> dict[str, Any]:
     for cond in ("ebnn", "ebnn-own", "ebnn-own-matched"):
         w[cond] = float(np.mean(_seed_values(root, "ebnn-transfer", "slope_weight", cond)[0]))
     res["transfer_slope_weight"] = w
+    res["ablations"] = {}
+    for ab in ABLATIONS:
+        for name, metric in ABLATION_EXPERIMENTS.items():
+            if not (root / f"ablation-{ab}" / name / "seeds").is_dir():
+                continue
+            try:
+                va, _ = _seed_values(root / f"ablation-{ab}", name, metric, "ebnn")
+                vq, _ = _seed_values(root / f"ablation-{ab}", name, metric, "qlambda")
+            except FileNotFoundError as e:
+                res["ablations"][f"{ab}/{name}"] = {"unfinished": str(e)}
+                continue
+            vd, _ = _seed_values(root, name, metric, "ebnn")
+            vq0, _ = _seed_values(root, name, metric, "qlambda")
+            res["ablations"][f"{ab}/{name}"] = {
+                "settings": ABLATIONS[ab],
+                "metric": metric,
+                "mean": float(va.mean()),
+                "ci": ci(va),
+                "mean_default_ebnn": float(vd.mean()),
+                "mean_qlambda": float(vq0.mean()),
+                "vs_default_ebnn": paired_test(va, vd),
+                "vs_qlambda": paired_test(va, vq0),
+                # plain Q does not depend on the ablated settings: the same numbers again
+                "qlambda_identical": bool(np.array_equal(vq, vq0)),
+            }
     res["timing"] = {
         n: json.loads((root / n / "timing.json").read_text())
         if (root / n / "timing.json").is_file()
@@ -212,6 +253,7 @@ def main() -> None:
     ap.add_argument("--analyse", action="store_true")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--smoke", action="store_true")
+    ap.add_argument("--ablation", choices=sorted(ABLATIONS), help="with --run: run this ablation's settings")
     args = ap.parse_args()
     if args.smoke:
         global N_SEEDS
@@ -221,7 +263,7 @@ def main() -> None:
         print(json.dumps({h: r["holds"] for h, r in res["hypotheses"].items()}))
         return
     if args.run:
-        run(args.run, args.workers, smoke=False)
+        run(args.run, args.workers, smoke=False, ablation=args.ablation)
     if args.analyse:
         res = analyse(RUNS, OUT)
         for h, r in {**res["hypotheses"], **res["secondary"]}.items():
@@ -232,6 +274,15 @@ def main() -> None:
             print(
                 f"{h:16s} {r['metric']:24s} {r['a']} {r['mean_a']:.3f} vs {r['b']} {r['mean_b']:.3f}  "
                 f"Wilcoxon p {r['paired']['p']:.3g}{holm_p}{extra}"
+            )
+        for k, r in res["ablations"].items():
+            if "unfinished" in r:
+                print(f"{k:32s} unfinished")
+                continue
+            print(
+                f"{k:32s} {r['metric']:24s} {r['mean']:.3f} (default ebnn {r['mean_default_ebnn']:.3f}, p "
+                f"{r['vs_default_ebnn']['p']:.3g}; qlambda {r['mean_qlambda']:.3f}, p {r['vs_qlambda']['p']:.3g})"
+                f"{'' if r['qlambda_identical'] else '  (plain Q differs!)'}"
             )
         print(f"wrote {OUT / 'summary.json'}")
     if not (args.run or args.analyse):
