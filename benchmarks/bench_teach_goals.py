@@ -56,6 +56,7 @@ CPU: each ``teach`` records its process CPU, wall time and load average in its r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing
 import os
@@ -578,8 +579,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.summarise:  # only the finished runs; the rest are listed as missing
         missing = [j["out"] for j in jobs if not (Path(j["out"]) / "report.json").is_file()]
         jobs = [j for j in jobs if j["out"] not in missing]
-    with ProcessPoolExecutor(max_workers=a.workers, mp_context=SPAWN) as pool:
-        for job, res in zip(jobs, pool.map(run_teach, jobs)):
+    # --summarise reads the finished runs' reports in this process: no worker pool to start
+    pool = None if a.summarise else ProcessPoolExecutor(max_workers=a.workers, mp_context=SPAWN)
+    with pool or contextlib.nullcontext():
+        for job, res in zip(jobs, pool.map(run_teach, jobs) if pool else map(run_teach, jobs)):
             res = {**res, "_goal": job["_goal"], "_n": job.get("_n")}
             runs.append(res)
             print(
@@ -602,7 +605,9 @@ def main(argv: list[str] | None = None) -> int:
         {
             "set": a.set,
             "smoke": a.smoke,
-            "wall_seconds": time.perf_counter() - t0,
+            # a summary of finished runs took no teaching time: their CPU seconds are per run
+            "wall_seconds": None if a.summarise else time.perf_counter() - t0,
+            "summarised_only": a.summarise,
             "loadavg_end": list(os.getloadavg()),
             "partial_goals": a.goals,
             "missing_runs": [str(Path(m).relative_to(Path(a.out))) for m in missing],
