@@ -55,6 +55,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 RUNS = ROOT / "runs" / "ebnn-confirm"
 OUT = ROOT / "benchmarks" / "results" / "ebnn_confirm"
+SMOKE_ROOT = Path("/tmp/ebnn-confirm-smoke")
 FIRST_SEED, N_SEEDS = 1100, 40
 EXPERIMENTS = ("ebnn-obstacles", "ebnn-static", "ebnn-lifelong", "ebnn-transfer")
 #: hypothesis -> (experiment, metric, condition a, condition b, what "holds" needs)
@@ -80,8 +81,10 @@ SECONDARY: dict[str, tuple[str, str, str, str]] = {
 }
 
 
-def run(names: list[str], workers: int, smoke: bool, ablation: str | None = None) -> None:
-    root = Path("/tmp/ebnn-confirm-smoke") if smoke else RUNS
+def run(
+    names: list[str], workers: int, smoke: bool, ablation: str | None = None, smoke_root: Path | None = None
+) -> None:
+    root = (smoke_root or SMOKE_ROOT) if smoke else RUNS
     if ablation is not None:
         root = root / f"ablation-{ablation}"
     for name in names:
@@ -253,13 +256,17 @@ def main() -> None:
     ap.add_argument("--analyse", action="store_true")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--smoke", action="store_true")
+    ap.add_argument(
+        "--out", help="with --smoke: the folder of its runs and summary (default /tmp/ebnn-confirm-smoke)"
+    )
     ap.add_argument("--ablation", choices=sorted(ABLATIONS), help="with --run: run this ablation's settings")
     args = ap.parse_args()
     if args.smoke:
         global N_SEEDS
         N_SEEDS = 2
-        run(list(EXPERIMENTS), 1, smoke=True)
-        res = analyse(Path("/tmp/ebnn-confirm-smoke"), Path("/tmp/ebnn-confirm-smoke/results"))
+        root = Path(args.out) if args.out else SMOKE_ROOT
+        run(list(EXPERIMENTS), 1, smoke=True, smoke_root=root)
+        res = analyse(root, root)  # writes root/summary.json
         print(json.dumps({h: r["holds"] for h, r in res["hypotheses"].items()}))
         return
     if args.run:

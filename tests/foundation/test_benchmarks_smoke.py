@@ -30,9 +30,11 @@ CASES = {
     "bench_vec_seeds.py": (["--out", "{out}/vec.json"], "vec.json"),
     "bench_grasper_seeds.py": (["--out", "{out}/grasper.json", "--runs", "{out}/runs"], "grasper.json"),
     "hostile_inputs.py": (["--out", "{out}/hostile.json"], "hostile.json"),
+    "calib_ebnn_obstacles.py": (["--out", "{out}"], "stage2.json"),
+    "ebnn_confirm.py": (["--out", "{out}"], "summary.json"),
 }
 # scripts with a smoke mode that are not named bench_*: covered like the benchmarks
-OTHER_SMOKE = {"hostile_inputs.py"}
+OTHER_SMOKE = {"hostile_inputs.py", "calib_ebnn_obstacles.py", "ebnn_confirm.py"}
 # bench_gpu.py needs CUDA to produce figures; without it the script must say so and exit 0
 # (test_gpu_benchmark_without_cuda below); bench_nav_env.py prints instead of writing JSON.
 NOT_JSON = {"bench_nav_env.py", "bench_gpu.py"}
@@ -54,6 +56,7 @@ SLOW = {
     "bench_grasper_seeds.py",
     "bench_idk_fair.py",
     "hostile_inputs.py",  # 12 cases, each a fresh process (about 20 s of CPU)
+    "ebnn_confirm.py",  # 2 quick seeds of 4 experiments (about 40 s of CPU)
 }
 
 
