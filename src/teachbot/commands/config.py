@@ -83,6 +83,13 @@ def readable(src: str, globs: dict[str, Any]) -> str:
         if isinstance(n, ast.Name) and n.id in globs and isinstance(globs[n.id], (int, float, str, bool)):
             return value_text(globs[n.id])
         if (
+            isinstance(n, ast.Attribute)
+            and isinstance(n.value, ast.Name)
+            and n.value.id == "self"
+            and isinstance(getattr(globs.get("__cls__"), n.attr, None), (int, float, str, bool))
+        ):
+            return value_text(getattr(globs["__cls__"], n.attr))
+        if (
             isinstance(n, ast.Call)
             and isinstance(n.func, ast.Name)
             and n.func.id in ("max", "min")
@@ -243,8 +250,8 @@ def read_options(cls: type) -> dict[str, tuple[str, Any]]:
                 else:
                     try:
                         default = ast.literal_eval(default_node)
-                    except ValueError:
-                        default = Expr(ast.unparse(default_node), globs)
+                    except ValueError:  # an expression; ``self.X`` in it reads the class's X
+                        default = Expr(ast.unparse(default_node), {**globs, "__cls__": cls})
             typ = wrapper if wrapper in ("int", "float", "str", "bool") else ""
             _merge(found, key, typ, default)
     return found
