@@ -139,6 +139,8 @@ def test_conditional_defaults_are_written_as_their_cases(capsys):
     assert "1500 (200 with --quick)" in pa["steps"] and "'distance'" in pa["reward"]
     assert "steps // 6, at least 50" in pa["eval_every"]
     assert "40 (8 with --quick)" in _table(capsys, "ebnn-static")["max_episodes"]
+    # a class attribute inside the expression (8 if quick else self.default_episodes) is read per class
+    assert "20 (8 with --quick)" in _table(capsys, "ebnn-obstacles")["max_episodes"]
     assert " 4.2 " in _table(capsys, "arm-reach")["effort_limit"]
 
 
