@@ -32,7 +32,10 @@ action models from random exploration in a fresh store; no stored model set is r
 * **Ablations** (descriptive, not in the family; run after the confirmation on the same seeds):
   ``ebnn-obstacles`` and ``ebnn-static`` with (residual models, slope weight 1: the earlier
   defaults), (direct, 1) and (residual, 0.3), each against the default EBNN (direct, 0.3) and plain
-  Q on the H1 and H2 metrics, two-sided paired Wilcoxon p, unadjusted.
+  Q on the H1 and H2 metrics, two-sided paired Wilcoxon p, unadjusted. Added after H1's result
+  had been seen (so post hoc, and labelled so): ``obstacle-models``, ``ebnn-obstacles`` with action
+  models whose exploration data had the calibrated test's occluding boxes (a departure: the
+  paper's models never saw obstacles).
 * **Power** (paired t approximation): the earlier 20-seed static runs had a per-seed SD of the
   paired difference of 10 episodes; for the paper's gap (24 vs 19 episodes, 5) 40 seeds give power
   0.87 at alpha = 0.05 and 0.70 at alpha = 0.0125 (Holm's first step). Smaller gaps are likely to
@@ -70,6 +73,7 @@ ABLATIONS: dict[str, dict[str, str]] = {
     "residual-a1": {"agent.model_form": "residual", "agent.slope_gain": "1.0"},
     "direct-a1": {"agent.model_form": "direct", "agent.slope_gain": "1.0"},
     "residual-a0.3": {"agent.model_form": "residual", "agent.slope_gain": "0.3"},
+    "obstacle-models": {"model_obstacles": "true"},  # post hoc; ebnn-obstacles only
 }
 ABLATION_EXPERIMENTS = {"ebnn-obstacles": "test_success_calibrated", "ebnn-static": "episodes_to_learn"}
 SECONDARY: dict[str, tuple[str, str, str, str]] = {

@@ -41,3 +41,13 @@ def test_matched_own_models_get_the_transferred_models_mean_slope_weight(tmp_pat
 def test_matched_condition_refuses_a_zero_slope_term(tmp_path):
     with pytest.raises(ValueError, match="agent.slope_gain=0.0"):
         EBNNTransfer(**{"agent.slope_gain": "0"}).run_seed(5, tmp_path, quick=True)
+
+
+@pytest.mark.slow  # one quick seed of ebnn-obstacles: ~5 s
+def test_model_obstacles_ablation_trains_models_on_the_calibrated_boxes(tmp_path):
+    res = EBNNObstacles(model_obstacles="true").run_seed(5, tmp_path, quick=True)
+    trained_on = res.extra["models"]["trained_on"]
+    assert trained_on["obstacles"] == {"obstacles": 1, "obstacle_size": [1.4, 1.8], "occlusion": True}
+    assert (tmp_path / "store" / "roomA-seed5-n600-direct-obstacles.pt").is_file()
+    default = EBNNObstacles().run_seed(5, tmp_path / "default", quick=True)
+    assert default.extra["models"]["trained_on"]["obstacles"] == {}  # the paper's: no obstacles

@@ -42,12 +42,15 @@ def _models(
     n_examples: int,
     choices: tuple[int, ...] | None = None,
     form: str = "direct",
+    world: dict[str, Any] | None = None,
 ) -> tuple[Any, dict[str, Any]]:
     """Action models for ``room`` from the knowledge store, trained (and stored) if missing.
 
     ``choices``: the marker places the robot's earlier tasks used (None: all of the room's).
     ``form``: the models' output form (``agent.model_form``); residual entries keep the names they
-    had before direct models existed, so an older store's models are found again."""
+    had before direct models existed, so an older store's models are found again. ``world``:
+    obstacles in the exploration data (:data:`CALIBRATED_OBSTACLES`'s boxes; an ablation: the
+    paper's models never saw obstacles)."""
     from teachbot.agents.ebnn.explore import collect_exploration
     from teachbot.agents.ebnn.models import ModelStore, train_action_models
 
@@ -56,12 +59,14 @@ def _models(
         f"room{room}-seed{seed}-n{n_examples}"
         + ("" if choices is None else f"-m{''.join(map(str, choices))}")
         + ("" if form == "residual" else f"-{form}")
+        + ("" if not world else "-obstacles")
     )
     if store.path(name).is_file():
         m = store.load(name)
         return m, m.meta
+    extra = {k: v for k, v in (world or {}).items() if k not in ("room", "marker")}
     d = collect_exploration(
-        n_examples, room=room, marker="moving", seed=10_000 + seed, marker_choices=choices
+        n_examples, room=room, marker="moving", seed=10_000 + seed, marker_choices=choices, **extra
     )
     m = train_action_models(d["obs"], d["action"], d["reward"], d["next_obs"], 7, seed=seed, form=form)
     trained_on = {
@@ -69,6 +74,7 @@ def _models(
         "marker": "moving",
         "marker_places": "all" if choices is None else list(choices),
         "policy": "random",
+        "obstacles": {k: list(v) if isinstance(v, tuple) else v for k, v in extra.items()},
         "examples": n_examples,
         "episodes": int(d["episodes"]),
         "seed": seed,
@@ -118,7 +124,7 @@ def learn(
             if term or trunc:
                 break
         stats = agent.add_episode(np.array(obs_l), np.array(A), np.array(R), np.array(N), term)
-        if "lob_alpha_mean" in stats:
+        if stats and "lob_alpha_mean" in stats:  # EBNN reports its mean LOB* weight
             alphas.append(stats["lob_alpha_mean"])
         succ.append(float(info["is_success"]))
         lengths.append(len(A))
@@ -305,6 +311,9 @@ class _NavExperiment(Experiment):
         "model_examples": "transitions used to train the action models (default 3000; 600 with --quick)",
         "store": "folder of action models to reuse across runs (default: OUT/seed-N/store)",
         "agent.": "an EBNNConfig / QLambdaConfig field, e.g. agent.lr=0.1",
+        "model_obstacles": "true: the action models' exploration data have the calibrated obstacle "
+        "test's boxes (one occluding 1.4-1.8 m box per episode); an ablation, the paper's models never "
+        "saw obstacles (default false)",
         "stop_at_criterion": "stop training at the learning criterion (default false: train all "
         "max_episodes, as the paper's 25-40-episode experiments; the controller at the criterion "
         "is tested too, as <test>_at_criterion)",
@@ -326,7 +335,9 @@ class _NavExperiment(Experiment):
         agent_ov = {k[6:]: v for k, v in o.items() if k.startswith("agent.")}
         store = Path(o["store"]) if o.get("store") else out_dir / "store"
         form = override(EBNNConfig(), agent_ov).model_form
-        models, meta = _models(store, self.models_room, seed, n_ex, self.models_places, form)
+        obst = str(o.get("model_obstacles", False)).lower() in ("1", "true", "yes")
+        world = CALIBRATED_OBSTACLES if obst else None
+        models, meta = _models(store, self.models_room, seed, n_ex, self.models_places, form, world)
         res = SeedResult(
             extra={
                 "models": {
@@ -359,7 +370,7 @@ class _NavExperiment(Experiment):
                     space.action_space,
                     cfg,
                     seed,
-                    models=_models(store, self.train_task["room"], seed, n_ex, form=form)[0]
+                    models=_models(store, self.train_task["room"], seed, n_ex, form=form, world=world)[0]
                     if own
                     else models,
                 )
@@ -381,6 +392,7 @@ class _NavExperiment(Experiment):
                     n_ex,
                     sorted(agent_ov.items()),
                     {"stop": stop},
+                    *([{"model_obstacles": True}] if obst and cond.startswith("ebnn") else []),
                     # the models' form and the slope weight are in the key unless they are the
                     # settings of the stores written before the form option (residual, 1.0),
                     # whose controllers are then found again; another form or weight learns anew

@@ -21,10 +21,14 @@ def collect_exploration(
     seed: int = 0,
     n_robots: int = 64,
     marker_choices: tuple[int, ...] | None = None,
+    **world: object,
 ) -> dict[str, np.ndarray]:
-    """``n_examples`` random-action transitions: obs, action, reward, next_obs, terminated (numpy)."""
+    """``n_examples`` random-action transitions: obs, action, reward, next_obs, terminated (numpy).
+    ``world``: further :class:`NavBatch` options (``obstacle_size``, ``occlusion``, ...)."""
     rng = np.random.default_rng(seed)
-    batch = NavBatch(n_robots, room=room, marker=marker, obstacles=obstacles, marker_choices=marker_choices)
+    batch = NavBatch(
+        n_robots, room=room, marker=marker, obstacles=obstacles, marker_choices=marker_choices, **world
+    )
     obs = batch.reset(seeds=[int(s) for s in rng.integers(0, 2**62, n_robots)])
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated")}
     n = episodes = 0
