@@ -75,7 +75,12 @@ ABLATIONS: dict[str, dict[str, str]] = {
     "residual-a0.3": {"agent.model_form": "residual", "agent.slope_gain": "0.3"},
     "obstacle-models": {"model_obstacles": "true"},  # post hoc; ebnn-obstacles only
 }
-ABLATION_EXPERIMENTS = {"ebnn-obstacles": "test_success_calibrated", "ebnn-static": "episodes_to_learn"}
+#: experiment -> metrics compared in the ablations: the first is the registered one (H1's, H2's), the
+#: others (the final controllers' success) were added to the analysis after the runs, descriptive
+ABLATION_EXPERIMENTS = {
+    "ebnn-obstacles": ("test_success_calibrated", "test_success_obstacles", "test_success"),
+    "ebnn-static": ("episodes_to_learn", "test_success", "test_success_obstacles"),
+}
 SECONDARY: dict[str, tuple[str, str, str, str]] = {
     "H4-matched": ("ebnn-transfer", "episodes_to_learn", "ebnn", "ebnn-own-matched"),
     "H4-own": ("ebnn-transfer", "episodes_to_learn", "ebnn", "ebnn-own"),
@@ -173,29 +178,11 @@ def analyse(root: Path, out: Path) -> dict[str, Any]:
     res["transfer_slope_weight"] = w
     res["ablations"] = {}
     for ab in ABLATIONS:
-        for name, metric in ABLATION_EXPERIMENTS.items():
+        for name, metrics in ABLATION_EXPERIMENTS.items():
             if not (root / f"ablation-{ab}" / name / "seeds").is_dir():
                 continue
-            try:
-                va, _ = _seed_values(root / f"ablation-{ab}", name, metric, "ebnn")
-                vq, _ = _seed_values(root / f"ablation-{ab}", name, metric, "qlambda")
-            except FileNotFoundError as e:
-                res["ablations"][f"{ab}/{name}"] = {"unfinished": str(e)}
-                continue
-            vd, _ = _seed_values(root, name, metric, "ebnn")
-            vq0, _ = _seed_values(root, name, metric, "qlambda")
-            res["ablations"][f"{ab}/{name}"] = {
-                "settings": ABLATIONS[ab],
-                "metric": metric,
-                "mean": float(va.mean()),
-                "ci": ci(va),
-                "mean_default_ebnn": float(vd.mean()),
-                "mean_qlambda": float(vq0.mean()),
-                "vs_default_ebnn": paired_test(va, vd),
-                "vs_qlambda": paired_test(va, vq0),
-                # plain Q does not depend on the ablated settings: the same numbers again
-                "qlambda_identical": bool(np.array_equal(vq, vq0)),
-            }
+            for metric in metrics:
+                _ablation_row(res, root, ab, name, metric, ci)
     res["timing"] = {
         n: json.loads((root / n / "timing.json").read_text())
         if (root / n / "timing.json").is_file()
@@ -206,6 +193,32 @@ def analyse(root: Path, out: Path) -> dict[str, Any]:
     (out / "summary.json").write_text(json.dumps(res, indent=1))
     figures(res, out)
     return res
+
+
+def _ablation_row(res: dict[str, Any], root: Path, ab: str, name: str, metric: str, ci: Any) -> None:
+    from teachbot.stats import paired_test
+
+    key = f"{ab}/{name}" + ("" if metric == ABLATION_EXPERIMENTS[name][0] else f"/{metric}")
+    try:
+        va, _ = _seed_values(root / f"ablation-{ab}", name, metric, "ebnn")
+        vq, _ = _seed_values(root / f"ablation-{ab}", name, metric, "qlambda")
+    except FileNotFoundError as e:
+        res["ablations"][key] = {"unfinished": str(e)}
+        return
+    vd, _ = _seed_values(root, name, metric, "ebnn")
+    vq0, _ = _seed_values(root, name, metric, "qlambda")
+    res["ablations"][key] = {
+        "settings": ABLATIONS[ab],
+        "metric": metric,
+        "mean": float(va.mean()),
+        "ci": ci(va),
+        "mean_default_ebnn": float(vd.mean()),
+        "mean_qlambda": float(vq0.mean()),
+        "vs_default_ebnn": paired_test(va, vd),
+        "vs_qlambda": paired_test(va, vq0),
+        # plain Q does not depend on the ablated settings: the same numbers again
+        "qlambda_identical": bool(np.array_equal(vq, vq0)),
+    }
 
 
 def figures(res: dict[str, Any], out: Path) -> None:
@@ -232,7 +245,7 @@ def figures(res: dict[str, Any], out: Path) -> None:
     keys = [
         ("H1-no-obstacle", "no obstacle"),
         ("H1-earlier-boxes", "0.8-1.1 m, seen over"),
-        ("H1", "calibrated test"),
+        ("H1", "1.4-1.8 m, hides the marker"),
     ]
     x = np.arange(len(keys))
     for j, side in enumerate(("a", "b")):
