@@ -101,3 +101,13 @@ def test_each_seed_exports_the_default_rules_network():
     assert IdkGrid10().exported_condition == "idk-margin"
     assert IdkGrid10(conditions="idk,egreedy-1.0").exported_condition == "idk"
     assert IdkGrid10(conditions="egreedy-1.0").exported_condition is None
+
+
+def test_a_quick_run_writes_the_exported_policy(tmp_path):
+    """--quick still writes seeds/<seed>/idk_policy.npz, and the numpy-only policy loads and acts."""
+    from teachbot.embedded.qpolicy import QPolicy
+
+    IdkGrid10(conditions="idk-margin").run_seed(3, tmp_path, quick=True)
+    policy = QPolicy.load(str(tmp_path / "idk_policy.npz"))
+    assert policy.grid == 10
+    assert 0 <= policy.greedy(np.zeros((10, 10), np.float32)) < 8

@@ -260,7 +260,7 @@ class IdkExperiment(Experiment):
                     "idk_states",
                 )
             }
-            if cond == self.exported_condition and not quick:
+            if cond == self.exported_condition:  # --quick too: the policy file the docs promise
                 from teachbot.embedded.export import export_agent
 
                 export_agent(agent, out_dir / "idk_policy.npz", grid=self.grid)
