@@ -23,8 +23,10 @@ No learner runs; about two minutes of one core.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -37,16 +39,29 @@ WRIST = 0.38  # [rad] the wrist error of the camera set's worst case
 CHANGED = 20  # a pixel counts as changed when a channel moves by more than this (0-255)
 
 
-def measure(goal: np.ndarray, camera_seed: int | None) -> dict[str, Any]:
+@contextlib.contextmanager
+def goal_view(
+    goal: np.ndarray, camera_seed: int | None
+) -> Iterator[tuple[Any, Any, np.ndarray, dict[str, Any]]]:
+    """The simulated arm at ``goal``'s pose and the 64-px camera (moved by ``camera_seed``, or the
+    default view): yields (robot, camera, the goal's joint angles, the camera's view)."""
     from teachbot.perception.demos import CAMERA, Randomization, arm_camera, goal_configuration
-    from teachbot.robots.arm.kinematics import fk_points
 
-    view = CAMERA
     with arm_camera(64) as (robot, cam):
-        if camera_seed is not None:
-            view = cam.randomize(Randomization(), np.random.default_rng(camera_seed))
+        view = (
+            CAMERA
+            if camera_seed is None
+            else cam.randomize(Randomization(), np.random.default_rng(camera_seed))
+        )
         q = goal_configuration(goal)
         robot.reset(q)
+        yield robot, cam, q, view
+
+
+def measure(goal: np.ndarray, camera_seed: int | None) -> dict[str, Any]:
+    from teachbot.robots.arm.kinematics import fk_points
+
+    with goal_view(goal, camera_seed) as (robot, cam, q, view):
         img, tool = cam().astype(int), robot.read().sensors["tool"]
         changed, moved = [], []
         for sign in (1, -1):
@@ -79,14 +94,8 @@ RESOLUTIONS = ((24, 1.0), (32, 1.0), (48, 1.0), (64, 0.0), (64, 1.0), (64, 2.0))
 def ranking(goal: np.ndarray, camera_seed: int | None, n: int = 400) -> dict[str, Any]:
     import cv2
 
-    from teachbot.perception.demos import Randomization, arm_camera, goal_configuration
-
     rng = np.random.default_rng(0)
-    with arm_camera(64) as (robot, cam):
-        if camera_seed is not None:
-            cam.randomize(Randomization(), np.random.default_rng(camera_seed))
-        q = goal_configuration(goal)
-        robot.reset(q)
+    with goal_view(goal, camera_seed) as (robot, cam, q, _view):
         goal_img = cam()
         poses = [q + [0, 0, 0, WRIST], q + [0, 0, 0, -WRIST]] + [
             q + rng.uniform(-0.25, 0.25, 4) for _ in range(n)
