@@ -6,14 +6,21 @@ present env step, so :func:`teachbot.rollout.rollout` closes the episode and ret
 Ctrl-C raises ``KeyboardInterrupt`` as usual. The caller then writes what finished and says so.
 Signal handlers can only be set in the main thread; elsewhere (a Ray worker thread) it is inert.
 
+:func:`interrupt_now` is for phases that stop at once instead (rendering, pre-training): the first
+SIGINT or SIGTERM raises ``KeyboardInterrupt`` where the program is, and is remembered, because a
+raise that lands inside a finalizer (a GL context's ``__del__`` run by the garbage collector, say)
+is printed as "Exception ignored" and lost; such a phase calls :func:`raise_if_signalled` once per
+iteration, which raises it again there.
+
 :class:`EpisodeBar` is a tqdm bar over episodes (return of the last one in the postfix).
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import Any
 
@@ -48,6 +55,40 @@ class StopOnSignal(Callback):
         self.last_done = ep.done  # False: the stop cut this episode short
 
     last_done: bool = True
+
+
+#: the signals received inside :func:`interrupt_now`, first first
+_signalled: list[str] = []
+
+
+@contextlib.contextmanager
+def interrupt_now() -> Iterator[None]:
+    """Inside: the first SIGINT or SIGTERM raises ``KeyboardInterrupt`` at once, and
+    :func:`raise_if_signalled` raises it again if that raise was swallowed (see the module docstring).
+    The previous handlers come back on leaving. Inert outside the main thread."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        _signalled.append(signal.Signals(signum).name)
+        raise KeyboardInterrupt
+
+    old: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, handler)
+    _signalled.clear()
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _signalled.clear()
+
+
+def raise_if_signalled() -> None:
+    """``KeyboardInterrupt`` if a signal came inside :func:`interrupt_now` (a no-op otherwise): call it
+    once per iteration of a long loop, so a stop whose first raise was lost still stops."""
+    if _signalled:
+        raise KeyboardInterrupt(f"{_signalled[0]} received")
 
 
 class StopWhen(Callback):

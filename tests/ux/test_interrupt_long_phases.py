@@ -168,3 +168,24 @@ def test_perception_train_interrupt_says_no_model_was_written(tmp_path, monkeypa
     assert main(["perception", "train", "--videos", str(videos), "--out", str(model)]) == 130
     err = capsys.readouterr().err
     assert f"no model written ({model} is unchanged)" in err and not model.exists()
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the swallowed raise
+def test_a_signal_whose_raise_a_finalizer_swallowed_still_stops():
+    """A first Ctrl-C that lands inside a ``__del__`` (a GL context's, run by the garbage collector
+    during rendering) raises there, and Python prints "Exception ignored" and goes on: pre-training
+    once rendered every pose and trained on after a Ctrl-C. The loops' raise_if_signalled() stops."""
+    from teachbot.interrupt import interrupt_now, raise_if_signalled
+
+    class Finalized:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10_000):  # the handler runs here, inside __del__: its raise is ignored
+                pass
+
+    with interrupt_now():
+        Finalized()  # collected at once; the KeyboardInterrupt dies in its __del__
+        with pytest.raises(KeyboardInterrupt, match="SIGINT received"):
+            raise_if_signalled()
+    raise_if_signalled()  # outside the context: nothing pending, no raise
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler restored

@@ -13,15 +13,13 @@ then train the arm on images (the env loads the model and the goal image)::
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
-import signal
 import sys
-import threading
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from teachbot.interrupt import interrupt_now
 
 
 def split_sets(pairs: list[str] | None, *classes: type) -> list[dict[str, str]]:
@@ -73,7 +71,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     run = Path(args.run) if args.run else model.parent
     before = model.stat().st_mtime_ns if model.is_file() else None
     try:
-        with _sigterm_as_interrupt():
+        with interrupt_now():
             m = train_from_videos(
                 args.videos,
                 run,
@@ -261,7 +259,7 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     cache_before = cache.stat().st_mtime_ns if cache is not None and cache.is_file() else None
 
     try:
-        with _sigterm_as_interrupt():
+        with interrupt_now():
             m = pretrain(cfg, tmp, progress=not args.no_progress, cache=args.cache)
             os.replace(tmp, out)
     except KeyboardInterrupt:
@@ -275,22 +273,6 @@ def cmd_pretrain(args: argparse.Namespace) -> int:
     print(json.dumps(m, indent=2))
     print(f"wrote {args.out}")
     return 0
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM stops like a first Ctrl-C (KeyboardInterrupt), through the same clean-up and message."""
-
-    def _term(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
-
-    main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _term) if main else None
-    try:
-        yield
-    finally:
-        if main:
-            signal.signal(signal.SIGTERM, old)
 
 
 def _cache_truth(cache: Path, before: int | None) -> str:

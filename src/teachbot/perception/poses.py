@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from teachbot.interrupt import raise_if_signalled
+
 NEAR = 0.05  # [m] radius of the "near the goal" pairs score
 
 
@@ -90,6 +92,7 @@ def render_poses(
         frames, tool = [], []
         rrng = np.random.default_rng([seed, 1])
         for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
+            raise_if_signalled()  # a Ctrl-C whose first raise a finalizer swallowed
             if randomize is not None:
                 cam.randomize(randomize, rrng)
             robot.reset(qi)
@@ -147,6 +150,7 @@ def render_joint_set(
         goal_frame = cam()
         frames, tool = [], []
         for qi in tqdm(q, disable=not progress, desc="rendering poses", unit="pose"):
+            raise_if_signalled()
             if rng.uniform() < clean:
                 robot.restore_appearance()
                 cam.distractors = []

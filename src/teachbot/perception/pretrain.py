@@ -50,6 +50,7 @@ from torch import nn
 
 from teachbot.config import check, field
 from teachbot.devices import resolve_device  # the one device rule (TEACHBOT_DEVICE pins "auto")
+from teachbot.interrupt import raise_if_signalled
 
 WEIGHTS = Path(__file__).parent / "weights" / "arm_keypoints.safetensors"
 #: the same recipe plus the codec augmentation (``--set codec=0.5``); select it
@@ -235,6 +236,7 @@ def pretrain(
     weight = torch.tensor([1.0] * 6 + [cfg.tool_weight] * 3, device=dev)  # joint 3, joint 4, tool
     losses = []
     for step in tqdm(range(cfg.steps), disable=not progress, desc="pretraining keypoints", mininterval=1):
+        raise_if_signalled()  # a Ctrl-C whose first raise a finalizer swallowed
         idx = torch.randint(len(xt), (cfg.batch_size,), generator=gen)
         x = xt[idx]
         if xc is not None:  # per image: the codec's round trip with probability cfg.codec

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from teachbot.config import check, field
+from teachbot.interrupt import raise_if_signalled
 from teachbot.perception.model import EmbeddingNet
 from teachbot.perception.triplets import (
     MarginSchedule,
@@ -202,6 +203,7 @@ def train_tcn(
         desc="time-contrastive training",
     )
     for step in bar:
+        raise_if_signalled()  # a Ctrl-C whose first raise a finalizer swallowed
         pm, nm = sched.at(step)
         n_wide = int(round(cfg.multiscale * cfg.batch_size))
         pos_m, neg_m = np.full(cfg.batch_size, pm), np.full(cfg.batch_size, nm)
