@@ -137,8 +137,9 @@ def test_hash_noise_is_standard_normal_and_deterministic():
 
 def test_bearing_steering_reference_gets_round_obstacles():
     # the simulator's validity check (issue 13): a controller that steers at the true bearing must
-    # reach the marker in >= 90 % of episodes with an obstacle on the path (measured: 94 % of 400 in
-    # room A); before the swept-path avoidance it dead-locked in 83 % of them
+    # reach the marker in >= 90 % of episodes with an obstacle on the path (measured: 98.75 % of 400
+    # in room A with the 0.9 m passage, 94 % before it); before the swept-path avoidance it
+    # dead-locked in 83 % of them
     from teachbot.agents.ebnn.analysis import greedy_outcomes, steer_policy
 
     res = greedy_outcomes(lambda obs, b: steer_policy(b), NavBatch(200, obstacles=1), list(range(200)))
