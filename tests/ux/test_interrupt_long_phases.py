@@ -183,9 +183,10 @@ def test_a_signal_whose_raise_a_finalizer_swallowed_still_stops():
             for _ in range(10_000):  # the handler runs here, inside __del__: its raise is ignored
                 pass
 
+    before = signal.getsignal(signal.SIGINT)  # default_int_handler; SIG_IGN in an xdist worker
     with interrupt_now():
         Finalized()  # collected at once; the KeyboardInterrupt dies in its __del__
         with pytest.raises(KeyboardInterrupt, match="SIGINT received"):
             raise_if_signalled()
     raise_if_signalled()  # outside the context: nothing pending, no raise
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler restored
+    assert signal.getsignal(signal.SIGINT) == before  # the earlier handler is back
