@@ -81,20 +81,25 @@ SEEDS = list(range(700, 720))
 EPISODES = (20, 40)
 PRIMARY_EPISODES = 20
 N_TEST = 50
+
+
+def candidate(size: tuple[float, float], occluding: bool, boxes: int = 1) -> dict[str, Any]:
+    """One candidate test: ``boxes`` square obstacles of side ``size`` (m), hiding the marker or not."""
+    name = f"{'' if boxes == 1 else f'{boxes} x '}{size[0]}-{size[1]} m, {'occluding' if occluding else 'seen over'}"
+    return {"name": name, "obstacles": boxes, "obstacle_size": size, "occlusion": occluding}
+
+
 STAGES: dict[int, list[dict[str, Any]]] = {
     1: [
-        {"name": "0.8-1.1 m, seen over", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": False},
-        {"name": "1.0-1.3 m, seen over", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": False},
-        {"name": "0.8-1.1 m, occluding", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": True},
-        {"name": "1.0-1.3 m, occluding", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": True},
-        {"name": "2 x 0.8-1.1 m, occluding", "obstacles": 2, "obstacle_size": (0.8, 1.1), "occlusion": True},
+        candidate((0.8, 1.1), False),
+        candidate((1.0, 1.3), False),
+        candidate((0.8, 1.1), True),
+        candidate((1.0, 1.3), True),
+        candidate((0.8, 1.1), True, boxes=2),
     ],
     2: [
-        {"name": "0.8-1.1 m, seen over", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": False},
-        {"name": "0.8-1.1 m, occluding", "obstacles": 1, "obstacle_size": (0.8, 1.1), "occlusion": True},
-        {"name": "1.0-1.3 m, occluding", "obstacles": 1, "obstacle_size": (1.0, 1.3), "occlusion": True},
-        {"name": "1.2-1.5 m, occluding", "obstacles": 1, "obstacle_size": (1.2, 1.5), "occlusion": True},
-        {"name": "1.4-1.8 m, occluding", "obstacles": 1, "obstacle_size": (1.4, 1.8), "occlusion": True},
+        candidate((0.8, 1.1), False),
+        *(candidate(size, True) for size in ((0.8, 1.1), (1.0, 1.3), (1.2, 1.5), (1.4, 1.8))),
     ],
 }
 #: the obstacles' distance from walls and furniture in each stage (stage 1: the world as it was)

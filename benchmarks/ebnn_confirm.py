@@ -45,6 +45,7 @@ action models from random exploration in a fresh store; no stored model set is r
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -123,13 +124,19 @@ def run(
         (out / "timing.json").write_text(json.dumps(rec))
 
 
+@functools.cache
+def _scalars(f: Path) -> dict[str, Any]:
+    """A seed's result.json scalars, read once per analysis (every metric of every hypothesis reads them)."""
+    return json.loads(f.read_text())["scalars"]
+
+
 def _seed_values(root: Path, name: str, metric: str, cond: str) -> tuple[np.ndarray, np.ndarray]:
     vals, learned = [], []
     for s in range(FIRST_SEED, FIRST_SEED + N_SEEDS):
         f = root / name / "seeds" / str(s) / "result.json"
         if not f.is_file():
             raise FileNotFoundError(f"{f}: seed {s} of {name} has not finished (run --run {name} first)")
-        sc = json.loads(f.read_text())["scalars"][cond]
+        sc = _scalars(f)[cond]
         vals.append(sc[metric])
         learned.append(bool(sc["learned"]))
     return np.array(vals, float), np.array(learned)
